@@ -1,0 +1,27 @@
+"""spinevtk: interactive volume rendering of CT, the spine first, on VTK and PyVista.
+
+The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:`normalize`
+-> segmentation -> binary shell -> rendering. See the README for the two set-up commands.
+"""
+
+from . import data, errors
+from .errors import DicomError, ParameterError, SpinevtkError, SpinevtkWarning
+from .intensity import normalize
+from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "read_dicom",
+    "list_series",
+    "get_metadata",
+    "normalize",
+    "SeriesInfo",
+    "SeriesList",
+    "SpinevtkError",
+    "DicomError",
+    "ParameterError",
+    "SpinevtkWarning",
+    "data",
+    "errors",
+]

@@ -1,0 +1,125 @@
+"""The ``spinevtk`` command: a thin layer over the public API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+import warnings
+
+import numpy as np
+
+from .errors import SpinevtkError
+
+__all__ = ["main"]
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status (0 ok, 2 bad input)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return 0
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            status = args.run(args)
+        for w in caught:
+            print(f"warning: {w.message}", file=sys.stderr)
+        return status
+    except SpinevtkError as exc:
+        if args.debug:
+            raise
+        print(f"spinevtk: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("spinevtk: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spinevtk", description="Volume rendering of spine CT.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    commands = parser.add_subparsers(title="commands")
+
+    info = commands.add_parser("info", help="list the DICOM series under PATH")
+    info.add_argument("path", nargs="+", help="a folder, DICOM files, or one multi-frame file")
+    info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
+    info.set_defaults(run=_info)
+
+    demo = commands.add_parser("demo", help="write the built-in phantom as DICOM, read it back, print the table")
+    demo.add_argument("--size", default="40x512x512", help="slices x rows x columns (default 40x512x512)")
+    demo.add_argument("--out", help="folder for the DICOM files (default: a temporary folder, removed)")
+    demo.set_defaults(run=_demo)
+    return parser
+
+
+def _info(args) -> int:
+    from .io import list_series, read_dicom
+
+    paths = args.path[0] if len(args.path) == 1 else args.path
+    series = list_series(paths)
+    print(series.table())
+    if args.read:
+        print()
+        print(describe_image(read_dicom(paths)))
+    return 0
+
+
+def _demo(args) -> int:
+    from .data import spine_phantom, write_dicom_series
+    from .io import list_series, read_dicom
+
+    shape = _parse_size(args.size)
+    started = time.perf_counter()
+    image, truth = spine_phantom(shape=shape, seed=0)
+    print(f"phantom {shape[0]}x{shape[1]}x{shape[2]} built in {time.perf_counter() - started:.2f} s")
+    with tempfile.TemporaryDirectory(prefix="spinevtk-demo-") as scratch:
+        folder = args.out or scratch
+        write_dicom_series(image, folder, localizer=True, secondary_capture=True, shuffle_names=True)
+        print(f"wrote a CT series, a localizer and a secondary capture to {folder}\n")
+        print(list_series(folder).table())
+        started = time.perf_counter()
+        loaded = read_dicom(folder)
+        seconds = time.perf_counter() - started
+        print(f"\nread back in {seconds:.3f} s:")
+        print(describe_image(loaded))
+        original = np.clip(np.asarray(image.active_scalars, dtype=np.int32), -1024, 3071)
+        error = np.abs(np.asarray(loaded.active_scalars, dtype=np.int32) - original).max()
+        offset = np.abs(np.subtract(loaded.origin, image.origin)).max()
+        print(f"largest HU difference to the phantom: {error}; origin offset: {offset:.3g} mm")
+    return 0
+
+
+def describe_image(image) -> str:
+    """A few lines on an image's geometry and values, for the terminal."""
+    from .io import get_metadata
+
+    meta = get_metadata(image)
+    values = np.asarray(image.active_scalars)
+    lines = [
+        f"  series     {meta.get('series', '?')} ({meta.get('series_choice', '')})",
+        f"  dimensions {image.dimensions} (columns, rows, slices)",
+        f"  spacing    {tuple(round(v, 4) for v in image.spacing)} mm",
+        f"  origin     {tuple(round(v, 3) for v in image.origin)} mm (LPS)",
+        f"  direction  {np.round(image.direction_matrix, 4).tolist()}",
+        f"  values     {image.active_scalars_name} {values.dtype}, {values.min()} .. {values.max()}",
+    ]
+    lines += [f"  note       {w}" for w in meta.get("warnings", [])]
+    return "\n".join(lines)
+
+
+def _parse_size(text: str) -> tuple[int, int, int]:
+    try:
+        shape = tuple(int(v) for v in text.lower().split("x"))
+    except ValueError:
+        shape = ()
+    if len(shape) != 3 or min(shape) < 1:
+        raise SpinevtkError(f"--size must look like 40x512x512, got {text!r}")
+    return shape
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,6 @@
+"""Built-in data: the synthetic spine phantom and a writer for DICOM versions of it."""
+
+from .dicom_writer import write_dicom_series
+from .phantom import spine_phantom
+
+__all__ = ["spine_phantom", "write_dicom_series"]

@@ -1,0 +1,243 @@
+"""Decoding pixel data of sorted frames and turning stored values into modality values (HU).
+
+Uncompressed little-endian frames are read with one ``readinto`` per frame straight into the
+volume; everything else (compressed, big endian, odd bit depths) goes through pydicom's decoders.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pydicom
+from pydicom.uid import UID
+
+from .._progress import progress_bar
+from ..errors import DicomError
+from .headers import NATIVE_LITTLE_ENDIAN, Frame
+
+__all__ = ["read_stored_values", "to_modality_values", "CT_AIR_HU"]
+
+CT_AIR_HU = -1024  # what scanners write for air; padding and regions outside the scan become this
+_CHUNK_SLICES = 16  # slices converted at a time, to keep temporaries small
+
+
+def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
+    """Stored pixel values of ``frames`` (in this order) as an array of shape (n, rows, columns).
+
+    Unsigned 16-bit data with at most 15 stored bits comes back as int16 (the same numbers), so
+    that rescaling can happen in place. Bits above BitsStored are masked (unsigned) or the value
+    is sign-extended (signed), as the standard says.
+
+    Raises
+    ------
+    DicomError
+        If a file is truncated, a codec is missing, or frames disagree on the pixel format.
+    """
+    first = frames[0]
+    formats = {(f.bits_allocated, f.pixel_representation, f.rows, f.columns) for f in frames}
+    if len(formats) > 1:
+        raise DicomError(f"frames disagree on BitsAllocated/PixelRepresentation/size: {sorted(formats)}", first.path)
+    dtype = _container_dtype(frames)
+    stored = np.empty((len(frames), first.rows, first.columns), dtype=dtype)
+    decoded: dict[str, np.ndarray] = {}
+    for k, frame in enumerate(progress_bar(frames, "reading pixels", progress)):
+        target = stored[k]
+        if _is_native(frame) and np.dtype(dtype).itemsize * 8 == frame.bits_allocated:
+            _read_native(frame, target)
+        else:
+            target[...] = _decode_with_pydicom(frame, decoded)
+        _fix_high_bits(target, frame)
+    return stored
+
+
+def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
+    """Apply RescaleSlope/Intercept per frame and map pixel padding to air.
+
+    Parameters
+    ----------
+    stored : ndarray, shape (n, rows, columns)
+        From :func:`read_stored_values`; int16 arrays are converted in place.
+    frames : list of Frame
+        The frames, in the order of ``stored``.
+    modality : str
+        "CT" maps padding to :data:`CT_AIR_HU`; other modalities to the smallest real value.
+
+    Returns
+    -------
+    values : ndarray
+        int16 when every rescaled value is an integer inside the int16 range, else float32.
+    info : dict
+        "rescale" (slope and intercept, or "per frame"), "padding" (value, voxels, replaced by),
+        "warnings" (list of str).
+    """
+    slopes = np.array([f.slope for f in frames], dtype=np.float64)
+    intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
+    if not (np.all(np.isfinite(slopes)) and np.all(np.isfinite(intercepts))) or np.any(slopes == 0):
+        raise DicomError("RescaleSlope must be finite and non-zero, RescaleIntercept finite", frames[0].path)
+    info: dict = {"warnings": []}
+    if np.all(slopes == slopes[0]) and np.all(intercepts == intercepts[0]):
+        info["rescale"] = {"slope": float(slopes[0]), "intercept": float(intercepts[0])}
+    else:
+        info["rescale"] = "per frame"
+    pad_range = _padding_range(frames[0])
+    padding = None
+    if pad_range is not None:
+        padding = np.empty(stored.shape, dtype=bool)
+        for start, stop in _chunks(len(frames)):
+            np.greater_equal(stored[start:stop], pad_range[0], out=padding[start:stop])
+            padding[start:stop] &= stored[start:stop] <= pad_range[1]
+    integral = bool(np.all(slopes == np.round(slopes)) and np.all(intercepts == np.round(intercepts)))
+    low, high = _rescaled_range(stored, frames, slopes, intercepts)
+    if integral and low >= -32768 and high <= 32767:
+        values = _rescale_int16(stored, slopes, intercepts)
+    else:
+        if integral:
+            info["warnings"].append(
+                f"rescaled values span {low:g}..{high:g}, beyond int16: stored as float32"
+            )
+        values = _rescale_float32(stored, slopes, intercepts)
+    if padding is not None:
+        count = int(padding.sum())
+        air = CT_AIR_HU if modality == "CT" or count == 0 else float(values[~padding].min(initial=0))
+        if count:
+            np.copyto(values, values.dtype.type(air), where=padding)
+        info["padding"] = {"value": list(pad_range), "voxels": count, "replaced_by": air}
+    return values, info
+
+
+def _container_dtype(frames: list[Frame]) -> np.dtype:
+    first = frames[0]
+    bits, signed = first.bits_allocated, first.pixel_representation == 1
+    if bits == 16 and not signed and max(f.bits_stored for f in frames) <= 15:
+        return np.dtype(np.int16)
+    kinds = {8: (np.uint8, np.int8), 16: (np.uint16, np.int16), 32: (np.uint32, np.int32)}
+    if bits in kinds:
+        return np.dtype(kinds[bits][int(signed)])
+    if bits == 1:
+        return np.dtype(np.uint8)
+    raise DicomError(f"BitsAllocated {bits} is not supported", first.path)
+
+
+def _is_native(frame: Frame) -> bool:
+    return (
+        frame.pixel_offset is not None
+        and frame.transfer_syntax in NATIVE_LITTLE_ENDIAN
+        and frame.samples_per_pixel == 1
+        and frame.bits_allocated in (8, 16, 32)
+    )
+
+
+def _read_native(frame: Frame, target: np.ndarray) -> None:
+    try:
+        with open(frame.path, "rb") as fp:
+            fp.seek(frame.pixel_offset)
+            count = fp.readinto(target)
+    except OSError as exc:
+        raise DicomError(f"cannot read pixel data ({exc.strerror or exc})", frame.path) from None
+    if count != target.nbytes:
+        raise DicomError(
+            f"truncated pixel data: frame {frame.frame_index} needs {target.nbytes} bytes, found {count}",
+            frame.path,
+        )
+
+
+def _decode_with_pydicom(frame: Frame, cache: dict) -> np.ndarray:
+    pixels = cache.get(frame.path)
+    if pixels is None:
+        syntax = UID(frame.transfer_syntax)
+        try:
+            ds = pydicom.dcmread(frame.path)
+            pixels = ds.pixel_array
+        except Exception as exc:
+            raise DicomError(_decode_failure(syntax, exc), frame.path) from None
+        if frame.n_frames_in_file > 1:
+            cache.clear()
+            cache[frame.path] = pixels
+    array = pixels[frame.frame_index] if frame.n_frames_in_file > 1 else pixels
+    if array.shape != (frame.rows, frame.columns):
+        raise DicomError(
+            f"decoded frame has shape {array.shape}, header says {(frame.rows, frame.columns)}", frame.path
+        )
+    return array
+
+
+def _decode_failure(syntax: UID, exc: Exception) -> str:
+    name = syntax.name if syntax.is_valid else str(syntax)
+    text = str(exc)
+    if syntax.is_compressed and ("plugin" in text.lower() or "missing" in text.lower() or "no " in text.lower()):
+        return (
+            f"cannot decode {name} pixel data: no codec available "
+            f"(install pylibjpeg, pylibjpeg-libjpeg and pylibjpeg-openjpeg); pydicom said: {text}"
+        )
+    return f"cannot decode {name} pixel data ({type(exc).__name__}: {text})"
+
+
+def _fix_high_bits(values: np.ndarray, frame: Frame) -> None:
+    unused = frame.bits_allocated - frame.bits_stored
+    if unused <= 0 or frame.bits_allocated not in (8, 16, 32):
+        return
+    if frame.pixel_representation == 1:
+        np.left_shift(values, unused, out=values)
+        np.right_shift(values, unused, out=values)
+    else:
+        unsigned = values.view(np.dtype(f"u{values.itemsize}"))
+        np.bitwise_and(unsigned, (1 << frame.bits_stored) - 1, out=unsigned)
+
+
+def _padding_range(frame: Frame):
+    if frame.padding_value is None:
+        return None
+    values = [frame.padding_value] + ([frame.padding_limit] if frame.padding_limit is not None else [])
+    if frame.pixel_representation == 1:  # (0028,0120) may have been read as US for signed data
+        values = [v - (1 << frame.bits_allocated) if v >= 1 << (frame.bits_allocated - 1) else v for v in values]
+    return min(values), max(values)
+
+
+def _stored_bounds(stored: np.ndarray, frames: list[Frame]) -> tuple[float, float]:
+    """Bounds of the stored values: from BitsStored when that is tight enough, else measured."""
+    first = frames[0]
+    bits = max(f.bits_stored for f in frames)
+    if first.pixel_representation == 1:
+        return -(2.0 ** (bits - 1)), 2.0 ** (bits - 1) - 1
+    return 0.0, 2.0**bits - 1
+
+
+def _rescaled_range(stored, frames, slopes, intercepts) -> tuple[float, float]:
+    low, high = _stored_bounds(stored, frames)
+    ends = np.concatenate([slopes * low + intercepts, slopes * high + intercepts])
+    if ends.min() >= -32768 and ends.max() <= 32767:
+        return float(ends.min()), float(ends.max())
+    measured = np.empty((len(frames), 2))
+    for start, stop in _chunks(len(frames)):
+        chunk = stored[start:stop].reshape(stop - start, -1)
+        measured[start:stop, 0] = chunk.min(axis=1)
+        measured[start:stop, 1] = chunk.max(axis=1)
+    ends = np.concatenate([slopes * measured[:, 0] + intercepts, slopes * measured[:, 1] + intercepts])
+    return float(ends.min()), float(ends.max())
+
+
+def _rescale_int16(stored, slopes, intercepts) -> np.ndarray:
+    if stored.dtype == np.int16:
+        values = stored  # in place: int16 arithmetic wraps, and the final values are known to fit
+    else:
+        values = np.empty(stored.shape, dtype=np.int16)
+    for start, stop in _chunks(len(slopes)):
+        for k in range(start, stop):
+            slope, intercept = int(slopes[k]), int(intercepts[k])
+            if values is stored and slope == 1 and -32768 <= intercept <= 32767:
+                if intercept:
+                    np.add(values[k], np.int16(intercept), out=values[k], casting="unsafe")
+            else:
+                values[k] = stored[k].astype(np.int32) * slope + intercept
+    return values
+
+
+def _rescale_float32(stored, slopes, intercepts) -> np.ndarray:
+    values = np.empty(stored.shape, dtype=np.float32)
+    for k in range(len(slopes)):
+        values[k] = stored[k] * slopes[k] + intercepts[k]  # float64 per slice, rounded once
+    return values
+
+
+def _chunks(n: int):
+    for start in range(0, n, _CHUNK_SLICES):
+        yield start, min(n, start + _CHUNK_SLICES)

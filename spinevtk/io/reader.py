@@ -1,0 +1,235 @@
+"""``read_dicom``: a DICOM series as a :class:`pyvista.ImageData` in patient LPS millimetres."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pyvista as pv
+
+from ..errors import DicomError, ParameterError, SpinevtkWarning
+from .geometry import Stack, stack_geometry
+from .pixels import CT_AIR_HU, read_stored_values, to_modality_values
+from .resample import remove_shear, resample_along_normal, uniform_positions
+from .series import SeriesInfo, SeriesList, list_series
+
+__all__ = ["read_dicom", "get_metadata", "METADATA_KEY"]
+
+METADATA_KEY = "spinevtk_metadata"
+_TILT_CHOICES = ("resample", "shear", "error")
+
+
+def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None) -> pv.ImageData:
+    """Read one DICOM series as a volume with its true geometry and values.
+
+    Parameters
+    ----------
+    path : str, os.PathLike or sequence of them
+        A folder (searched recursively), a list of files or one multi-frame file.
+    series : int, str, SeriesInfo or None
+        Which series: its index in :func:`list_series`, its SeriesInstanceUID, or a SeriesInfo.
+        None takes the largest axial CT volume (original images before derived ones) and warns
+        when there was more than one candidate.
+    tilt : {"resample", "shear", "error"}
+        A gantry-tilted (sheared) stack is resampled onto an orthogonal grid with the slice
+        plane's axes, so that every input pixel keeps its patient position ("resample"); kept on
+        its raw grid with a sheared direction matrix ("shear"); or refused ("error").
+    spacing : {"resample", "error"} or float
+        Irregular slice spacing or missing slices are resampled linearly to the smallest gap
+        ("resample", with a warning), refused ("error"), or resampled to this spacing in mm.
+    progress : bool or None
+        Progress bars; None shows them only on a terminal.
+
+    Returns
+    -------
+    pyvista.ImageData
+        Point scalars "HU" for CT (int16 when every rescaled value is an integer that fits,
+        float32 otherwise; "intensity" for other modalities), array order (slice, row, column)
+        with the column index fastest. ``origin`` is the centre of the first voxel,
+        ``spacing`` (column, row, slice) in mm and ``direction_matrix`` holds the row, column and
+        stacking directions (LPS). :func:`get_metadata` returns the header fields and warnings.
+
+    Raises
+    ------
+    DicomError
+        If nothing readable is there, the series is not a volume, or the policy refuses it.
+    ParameterError
+        If an argument is not one of the documented values.
+
+    Examples
+    --------
+    >>> import spinevtk as sv
+    >>> img = sv.read_dicom("exam/")                  # doctest: +SKIP
+    >>> img.spacing, sv.get_metadata(img)["Modality"]  # doctest: +SKIP
+    """
+    if tilt not in _TILT_CHOICES:
+        raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
+    target_spacing = _check_spacing(spacing)
+    found = list_series(path, progress=progress)
+    info, choice = _choose(found, series, path)
+    if not info.is_volume:
+        raise DicomError(f"{info.label} is not a volume: {info.reason}", path)
+    messages = list(info.notes)
+    first = info.frames[0]
+    stack = stack_geometry([f.position for f in info.frames], first.orientation, first.pixel_spacing, path)
+    frames = [info.frames[i] for i in stack.order]
+    _check_policies(stack, tilt, spacing, path)
+
+    stored = read_stored_values(frames, progress=progress)
+    values, pixel_info = to_modality_values(stored, frames, first.modality)
+    del stored
+    messages += pixel_info.pop("warnings")
+    fill = CT_AIR_HU if first.modality == "CT" else float(values.min(initial=0))
+
+    distances = stack.distances
+    if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
+        targets = uniform_positions(distances, target_spacing, path)
+        if not stack.is_regular:
+            messages.append(
+                f"{stack.spacing_problem()}: resampled linearly to {len(targets)} slices "
+                f"{targets[1] - targets[0]:.4g} mm apart"
+            )
+        values = resample_along_normal(values, distances, targets)
+        distances = targets
+    slice_step = _slice_step(stack, distances, first, messages)
+
+    origin = stack.origin.copy()
+    sheared = stack.is_tilted and tilt == "shear"
+    if stack.is_tilted:
+        messages.append(
+            f"gantry tilt of {stack.tilt_degrees:.3f} degrees (header GantryDetectorTilt: "
+            f"{first.gantry_tilt if first.gantry_tilt is not None else 'absent'})"
+            + ("; kept as a sheared grid" if sheared else "; resampled onto an orthogonal grid")
+        )
+        if not sheared:
+            values, origin = _unshear(values, stack, distances, origin, fill)
+    image = pv.ImageData(
+        dimensions=(values.shape[2], values.shape[1], values.shape[0]),
+        spacing=(stack.pixel_spacing[0], stack.pixel_spacing[1],
+                 stack.stacking_step(slice_step) if sheared else slice_step),
+        origin=tuple(origin),
+        direction_matrix=stack.direction_matrix(sheared),
+    )
+    name = "HU" if first.modality == "CT" else "intensity"
+    image.point_data[name] = values.reshape(-1)
+    image.point_data.active_scalars_name = name
+    metadata = _metadata(info, choice, stack, tilt, sheared, pixel_info, messages, values.dtype)
+    image.field_data[METADATA_KEY] = np.array([json.dumps(metadata)])
+    for message in messages:
+        warnings.warn(f"{info.label}: {message}", SpinevtkWarning, stacklevel=2)
+    return image
+
+
+def get_metadata(image: pv.ImageData) -> dict:
+    """The DICOM metadata and warnings :func:`read_dicom` stored with ``image`` ({} if none)."""
+    if METADATA_KEY not in image.field_data.keys():
+        return {}
+    return json.loads(str(image.field_data[METADATA_KEY][0]))
+
+
+def _check_spacing(spacing):
+    if isinstance(spacing, str):
+        if spacing not in ("resample", "error"):
+            raise ParameterError(f"spacing must be 'resample', 'error' or a number of mm, got {spacing!r}")
+        return None
+    try:
+        value = float(spacing)
+    except (TypeError, ValueError):
+        raise ParameterError(f"spacing must be 'resample', 'error' or a number of mm, got {spacing!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise ParameterError(f"spacing must be a positive number of mm, got {spacing!r}")
+    return value
+
+
+def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
+    if not found:
+        reasons = "; ".join(sorted({f.reason for f in found.skipped})) or "no files"
+        raise DicomError(f"no DICOM image series found ({reasons})", path)
+    if isinstance(series, SeriesInfo):
+        return _by_uid_or_index(found, series.index, path), "as requested"
+    if series is not None:
+        return _by_uid_or_index(found, series, path), "as requested"
+    volumes = [s for s in found if s.is_volume]
+    if not volumes:
+        listing = "; ".join(f"{s.label}: {s.reason}" for s in found)
+        raise DicomError(f"no series is a volume ({listing})", path)
+
+    def preference(s: SeriesInfo):
+        return (s.modality == "CT", s.orientation == "axial", s.is_original, s.n_images > 1, s.n_voxels)
+
+    best = max(volumes, key=preference)
+    choice = "the largest axial CT volume" if preference(best)[:2] == (True, True) else "the largest volume"
+    if len(volumes) > 1:
+        warnings.warn(
+            f"{len(volumes)} volumes found; reading {best.label}, {choice}; pass series= to choose",
+            SpinevtkWarning,
+            stacklevel=3,
+        )
+    return best, f"{choice} of {len(volumes)}"
+
+
+def _by_uid_or_index(found: SeriesList, key, path) -> SeriesInfo:
+    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+        if 0 <= key < len(found):
+            return found[key]
+        raise ParameterError(f"series index {key} is out of range: {len(found)} series found in {path}")
+    if isinstance(key, str):
+        matches = [s for s in found if s.series_uid == key]
+        if not matches:
+            raise ParameterError(f"no series with SeriesInstanceUID {key!r} in {path}")
+        volumes = [s for s in matches if s.is_volume]
+        return max(volumes or matches, key=lambda s: s.n_voxels)
+    raise ParameterError(f"series must be an index, a SeriesInstanceUID or a SeriesInfo, got {key!r}")
+
+
+def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
+    if stack.is_tilted and tilt == "error":
+        raise DicomError(f"gantry tilt of {stack.tilt_degrees:.3f} degrees and tilt='error'", path)
+    if spacing == "error" and not stack.is_regular:
+        raise DicomError(f"{stack.spacing_problem()} and spacing='error'", path)
+
+
+def _slice_step(stack: Stack, distances: np.ndarray, first, messages: list[str]) -> float:
+    if len(distances) > 1:
+        return float(distances[1] - distances[0])
+    step = first.spacing_between_slices or first.slice_thickness or 1.0
+    messages.append(f"a single slice: its thickness is taken as {step:g} mm")
+    return float(step)
+
+
+def _unshear(values, stack: Stack, distances, origin, fill):
+    shift_mm = np.outer(distances, stack.shear)
+    shifts_ij = np.column_stack(
+        [shift_mm @ stack.row / stack.pixel_spacing[0], shift_mm @ stack.column / stack.pixel_spacing[1]]
+    )
+    values, (i0, j0) = remove_shear(values, shifts_ij, fill)
+    origin = origin + i0 * stack.pixel_spacing[0] * stack.row + j0 * stack.pixel_spacing[1] * stack.column
+    return values, origin
+
+
+def _metadata(info: SeriesInfo, choice, stack: Stack, tilt, sheared, pixel_info, messages, dtype) -> dict:
+    first = info.frames[0]
+    return {
+        "series": info.label,
+        "series_choice": choice,
+        "SeriesInstanceUID": info.series_uid,
+        "SeriesNumber": info.series_number,
+        "SeriesDescription": info.description,
+        "StudyInstanceUID": info.study_uid,
+        "PatientID": info.patient_id,
+        "Modality": info.modality,
+        "ImageType": list(info.image_type),
+        "SliceThickness": first.slice_thickness,
+        "GantryDetectorTilt": first.gantry_tilt,
+        "window": list(first.window) if first.window else None,
+        "source_frames": info.n_images,
+        "source_files": len(info.files),
+        "source_slice_spacing_mm": stack.slice_spacing,
+        "tilt_degrees": stack.tilt_degrees if stack.is_tilted else 0.0,
+        "tilt_handling": ("shear" if sheared else "resampled") if stack.is_tilted else None,
+        "dtype": str(dtype),
+        **pixel_info,
+        **{k: v for k, v in first.extra.items() if v not in ("", None)},
+        "warnings": messages,
+    }

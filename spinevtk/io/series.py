@@ -1,0 +1,326 @@
+"""Grouping DICOM frames into series, and telling volumes from everything else."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._progress import progress_bar
+from ..errors import DicomError
+from .geometry import duplicate_groups, orientation_label, stack_geometry
+from .headers import Frame, SkippedFile, find_files, read_frames
+
+__all__ = ["SeriesInfo", "SeriesList", "list_series"]
+
+SECONDARY_CAPTURE_PREFIX = "1.2.840.10008.5.1.4.1.1.7"
+# Keys that can tell apart frames that share a position inside one series (tried in this order).
+_SPLIT_KEYS = ("acquisition_number", "temporal_index", "echo_number")
+
+
+@dataclass
+class SeriesInfo:
+    """One group of frames that belong together, and whether they form a volume.
+
+    Attributes
+    ----------
+    index : int
+        Position in the list returned by :func:`list_series`; pass it as ``series=`` to
+        :func:`read_dicom`.
+    series_uid, series_number, description, modality, patient_id, study_uid
+        From the headers.
+    image_type : tuple of str
+        ImageType of the first frame.
+    n_images : int
+        Number of 2D frames (after exact duplicates were dropped).
+    rows, columns : int
+        Frame size in pixels.
+    orientation : str
+        "axial", "coronal", "sagittal", "oblique" or "unknown".
+    pixel_spacing : tuple of float or None
+        (x, y) in mm.
+    slice_spacing : float or None
+        Median distance between slices along the normal, mm.
+    tilt_degrees : float
+        Angle between stacking direction and slice normal (0 without gantry tilt).
+    is_volume : bool
+        Whether the frames can be stacked into a volume.
+    reason : str or None
+        Why not, when ``is_volume`` is False.
+    notes : list of str
+        What was noticed on the way (exact duplicates dropped, split by acquisition).
+    spacing_problem : str or None
+        Irregular spacing or missing slices, described; None for a regular stack.
+    files : tuple of str
+        The files holding the frames.
+    """
+
+    index: int
+    series_uid: str
+    series_number: int | None
+    description: str
+    modality: str
+    patient_id: str
+    study_uid: str
+    image_type: tuple[str, ...]
+    n_images: int
+    rows: int
+    columns: int
+    orientation: str
+    pixel_spacing: tuple[float, float] | None
+    slice_spacing: float | None
+    tilt_degrees: float
+    is_volume: bool
+    reason: str | None
+    notes: list[str]
+    spacing_problem: str | None
+    files: tuple[str, ...] = field(repr=False)
+    frames: list[Frame] = field(repr=False, default_factory=list)
+    is_original: bool = True
+    split: str = ""
+
+    @property
+    def n_voxels(self) -> int:
+        return self.n_images * self.rows * self.columns
+
+    @property
+    def label(self) -> str:
+        """A short human description: number, description, size."""
+        number = "?" if self.series_number is None else self.series_number
+        text = f"#{self.index} series {number}"
+        if self.description:
+            text += f" '{self.description}'"
+        return f"{text} ({self.modality or '?'}, {self.n_images} x {self.rows} x {self.columns}{self.split})"
+
+
+class SeriesList(list):
+    """A list of :class:`SeriesInfo`, with the files that were skipped and a table view."""
+
+    def __init__(self, items=(), skipped=()):
+        super().__init__(items)
+        self.skipped: list[SkippedFile] = list(skipped)
+
+    def table(self) -> str:
+        """The series as a fixed-width text table, then the skipped DICOM files and their reasons."""
+        header = ("#", "series", "modality", "images", "size", "orientation", "spacing mm", "tilt", "volume")
+        rows = [header]
+        for s in self:
+            spacing = (
+                f"{s.pixel_spacing[0]:.3g} x {s.pixel_spacing[1]:.3g} x {s.slice_spacing:.3g}"
+                if s.pixel_spacing and s.slice_spacing
+                else "-"
+            )
+            name = f"{s.series_number if s.series_number is not None else '?'} {s.description}".strip()
+            rows.append(
+                (
+                    str(s.index), name[:28] + s.split, s.modality, str(s.n_images),
+                    f"{s.columns}x{s.rows}", s.orientation, spacing,
+                    f"{s.tilt_degrees:.1f}" if s.tilt_degrees else "0", "yes" if s.is_volume else f"no: {s.reason}",
+                )
+            )
+        widths = [max(len(r[i]) for r in rows) for i in range(len(header) - 1)]
+        lines = ["  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1] for r in rows]
+        unreadable = [f for f in self.skipped if f.is_dicom]
+        quiet = len(self.skipped) - len(unreadable)
+        for f in unreadable:
+            lines.append(f"skipped {f.path}: {f.reason}")
+        if quiet:
+            lines.append(f"skipped {quiet} file(s) that are not DICOM")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.table()
+
+
+def list_series(path, progress=None) -> SeriesList:
+    """Find every DICOM series under ``path`` and say which ones are volumes.
+
+    Parameters
+    ----------
+    path : str, os.PathLike or sequence of them
+        A folder (searched recursively), a list of files or a single (multi-frame) file.
+    progress : bool or None
+        Show a progress bar while reading headers; None shows one only on a terminal.
+
+    Returns
+    -------
+    SeriesList
+        The series, largest volumes of each study first, and ``.skipped``: the files not used,
+        each with its reason (non-DICOM files, DICOMDIR index files, unreadable files).
+
+    Raises
+    ------
+    DicomError
+        If ``path`` does not exist or holds no file at all.
+
+    Examples
+    --------
+    >>> import spinevtk as sv
+    >>> series = sv.list_series("exam/")             # doctest: +SKIP
+    >>> print(series.table())                         # doctest: +SKIP
+    """
+    files = find_files(path)
+    if not files:
+        raise DicomError("the folder holds no files", path)
+    frames: list[Frame] = []
+    skipped: list[SkippedFile] = []
+    for name in progress_bar(files, "reading headers", progress):
+        result = read_frames(name)
+        if isinstance(result, SkippedFile):
+            skipped.append(result)
+        else:
+            frames.extend(result)
+    groups: dict[tuple, list[Frame]] = defaultdict(list)
+    for frame in frames:
+        groups[_group_key(frame)].append(frame)
+    infos: list[SeriesInfo] = []
+    for members in groups.values():
+        infos.extend(_describe(members))
+    infos.sort(key=lambda s: (s.study_uid, s.series_number if s.series_number is not None else 1 << 30,
+                              s.series_uid, not s.is_volume, -s.n_voxels))
+    for index, info in enumerate(infos):
+        info.index = index
+    return SeriesList(infos, skipped)
+
+
+def _group_key(frame: Frame) -> tuple:
+    orientation = tuple(np.round(frame.orientation, 3)) if frame.orientation else None
+    image_type = frame.image_type
+    return (
+        frame.patient_id,
+        frame.study_uid,
+        frame.series_uid,
+        frame.sop_class_uid.startswith(SECONDARY_CAPTURE_PREFIX),
+        image_type[:1],
+        "LOCALIZER" in image_type,
+        orientation,
+        frame.rows,
+        frame.columns,
+        frame.samples_per_pixel,
+    )
+
+
+def _describe(frames: list[Frame]) -> list[SeriesInfo]:
+    """SeriesInfo for one group, split further where frames share positions."""
+    frames, notes = _drop_exact_duplicates(frames)
+    reason = _not_volume_reason(frames[0]) or _missing_geometry(frames)
+    if reason is None:
+        clash = _position_clash(frames)
+        if clash is not None:
+            parts = _split_on_clash(frames)
+            if parts is not None:
+                key, subsets = parts
+                return [
+                    _info(subset, notes + [f"split from series by {key.replace('_', ' ')}"], None,
+                          f", {key.split('_')[0]} {value}")
+                    for value, subset in subsets
+                ]
+            reason = clash
+    return [_info(frames, notes, reason)]
+
+
+def _info(frames: list[Frame], notes: list[str], reason: str | None, split: str = "") -> SeriesInfo:
+    first = frames[0]
+    slice_spacing, tilt, spacing_problem = None, 0.0, None
+    if reason is None:
+        try:
+            stack = stack_geometry([f.position for f in frames], first.orientation, first.pixel_spacing)
+            if stack.n_slices > 1:
+                slice_spacing = stack.slice_spacing
+            if stack.is_tilted:
+                tilt = stack.tilt_degrees
+            spacing_problem = stack.spacing_problem()
+        except DicomError as exc:
+            reason = str(exc)
+    return SeriesInfo(
+        index=-1,
+        series_uid=first.series_uid,
+        series_number=first.series_number,
+        description=first.series_description,
+        modality=first.modality,
+        patient_id=first.patient_id,
+        study_uid=first.study_uid,
+        image_type=first.image_type,
+        n_images=len(frames),
+        rows=first.rows,
+        columns=first.columns,
+        orientation=orientation_label(first.orientation) if first.orientation else "unknown",
+        pixel_spacing=(first.pixel_spacing[1], first.pixel_spacing[0]) if first.pixel_spacing else None,
+        slice_spacing=slice_spacing,
+        tilt_degrees=tilt,
+        is_volume=reason is None,
+        reason=reason,
+        notes=notes,
+        spacing_problem=spacing_problem,
+        files=tuple(dict.fromkeys(f.path for f in frames)),
+        frames=frames,
+        is_original=first.image_type[:1] != ("DERIVED",),
+        split=split,
+    )
+
+
+def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]:
+    seen: dict[tuple[str, int], Frame] = {}
+    dropped = []
+    for frame in frames:
+        key = (frame.sop_instance_uid, frame.frame_index)
+        if frame.sop_instance_uid and key in seen:
+            dropped.append(frame.path)
+        else:
+            seen[key] = frame
+    notes = []
+    if dropped:
+        notes.append(
+            f"dropped {len(dropped)} exact duplicate(s) (same SOPInstanceUID), e.g. {dropped[0]}"
+        )
+    return list(seen.values()), notes
+
+
+def _not_volume_reason(frame: Frame) -> str | None:
+    if frame.sop_class_uid.startswith(SECONDARY_CAPTURE_PREFIX):
+        return "secondary capture"
+    if "LOCALIZER" in frame.image_type:
+        return "localizer (scout)"
+    if not frame.has_pixels or frame.rows == 0 or frame.columns == 0:
+        return "no pixel data"
+    if frame.samples_per_pixel != 1:
+        return f"colour image ({frame.photometric})"
+    return None
+
+
+def _missing_geometry(frames: list[Frame]) -> str | None:
+    if any(f.position is None for f in frames) or frames[0].orientation is None:
+        return "no patient geometry (ImagePositionPatient or ImageOrientationPatient missing)"
+    if frames[0].pixel_spacing is None or min(frames[0].pixel_spacing) <= 0:
+        return "no valid PixelSpacing"
+    if len({f.pixel_spacing for f in frames}) > 1:
+        return "PixelSpacing differs between frames"
+    return None
+
+
+def _position_clash(frames: list[Frame]) -> str | None:
+    first = frames[0]
+    try:
+        stack = stack_geometry([f.position for f in frames], first.orientation, first.pixel_spacing)
+    except DicomError:
+        return None  # reported by _info
+    runs = duplicate_groups(stack.distances)
+    if not runs:
+        return None
+    files = [frames[stack.order[i]].path for i in runs[0][:2]]
+    return (
+        f"{sum(len(r) for r in runs)} frames share {len(runs)} position(s), e.g. {files[0]} and {files[1]} "
+        f"at {stack.distances[runs[0][0]]:.4g} mm from the first slice; pass one file list per volume"
+    )
+
+
+def _split_on_clash(frames: list[Frame]):
+    for key in _SPLIT_KEYS:
+        values = {getattr(f, key) for f in frames}
+        if len(values) < 2 or None in values:
+            continue
+        subsets = [(v, [f for f in frames if getattr(f, key) == v]) for v in sorted(values)]
+        if all(_position_clash(subset) is None for _, subset in subsets):
+            return key, subsets
+    return None
