@@ -154,7 +154,7 @@ def slice_world_positions(image, tilt_degrees: float = 0.0, slice_positions_mm=N
     i_axis, j_axis, k_axis = direction[:, 0], direction[:, 1], direction[:, 2]
     alpha = np.radians(tilt_degrees)
     row = i_axis
-    column = np.cos(alpha) * j_axis - np.sin(alpha) * k_axis
+    column = np.cos(alpha) * j_axis + np.sin(alpha) * k_axis  # the sign Philips writes
     distances = np.arange(nz) * spacing[2] if slice_positions_mm is None else np.asarray(slice_positions_mm, float)
     origin = np.asarray(image.origin, dtype=float)
     half_j = (ny - 1) / 2 * spacing[1]

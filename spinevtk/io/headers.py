@@ -22,6 +22,7 @@ __all__ = ["Frame", "find_files", "read_frames", "SkippedFile"]
 DICOMDIR_SOP_CLASS = "1.2.840.10008.1.3.10"
 NATIVE_LITTLE_ENDIAN = {"1.2.840.10008.1.2", "1.2.840.10008.1.2.1"}
 PIXEL_DATA_TAG_BYTES = b"\xe0\x7f\x10\x00"  # (7FE0,0010), little endian
+PIXEL_DATA_TAG_BYTES_BIG = b"\x7f\xe0\x00\x10"
 
 # Top-level attributes read from every file. Functional-group sequences are read whole: enhanced
 # (multi-frame) images keep their per-frame geometry there.
@@ -194,6 +195,10 @@ def read_frames(path: str) -> list[Frame] | SkippedFile:
         return SkippedFile(path, "DICOMDIR index file")
     if force and not ("SOPClassUID" in ds or "Rows" in ds or "Modality" in ds):
         return SkippedFile(path, "not a DICOM file", is_dicom=False)
+    if not has_pixels:
+        if "Rows" in ds or "SOPClassUID" not in ds:
+            return SkippedFile(path, f"no pixel data: the file ends at byte {os.path.getsize(path)} (truncated?)")
+        return SkippedFile(path, f"no image (SOP class {_sop_class_name(ds)})")
     try:
         return _frames_from_dataset(path, ds, pixel_offset, has_pixels)
     except Exception as exc:
@@ -210,7 +215,7 @@ def _pixel_element(fp, ds) -> tuple[int | None, bool]:
     has_float = "FloatPixelData" in ds or "DoubleFloatPixelData" in ds
     start = fp.tell()
     head = fp.read(12)
-    if len(head) < 8 or head[:4] != PIXEL_DATA_TAG_BYTES:
+    if len(head) < 8 or head[:4] not in (PIXEL_DATA_TAG_BYTES, PIXEL_DATA_TAG_BYTES_BIG):
         return None, has_float
     implicit, little = _encoding(ds)
     if _syntax(ds) not in NATIVE_LITTLE_ENDIAN or not little:
@@ -224,6 +229,11 @@ def _pixel_element(fp, ds) -> tuple[int | None, bool]:
     if length == 0xFFFFFFFF:  # encapsulated: compressed
         return None, True
     return start + header, True
+
+
+def _sop_class_name(ds) -> str:
+    uid = ds.get("SOPClassUID")
+    return getattr(uid, "name", None) or str(uid or "unknown")
 
 
 def _encoding(ds) -> tuple[bool, bool]:

@@ -69,7 +69,9 @@ def remove_shear(volume: np.ndarray, shifts_ij: np.ndarray, fill: float):
         Where pixel (0, 0) of slice k lies on the orthogonal grid, in pixels along i (columns)
         and j (rows), relative to slice 0.
     fill : float
-        Value of output pixels that no input slice covers (air).
+        Value of output pixels that no input slice covers (air). Beyond the input's edge the
+        interpolation blends with ``fill`` ("grid-constant"), so no input pixel's content is
+        dropped and each slice's intensity centroid moves by exactly its shift.
 
     Returns
     -------
@@ -88,7 +90,7 @@ def remove_shear(volume: np.ndarray, shifts_ij: np.ndarray, fill: float):
         offset = (low[1] - shifts_ij[k, 1], low[0] - shifts_ij[k, 0])
         shifted = ndimage.affine_transform(
             volume[k].astype(np.float32, copy=False), np.ones(2), offset=offset, output_shape=shape,
-            output=np.float32, order=1, mode="constant", cval=fill, prefilter=False,
+            output=np.float32, order=1, mode="grid-constant", cval=fill, prefilter=False,
         )
         _store(out[k], shifted)
     return out, (int(low[0]), int(low[1]))

@@ -1,0 +1,37 @@
+"""Shared fixtures: the real CT exams in ../shared (skipped when absent) and small phantoms."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import spinevtk as sv
+
+SHARED_DICOM = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "dicom"
+
+
+def shared_dicom(relative: str) -> Path:
+    """A path inside ../shared/data/dicom, or skip the test when the folder is absent."""
+    path = SHARED_DICOM / relative
+    if not path.exists():
+        pytest.skip(f"{path} is absent (the real CT exams live in ../shared, beside the project)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def small_phantom():
+    """A 12 x 96 x 96 phantom (noise and blur on) and its truth mask."""
+    return sv.data.spine_phantom(shape=(12, 96, 96), seed=3, spacing=(1.5, 1.5, 3.0))
+
+
+def hu(image) -> np.ndarray:
+    """The active scalars as a (slices, rows, columns) int64 array."""
+    nx, ny, nz = image.dimensions
+    return np.asarray(image.active_scalars).reshape(nz, ny, nx).astype(np.int64)
+
+
+def stored_range_hu(image) -> np.ndarray:
+    """HU the default writer can represent (12 stored bits, intercept -1024)."""
+    return np.clip(hu(image), -1024, 3071)

@@ -1,0 +1,305 @@
+"""read_dicom on phantom series written with every hard variant: geometry in mm, values in HU."""
+
+from __future__ import annotations
+
+import shutil
+import warnings
+
+import numpy as np
+import pydicom
+import pytest
+import pyvista as pv
+from scipy import ndimage
+from conftest import hu, stored_range_hu
+
+import spinevtk as sv
+from spinevtk.data import write_dicom_series
+
+
+def _read(path, **kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        image = sv.read_dicom(path, progress=False, **kwargs)
+    return image, [str(w.message) for w in caught]
+
+
+def _linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
+                  gradient=(3.0, 10.0, 8.0), direction=None):
+    """An image whose HU are a linear function of the patient position: interpolation is exact."""
+    image = pv.ImageData(dimensions=dimensions, spacing=spacing, origin=origin)
+    if direction is not None:
+        image.direction_matrix = direction
+    values = image.points @ np.asarray(gradient)
+    image.point_data["HU"] = (values - values.mean()).astype(np.float32)
+    return image, np.asarray(gradient), values.mean()
+
+
+def _field_error_mm(image, gradient, offset):
+    """Largest |HU - field(position)| over voxels that hold data, as mm along the gradient.
+
+    Voxels next to air (-1024: outside what the slices covered) blend field and air, and are left out.
+    """
+    values = np.asarray(image.active_scalars, dtype=float)
+    expected = image.points @ gradient - offset
+    nx, ny, nz = image.dimensions
+    covered = ndimage.minimum_filter(values.reshape(nz, ny, nx), size=3, mode="nearest").ravel() > -1024
+    assert covered.mean() > 0.5
+    return np.abs(values - expected)[covered].max() / np.linalg.norm(gradient)
+
+
+def test_roundtrip_is_exact_in_mm_and_hu(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path)
+    loaded, messages = _read(tmp_path)
+    assert loaded.dimensions == image.dimensions
+    np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-6)
+    np.testing.assert_allclose(loaded.spacing, image.spacing, atol=1e-6)
+    np.testing.assert_allclose(loaded.direction_matrix, np.eye(3), atol=1e-9)
+    assert loaded.active_scalars_name == "HU"
+    assert loaded.active_scalars.dtype == np.int16
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+    assert messages == []
+
+
+def test_shuffled_names_localizer_and_capture_do_not_enter_the_volume(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path, shuffle_names=True, localizer=True, secondary_capture=True)
+    series = sv.list_series(tmp_path, progress=False)
+    reasons = sorted(s.reason or "volume" for s in series)
+    assert reasons == ["localizer (scout)", "secondary capture", "volume"]
+    localizer = next(s for s in series if s.reason == "localizer (scout)")
+    volume = next(s for s in series if s.is_volume)
+    assert localizer.series_uid == volume.series_uid  # same series, still kept apart
+    loaded, _ = _read(tmp_path)
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+
+
+def test_oblique_direction_matrix_is_kept(tmp_path):
+    angle = np.radians(30)
+    rotation = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+    image, gradient, offset = _linear_field(direction=rotation)
+    write_dicom_series(image, tmp_path)
+    loaded, _ = _read(tmp_path)
+    np.testing.assert_allclose(loaded.direction_matrix, rotation, atol=1e-6)
+    np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-4)
+    # positions of every voxel: the values are a function of position
+    assert _field_error_mm(loaded, gradient, offset) < 0.06
+
+
+@pytest.mark.parametrize("tilt_degrees", [-20.0, 12.5])
+def test_tilt_resampled_voxels_sit_at_their_true_positions(tmp_path, tilt_degrees):
+    image, gradient, offset = _linear_field()
+    write_dicom_series(image, tmp_path, tilt_degrees=tilt_degrees, slice_positions_mm=np.arange(5, 35, 2.5))
+    loaded, messages = _read(tmp_path)
+    meta = sv.get_metadata(loaded)
+    assert meta["tilt_degrees"] == pytest.approx(tilt_degrees, abs=0.01)
+    assert meta["tilt_handling"] == "resampled"
+    assert any("gantry tilt" in m for m in messages)
+    direction = loaded.direction_matrix
+    np.testing.assert_allclose(direction.T @ direction, np.eye(3), atol=1e-9)  # orthogonal grid
+    assert loaded.spacing[2] == pytest.approx(2.5 * np.cos(np.radians(tilt_degrees)), abs=1e-6)
+    # each HU unit is 0.076 mm of the 13 HU/mm field; rounding in writer and reader costs < 1 HU
+    assert _field_error_mm(loaded, gradient, offset) < 0.1
+
+
+def test_tilt_shear_keeps_raw_grid_and_error_refuses(tmp_path):
+    image, gradient, offset = _linear_field()
+    write_dicom_series(image, tmp_path, tilt_degrees=15.0, slice_positions_mm=np.arange(5, 35, 2.5))
+    sheared, _ = _read(tmp_path, tilt="shear")
+    assert sheared.dimensions == (48, 56, 12)
+    assert sheared.spacing[2] == pytest.approx(2.5)
+    np.testing.assert_allclose(sheared.direction_matrix[:, 2], [0, 0, 1], atol=1e-9)  # the table direction
+    assert sheared.direction_matrix[1, 1] == pytest.approx(np.cos(np.radians(15)))
+    assert _field_error_mm(sheared, gradient, offset) < 0.06
+    with pytest.raises(sv.DicomError, match="gantry tilt"):
+        sv.read_dicom(tmp_path, tilt="error", progress=False)
+
+
+def test_irregular_spacing_is_resampled_and_said(tmp_path):
+    image, gradient, offset = _linear_field()
+    positions = [0.0, 2.0, 4.0, 6.0, 9.0, 12.0, 15.0, 16.0, 18.0]
+    write_dicom_series(image, tmp_path, slice_positions_mm=positions)
+    loaded, messages = _read(tmp_path)
+    assert any("slice gaps vary" in m for m in messages)
+    assert loaded.spacing[2] == pytest.approx(1.0)  # the smallest gap
+    assert loaded.dimensions[2] == 19
+    assert _field_error_mm(loaded, gradient, offset) < 0.06
+    coarse, _ = _read(tmp_path, spacing=3.0)
+    assert coarse.dimensions[2] == 7 and coarse.spacing[2] == pytest.approx(3.0)
+    with pytest.raises(sv.DicomError, match="spacing='error'"):
+        sv.read_dicom(tmp_path, spacing="error", progress=False)
+
+
+def test_missing_slice_is_detected_and_filled(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path, drop_slices=[5])
+    series = sv.list_series(tmp_path, progress=False)
+    assert "1 missing slice" in series[0].spacing_problem
+    loaded, messages = _read(tmp_path)
+    assert any("missing slice" in m for m in messages)
+    assert loaded.dimensions == image.dimensions
+    expected = stored_range_hu(image)
+    got = hu(loaded)
+    keep = [k for k in range(image.dimensions[2]) if k != 5]
+    np.testing.assert_array_equal(got[keep], expected[keep])
+    midway = np.rint((expected[4] + expected[6]) / 2 + 1e-9)
+    assert np.abs(got[5] - midway).max() <= 1
+
+
+def test_exact_duplicates_are_dropped_others_refused_or_split(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path / "a")
+    shutil.copy(files[3], tmp_path / "a" / "copy_of_slice_4.dcm")
+    loaded, messages = _read(tmp_path / "a")
+    assert any("exact duplicate" in m for m in messages)
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+
+    # same position, another SOPInstanceUID: never kept silently
+    ds = pydicom.dcmread(files[3])
+    ds.SOPInstanceUID = pydicom.uid.generate_uid()
+    ds.save_as(tmp_path / "a" / "other_at_slice_4.dcm")
+    with pytest.raises(sv.DicomError, match="share"):
+        sv.read_dicom(tmp_path / "a", progress=False)
+
+    # a second acquisition at the same positions: split into two volumes
+    second = write_dicom_series(image, tmp_path / "b", seed=1)  # other SOPInstanceUIDs
+    first = pydicom.dcmread(files[0])
+    for path in second:
+        ds = pydicom.dcmread(path)
+        ds.StudyInstanceUID, ds.SeriesInstanceUID = first.StudyInstanceUID, first.SeriesInstanceUID
+        ds.AcquisitionNumber = 2
+        ds.save_as(path)
+        shutil.move(path, tmp_path / "a" / f"acq2_{path.name}")
+    (tmp_path / "a" / "other_at_slice_4.dcm").unlink()
+    series = sv.list_series(tmp_path / "a", progress=False)
+    volumes = [s for s in series if s.is_volume]
+    assert len(volumes) == 2 and all(s.n_images == image.dimensions[2] for s in volumes)
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [dict(compression="rle"), dict(compression="jpeg2000"), dict(multiframe=True),
+     dict(multiframe=True, compression="rle"), dict(preamble=False), dict(storage="int16")],
+    ids=["rle", "jpeg2000", "multiframe", "multiframe-rle", "no-preamble", "signed"],
+)
+def test_encodings_give_the_same_volume(tmp_path, small_phantom, variant):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path, **variant)
+    loaded, _ = _read(tmp_path)
+    np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-6)
+    np.testing.assert_allclose(loaded.spacing, image.spacing, atol=1e-6)
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+
+
+def test_multiframe_file_path_and_file_list(tmp_path, small_phantom):
+    image, _ = small_phantom
+    (single,) = write_dicom_series(image, tmp_path / "mf", multiframe=True)
+    from_file, _ = _read(single)
+    files = write_dicom_series(image, tmp_path / "classic")
+    from_list, _ = _read(list(reversed(files)))
+    np.testing.assert_array_equal(hu(from_file), hu(from_list))
+    np.testing.assert_allclose(from_file.origin, from_list.origin)
+
+
+def test_padding_becomes_air_and_is_recorded(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path, storage="int16", padding_value=-2000)
+    loaded, _ = _read(tmp_path)
+    nx, ny, nz = image.dimensions
+    jj, ii = np.ogrid[0:ny, 0:nx]
+    outside = ((ii - (nx - 1) / 2) / (nx / 2)) ** 2 + ((jj - (ny - 1) / 2) / (ny / 2)) ** 2 > 1
+    got, expected = hu(loaded), stored_range_hu(image)
+    assert np.all(got[:, outside] == -1024)
+    np.testing.assert_array_equal(got[:, ~outside], expected[:, ~outside])
+    padding = sv.get_metadata(loaded)["padding"]
+    assert padding["voxels"] == outside.sum() * nz and padding["replaced_by"] == -1024
+
+
+def test_rescale_per_slice_is_exact(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path)
+    expected = stored_range_hu(image).astype(np.float64)
+    for k, path in enumerate(files):  # intercepts differ slice by slice: still integers
+        ds = pydicom.dcmread(path)
+        ds.RescaleIntercept = -1024 + k
+        ds.save_as(path)
+        expected[k] += k
+    loaded, _ = _read(tmp_path)
+    assert loaded.active_scalars.dtype == np.int16
+    np.testing.assert_array_equal(hu(loaded), expected)
+    ds = pydicom.dcmread(files[2])
+    ds.RescaleSlope = 0.5  # one fractional slope: float32 for the whole volume
+    ds.save_as(files[2])
+    expected[2] = (expected[2] - (-1024 + 2)) * 0.5 + (-1024 + 2)
+    loaded, _ = _read(tmp_path)
+    assert loaded.active_scalars.dtype == np.float32
+    np.testing.assert_array_equal(np.asarray(loaded.active_scalars).reshape(expected.shape), expected)
+
+
+def test_rescale_beyond_int16_switches_to_float(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path, storage="int16", rescale_intercept=0.0)
+    for path in files:
+        ds = pydicom.dcmread(path)
+        ds.RescaleIntercept = 32000  # bone reaches 33000: does not fit int16
+        ds.save_as(path)
+    loaded, messages = _read(tmp_path)
+    assert loaded.active_scalars.dtype == np.float32
+    np.testing.assert_array_equal(hu(loaded), np.clip(hu(image), -32768, 32767) + 32000)
+    assert any("beyond int16" in m for m in messages)
+
+
+def test_high_bits_are_masked_and_signed_values_extended(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path / "u12")
+    for path in files:  # garbage in the 4 unused bits (old overlay planes)
+        ds = pydicom.dcmread(path)
+        stored = np.frombuffer(ds.PixelData, dtype=np.uint16) | np.uint16(0xA000)
+        ds.PixelData = stored.tobytes()
+        ds.save_as(path)
+    loaded, _ = _read(tmp_path / "u12")
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+
+    files = write_dicom_series(image, tmp_path / "s12", storage="int16", rescale_intercept=0.0)
+    for path in files:  # signed 12-bit values, high nibble arbitrary
+        ds = pydicom.dcmread(path)
+        stored = np.clip(np.frombuffer(ds.PixelData, dtype=np.int16), -2048, 2047).view(np.uint16)
+        ds.PixelData = ((stored & 0x0FFF) | 0x5000).astype(np.uint16).tobytes()
+        ds.BitsStored, ds.HighBit = 12, 11
+        ds.save_as(path)
+    loaded, _ = _read(tmp_path / "s12")
+    reference = np.stack([pydicom.dcmread(p).pixel_array for p in files]).astype(np.int64)
+    np.testing.assert_array_equal(hu(loaded), reference)
+    np.testing.assert_array_equal(hu(loaded), np.clip(hu(image), -2048, 2047))
+
+
+def test_single_slice_volume(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path)
+    loaded, messages = _read(files[4])
+    assert loaded.dimensions == (image.dimensions[0], image.dimensions[1], 1)
+    assert loaded.spacing[2] == pytest.approx(image.spacing[2])  # from SliceThickness
+    assert any("single slice" in m for m in messages)
+    np.testing.assert_array_equal(hu(loaded)[0], stored_range_hu(image)[4])
+
+
+def test_input_files_are_not_modified(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path, compression="rle", localizer=True)
+    before = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in tmp_path.iterdir()}
+    _read(tmp_path)
+    after = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in tmp_path.iterdir()}
+    assert before == after and len(files) == image.dimensions[2]
+
+
+def test_bad_arguments_are_named(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path)
+    with pytest.raises(sv.ParameterError, match="tilt"):
+        sv.read_dicom(tmp_path, tilt="rotate")
+    with pytest.raises(sv.ParameterError, match="spacing"):
+        sv.read_dicom(tmp_path, spacing=-1)
+    with pytest.raises(sv.ParameterError, match="series index 7"):
+        sv.read_dicom(tmp_path, series=7)
+    with pytest.raises(sv.ParameterError, match="SeriesInstanceUID"):
+        sv.read_dicom(tmp_path, series="1.2.3")
