@@ -26,3 +26,20 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"spinevtk: error: {tmp_path / 'missing'}: no such file or folder"]
     assert main(["demo", "--size", "big"]) == 2
+
+
+def test_make_phantom_dicom_script_writes_a_readable_hard_series(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    import spinevtk as sv
+
+    script = Path(__file__).resolve().parents[1] / "data_scripts" / "make_phantom_dicom.py"
+    spec = importlib.util.spec_from_file_location("make_phantom_dicom", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main([str(tmp_path), "--size", "8x48x48", "--tilt", "10", "--shuffle", "--capture"]) == 0
+    series = sv.list_series(tmp_path, progress=False)
+    volume = next(s for s in series if s.is_volume)
+    assert volume.n_images == 8 and abs(volume.tilt_degrees - 10) < 0.01
+    assert module.main([str(tmp_path), "--size", "8x4x48"]) == 2  # too small: a message, not a traceback

@@ -17,6 +17,8 @@ import numpy as np
 import pyvista as pv
 from scipy import ndimage
 
+from ..errors import ParameterError
+
 __all__ = ["spine_phantom"]
 
 # --------------------------------------------------------------------------
@@ -140,7 +142,7 @@ def _check_args(shape, spacing, seed):
 
     Raises
     ------
-    ValueError
+    ParameterError
         If an argument is invalid; the message names the parameter.
     """
 
@@ -170,7 +172,7 @@ def _check_args(shape, spacing, seed):
     elif seed is not None and not (is_int(seed) and seed >= 0):
         problem = f"seed must be a non-negative integer or None, got {seed!r}"
     if problem is not None:
-        raise ValueError(problem)
+        raise ParameterError(f"spine_phantom: {problem}")
     return tuple(int(n) for n in dims), tuple(float(v) for v in steps)
 
 
@@ -582,9 +584,9 @@ def spine_phantom(
 
     Raises
     ------
-    ValueError
-        If ``shape``, ``spacing`` or ``seed`` is invalid; the message names
-        the parameter.
+    spinevtk.ParameterError
+        If ``shape``, ``spacing`` or ``seed`` is invalid (a ValueError); the
+        message names the parameter.
 
     Notes
     -----

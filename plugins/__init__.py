@@ -1,0 +1,1 @@
+"""Rendering-mode plugins for spinevtk (filled by the rendering engine; see README.md here)."""
