@@ -303,3 +303,33 @@ def test_bad_arguments_are_named(tmp_path, small_phantom):
         sv.read_dicom(tmp_path, series=7)
     with pytest.raises(sv.ParameterError, match="SeriesInstanceUID"):
         sv.read_dicom(tmp_path, series="1.2.3")
+
+
+def test_one_series_uid_with_two_orientations_or_sizes_is_split(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path)
+    for path in files[:3]:  # same SeriesInstanceUID, coronal slices
+        ds = pydicom.dcmread(path)
+        ds.ImageOrientationPatient = [1, 0, 0, 0, 0, -1]
+        ds.save_as(path)
+    ds = pydicom.dcmread(files[5])  # and one smaller image
+    ds.Rows, ds.Columns = 48, 48
+    ds.PixelData = np.zeros((48, 48), np.uint16).tobytes()
+    ds.save_as(files[5])
+    series = sv.list_series(tmp_path, progress=False)
+    assert sorted((s.orientation, s.rows, s.n_images) for s in series) == [
+        ("axial", 48, 1), ("axial", 96, image.dimensions[2] - 4), ("coronal", 96, 3)
+    ]
+    assert len({s.series_uid for s in series}) == 1
+
+
+def test_progress_bar_only_when_asked(tmp_path, small_phantom, capsys):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path)
+    sv.read_dicom(tmp_path, progress=False)
+    assert capsys.readouterr().err == ""
+    sv.read_dicom(tmp_path, progress=True)
+    err = capsys.readouterr().err
+    assert "reading headers" in err and "reading pixels" in err
+    sv.read_dicom(tmp_path)  # None: stderr is not a terminal under pytest
+    assert capsys.readouterr().err == ""
