@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from .errors import SpinevtkError
+from .errors import DicomError, SpinevtkError
 
 __all__ = ["main"]
 
@@ -61,6 +61,9 @@ def _info(args) -> int:
 
     paths = args.path[0] if len(args.path) == 1 else args.path
     series = list_series(paths)
+    if not series:
+        reasons = "; ".join(sorted({f.reason for f in series.skipped}))
+        raise DicomError(f"no DICOM image series found ({reasons})", paths)
     print(series.table())
     if args.read:
         print()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -35,3 +36,19 @@ def hu(image) -> np.ndarray:
 def stored_range_hu(image) -> np.ndarray:
     """HU the default writer can represent (12 stored bits, intercept -1024)."""
     return np.clip(hu(image), -1024, 3071)
+
+
+_ROBUSTNESS = Counter()
+
+
+@pytest.fixture(scope="session")
+def robustness():
+    """Counts bad inputs tried, per category; printed at the end of the run."""
+    return _ROBUSTNESS
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _ROBUSTNESS:
+        total = sum(_ROBUSTNESS.values())
+        parts = ", ".join(f"{name} {count}" for name, count in sorted(_ROBUSTNESS.items()))
+        terminalreporter.write_line(f"robustness: {total} bad inputs tried: {parts}")

@@ -21,8 +21,7 @@ __all__ = ["Frame", "find_files", "read_frames", "SkippedFile"]
 
 DICOMDIR_SOP_CLASS = "1.2.840.10008.1.3.10"
 NATIVE_LITTLE_ENDIAN = {"1.2.840.10008.1.2", "1.2.840.10008.1.2.1"}
-PIXEL_DATA_TAG_BYTES = b"\xe0\x7f\x10\x00"  # (7FE0,0010), little endian
-PIXEL_DATA_TAG_BYTES_BIG = b"\x7f\xe0\x00\x10"
+_PIXEL_ELEMENTS = {0x0010: 0, 0x0008: 32, 0x0009: 64}  # (7FE0,xxxx): pixel data, float, double float
 
 # Top-level attributes read from every file. Functional-group sequences are read whole: enhanced
 # (multi-frame) images keep their per-frame geometry there.
@@ -90,6 +89,7 @@ class Frame:
     transfer_syntax: str
     pixel_offset: int | None  # byte offset of this frame's native pixel values, else None
     has_pixels: bool
+    float_bits: int = 0  # 32 or 64 for Float/Double Float Pixel Data, else 0
     instance_number: int | None = None
     acquisition_number: int | None = None
     temporal_index: int | None = None
@@ -185,9 +185,16 @@ def read_frames(path: str) -> list[Frame] | SkippedFile:
     try:
         with open(path, "rb") as fp:
             ds = pydicom.dcmread(fp, stop_before_pixels=True, specific_tags=_TAGS, force=force)
-            pixel_offset, has_pixels = _pixel_element(fp, ds)
+            pixel_offset, float_bits = _pixel_element(fp, ds)
     except Exception as exc:  # pydicom raises many kinds on damaged files
         return SkippedFile(path, f"unreadable DICOM header ({type(exc).__name__}: {exc})")
+    try:
+        return _classify(path, ds, force, pixel_offset, float_bits)
+    except Exception as exc:  # values are converted lazily: damage can surface here too
+        return SkippedFile(path, f"invalid header value ({type(exc).__name__}: {exc})")
+
+
+def _classify(path: str, ds, force: bool, pixel_offset, float_bits) -> list[Frame] | SkippedFile:
     meta = getattr(ds, "file_meta", None)
     if (meta is not None and meta.get("MediaStorageSOPClassUID") == DICOMDIR_SOP_CLASS) or (
         "DirectoryRecordSequence" in ds
@@ -195,40 +202,42 @@ def read_frames(path: str) -> list[Frame] | SkippedFile:
         return SkippedFile(path, "DICOMDIR index file")
     if force and not ("SOPClassUID" in ds or "Rows" in ds or "Modality" in ds):
         return SkippedFile(path, "not a DICOM file", is_dicom=False)
-    if not has_pixels:
+    if float_bits is None:
         if "Rows" in ds or "SOPClassUID" not in ds:
             return SkippedFile(path, f"no pixel data: the file ends at byte {os.path.getsize(path)} (truncated?)")
         return SkippedFile(path, f"no image (SOP class {_sop_class_name(ds)})")
-    try:
-        return _frames_from_dataset(path, ds, pixel_offset, has_pixels)
-    except Exception as exc:
-        return SkippedFile(path, f"invalid header value ({type(exc).__name__}: {exc})")
+    return _frames_from_dataset(path, ds, pixel_offset, float_bits)
 
 
-def _pixel_element(fp, ds) -> tuple[int | None, bool]:
-    """Offset of native pixel values after the header, and whether pixel data exists at all.
+def _pixel_element(fp, ds) -> tuple[int | None, int | None]:
+    """Where the pixel values start, and what they are.
 
-    After ``stop_before_pixels`` pydicom leaves the file positioned at the start of the
-    (7FE0,0010) element. The offset is only returned for uncompressed little-endian data whose
-    element header can be read here; anything else is decoded by pydicom later.
+    After ``stop_before_pixels`` pydicom leaves the file at the start of the pixel element.
+    Returns ``(offset, float_bits)``: ``offset`` of native little-endian integer pixel values (else
+    None: decoded by pydicom later), ``float_bits`` 0 for integer pixels, 32 or 64 for (7FE0,0008)
+    / (7FE0,0009) float pixels, and None when the file has no pixel data at all.
     """
-    has_float = "FloatPixelData" in ds or "DoubleFloatPixelData" in ds
     start = fp.tell()
     head = fp.read(12)
-    if len(head) < 8 or head[:4] not in (PIXEL_DATA_TAG_BYTES, PIXEL_DATA_TAG_BYTES_BIG):
-        return None, has_float
-    implicit, little = _encoding(ds)
-    if _syntax(ds) not in NATIVE_LITTLE_ENDIAN or not little:
-        return None, True
+    little = bool(ds.original_encoding[1])
+    if len(head) < 8:
+        return None, None
+    group, element = struct.unpack("<HH" if little else ">HH", head[:4])
+    if group != 0x7FE0 or element not in _PIXEL_ELEMENTS:
+        return None, None
+    float_bits = _PIXEL_ELEMENTS[element]
+    implicit = bool(ds.original_encoding[0])
+    if float_bits or _syntax(ds) not in NATIVE_LITTLE_ENDIAN or not little:
+        return None, float_bits
     if implicit:
         length, header = struct.unpack("<I", head[4:8])[0], 8
     else:
         if len(head) < 12 or head[4:6] not in (b"OW", b"OB"):
-            return None, True
+            return None, 0
         length, header = struct.unpack("<I", head[8:12])[0], 12
     if length == 0xFFFFFFFF:  # encapsulated: compressed
-        return None, True
-    return start + header, True
+        return None, 0
+    return start + header, 0
 
 
 def _sop_class_name(ds) -> str:
@@ -254,10 +263,13 @@ def _syntax(ds) -> str:
     return "1.2.840.10008.1.2" if implicit else "1.2.840.10008.1.2.1"
 
 
-def _frames_from_dataset(path: str, ds, pixel_offset: int | None, has_pixels: bool) -> list[Frame]:
+def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: int) -> list[Frame] | SkippedFile:
     syntax = _syntax(ds)
     h = _HeaderValues(ds)
     n_frames = _int(h.get("NumberOfFrames")) or 1
+    size = os.path.getsize(path)
+    if not 1 <= n_frames <= size:  # every frame takes at least one byte
+        return SkippedFile(path, f"NumberOfFrames {n_frames} is impossible in a file of {size} bytes")
     common = dict(
         path=path,
         n_frames_in_file=n_frames,
@@ -280,7 +292,8 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, has_pixels: bo
         padding_value=_int(h.get("PixelPaddingValue")),
         padding_limit=_int(h.get("PixelPaddingRangeLimit")),
         transfer_syntax=syntax,
-        has_pixels=has_pixels,
+        has_pixels=True,
+        float_bits=float_bits,
         instance_number=_int(h.get("InstanceNumber")),
         acquisition_number=_int(h.get("AcquisitionNumber")),
         temporal_index=_int(h.get("TemporalPositionIdentifier")),

@@ -33,15 +33,15 @@ def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
         If a file is truncated, a codec is missing, or frames disagree on the pixel format.
     """
     first = frames[0]
-    formats = {(f.bits_allocated, f.pixel_representation, f.rows, f.columns) for f in frames}
+    formats = {(f.bits_allocated, f.pixel_representation, f.float_bits, f.rows, f.columns) for f in frames}
     if len(formats) > 1:
-        raise DicomError(f"frames disagree on BitsAllocated/PixelRepresentation/size: {sorted(formats)}", first.path)
+        raise DicomError(f"frames disagree on the pixel format (bits, sign, float, size): {sorted(formats)}", first.path)
     dtype = _container_dtype(frames)
     stored = np.empty((len(frames), first.rows, first.columns), dtype=dtype)
     decoded: dict[str, np.ndarray] = {}
     for k, frame in enumerate(progress_bar(frames, "reading pixels", progress)):
         target = stored[k]
-        if _is_native(frame) and np.dtype(dtype).itemsize * 8 == frame.bits_allocated:
+        if _is_native(frame) and dtype.itemsize * 8 == frame.bits_allocated:
             _read_native(frame, target)
         else:
             target[...] = _decode_with_pydicom(frame, decoded)
@@ -85,16 +85,12 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
         for start, stop in _chunks(len(frames)):
             np.greater_equal(stored[start:stop], pad_range[0], out=padding[start:stop])
             padding[start:stop] &= stored[start:stop] <= pad_range[1]
-    integral = bool(np.all(slopes == np.round(slopes)) and np.all(intercepts == np.round(intercepts)))
-    low, high = _rescaled_range(stored, frames, slopes, intercepts)
-    if integral and low >= -32768 and high <= 32767:
-        values = _rescale_int16(stored, slopes, intercepts)
-    else:
-        if integral:
-            info["warnings"].append(
-                f"rescaled values span {low:g}..{high:g}, beyond int16: stored as float32"
-            )
+    if stored.dtype.kind == "f":
         values = _rescale_float32(stored, slopes, intercepts)
+    else:
+        values = _rescale_integers(stored, frames, slopes, intercepts, info)
+    if values.dtype.kind == "f":
+        _replace_non_finite(values, CT_AIR_HU if modality == "CT" else None, info)
     if padding is not None:
         count = int(padding.sum())
         air = CT_AIR_HU if modality == "CT" or count == 0 else float(values[~padding].min(initial=0))
@@ -104,8 +100,33 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
     return values, info
 
 
+def _rescale_integers(stored, frames, slopes, intercepts, info) -> np.ndarray:
+    integral = bool(np.all(slopes == np.round(slopes)) and np.all(intercepts == np.round(intercepts)))
+    low, high = _rescaled_range(stored, frames, slopes, intercepts)
+    if integral and low >= -32768 and high <= 32767:
+        return _rescale_int16(stored, slopes, intercepts)
+    if integral:
+        info["warnings"].append(f"rescaled values span {low:g}..{high:g}, beyond int16: stored as float32")
+    return _rescale_float32(stored, slopes, intercepts)
+
+
+def _replace_non_finite(values: np.ndarray, air, info) -> None:
+    """NaN and infinite values (float pixel data, or overflowing rescales) become air, and are said."""
+    bad = ~np.isfinite(values)
+    count = int(bad.sum())
+    if not count:
+        return
+    finite = values[~bad]
+    fill = air if air is not None else (float(finite.min()) if finite.size else 0.0)
+    values[bad] = fill
+    info["non_finite"] = {"voxels": count, "replaced_by": fill}
+    info["warnings"].append(f"{count} NaN or infinite value(s) replaced by {fill:g}")
+
+
 def _container_dtype(frames: list[Frame]) -> np.dtype:
     first = frames[0]
+    if first.float_bits:
+        return np.dtype(np.float32 if first.float_bits == 32 else np.float64)
     bits, signed = first.bits_allocated, first.pixel_representation == 1
     if bits == 16 and not signed and max(f.bits_stored for f in frames) <= 15:
         return np.dtype(np.int16)
@@ -120,6 +141,7 @@ def _container_dtype(frames: list[Frame]) -> np.dtype:
 def _is_native(frame: Frame) -> bool:
     return (
         frame.pixel_offset is not None
+        and not frame.float_bits
         and frame.transfer_syntax in NATIVE_LITTLE_ENDIAN
         and frame.samples_per_pixel == 1
         and frame.bits_allocated in (8, 16, 32)
@@ -161,9 +183,13 @@ def _decode_with_pydicom(frame: Frame, cache: dict) -> np.ndarray:
 
 
 def _decode_failure(syntax: UID, exc: Exception) -> str:
-    name = syntax.name if syntax.is_valid else str(syntax)
+    name = syntax.name if syntax.is_valid else repr(str(syntax))
     text = str(exc)
-    if syntax.is_compressed and ("plugin" in text.lower() or "missing" in text.lower() or "no " in text.lower()):
+    try:
+        compressed = syntax.is_compressed
+    except ValueError:  # not a transfer syntax pydicom knows
+        return f"cannot decode pixel data of unknown transfer syntax {name} ({type(exc).__name__}: {text})"
+    if compressed and ("plugin" in text.lower() or "missing" in text.lower() or "no " in text.lower()):
         return (
             f"cannot decode {name} pixel data: no codec available "
             f"(install pylibjpeg, pylibjpeg-libjpeg and pylibjpeg-openjpeg); pydicom said: {text}"
@@ -173,7 +199,7 @@ def _decode_failure(syntax: UID, exc: Exception) -> str:
 
 def _fix_high_bits(values: np.ndarray, frame: Frame) -> None:
     unused = frame.bits_allocated - frame.bits_stored
-    if unused <= 0 or frame.bits_allocated not in (8, 16, 32):
+    if unused <= 0 or frame.bits_allocated not in (8, 16, 32) or frame.float_bits:
         return
     if frame.pixel_representation == 1:
         np.left_shift(values, unused, out=values)
@@ -233,8 +259,9 @@ def _rescale_int16(stored, slopes, intercepts) -> np.ndarray:
 
 def _rescale_float32(stored, slopes, intercepts) -> np.ndarray:
     values = np.empty(stored.shape, dtype=np.float32)
-    for k in range(len(slopes)):
-        values[k] = stored[k] * slopes[k] + intercepts[k]  # float64 per slice, rounded once
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow becomes inf, handled by the caller
+        for k in range(len(slopes)):
+            values[k] = stored[k] * slopes[k] + intercepts[k]  # float64 per slice, rounded once
     return values
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 
 import numpy as np
@@ -20,7 +21,8 @@ METADATA_KEY = "spinevtk_metadata"
 _TILT_CHOICES = ("resample", "shear", "error")
 
 
-def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None) -> pv.ImageData:
+def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None,
+               max_memory=None) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
     Parameters
@@ -40,6 +42,9 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         ("resample", with a warning), refused ("error"), or resampled to this spacing in mm.
     progress : bool or None
         Progress bars; None shows them only on a terminal.
+    max_memory : int or None
+        Largest volume, in bytes, the reader may allocate; checked against the sizes in the
+        headers before any pixel is read. None: half of the machine's physical memory.
 
     Returns
     -------
@@ -75,6 +80,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     stack = stack_geometry([f.position for f in info.frames], first.orientation, first.pixel_spacing, path)
     frames = [info.frames[i] for i in stack.order]
     _check_policies(stack, tilt, spacing, path)
+    _check_memory(frames, stack, target_spacing, max_memory, path)
 
     stored = read_stored_values(frames, progress=progress)
     values, pixel_info = to_modality_values(stored, frames, first.modality)
@@ -111,6 +117,10 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         origin=tuple(origin),
         direction_matrix=stack.direction_matrix(sheared),
     )
+    low, high = float(values.min()), float(values.max())
+    if low == high:
+        messages.append(f"every voxel has the value {low:g}")
+    pixel_info["value_range"] = [low, high]
     name = "HU" if first.modality == "CT" else "intensity"
     image.point_data[name] = values.reshape(-1)
     image.point_data.active_scalars_name = name
@@ -159,6 +169,14 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
         return (s.modality == "CT", s.orientation == "axial", s.is_original, s.n_images > 1, s.n_voxels)
 
     best = max(volumes, key=preference)
+    patients = sorted({s.patient_id for s in volumes})
+    if len(patients) > 1:
+        warnings.warn(
+            f"volumes of {len(patients)} patients found ({', '.join(map(repr, patients[:5]))}); "
+            f"reading patient {best.patient_id!r} only",
+            SpinevtkWarning,
+            stacklevel=3,
+        )
     choice = "the largest axial CT volume" if preference(best)[:2] == (True, True) else "the largest volume"
     if len(volumes) > 1:
         warnings.warn(
@@ -181,6 +199,33 @@ def _by_uid_or_index(found: SeriesList, key, path) -> SeriesInfo:
         volumes = [s for s in matches if s.is_volume]
         return max(volumes or matches, key=lambda s: s.n_voxels)
     raise ParameterError(f"series must be an index, a SeriesInstanceUID or a SeriesInfo, got {key!r}")
+
+
+def default_memory_budget() -> int:
+    """Half of the physical memory, in bytes (8 GiB where it cannot be read)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> None:
+    if max_memory is not None and (not isinstance(max_memory, (int, np.integer)) or max_memory <= 0):
+        raise ParameterError(f"max_memory must be a positive number of bytes, got {max_memory!r}")
+    budget = default_memory_budget() if max_memory is None else int(max_memory)
+    first = frames[0]
+    slice_bytes = first.rows * first.columns * 4  # worst case: float32 values
+    slices = len(frames)
+    if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
+        gap = target_spacing or float(np.min(stack.gaps))
+        slices += int(stack.distances[-1] / max(gap, 1e-3)) + 1
+    needed = slice_bytes * slices * (2 if stack.is_tilted else 1)
+    if needed > budget:
+        raise DicomError(
+            f"the volume needs up to {needed / 2**30:.3g} GiB ({len(frames)} x {first.rows} x {first.columns}), "
+            f"more than the memory budget of {budget / 2**30:.3g} GiB; pass max_memory= to allow more",
+            path,
+        )
 
 
 def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:

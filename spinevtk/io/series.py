@@ -103,7 +103,10 @@ class SeriesList(list):
 
     def table(self) -> str:
         """The series as a fixed-width text table, then the skipped DICOM files and their reasons."""
+        several_patients = len({s.patient_id for s in self}) > 1
         header = ("#", "series", "modality", "images", "size", "orientation", "spacing mm", "tilt", "volume")
+        if several_patients:
+            header = ("patient",) + header
         rows = [header]
         for s in self:
             spacing = (
@@ -112,13 +115,12 @@ class SeriesList(list):
                 else "-"
             )
             name = f"{s.series_number if s.series_number is not None else '?'} {s.description}".strip()
-            rows.append(
-                (
-                    str(s.index), name[:28] + s.split, s.modality, str(s.n_images),
-                    f"{s.columns}x{s.rows}", s.orientation, spacing,
-                    f"{s.tilt_degrees:.1f}" if s.tilt_degrees else "0", "yes" if s.is_volume else f"no: {s.reason}",
-                )
+            row = (
+                str(s.index), name[:28] + s.split, s.modality, str(s.n_images),
+                f"{s.columns}x{s.rows}", s.orientation, spacing,
+                f"{s.tilt_degrees:.1f}" if s.tilt_degrees else "0", "yes" if s.is_volume else f"no: {s.reason}",
             )
+            rows.append(((s.patient_id[:20] or "?",) if several_patients else ()) + row)
         widths = [max(len(r[i]) for r in rows) for i in range(len(header) - 1)]
         lines = ["  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1] for r in rows]
         unreadable = [f for f in self.skipped if f.is_dicom]
