@@ -273,3 +273,24 @@ def test_one_slice_with_unreadable_position_makes_the_series_no_volume(tmp_path,
     assert not series.is_volume and series.reason.startswith("no patient geometry")
     assert _outcome(tmp_path) == "refused"
     robustness["bad values"] += 1
+
+
+def test_unreadable_files_are_listed_with_the_reason(tmp_path, small_phantom, monkeypatch, robustness):
+    """Permissions cannot be taken from root, who runs CI here: the OS error is simulated."""
+    from spinevtk.io import headers
+
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path)
+    real_open = open
+
+    def guarded_open(path, *args, **kwargs):
+        if str(path) == str(files[2]):
+            raise PermissionError(13, "Permission denied", str(path))
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(headers, "open", guarded_open, raising=False)
+    series = sv.list_series(tmp_path, progress=False)
+    (skipped,) = series.skipped
+    assert skipped.path == str(files[2]) and skipped.reason == "unreadable: Permission denied"
+    assert "missing slice" in series[0].spacing_problem  # and the gap it leaves is said
+    robustness["hostile folders"] += 1
