@@ -333,3 +333,41 @@ def test_progress_bar_only_when_asked(tmp_path, small_phantom, capsys):
     assert "reading headers" in err and "reading pixels" in err
     sv.read_dicom(tmp_path)  # None: stderr is not a terminal under pytest
     assert capsys.readouterr().err == ""
+
+
+def test_rounded_positions_give_the_least_squares_spacing(tmp_path):
+    """Scanners round ImagePositionPatient (0.625 mm slices written to 0.01 mm): the spacing must
+    come from all slices, not the first gap, or the last slice drifts by a millimetre."""
+    image = pv.ImageData(dimensions=(8, 8, 300), spacing=(1.0, 1.0, 0.625))
+    image.point_data["HU"] = np.arange(8 * 8 * 300, dtype=np.int16) % 2000
+    files = write_dicom_series(image, tmp_path)
+    for k, path in enumerate(files):
+        ds = pydicom.dcmread(path)
+        ds.ImagePositionPatient = [0.0, 0.0, round(0.625 * k, 2)]
+        ds.save_as(path)
+    loaded, messages = _read(tmp_path)
+    assert messages == [] and loaded.dimensions[2] == 300
+    last = loaded.origin[2] + 299 * loaded.spacing[2]
+    assert abs(last - round(0.625 * 299, 2)) < 0.01
+
+
+def test_orientation_jitter_does_not_split_a_series(tmp_path):
+    angle = np.radians(20)
+    oblique = np.array([[1, 0, 0], [0, np.cos(angle), np.sin(angle)], [0, -np.sin(angle), np.cos(angle)]])
+    image, gradient, offset = _linear_field(dimensions=(16, 16, 20), direction=oblique)
+    files = write_dicom_series(image, tmp_path)
+    for k, path in enumerate(files):  # +-1e-9 around a rounding edge, alternating
+        ds = pydicom.dcmread(path)
+        cosines = [float(v) for v in ds.ImageOrientationPatient]
+        cosines[4] = 0.9395 + (1e-9 if k % 2 else -1e-9)
+        ds.ImageOrientationPatient = cosines
+        ds.save_as(path)
+    (series,) = sv.list_series(tmp_path, progress=False)
+    assert series.n_images == 20
+
+
+def test_spacing_beyond_the_extent_is_refused(tmp_path):
+    image, _, _ = _linear_field()
+    write_dicom_series(image, tmp_path, slice_positions_mm=[0.0, 1.0, 3.0, 4.0])
+    with pytest.raises(sv.DicomError, match="exceeds the stack's extent"):
+        sv.read_dicom(tmp_path, spacing=10.0, progress=False)

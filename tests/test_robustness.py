@@ -117,7 +117,7 @@ def _high_water_mb() -> float:
 def test_absurd_image_sizes_are_refused_before_allocation(tmp_path, robustness):
     before = _high_water_mb()
     single = _enormous_header(tmp_path / "one.dcm", 65535, 65535)  # 8 GiB claimed in a 1 MiB file
-    with pytest.raises(sv.DicomError, match="one.dcm: the volume needs up to 16 GiB.*memory budget of 2 GiB"):
+    with pytest.raises(sv.DicomError, match="one.dcm: the volume needs up to 24 GiB.*memory budget of 2 GiB"):
         sv.read_dicom(single, progress=False, max_memory=2 << 30)
     stack = tmp_path / "stack"
     stack.mkdir()
@@ -137,7 +137,7 @@ def test_absurd_image_sizes_are_refused_before_allocation(tmp_path, robustness):
 def test_memory_budget_is_configurable(tmp_path, small_phantom, robustness):
     image, _ = small_phantom
     write_dicom_series(image, tmp_path)
-    needed = np.prod(image.dimensions) * 4
+    needed = np.prod(image.dimensions) * 6  # 16-bit stored values and a float32 copy, at worst
     assert sv.read_dicom(tmp_path, progress=False, max_memory=int(needed)).dimensions == image.dimensions
     with pytest.raises(sv.DicomError, match="memory budget"):
         sv.read_dicom(tmp_path, progress=False, max_memory=int(needed) - 1)

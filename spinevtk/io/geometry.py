@@ -20,7 +20,7 @@ __all__ = ["Stack", "stack_geometry", "DUPLICATE_TOLERANCE_MM"]
 DUPLICATE_TOLERANCE_MM = 0.01  # slices closer than this along the normal share a position
 LINE_TOLERANCE_MM = 0.05  # slice positions may stray this far from their fitted line
 TILT_TOLERANCE_MM = 0.05  # an in-plane drift below this over the whole stack is not a tilt
-SPACING_TOLERANCE = 0.01  # relative deviation of a gap from the median before spacing is irregular
+POSITION_TOLERANCE_MM = 0.1  # a slice further than this from the uniform grid makes the stack irregular
 
 
 @dataclass
@@ -82,12 +82,19 @@ class Stack:
         return magnitude if along_column >= 0 else -magnitude
 
     @property
+    def mean_step(self) -> float:
+        """The least-squares spacing of a regular stack: extent / (slices - 1), mm."""
+        return float(self.distances[-1] / (self.n_slices - 1)) if self.n_slices > 1 else 0.0
+
+    @property
     def is_regular(self) -> bool:
+        """Whether every slice lies within POSITION_TOLERANCE of a uniform grid (0.1 mm, or a
+        quarter of the step when slices are thinner than 0.4 mm)."""
         if self.n_slices < 3:
             return True
-        gaps = self.gaps
-        median = np.median(gaps)
-        return bool(np.max(np.abs(gaps - median)) <= max(DUPLICATE_TOLERANCE_MM, SPACING_TOLERANCE * median))
+        step = self.mean_step
+        deviation = np.abs(self.distances - step * np.arange(self.n_slices)).max()
+        return bool(deviation <= min(POSITION_TOLERANCE_MM, 0.25 * step))
 
     def spacing_problem(self) -> str | None:
         """A sentence describing irregular spacing or missing slices, or None."""

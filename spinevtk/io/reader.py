@@ -94,7 +94,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         if not stack.is_regular:
             messages.append(
                 f"{stack.spacing_problem()}: resampled linearly to {len(targets)} slices "
-                f"{targets[1] - targets[0]:.4g} mm apart"
+                f"{_slice_step(stack, targets, first, messages):.4g} mm apart"
             )
         values = resample_along_normal(values, distances, targets)
         distances = targets
@@ -157,7 +157,10 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
         reasons = "; ".join(sorted({f.reason for f in found.skipped})) or "no files"
         raise DicomError(f"no DICOM image series found ({reasons})", path)
     if isinstance(series, SeriesInfo):
-        return _by_uid_or_index(found, series.index, path), "as requested"
+        matches = [s for s in found if (s.series_uid, s.split, s.n_images) == (series.series_uid, series.split, series.n_images)]
+        if not matches:
+            raise ParameterError(f"the SeriesInfo {series.label} is not among the series found in {path}")
+        return matches[0], "as requested"
     if series is not None:
         return _by_uid_or_index(found, series, path), "as requested"
     volumes = [s for s in found if s.is_volume]
@@ -214,7 +217,8 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
         raise ParameterError(f"max_memory must be a positive number of bytes, got {max_memory!r}")
     budget = default_memory_budget() if max_memory is None else int(max_memory)
     first = frames[0]
-    slice_bytes = first.rows * first.columns * 4  # worst case: float32 values
+    # worst case: the stored values and a float32 copy of them exist at once
+    slice_bytes = first.rows * first.columns * (max(first.bits_allocated, 8) // 8 + 4)
     slices = len(frames)
     if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
         gap = target_spacing or float(np.min(stack.gaps))
@@ -237,7 +241,7 @@ def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
 
 def _slice_step(stack: Stack, distances: np.ndarray, first, messages: list[str]) -> float:
     if len(distances) > 1:
-        return float(distances[1] - distances[0])
+        return float(distances[-1] / (len(distances) - 1))  # least squares, not the first gap
     step = first.spacing_between_slices or first.slice_thickness or 1.0
     messages.append(f"a single slice: its thickness is taken as {step:g} mm")
     return float(step)

@@ -30,6 +30,8 @@ def uniform_positions(distances: np.ndarray, spacing_mm: float | None, where=Non
         count = math.ceil(extent / smallest - 1e-3) + 1
     else:
         count = math.floor(extent / spacing_mm + 1e-6) + 1
+    if count < 2:
+        raise DicomError(f"spacing of {spacing_mm} mm exceeds the stack's extent of {extent:.4g} mm", where)
     if count > MAX_GROWTH * len(distances) + 16:
         raise DicomError(
             f"resampling {len(distances)} slices over {extent:.4g} mm would need {count} slices; "

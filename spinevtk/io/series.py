@@ -15,6 +15,7 @@ from .headers import Frame, SkippedFile, find_files, read_frames
 __all__ = ["SeriesInfo", "SeriesList", "list_series"]
 
 SECONDARY_CAPTURE_PREFIX = "1.2.840.10008.5.1.4.1.1.7"
+ORIENTATION_TOLERANCE = 1e-3  # direction cosines closer than this belong to one stack
 # Keys that can tell apart frames that share a position inside one series (tried in this order).
 _SPLIT_KEYS = ("acquisition_number", "temporal_index", "echo_number")
 
@@ -178,7 +179,8 @@ def list_series(path, progress=None) -> SeriesList:
         groups[_group_key(frame)].append(frame)
     infos: list[SeriesInfo] = []
     for members in groups.values():
-        infos.extend(_describe(members))
+        for cluster in _orientation_clusters(members):
+            infos.extend(_describe(cluster))
     infos.sort(key=lambda s: (s.study_uid, s.series_number if s.series_number is not None else 1 << 30,
                               s.series_uid, not s.is_volume, -s.n_voxels))
     for index, info in enumerate(infos):
@@ -187,7 +189,6 @@ def list_series(path, progress=None) -> SeriesList:
 
 
 def _group_key(frame: Frame) -> tuple:
-    orientation = tuple(np.round(frame.orientation, 3)) if frame.orientation else None
     image_type = frame.image_type
     return (
         frame.patient_id,
@@ -196,11 +197,43 @@ def _group_key(frame: Frame) -> tuple:
         frame.sop_class_uid.startswith(SECONDARY_CAPTURE_PREFIX),
         image_type[:1],
         "LOCALIZER" in image_type,
-        orientation,
         frame.rows,
         frame.columns,
         frame.samples_per_pixel,
     )
+
+
+def _orientation_clusters(frames: list[Frame]) -> list[list[Frame]]:
+    """Frames split by orientation, within ORIENTATION_TOLERANCE per direction cosine.
+
+    Rounding would put cosines that differ by 1e-9 into different bins; clusters do not. Each
+    cluster's frames get the cluster's mean orientation, so header jitter cannot tilt a volume.
+    """
+    clusters: list[tuple[np.ndarray, list[Frame]]] = []
+    without: list[Frame] = []
+    for frame in frames:
+        if frame.orientation is None:
+            without.append(frame)
+            continue
+        cosines = np.asarray(frame.orientation, dtype=float)
+        for reference, members in clusters:
+            if np.max(np.abs(cosines - reference)) <= ORIENTATION_TOLERANCE:
+                members.append(frame)
+                break
+        else:
+            clusters.append((cosines, [frame]))
+    result = []
+    for _, members in clusters:
+        mean = tuple(float(v) for v in np.mean([f.orientation for f in members], axis=0))
+        for frame in members:
+            frame.orientation = mean
+        result.append(members)
+    if without:
+        if result:
+            result[0].extend(without)  # reported as missing geometry with the series they belong to
+        else:
+            result.append(without)
+    return result
 
 
 def _describe(frames: list[Frame]) -> list[SeriesInfo]:
@@ -296,7 +329,8 @@ def _missing_geometry(frames: list[Frame]) -> str | None:
         return "no patient geometry (ImagePositionPatient or ImageOrientationPatient missing)"
     if frames[0].pixel_spacing is None or min(frames[0].pixel_spacing) <= 0:
         return "no valid PixelSpacing"
-    if len({f.pixel_spacing for f in frames}) > 1:
+    spacings = np.array([f.pixel_spacing for f in frames], dtype=float)
+    if np.max(np.ptp(spacings, axis=0) / spacings.mean(axis=0)) > 1e-4:
         return "PixelSpacing differs between frames"
     return None
 
