@@ -8,6 +8,8 @@ from . import data, errors
 from .errors import DicomError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
 from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom
+from .render import SpineVolume, add_volume, get_mode, modes, render_png
+from .transfer import ControlPoint, TransferFunction, transfer_presets
 
 __version__ = "0.1.0"
 
@@ -17,6 +19,14 @@ __all__ = [
     "get_metadata",
     "normalize",
     "SeriesInfo",
+    "TransferFunction",
+    "ControlPoint",
+    "transfer_presets",
+    "SpineVolume",
+    "add_volume",
+    "render_png",
+    "modes",
+    "get_mode",
     "SeriesList",
     "SpinevtkError",
     "DicomError",

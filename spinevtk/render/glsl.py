@@ -1,0 +1,92 @@
+"""GLSL shared by every mode, and how a Mode becomes shader replacements.
+
+Tags and names are those of VTK's raycasterfs.glsl template (see ../shared/VTK_NOTES.md). The
+code added before ``computeLighting()`` (at ``//VTK::ComputeDensityGradient::Dec``) declares the
+colour style and the mode's shade function; ``//VTK::Shading::Impl`` is replaced by a front-to-back
+compositor that calls them, so every custom mode composites, leaps and terminates the same way.
+"""
+
+from __future__ import annotations
+
+from .modes import Mode
+from .skipping import LEAP_GLSL
+
+DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
+
+STYLE_GLSL = """
+vec3 spinevtk_hue_rotate(vec3 rgb, float turns)
+{
+  float angle = 6.2831853 * turns;
+  vec3 axis = vec3(0.57735027);
+  return rgb * cos(angle) + cross(axis, rgb) * sin(angle) + axis * dot(axis, rgb) * (1.0 - cos(angle));
+}
+
+vec4 spinevtk_style(vec4 color)
+{
+  vec3 rgb = color.rgb * u_brightness;
+  rgb = (rgb - 0.5) * u_contrast + 0.5;
+  float grey = dot(rgb, vec3(0.299, 0.587, 0.114));
+  rgb = mix(vec3(grey), rgb, u_saturation);
+  if (u_color_shift != 0.0)
+  {
+    rgb = spinevtk_hue_rotate(rgb, u_color_shift);
+  }
+  return vec4(clamp(rgb, 0.0, 1.0), clamp(color.a * (1.0 - u_translucency), 0.0, 1.0));
+}
+"""
+
+SHADE_SIGNATURE = (
+    "vec4 spinevtk_shade(vec3 color, float alpha, vec3 gradient, float value, vec3 toEye, vec3 toLight)"
+)
+
+COMPOSITE_GLSL = """
+    if (!g_skip)
+    {
+      vec4 l_scalar = texture3D(in_volume[0], g_dataPos);
+      l_scalar.r = l_scalar.r * in_volume_scale[0].r + in_volume_bias[0].r;
+      l_scalar = vec4(l_scalar.r);
+      float l_alpha = computeOpacity(l_scalar);
+      if (l_alpha > 0.0)
+      {
+        float l_span = in_scalarsRange[0].y - in_scalarsRange[0].x;
+        vec3 l_color = texture2D(in_colorTransferFunc_0[0], vec2(l_scalar.w, 0.0)).xyz;
+        vec3 l_gradient = GRADIENT;
+        vec3 l_toEye = -computeRayDirection();
+        float l_value = in_scalarsRange[0].x + l_scalar.r * l_span;
+        vec4 l_src = spinevtk_style(spinevtk_shade(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toEye));
+        l_src.rgb *= l_src.a;
+        g_fragColor = (1.0 - g_fragColor.a) * l_src + g_fragColor;
+      }
+    }
+"""
+
+LIGHTING_EXIT_GLSL = "  finalColor = spinevtk_style(finalColor);\n"
+PROJECTION_EXIT_GLSL = "  g_fragColor = spinevtk_style(g_fragColor);\n"
+# central differences over two cells, in image units per mm (VTK defines computeGradient when shading)
+GRADIENT_GLSL = "0.5 * l_span * computeGradient(g_dataPos, 0, in_volume[0], 0).xyz"
+# Every sample position from the step count: leaping then visits exactly the positions a plain
+# march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
+POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
+MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
+
+
+def replacements(mode: Mode, leaping: bool) -> list[tuple[str, bool, str, bool]]:
+    """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``."""
+    declarations = STYLE_GLSL
+    if mode.shade is not None:
+        declarations += mode.declarations + f"\n{SHADE_SIGNATURE}\n{{\n{mode.shade}\n}}\n"
+    result = [
+        (DECLARATIONS_TAG, True, DECLARATIONS_TAG + "\n" + declarations, False),
+        ("//VTK::Terminate::Impl", True, "//VTK::Terminate::Impl" + MAX_STEPS_GLSL, False),
+        ("//VTK::PreComputeGradients::Impl", True, "//VTK::PreComputeGradients::Impl" + POSITION_GLSL, False),
+    ]
+    if mode.shade is not None:
+        gradient = GRADIENT_GLSL if mode.vtk_shading else "vec3(0.0)"
+        result.append(("//VTK::Shading::Impl", True, COMPOSITE_GLSL.replace("GRADIENT", gradient), False))
+    elif mode.blend == "composite":
+        result.append(("//VTK::ComputeLighting::Exit", True, "//VTK::ComputeLighting::Exit\n" + LIGHTING_EXIT_GLSL, False))
+    else:
+        result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
+    if leaping:
+        result.append(("//VTK::BinaryMask::Impl", True, LEAP_GLSL, False))
+    return result

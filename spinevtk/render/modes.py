@@ -1,0 +1,139 @@
+"""Rendering modes as data: GLSL snippets and parameter specifications, found through entry points.
+
+A mode is a :class:`Mode`; packages register theirs under the entry-point group
+``spinevtk.modes`` (``name = "package.module:MODE"``). The renderer knows no mode by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+
+from ..errors import ParameterError
+
+__all__ = ["Parameter", "Mode", "modes", "get_mode", "COMMON_PARAMETERS", "ENTRY_POINT_GROUP"]
+
+ENTRY_POINT_GROUP = "spinevtk.modes"
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One user-facing rendering parameter.
+
+    Attributes
+    ----------
+    name : str
+        Keyword used in ``SpineVolume(..., name=value)`` and ``vol.set(name=value)``.
+    default, minimum, maximum : float
+        Default value and the closed range accepted.
+    doc : str
+        What it does, with its unit.
+    target : str
+        "uniform": only the GLSL uniform ``u_<name>`` (changed without recompiling); "python":
+        also handled by the volume object (transfer function, property, mapper). Every
+        parameter is available to shaders as ``u_<name>``.
+    """
+
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    doc: str
+    target: str = "uniform"
+
+    def check(self, value) -> float:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{self.name} must be a number, got {value!r}") from None
+        if not (self.minimum <= number <= self.maximum):
+            raise ParameterError(f"{self.name} must lie in [{self.minimum:g}, {self.maximum:g}], got {value!r}")
+        return number
+
+    @property
+    def uniform(self) -> str:
+        return f"u_{self.name}"
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A rendering mode.
+
+    Attributes
+    ----------
+    name, doc : str
+    parameters : tuple of Parameter
+        The mode's own parameters (the common ones are added by the renderer).
+    shade : str or None
+        GLSL body of ``vec4 spinevtk_shade(vec3 color, float alpha, vec3 gradient,
+        float value, vec3 toEye, vec3 toLight)`` returning the sample's colour and opacity
+        (not premultiplied). ``gradient`` is the central-difference gradient of the scalar in HU
+        per mm (the zero vector in flat regions), ``value`` the sample in image units, ``toEye``
+        and ``toLight`` unit vectors in the volume's data frame. None keeps VTK's own shading.
+    declarations : str
+        Extra GLSL functions the body uses.
+    blend : {"composite", "maximum", "average"}
+        VTK blend mode.
+    vtk_shading : bool
+        Whether VTK's gradient shading is on (its ambient/diffuse/specular/shininess apply).
+    skip_rule : {"opacity", "above_visible", "none"}
+        Which samples empty-space skipping may leap over: those with zero opacity (composite),
+        those below the lowest visible value (maximum projections), or none.
+    """
+
+    name: str
+    doc: str
+    parameters: tuple[Parameter, ...] = ()
+    shade: str | None = None
+    declarations: str = ""
+    blend: str = "composite"
+    vtk_shading: bool = True
+    skip_rule: str = "opacity"
+    exit_code: str = field(default="", repr=False)  # GLSL appended after the ray loop (projections)
+
+
+COMMON_PARAMETERS = (
+    Parameter("step_size", 0.5, 0.05, 4.0, "ray step in voxels of the finest spacing", "python"),
+    Parameter("image_sample_distance", 1.0, 0.5, 8.0, "pixels per ray along each screen axis", "python"),
+    Parameter("max_steps", 4096, 1, 100000, "largest number of samples per ray"),
+    Parameter("density_threshold", 0.0, 0.0, 1.0,
+              "normalized intensity (0..1 of the image's range) below which samples are transparent", "python"),
+    Parameter("ambient", 0.2, 0.0, 1.0, "ambient light coefficient", "python"),
+    Parameter("diffuse", 0.8, 0.0, 2.0, "diffuse light coefficient", "python"),
+    Parameter("specular", 0.3, 0.0, 2.0, "specular light coefficient", "python"),
+    Parameter("shininess", 20.0, 1.0, 128.0, "specular exponent", "python"),
+    Parameter("brightness", 1.0, 0.0, 4.0, "multiplies the shaded colour"),
+    Parameter("contrast", 1.0, 0.0, 4.0, "scales the colour about mid grey"),
+    Parameter("saturation", 1.0, 0.0, 2.0, "0 grey, 1 unchanged, 2 doubled"),
+    Parameter("color_shift", 0.0, -0.5, 0.5, "hue rotation in turns"),
+    Parameter("translucency", 0.0, 0.0, 0.95, "fraction of every sample's opacity taken away"),
+)
+
+
+def modes() -> list[str]:
+    """Names of the registered rendering modes, sorted."""
+    return sorted(_registry())
+
+
+def get_mode(name: str) -> Mode:
+    """The :class:`Mode` registered as ``name``."""
+    registry = _registry()
+    if name not in registry:
+        raise ParameterError(f"unknown mode {name!r}; registered modes: {', '.join(sorted(registry))}")
+    return registry[name]
+
+
+_CACHE: dict[str, Mode] | None = None
+
+
+def _registry() -> dict[str, Mode]:
+    global _CACHE
+    if _CACHE is None:
+        found = {}
+        for point in entry_points(group=ENTRY_POINT_GROUP):
+            mode = point.load()
+            if not isinstance(mode, Mode):
+                raise ParameterError(f"entry point {point.value} of {ENTRY_POINT_GROUP} is not a spinevtk Mode")
+            found[point.name] = mode
+        _CACHE = found
+    return _CACHE

@@ -1,0 +1,94 @@
+"""Off-screen pictures and camera views named in patient terms (LPS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+
+from .._files import atomic_path
+from ..errors import ParameterError
+from .volume import SpineVolume
+
+__all__ = ["VIEWS", "set_view", "render_png"]
+
+# (direction from the volume's centre to the camera, view up), in patient LPS axes
+VIEWS = {
+    "anterior": ((0, -1, 0), (0, 0, 1)),
+    "posterior": ((0, 1, 0), (0, 0, 1)),
+    "left": ((1, 0, 0), (0, 0, 1)),
+    "right": ((-1, 0, 0), (0, 0, 1)),
+    "superior": ((0, 0, 1), (0, -1, 0)),
+    "inferior": ((0, 0, -1), (0, -1, 0)),
+}
+
+
+def set_view(renderer, bounds, view: str = "anterior", zoom: float = 1.0) -> None:
+    """Point the renderer's camera at ``bounds`` from a patient direction.
+
+    ``anterior`` looks from the patient's front (the patient's right on the screen's left, as
+    radiologists read), ``superior`` from the head, and so on; the world is patient LPS mm.
+    """
+    if view not in VIEWS:
+        raise ParameterError(f"view must be one of {sorted(VIEWS)}, got {view!r}")
+    towards, up = (np.asarray(v, dtype=float) for v in VIEWS[view])
+    bounds = np.asarray(bounds, dtype=float).reshape(3, 2)
+    centre = bounds.mean(axis=1)
+    radius = 0.5 * np.linalg.norm(bounds[:, 1] - bounds[:, 0])
+    camera = renderer.GetActiveCamera()
+    camera.SetFocalPoint(*centre)
+    camera.SetPosition(*(centre + towards * radius * 4.0))
+    camera.SetViewUp(*up)
+    camera.SetViewAngle(30.0)
+    renderer.ResetCamera(*bounds.ravel())
+    camera.Zoom(zoom)
+    renderer.ResetCameraClippingRange()
+
+
+def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "anterior", zoom: float = 1.0,
+               background=(0.0, 0.0, 0.0), **kwargs) -> np.ndarray:
+    """Render ``image`` off-screen and write a PNG (atomically); returns the RGB pixels.
+
+    Parameters
+    ----------
+    image : pyvista.ImageData
+    path : str or os.PathLike
+        The PNG to write; None writes nothing.
+    mode, **kwargs
+        Passed to :class:`SpineVolume` (``tf``, ``mask``, ``skip`` and any parameter).
+    size : (int, int)
+        Width and height in pixels.
+    view : str
+        One of :data:`VIEWS`.
+    zoom : float
+        Camera zoom after fitting the volume.
+    """
+    plotter = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size))
+    try:
+        plotter.set_background(background)
+        volume = SpineVolume(image, mode=mode, **kwargs)
+        plotter.renderer.AddVolume(volume.actor)
+        set_view(plotter.renderer, volume.actor.GetBounds(), view, zoom)
+        plotter.camera_set = True  # or pyvista resets to its isometric view on the first render
+        plotter.render()
+        pixels = plotter.screenshot(None, return_img=True)
+        if path is not None:
+            with atomic_path(path) as tmp:
+                _write_png(tmp, pixels)
+        return pixels
+    finally:
+        plotter.close()
+
+
+def _write_png(path, pixels: np.ndarray) -> None:
+    import vtk
+    from vtk.util.numpy_support import numpy_to_vtk
+
+    height, width = pixels.shape[:2]
+    data = vtk.vtkImageData()
+    data.SetDimensions(width, height, 1)
+    flat = np.ascontiguousarray(pixels[::-1]).reshape(-1, pixels.shape[2])
+    data.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
+    writer = vtk.vtkPNGWriter()
+    writer.SetFileName(str(path))
+    writer.SetInputData(data)
+    writer.Write()

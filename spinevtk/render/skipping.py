@@ -1,0 +1,113 @@
+"""Exact empty-space skipping: how far a ray may leap without passing a sample that could show.
+
+The volume is cut into bricks of ``BRICK`` voxels. Each brick keeps the smallest and largest
+value of its voxels and of the next voxel layer on each axis, i.e. of every trilinear cell whose
+lower corner lies in the brick, so a brick whose [min, max] misses every value the transfer
+function shows holds no sample that can contribute. From the occupied bricks a chessboard
+distance gives, for every voxel, a distance in voxels that a ray starting there can travel
+without entering an occupied brick. That distance goes to the GPU as the mapper's mask input
+(uint8, nearest-neighbour), and the shader leaps whole steps within it.
+
+The brick min/max is computed once per image; a transfer-function change only recomputes the
+small brick grid and the upsampled uint8 map.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE"]
+
+BRICK = 8
+MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
+# Texture values: 0 render; 1 skip without leaping; k >= 2 skip and leap up to k - 1 voxels.
+LEAP_GLSL = """
+  {
+    float l_code = texture3D(in_mask, g_dataPos).r * 255.0;
+    if (l_code >= 0.5)
+    {
+      g_skip = true;
+      vec3 l_voxelsPerStep = abs(g_dirStep * u_volumeDimensions);
+      float l_largest = max(l_voxelsPerStep.x, max(l_voxelsPerStep.y, l_voxelsPerStep.z));
+      float l_leap = floor((l_code - 1.0 - 1e-3) / max(l_largest, 1e-6));
+      l_leap = min(l_leap, g_terminatePointMax - g_currentT - 1.0);
+      if (l_leap >= 1.0)
+      {
+        g_dataPos += l_leap * g_dirStep;
+        g_currentT += l_leap;
+      }
+    }
+  }
+"""
+
+
+class BrickRanges:
+    """Per-brick value ranges of a volume of shape (nz, ny, nx), and leap maps derived from them."""
+
+    def __init__(self, values: np.ndarray, brick: int = BRICK):
+        self.shape = values.shape
+        self.brick = brick
+        self.minimum, self.maximum = _brick_min_max(values, brick)
+
+    def occupied(self, visible_ranges, skip_rule: str = "opacity") -> np.ndarray:
+        """Bricks that may hold a contributing sample, as a bool array over the brick grid."""
+        if skip_rule == "none" or not visible_ranges:
+            return np.ones(self.minimum.shape, dtype=bool) if skip_rule == "none" else np.zeros(
+                self.minimum.shape, dtype=bool
+            )
+        if skip_rule == "above_visible":  # maximum projections: any value above the lowest visible one
+            lowest = min(low for low, _ in visible_ranges)
+            visible_ranges = [(lowest, np.inf)]
+        occupied = np.zeros(self.minimum.shape, dtype=bool)
+        for low, high in visible_ranges:
+            occupied |= (self.maximum >= low) & (self.minimum <= high)
+        return occupied
+
+    def leap_map(self, occupied: np.ndarray, keep=None) -> np.ndarray:
+        """uint8 texture codes per voxel (see LEAP_GLSL) for the given occupied bricks.
+
+        Parameters
+        ----------
+        occupied : bool array over the brick grid
+        keep : bool array of the volume's shape, optional
+            A segmentation: voxels outside it are skipped (code >= 1) even inside occupied bricks.
+        """
+        if occupied.all() and keep is None:
+            return np.zeros(self.shape, dtype=np.uint8)
+        if not occupied.any():
+            bricks = np.full(occupied.shape, 255, dtype=np.int32)
+        else:
+            bricks = ndimage.distance_transform_cdt(~occupied, metric="chessboard").astype(np.int32)
+        # A voxel in a brick at chessboard distance D >= 2 is at least (D - 1) * BRICK voxels (per
+        # axis) from any occupied brick; one voxel more is kept for the nearest-voxel lookup.
+        leap = np.clip((bricks - 1) * self.brick - 1, 0, 254)
+        codes = np.where(leap >= 1, leap + 1, 0).astype(np.uint8)
+        nz, ny, nx = self.shape
+        full = np.repeat(np.repeat(np.repeat(codes, self.brick, 0)[:nz], self.brick, 1)[:, :ny], self.brick, 2)[
+            :, :, :nx
+        ]
+        full = np.ascontiguousarray(full)
+        if keep is not None:
+            np.maximum(full, np.where(keep, 0, MASK_SKIP_VALUE).astype(np.uint8), out=full)
+        return full
+
+
+def _brick_min_max(values: np.ndarray, brick: int):
+    """Min and max over each brick extended by one voxel on the upper side of every axis."""
+    nz, ny, nx = values.shape
+    grid = tuple(-(-n // brick) for n in (nz, ny, nx))
+    minimum, maximum = values, values
+    for axis, n in enumerate((nz, ny, nx)):
+        minimum = _reduce_axis(minimum, axis, n, grid[axis], brick, np.minimum)
+        maximum = _reduce_axis(maximum, axis, n, grid[axis], brick, np.maximum)
+    return minimum, maximum
+
+
+def _reduce_axis(values, axis, n, count, brick, ufunc):
+    """Reduce blocks [i*brick, (i+1)*brick] (inclusive, clipped) along ``axis``."""
+    starts = np.arange(count) * brick
+    reduced = ufunc.reduceat(values, starts, axis=axis)
+    upper = np.minimum(starts + brick, n - 1)  # the next layer: cells straddling the brick edge
+    boundary = np.take(values, upper, axis=axis)
+    return ufunc(reduced, boundary)

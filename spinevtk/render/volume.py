@@ -1,0 +1,227 @@
+"""SpineVolume: a vtkVolume on VTK's GPU ray caster with a mode plugin, a transfer function and
+exact empty-space skipping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+import vtk
+
+from ..errors import ParameterError
+from ..transfer import TransferFunction
+from . import glsl
+from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
+from .skipping import BrickRanges
+
+__all__ = ["SpineVolume", "add_volume"]
+
+_SKIP_CHOICES = ("auto", "mask", "off")
+_BLEND = {"composite": "SetBlendModeToComposite", "maximum": "SetBlendModeToMaximumIntensity",
+          "average": "SetBlendModeToAverageIntensity"}
+
+
+class SpineVolume:
+    """A volume-rendered image, ready to add to any VTK renderer or PyVista plotter.
+
+    Parameters
+    ----------
+    image : pyvista.ImageData
+        The volume (its active point scalars, e.g. "HU" from :func:`spinevtk.read_dicom`). It is
+        uploaded as it is (int16 stays int16) and is not copied.
+    tf : str or TransferFunction
+        A preset name (:func:`spinevtk.transfer_presets`) or a transfer function.
+    mode : str
+        A registered rendering mode (:func:`spinevtk.modes`).
+    mask : pyvista.ImageData or ndarray, optional
+        A segmentation with the image's dimensions (non-zero inside); needed for ``skip="mask"``.
+    skip : {"auto", "mask", "off"}
+        "auto" leaps over space the transfer function shows nothing in (exact: the picture does
+        not change); "mask" renders only inside ``mask`` (the paper's focus rendering), leaping
+        over the rest; "off" samples everywhere.
+    **params
+        Any parameter of the mode or of :data:`spinevtk.render.modes.COMMON_PARAMETERS`.
+
+    Attributes
+    ----------
+    actor : vtk.vtkVolume
+        Add it to a renderer: ``renderer.AddVolume(vol.actor)``.
+    mapper : vtk.vtkOpenGLGPUVolumeRayCastMapper
+    property : vtk.vtkVolumeProperty
+
+    Examples
+    --------
+    >>> img, truth = sv.data.spine_phantom(shape=(20, 128, 128))     # doctest: +SKIP
+    >>> vol = sv.SpineVolume(img, tf="ct-bone", mode="toon", levels=4)  # doctest: +SKIP
+    >>> vol.set(mode="pbr", roughness=0.3)                            # doctest: +SKIP
+    """
+
+    def __init__(self, image: pv.ImageData, tf="spine", mode: str = "phong", mask=None, skip: str = "auto",
+                 **params):
+        if not isinstance(image, vtk.vtkImageData) or image.GetPointData().GetScalars() is None:
+            raise ParameterError("image must be a pyvista.ImageData with active point scalars")
+        self.image = image if isinstance(image, pv.ImageData) else pv.wrap(image)
+        values = np.asarray(self.image.active_scalars)
+        if values.ndim != 1:
+            raise ParameterError("image: the renderer needs one scalar component")
+        low, high = float(np.nanmin(values)), float(np.nanmax(values))
+        self.scalar_range = (low, high if high > low else low + 1.0)
+        nx, ny, nz = self.image.dimensions
+        self._bricks = BrickRanges(values.reshape(nz, ny, nx))
+        self._mask = None if mask is None else _mask_array(mask, self.image.dimensions)
+
+        self.mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper()
+        self.mapper.SetInputData(self.image)
+        self.mapper.AutoAdjustSampleDistancesOff()
+        self.property = vtk.vtkVolumeProperty()
+        self.property.SetInterpolationTypeToLinear()
+        self._color_function = vtk.vtkColorTransferFunction()
+        self._opacity_function = vtk.vtkPiecewiseFunction()
+        self.property.SetColor(self._color_function)
+        self.property.SetScalarOpacity(self._opacity_function)
+        self.actor = vtk.vtkVolume()
+        self.actor.SetMapper(self.mapper)
+        self.actor.SetProperty(self.property)
+        self._leap_image = None
+        self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
+        self._mode: Mode | None = None
+        self._skip = None
+        self._tf = None
+        self.set(tf=tf, mode=mode, skip=skip, **params)
+
+    # ------------------------------------------------------------------ public
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    @property
+    def transfer_function(self) -> TransferFunction:
+        return self._tf
+
+    @property
+    def parameters(self) -> tuple[Parameter, ...]:
+        """Every parameter the current mode accepts (its own, then the common ones)."""
+        return self._mode.parameters + COMMON_PARAMETERS
+
+    def get(self, name: str) -> float:
+        """Current value of a parameter."""
+        self._parameter(name)
+        return self._values[name]
+
+    def set(self, *, mode=None, tf=None, skip=None, **params) -> None:
+        """Change the mode, transfer function, skipping or parameters; effective on the next render.
+
+        A mode change rebuilds the shader once; parameters only set uniforms or VTK properties.
+        """
+        if mode is not None and (self._mode is None or mode != self._mode.name):
+            self._apply_mode(get_mode(mode) if isinstance(mode, str) else mode)
+        if skip is not None:
+            if skip not in _SKIP_CHOICES:
+                raise ParameterError(f"skip must be one of {_SKIP_CHOICES}, got {skip!r}")
+            if skip == "mask" and self._mask is None:
+                raise ParameterError("skip='mask' needs mask= (a segmentation of the image)")
+            if skip != self._skip:
+                self._skip = skip
+                self._apply_mode(self._mode)
+        for name, value in params.items():
+            self._values[name] = self._parameter(name).check(value)
+        if tf is not None:
+            self._tf = TransferFunction.preset(tf) if isinstance(tf, str) else tf.copy()
+        if tf is not None or params:
+            self._apply_values()
+
+    # ----------------------------------------------------------------- private
+    def _parameter(self, name: str) -> Parameter:
+        for parameter in self.parameters:
+            if parameter.name == name:
+                return parameter
+        names = ", ".join(p.name for p in self.parameters)
+        raise ParameterError(f"mode {self._mode.name!r} has no parameter {name!r}; it has: {names}")
+
+    def _apply_mode(self, mode: Mode) -> None:
+        self._mode = mode
+        for parameter in mode.parameters:
+            self._values.setdefault(parameter.name, parameter.default)
+        getattr(self.mapper, _BLEND[mode.blend])()
+        self.property.SetShade(bool(mode.vtk_shading))
+        shader = self.actor.GetShaderProperty()
+        shader.ClearAllFragmentShaderReplacements()
+        leaping = self._skip in ("auto", "mask") and mode.skip_rule != "none"
+        for replacement in glsl.replacements(mode, leaping):
+            shader.AddFragmentShaderReplacement(*replacement)
+        uniforms = shader.GetFragmentCustomUniforms()
+        uniforms.RemoveAllUniforms()
+        uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
+        if self._tf is not None:
+            self._apply_values()
+
+    def _apply_values(self) -> None:
+        values = self._values
+        uniforms = self.actor.GetShaderProperty().GetFragmentCustomUniforms()
+        for parameter in self.parameters:  # python-side ones too: shaders may read them (u_ambient)
+            uniforms.SetUniformf(parameter.uniform, float(values[parameter.name]))
+        spacing = min(self.image.spacing)
+        self.mapper.SetSampleDistance(values["step_size"] * spacing)
+        self.mapper.SetImageSampleDistance(values["image_sample_distance"])
+        self.property.SetAmbient(values["ambient"])
+        self.property.SetDiffuse(values["diffuse"])
+        self.property.SetSpecular(values["specular"])
+        self.property.SetSpecularPower(values["shininess"])
+        self.property.SetScalarOpacityUnitDistance(spacing)
+        tf = self._effective_tf()
+        tf.update_vtk(self._color_function, self._opacity_function, self.scalar_range)
+        if self._mode.blend == "average":
+            low, high = tf.visible_ranges(self.scalar_range)[0] if tf.visible_ranges(self.scalar_range) else (0, 0)
+            self.mapper.SetAverageIPScalarRange(max(low, self.scalar_range[0]), min(high, self.scalar_range[1]))
+        self._update_leap_map(tf)
+
+    def _effective_tf(self) -> TransferFunction:
+        """The transfer function in image units, with the density threshold applied."""
+        tf = self._tf.in_units(self.scalar_range) if self._tf.units == "normalized" else self._tf.copy()
+        threshold = self._values["density_threshold"]
+        if threshold > 0:
+            low, high = self.scalar_range
+            tf = tf.with_opacity_below(low + threshold * (high - low))
+        return tf
+
+    def _update_leap_map(self, tf: TransferFunction) -> None:
+        leaping = self._skip in ("auto", "mask") and self._mode.skip_rule != "none"
+        if not leaping:
+            self.mapper.SetMaskInput(None)
+            self._leap_image = None
+            return
+        occupied = self._bricks.occupied(tf.visible_ranges(self.scalar_range), self._mode.skip_rule)
+        codes = self._bricks.leap_map(occupied, keep=self._mask if self._skip == "mask" else None)
+        if self._leap_image is None:
+            self._leap_image = pv.ImageData(
+                dimensions=self.image.dimensions, spacing=self.image.spacing, origin=self.image.origin,
+                direction_matrix=self.image.direction_matrix,
+            )
+            self._leap_image.point_data["leap"] = codes.reshape(-1)
+            self.mapper.SetMaskTypeToBinary()
+            self.mapper.SetMaskInput(self._leap_image)
+        else:
+            self._leap_image.point_data["leap"][:] = codes.reshape(-1)
+            self._leap_image.point_data["leap"].Modified()
+            self._leap_image.Modified()
+
+
+def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolume:
+    """Create a :class:`SpineVolume` and add it to a PyVista plotter; returns it."""
+    volume = SpineVolume(image, **kwargs)
+    plotter.renderer.AddVolume(volume.actor)
+    plotter.renderer.ResetCamera()
+    return volume
+
+
+def _mask_array(mask, dimensions) -> np.ndarray:
+    nx, ny, nz = dimensions
+    if isinstance(mask, vtk.vtkImageData):
+        mask = pv.wrap(mask)
+        if tuple(mask.dimensions) != tuple(dimensions):
+            raise ParameterError(f"mask has dimensions {mask.dimensions}, the image {tuple(dimensions)}")
+        values = np.asarray(mask.active_scalars)
+    else:
+        values = np.asarray(mask)
+    if values.size != nx * ny * nz:
+        raise ParameterError(f"mask has {values.size} voxels, the image {nx * ny * nz}")
+    return values.reshape(nz, ny, nx) != 0
