@@ -9,6 +9,8 @@ from .errors import DicomError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
 from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
+from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
+from .shell import BinaryShell, binary_shell
 from .transfer import ControlPoint, TransferFunction, transfer_presets
 
 __version__ = "0.1.0"
@@ -19,6 +21,13 @@ __all__ = [
     "get_metadata",
     "normalize",
     "SeriesInfo",
+    "segment_spine",
+    "mask_to_surface",
+    "dice",
+    "Segmentation",
+    "Threshold",
+    "binary_shell",
+    "BinaryShell",
     "TransferFunction",
     "ControlPoint",
     "transfer_presets",
