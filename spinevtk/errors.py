@@ -11,6 +11,7 @@ __all__ = [
     "SpinevtkError",
     "DicomError",
     "ParameterError",
+    "RenderError",
     "SpinevtkWarning",
 ]
 
@@ -37,6 +38,10 @@ class DicomError(SpinevtkError):
 
 class ParameterError(SpinevtkError, ValueError):
     """A function argument is out of range or of the wrong kind."""
+
+
+class RenderError(SpinevtkError):
+    """VTK could not render a scene (for example a mode's shader failed to compile)."""
 
 
 class SpinevtkWarning(UserWarning):

@@ -69,8 +69,8 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         plotter.renderer.AddVolume(volume.actor)
         set_view(plotter.renderer, volume.actor.GetBounds(), view, zoom)
         plotter.camera_set = True  # or pyvista resets to its isometric view on the first render
-        plotter.render()
         pixels = plotter.screenshot(None, return_img=True)
+        volume.check()
         if path is not None:
             with atomic_path(path) as tmp:
                 _write_png(tmp, pixels)

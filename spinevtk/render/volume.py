@@ -7,7 +7,7 @@ import numpy as np
 import pyvista as pv
 import vtk
 
-from ..errors import ParameterError
+from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
 from . import glsl
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
@@ -81,6 +81,8 @@ class SpineVolume:
         self.actor = vtk.vtkVolume()
         self.actor.SetMapper(self.mapper)
         self.actor.SetProperty(self.property)
+        self.errors: list[str] = []  # what VTK reported while rendering (shader compile errors)
+        self.mapper.AddObserver(vtk.vtkCommand.ErrorEvent, _error_recorder(self.errors))
         self._leap_image = None
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
         self._mode: Mode | None = None
@@ -129,7 +131,15 @@ class SpineVolume:
         if tf is not None or params:
             self._apply_values()
 
+    def check(self) -> None:
+        """Raise RenderError if VTK reported an error (e.g. a shader that failed to compile)."""
+        if self.errors:
+            lines = [line.strip() for line in self.errors[0].strip().splitlines() if line.strip()]
+            self.errors.clear()
+            raise RenderError(f"mode {self._mode.name!r}: VTK could not render: {lines[-1]}")
+
     # ----------------------------------------------------------------- private
+
     def _parameter(self, name: str) -> Parameter:
         for parameter in self.parameters:
             if parameter.name == name:
@@ -211,6 +221,14 @@ def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolum
     plotter.renderer.AddVolume(volume.actor)
     plotter.renderer.ResetCamera()
     return volume
+
+
+def _error_recorder(errors: list):
+    @vtk.calldata_type(vtk.VTK_STRING)
+    def record(caller, event, message):
+        errors.append(message)
+
+    return record
 
 
 def _mask_array(mask, dimensions) -> np.ndarray:
