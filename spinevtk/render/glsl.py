@@ -60,7 +60,16 @@ COMPOSITE_GLSL = """
     }
 """
 
-LIGHTING_EXIT_GLSL = "  finalColor = spinevtk_style(finalColor);\n"
+# VTK's lighting normalises a zero gradient (flat regions, constant volumes) into NaN under the
+# light kit, and leaves only ambient light with a headlight: such samples are lit as if they
+# faced the light, so they are neither black nor speckled.
+LIGHTING_EXIT_GLSL = """
+  if (!(length(shading_gradient.xyz) > 0.0) || any(isnan(finalColor.xyz)))
+  {
+    finalColor.xyz = (in_ambient[lightingComponent] + in_diffuse[lightingComponent]) * color.rgb;
+  }
+  finalColor = spinevtk_style(finalColor);
+"""
 PROJECTION_EXIT_GLSL = "  g_fragColor = spinevtk_style(g_fragColor);\n"
 # central differences over two cells, in image units per mm (VTK defines computeGradient when shading)
 GRADIENT_GLSL = "0.5 * l_span * computeGradient(g_dataPos, 0, in_volume[0], 0).xyz"
@@ -84,7 +93,8 @@ def replacements(mode: Mode, leaping: bool) -> list[tuple[str, bool, str, bool]]
         gradient = GRADIENT_GLSL if mode.vtk_shading else "vec3(0.0)"
         result.append(("//VTK::Shading::Impl", True, COMPOSITE_GLSL.replace("GRADIENT", gradient), False))
     elif mode.blend == "composite":
-        result.append(("//VTK::ComputeLighting::Exit", True, "//VTK::ComputeLighting::Exit\n" + LIGHTING_EXIT_GLSL, False))
+        # the tag only exists inside the computeLighting() VTK generates: replace after VTK's pass
+        result.append(("//VTK::ComputeLighting::Exit", False, LIGHTING_EXIT_GLSL, False))
     else:
         result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
     if leaping:

@@ -64,7 +64,13 @@ class SpineVolume:
         if values.ndim != 1:
             raise ParameterError("image: the renderer needs one scalar component")
         low, high = float(np.nanmin(values)), float(np.nanmax(values))
-        self.scalar_range = (low, high if high > low else low + 1.0)
+        if high <= low:
+            # VTK normalises the texture by the data range: a constant volume would divide by
+            # zero and render black. One corner voxel of a copy is moved by one unit instead.
+            self.image = self.image.copy()
+            self.image.active_scalars[0] = low + 1
+            high = low + 1.0
+        self.scalar_range = (low, high)
         nx, ny, nz = self.image.dimensions
         self._bricks = BrickRanges(values.reshape(nz, ny, nx))
         self._mask = None if mask is None else _mask_array(mask, self.image.dimensions)

@@ -1,0 +1,387 @@
+"""The renderer, off-screen on llvmpipe: against a numpy ray marcher, exact skipping, every mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pyvista as pv
+import vtk
+from scipy import ndimage
+
+import spinevtk as sv
+from spinevtk.render import set_view
+
+SHADED_MODES = ["phong", "toon", "cel", "edge", "pbr"]
+ALL_MODES = SHADED_MODES + ["unshaded", "mip", "aip"]
+BONE = sv.TransferFunction([(100, (0.9, 0.8, 0.6), 0.0), (400, (1.0, 0.95, 0.85), 0.5), (1200, (1, 1, 1), 0.9)],
+                           units="HU")
+
+
+def _blob(n=40, centre=(4.0, 0.0, 6.0), radius=11.0, dtype=np.float32, spacing=(1.0, 1.0, 1.0)):
+    image = pv.ImageData(dimensions=(n, n, n), spacing=spacing, origin=tuple(-(n - 1) / 2 * s for s in spacing))
+    r = np.linalg.norm(image.points - np.asarray(centre), axis=1)
+    image.point_data["HU"] = (1000 * np.exp(-((r / radius) ** 2))).astype(dtype)
+    return image
+
+
+def _sphere(n=40, radius=12.0, inside=1000.0, dtype=np.int16, spacing=(1.0, 1.0, 1.0), direction=None):
+    dims = n if isinstance(n, tuple) else (n, n, n)
+    image = pv.ImageData(dimensions=dims, spacing=spacing, origin=tuple(-(k - 1) / 2 * s for k, s in zip(dims, spacing)))
+    if direction is not None:
+        image.direction_matrix = direction
+    r = np.linalg.norm((image.points - np.asarray(image.center)), axis=1)
+    values = np.where(r < radius, inside, -1000.0)
+    nx, ny, nz = image.dimensions
+    smooth = ndimage.gaussian_filter(values.reshape(nz, ny, nx), 1.0)
+    image.point_data["HU"] = smooth.reshape(-1).astype(dtype)
+    return image
+
+
+class Scene:
+    """One off-screen plotter with a SpineVolume, looked at from the front."""
+
+    def __init__(self, image, size=(96, 96), parallel_scale=None, **kwargs):
+        self.plotter = pv.Plotter(off_screen=True, window_size=size)
+        self.plotter.set_background("black")
+        self.volume = sv.SpineVolume(image, **kwargs)
+        self.plotter.renderer.AddVolume(self.volume.actor)
+        bounds = np.array(image.bounds).reshape(3, 2)
+        if parallel_scale is None:
+            set_view(self.plotter.renderer, self.volume.actor.GetBounds(), "anterior")
+        else:
+            centre = bounds.mean(axis=1)
+            camera = self.plotter.renderer.GetActiveCamera()
+            camera.ParallelProjectionOn()
+            camera.SetFocalPoint(*centre)
+            camera.SetPosition(centre[0], centre[1] - 500.0, centre[2])
+            camera.SetViewUp(0, 0, 1)
+            camera.SetParallelScale(parallel_scale)
+            self.plotter.renderer.ResetCameraClippingRange()
+        self.plotter.camera_set = True
+        self.programs = []
+
+        @vtk.calldata_type(vtk.VTK_OBJECT)
+        def record(caller, event, program):
+            self.programs.append(program.GetHandle())
+
+        self.volume.mapper.AddObserver(vtk.vtkCommand.UpdateShaderEvent, record)
+
+    def pixels(self) -> np.ndarray:
+        self.plotter.render()
+        image = self.plotter.screenshot(None, return_img=True).astype(np.float64)
+        self.volume.check()
+        return image
+
+    def close(self):
+        self.plotter.close()
+
+
+def render(image, **kwargs) -> np.ndarray:
+    scene = Scene(image, **kwargs)
+    try:
+        return scene.pixels()
+    finally:
+        scene.close()
+
+
+def reference_unshaded(image, tf, size, parallel_scale, step_size):
+    """Emission-absorption along +y (anterior view, parallel rays) with the same step and TF.
+
+    Returns the picture and the pixels to compare: those whose centre lies more than one pixel
+    inside the volume's face (which pixels of the face's edge get covered is the rasteriser's
+    convention, not the ray marcher's)."""
+    nx, ny, nz = image.dimensions
+    volume = np.asarray(image.active_scalars, dtype=np.float64).reshape(nz, ny, nx)
+    spacing, origin = np.asarray(image.spacing), np.asarray(image.origin)
+    width, height = size
+    bounds = np.array(image.bounds).reshape(3, 2)
+    pixel = 2 * parallel_scale / height
+    xs = bounds[0].mean() + (np.arange(width) + 0.5 - width / 2) * pixel
+    zs = bounds[2].mean() + (height / 2 - (np.arange(height) + 0.5)) * pixel
+    z, x = np.meshgrid(zs, xs, indexing="ij")
+    inside = (x >= bounds[0, 0]) & (x <= bounds[0, 1]) & (z >= bounds[2, 0]) & (z <= bounds[2, 1])
+    compare = ((x > bounds[0, 0] + pixel) & (x < bounds[0, 1] - pixel) & (z > bounds[2, 0] + pixel)
+               & (z < bounds[2, 1] - pixel)) | ~inside
+    step = step_size * spacing.min()
+    colour, alpha = np.zeros((height, width, 3)), np.zeros((height, width))
+    for y in np.arange(bounds[1, 0] + step, bounds[1, 1] + 1e-9, step):  # VTK starts one step in
+        coords = np.stack([(z - origin[2]) / spacing[2], np.full_like(x, (y - origin[1]) / spacing[1]),
+                           (x - origin[0]) / spacing[0]])
+        values = ndimage.map_coordinates(volume, coords, order=1, mode="nearest")
+        a = np.where(inside, 1 - (1 - tf.opacity_at(values)) ** step_size, 0.0)  # opacity correction
+        colour += ((1 - alpha) * a)[..., None] * tf.color_at(values)
+        alpha += (1 - alpha) * a
+    return np.clip(colour * 255, 0, 255), compare & ~_ring(inside)
+
+
+def _ring(inside):
+    return inside & ~ndimage.binary_erosion(inside) | (ndimage.binary_dilation(inside) & ~inside)
+
+
+def psnr(a, b) -> float:
+    return float(10 * np.log10(255.0**2 / max(np.mean((a - b) ** 2), 1e-12)))
+
+
+def test_registry_lists_every_mode_and_refuses_unknown_ones():
+    assert set(ALL_MODES) <= set(sv.modes())
+    with pytest.raises(sv.ParameterError, match="unknown mode 'glow'.*phong"):
+        sv.get_mode("glow")
+    mode = sv.get_mode("toon")
+    assert [p.name for p in mode.parameters] == ["levels"]
+
+
+@pytest.mark.parametrize("step_size", [0.5, 1.0])
+@pytest.mark.parametrize("volume", ["blob", "sphere", "noise"])
+def test_unshaded_composite_matches_numpy_reference(volume, step_size):
+    if volume == "blob":
+        image = _blob()
+    elif volume == "sphere":
+        image = _sphere(dtype=np.float32)
+    else:
+        rng = np.random.default_rng(1)
+        image = _blob()
+        noise = ndimage.gaussian_filter(rng.normal(0, 400, (40, 40, 40)), 3.0) * 6
+        image.point_data["HU"] = np.clip(noise.reshape(-1) + 200, -1000, 2000).astype(np.float32)
+    tf = sv.TransferFunction([(0, (0, 0, 1), 0.0), (300, (1, 0.5, 0), 0.05), (1000, (1, 1, 1), 0.3)], units="HU")
+    got = render(image, tf=tf, mode="unshaded", skip="off", step_size=step_size, parallel_scale=25.0)
+    expected, compared = reference_unshaded(image, tf, (96, 96), 25.0, step_size)
+    assert expected.max() > 100 and compared.mean() > 0.9  # a picture, nearly all of it compared
+    assert psnr(got[compared], expected[compared]) >= 35.0
+
+
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_skipping_is_exact_for_every_mode(small_phantom, mode):
+    image, _ = small_phantom
+    for tf in ("ct-bone", BONE):
+        off = render(image, tf=tf, mode=mode, skip="off")
+        auto = render(image, tf=tf, mode=mode, skip="auto")
+        assert off.max() > 30
+        assert np.abs(off - auto).max() <= 2
+
+
+def test_skipping_follows_transfer_function_changes(small_phantom):
+    image, _ = small_phantom
+    scene = Scene(image, tf="ct-bone", mode="phong", skip="auto")
+    reference = Scene(image, tf="ct-bone", mode="phong", skip="off")
+    try:
+        scene.pixels()
+        band = sv.TransferFunction([(-200, (1, 0, 0), 0), (-100, (1, 0, 0), 0.4), (0, (1, 0, 0), 0)], units="HU")
+        scene.volume.set(tf=band)  # soft tissue only: bricks that were empty are now shown
+        reference.volume.set(tf=band)
+        got, expected = scene.pixels(), reference.pixels()
+        assert expected[..., 0].max() > 50
+        assert np.abs(got - expected).max() <= 2
+    finally:
+        scene.close()
+        reference.close()
+
+
+def test_mask_skipping_renders_only_the_segmentation(small_phantom):
+    image, truth = small_phantom
+    focus = render(image, tf="ct-bone", mode="phong", skip="mask", mask=truth)
+    everything = render(image, tf="ct-bone", mode="phong", skip="off")
+    outside = render(image, tf="ct-bone", mode="phong", skip="mask", mask=np.zeros(truth.n_points, np.uint8))
+    assert outside.max() == 0
+    assert 0 < (focus.max(-1) > 0).sum() < (everything.max(-1) > 0).sum()
+    with pytest.raises(sv.ParameterError, match="skip='mask' needs mask="):
+        sv.SpineVolume(image, skip="mask")
+
+
+def test_parameters_change_uniforms_without_rebuilding_and_modes_rebuild_once():
+    """UpdateShaderEvent hands over the shader program in use (on renders after its build)."""
+    image = _sphere()
+    scene = Scene(image, tf=BONE, mode="toon", levels=2)
+    try:
+        two = [scene.pixels() for _ in range(2)][-1]
+        first = set(scene.programs)
+        scene.volume.set(levels=8)
+        eight = [scene.pixels() for _ in range(2)][-1]
+        scene.volume.set(brightness=2.0, color_shift=0.25, step_size=1.0)
+        [scene.pixels() for _ in range(2)]
+        assert len(first) == 1 and set(scene.programs) == first  # only uniforms changed
+        assert np.abs(two - eight).max() > 20
+        scene.volume.set(mode="pbr")
+        [scene.pixels() for _ in range(2)]
+        assert len(set(scene.programs)) == 2  # one rebuild for the mode switch
+    finally:
+        scene.close()
+
+
+def test_parameter_errors_are_named():
+    image = _sphere()
+    with pytest.raises(sv.ParameterError, match=r"levels must lie in \[2, 12\]"):
+        sv.SpineVolume(image, mode="toon", levels=50)
+    with pytest.raises(sv.ParameterError, match="has no parameter 'roughness'"):
+        sv.SpineVolume(image, mode="toon", roughness=0.5)
+    with pytest.raises(sv.ParameterError, match="skip must be one of"):
+        sv.SpineVolume(image, skip="sometimes")
+
+
+def _luminance(pixels):
+    return pixels @ np.array([0.299, 0.587, 0.114])
+
+
+# an opaque surface at about 200 HU: one or two samples make each pixel, so shading shows crisply
+SURFACE = sv.TransferFunction([(100, (0.6, 0.55, 0.45), 0.0), (300, (0.6, 0.55, 0.45), 1.0)], units="HU")
+
+
+def _close_up(mode, image=None, tf=SURFACE, **kwargs):
+    image = _sphere() if image is None else image
+    return _luminance(render(image, tf=tf, mode=mode, size=(128, 128), parallel_scale=14.0, **kwargs))
+
+
+def _disc(lum):
+    disc = lum > 5
+    return disc, ndimage.binary_erosion(disc, iterations=3)
+
+
+def _share_of_three_commonest_levels(lum, where) -> float:
+    counts = np.bincount(np.round(lum[where]).astype(int))
+    return np.sort(counts)[-3:].sum() / where.sum()
+
+
+def test_toon_quantises_light_into_bands():
+    phong, toon = _close_up("phong"), _close_up("toon", levels=3)
+    disc, core = _disc(phong)
+    assert _share_of_three_commonest_levels(toon, core) > 0.8  # three flat bands
+    assert _share_of_three_commonest_levels(phong, core) < 0.3  # smooth shading
+
+
+def test_cel_draws_dark_outlines_where_the_surface_turns_away():
+    toon, cel = _close_up("toon", levels=3), _close_up("cel", levels=3, outline_width=0.4, gradient_threshold=50.0)
+    disc, core = _disc(toon)
+    rim = disc & ~ndimage.binary_erosion(disc, iterations=5)
+    centre = ndimage.binary_erosion(disc, iterations=25)
+    assert cel[rim].mean() < 0.5 * toon[rim].mean()
+    assert abs(cel[centre].mean() - toon[centre].mean()) < 3
+
+
+def test_edge_enhancement_brightens_boundaries_only_above_the_threshold():
+    plain = _close_up("edge", edge_weight=0.0, edge_enhancement=0.0)
+    edged = _close_up("edge", edge_weight=1.0, gradient_threshold=50.0)
+    muted = _close_up("edge", edge_weight=1.0, gradient_threshold=5000.0)
+    disc, core = _disc(plain)
+    assert edged[core].mean() > plain[core].mean() + 30
+    assert abs(muted[core].mean() - plain[core].mean()) < 2
+
+
+def test_pbr_roughness_sharpens_the_highlight_and_metal_tints_it():
+    shiny, rough = _close_up("pbr", roughness=0.15), _close_up("pbr", roughness=1.0)
+    disc, core = _disc(rough)
+    assert shiny[core].max() > rough[core].max() + 30
+    assert (shiny[core] > 0.9 * shiny[core].max()).mean() < 0.5  # a highlight, not a flat disc
+    # a metal reflects with its own colour (F0 = albedo) and has no diffuse light: a brighter
+    # highlight, a darker body
+    metal, plastic = _close_up("pbr", roughness=0.5, metalness=1.0), _close_up("pbr", roughness=0.5, metalness=0.0)
+    assert metal[core].max() > plastic[core].max() + 10
+    assert np.median(metal[core]) < np.median(plastic[core]) - 10
+
+
+def _ray_values(image, size, parallel_scale, step_size=0.5):
+    """Sampled values along the reference rays: (steps, rows, columns), and the covered pixels."""
+    nx, ny, nz = image.dimensions
+    volume = np.asarray(image.active_scalars, dtype=np.float64).reshape(nz, ny, nx)
+    bounds = np.array(image.bounds).reshape(3, 2)
+    width, height = size
+    pixel = 2 * parallel_scale / height
+    xs = bounds[0].mean() + (np.arange(width) + 0.5 - width / 2) * pixel
+    zs = bounds[2].mean() + (height / 2 - (np.arange(height) + 0.5)) * pixel
+    z, x = np.meshgrid(zs, xs, indexing="ij")
+    origin, spacing = np.asarray(image.origin), np.asarray(image.spacing)
+    ys = np.arange(bounds[1, 0] + step_size, bounds[1, 1] + 1e-9, step_size * spacing.min())
+    values = [ndimage.map_coordinates(volume, np.stack([(z - origin[2]) / spacing[2],
+              np.full_like(x, (y - origin[1]) / spacing[1]), (x - origin[0]) / spacing[0]]), order=1, mode="nearest")
+              for y in ys]
+    inside = (x > bounds[0, 0] + pixel) & (x < bounds[0, 1] - pixel) & (z > bounds[2, 0] + pixel) & (z < bounds[2, 1] - pixel)
+    return np.stack(values), inside
+
+
+def test_projections_follow_their_definitions():
+    image = _blob()
+    ramp = sv.TransferFunction([(0, (0, 0, 0), 1.0), (1000, (1, 1, 1), 1.0)], units="HU")  # opaque: no blending
+    mip = _luminance(render(image, tf=ramp, mode="mip", skip="off", parallel_scale=25.0))
+    values, inside = _ray_values(image, (96, 96), 25.0)
+    expected = np.clip(values.max(axis=0), 0, 1000) / 1000 * 255
+    assert psnr(mip[inside], expected[inside]) >= 35.0
+    aip = _luminance(render(image, tf=ramp, mode="aip", skip="off", parallel_scale=25.0))
+    assert np.all(aip[inside] <= mip[inside] + 2) and aip[inside].mean() < 0.8 * mip[inside].mean()
+    bright = _luminance(render(image, tf=ramp, mode="aip", skip="off", parallel_scale=25.0, brightness=2.0))
+    assert bright[inside].mean() > 1.5 * aip[inside].mean()  # the grayscale enhancement of Fig. 6
+
+
+@pytest.mark.parametrize("mode", SHADED_MODES)
+@pytest.mark.parametrize("case", ["constant", "anisotropic", "tilted", "uint8", "float32", "one-slice"])
+def test_no_nan_or_black_speckles(mode, case):
+    """Flat regions (zero gradient) and odd geometry still give a clean, speckle-free picture."""
+    tf = BONE
+    if case == "constant":
+        image = _sphere()
+        image.point_data["HU"][:] = 700
+    elif case == "anisotropic":
+        image = _sphere(n=(80, 80, 14), spacing=(0.5, 0.5, 3.0), radius=15.0)
+    elif case == "tilted":
+        angle = np.radians(20)
+        image = _sphere(direction=np.array([[1, 0, 0], [0, np.cos(angle), 0], [0, np.sin(angle), 1.0]]))
+    elif case == "uint8":
+        image = _sphere(dtype=np.float32)
+        image.point_data["HU"] = sv.normalize(image.point_data["HU"])
+        tf = sv.TransferFunction([(0.3, (1, 1, 1), 0.0), (0.6, (1, 1, 1), 0.8)])
+    elif case == "float32":
+        image = _sphere(dtype=np.float32)
+    else:
+        image = pv.ImageData(dimensions=(40, 40, 1), spacing=(1, 1, 1))
+        image.point_data["HU"] = np.full(1600, 800, dtype=np.int16)
+    extent = np.ptp(np.array(image.bounds).reshape(3, 2), axis=1)
+    lum = _luminance(render(image, tf=tf, mode=mode, skip="auto", size=(96, 96), parallel_scale=0.6 * max(extent[0], extent[2], 1)))
+    assert np.isfinite(lum).all()
+    covered = lum > 0
+    if case == "one-slice":  # a slice seen edge-on from the front: a line at most
+        return
+    assert covered.mean() > 0.05
+    core = ndimage.binary_erosion(covered, iterations=3)
+    neighbourhood = ndimage.median_filter(lum, size=5)
+    speckles = core & (lum < 0.3 * neighbourhood)
+    assert speckles.sum() <= 2, f"{speckles.sum()} dark speckles"
+
+
+@pytest.mark.parametrize("lights", ["light kit", "headlight"])
+def test_modes_compile_under_both_lighting_setups(lights):
+    image = _sphere()
+    for mode in ALL_MODES:
+        plotter = pv.Plotter(off_screen=True, window_size=(64, 64), lighting="light kit" if lights == "light kit" else "none")
+        if lights == "headlight":
+            plotter.add_light(pv.Light(light_type="headlight"))
+        volume = sv.add_volume(plotter, image, tf=BONE, mode=mode)
+        pixels = plotter.screenshot(None, return_img=True)
+        plotter.close()
+        volume.check()
+        assert pixels.max() > 20, mode
+
+
+def test_render_png_writes_the_picture_atomically(tmp_path, small_phantom):
+    image, _ = small_phantom
+    target = tmp_path / "out.png"
+    pixels = sv.render_png(image, target, mode="toon", size=(80, 60), view="left", tf="ct-bone")
+    assert pixels.shape == (60, 80, 3) and target.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["out.png"]
+    read = pv.read(target)
+    assert read.dimensions[:2] == (80, 60)
+    with pytest.raises(sv.ParameterError, match="view must be one of"):
+        sv.render_png(image, tmp_path / "x.png", view="sideways")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_named_views_follow_the_patient_axes(small_phantom):
+    """The CT table lies posterior (+y in LPS): from the patient's left it is on the screen's right,
+    from the right on the left, and seen from the head (anterior up) at the bottom."""
+    image, _ = small_phantom
+    table = sv.TransferFunction([(250, (1, 1, 1), 0), (320, (1, 1, 1), 1.0), (620, (1, 1, 1), 1.0),
+                                 (650, (1, 1, 1), 0.0)], units="HU")
+
+    def centroid(view):
+        lum = _luminance(sv.render_png(image, None, mode="unshaded", tf=table, view=view, size=(120, 120)))
+        rows, columns = np.indices(lum.shape)
+        return (rows * lum).sum() / lum.sum() / 120, (columns * lum).sum() / lum.sum() / 120
+
+    assert centroid("left")[1] > 0.55 and centroid("right")[1] < 0.45
+    assert centroid("superior")[0] > 0.55 and centroid("inferior")[0] > 0.55
