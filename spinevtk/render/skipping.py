@@ -19,7 +19,7 @@ from scipy import ndimage
 
 __all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE"]
 
-BRICK = 8
+BRICK = 4  # measured: 4 leaps ~20% more than 8 at 40x512x512; a TF change costs 11 ms (2: 60 ms)
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
 # Texture values: 0 render; 1 skip without leaping; k >= 2 skip and leap up to k - 1 voxels.
 LEAP_GLSL = """
