@@ -11,8 +11,8 @@ from scipy import ndimage
 import spinevtk as sv
 from spinevtk.render import set_view
 
-SHADED_MODES = ["phong", "toon", "cel", "edge", "pbr"]
-ALL_MODES = SHADED_MODES + ["unshaded", "mip", "aip"]
+SHADED_MODES = ["phong", "toon", "cel", "edge", "pbr", "max_lighting", "red_blue"]
+ALL_MODES = SHADED_MODES + ["unshaded", "mip", "aip"]  # and spine_color, which needs a mask
 BONE = sv.TransferFunction([(100, (0.9, 0.8, 0.6), 0.0), (400, (1.0, 0.95, 0.85), 0.5), (1200, (1, 1, 1), 0.9)],
                            units="HU")
 
@@ -149,12 +149,12 @@ def test_unshaded_composite_matches_numpy_reference(volume, step_size):
     assert psnr(got[compared], expected[compared]) >= 35.0
 
 
-@pytest.mark.parametrize("mode", ALL_MODES)
+@pytest.mark.parametrize("mode", ALL_MODES + ["spine_color"])
 def test_skipping_is_exact_for_every_mode(small_phantom, mode):
-    image, _ = small_phantom
+    image, truth = small_phantom
     for tf in ("ct-bone", BONE):
-        off = render(image, tf=tf, mode=mode, skip="off")
-        auto = render(image, tf=tf, mode=mode, skip="auto")
+        off = render(image, tf=tf, mode=mode, skip="off", mask=truth)
+        auto = render(image, tf=tf, mode=mode, skip="auto", mask=truth)
         assert off.max() > 30
         assert np.abs(off - auto).max() <= 2
 
@@ -275,6 +275,36 @@ def test_pbr_roughness_sharpens_the_highlight_and_metal_tints_it():
     metal, plastic = _close_up("pbr", roughness=0.5, metalness=1.0), _close_up("pbr", roughness=0.5, metalness=0.0)
     assert metal[core].max() > plastic[core].max() + 10
     assert np.median(metal[core]) < np.median(plastic[core]) - 10
+
+
+def test_max_lighting_is_brighter_than_phong_everywhere_on_the_surface():
+    phong, bright = _close_up("phong"), _close_up("max_lighting")
+    disc, core = _disc(phong)
+    assert np.percentile(bright[core] - phong[core], 5) > 10
+
+
+def test_spine_color_paints_the_segmentation_and_fades_the_rest(small_phantom):
+    image, truth = small_phantom
+    painted = render(image, tf="ct-bone", mode="spine_color", mask=truth, size=(128, 128))
+    plain = render(image, tf="ct-bone", mode="spine_color", mask=truth, highlight=0.0, context_opacity=1.0,
+                   size=(128, 128))
+    warm = (painted[..., 0] - painted[..., 2] > 60) & (painted[..., 0] > 120)
+    assert warm.sum() > 100  # the vertebrae in orange
+    assert ((plain[..., 0] - plain[..., 2] > 60) & (plain[..., 0] > 120)).sum() < warm.sum() / 4
+    context = (plain.max(-1) > 20) & ~ndimage.binary_dilation(warm, iterations=2)
+    assert painted[context].mean() < 0.7 * plain[context].mean()  # context faded
+    with pytest.raises(sv.ParameterError, match="spine_color.*pass mask="):
+        sv.SpineVolume(image, mode="spine_color")
+
+
+def test_red_blue_separates_low_and_high_densities():
+    """A sphere that never exceeds 250 HU is all blue side of 400; one seen where it passes 800 HU, red."""
+    dense = sv.TransferFunction([(700, (0.6, 0.55, 0.45), 0.0), (900, (0.6, 0.55, 0.45), 1.0)], units="HU")
+    low = render(_sphere(inside=250.0), tf=SURFACE, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0)
+    high = render(_sphere(inside=1000.0), tf=dense, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0)
+    lit_low, lit_high = low.max(-1) > 20, high.max(-1) > 20
+    assert low[lit_low][:, 2].mean() > 2 * low[lit_low][:, 0].mean()  # blue
+    assert high[lit_high][:, 0].mean() > 2 * high[lit_high][:, 2].mean()  # red
 
 
 def _ray_values(image, size, parallel_scale, step_size=0.5):

@@ -14,6 +14,8 @@ from .skipping import LEAP_GLSL
 DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
 
 STYLE_GLSL = """
+float g_spinevtkInMask = 0.0;
+
 vec3 spinevtk_hue_rotate(vec3 rgb, float turns)
 {
   float angle = 6.2831853 * turns;
@@ -80,6 +82,7 @@ MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
 
 
 def replacements(mode: Mode, leaping: bool) -> list[tuple[str, bool, str, bool]]:
+    """``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask)."""
     """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``."""
     declarations = STYLE_GLSL
     if mode.shade is not None:

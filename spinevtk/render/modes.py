@@ -6,7 +6,7 @@ A mode is a :class:`Mode`; packages register theirs under the entry-point group
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib.metadata import entry_points
 
 from ..errors import ParameterError
@@ -89,7 +89,9 @@ class Mode:
     blend: str = "composite"
     vtk_shading: bool = True
     skip_rule: str = "opacity"
-    exit_code: str = field(default="", repr=False)  # GLSL appended after the ray loop (projections)
+    uses_mask: bool = False
+    """The shade function reads ``g_spinevtkInMask`` (1.0 inside the segmentation, else 0.0);
+    the volume then needs ``mask=``."""
 
 
 COMMON_PARAMETERS = (

@@ -17,15 +17,18 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE"]
+__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE"]
 
 BRICK = 4  # measured: 4 leaps ~20% more than 8 at 40x512x512; a TF change costs 11 ms (2: 60 ms)
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
-# Texture values: 0 render; 1 skip without leaping; k >= 2 skip and leap up to k - 1 voxels.
+IN_MASK_VALUE = 255  # "render, and the sample lies in the segmentation" (for modes that colour it)
+# Texture values: 0 render; 1 skip without leaping; 2..254 skip and leap up to value - 1 voxels;
+# 255 render, inside the mask.
 LEAP_GLSL = """
   {
     float l_code = texture3D(in_mask, g_dataPos).r * 255.0;
-    if (l_code >= 0.5)
+    g_spinevtkInMask = l_code > 254.5 ? 1.0 : 0.0;
+    if (l_code >= 0.5 && l_code < 254.5)
     {
       g_skip = true;
       vec3 l_voxelsPerStep = abs(g_dirStep * u_volumeDimensions);
@@ -64,16 +67,19 @@ class BrickRanges:
             occupied |= (self.maximum >= low) & (self.minimum <= high)
         return occupied
 
-    def leap_map(self, occupied: np.ndarray, keep=None) -> np.ndarray:
+    def leap_map(self, occupied: np.ndarray, keep=None, mark=None) -> np.ndarray:
         """uint8 texture codes per voxel (see LEAP_GLSL) for the given occupied bricks.
 
         Parameters
         ----------
         occupied : bool array over the brick grid
+            Pass all True to skip nothing (only ``keep`` and ``mark`` then matter).
         keep : bool array of the volume's shape, optional
             A segmentation: voxels outside it are skipped (code >= 1) even inside occupied bricks.
+        mark : bool array of the volume's shape, optional
+            A segmentation to tell the shader about: rendered voxels inside it get IN_MASK_VALUE.
         """
-        if occupied.all() and keep is None:
+        if occupied.all() and keep is None and mark is None:
             return np.zeros(self.shape, dtype=np.uint8)
         if not occupied.any():
             bricks = np.full(occupied.shape, 255, dtype=np.int32)
@@ -81,7 +87,7 @@ class BrickRanges:
             bricks = ndimage.distance_transform_cdt(~occupied, metric="chessboard").astype(np.int32)
         # A voxel in a brick at chessboard distance D >= 2 is at least (D - 1) * BRICK voxels (per
         # axis) from any occupied brick; one voxel more is kept for the nearest-voxel lookup.
-        leap = np.clip((bricks - 1) * self.brick - 1, 0, 254)
+        leap = np.clip((bricks - 1) * self.brick - 1, 0, IN_MASK_VALUE - 2)
         codes = np.where(leap >= 1, leap + 1, 0).astype(np.uint8)
         nz, ny, nx = self.shape
         full = np.repeat(np.repeat(np.repeat(codes, self.brick, 0)[:nz], self.brick, 1)[:, :ny], self.brick, 2)[
@@ -90,6 +96,8 @@ class BrickRanges:
         full = np.ascontiguousarray(full)
         if keep is not None:
             np.maximum(full, np.where(keep, 0, MASK_SKIP_VALUE).astype(np.uint8), out=full)
+        if mark is not None:
+            full[(full == 0) & mark] = IN_MASK_VALUE
         return full
 
 

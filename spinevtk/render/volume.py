@@ -161,8 +161,9 @@ class SpineVolume:
         self.property.SetShade(bool(mode.vtk_shading))
         shader = self.actor.GetShaderProperty()
         shader.ClearAllFragmentShaderReplacements()
-        leaping = self._skip in ("auto", "mask") and mode.skip_rule != "none"
-        for replacement in glsl.replacements(mode, leaping):
+        if mode.uses_mask and self._mask is None:
+            raise ParameterError(f"mode {mode.name!r} colours the segmentation: pass mask=")
+        for replacement in glsl.replacements(mode, self._uses_code_texture(mode)):
             shader.AddFragmentShaderReplacement(*replacement)
         uniforms = shader.GetFragmentCustomUniforms()
         uniforms.RemoveAllUniforms()
@@ -199,14 +200,21 @@ class SpineVolume:
             tf = tf.with_opacity_below(low + threshold * (high - low))
         return tf
 
+    def _uses_code_texture(self, mode: Mode) -> bool:
+        return (self._skip in ("auto", "mask") and mode.skip_rule != "none") or mode.uses_mask
+
     def _update_leap_map(self, tf: TransferFunction) -> None:
-        leaping = self._skip in ("auto", "mask") and self._mode.skip_rule != "none"
-        if not leaping:
+        mode = self._mode
+        if not self._uses_code_texture(mode):
             self.mapper.SetMaskInput(None)
             self._leap_image = None
             return
-        occupied = self._bricks.occupied(tf.visible_ranges(self.scalar_range), self._mode.skip_rule)
-        codes = self._bricks.leap_map(occupied, keep=self._mask if self._skip == "mask" else None)
+        if self._skip in ("auto", "mask") and mode.skip_rule != "none":
+            occupied = self._bricks.occupied(tf.visible_ranges(self.scalar_range), mode.skip_rule)
+        else:
+            occupied = np.ones(self._bricks.minimum.shape, dtype=bool)
+        codes = self._bricks.leap_map(occupied, keep=self._mask if self._skip == "mask" else None,
+                                      mark=self._mask if mode.uses_mask else None)
         if self._leap_image is None:
             self._leap_image = pv.ImageData(
                 dimensions=self.image.dimensions, spacing=self.image.spacing, origin=self.image.origin,
