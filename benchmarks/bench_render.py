@@ -41,6 +41,7 @@ class Bench:
     def __init__(self, image, window, frames):
         self.image, self.window, self.frames = image, window, frames
         self.step_mm = 0.5 * min(image.spacing)
+        self.mask = sv.segment_spine(image).mask  # for the modes that colour the segmentation
 
     def _plotter(self):
         plotter = pv.Plotter(off_screen=True, window_size=(self.window, self.window))
@@ -84,7 +85,7 @@ class Bench:
         return self._time(self._plotter(), actor)
 
     def spinevtk(self, mode="phong", skip="auto", **params):
-        volume = sv.SpineVolume(self.image, tf="ct-bone", mode=mode, skip=skip, **params)
+        volume = sv.SpineVolume(self.image, tf="ct-bone", mode=mode, skip=skip, mask=self.mask, **params)
         result = self._time(self._plotter(), volume.actor)
         volume.check()
         return result
@@ -96,10 +97,11 @@ def psnr(a, b) -> float:
 
 
 def peak_memory(args) -> dict:
+    """Load, segment and render one frame in a fresh process that imports only spinevtk."""
+    load = (f"sv.read_dicom({args.dicom!r}, progress=False)" if args.dicom else
+            f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]")
     code = f"""
-import json, sys, warnings
-sys.path.insert(0, {str(Path(__file__).parent)!r})
-import bench_render as b
+import json, warnings
 from pathlib import Path
 def hwm():
     for line in Path("/proc/self/status").read_text().splitlines():
@@ -107,9 +109,8 @@ def hwm():
             return int(line.split()[1]) / 1024
 import spinevtk as sv, pyvista as pv
 base = hwm()
-class A: pass
-a = A(); a.dicom = {args.dicom!r}; a.size = {args.size!r}
-image, _ = b._image(a)
+warnings.simplefilter("ignore")
+image = {load}
 seg = sv.segment_spine(image)
 volume = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="auto")
 plotter = pv.Plotter(off_screen=True, window_size=({args.window}, {args.window}))

@@ -49,9 +49,13 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
     info.set_defaults(run=_info)
 
-    demo = commands.add_parser("demo", help="write the built-in phantom as DICOM, read it back, print the table")
+    demo = commands.add_parser(
+        "demo", help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG"
+    )
     demo.add_argument("--size", default="40x512x512", help="slices x rows x columns (default 40x512x512)")
     demo.add_argument("--out", help="folder for the DICOM files (default: a temporary folder, removed)")
+    demo.add_argument("--png", default="spinevtk-demo.png", help="picture to write (default spinevtk-demo.png)")
+    demo.add_argument("--mode", default="spine_color", help="rendering mode (default spine_color)")
     demo.set_defaults(run=_demo)
     return parser
 
@@ -74,10 +78,13 @@ def _info(args) -> int:
 def _demo(args) -> int:
     from .data import spine_phantom, write_dicom_series
     from .io import list_series, read_dicom
+    from .render import render_png
+    from .segment import dice, segment_spine
 
     shape = _parse_size(args.size)
     started = time.perf_counter()
-    image, truth = spine_phantom(shape=shape, seed=0)
+    # an adult's 384 mm field whatever the size, so that the anatomy keeps its size in mm
+    image, truth = spine_phantom(shape=shape, seed=0, spacing=(384.0 / shape[2], 384.0 / shape[1], 3.0))
     print(f"phantom {shape[0]}x{shape[1]}x{shape[2]} built in {time.perf_counter() - started:.2f} s")
     with tempfile.TemporaryDirectory(prefix="spinevtk-demo-") as scratch:
         folder = args.out or scratch
@@ -93,6 +100,14 @@ def _demo(args) -> int:
         error = np.abs(np.asarray(loaded.active_scalars, dtype=np.int32) - original).max()
         offset = np.abs(np.subtract(loaded.origin, image.origin)).max()
         print(f"largest HU difference to the phantom: {error}; origin offset: {offset:.3g} mm")
+    started = time.perf_counter()
+    segmentation = segment_spine(loaded)
+    print(f"\nspine segmented in {time.perf_counter() - started:.3f} s: {segmentation.voxels} voxels, "
+          f"Dice {dice(segmentation.mask, truth):.3f} against the phantom's truth")
+    started = time.perf_counter()
+    render_png(loaded, args.png, mode=args.mode, tf="ct-bone", mask=segmentation.mask, view="anterior",
+               size=(800, 800), zoom=1.6)
+    print(f"rendered {args.png} ({args.mode}, anterior view) in {time.perf_counter() - started:.2f} s")
     return 0
 
 

@@ -15,10 +15,15 @@ def test_info_prints_the_series_table(tmp_path, small_phantom, capsys):
     assert "dimensions (96, 96, 12)" in out and "spacing    (1.5, 1.5, 3.0) mm" in out
 
 
-def test_demo_reads_back_the_phantom_exactly(capsys):
-    assert main(["demo", "--size", "6x64x64"]) == 0
+def test_demo_reads_back_segments_and_renders_the_phantom(tmp_path, capsys):
+    picture = tmp_path / "demo.png"
+    assert main(["demo", "--size", "12x96x96", "--png", str(picture)]) == 0
     out = capsys.readouterr().out
     assert "largest HU difference to the phantom: 0; origin offset: 0 mm" in out
+    assert "Dice 0.9" in out
+    import pyvista as pv
+
+    assert pv.read(picture).dimensions[:2] == (800, 800)
 
 
 def test_bad_input_is_one_line_and_status_2(tmp_path, capsys):

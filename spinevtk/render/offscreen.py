@@ -80,15 +80,16 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
 
 
 def _write_png(path, pixels: np.ndarray) -> None:
-    import vtk
-    from vtk.util.numpy_support import numpy_to_vtk
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from vtkmodules.vtkIOImage import vtkPNGWriter
 
     height, width = pixels.shape[:2]
-    data = vtk.vtkImageData()
+    data = vtkImageData()
     data.SetDimensions(width, height, 1)
     flat = np.ascontiguousarray(pixels[::-1]).reshape(-1, pixels.shape[2])
     data.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
-    writer = vtk.vtkPNGWriter()
+    writer = vtkPNGWriter()
     writer.SetFileName(str(path))
     writer.SetInputData(data)
     writer.Write()

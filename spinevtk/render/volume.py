@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pyvista as pv
-import vtk
+from vtkmodules.util.misc import calldata_type
+from vtkmodules.vtkCommonCore import VTK_STRING, vtkCommand
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPiecewiseFunction
+from vtkmodules.vtkRenderingCore import vtkColorTransferFunction, vtkVolume, vtkVolumeProperty
+from vtkmodules.vtkRenderingVolumeOpenGL2 import vtkOpenGLGPUVolumeRayCastMapper
 
 from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
@@ -43,10 +47,10 @@ class SpineVolume:
 
     Attributes
     ----------
-    actor : vtk.vtkVolume
+    actor : vtkVolume
         Add it to a renderer: ``renderer.AddVolume(vol.actor)``.
-    mapper : vtk.vtkOpenGLGPUVolumeRayCastMapper
-    property : vtk.vtkVolumeProperty
+    mapper : vtkOpenGLGPUVolumeRayCastMapper
+    property : vtkVolumeProperty
 
     Examples
     --------
@@ -57,7 +61,7 @@ class SpineVolume:
 
     def __init__(self, image: pv.ImageData, tf="spine", mode: str = "phong", mask=None, skip: str = "auto",
                  **params):
-        if not isinstance(image, vtk.vtkImageData) or image.GetPointData().GetScalars() is None:
+        if not isinstance(image, vtkImageData) or image.GetPointData().GetScalars() is None:
             raise ParameterError("image must be a pyvista.ImageData with active point scalars")
         self.image = image if isinstance(image, pv.ImageData) else pv.wrap(image)
         values = np.asarray(self.image.active_scalars)
@@ -75,20 +79,20 @@ class SpineVolume:
         self._bricks = BrickRanges(values.reshape(nz, ny, nx))
         self._mask = None if mask is None else _mask_array(mask, self.image.dimensions)
 
-        self.mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper()
+        self.mapper = vtkOpenGLGPUVolumeRayCastMapper()
         self.mapper.SetInputData(self.image)
         self.mapper.AutoAdjustSampleDistancesOff()
-        self.property = vtk.vtkVolumeProperty()
+        self.property = vtkVolumeProperty()
         self.property.SetInterpolationTypeToLinear()
-        self._color_function = vtk.vtkColorTransferFunction()
-        self._opacity_function = vtk.vtkPiecewiseFunction()
+        self._color_function = vtkColorTransferFunction()
+        self._opacity_function = vtkPiecewiseFunction()
         self.property.SetColor(self._color_function)
         self.property.SetScalarOpacity(self._opacity_function)
-        self.actor = vtk.vtkVolume()
+        self.actor = vtkVolume()
         self.actor.SetMapper(self.mapper)
         self.actor.SetProperty(self.property)
         self.errors: list[str] = []  # what VTK reported while rendering (shader compile errors)
-        self.mapper.AddObserver(vtk.vtkCommand.ErrorEvent, _error_recorder(self.errors))
+        self.mapper.AddObserver(vtkCommand.ErrorEvent, _error_recorder(self.errors))
         self._leap_image = None
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
         self._mode: Mode | None = None
@@ -238,7 +242,7 @@ def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolum
 
 
 def _error_recorder(errors: list):
-    @vtk.calldata_type(vtk.VTK_STRING)
+    @calldata_type(VTK_STRING)
     def record(caller, event, message):
         errors.append(message)
 
@@ -247,7 +251,7 @@ def _error_recorder(errors: list):
 
 def _mask_array(mask, dimensions) -> np.ndarray:
     nx, ny, nz = dimensions
-    if isinstance(mask, vtk.vtkImageData):
+    if isinstance(mask, vtkImageData):
         mask = pv.wrap(mask)
         if tuple(mask.dimensions) != tuple(dimensions):
             raise ParameterError(f"mask has dimensions {mask.dimensions}, the image {tuple(dimensions)}")
