@@ -586,18 +586,9 @@ def _finite(chunk):
 
 def _paper_threshold(values, inside, log):
     """(predicate on a slab, Threshold, None) or (None, Threshold, why the mask is empty)."""
-    if values.dtype in _SMALL_INTS:
-        hist = _small_int_histogram(values, inside)
-        used = np.flatnonzero(hist.counts)
-        low, high = float(hist.levels[used[0]]), float(hist.levels[used[-1]])
-    else:
-        low, high, bad = _finite_range(values, inside)
-        if bad:
-            _warn(log, f"{bad} NaN/inf voxels are left out of the histogram and the threshold")
-        if low is None:
-            return None, _nan_threshold(), "no finite voxel; the mask is empty"
-    if high <= low:
-        return None, _nan_threshold(), _constant_message(low)
+    hist, low, high, empty = _value_range(values, inside, log)
+    if empty:
+        return None, _nan_threshold(), empty
     if values.dtype in _SMALL_INTS:
         table = normalize(hist.levels.astype(values.dtype), vmin=low, vmax=high)
         norm = np.bincount(table, weights=hist.counts, minlength=256).astype(np.int64)
@@ -614,6 +605,24 @@ def _paper_threshold(values, inside, log):
             Threshold(level, float(tau)), None)
 
 
+def _value_range(values, inside, log):
+    """(histogram for small integer types or None, low, high, why the mask must be empty or None)."""
+    hist = None
+    if values.dtype in _SMALL_INTS:
+        hist = _small_int_histogram(values, inside)
+        used = np.flatnonzero(hist.counts)
+        low, high = float(hist.levels[used[0]]), float(hist.levels[used[-1]])
+    else:
+        low, high, bad = _finite_range(values, inside)
+        if bad:
+            _warn(log, f"{bad} NaN/inf voxels are left out of the histogram and the threshold")
+        if low is None:
+            return None, None, None, "no finite voxel; the mask is empty"
+    if high <= low:
+        return hist, low, high, _constant_message(low)
+    return hist, low, high, None
+
+
 def _nan_threshold():
     return Threshold(float("nan"), float("nan"))
 
@@ -625,19 +634,9 @@ def _constant_message(value):
 def _bone_levels(values, inside, opts, log):
     """((floor, dense, vmin, vmax) in HU, why the mask is empty or None)."""
     floor = BONE_FLOOR_HU if opts.threshold is None else opts.threshold[0]
-    if values.dtype in _SMALL_INTS:
-        hist = _small_int_histogram(values, inside)
-        used = np.flatnonzero(hist.counts)
-        low, high = float(hist.levels[used[0]]), float(hist.levels[used[-1]])
-    else:
-        low, high, bad = _finite_range(values, inside)
-        if bad:
-            _warn(log, f"{bad} NaN/inf voxels are left out of the histogram and the threshold")
-        if low is None:
-            return None, "no finite voxel; the mask is empty"
-        hist = None
-    if high <= low:
-        return None, _constant_message(low)
+    hist, low, high, empty = _value_range(values, inside, log)
+    if empty:
+        return None, empty
     if high < floor:
         return (floor, max(floor, opts.threshold[1] if opts.threshold else floor), low, high), \
             f"no voxel reaches the bone floor of {floor:g} HU; the mask is empty"
