@@ -49,6 +49,17 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
     info.set_defaults(run=_info)
 
+    bench = commands.add_parser("bench", help="benchmark every stage beside its peers; write a report")
+    bench.add_argument("path", nargs="?", help="a DICOM folder (default: the phantom at --size)")
+    bench.add_argument("--size", default="40x512x512", help="phantom slices x rows x columns (default 40x512x512)")
+    bench.add_argument("--out", default="report", help="folder of report.md, figures.json and plots (default report/)")
+    bench.add_argument("--frames", type=int, default=5, help="frames per render median (default 5)")
+    bench.add_argument("--window", type=int, default=512, help="render window in pixels (default 512)")
+    bench.add_argument("--quick", action="store_true", help="fewer runs, no step/sample-distance grid")
+    bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    bench.add_argument("--readme", help="also put the report into this README between <!-- bench:start/end -->")
+    bench.set_defaults(run=_bench)
+
     demo = commands.add_parser(
         "demo", help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG"
     )
@@ -109,6 +120,38 @@ def _demo(args) -> int:
                size=(800, 800), zoom=1.6)
     print(f"rendered {args.png} ({args.mode}, anterior view) in {time.perf_counter() - started:.2f} s")
     return 0
+
+
+def _bench(args) -> int:
+    from pathlib import Path
+
+    from .bench.report import run
+
+    started = time.perf_counter()
+    figures = run(args.path, _parse_size(args.size), args.out, args.frames, args.window, args.quick,
+                  progress=False if args.quiet else None)
+    table = figures["table_i"]
+    print(f"wrote {Path(args.out) / 'report.md'} in {time.perf_counter() - started:.0f} s: load {table['load_s']:.3f} s, "
+          f"paper segmentation {table['segmentation_s']:.3f} s, Phong {table['fps']:.2f} fps")
+    if args.readme:
+        _update_readme(Path(args.readme), Path(args.out))
+        print(f"updated {args.readme}")
+    return 0
+
+
+def _update_readme(readme, out) -> None:
+    from ._files import atomic_path
+
+    start, end = "<!-- bench:start -->", "<!-- bench:end -->"
+    text = readme.read_text()
+    if start not in text or end not in text:
+        raise SpinevtkError(f"{readme}: no {start} ... {end} section to replace")
+    body = (out / "report.md").read_text().split("\n", 1)[1]  # without its title
+    body = body.replace("](", f"]({out.as_posix()}/").replace("## ", "### ")
+    before, rest = text.split(start, 1)
+    after = rest.split(end, 1)[1]
+    with atomic_path(readme) as tmp:
+        open(tmp, "w").write(f"{before}{start}\n{body.strip()}\n{end}{after}")
 
 
 def describe_image(image) -> str:

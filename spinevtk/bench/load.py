@@ -1,0 +1,173 @@
+"""Load benchmark: spinevtk.read_dicom beside SimpleITK and a plain pydicom loop.
+
+Times are medians of interleaved runs in this one process (warm file cache); peak memory is
+measured in a fresh process per reader, as the rise of the peak RSS over the RSS after imports.
+
+    python benchmarks/bench_load.py [FOLDER] [--runs 7]
+
+FOLDER defaults to ../shared/data/dicom/philips_exam/S2020 (140 x 512 x 512).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+# the real 140-slice series beside a source checkout (../shared), if there
+DEFAULT = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "dicom" / "philips_exam" / "S2020"
+
+
+def read_spinevtk(folder):
+    import spinevtk as sv
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        image = sv.read_dicom(folder, progress=False)
+    nx, ny, nz = image.dimensions
+    return np.asarray(image.active_scalars).reshape(nz, ny, nx)
+
+
+def read_simpleitk(folder):
+    import SimpleITK as sitk
+
+    reader = sitk.ImageSeriesReader()
+    reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder)))
+    image = reader.Execute()
+    return _Kept(sitk.GetArrayViewFromImage(image), image)
+
+
+class _Kept(np.ndarray):
+    """A view that keeps the object owning its memory alive (SimpleITK's array views do not)."""
+
+    def __new__(cls, view, owner):
+        kept = view.view(cls)
+        kept.owner = owner
+        return kept
+
+
+def read_pydicom_loop(folder):
+    import pydicom
+
+    slices = []
+    for path in sorted(Path(folder).iterdir()):
+        try:
+            ds = pydicom.dcmread(path)
+        except pydicom.errors.InvalidDicomError:
+            continue
+        if "PixelData" not in ds:
+            continue
+        hu = ds.pixel_array.astype(np.int16) * int(ds.RescaleSlope) + int(ds.RescaleIntercept)
+        slices.append((float(ds.ImagePositionPatient[2]), hu))
+    slices.sort(key=lambda item: item[0])
+    return np.stack([hu for _, hu in slices])
+
+
+READERS = {"spinevtk.read_dicom": read_spinevtk, "SimpleITK ImageSeriesReader": read_simpleitk,
+           "plain pydicom loop": read_pydicom_loop}
+
+
+def high_water_mb() -> float:
+    """Peak resident memory of this process so far (VmHWM; ru_maxrss can carry the parent's)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def peak_memory(name: str, folder) -> dict:
+    """Run one reader in a fresh interpreter; return its baseline and peak RSS in MB."""
+    code = (
+        "import json\n"
+        "import spinevtk.bench.load as b\n"
+        "import spinevtk, pydicom\n"
+        "try:\n    import SimpleITK  # the same libraries loaded for every reader: a common baseline\n"
+        "except ImportError:\n    pass\n"
+        "base = b.high_water_mb()\n"
+        "v = b.READERS[%r](%r)\n"
+        "peak = b.high_water_mb()\n"
+        "print(json.dumps({'baseline_mb': base, 'peak_mb': peak, 'volume_mb': v.nbytes / 2**20}))"
+    ) % (name, str(folder))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure(folder, runs: int = 7, readers=None) -> dict:
+    """Median times (interleaved runs, warm cache), peak memory and HU agreement per reader."""
+    readers = {name: READERS[name] for name in (readers or READERS) if _available(name)}
+    volumes = {name: np.array(reader(folder)) for name, reader in readers.items()}  # warm-up, copies
+    times: dict[str, list[float]] = {name: [] for name in readers}
+    for _ in range(runs):
+        for name, reader in readers.items():
+            started = time.perf_counter()
+            reader(folder)
+            times[name].append(time.perf_counter() - started)
+    peer = "SimpleITK ImageSeriesReader" if "SimpleITK ImageSeriesReader" in readers else "spinevtk.read_dicom"
+    reference, peer_median = volumes[peer], statistics.median(times[peer])
+    figures = {"folder": str(folder), "shape": list(reference.shape), "runs": runs, "reference": peer, "readers": {}}
+    for name in readers:
+        median = statistics.median(times[name])
+        memory = peak_memory(name, folder)
+        figures["readers"][name] = {
+            "median_s": median, "ratio_to_reference": median / peer_median, **memory,
+            "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
+            "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"],
+            "max_hu_difference": int(np.abs(volumes[name].astype(np.int64) - reference).max()),
+        }
+    return figures
+
+
+def table(figures: dict) -> str:
+    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'peak MB':>8s} "
+             f"{'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
+    for name, f in figures["readers"].items():
+        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {f['peak_mb']:8.0f} "
+                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {f['max_hu_difference']:13d}")
+    return "\n".join(lines)
+
+
+def _available(name: str) -> bool:
+    if name.startswith("SimpleITK"):
+        try:
+            import SimpleITK  # noqa: F401
+        except ImportError:
+            return False
+    return True
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", nargs="?", default=str(DEFAULT))
+    parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    folder = Path(args.folder)
+    if not folder.exists():
+        print(f"bench_load: {folder} does not exist", file=sys.stderr)
+        return 2
+    figures = measure(folder, args.runs)
+    print(f"load benchmark: {folder} {tuple(figures['shape'])}, {args.runs} runs, "
+          f"{platform.processor() or platform.machine()}, {_cores()} cores, Python {platform.python_version()}")
+    print(table(figures))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2))
+    return 0
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""Render benchmark: spinevtk beside VTK's stock GPU and fixed-point CPU mappers, modes, speed vs error.
+
+    python benchmarks/bench_render.py [--dicom FOLDER] [--size 40x512x512] [--window 512] [--frames 5]
+
+Every renderer draws the same image, transfer function ("ct-bone"), view and sample distance.
+Frame times are medians over ``--frames`` renders with the camera turning 2 degrees between
+frames; PSNR is against the stock GPU mapper (peers) or a fine-step reference (speed vs error).
+Peak memory is measured in a fresh process: load, segment and render one frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pyvista as pv
+import vtk
+
+import spinevtk as sv
+from spinevtk.render import set_view
+
+
+def _image(args):
+    if args.dicom:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return sv.read_dicom(args.dicom, progress=False), Path(args.dicom).name
+    shape = tuple(int(v) for v in args.size.split("x"))
+    return sv.data.spine_phantom(shape=shape, seed=0)[0], f"phantom {args.size}"
+
+
+class Bench:
+    def __init__(self, image, window, frames):
+        self.image, self.window, self.frames = image, window, frames
+        self.step_mm = 0.5 * min(image.spacing)
+        self.mask = sv.segment_spine(image).mask  # for the modes that colour the segmentation
+
+    def _plotter(self):
+        plotter = pv.Plotter(off_screen=True, window_size=(self.window, self.window))
+        plotter.set_background("black")
+        return plotter
+
+    def _time(self, plotter, actor) -> tuple[float, np.ndarray]:
+        plotter.renderer.AddVolume(actor)
+        set_view(plotter.renderer, actor.GetBounds(), "anterior")
+        plotter.camera_set = True
+        started = time.perf_counter()
+        first = plotter.screenshot(None, return_img=True).astype(float)
+        self.first_frame_s = time.perf_counter() - started  # upload, shader build and one frame
+        camera = plotter.renderer.GetActiveCamera()
+        camera.Azimuth(2.0)
+        plotter.ren_win.Render()  # reduced image sample distances build their shader variant here
+        times = []
+        for _ in range(self.frames):
+            camera.Azimuth(2.0)
+            started = time.perf_counter()
+            plotter.ren_win.Render()
+            times.append(time.perf_counter() - started)
+        plotter.close()
+        return statistics.median(times), first
+
+    def stock(self, kind: str):
+        tf = sv.TransferFunction.preset("ct-bone")
+        colour, opacity = tf.to_vtk()
+        prop = vtk.vtkVolumeProperty()
+        prop.SetColor(colour)
+        prop.SetScalarOpacity(opacity)
+        prop.SetInterpolationTypeToLinear()
+        prop.ShadeOn()
+        prop.SetAmbient(0.2), prop.SetDiffuse(0.8), prop.SetSpecular(0.3), prop.SetSpecularPower(20)
+        prop.SetScalarOpacityUnitDistance(min(self.image.spacing))
+        mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper() if kind == "gpu" else vtk.vtkFixedPointVolumeRayCastMapper()
+        mapper.SetInputData(self.image)
+        mapper.AutoAdjustSampleDistancesOff()
+        mapper.SetSampleDistance(self.step_mm)
+        if kind != "gpu":
+            mapper.SetImageSampleDistance(1.0)
+        actor = vtk.vtkVolume()
+        actor.SetMapper(mapper)
+        actor.SetProperty(prop)
+        return self._time(self._plotter(), actor)
+
+    def spinevtk(self, mode="phong", skip="auto", **params):
+        volume = sv.SpineVolume(self.image, tf="ct-bone", mode=mode, skip=skip, mask=self.mask, **params)
+        result = self._time(self._plotter(), volume.actor)
+        volume.check()
+        return result
+
+
+def psnr(a, b) -> float:
+    mse = float(np.mean((a - b) ** 2))
+    return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
+
+
+def peak_memory(args) -> dict:
+    """Load, segment and render one frame in a fresh process that imports only spinevtk."""
+    load = (f"sv.read_dicom({args.dicom!r}, progress=False)" if args.dicom else
+            f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]")
+    code = f"""
+import json, warnings
+from pathlib import Path
+def hwm():
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+import spinevtk as sv, pyvista as pv
+base = hwm()
+warnings.simplefilter("ignore")
+image = {load}
+seg = sv.segment_spine(image)
+volume = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="auto")
+plotter = pv.Plotter(off_screen=True, window_size=({args.window}, {args.window}))
+plotter.renderer.AddVolume(volume.actor)
+plotter.screenshot(None, return_img=True)
+print(json.dumps({{"baseline_mb": base, "peak_mb": hwm()}}))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def gl_renderer() -> str:
+    window = vtk.vtkRenderWindow()
+    window.SetOffScreenRendering(1)
+    window.Render()
+    info = window.ReportCapabilities()
+    window.Finalize()
+    for line in info.splitlines():
+        if "renderer string" in line.lower():
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
+def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = False, memory_args=None,
+            progress=None) -> dict:
+    """Every render figure: peers, modes (still and interactive), speed against error, memory."""
+    from .._progress import progress_bar
+
+    bench = Bench(image, window, frames)
+    figures: dict = {"data": name, "dimensions": list(image.dimensions), "window": window, "frames": frames,
+                     "step_mm": bench.step_mm, "gl_renderer": gl_renderer()}
+    stock_s, stock_px = bench.stock("gpu")
+    fixed_s, fixed_px = bench.stock("cpu")
+    off_s, off_px = bench.spinevtk(skip="off")
+    auto_s, auto_px = bench.spinevtk(skip="auto")
+    figures["first_frame_s"] = bench.first_frame_s
+    figures["peers"] = {}
+    for label, seconds, pixels in (("VTK GPU mapper (stock)", stock_s, stock_px),
+                                   ("VTK fixed-point CPU mapper", fixed_s, fixed_px),
+                                   ("spinevtk phong, skip=off", off_s, off_px),
+                                   ("spinevtk phong, skip=auto", auto_s, auto_px)):
+        figures["peers"][label] = {"frame_s": seconds, "fps": 1 / seconds, "speedup_vs_stock": stock_s / seconds,
+                                   "speedup_vs_fixed_point": fixed_s / seconds,
+                                   "psnr_vs_stock_db": psnr(pixels, stock_px)}
+    figures["modes"] = {}
+    for mode in progress_bar(sv.modes(), "render modes", progress):
+        still, _ = bench.spinevtk(mode=mode)
+        moving, _ = bench.spinevtk(mode=mode, step_size=1.0, image_sample_distance=2.0)
+        figures["modes"][mode] = {"frame_s": still, "ratio_to_phong": still / auto_s, "fps": 1 / still,
+                                  "interactive_fps": 1 / moving}
+    if not quick:
+        reference_s, reference = bench.spinevtk(step_size=0.25, image_sample_distance=1.0)
+        figures["speed_vs_error"] = []
+        grid = [(step, distance) for step in (0.25, 0.5, 1.0, 2.0) for distance in (1.0, 2.0, 4.0)]
+        for step, distance in progress_bar(grid, "step x image sample distance", progress):
+            seconds, pixels = bench.spinevtk(step_size=step, image_sample_distance=distance)
+            figures["speed_vs_error"].append({"step_voxels": step, "image_sample_distance": distance,
+                                              "frame_s": seconds, "fps": 1 / seconds,
+                                              "psnr_db": psnr(pixels, reference)})
+    if memory_args is not None:
+        figures["memory"] = peak_memory(memory_args)
+    return figures
+
+
+def tables(figures: dict) -> str:
+    lines = [f"{'renderer':32s} {'frame s':>8s} {'fps':>7s} {'vs stock':>9s} {'vs fixed':>9s} {'PSNR vs stock':>14s}"]
+    for label, f in figures["peers"].items():
+        lines.append(f"{label:32s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['speedup_vs_stock']:9.2f} "
+                     f"{f['speedup_vs_fixed_point']:9.2f} {f['psnr_vs_stock_db']:14.1f}")
+    lines += ["", f"{'mode (skip=auto)':20s} {'frame s':>8s} {'fps':>7s} {'vs phong':>9s} {'interactive fps':>16s}"]
+    for mode, f in figures["modes"].items():
+        lines.append(f"{mode:20s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['ratio_to_phong']:9.2f} "
+                     f"{f['interactive_fps']:16.2f}")
+    if "speed_vs_error" in figures:
+        lines += ["", "speed against error (phong, skip=auto; reference: step 0.25 voxel, 1 ray per pixel)",
+                  f"{'step voxels':>11s} {'rays/pixel':>10s} {'frame s':>8s} {'fps':>7s} {'PSNR dB':>8s}"]
+        for f in figures["speed_vs_error"]:
+            lines.append(f"{f['step_voxels']:11.2f} {1 / f['image_sample_distance'] ** 2:10.3g} {f['frame_s']:8.3f} "
+                         f"{f['fps']:7.2f} {f['psnr_db']:8.1f}")
+    if "memory" in figures:
+        m = figures["memory"]
+        lines += ["", f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB "
+                      f"(interpreter with spinevtk imported: {m['baseline_mb']:.0f} MB)"]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dicom", help="a DICOM folder instead of the phantom")
+    parser.add_argument("--size", default="40x512x512")
+    parser.add_argument("--window", type=int, default=512)
+    parser.add_argument("--frames", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="skip the speed-against-error grid")
+    parser.add_argument("--json", help="also write the figures here")
+    args = parser.parse_args(argv)
+    image, name = _image(args)
+    figures = measure(image, name, args.window, args.frames, args.quick, memory_args=args, progress=False)
+    print(f"render benchmark: {name} {image.dimensions}, {args.window}x{args.window} window, "
+          f"step {figures['step_mm']:.3g} mm, median of {args.frames} frames; GL: {figures['gl_renderer']}")
+    print(tables(figures))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
