@@ -7,6 +7,7 @@ import sys
 import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -123,8 +124,6 @@ def _demo(args) -> int:
 
 
 def _bench(args) -> int:
-    from pathlib import Path
-
     from .bench.report import run
 
     started = time.perf_counter()
@@ -151,7 +150,7 @@ def _update_readme(readme, out) -> None:
     before, rest = text.split(start, 1)
     after = rest.split(end, 1)[1]
     with atomic_path(readme) as tmp:
-        open(tmp, "w").write(f"{before}{start}\n{body.strip()}\n{end}{after}")
+        Path(tmp).write_text(f"{before}{start}\n{body.strip()}\n{end}{after}")
 
 
 def describe_image(image) -> str:

@@ -294,3 +294,13 @@ def test_unreadable_files_are_listed_with_the_reason(tmp_path, small_phantom, mo
     assert skipped.path == str(files[2]) and skipped.reason == "unreadable: Permission denied"
     assert "missing slice" in series[0].spacing_problem  # and the gap it leaves is said
     robustness["hostile folders"] += 1
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "out.txt") as tmp:
+            Path(tmp).write_text("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "out.txt").stat().st_mode & 0o777 == 0o644

@@ -313,7 +313,7 @@ def _plots(figures, out: Path) -> list[str]:
                 ax.annotate(f"{r['step_voxels']:g}", (r["fps"], r["psnr_db"]), fontsize=7)
         ax.set_xlabel("frames per second")
         ax.set_ylabel("PSNR against the finest step (dB)")
-        ax.set_title("rendering: step (voxels, labels) and image sample distance")
+        ax.set_title("rendering: fps against PSNR (labels: step in voxels)", fontsize=9)
         ax.legend(fontsize=7)
         made.append(_save(fig, out, "speed_vs_error", plt))
     variants = figures["segmentation"].get("variants")
