@@ -12,6 +12,7 @@ from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
 from .shell import BinaryShell, binary_shell
 from .transfer import ControlPoint, TransferFunction, transfer_presets
+from .viewer import Viewer, view
 
 __version__ = "0.1.0"
 
@@ -32,6 +33,8 @@ __all__ = [
     "ControlPoint",
     "transfer_presets",
     "SpineVolume",
+    "Viewer",
+    "view",
     "add_volume",
     "render_png",
     "modes",

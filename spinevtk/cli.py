@@ -50,6 +50,24 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
     info.set_defaults(run=_info)
 
+    render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
+    render.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    render.add_argument("-o", "--output", required=True, help="the PNG to write")
+    render.add_argument("--mode", default="phong", help="rendering mode (spinevtk info lists none; see the README)")
+    render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    render.add_argument("--view", default="anterior", help="anterior, posterior, left, right, superior or inferior")
+    render.add_argument("--size", default="800x800", help="width x height in pixels")
+    render.add_argument("--state", help="a saved viewer session (JSON): camera, transfer function, mode, parameters")
+    render.add_argument("--save-state", help="also write the session of this picture here")
+    render.set_defaults(run=_render)
+
+    viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
+    viewer.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    viewer.add_argument("--mode", default="phong")
+    viewer.add_argument("--preset", default="ct-bone")
+    viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
+    viewer.set_defaults(run=_view)
+
     bench = commands.add_parser("bench", help="benchmark every stage beside its peers; write a report")
     bench.add_argument("path", nargs="?", help="a DICOM folder (default: the phantom at --size)")
     bench.add_argument("--size", default="40x512x512", help="phantom slices x rows x columns (default 40x512x512)")
@@ -121,6 +139,58 @@ def _demo(args) -> int:
                size=(800, 800), zoom=1.6)
     print(f"rendered {args.png} ({args.mode}, anterior view) in {time.perf_counter() - started:.2f} s")
     return 0
+
+
+def _load_or_phantom(paths):
+    from .data import spine_phantom
+    from .io import read_dicom
+
+    if not paths:
+        return spine_phantom(seed=0)[0]
+    return read_dicom(paths[0] if len(paths) == 1 else paths)
+
+
+def _render(args) -> int:
+    from .segment import segment_spine
+    from .viewer import Viewer
+
+    width, height = _parse_pixels(args.size)
+    image = _load_or_phantom(args.path)
+    viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode, view=args.view,
+                    window_size=(width, height), off_screen=True)
+    try:
+        if args.state:
+            viewer.apply_state(args.state)
+        viewer.screenshot(args.output)
+        if args.save_state:
+            viewer.save_state(args.save_state)
+    finally:
+        viewer.plotter.close()
+    print(f"wrote {args.output} ({viewer.volume.mode.name}, {width}x{height})")
+    return 0
+
+
+def _view(args) -> int:
+    from .segment import segment_spine
+    from .viewer import Viewer
+
+    image = _load_or_phantom(args.path)
+    viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode)
+    if args.state:
+        viewer.apply_state(args.state)
+    viewer.add_parameter_sliders()
+    viewer.show()
+    return 0
+
+
+def _parse_pixels(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        width = height = 0
+    if width < 16 or height < 16:
+        raise SpinevtkError(f"--size must look like 800x800, got {text!r}")
+    return width, height
 
 
 def _bench(args) -> int:

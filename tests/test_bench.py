@@ -68,3 +68,9 @@ def test_readme_section_is_replaced(report, tmp_path):
     readme.write_text("no markers")
     assert main(["bench", "--size", "4x32x32", "--quick", "--quiet", "--frames", "1", "--window", "32",
                  "--out", str(tmp_path / "r"), "--readme", str(readme)]) == 2
+
+
+def test_viewer_interaction_is_measured(report):
+    _, figures = report
+    v = figures["viewer"]
+    assert v["interactive_fps"] > v["still_fps"] and v["psnr_interactive_vs_still_db"] > 15

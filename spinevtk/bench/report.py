@@ -52,14 +52,14 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
     """
     import spinevtk as sv
 
-    from . import load, render, segment
+    from . import load, render, segment, viewer
 
     warnings.simplefilter("ignore", sv.SpinevtkWarning)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs = 3 if quick else 7
     figures: dict = {"machine": machine(), "paper_table_i": PAPER_TABLE_I}
-    stages = ["load", "segmentation", "shell", "resampling", "render"]
+    stages = ["load", "segmentation", "shell", "resampling", "render", "viewer"]
     bar = progress_bar(stages, "spinevtk bench", progress)
     truth = None
     for stage in bar:
@@ -87,9 +87,12 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
             figures["shell"] = shell_figures(sv.segment_spine(image).mask, runs)
         elif stage == "resampling":
             figures["resampling"] = resampling_figures()
-        else:
+        elif stage == "render":
             memory_args = _MemoryArgs(path, size, window)
             figures["render"] = render.measure(image, name, window, frames, quick, memory_args, progress=progress)
+        else:  # the issue's fluid-interaction goal is set at 800 x 800
+            mask = sv.segment_spine(image).mask
+            figures["viewer"] = viewer.measure(image, mask, window if quick else 800, max(frames, 5))
     figures["table_i"] = table_i(figures)
     write(figures, out)
     return figures
@@ -289,6 +292,13 @@ def markdown(figures: dict, plots=()) -> str:
         lines += ["", "| step (voxels) | rays per pixel | fps | PSNR vs step 0.25, 1 ray |", "| --- | --- | --- | --- |"]
         lines += [f"| {r['step_voxels']:g} | {1 / r['image_sample_distance'] ** 2:g} | {r['fps']:.2f} | "
                   f"{r['psnr_db']:.1f} dB |" for r in render["speed_vs_error"]]
+    if "viewer" in figures:
+        v = figures["viewer"]
+        lines += ["", f"Viewer driven from a script ({v['window']}x{v['window']}, phong): still frame "
+                      f"{v['still_fps']:.1f} fps, while the mouse moves {v['interactive_fps']:.1f} fps "
+                      f"(step {v['interactive_quality']['step_size']:g} voxels, image sample distance "
+                      f"{v['interactive_quality']['image_sample_distance']:g}); the interactive frame against the "
+                      f"still one: {v['psnr_interactive_vs_still_db']:.1f} dB."]
     if "memory" in render:
         lines += ["", f"Peak memory of load + segment + render one frame: {render['memory']['peak_mb']:.0f} MB "
                       f"(interpreter with spinevtk imported: {render['memory']['baseline_mb']:.0f} MB)."]

@@ -1,0 +1,69 @@
+"""Fluid interaction: the viewer driven from a script, frame rate while moving and the still frame.
+
+    python benchmarks/bench_viewer.py [--size 40x512x512] [--window 800] [--frames 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+import numpy as np
+
+
+def measure(image, mask, window: int = 800, frames: int = 10) -> dict:
+    """Median frame times while the camera turns, with and without the interaction's level of detail."""
+    from ..viewer import Viewer
+
+    viewer = Viewer(image, mask=mask, off_screen=True, window_size=(window, window))
+    try:
+        viewer.pixels()
+        still_s = _turn(viewer, frames)
+        style = viewer.plotter.iren.interactor.GetInteractorStyle()
+        style.InvokeEvent("StartInteractionEvent")  # as a mouse press does
+        moving_s = _turn(viewer, frames)
+        moving = viewer.pixels().astype(float)
+        style.InvokeEvent("EndInteractionEvent")
+        still = viewer.pixels().astype(float)  # the same camera, full quality
+        mse = float(np.mean((moving - still) ** 2))
+        return {"window": window, "still_fps": 1 / still_s, "interactive_fps": 1 / moving_s,
+                "interactive_quality": dict(viewer.interactive_quality),
+                "psnr_interactive_vs_still_db": float("inf") if mse == 0 else 10 * np.log10(255**2 / mse)}
+    finally:
+        viewer.plotter.close()
+
+
+def _turn(viewer, frames: int) -> float:
+    camera, times = viewer.plotter.renderer.GetActiveCamera(), []
+    camera.Azimuth(2.0)
+    viewer.plotter.ren_win.Render()  # a first frame at this quality builds its shader variant
+    for _ in range(frames):
+        camera.Azimuth(2.0)
+        started = time.perf_counter()
+        viewer.plotter.ren_win.Render()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    import spinevtk as sv
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="40x512x512")
+    parser.add_argument("--window", type=int, default=800)
+    parser.add_argument("--frames", type=int, default=10)
+    args = parser.parse_args(argv)
+    shape = tuple(int(v) for v in args.size.split("x"))
+    image, _ = sv.data.spine_phantom(shape=shape, seed=0)
+    figures = measure(image, sv.segment_spine(image).mask, args.window, args.frames)
+    print(f"viewer on the phantom {args.size}, {args.window}x{args.window}, phong, ct-bone: still "
+          f"{figures['still_fps']:.1f} fps, while moving {figures['interactive_fps']:.1f} fps "
+          f"({figures['interactive_quality']}), interactive frame against the still one: "
+          f"{figures['psnr_interactive_vs_still_db']:.1f} dB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
