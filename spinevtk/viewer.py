@@ -20,7 +20,7 @@ from .errors import ParameterError
 from .render import SpineVolume, modes, set_view
 from .transfer import TransferFunction
 
-__all__ = ["Viewer", "view", "KEYS"]
+__all__ = ["Viewer", "view", "KEYS", "TransferFunctionEditor", "transfer_function_from_vtk"]
 
 # keys the viewer binds (PyVista keeps its own: q quit, r reset camera, v isometric, ...)
 KEYS = {
@@ -32,12 +32,15 @@ KEYS = {
     "g": "segmentation surface on/off",
     "h": "volume on/off (slices alone)",
     "i": "fps and memory readout on/off",
+    "t": "next transfer-function preset",
+    "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
     "1": "anterior view", "2": "posterior view", "3": "left view", "4": "right view",
     "5": "superior view", "6": "inferior view",
 }
 _VIEW_KEYS = dict(zip("123456", ("anterior", "posterior", "left", "right", "superior", "inferior")))
 LAYERS = ("volume", "surface", "slices", "outline")
+_HEADLIGHT = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
 
 
 class Viewer:
@@ -79,6 +82,10 @@ class Viewer:
         self.crop_bounds: tuple | None = None
         self._readout = None
         self._frame_times: list[float] = []
+        self._preset = tf if isinstance(tf, str) else None
+        self._brightness = self.volume.get("brightness")
+        self._light_intensities = [light.GetIntensity() for light in self._lights()]
+        self.light = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
         self._bind()
@@ -195,6 +202,69 @@ class Viewer:
                 style="modern"))
         return sliders
 
+    # ------------------------------------------------------------- lens, light, transfer function
+    def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None):
+        """The magic lens: ``mode`` inside a sphere (patient mm), the main mode faded outside."""
+        self.volume.set_lens(center, radius, mode, context_opacity, context_saturation)
+
+    def clear_lens(self) -> None:
+        self.volume.clear_lens()
+
+    def add_lens_widget(self):
+        """A sphere widget that moves the lens (its radius: :meth:`set_lens`)."""
+        if self.volume.lens is None:
+            self.set_lens()
+        lens = self.volume.lens
+        return self.plotter.add_sphere_widget(lambda centre: self.set_lens(center=centre, mode=None),
+                                              center=lens["center"], radius=lens["radius"], color="cyan")
+
+    def set_light(self, azimuth: float = 0.0, elevation: float = 0.0, intensity: float = 1.0) -> None:
+        """Light direction relative to the viewer (degrees) and intensity, applied on every frame.
+
+        Modes spinevtk shades take the direction; VTK's phong keeps the renderer's lights, whose
+        intensity is scaled. ``intensity`` multiplies the shaded colour (``brightness``) otherwise.
+        """
+        if not (np.isfinite([azimuth, elevation, intensity]).all() and intensity >= 0):
+            raise ParameterError("light: azimuth and elevation in degrees, intensity >= 0")
+        self.light = {"azimuth": float(azimuth), "elevation": float(elevation), "intensity": float(intensity)}
+        for light, base in zip(self._lights(), self._light_intensities):
+            light.SetIntensity(base * intensity)
+        if self.volume.mode.shade is not None:
+            self.volume.set(brightness=min(4.0, intensity * self._brightness))
+        self._aim_light()
+
+    def _lights(self):
+        lights = self.plotter.renderer.GetLights()
+        lights.InitTraversal()
+        return [lights.GetNextItem() for _ in range(lights.GetNumberOfItems())]
+
+    def _aim_light(self, *_):
+        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
+            self.volume.set_light(None)  # a headlight: exactly the view direction
+            return
+        camera = self.plotter.renderer.GetActiveCamera()
+        back = -np.asarray(camera.GetDirectionOfProjection())
+        up = np.asarray(camera.GetViewUp())
+        right = np.cross(-back, up)
+        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
+        self.volume.set_light(np.cos(el) * (np.cos(az) * back + np.sin(az) * right) + np.sin(el) * up)
+
+    def set_preset(self, name: str) -> None:
+        self.set(tf=name)
+
+    def next_preset(self) -> str:
+        from .transfer import transfer_presets
+
+        names = transfer_presets()
+        self._preset = names[(names.index(self._preset) + 1) % len(names)] if self._preset in names else names[0]
+        self.set_preset(self._preset)
+        return self._preset
+
+    def add_transfer_function_editor(self, viewport=(0.0, 0.0, 1.0, 0.25)) -> "TransferFunctionEditor":
+        """The transfer-function editor in a strip of this window (no Qt needed)."""
+        self.editor = TransferFunctionEditor(self, viewport)
+        return self.editor
+
     # ------------------------------------------------------------- level of detail
     def start_interaction(self) -> None:
         """While the mouse moves: the cheaper parameters of ``interactive_quality``."""
@@ -254,6 +324,8 @@ class Viewer:
             "clip_plane": None if self.clip_plane is None else [list(v) for v in self.clip_plane],
             "crop": None if self.crop_bounds is None else list(self.crop_bounds),
             "layers": {name: self.layer_visible(name) for name in LAYERS if name in self.actors},
+            "lens": self.volume.lens,
+            "light": dict(self.light),
             "window_size": list(self.plotter.window_size),
         }
 
@@ -276,6 +348,12 @@ class Viewer:
             self.clip_plane = None if plane is None else (tuple(plane[0]), tuple(plane[1]))
             self.crop_bounds = None if state.get("crop") is None else tuple(state["crop"])
             self._apply_clipping()
+            lens = state.get("lens")
+            if lens:
+                self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
+                              lens["context_saturation"])
+            else:
+                self.clear_lens()
             for name, visible in state.get("layers", {}).items():
                 if name in self.actors:
                     self.show_layer(name, visible)
@@ -290,12 +368,19 @@ class Viewer:
         camera.SetParallelScale(saved["parallel_scale"])
         self.plotter.renderer.ResetCameraClippingRange()
         self.plotter.camera_set = True
+        light = state.get("light", _HEADLIGHT)
+        self.light = dict(light)
+        for lamp, base in zip(self._lights(), self._light_intensities):
+            lamp.SetIntensity(base * light["intensity"])
+        self._aim_light()
 
     # ------------------------------------------------------------- wiring
     def _bind(self) -> None:
         toggles = {"k": self._toggle_clip, "x": self._toggle_crop, "n": lambda: self._toggle("slices"),
                    "o": lambda: self._toggle("outline"), "g": lambda: self._toggle("surface"),
                    "h": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
+                   "t": self.next_preset,
+                   "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
                    "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png")}
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
         for key, action in toggles.items():
@@ -305,6 +390,11 @@ class Viewer:
             style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
             style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
         self.plotter.renderer.AddObserver("EndEvent", self._record_frame)
+        self.plotter.renderer.AddObserver("StartEvent", self._before_frame)
+
+    def _before_frame(self, renderer, event) -> None:
+        if self.light["azimuth"] or self.light["elevation"]:  # the light turns with the camera
+            self._aim_light()
 
     def _record_frame(self, renderer, event) -> None:
         self._frame_times = (self._frame_times + [renderer.GetLastRenderTimeInSeconds()])[-20:]
@@ -385,3 +475,106 @@ def _rss_mb() -> float:
     except OSError:
         pass
     return float("nan")
+
+
+class TransferFunctionEditor:
+    """Opacity and colour control points over the image's histogram, in a strip of the window.
+
+    VTK's chart items do the mouse work (click adds a point, drag moves it, Delete removes
+    it); every change is read back into the volume's :class:`TransferFunction`, so skipping
+    and sessions follow.
+
+    Parameters
+    ----------
+    viewer : Viewer
+    viewport : (xmin, ymin, xmax, ymax)
+        Where the chart goes, as fractions of the window.
+    """
+
+    def __init__(self, viewer: Viewer, viewport=(0.0, 0.0, 1.0, 0.25)):
+        import vtkmodules.vtkRenderingContextOpenGL2  # noqa: F401  (the chart's OpenGL back end)
+        from vtkmodules.vtkChartsCore import (
+            vtkChartXY,
+            vtkColorTransferFunctionItem,
+            vtkPiecewiseControlPointsItem,
+            vtkPiecewiseFunctionItem,
+        )
+        from vtkmodules.vtkRenderingContext2D import vtkContextActor, vtkContextScene
+        from vtkmodules.vtkRenderingCore import vtkRenderer
+
+        self.viewer = viewer
+        volume = viewer.volume
+        self.renderer = vtkRenderer()
+        self.renderer.SetViewport(*viewport)
+        self.renderer.SetBackground(0.1, 0.1, 0.1)
+        viewer.plotter.ren_win.SetNumberOfLayers(max(2, viewer.plotter.ren_win.GetNumberOfLayers()))
+        self.renderer.SetLayer(1)
+        viewer.plotter.ren_win.AddRenderer(self.renderer)
+        self.chart = vtkChartXY()
+        self.chart.SetAutoSize(True)
+        self._add_histogram()
+        colours = vtkColorTransferFunctionItem()
+        colours.SetColorTransferFunction(volume._color_function)
+        opacity = vtkPiecewiseFunctionItem()
+        opacity.SetPiecewiseFunction(volume._opacity_function)
+        self.points = vtkPiecewiseControlPointsItem()
+        self.points.SetPiecewiseFunction(volume._opacity_function)
+        for item in (colours, opacity, self.points):
+            self.chart.AddPlot(item)
+        scene = vtkContextScene()
+        scene.AddItem(self.chart)
+        actor = vtkContextActor()
+        actor.SetScene(scene)
+        self.renderer.AddActor(actor)
+        scene.SetRenderer(self.renderer)
+        self._syncing = False
+        volume._opacity_function.AddObserver("ModifiedEvent", self._read_back)
+
+    def _add_histogram(self) -> None:
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkChartsCore import vtkChart
+        from vtkmodules.vtkCommonDataModel import vtkTable
+
+        values = np.asarray(self.viewer.image.active_scalars)
+        counts, edges = np.histogram(values[:: max(1, values.size // 2_000_000)], bins=128,
+                                     range=self.viewer.volume.scalar_range)
+        heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)  # log counts, scaled to the 0..1 axis
+        table = vtkTable()
+        for name, column in (("value", (edges[:-1] + edges[1:]) / 2), ("log count", heights)):
+            array = numpy_to_vtk(np.ascontiguousarray(column, dtype=np.float64), deep=True)
+            array.SetName(name)
+            table.AddColumn(array)
+        self._histogram_table = table
+        bars = self.chart.AddPlot(vtkChart.BAR)
+        bars.SetInputData(table, 0, 1)
+        bars.SetColor(90, 90, 90, 255)
+
+    def _read_back(self, *_):
+        """The chart changed a VTK function: rebuild the TransferFunction from it (image units)."""
+        if self._syncing:
+            return
+        self._syncing = True
+        try:
+            volume = self.viewer.volume
+            tf = transfer_function_from_vtk(volume._color_function, volume._opacity_function)
+            volume.set(tf=tf, density_threshold=0.0)
+        finally:
+            self._syncing = False
+
+
+def transfer_function_from_vtk(color_function, opacity_function) -> TransferFunction:
+    """A TransferFunction (image units) with a point at every node of either VTK function."""
+    xs = set()
+    node = [0.0] * 4
+    for index in range(opacity_function.GetSize()):
+        opacity_function.GetNodeValue(index, node)
+        xs.add(node[0])
+    colour_node = [0.0] * 6
+    for index in range(color_function.GetSize()):
+        color_function.GetNodeValue(index, colour_node)
+        xs.add(colour_node[0])
+    points = [(x, tuple(color_function.GetColor(x)), float(np.clip(opacity_function.GetValue(x), 0, 1)))
+              for x in sorted(xs)]
+    if len(points) < 2:
+        raise ParameterError("the transfer function needs at least two control points")
+    return TransferFunction(points, units="HU")

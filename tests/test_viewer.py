@@ -151,3 +151,102 @@ def test_render_command_reproduces_a_session(tmp_path, capsys):
     a, b = (np.asarray(pv.read(p).active_scalars, dtype=int) for p in (first, second))
     assert a.shape == b.shape and np.abs(a - b).max() <= 2
     assert main(["render", "-o", str(tmp_path / "c.png"), "--size", "big"]) == 2
+
+
+def test_magic_lens_changes_pixels_inside_and_not_outside(small_phantom):
+    image, truth = small_phantom
+    v = Viewer(image, mask=truth, mode="toon", off_screen=True, window_size=(160, 120))
+    v.plotter.hide_axes()
+    v.show_layer("outline", False)
+    try:
+        plain = v.pixels().astype(int)
+        v.set_lens(center=(0.0, 30.0, 0.0), radius=25.0, mode="edge", context_opacity=1.0, context_saturation=1.0)
+        lensed = v.pixels().astype(int)
+        programs_before = v.volume.actor.GetShaderProperty().GetFragmentCustomUniforms().GetMTime()
+        changed = np.abs(lensed - plain).max(axis=-1) > 8
+        rows, columns = np.nonzero(changed)
+        assert changed.sum() > 50
+        # the changed pixels gather around the lens's projection (image centre), not everywhere
+        assert np.ptp(columns) < 0.6 * plain.shape[1]
+        v.set_lens(center=(-40.0, 30.0, 0.0))  # moving it: a uniform, no rebuild
+        moved = v.pixels().astype(int)
+        assert np.abs(moved - lensed).max() > 8
+        v.set_lens(context_opacity=1.0, context_saturation=0.0)  # the context in grey
+        grey = v.pixels().astype(int)
+        outside = ~ndimage_dilate(changed | (np.abs(moved - plain).max(-1) > 8), 6) & (plain.max(-1) > 8)
+        assert outside.sum() > 100
+        assert np.abs(plain[outside][:, 0] - plain[outside][:, 2]).mean() > 5
+        assert np.abs(grey[outside][:, 0] - grey[outside][:, 2]).max() <= 3
+        v.set_lens(context_opacity=0.0)  # the context gone: only the lens is drawn
+        assert v.pixels().max(-1)[outside].max() <= 3
+        state = v.state()
+        assert state["lens"]["mode"] == "edge" and state["lens"]["center"] == (-40.0, 30.0, 0.0)
+        v.clear_lens()
+        assert np.abs(v.pixels().astype(int) - plain).max() <= 2
+        with pytest.raises(sv.ParameterError, match="magic lens needs modes"):
+            v.set(mode="phong")
+            v.set_lens()
+        assert programs_before > 0
+    finally:
+        v.plotter.close()
+
+
+def ndimage_dilate(mask, iterations):
+    from scipy import ndimage
+
+    return ndimage.binary_dilation(mask, iterations=iterations)
+
+
+def test_light_direction_and_intensity(viewer):
+    viewer.set(mode="toon")
+    front = viewer.pixels().astype(float)
+    viewer.set_light(azimuth=70.0)
+    side = viewer.pixels().astype(float)
+    assert np.abs(side - front).max() > 20  # other bands lit
+    viewer.set_light(azimuth=0.0, intensity=0.5)
+    dim = viewer.pixels().astype(float)
+    lit = front.max(-1) > 8
+    assert dim[lit].mean() < 0.7 * front[lit].mean()
+    viewer.set(mode="phong")
+    viewer.set_light(intensity=1.0)
+    phong = viewer.pixels().astype(float)
+    viewer.set_light(intensity=0.3)
+    assert viewer.pixels().astype(float)[lit].mean() < phong[lit].mean()
+    with pytest.raises(sv.ParameterError, match="light"):
+        viewer.set_light(intensity=-1)
+
+
+def test_transfer_function_editor_edits_apply_live_and_stay_exact(small_phantom):
+    from spinevtk.viewer import transfer_function_from_vtk
+
+    image, truth = small_phantom
+    v = Viewer(image, mask=truth, off_screen=True, window_size=(160, 160))
+    try:
+        editor = v.add_transfer_function_editor()
+        before = v.pixels().astype(int)
+        opacity = v.volume._opacity_function
+        node = [0.0] * 4
+        opacity.GetNodeValue(1, node)  # the first point of ct-bone at 150 HU, opacity 0
+        opacity.SetNodeValue(1, [node[0] - 250.0, 0.5, 0.5, 0.0])  # what dragging it does
+        tf = v.volume.transfer_function
+        assert tf.units == "HU" and float(tf.opacity_at(node[0] - 250.0)) == pytest.approx(0.5, abs=1e-6)
+        assert opacity is v.volume._opacity_function  # the same VTK objects, refilled
+        after = v.pixels().astype(int)
+        assert np.abs(after - before).max() > 20  # soft tissue now shows
+        reference = Viewer(image, mask=truth, off_screen=True, window_size=(160, 160), skip="off",
+                           tf=transfer_function_from_vtk(v.volume._color_function, opacity))
+        reference.add_transfer_function_editor()
+        try:
+            assert np.abs(reference.pixels().astype(int) - after).max() <= 2  # skipping still exact
+        finally:
+            reference.plotter.close()
+        assert editor.chart.GetNumberOfPlots() == 4  # histogram, colours, opacity curve, control points
+    finally:
+        v.plotter.close()
+
+
+def test_preset_key_cycles_transfer_functions(viewer):
+    first = viewer.volume.transfer_function
+    viewer.plotter.iren.interactor.SetKeySym("t")
+    viewer.plotter.iren.interactor.InvokeEvent("KeyPressEvent")
+    assert viewer.volume.transfer_function != first

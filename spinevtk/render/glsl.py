@@ -55,7 +55,8 @@ COMPOSITE_GLSL = """
         vec3 l_gradient = GRADIENT;
         vec3 l_toEye = -computeRayDirection();
         float l_value = in_scalarsRange[0].x + l_scalar.r * l_span;
-        vec4 l_src = spinevtk_style(spinevtk_shade(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toEye));
+        vec3 l_toLight = u_light_custom > 0.5 ? normalize(u_light_direction) : l_toEye;
+        vec4 l_src = spinevtk_style(SHADE_CALL);
         l_src.rgb *= l_src.a;
         g_fragColor = (1.0 - g_fragColor.a) * l_src + g_fragColor;
       }
@@ -81,20 +82,49 @@ POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
 MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
 
 
-def replacements(mode: Mode, leaping: bool) -> list[tuple[str, bool, str, bool]]:
-    """``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask)."""
-    """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``."""
+SHADE_ARGUMENTS = "(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toLight)"
+# The magic lens: inside a sphere (world mm) the lens mode shades; outside, the main mode, faded
+LENS_CALL = """spinevtk_lens(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toLight)"""
+LENS_GLSL = """
+vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toEye, vec3 toLight)
+{
+  vec3 world = (in_volumeMatrix[0] * in_textureDatasetMatrix[0] * vec4(g_dataPos, 1.0)).xyz;
+  if (distance(world, u_lens_center) <= u_lens_radius)
+  {
+    return spinevtk_lens_shade(color, alpha, gradient, value, toEye, toLight);
+  }
+  vec4 context = spinevtk_shade(color, alpha, gradient, value, toEye, toLight);
+  float grey = dot(context.rgb, vec3(0.299, 0.587, 0.114));
+  return vec4(mix(vec3(grey), context.rgb, u_lens_context_saturation), context.a * u_lens_context_opacity);
+}
+"""
+
+
+def replacements(mode: Mode, leaping: bool, lens: Mode | None = None) -> list[tuple[str, bool, str, bool]]:
+    """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``.
+
+    ``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask).
+    ``lens``: the mode drawn inside the magic lens (needs a main mode with its own ``shade``).
+    """
     declarations = STYLE_GLSL
     if mode.shade is not None:
         declarations += mode.declarations + f"\n{SHADE_SIGNATURE}\n{{\n{mode.shade}\n}}\n"
+    if lens is not None:
+        if lens.declarations and lens.declarations != mode.declarations:
+            declarations += lens.declarations
+        lens_signature = SHADE_SIGNATURE.replace("spinevtk_shade", "spinevtk_lens_shade")
+        declarations += f"\n{lens_signature}\n{{\n{lens.shade}\n}}\n" + LENS_GLSL
     result = [
         (DECLARATIONS_TAG, True, DECLARATIONS_TAG + "\n" + declarations, False),
         ("//VTK::Terminate::Impl", True, "//VTK::Terminate::Impl" + MAX_STEPS_GLSL, False),
         ("//VTK::PreComputeGradients::Impl", True, "//VTK::PreComputeGradients::Impl" + POSITION_GLSL, False),
     ]
     if mode.shade is not None:
-        gradient = GRADIENT_GLSL if mode.vtk_shading else "vec3(0.0)"
-        result.append(("//VTK::Shading::Impl", True, COMPOSITE_GLSL.replace("GRADIENT", gradient), False))
+        shades_gradient = mode.vtk_shading or (lens is not None and lens.vtk_shading)
+        gradient = GRADIENT_GLSL if shades_gradient else "vec3(0.0)"
+        call = LENS_CALL if lens is not None else "spinevtk_shade" + SHADE_ARGUMENTS
+        code = COMPOSITE_GLSL.replace("GRADIENT", gradient).replace("SHADE_CALL", call)
+        result.append(("//VTK::Shading::Impl", True, code, False))
     elif mode.blend == "composite":
         # the tag only exists inside the computeLighting() VTK generates: replace after VTK's pass
         result.append(("//VTK::ComputeLighting::Exit", False, LIGHTING_EXIT_GLSL, False))

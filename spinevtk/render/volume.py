@@ -96,6 +96,8 @@ class SpineVolume:
         self._leap_image = None
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
         self._mode: Mode | None = None
+        self._lens: dict | None = None
+        self._light = None
         self._skip = None
         self._tf = None
         self.set(tf=tf, mode=mode, skip=skip, **params)
@@ -111,8 +113,11 @@ class SpineVolume:
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
-        """Every parameter the current mode accepts (its own, then the common ones)."""
-        return self._mode.parameters + COMMON_PARAMETERS
+        """Every parameter the current mode accepts (its own, the lens mode's, then the common ones)."""
+        own = self._mode.parameters
+        names = {p.name for p in own}
+        lens = tuple(p for p in (self._lens["mode"].parameters if self._lens else ()) if p.name not in names)
+        return own + lens + COMMON_PARAMETERS
 
     def get(self, name: str) -> float:
         """Current value of a parameter."""
@@ -157,21 +162,88 @@ class SpineVolume:
         names = ", ".join(p.name for p in self.parameters)
         raise ParameterError(f"mode {self._mode.name!r} has no parameter {name!r}; it has: {names}")
 
+    def set_lens(self, center=None, radius=None, mode=None, context_opacity=None, context_saturation=None) -> None:
+        """A magic lens: inside a sphere (patient mm) ``mode`` draws, outside the main mode, faded.
+
+        Moving or resizing the lens only sets uniforms; turning it on, or changing its mode,
+        rebuilds the shader once. The main mode must shade samples itself (every mode but the
+        VTK-native phong, mip and aip).
+        """
+        lens = dict(self._lens or {"mode": self._mode, "center": tuple(self.image.center),
+                                   "radius": 0.25 * min(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
+                                   "context_opacity": 0.25, "context_saturation": 0.0})
+        rebuild = self._lens is None
+        if mode is not None:
+            lens["mode"], rebuild = (get_mode(mode) if isinstance(mode, str) else mode), True
+        for key, value in (("center", center), ("radius", radius), ("context_opacity", context_opacity),
+                           ("context_saturation", context_saturation)):
+            if value is not None:
+                lens[key] = tuple(float(v) for v in value) if key == "center" else float(value)
+        if self._mode.shade is None or lens["mode"].shade is None:
+            raise ParameterError(
+                f"the magic lens needs modes that shade samples themselves; {self._mode.name!r} or "
+                f"{lens['mode'].name!r} is drawn by VTK's own code (phong, mip, aip)"
+            )
+        if lens["radius"] <= 0 or not 0 <= lens["context_opacity"] <= 1:
+            raise ParameterError("the lens radius must be positive and context_opacity in [0, 1]")
+        self._lens = lens
+        if rebuild:
+            self._apply_mode(self._mode)
+        else:
+            self._apply_lens_uniforms()
+
+    def clear_lens(self) -> None:
+        if self._lens is not None:
+            self._lens = None
+            self._apply_mode(self._mode)
+
+    @property
+    def lens(self) -> dict | None:
+        """The lens settings (mode given by name), or None."""
+        return None if self._lens is None else {**self._lens, "mode": self._lens["mode"].name}
+
+    def set_light(self, direction=None) -> None:
+        """Light from ``direction`` (a world vector toward the light) in the modes spinevtk shades;
+        None: a headlight from the viewer (the default)."""
+        uniforms = self.actor.GetShaderProperty().GetFragmentCustomUniforms()
+        if direction is None:
+            uniforms.SetUniformf("u_light_custom", 0.0)
+            uniforms.SetUniform3f("u_light_direction", [0.0, 0.0, 1.0])  # declared, unused
+        else:
+            direction = np.asarray(direction, dtype=float)
+            uniforms.SetUniformf("u_light_custom", 1.0)
+            uniforms.SetUniform3f("u_light_direction", list(direction / np.linalg.norm(direction)))
+        self._light = None if direction is None else tuple(direction / np.linalg.norm(direction))
+
+    def _apply_lens_uniforms(self) -> None:
+        if self._lens is None:
+            return
+        uniforms = self.actor.GetShaderProperty().GetFragmentCustomUniforms()
+        uniforms.SetUniform3f("u_lens_center", list(self._lens["center"]))
+        uniforms.SetUniformf("u_lens_radius", self._lens["radius"])
+        uniforms.SetUniformf("u_lens_context_opacity", self._lens["context_opacity"])
+        uniforms.SetUniformf("u_lens_context_saturation", self._lens["context_saturation"])
+
     def _apply_mode(self, mode: Mode) -> None:
         self._mode = mode
-        for parameter in mode.parameters:
+        lens = self._lens["mode"] if getattr(self, "_lens", None) else None
+        if lens is not None and mode.shade is None:
+            self._lens, lens = None, None  # a VTK-native mode cannot carry the lens
+        for parameter in mode.parameters + (lens.parameters if lens else ()):
             self._values.setdefault(parameter.name, parameter.default)
         getattr(self.mapper, _BLEND[mode.blend])()
-        self.property.SetShade(bool(mode.vtk_shading))
+        self.property.SetShade(bool(mode.vtk_shading or (lens is not None and lens.vtk_shading)))
         shader = self.actor.GetShaderProperty()
         shader.ClearAllFragmentShaderReplacements()
         if mode.uses_mask and self._mask is None:
             raise ParameterError(f"mode {mode.name!r} colours the segmentation: pass mask=")
-        for replacement in glsl.replacements(mode, self._uses_code_texture(mode)):
+        for replacement in glsl.replacements(mode, self._uses_code_texture(mode), lens):
             shader.AddFragmentShaderReplacement(*replacement)
         uniforms = shader.GetFragmentCustomUniforms()
         uniforms.RemoveAllUniforms()
         uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
+        self.set_light(getattr(self, "_light", None))
+        self._apply_lens_uniforms()
         if self._tf is not None:
             self._apply_values()
 
