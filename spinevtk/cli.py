@@ -179,6 +179,8 @@ def _view(args) -> int:
     if args.state:
         viewer.apply_state(args.state)
     viewer.add_parameter_sliders()
+    viewer.add_light_sliders()
+    viewer.add_transfer_function_editor()
     viewer.show()
     return 0
 

@@ -93,9 +93,10 @@ class Viewer:
     # ------------------------------------------------------------- layers and views
     def _add_layers(self) -> None:
         outline = self.plotter.add_mesh(self.image.outline(), color="white", line_width=1)
-        slices = self.image.slice_orthogonal()
+        self._slices = self.image.slice_orthogonal()
+        self.slice_point = tuple(self.image.center)
         window = _window(self.image)
-        slice_actors = self.plotter.add_mesh(slices, cmap="gray", clim=window, show_scalar_bar=False,
+        slice_actors = self.plotter.add_mesh(self._slices, cmap="gray", clim=window, show_scalar_bar=False,
                                              lighting=False)  # grey levels as the window gives them, unlit
         self.actors["outline"], self.actors["slices"] = outline, slice_actors
         if self.mask is not None:
@@ -114,6 +115,20 @@ class Viewer:
         if name not in self.actors:
             raise ParameterError(f"the {name!r} layer needs mask= (a segmentation)")
         self.actors[name].SetVisibility(bool(visible))
+
+    def move_slices(self, point) -> None:
+        """Put the three orthogonal slices through ``point`` (patient mm)."""
+        x, y, z = (float(v) for v in point)
+        for block, moved in zip(self._slices, self.image.slice_orthogonal(x=x, y=y, z=z)):
+            block.copy_from(moved)  # in place: the actor keeps drawing the same blocks
+        self._slices.Modified()
+        self.slice_point = (x, y, z)
+
+    def add_slice_widget(self):
+        """A point widget that moves the three slices."""
+        return self.plotter.add_sphere_widget(self.move_slices, center=self.image.center,
+                                              radius=0.02 * max(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
+                                              color="white")
 
     def layer_visible(self, name: str) -> bool:
         return name in self.actors and bool(self.actors[name].GetVisibility())
@@ -251,6 +266,31 @@ class Viewer:
 
     def set_preset(self, name: str) -> None:
         self.set(tf=name)
+
+    def set_colormap(self, name: str, opacity=None) -> None:
+        """Colours from a colour map by name (grayscale, rainbow, bone, any matplotlib map), keeping
+        the current opacity curve unless ``opacity`` is given."""
+        current = self.volume.transfer_function.in_units(self.volume.scalar_range)
+        low, high = self.volume.scalar_range
+        colours = TransferFunction.from_colormap(name, units="HU", scalar_range=(low, high), n=16)
+        xs = sorted({p.x for p in current.points} | {p.x for p in colours.points})
+        alphas = current.opacity_at(np.asarray(xs)) if opacity is None else np.interp(
+            xs, np.linspace(low, high, len(opacity)), opacity)
+        tf = TransferFunction([(x, tuple(float(c) for c in colours.color_at(x)), float(a)) for x, a in zip(xs, alphas)],
+                              units="HU")
+        self.set(tf=tf)
+
+    def add_light_sliders(self) -> list:
+        """Sliders for the light's azimuth, elevation (degrees from the viewer) and intensity."""
+        specs = (("azimuth", (-90.0, 90.0)), ("elevation", (-90.0, 90.0)), ("intensity", (0.0, 2.0)))
+        sliders = []
+        for n, (name, span) in enumerate(specs):
+            def apply(value, name=name):
+                self.set_light(**{**self.light, name: value})
+            sliders.append(self.plotter.add_slider_widget(apply, span, value=self.light[name], title=f"light {name}",
+                                                          pointa=(0.7, 0.92 - 0.09 * n), pointb=(0.98, 0.92 - 0.09 * n),
+                                                          style="modern"))
+        return sliders
 
     def next_preset(self) -> str:
         from .transfer import transfer_presets
@@ -436,6 +476,8 @@ def view(path_or_image=None, **options) -> Viewer:
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
     viewer.add_parameter_sliders()
+    viewer.add_light_sliders()
+    viewer.add_transfer_function_editor()
     viewer.show()
     return viewer
 

@@ -250,3 +250,51 @@ def test_preset_key_cycles_transfer_functions(viewer):
     viewer.plotter.iren.interactor.SetKeySym("t")
     viewer.plotter.iren.interactor.InvokeEvent("KeyPressEvent")
     assert viewer.volume.transfer_function != first
+
+
+def test_widgets_drive_the_scene_through_their_callbacks(viewer, small_phantom):
+    image, _ = small_phantom
+    plane = viewer.add_clip_plane_widget()
+    plane.SetNormal(0.0, 0.0, 1.0)
+    plane.SetOrigin(0.0, 0.0, 5.0)
+    plane.InvokeEvent("EndInteractionEvent")
+    origin, normal = viewer.clip_plane
+    assert normal == pytest.approx((0.0, 0.0, 1.0)) and origin[2] == pytest.approx(5.0)
+
+    box = viewer.add_crop_widget()
+    box.SetPlaceFactor(1.0)
+    box.PlaceWidget([-20, 20, -30, 30, -10, 10])
+    box.InvokeEvent("EndInteractionEvent")
+    assert viewer.crop_bounds == pytest.approx((-20, 20, -30, 30, -10, 10), abs=1e-6)
+
+    lens = viewer.add_lens_widget() if viewer.volume.mode.shade else None
+    assert lens is None  # phong is drawn by VTK: no lens
+    viewer.set(mode="toon")
+    lens = viewer.add_lens_widget()
+    lens.SetCenter(10.0, -5.0, 0.0)
+    lens.InvokeEvent("EndInteractionEvent")
+    assert viewer.volume.lens["center"] == pytest.approx((10.0, -5.0, 0.0))
+
+    slices = viewer.add_slice_widget()
+    slices.SetCenter(20.0, 0.0, -3.0)
+    slices.InvokeEvent("EndInteractionEvent")
+    assert viewer.slice_point == pytest.approx((20.0, 0.0, -3.0))
+    x_slice = viewer._slices[0]
+    assert np.allclose(np.asarray(x_slice.points)[:, 0], x_slice.points[0, 0], atol=0.8)  # moved slab
+
+    sliders = viewer.add_light_sliders()
+    sliders[2].GetRepresentation().SetValue(0.5)
+    sliders[2].InvokeEvent("EndInteractionEvent")
+    assert viewer.light["intensity"] == pytest.approx(0.5)
+
+
+def test_colormap_keeps_the_opacity_curve(viewer):
+    before = viewer.volume.transfer_function.in_units(viewer.volume.scalar_range)
+    viewer.set_colormap("viridis")
+    after = viewer.volume.transfer_function
+    values = np.linspace(*viewer.volume.scalar_range, 200)
+    np.testing.assert_allclose(after.opacity_at(values), before.opacity_at(values), atol=0.02)
+    import matplotlib
+
+    expected = matplotlib.colormaps["viridis"](0.0)[:3]
+    np.testing.assert_allclose(after.color_at(viewer.volume.scalar_range[0]), expected, atol=0.02)
