@@ -1,4 +1,4 @@
-"""Render one small picture per rendering mode into docs/modes/ (the README's gallery).
+"""Render one small picture per rendering mode into docs/modes/, and viewer pictures into docs/viewer/.
 
     python data_scripts/make_docs_pictures.py [--size 320]
 
@@ -28,7 +28,29 @@ def main(argv=None) -> int:
         sv.render_png(image, OUT / f"{mode}.png", mode=mode, tf="ct-bone", mask=mask, view="anterior",
                       size=(args.size, args.size), zoom=1.7)
         print(f"wrote {OUT / f'{mode}.png'}")
+    viewer_pictures(image, mask, args.size)
     return 0
+
+
+def viewer_pictures(image, mask, size):
+    """The viewer off-screen: the editor strip, the magic lens, a clip plane with slices."""
+    from spinevtk.viewer import Viewer
+
+    folder = OUT.parent / "viewer"
+    folder.mkdir(parents=True, exist_ok=True)
+    scenes = {
+        "editor": lambda v: (v.add_transfer_function_editor(), v.set_view("anterior", zoom=1.5)),
+        "lens": lambda v: (v.set(mode="toon"), v.set_lens(center=(0.0, 30.0, 0.0), radius=35.0, mode="edge"),
+                           v.set_view("anterior", zoom=1.5)),
+        "clip_and_slices": lambda v: (v.set_clip_plane(normal=(0.0, 0.0, -1.0)), v.show_layer("slices", True),
+                                      v.set_view("superior", zoom=1.3)),
+    }
+    for name, arrange in scenes.items():
+        viewer = Viewer(image, mask=mask, off_screen=True, window_size=(int(size * 1.5), size))
+        arrange(viewer)
+        viewer.screenshot(folder / f"{name}.png")
+        viewer.plotter.close()
+        print(f"wrote {folder / f'{name}.png'}")
 
 
 if __name__ == "__main__":
