@@ -171,9 +171,14 @@ def _render(args) -> int:
 
 
 def _view(args) -> int:
+    import os
+
     from .segment import segment_spine
     from .viewer import Viewer
 
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise SpinevtkError("spinevtk view needs a display (DISPLAY is not set); "
+                            "spinevtk render -o out.png draws the same scene off-screen")
     image = _load_or_phantom(args.path)
     viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode)
     if args.state:

@@ -48,3 +48,14 @@ def test_make_phantom_dicom_script_writes_a_readable_hard_series(tmp_path):
     volume = next(s for s in series if s.is_volume)
     assert volume.n_images == 8 and abs(volume.tilt_degrees - 10) < 0.01
     assert module.main([str(tmp_path), "--size", "8x4x48"]) == 2  # too small: a message, not a traceback
+
+
+def test_view_without_a_display_says_so(monkeypatch, capsys):
+    import sys
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if not sys.platform.startswith("linux"):
+        return
+    assert main(["view"]) == 2
+    assert "needs a display" in capsys.readouterr().err
