@@ -415,3 +415,13 @@ def test_named_views_follow_the_patient_axes(small_phantom):
 
     assert centroid("left")[1] > 0.55 and centroid("right")[1] < 0.45
     assert centroid("superior")[0] > 0.55 and centroid("inferior")[0] > 0.55
+
+
+def test_wrong_kinds_of_mode_and_transfer_function_are_named():
+    image = _sphere()
+    with pytest.raises(sv.ParameterError, match="mode must be"):
+        sv.SpineVolume(image, mode=3)
+    with pytest.raises(sv.ParameterError, match="tf must be"):
+        sv.SpineVolume(image, tf=[(0, (1, 1, 1), 1)])
+    with pytest.raises(sv.ParameterError, match="must be one of.*'spine'.*got 'no-such-preset'"):
+        sv.SpineVolume(image, tf="no-such-preset")

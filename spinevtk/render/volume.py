@@ -129,6 +129,10 @@ class SpineVolume:
 
         A mode change rebuilds the shader once; parameters only set uniforms or VTK properties.
         """
+        if mode is not None and not isinstance(mode, (str, Mode)):
+            raise ParameterError(f"mode must be a mode name or a Mode, got {mode!r}")
+        if tf is not None and not isinstance(tf, (str, TransferFunction)):
+            raise ParameterError(f"tf must be a preset name or a TransferFunction, got {tf!r}")
         if mode is not None and (self._mode is None or mode != self._mode.name):
             self._apply_mode(get_mode(mode) if isinstance(mode, str) else mode)
         if skip is not None:
