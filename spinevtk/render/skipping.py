@@ -19,7 +19,7 @@ from scipy import ndimage
 
 __all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE"]
 
-BRICK = 4  # measured: 4 leaps ~20% more than 8 at 40x512x512; a TF change costs 11 ms (2: 60 ms)
+BRICK = 2  # measured: 2 renders 20% faster than 4 (phantom and S2020); a TF change then costs ~60 ms
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
 IN_MASK_VALUE = 255  # "render, and the sample lies in the segmentation" (for modes that colour it)
 # Texture values: 0 render; 1 skip without leaping; 2..254 skip and leap up to value - 1 voxels;
