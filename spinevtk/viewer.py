@@ -18,6 +18,7 @@ from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
 from ._files import atomic_path
 from .errors import ParameterError
 from .render import SpineVolume, modes, set_view
+from .render.volume import vec3
 from .transfer import TransferFunction
 
 __all__ = ["Viewer", "view", "KEYS", "TransferFunctionEditor", "transfer_function_from_vtk"]
@@ -118,7 +119,7 @@ class Viewer:
 
     def move_slices(self, point) -> None:
         """Put the three orthogonal slices through ``point`` (patient mm)."""
-        x, y, z = (float(v) for v in point)
+        x, y, z = vec3(point, "point")
         for block, moved in zip(self._slices, self.image.slice_orthogonal(x=x, y=y, z=z)):
             block.copy_from(moved)  # in place: the actor keeps drawing the same blocks
         self._slices.Modified()
@@ -141,10 +142,10 @@ class Viewer:
     # ------------------------------------------------------------- clipping
     def set_clip_plane(self, origin=None, normal=(1.0, 0.0, 0.0)) -> None:
         """Cut the volume with a plane (patient mm); the half the normal points to stays."""
-        origin = np.asarray(self.image.center if origin is None else origin, dtype=float)
-        normal = np.asarray(normal, dtype=float)
-        if normal.shape != (3,) or not np.isfinite(normal).all() or np.linalg.norm(normal) == 0:
-            raise ParameterError(f"normal must be a non-zero 3-vector, got {normal!r}")
+        origin = np.asarray(vec3(self.image.center if origin is None else origin, "origin"))
+        normal = np.asarray(vec3(normal, "normal"))
+        if np.linalg.norm(normal) == 0:
+            raise ParameterError("normal must not be the zero vector")
         self.clip_plane = (tuple(origin), tuple(normal / np.linalg.norm(normal)))
         self._apply_clipping()
 
@@ -191,6 +192,11 @@ class Viewer:
     # ------------------------------------------------------------- mode and parameters
     def set(self, **kwargs) -> None:
         """Change mode, transfer function or parameters (see :meth:`SpineVolume.set`)."""
+        if "brightness" in kwargs:  # the user's; the light intensity multiplies it
+            self._brightness = float(kwargs.pop("brightness"))
+            self.volume.set(**kwargs)
+            self._apply_brightness()
+            return
         if self._still_quality is not None:  # moving: remember still-frame values, keep the LOD ones
             for name in self.interactive_quality:
                 if name in kwargs:
@@ -239,14 +245,22 @@ class Viewer:
         Modes spinevtk shades take the direction; VTK's phong keeps the renderer's lights, whose
         intensity is scaled. ``intensity`` multiplies the shaded colour (``brightness``) otherwise.
         """
-        if not (np.isfinite([azimuth, elevation, intensity]).all() and intensity >= 0):
+        try:
+            values = np.array([azimuth, elevation, intensity], dtype=float)
+        except (TypeError, ValueError):
+            values = np.array([np.nan])
+        if not (np.isfinite(values).all() and values[-1] >= 0):
             raise ParameterError("light: azimuth and elevation in degrees, intensity >= 0")
         self.light = {"azimuth": float(azimuth), "elevation": float(elevation), "intensity": float(intensity)}
         for light, base in zip(self._lights(), self._light_intensities):
             light.SetIntensity(base * intensity)
-        if self.volume.mode.shade is not None:
-            self.volume.set(brightness=min(4.0, intensity * self._brightness))
+        self._apply_brightness()
         self._aim_light()
+
+    def _apply_brightness(self) -> None:
+        """Effective brightness: the user's, times the light intensity in the modes spinevtk shades."""
+        gain = self.light["intensity"] if self.volume.mode.shade is not None else 1.0
+        self.volume.set(brightness=min(4.0, self._brightness * gain))
 
     def _lights(self):
         lights = self.plotter.renderer.GetLights()
@@ -359,7 +373,9 @@ class Viewer:
                        "parallel": bool(camera.GetParallelProjection()), "parallel_scale": camera.GetParallelScale()},
             "mode": self.volume.mode.name,
             "transfer_function": self.volume.transfer_function.to_dict(),
-            "parameters": {p.name: self.volume.get(p.name) for p in self.volume.parameters},
+            "parameters": {**{p.name: self.volume.get(p.name) for p in self.volume.parameters},
+                           **(self._still_quality or {}), "brightness": self._brightness},
+            "slices": list(self.slice_point),
             "skip": self.volume._skip,
             "clip_plane": None if self.clip_plane is None else [list(v) for v in self.clip_plane],
             "crop": None if self.crop_bounds is None else list(self.crop_bounds),
@@ -378,22 +394,26 @@ class Viewer:
         if not isinstance(state, dict):
             try:
                 state = json.loads(Path(state).read_text())
-            except (OSError, ValueError) as exc:
+            except (OSError, ValueError, TypeError) as exc:
                 raise ParameterError(f"cannot read the session {state}: {exc}") from None
         try:
             self.volume.set(mode=state["mode"], tf=TransferFunction.from_dict(state["transfer_function"]),
                             skip=state.get("skip", "auto"))
-            self.volume.set(**state["parameters"])
-            plane = state.get("clip_plane")
-            self.clip_plane = None if plane is None else (tuple(plane[0]), tuple(plane[1]))
-            self.crop_bounds = None if state.get("crop") is None else tuple(state["crop"])
-            self._apply_clipping()
-            lens = state.get("lens")
+            lens = state.get("lens")  # before the parameters: they include the lens mode's own
             if lens:
                 self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
                               lens["context_saturation"])
             else:
                 self.clear_lens()
+            parameters = dict(state["parameters"])
+            self._brightness = float(parameters.pop("brightness", self._brightness))
+            self.volume.set(**parameters)
+            if state.get("slices"):
+                self.move_slices(state["slices"])
+            plane = state.get("clip_plane")
+            self.clip_plane = None if plane is None else (tuple(plane[0]), tuple(plane[1]))
+            self.crop_bounds = None if state.get("crop") is None else tuple(state["crop"])
+            self._apply_clipping()
             for name, visible in state.get("layers", {}).items():
                 if name in self.actors:
                     self.show_layer(name, visible)
@@ -408,11 +428,7 @@ class Viewer:
         camera.SetParallelScale(saved["parallel_scale"])
         self.plotter.renderer.ResetCameraClippingRange()
         self.plotter.camera_set = True
-        light = state.get("light", _HEADLIGHT)
-        self.light = dict(light)
-        for lamp, base in zip(self._lights(), self._light_intensities):
-            lamp.SetIntensity(base * light["intensity"])
-        self._aim_light()
+        self.set_light(**state.get("light", _HEADLIGHT))
 
     # ------------------------------------------------------------- wiring
     def _bind(self) -> None:

@@ -298,3 +298,52 @@ def test_colormap_keeps_the_opacity_curve(viewer):
 
     expected = matplotlib.colormaps["viridis"](0.0)[:3]
     np.testing.assert_allclose(after.color_at(viewer.volume.scalar_range[0]), expected, atol=0.02)
+
+
+def test_sessions_keep_lens_slices_brightness_and_still_quality(small_phantom):
+    image, truth = small_phantom
+    v = Viewer(image, mask=truth, mode="toon", off_screen=True, window_size=(120, 90))
+    v.plotter.hide_axes()
+    try:
+        v.set(brightness=1.6)
+        v.set_light(azimuth=20.0, intensity=1.0)
+        assert v.volume.get("brightness") == pytest.approx(1.6)  # the light keeps the user's brightness
+        v.set_lens(center=(0.0, 20.0, 0.0), radius=20.0, mode="edge")
+        v.move_slices((10.0, 0.0, 0.0))
+        v.start_interaction()
+        state = v.state()  # taken while moving: the still-frame quality is what is saved
+        v.end_interaction()
+        assert state["parameters"]["step_size"] == 0.5 and state["parameters"]["image_sample_distance"] == 1.0
+        expected = v.pixels().astype(int)
+    finally:
+        v.plotter.close()
+    fresh = Viewer(image, mask=truth, off_screen=True, window_size=(120, 90))
+    fresh.plotter.hide_axes()
+    try:
+        fresh.apply_state(state)  # the lens mode's parameters are accepted
+        assert fresh.volume.lens["mode"] == "edge" and fresh.slice_point == (10.0, 0.0, 0.0)
+        assert fresh.volume.get("brightness") == pytest.approx(1.6)
+        assert np.abs(fresh.pixels().astype(int) - expected).max() <= 2
+        with pytest.raises(sv.ParameterError, match="cannot read the session"):
+            fresh.apply_state(42)
+    finally:
+        fresh.plotter.close()
+
+
+def test_bad_arguments_leave_the_viewer_working(viewer):
+    viewer.set(mode="toon")
+    for call in (lambda: viewer.set_clip_plane(origin=(1, 2)), lambda: viewer.set_clip_plane(normal="ab"),
+                 lambda: viewer.set_clip_plane(normal=(0, 0, 0)), lambda: viewer.set_lens(center=(1, 2)),
+                 lambda: viewer.set_lens(radius=float("nan")), lambda: viewer.set_lens(radius="x"),
+                 lambda: viewer.volume.set_light((0, 0, 0)), lambda: viewer.volume.set_light((1, 2)),
+                 lambda: viewer.set_light("a"), lambda: viewer.move_slices((1, 2))):
+        with pytest.raises(sv.ParameterError):
+            call()
+    assert viewer.clip_plane is None and viewer.volume.lens is None
+    viewer.set_crop(None)
+    viewer.set(mode="pbr")
+    assert viewer.pixels().max() > 20
+    with pytest.raises(sv.ParameterError, match="size"):
+        sv.render_png(viewer.image, None, size=(0, 0))
+    with pytest.raises(sv.ParameterError, match="zoom"):
+        sv.render_png(viewer.image, None, zoom=-1)

@@ -62,7 +62,15 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
     zoom : float
         Camera zoom after fitting the volume.
     """
-    plotter = pv.Plotter(off_screen=True, window_size=tuple(int(v) for v in size))
+    try:
+        width, height = (int(v) for v in size)
+    except (TypeError, ValueError):
+        width = height = 0
+    if width < 1 or height < 1:
+        raise ParameterError(f"size must be (width, height) in pixels, got {size!r}")
+    if not (np.isfinite(zoom) and zoom > 0):
+        raise ParameterError(f"zoom must be a positive number, got {zoom!r}")
+    plotter = pv.Plotter(off_screen=True, window_size=(width, height))
     try:
         plotter.set_background(background)
         volume = SpineVolume(image, mode=mode, **kwargs)

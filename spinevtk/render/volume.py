@@ -179,17 +179,24 @@ class SpineVolume:
         rebuild = self._lens is None
         if mode is not None:
             lens["mode"], rebuild = (get_mode(mode) if isinstance(mode, str) else mode), True
-        for key, value in (("center", center), ("radius", radius), ("context_opacity", context_opacity),
+        if center is not None:
+            lens["center"] = vec3(center, "center")
+        for key, value in (("radius", radius), ("context_opacity", context_opacity),
                            ("context_saturation", context_saturation)):
             if value is not None:
-                lens[key] = tuple(float(v) for v in value) if key == "center" else float(value)
+                try:
+                    lens[key] = float(value)
+                except (TypeError, ValueError):
+                    raise ParameterError(f"{key} must be a number, got {value!r}") from None
         if self._mode.shade is None or lens["mode"].shade is None:
             raise ParameterError(
                 f"the magic lens needs modes that shade samples themselves; {self._mode.name!r} or "
                 f"{lens['mode'].name!r} is drawn by VTK's own code (phong, mip, aip)"
             )
-        if lens["radius"] <= 0 or not 0 <= lens["context_opacity"] <= 1:
-            raise ParameterError("the lens radius must be positive and context_opacity in [0, 1]")
+        if not (np.isfinite(lens["radius"]) and lens["radius"] > 0) or not 0 <= lens["context_opacity"] <= 1 \
+                or not 0 <= lens["context_saturation"] <= 1:
+            raise ParameterError("the lens radius must be a positive number of mm, context_opacity and "
+                                 "context_saturation in [0, 1]")
         self._lens = lens
         if rebuild:
             self._apply_mode(self._mode)
@@ -214,7 +221,9 @@ class SpineVolume:
             uniforms.SetUniformf("u_light_custom", 0.0)
             uniforms.SetUniform3f("u_light_direction", [0.0, 0.0, 1.0])  # declared, unused
         else:
-            direction = np.asarray(direction, dtype=float)
+            direction = np.asarray(vec3(direction, "direction"))
+            if np.linalg.norm(direction) == 0:
+                raise ParameterError("direction must not be the zero vector")
             uniforms.SetUniformf("u_light_custom", 1.0)
             uniforms.SetUniform3f("u_light_direction", list(direction / np.linalg.norm(direction)))
         self._light = None if direction is None else tuple(direction / np.linalg.norm(direction))
@@ -266,8 +275,9 @@ class SpineVolume:
         self.property.SetScalarOpacityUnitDistance(spacing)
         tf = self._effective_tf()
         tf.update_vtk(self._color_function, self._opacity_function, self.scalar_range)
-        if self._mode.blend == "average":
-            low, high = tf.visible_ranges(self.scalar_range)[0] if tf.visible_ranges(self.scalar_range) else (0, 0)
+        if self._mode.blend == "average":  # average what the transfer function shows, every band
+            visible = tf.visible_ranges(self.scalar_range) or [(0.0, 0.0)]
+            low, high = min(r[0] for r in visible), max(r[1] for r in visible)
             self.mapper.SetAverageIPScalarRange(max(low, self.scalar_range[0]), min(high, self.scalar_range[1]))
         self._update_leap_map(tf)
 
@@ -315,6 +325,17 @@ def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolum
     plotter.renderer.AddVolume(volume.actor)
     plotter.renderer.ResetCamera()
     return volume
+
+
+def vec3(value, name: str) -> tuple[float, float, float]:
+    """Three finite numbers, or a ParameterError naming ``name``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.shape != (3,) or not np.isfinite(array).all():
+        raise ParameterError(f"{name} must be three finite numbers, got {value!r}")
+    return tuple(float(v) for v in array)
 
 
 def _error_recorder(errors: list):
