@@ -61,7 +61,7 @@ class Viewer:
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
         Parameters used while the mouse moves (level of detail); the still frame uses the
-        others. Default: step 2 voxels, image sample distance 4.
+        others. Default: step 3 voxels, image sample distance 4.
     window_size, off_screen
         For a new plotter.
     """
@@ -76,8 +76,8 @@ class Viewer:
         self.plotter.renderer.AddVolume(self.volume.actor)
         self.actors = {"volume": self.volume.actor}
         self._add_layers()
-        # measured on llvmpipe at 800x800, 40x512x512: 22 fps while moving (spinevtk bench)
-        self.interactive_quality = dict(interactive_quality or {"step_size": 2.0, "image_sample_distance": 4.0})
+        # measured on llvmpipe at 800x800, 40x512x512: ~26 fps while moving, 33 dB from the still frame
+        self.interactive_quality = dict(interactive_quality or {"step_size": 3.0, "image_sample_distance": 4.0})
         self._still_quality: dict | None = None
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None

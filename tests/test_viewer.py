@@ -90,7 +90,7 @@ def test_level_of_detail_while_the_mouse_moves(viewer):
     style = viewer.plotter.iren.interactor.GetInteractorStyle()
     still = viewer.pixels().astype(float)
     style.InvokeEvent("StartInteractionEvent")
-    assert viewer.volume.get("step_size") == 2.0 and viewer.volume.get("image_sample_distance") == 4.0
+    assert viewer.volume.get("step_size") == 3.0 and viewer.volume.get("image_sample_distance") == 4.0
     viewer.set(step_size=0.25)  # a change while moving is kept for the still frame
     moving = viewer.pixels().astype(float)
     style.InvokeEvent("EndInteractionEvent")

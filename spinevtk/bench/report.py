@@ -90,9 +90,8 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
         elif stage == "render":
             memory_args = _MemoryArgs(path, size, window)
             figures["render"] = render.measure(image, name, window, frames, quick, memory_args, progress=progress)
-        else:  # the fluid-interaction goal is set at 800 x 800
-            mask = sv.segment_spine(image).mask
-            figures["viewer"] = viewer.measure(image, mask, window if quick else 800, max(frames, 5))
+        else:  # the fluid-interaction goal is set at 800 x 800; a fresh process, as a user has
+            figures["viewer"] = viewer.measure_in_fresh_process(size, window if quick else 800, max(frames, 5), path)
     figures["table_i"] = table_i(figures)
     write(figures, out)
     return figures

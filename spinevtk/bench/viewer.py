@@ -47,17 +47,45 @@ def _turn(viewer, frames: int) -> float:
     return statistics.median(times)
 
 
+def measure_in_fresh_process(size, window: int, frames: int, path=None) -> dict:
+    """:func:`measure` in its own interpreter, so that earlier GL contexts cannot slow it."""
+    import json
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "viewer.json"
+        command = [sys.executable, "-m", "spinevtk.bench.viewer", "--size", "x".join(map(str, size)),
+                   "--window", str(window), "--frames", str(frames), "--json", str(out)]
+        if path is not None:
+            command += ["--dicom", str(path)]
+        subprocess.run(command, check=True, capture_output=True, text=True)
+        return json.loads(out.read_text())
+
+
 def main(argv=None) -> int:
     import spinevtk as sv
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="40x512x512")
+    parser.add_argument("--dicom", help="a DICOM folder instead of the phantom")
     parser.add_argument("--window", type=int, default=800)
     parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--json", help="write the figures here instead of printing them")
     args = parser.parse_args(argv)
     shape = tuple(int(v) for v in args.size.split("x"))
-    image, _ = sv.data.spine_phantom(shape=shape, seed=0)
+    if args.dicom:
+        image = sv.read_dicom(args.dicom, progress=False)
+    else:  # an adult's 384 mm field, as spinevtk bench uses
+        image, _ = sv.data.spine_phantom(shape=shape, seed=0, spacing=(384.0 / shape[2], 384.0 / shape[1], 3.0))
     figures = measure(image, sv.segment_spine(image).mask, args.window, args.frames)
+    if args.json:
+        import json
+        from pathlib import Path
+
+        Path(args.json).write_text(json.dumps(figures))
+        return 0
     print(f"viewer on the phantom {args.size}, {args.window}x{args.window}, phong, ct-bone: still "
           f"{figures['still_fps']:.1f} fps, while moving {figures['interactive_fps']:.1f} fps "
           f"({figures['interactive_quality']}), interactive frame against the still one: "
