@@ -67,7 +67,7 @@ class BrickRanges:
             occupied |= (self.maximum >= low) & (self.minimum <= high)
         return occupied
 
-    def leap_map(self, occupied: np.ndarray, keep=None, mark=None) -> np.ndarray:
+    def leap_map(self, occupied: np.ndarray, keep=None, mark=None, out=None) -> np.ndarray:
         """uint8 texture codes per voxel (see LEAP_GLSL) for the given occupied bricks.
 
         Parameters
@@ -78,9 +78,13 @@ class BrickRanges:
             A segmentation: voxels outside it are skipped (code >= 1) even inside occupied bricks.
         mark : bool array of the volume's shape, optional
             A segmentation to tell the shader about: rendered voxels inside it get IN_MASK_VALUE.
+        out : uint8 array of the volume's shape, optional
+            Written in place (the texture's own buffer), instead of a new array.
         """
         if occupied.all() and keep is None and mark is None:
-            return np.zeros(self.shape, dtype=np.uint8)
+            full = np.zeros(self.shape, dtype=np.uint8) if out is None else out
+            full[...] = 0
+            return full
         if not occupied.any():
             bricks = np.full(occupied.shape, 255, dtype=np.int32)
         else:
@@ -89,16 +93,30 @@ class BrickRanges:
         # axis) from any occupied brick; one voxel more is kept for the nearest-voxel lookup.
         leap = np.clip((bricks - 1) * self.brick - 1, 0, IN_MASK_VALUE - 2)
         codes = np.where(leap >= 1, leap + 1, 0).astype(np.uint8)
-        nz, ny, nx = self.shape
-        full = np.repeat(np.repeat(np.repeat(codes, self.brick, 0)[:nz], self.brick, 1)[:, :ny], self.brick, 2)[
-            :, :, :nx
-        ]
-        full = np.ascontiguousarray(full)
+        full = _upsample_to(self.shape, codes, self.brick, out)
         if keep is not None:
             np.maximum(full, np.where(keep, 0, MASK_SKIP_VALUE).astype(np.uint8), out=full)
         if mark is not None:
             full[(full == 0) & mark] = IN_MASK_VALUE
         return full
+
+
+def _upsample_to(shape, codes: np.ndarray, brick: int, out=None) -> np.ndarray:
+    """Every brick's code repeated over its voxels, written once into ``out`` (or a new array)."""
+    gz, gy, gx = codes.shape
+    grid = (gz * brick, gy * brick, gx * brick)
+    spread = codes[:, None, :, None, :, None]
+    if tuple(shape) == grid:  # no partial bricks: write straight through a 6-D view
+        full = np.empty(shape, dtype=np.uint8) if out is None else out
+        full.reshape(gz, brick, gy, brick, gx, brick)[...] = spread
+        return full
+    padded = np.empty(grid, dtype=np.uint8)
+    padded.reshape(gz, brick, gy, brick, gx, brick)[...] = spread
+    nz, ny, nx = shape
+    if out is None:
+        return np.ascontiguousarray(padded[:nz, :ny, :nx])
+    out[...] = padded[:nz, :ny, :nx]
+    return out
 
 
 def _brick_min_max(values: np.ndarray, brick: int):

@@ -303,9 +303,10 @@ class SpineVolume:
             occupied = self._bricks.occupied(tf.visible_ranges(self.scalar_range), mode.skip_rule)
         else:
             occupied = np.ones(self._bricks.minimum.shape, dtype=bool)
-        codes = self._bricks.leap_map(occupied, keep=self._mask if self._skip == "mask" else None,
-                                      mark=self._mask if mode.uses_mask else None)
+        keep = self._mask if self._skip == "mask" else None
+        mark = self._mask if mode.uses_mask else None
         if self._leap_image is None:
+            codes = self._bricks.leap_map(occupied, keep=keep, mark=mark)
             self._leap_image = pv.ImageData(
                 dimensions=self.image.dimensions, spacing=self.image.spacing, origin=self.image.origin,
                 direction_matrix=self.image.direction_matrix,
@@ -313,9 +314,11 @@ class SpineVolume:
             self._leap_image.point_data["leap"] = codes.reshape(-1)
             self.mapper.SetMaskTypeToBinary()
             self.mapper.SetMaskInput(self._leap_image)
-        else:
-            self._leap_image.point_data["leap"][:] = codes.reshape(-1)
-            self._leap_image.point_data["leap"].Modified()
+        else:  # refill the texture's own buffer: no second volume-sized array
+            buffer = self._leap_image.point_data["leap"]
+            nx, ny, nz = self.image.dimensions
+            self._bricks.leap_map(occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx))
+            buffer.Modified()
             self._leap_image.Modified()
 
 
