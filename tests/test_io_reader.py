@@ -371,3 +371,17 @@ def test_spacing_beyond_the_extent_is_refused(tmp_path):
     write_dicom_series(image, tmp_path, slice_positions_mm=[0.0, 1.0, 3.0, 4.0])
     with pytest.raises(sv.DicomError, match="exceeds the stack's extent"):
         sv.read_dicom(tmp_path, spacing=10.0, progress=False)
+
+
+def test_deflated_transfer_syntax_reads_the_same_volume(tmp_path, small_phantom):
+    from pydicom.uid import DeflatedExplicitVRLittleEndian
+
+    image, _ = small_phantom
+    for path in write_dicom_series(image, tmp_path):
+        ds = pydicom.dcmread(path)
+        ds.file_meta.TransferSyntaxUID = DeflatedExplicitVRLittleEndian
+        ds.save_as(path, enforce_file_format=True)
+    assert pydicom.dcmread(path).file_meta.TransferSyntaxUID == DeflatedExplicitVRLittleEndian
+    loaded, _ = _read(tmp_path)
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
+    np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-6)

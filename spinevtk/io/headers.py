@@ -21,6 +21,7 @@ __all__ = ["Frame", "find_files", "read_frames", "SkippedFile"]
 
 DICOMDIR_SOP_CLASS = "1.2.840.10008.1.3.10"
 NATIVE_LITTLE_ENDIAN = {"1.2.840.10008.1.2", "1.2.840.10008.1.2.1"}
+DEFLATED = "1.2.840.10008.1.2.1.99"
 _PIXEL_ELEMENTS = {0x0010: 0, 0x0008: 32, 0x0009: 64}  # (7FE0,xxxx): pixel data, float, double float
 
 # Top-level attributes read from every file. Functional-group sequences are read whole: enhanced
@@ -217,6 +218,8 @@ def _pixel_element(fp, ds) -> tuple[int | None, int | None]:
     None: decoded by pydicom later), ``float_bits`` 0 for integer pixels, 32 or 64 for (7FE0,0008)
     / (7FE0,0009) float pixels, and None when the file has no pixel data at all.
     """
+    if _syntax(ds) == DEFLATED:  # pydicom parsed an inflated copy: the file position means nothing
+        return None, (0 if "Rows" in ds else None)
     start = fp.tell()
     head = fp.read(12)
     little = bool(ds.original_encoding[1])

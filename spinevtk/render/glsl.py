@@ -84,7 +84,7 @@ MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
 
 SHADE_ARGUMENTS = "(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toLight)"
 # The magic lens: inside a sphere (world mm) the lens mode shades; outside, the main mode, faded
-LENS_CALL = """spinevtk_lens(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toLight)"""
+LENS_CALL = "spinevtk_lens" + SHADE_ARGUMENTS
 LENS_GLSL = """
 vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toEye, vec3 toLight)
 {
