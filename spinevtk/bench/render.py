@@ -100,11 +100,7 @@ def psnr(a, b) -> float:
     return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
 
 
-def peak_memory(args) -> dict:
-    """Load, segment and render one frame in a fresh process that imports only spinevtk."""
-    load = (f"sv.read_dicom({args.dicom!r}, progress=False)" if args.dicom else
-            f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]")
-    code = f"""
+_MEMORY_CHILD = """
 import json, warnings
 from pathlib import Path
 def hwm():
@@ -114,16 +110,33 @@ def hwm():
 import spinevtk as sv, pyvista as pv
 base = hwm()
 warnings.simplefilter("ignore")
-image = {load}
+image = LOAD
 seg = sv.segment_spine(image)
-volume = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="auto")
-plotter = pv.Plotter(off_screen=True, window_size=({args.window}, {args.window}))
-plotter.renderer.AddVolume(volume.actor)
-plotter.screenshot(None, return_img=True)
-print(json.dumps({{"baseline_mb": base, "peak_mb": hwm()}}))
+if RENDERER == "render_png":
+    sv.render_png(image, None, mode="phong", tf="ct-bone", mask=seg.mask, size=(WINDOW, WINDOW))
+else:
+    viewer = sv.Viewer(image, mask=seg.mask, tf="ct-bone", mode="phong", off_screen=True, window_size=(WINDOW, WINDOW))
+    viewer.pixels()
+print(json.dumps({"baseline_mb": base, "peak_mb": hwm()}))
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def peak_memory(args) -> dict:
+    """Load, segment and render one frame, each way, in a fresh process that imports only spinevtk.
+
+    "peak_mb": the off-screen API (``render_png``, a bare VTK window); "viewer_peak_mb": the
+    interactive viewer (a PyVista plotter with its layers).
+    """
+    load = (f"sv.read_dicom({args.dicom!r}, progress=False)" if args.dicom else
+            f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]")
+    figures = {}
+    for renderer, key in (("render_png", "peak_mb"), ("viewer", "viewer_peak_mb")):
+        code = (_MEMORY_CHILD.replace("LOAD", load).replace("WINDOW", str(args.window))
+                .replace("RENDERER", repr(renderer)))
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        figures["baseline_mb"], figures[key] = result["baseline_mb"], result["peak_mb"]
+    return figures
 
 
 def gl_renderer() -> str:
@@ -196,8 +209,9 @@ def tables(figures: dict) -> str:
                          f"{f['fps']:7.2f} {f['psnr_db']:8.1f}")
     if "memory" in figures:
         m = figures["memory"]
-        lines += ["", f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB "
-                      f"(interpreter with spinevtk imported: {m['baseline_mb']:.0f} MB)"]
+        lines += ["", f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB with render_png, "
+                      f"{m['viewer_peak_mb']:.0f} MB in the viewer (interpreter with spinevtk imported: "
+                      f"{m['baseline_mb']:.0f} MB)"]
     return "\n".join(lines)
 
 

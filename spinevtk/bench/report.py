@@ -299,8 +299,10 @@ def markdown(figures: dict, plots=()) -> str:
                       f"{v['interactive_quality']['image_sample_distance']:g}); the interactive frame against the "
                       f"still one: {v['psnr_interactive_vs_still_db']:.1f} dB."]
     if "memory" in render:
-        lines += ["", f"Peak memory of load + segment + render one frame: {render['memory']['peak_mb']:.0f} MB "
-                      f"(interpreter with spinevtk imported: {render['memory']['baseline_mb']:.0f} MB)."]
+        m = render["memory"]
+        lines += ["", f"Peak memory of load + segment + render one frame: {m['peak_mb']:.0f} MB through "
+                      f"`render_png` (a bare VTK window), {m['viewer_peak_mb']:.0f} MB in the viewer (a PyVista "
+                      f"plotter with its layers); the interpreter with spinevtk imported: {m['baseline_mb']:.0f} MB."]
     lines += [""] + [f"![{name}]({name}.png)" for name in plots]
     return "\n".join(lines) + "\n"
 

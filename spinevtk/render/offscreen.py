@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pyvista as pv
+import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL implementations of the classes below)
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkRenderingCore import vtkRenderer, vtkRenderWindow, vtkWindowToImageFilter
 
 from .._files import atomic_path
 from ..errors import ParameterError
@@ -70,21 +72,32 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         raise ParameterError(f"size must be (width, height) in pixels, got {size!r}")
     if not (np.isfinite(zoom) and zoom > 0):
         raise ParameterError(f"zoom must be a positive number, got {zoom!r}")
-    plotter = pv.Plotter(off_screen=True, window_size=(width, height))
+    # a bare VTK window: a PyVista plotter costs ~55 MB more RSS for the same picture
+    window = vtkRenderWindow()
+    window.SetOffScreenRendering(1)
+    window.SetSize(width, height)
+    renderer = vtkRenderer()  # with no light of its own VTK adds a headlight
+    renderer.SetBackground(*background)
+    window.AddRenderer(renderer)
     try:
-        plotter.set_background(background)
         volume = SpineVolume(image, mode=mode, **kwargs)
-        plotter.renderer.AddVolume(volume.actor)
-        set_view(plotter.renderer, volume.actor.GetBounds(), view, zoom)
-        plotter.camera_set = True  # or pyvista resets to its isometric view on the first render
-        pixels = plotter.screenshot(None, return_img=True)
+        renderer.AddVolume(volume.actor)
+        set_view(renderer, volume.actor.GetBounds(), view, zoom)
+        window.Render()
         volume.check()
+        grab = vtkWindowToImageFilter()
+        grab.SetInput(window)
+        grab.SetInputBufferTypeToRGB()
+        grab.ReadFrontBufferOff()
+        grab.Update()
+        pixels = vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars()).reshape(height, width, 3)[::-1].copy()
         if path is not None:
             with atomic_path(path) as tmp:
                 _write_png(tmp, pixels)
         return pixels
     finally:
-        plotter.close()
+        renderer.RemoveAllViewProps()
+        window.Finalize()
 
 
 def _write_png(path, pixels: np.ndarray) -> None:
