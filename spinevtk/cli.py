@@ -141,21 +141,19 @@ def _demo(args) -> int:
     return 0
 
 
-def _load_or_phantom(paths):
-    from .data import spine_phantom
-    from .io import read_dicom
-
+def _path_argument(paths):
+    """None (the phantom), one path, or a list of files, from the command line's PATH arguments."""
     if not paths:
-        return spine_phantom(seed=0)[0]
-    return read_dicom(paths[0] if len(paths) == 1 else paths)
+        return None
+    return paths[0] if len(paths) == 1 else paths
 
 
 def _render(args) -> int:
     from .segment import segment_spine
-    from .viewer import Viewer
+    from .viewer import Viewer, load_image
 
     width, height = _parse_pixels(args.size)
-    image = _load_or_phantom(args.path)
+    image = load_image(_path_argument(args.path))
     viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode, view=args.view,
                     window_size=(width, height), off_screen=True)
     try:
@@ -173,20 +171,12 @@ def _render(args) -> int:
 def _view(args) -> int:
     import os
 
-    from .segment import segment_spine
-    from .viewer import Viewer
+    from .viewer import view
 
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise SpinevtkError("spinevtk view needs a display (DISPLAY is not set); "
                             "spinevtk render -o out.png draws the same scene off-screen")
-    image = _load_or_phantom(args.path)
-    viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode)
-    if args.state:
-        viewer.apply_state(args.state)
-    viewer.add_parameter_sliders()
-    viewer.add_light_sliders()
-    viewer.add_transfer_function_editor()
-    viewer.show()
+    view(_path_argument(args.path), state=args.state, tf=args.preset, mode=args.mode)
     return 0
 
 

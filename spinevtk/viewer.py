@@ -477,20 +477,31 @@ class Viewer:
         return self.plotter.show(**kwargs)
 
 
-def view(path_or_image=None, **options) -> Viewer:
-    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom."""
+def load_image(path_or_image=None):
+    """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom."""
     from .data import spine_phantom
     from .io import read_dicom
-    from .segment import segment_spine
 
     if path_or_image is None:
-        image = spine_phantom(seed=0)[0]
-    elif isinstance(path_or_image, pv.ImageData):
-        image = path_or_image
-    else:
-        image = read_dicom(path_or_image)
+        return spine_phantom(seed=0)[0]
+    if isinstance(path_or_image, pv.ImageData):
+        return path_or_image
+    return read_dicom(path_or_image)
+
+
+def view(path_or_image=None, state=None, **options) -> Viewer:
+    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
+
+    ``state`` is a saved session (a dict or a JSON path) to start from; ``options`` go to
+    :class:`Viewer` (a segmentation of the image is the default ``mask``).
+    """
+    from .segment import segment_spine
+
+    image = load_image(path_or_image)
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
+    if state is not None:
+        viewer.apply_state(state)
     viewer.add_parameter_sliders()
     viewer.add_light_sliders()
     viewer.add_transfer_function_editor()

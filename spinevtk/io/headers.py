@@ -89,7 +89,6 @@ class Frame:
     padding_limit: int | None
     transfer_syntax: str
     pixel_offset: int | None  # byte offset of this frame's native pixel values, else None
-    has_pixels: bool
     float_bits: int = 0  # 32 or 64 for Float/Double Float Pixel Data, else 0
     instance_number: int | None = None
     acquisition_number: int | None = None
@@ -295,7 +294,6 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
         padding_value=_int(h.get("PixelPaddingValue")),
         padding_limit=_int(h.get("PixelPaddingRangeLimit")),
         transfer_syntax=syntax,
-        has_pixels=True,
         float_bits=float_bits,
         instance_number=_int(h.get("InstanceNumber")),
         acquisition_number=_int(h.get("AcquisitionNumber")),

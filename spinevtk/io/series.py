@@ -317,7 +317,7 @@ def _not_volume_reason(frame: Frame) -> str | None:
         return "secondary capture"
     if "LOCALIZER" in frame.image_type:
         return "localizer (scout)"
-    if not frame.has_pixels or frame.rows == 0 or frame.columns == 0:
+    if frame.rows == 0 or frame.columns == 0:
         return "no pixel data"
     if frame.samples_per_pixel != 1:
         return f"colour image ({frame.photometric})"
