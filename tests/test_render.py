@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import pyvista as pv
@@ -425,3 +427,48 @@ def test_wrong_kinds_of_mode_and_transfer_function_are_named():
         sv.SpineVolume(image, tf=[(0, (1, 1, 1), 1)])
     with pytest.raises(sv.ParameterError, match="must be one of.*'spine'.*got 'no-such-preset'"):
         sv.SpineVolume(image, tf="no-such-preset")
+
+
+def test_an_image_longer_than_the_texture_limit_is_averaged_with_its_geometry():
+    """With max_texture_size=16, a 40-voxel x axis is averaged in blocks of 3; on a linear HU
+    field along an oblique grid, each averaged voxel holds the value at its own patient position."""
+    angle = np.radians(25)
+    direction = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    image = pv.ImageData(dimensions=(40, 12, 9), spacing=(0.7, 1.1, 2.5), origin=(-10.0, 5.0, 30.0),
+                         direction_matrix=direction)
+
+    def field(points):
+        return 3.0 * points[:, 0] - 2.0 * points[:, 1] + 5.0 * points[:, 2]
+
+    image.point_data["HU"] = field(image.points).astype(np.float32)
+    mask = np.zeros((9, 12, 40), bool)
+    mask[4, 6, 39] = True  # the last, partial block
+    with pytest.warns(sv.SpinevtkWarning, match="40 along x exceed the GPU's 16-voxel 3D texture"):
+        volume = sv.SpineVolume(image, tf=BONE, mask=mask, max_texture_size=16, skip="mask")
+    reduced = volume.image
+    assert reduced.dimensions == (14, 12, 9)
+    np.testing.assert_allclose(reduced.spacing, (2.1, 1.1, 2.5))
+    np.testing.assert_allclose(reduced.direction_matrix, direction)
+    values = np.asarray(reduced.point_data["HU"]).reshape(9, 12, 14)
+    expected = field(reduced.points).reshape(9, 12, 14)
+    # the last block (x voxel 39 only) is completed with copies of it, as texture clamping would
+    np.testing.assert_allclose(values[..., :-1], expected[..., :-1], atol=1e-3)
+    assert volume._mask.shape == (9, 12, 14) and volume._mask.sum() == 1 and volume._mask[4, 6, 13]
+    assert image.dimensions == (40, 12, 9)  # the caller's image is not touched
+
+
+def test_an_image_past_the_gpu_texture_limit_still_renders():
+    """VTK draws nothing for a texture side beyond GL_MAX_3D_TEXTURE_SIZE (2048 on llvmpipe)."""
+    image = pv.ImageData(dimensions=(6, 6, 2100), spacing=(150.0, 150.0, 1.0))
+    values = np.full(image.n_points, 1000, dtype=np.int16)
+    values.reshape(2100, 6, 6)[:, :, :3] = -1000  # a bone bar beside air
+    image.point_data["HU"] = values
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sv.SpinevtkWarning)  # only where this machine's limit is 2048
+        lum = _luminance(sv.render_png(image, None, mode="phong", tf=BONE, size=(64, 64)))
+    assert (lum > 0.2).mean() > 0.05
+
+
+def test_max_texture_size_is_checked():
+    with pytest.raises(sv.ParameterError, match="max_texture_size"):
+        sv.SpineVolume(_sphere(n=8), max_texture_size=1)

@@ -16,6 +16,7 @@ from ..transfer import TransferFunction
 from . import glsl
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
 from .skipping import BrickRanges
+from .texture_limit import fit_texture_limit
 
 __all__ = ["SpineVolume", "add_volume"]
 
@@ -42,6 +43,10 @@ class SpineVolume:
         "auto" leaps over space the transfer function shows nothing in (exact: the picture does
         not change); "mask" renders only inside ``mask`` (the paper's focus rendering), leaping
         over the rest; "off" samples everywhere.
+    max_texture_size : int, optional
+        Largest side, in voxels, of the texture sent to the GPU. By default the OpenGL limit
+        (asked only for an image longer than 2048 voxels on a side). A longer image is rendered
+        from a block-averaged copy that fits, with a SpinevtkWarning; ``image`` then holds the copy.
     **params
         Any parameter of the mode or of :data:`spinevtk.render.modes.COMMON_PARAMETERS`.
 
@@ -60,13 +65,18 @@ class SpineVolume:
     """
 
     def __init__(self, image: pv.ImageData, tf="spine", mode: str = "phong", mask=None, skip: str = "auto",
-                 **params):
+                 max_texture_size: int | None = None, **params):
         if not isinstance(image, vtkImageData) or image.GetPointData().GetScalars() is None:
             raise ParameterError("image must be a pyvista.ImageData with active point scalars")
         self.image = image if isinstance(image, pv.ImageData) else pv.wrap(image)
-        values = np.asarray(self.image.active_scalars)
-        if values.ndim != 1:
+        if np.asarray(self.image.active_scalars).ndim != 1:
             raise ParameterError("image: the renderer needs one scalar component")
+        if max_texture_size is not None and (not isinstance(max_texture_size, (int, np.integer))
+                                             or max_texture_size < 2):
+            raise ParameterError(f"max_texture_size must be an integer >= 2, got {max_texture_size!r}")
+        mask = None if mask is None else _mask_array(mask, self.image.dimensions)
+        self.image, self._mask = fit_texture_limit(self.image, mask, max_texture_size)
+        values = np.asarray(self.image.active_scalars)
         low, high = float(np.nanmin(values)), float(np.nanmax(values))
         if high <= low:
             # VTK normalises the texture by the data range: a constant volume would divide by
@@ -77,7 +87,6 @@ class SpineVolume:
         self.scalar_range = (low, high)
         nx, ny, nz = self.image.dimensions
         self._bricks = BrickRanges(values.reshape(nz, ny, nx))
-        self._mask = None if mask is None else _mask_array(mask, self.image.dimensions)
 
         self.mapper = vtkOpenGLGPUVolumeRayCastMapper()
         self.mapper.SetInputData(self.image)
