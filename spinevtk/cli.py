@@ -40,6 +40,15 @@ def main(argv=None) -> int:
         return 130
 
 
+SERIES_HELP = "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
+MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
+
+
+def _series_argument(text: str):
+    """An index from the series table, or a SeriesInstanceUID."""
+    return int(text) if text.isdigit() else text
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="spinevtk", description="Volume rendering of spine CT.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -48,12 +57,14 @@ def _parser() -> argparse.ArgumentParser:
     info = commands.add_parser("info", help="list the DICOM series under PATH")
     info.add_argument("path", nargs="+", help="a folder, DICOM files, or one multi-frame file")
     info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
+    info.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     info.set_defaults(run=_info)
 
     render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
     render.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
     render.add_argument("-o", "--output", required=True, help="the PNG to write")
-    render.add_argument("--mode", default="phong", help="rendering mode (spinevtk info lists none; see the README)")
+    render.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    render.add_argument("--mode", default="phong", help=MODE_HELP)
     render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
     render.add_argument("--view", default="anterior", help="anterior, posterior, left, right, superior or inferior")
     render.add_argument("--size", default="800x800", help="width x height in pixels")
@@ -63,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
     viewer.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
-    viewer.add_argument("--mode", default="phong")
+    viewer.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    viewer.add_argument("--mode", default="phong", help=MODE_HELP)
     viewer.add_argument("--preset", default="ct-bone")
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
@@ -101,7 +113,7 @@ def _info(args) -> int:
     print(series.table())
     if args.read:
         print()
-        print(describe_image(read_dicom(paths)))
+        print(describe_image(read_dicom(paths, series=args.series)))
     return 0
 
 
@@ -153,7 +165,7 @@ def _render(args) -> int:
     from .viewer import Viewer, load_image
 
     width, height = _parse_pixels(args.size)
-    image = load_image(_path_argument(args.path))
+    image = load_image(_path_argument(args.path), series=args.series)
     viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode, view=args.view,
                     window_size=(width, height), off_screen=True)
     try:
@@ -176,7 +188,7 @@ def _view(args) -> int:
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise SpinevtkError("spinevtk view needs a display (DISPLAY is not set); "
                             "spinevtk render -o out.png draws the same scene off-screen")
-    view(_path_argument(args.path), state=args.state, tf=args.preset, mode=args.mode)
+    view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
     return 0
 
 

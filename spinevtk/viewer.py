@@ -93,7 +93,7 @@ class Viewer:
 
     # ------------------------------------------------------------- layers and views
     def _add_layers(self) -> None:
-        outline = self.plotter.add_mesh(self.image.outline(), color="white", line_width=1)
+        outline = self.plotter.add_mesh(oriented_outline(self.image), color="white", line_width=1)
         self._slices = self.image.slice_orthogonal()
         self.slice_point = tuple(self.image.center)
         window = _window(self.image)
@@ -477,27 +477,31 @@ class Viewer:
         return self.plotter.show(**kwargs)
 
 
-def load_image(path_or_image=None):
-    """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom."""
+def load_image(path_or_image=None, series=None):
+    """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom.
+
+    ``series`` chooses the volume of a DICOM path (see :func:`spinevtk.read_dicom`).
+    """
     from .data import spine_phantom
     from .io import read_dicom
 
-    if path_or_image is None:
-        return spine_phantom(seed=0)[0]
-    if isinstance(path_or_image, pv.ImageData):
-        return path_or_image
-    return read_dicom(path_or_image)
+    if path_or_image is None or isinstance(path_or_image, pv.ImageData):
+        if series is not None:
+            raise ParameterError("series= chooses among DICOM series; it needs a DICOM path")
+        return spine_phantom(seed=0)[0] if path_or_image is None else path_or_image
+    return read_dicom(path_or_image, series=series)
 
 
-def view(path_or_image=None, state=None, **options) -> Viewer:
+def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
 
-    ``state`` is a saved session (a dict or a JSON path) to start from; ``options`` go to
-    :class:`Viewer` (a segmentation of the image is the default ``mask``).
+    ``state`` is a saved session (a dict or a JSON path) to start from; ``series`` chooses the
+    volume of a DICOM path; ``options`` go to :class:`Viewer` (a segmentation of the image is
+    the default ``mask``).
     """
     from .segment import segment_spine
 
-    image = load_image(path_or_image)
+    image = load_image(path_or_image, series=series)
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
     if state is not None:
@@ -507,6 +511,15 @@ def view(path_or_image=None, state=None, **options) -> Viewer:
     viewer.add_transfer_function_editor()
     viewer.show()
     return viewer
+
+
+def oriented_outline(image: pv.ImageData) -> pv.PolyData:
+    """The 12 edges of the image's voxel-centre box in patient mm, along its own axes (a tilted
+    or oblique image gets a tilted box, not the axis-aligned box around it)."""
+    box = pv.ImageData(dimensions=image.dimensions, spacing=image.spacing).outline()
+    direction = np.asarray(image.direction_matrix, dtype=float)
+    box.points = np.asarray(box.points) @ direction.T + np.asarray(image.origin, dtype=float)
+    return box
 
 
 def _plane(origin, normal) -> vtkPlane:

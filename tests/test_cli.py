@@ -59,3 +59,26 @@ def test_view_without_a_display_says_so(monkeypatch, capsys):
         return
     assert main(["view"]) == 2
     assert "needs a display" in capsys.readouterr().err
+
+
+def test_render_takes_the_series_from_the_table(tmp_path, small_phantom, capsys):
+    import pyvista as pv
+    import pytest
+
+    import spinevtk as sv
+
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path / "exam", localizer=True)
+    table = sv.list_series(tmp_path / "exam", progress=False)
+    volume = next(i for i, s in enumerate(table) if s.is_volume)
+    localizer = next(i for i, s in enumerate(table) if not s.is_volume)
+    picture = tmp_path / "series.png"
+    assert main(["render", str(tmp_path / "exam"), "--series", str(volume), "-o", str(picture), "--size", "64x48"]) == 0
+    assert pv.read(picture).dimensions[:2] == (64, 48)
+    assert main(["render", str(tmp_path / "exam"), "--series", str(localizer), "-o", str(tmp_path / "no.png")]) == 2
+    assert "is not a volume: localizer" in capsys.readouterr().err
+    assert not (tmp_path / "no.png").exists()
+    assert main(["info", str(tmp_path / "exam"), "--read", "--series", table[volume].series_uid]) == 0
+    assert "(as requested)" in capsys.readouterr().out
+    with pytest.raises(sv.ParameterError, match="needs a DICOM path"):
+        sv.viewer.load_image(None, series=1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyvista as pv
 import pytest
 
 import spinevtk as sv
@@ -347,3 +348,21 @@ def test_bad_arguments_leave_the_viewer_working(viewer):
         sv.render_png(viewer.image, None, size=(0, 0))
     with pytest.raises(sv.ParameterError, match="zoom"):
         sv.render_png(viewer.image, None, zoom=-1)
+
+
+def test_the_outline_follows_a_tilted_image_axes():
+    angle = np.radians(20)
+    direction = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])
+    image = pv.ImageData(dimensions=(5, 6, 7), spacing=(1.0, 2.0, 3.0), origin=(10.0, -4.0, 2.0),
+                         direction_matrix=direction)
+    box = sv.viewer.oriented_outline(image)
+    corners = {tuple(np.round(p, 6)) for p in np.asarray(box.points)}
+    last = np.array(image.dimensions) - 1
+    expected = {tuple(np.round(image.origin + direction @ (np.array(corner) * last * image.spacing), 6))
+                for corner in np.ndindex(2, 2, 2)}
+    assert corners == expected and box.n_lines == 12
+    # each edge runs along one image axis: its direction is a column of the direction matrix
+    for start, end in np.asarray(box.lines).reshape(-1, 3)[:, 1:]:
+        edge = box.points[end] - box.points[start]
+        cosines = np.abs(direction.T @ (edge / np.linalg.norm(edge)))
+        assert np.isclose(cosines.max(), 1.0)
