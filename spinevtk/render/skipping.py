@@ -86,18 +86,24 @@ class BrickRanges:
             full[...] = 0
             return full
         if not occupied.any():
-            bricks = np.full(occupied.shape, 255, dtype=np.int32)
+            leap = np.full(occupied.shape, 255, dtype=np.int32)
         else:
-            bricks = ndimage.distance_transform_cdt(~occupied, metric="chessboard").astype(np.int32)
+            leap = ndimage.distance_transform_cdt(~occupied, metric="chessboard").astype(np.int32, copy=False)
         # A voxel in a brick at chessboard distance D >= 2 is at least (D - 1) * BRICK voxels (per
         # axis) from any occupied brick; one voxel more is kept for the nearest-voxel lookup.
-        leap = np.clip((bricks - 1) * self.brick - 1, 0, IN_MASK_VALUE - 2)
-        codes = np.where(leap >= 1, leap + 1, 0).astype(np.uint8)
-        full = _upsample_to(self.shape, codes, self.brick, out)
-        if keep is not None:
-            np.maximum(full, np.where(keep, 0, MASK_SKIP_VALUE).astype(np.uint8), out=full)
+        # In place, in int32: int64 temporaries of the brick grid cost ~90 MB at 140 x 512 x 512.
+        leap -= 1
+        leap *= self.brick
+        leap -= 1
+        np.clip(leap, 0, IN_MASK_VALUE - 2, out=leap)
+        leap += leap >= 1  # code = leap + 1 where the ray may leap, 0 where it samples
+        full = _upsample_to(self.shape, leap.astype(np.uint8), self.brick, out)
+        if keep is not None:  # MASK_SKIP_VALUE is 1: "outside" as uint8, without an int64 temporary
+            np.maximum(full, np.logical_not(keep).view(np.uint8), out=full)
         if mark is not None:
-            full[(full == 0) & mark] = IN_MASK_VALUE
+            rendered_in_mask = full == 0
+            rendered_in_mask &= mark
+            full[rendered_in_mask] = IN_MASK_VALUE
         return full
 
 
@@ -120,13 +126,21 @@ def _upsample_to(shape, codes: np.ndarray, brick: int, out=None) -> np.ndarray:
 
 
 def _brick_min_max(values: np.ndarray, brick: int):
-    """Min and max over each brick extended by one voxel on the upper side of every axis."""
+    """Min and max over each brick extended by one voxel on the upper side of every axis.
+
+    One brick layer of slices at a time, so the temporaries are a few slices, not volumes.
+    """
     nz, ny, nx = values.shape
     grid = tuple(-(-n // brick) for n in (nz, ny, nx))
-    minimum, maximum = values, values
-    for axis, n in enumerate((nz, ny, nx)):
-        minimum = _reduce_axis(minimum, axis, n, grid[axis], brick, np.minimum)
-        maximum = _reduce_axis(maximum, axis, n, grid[axis], brick, np.maximum)
+    minimum = np.empty(grid, dtype=values.dtype)
+    maximum = np.empty(grid, dtype=values.dtype)
+    for k in range(grid[0]):
+        slab = values[k * brick: min(k * brick + brick + 1, nz)]  # with the next layer (clipped)
+        low, high = slab.min(axis=0), slab.max(axis=0)
+        for axis, n in ((0, ny), (1, nx)):
+            low = _reduce_axis(low, axis, n, grid[axis + 1], brick, np.minimum)
+            high = _reduce_axis(high, axis, n, grid[axis + 1], brick, np.maximum)
+        minimum[k], maximum[k] = low, high
     return minimum, maximum
 
 

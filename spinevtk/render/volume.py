@@ -369,4 +369,5 @@ def _mask_array(mask, dimensions) -> np.ndarray:
         values = np.asarray(mask)
     if values.size != nx * ny * nz:
         raise ParameterError(f"mask has {values.size} voxels, the image {nx * ny * nz}")
-    return values.reshape(nz, ny, nx) != 0
+    values = values.reshape(nz, ny, nx)
+    return values if values.dtype == bool else values != 0  # a boolean mask is used as it is
