@@ -6,10 +6,11 @@ A mode is a :class:`Mode`; packages register theirs under the entry-point group
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
-from ..errors import ParameterError
+from ..errors import ParameterError, SpinevtkWarning
 
 __all__ = ["Parameter", "Mode", "modes", "get_mode", "COMMON_PARAMETERS", "ENTRY_POINT_GROUP"]
 
@@ -129,13 +130,27 @@ _CACHE: dict[str, Mode] | None = None
 
 
 def _registry() -> dict[str, Mode]:
+    """Every mode registered under the entry-point group; a broken plugin is left out with a
+    warning that names it, so that one bad package does not take every mode down with it."""
     global _CACHE
     if _CACHE is None:
         found = {}
         for point in entry_points(group=ENTRY_POINT_GROUP):
-            mode = point.load()
+            try:
+                mode = point.load()
+            except Exception as exc:  # a third-party import error of any kind
+                _warn_plugin(point, f"could not be imported ({type(exc).__name__}: {exc})")
+                continue
             if not isinstance(mode, Mode):
-                raise ParameterError(f"entry point {point.value} of {ENTRY_POINT_GROUP} is not a spinevtk Mode")
-            found[point.name] = mode
+                _warn_plugin(point, f"is a {type(mode).__name__}, not a spinevtk Mode")
+            elif mode.name != point.name:
+                _warn_plugin(point, f"holds the mode {mode.name!r}; the entry point's name must be the mode's")
+            else:
+                found[point.name] = mode
         _CACHE = found
     return _CACHE
+
+
+def _warn_plugin(point, problem: str) -> None:
+    warnings.warn(f"rendering mode {point.name!r} ({point.value}, entry point group {ENTRY_POINT_GROUP}) "
+                  f"{problem}; it is left out", SpinevtkWarning, stacklevel=3)
