@@ -28,6 +28,10 @@ def main(argv=None) -> int:
         sv.render_png(image, OUT / f"{mode}.png", mode=mode, tf="ct-bone", mask=mask, view="anterior",
                       size=(args.size, args.size), zoom=1.7)
         print(f"wrote {OUT / f'{mode}.png'}")
+    # the paper's Fig. 4: Phong shading with edge enhancement
+    sv.render_png(image, OUT / "phong_edges.png", mode="phong", tf="ct-bone", view="anterior",
+                  size=(args.size, args.size), zoom=1.7, edge_weight=0.6, gradient_threshold=400.0)
+    print(f"wrote {OUT / 'phong_edges.png'}")
     viewer_pictures(image, mask, args.size)
     return 0
 

@@ -10,8 +10,8 @@ MODE = Mode(
     parameters=(
         Parameter("levels", 3, 2, 12, "number of light bands"),
         Parameter("outline_width", 0.3, 0.0, 1.0, "|n . view| below which a surface is drawn as outline"),
-        Parameter("gradient_threshold", 100.0, 0.0, 5000.0, "gradient magnitude (HU/mm) a surface needs for outlines"),
     ),
+    controls=("gradient_threshold",),  # the common one: the gradient (HU/mm) a surface needs for outlines
     declarations=NORMAL_GLSL,
     shade="""
   vec3 n = spinevtk_normal(gradient, toEye);

@@ -17,7 +17,7 @@ from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
 
 from ._files import atomic_path
 from .errors import ParameterError
-from .render import SpineVolume, modes, set_view
+from .render import COMMON_PARAMETERS, SpineVolume, modes, set_view
 from .render.volume import vec3
 from .transfer import TransferFunction
 
@@ -213,9 +213,12 @@ class Viewer:
         return following
 
     def add_parameter_sliders(self) -> list:
-        """One slider per parameter of the current mode, from the plugin's own specification."""
+        """One slider per parameter of the current mode (its own, then the common ones it is about,
+        such as the edge mode's edge weight), from the plugin's own specification."""
+        mode = self.volume.mode
+        controlled = tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
         sliders = []
-        for n, parameter in enumerate(self.volume.mode.parameters):
+        for n, parameter in enumerate(mode.parameters + controlled):
             sliders.append(self.plotter.add_slider_widget(
                 lambda value, name=parameter.name: self.set(**{name: value}),
                 (parameter.minimum, parameter.maximum), value=self.volume.get(parameter.name),
@@ -224,9 +227,10 @@ class Viewer:
         return sliders
 
     # ------------------------------------------------------------- lens, light, transfer function
-    def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None):
+    def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None,
+                 edge_weight=None):
         """The magic lens: ``mode`` inside a sphere (patient mm), the main mode faded outside."""
-        self.volume.set_lens(center, radius, mode, context_opacity, context_saturation)
+        self.volume.set_lens(center, radius, mode, context_opacity, context_saturation, edge_weight)
 
     def clear_lens(self) -> None:
         self.volume.clear_lens()
@@ -402,7 +406,7 @@ class Viewer:
             lens = state.get("lens")  # before the parameters: they include the lens mode's own
             if lens:
                 self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
-                              lens["context_saturation"])
+                              lens["context_saturation"], lens.get("edge_weight"))
             else:
                 self.clear_lens()
             parameters = dict(state["parameters"])

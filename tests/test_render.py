@@ -472,3 +472,41 @@ def test_an_image_past_the_gpu_texture_limit_still_renders():
 def test_max_texture_size_is_checked():
     with pytest.raises(sv.ParameterError, match="max_texture_size"):
         sv.SpineVolume(_sphere(n=8), max_texture_size=1)
+
+
+def test_edge_enhancement_is_a_common_parameter_on_top_of_any_shaded_mode():
+    """The paper's Phong shading with edge enhancement (Fig. 4), and edges on toon: the rim,
+    where the gradient is strong, moves toward white; below the threshold nothing changes."""
+    for mode in ("phong", "toon"):
+        plain = _close_up(mode)
+        edged = _close_up(mode, edge_weight=1.0, gradient_threshold=50.0)
+        muted = _close_up(mode, edge_weight=1.0, gradient_threshold=5000.0)
+        disc, core = _disc(plain)
+        assert edged[core].mean() > plain[core].mean() + 30, mode
+        assert np.abs(muted - plain).max() < 1, mode
+    scene = Scene(_sphere(), tf=SURFACE, mode="toon")
+    try:
+        scene.volume.set(mode="toon", edge_weight=0.6)  # the issue's example
+        [scene.pixels() for _ in range(2)]
+        first = set(scene.programs)
+        scene.volume.set(edge_weight=0.2, gradient_threshold=300.0)
+        [scene.pixels() for _ in range(2)]
+        assert set(scene.programs) == first  # uniforms only
+    finally:
+        scene.close()
+
+
+def test_a_mode_switch_gives_each_mode_its_defaults_unless_the_user_set_them():
+    volume = sv.SpineVolume(_sphere(n=8), mode="toon")
+    assert volume.get("levels") == 4 and volume.get("edge_weight") == 0.0
+    volume.set(mode="cel")
+    assert volume.get("levels") == 3  # cel's default, not toon's
+    volume.set(mode="edge")
+    assert volume.get("edge_weight") == 0.6  # the edge mode turns the common edges up
+    volume.set(mode="phong")
+    assert volume.get("edge_weight") == 0.0
+    volume.set(mode="toon", levels=7, edge_weight=0.3)
+    volume.set(mode="cel")
+    assert volume.get("levels") == 7  # the user's values survive the switches
+    volume.set(mode="edge")
+    assert volume.get("edge_weight") == 0.3

@@ -15,12 +15,27 @@ DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
 
 STYLE_GLSL = """
 float g_spinevtkInMask = 0.0;
+float g_spinevtkInLens = 0.0;  // set by the magic lens for the sample being shaded
 
 vec3 spinevtk_hue_rotate(vec3 rgb, float turns)
 {
   float angle = 6.2831853 * turns;
   vec3 axis = vec3(0.57735027);
   return rgb * cos(angle) + cross(axis, rgb) * sin(angle) + axis * dot(axis, rgb) * (1.0 - cos(angle));
+}
+
+// The paper's edge enhancement: where the gradient (HU/mm) passes the threshold, toward white
+// and more opaque; a transparent sample stays transparent, so skipping stays exact.
+vec4 spinevtk_edges(vec4 color, vec3 gradient)
+{
+  float weight = g_spinevtkInLens > 0.5 ? u_lens_edge_weight : u_edge_weight;
+  if (weight <= 0.0)
+  {
+    return color;
+  }
+  float edge = clamp((length(gradient) - u_gradient_threshold) / max(u_gradient_threshold, 1.0), 0.0, 1.0);
+  return vec4(mix(color.rgb, vec3(1.0), weight * edge),
+              clamp(color.a * (1.0 + u_edge_enhancement * edge), 0.0, 1.0));
 }
 
 vec4 spinevtk_style(vec4 color)
@@ -56,7 +71,7 @@ COMPOSITE_GLSL = """
         vec3 l_toEye = -computeRayDirection();
         float l_value = in_scalarsRange[0].x + l_scalar.r * l_span;
         vec3 l_toLight = u_light_custom > 0.5 ? normalize(u_light_direction) : l_toEye;
-        vec4 l_src = spinevtk_style(SHADE_CALL);
+        vec4 l_src = spinevtk_style(spinevtk_edges(SHADE_CALL, l_gradient));
         l_src.rgb *= l_src.a;
         g_fragColor = (1.0 - g_fragColor.a) * l_src + g_fragColor;
       }
@@ -71,6 +86,9 @@ LIGHTING_EXIT_GLSL = """
   {
     finalColor.xyz = (in_ambient[lightingComponent] + in_diffuse[lightingComponent]) * color.rgb;
   }
+  // VTK's gradient is the difference over two cells per spacing, in texture units: to HU/mm
+  finalColor = spinevtk_edges(finalColor, 0.5 * (in_scalarsRange[0].y - in_scalarsRange[0].x) *
+                              shading_gradient.xyz);
   finalColor = spinevtk_style(finalColor);
 """
 PROJECTION_EXIT_GLSL = "  g_fragColor = spinevtk_style(g_fragColor);\n"
@@ -89,7 +107,8 @@ LENS_GLSL = """
 vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toEye, vec3 toLight)
 {
   vec3 world = (in_volumeMatrix[0] * in_textureDatasetMatrix[0] * vec4(g_dataPos, 1.0)).xyz;
-  if (distance(world, u_lens_center) <= u_lens_radius)
+  g_spinevtkInLens = distance(world, u_lens_center) <= u_lens_radius ? 1.0 : 0.0;
+  if (g_spinevtkInLens > 0.5)
   {
     return spinevtk_lens_shade(color, alpha, gradient, value, toEye, toLight);
   }

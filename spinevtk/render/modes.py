@@ -93,6 +93,14 @@ class Mode:
     uses_mask: bool = False
     """The shade function reads ``g_spinevtkInMask`` (1.0 inside the segmentation, else 0.0);
     the volume then needs ``mask=``."""
+    defaults: tuple[tuple[str, float], ...] = ()
+    """This mode's defaults for common parameters, e.g. ``(("edge_weight", 0.6),)``."""
+    controls: tuple[str, ...] = ()
+    """Common parameters this mode is about: the viewer gives them sliders beside its own."""
+
+    def default(self, parameter: Parameter) -> float:
+        """The value ``parameter`` takes in this mode until the user sets it."""
+        return dict(self.defaults).get(parameter.name, parameter.default)
 
 
 COMMON_PARAMETERS = (
@@ -110,6 +118,10 @@ COMMON_PARAMETERS = (
     Parameter("saturation", 1.0, 0.0, 2.0, "0 grey, 1 unchanged, 2 doubled"),
     Parameter("color_shift", 0.0, -0.5, 0.5, "hue rotation in turns"),
     Parameter("translucency", 0.0, 0.0, 0.95, "fraction of every sample's opacity taken away"),
+    # the paper's edge enhancement, on top of any mode with a gradient (not unshaded, mip, aip)
+    Parameter("edge_weight", 0.0, 0.0, 1.0, "how far edge samples move toward white (0: no edge enhancement)"),
+    Parameter("gradient_threshold", 100.0, 0.0, 5000.0, "gradient magnitude (HU/mm) where edges start"),
+    Parameter("edge_enhancement", 2.0, 0.0, 10.0, "opacity gain on edges (1 + enhancement at a full edge)"),
 )
 
 

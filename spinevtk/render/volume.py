@@ -21,6 +21,7 @@ from .texture_limit import fit_texture_limit
 __all__ = ["SpineVolume", "add_volume"]
 
 _SKIP_CHOICES = ("auto", "mask", "off")
+_EDGE_WEIGHT = next(p for p in COMMON_PARAMETERS if p.name == "edge_weight")
 _BLEND = {"composite": "SetBlendModeToComposite", "maximum": "SetBlendModeToMaximumIntensity",
           "average": "SetBlendModeToAverageIntensity"}
 
@@ -104,6 +105,7 @@ class SpineVolume:
         self.mapper.AddObserver(vtkCommand.ErrorEvent, _error_recorder(self.errors))
         self._leap_image = None
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
+        self._explicit: set[str] = set()  # parameters the user set: they survive mode switches
         self._mode: Mode | None = None
         self._lens: dict | None = None
         self._light = None
@@ -126,7 +128,8 @@ class SpineVolume:
         own = self._mode.parameters
         names = {p.name for p in own}
         lens = tuple(p for p in (self._lens["mode"].parameters if self._lens else ()) if p.name not in names)
-        return own + lens + COMMON_PARAMETERS
+        names |= {p.name for p in lens}
+        return own + lens + tuple(p for p in COMMON_PARAMETERS if p.name not in names)
 
     def get(self, name: str) -> float:
         """Current value of a parameter."""
@@ -154,6 +157,7 @@ class SpineVolume:
                 self._apply_mode(self._mode)
         for name, value in params.items():
             self._values[name] = self._parameter(name).check(value)
+            self._explicit.add(name)
         if tf is not None:
             self._tf = TransferFunction.preset(tf) if isinstance(tf, str) else tf.copy()
         if tf is not None or params:
@@ -175,12 +179,14 @@ class SpineVolume:
         names = ", ".join(p.name for p in self.parameters)
         raise ParameterError(f"mode {self._mode.name!r} has no parameter {name!r}; it has: {names}")
 
-    def set_lens(self, center=None, radius=None, mode=None, context_opacity=None, context_saturation=None) -> None:
+    def set_lens(self, center=None, radius=None, mode=None, context_opacity=None, context_saturation=None,
+                 edge_weight=None) -> None:
         """A magic lens: inside a sphere (patient mm) ``mode`` draws, outside the main mode, faded.
 
-        Moving or resizing the lens only sets uniforms; turning it on, or changing its mode,
-        rebuilds the shader once. The main mode must shade samples itself (every mode but the
-        VTK-native phong, mip and aip).
+        ``edge_weight`` is the edge enhancement inside the lens (by default the lens mode's: 0.6
+        for "edge"); outside, the volume's own ``edge_weight`` applies. Moving or resizing the
+        lens only sets uniforms; turning it on, or changing its mode, rebuilds the shader once.
+        The main mode must shade samples itself (every mode but the VTK-native phong, mip and aip).
         """
         lens = dict(self._lens or {"mode": self._mode, "center": tuple(self.image.center),
                                    "radius": 0.25 * min(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
@@ -188,10 +194,12 @@ class SpineVolume:
         rebuild = self._lens is None
         if mode is not None:
             lens["mode"], rebuild = (get_mode(mode) if isinstance(mode, str) else mode), True
+        if rebuild and edge_weight is None:
+            lens["edge_weight"] = lens["mode"].default(_EDGE_WEIGHT)
         if center is not None:
             lens["center"] = vec3(center, "center")
         for key, value in (("radius", radius), ("context_opacity", context_opacity),
-                           ("context_saturation", context_saturation)):
+                           ("context_saturation", context_saturation), ("edge_weight", edge_weight)):
             if value is not None:
                 try:
                     lens[key] = float(value)
@@ -203,9 +211,9 @@ class SpineVolume:
                 f"{lens['mode'].name!r} is drawn by VTK's own code (phong, mip, aip)"
             )
         if not (np.isfinite(lens["radius"]) and lens["radius"] > 0) or not 0 <= lens["context_opacity"] <= 1 \
-                or not 0 <= lens["context_saturation"] <= 1:
-            raise ParameterError("the lens radius must be a positive number of mm, context_opacity and "
-                                 "context_saturation in [0, 1]")
+                or not 0 <= lens["context_saturation"] <= 1 or not 0 <= lens["edge_weight"] <= 1:
+            raise ParameterError("the lens radius must be a positive number of mm, context_opacity, "
+                                 "context_saturation and edge_weight in [0, 1]")
         self._lens = lens
         if rebuild:
             self._apply_mode(self._mode)
@@ -245,14 +253,16 @@ class SpineVolume:
         uniforms.SetUniformf("u_lens_radius", self._lens["radius"])
         uniforms.SetUniformf("u_lens_context_opacity", self._lens["context_opacity"])
         uniforms.SetUniformf("u_lens_context_saturation", self._lens["context_saturation"])
+        uniforms.SetUniformf("u_lens_edge_weight", self._lens["edge_weight"])
 
     def _apply_mode(self, mode: Mode) -> None:
         self._mode = mode
         lens = self._lens["mode"] if getattr(self, "_lens", None) else None
         if lens is not None and mode.shade is None:
             self._lens, lens = None, None  # a VTK-native mode cannot carry the lens
-        for parameter in mode.parameters + (lens.parameters if lens else ()):
-            self._values.setdefault(parameter.name, parameter.default)
+        for parameter in self.parameters:  # the new mode's defaults, where the user set nothing
+            if parameter.name not in self._explicit:
+                self._values[parameter.name] = mode.default(parameter)
         getattr(self.mapper, _BLEND[mode.blend])()
         self.property.SetShade(bool(mode.vtk_shading or (lens is not None and lens.vtk_shading)))
         shader = self.actor.GetShaderProperty()
@@ -265,6 +275,7 @@ class SpineVolume:
         uniforms.RemoveAllUniforms()
         uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
         self.set_light(getattr(self, "_light", None))
+        uniforms.SetUniformf("u_lens_edge_weight", 0.0)  # declared for spinevtk_edges; a lens sets it
         self._apply_lens_uniforms()
         if self._tf is not None:
             self._apply_values()
