@@ -510,3 +510,40 @@ def test_a_mode_switch_gives_each_mode_its_defaults_unless_the_user_set_them():
     assert volume.get("levels") == 7  # the user's values survive the switches
     volume.set(mode="edge")
     assert volume.get("edge_weight") == 0.3
+
+
+_ROTATIONS = {
+    "rotated 90 degrees about z": np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]),
+    "prone (x and y flipped)": np.diag([-1.0, -1.0, 1.0]),
+    "rotated 90 degrees about x": np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]]),
+}
+
+
+@pytest.mark.parametrize("lights", ["headlight", "light kit"])
+@pytest.mark.parametrize("mode", ["phong", "toon", "pbr"])
+def test_shading_follows_the_direction_matrix(mode, lights):
+    """A sphere is a sphere whatever the image axes: its picture must not change when the grid
+    is rotated or flipped (a prone patient, a reformatted series), under either lighting."""
+
+    def picture(direction):
+        image = _sphere(n=(40, 40, 30), direction=direction, spacing=(1.0, 1.0, 1.3))
+        plotter = pv.Plotter(off_screen=True, window_size=(96, 96),
+                             lighting="light kit" if lights == "light kit" else "none")
+        if lights == "headlight":
+            plotter.add_light(pv.Light(light_type="headlight"))
+        volume = sv.SpineVolume(image, tf=SURFACE, mode=mode)
+        plotter.renderer.AddVolume(volume.actor)
+        set_view(plotter.renderer, volume.actor.GetBounds(), "anterior")
+        plotter.camera_set = True
+        plotter.render()
+        pixels = plotter.screenshot(None, return_img=True).astype(float)
+        volume.check()
+        plotter.close()
+        return _luminance(pixels)
+
+    upright = picture(np.eye(3))
+    disc = ndimage.binary_erosion(upright > 5, iterations=2)
+    assert disc.mean() > 0.1
+    for name, direction in _ROTATIONS.items():
+        turned = picture(direction)
+        assert np.abs(turned - upright)[disc].mean() < 3, name

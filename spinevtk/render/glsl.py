@@ -92,8 +92,21 @@ LIGHTING_EXIT_GLSL = """
   finalColor = spinevtk_style(finalColor);
 """
 PROJECTION_EXIT_GLSL = "  g_fragColor = spinevtk_style(g_fragColor);\n"
-# central differences over two cells, in image units per mm (VTK defines computeGradient when shading)
-GRADIENT_GLSL = "0.5 * l_span * computeGradient(g_dataPos, 0, in_volume[0], 0).xyz"
+# Central differences over two cells, in image units per mm (VTK defines computeGradient when
+# shading). computeGradient works along the image's own axes; u_gradient_to_data (the inverse
+# transpose of the direction matrix) turns that into the data frame of the rays and the light,
+# or an oblique, flipped or tilted image is lit from the wrong side.
+GRADIENT_GLSL = "u_gradient_to_data * (0.5 * l_span * computeGradient(g_dataPos, 0, in_volume[0], 0).xyz)"
+# The same correction inside VTK's own lighting (phong): the headlight code compares the
+# gradient with light vectors in the data frame; the light-kit code then maps it to the eye with
+# the texture-to-eye matrix, which would apply the direction matrix (and the extents) again.
+VTK_LIGHTING_GRADIENT = (
+    ("vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);",
+     "vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);\n"
+     "  shading_gradient.xyz = u_gradient_to_data * shading_gradient.xyz;"),
+    ("normalize((in_textureToEye[0] * vec4(shading_gradient.xyz, 0.0)).xyz)",
+     "normalize((in_modelViewMatrix * in_volumeMatrix[0] * vec4(shading_gradient.xyz, 0.0)).xyz)"),
+)
 # Every sample position from the step count: leaping then visits exactly the positions a plain
 # march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
 POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
@@ -147,6 +160,7 @@ def replacements(mode: Mode, leaping: bool, lens: Mode | None = None) -> list[tu
     elif mode.blend == "composite":
         # the tag only exists inside the computeLighting() VTK generates: replace after VTK's pass
         result.append(("//VTK::ComputeLighting::Exit", False, LIGHTING_EXIT_GLSL, False))
+        result += [(original, False, code, False) for original, code in VTK_LIGHTING_GRADIENT]
     else:
         result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
     if leaping:

@@ -274,6 +274,10 @@ class SpineVolume:
         uniforms = shader.GetFragmentCustomUniforms()
         uniforms.RemoveAllUniforms()
         uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
+        # a gradient along the image axes to the data frame: the inverse transpose of the direction
+        # (GLSL reads the 9 numbers column by column, i.e. this matrix's inverse, row by row)
+        to_data = np.linalg.inv(np.asarray(self.image.direction_matrix, dtype=float))
+        uniforms.SetUniformMatrix3x3("u_gradient_to_data", [float(v) for v in to_data.reshape(-1)])
         self.set_light(getattr(self, "_light", None))
         uniforms.SetUniformf("u_lens_edge_weight", 0.0)  # declared for spinevtk_edges; a lens sets it
         self._apply_lens_uniforms()
