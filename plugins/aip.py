@@ -8,4 +8,5 @@ MODE = Mode(
         "stretch the grey levels.",
     blend="average",
     vtk_shading=False,
+    skip_rule="visible_span",  # VTK averages every sample in that span, gaps between bands included
 )

@@ -161,6 +161,62 @@ def test_skipping_is_exact_for_every_mode(small_phantom, mode):
         assert np.abs(off - auto).max() <= 2
 
 
+def _cube(n=32):
+    return pv.ImageData(dimensions=(n, n, n), origin=(-(n - 1) / 2,) * 3)
+
+
+def _skip_off_and_auto(image, view="anterior", **kwargs):
+    pictures = []
+    for skip in ("off", "auto"):
+        scene = Scene(image, size=(64, 64), skip=skip, **kwargs)
+        set_view(scene.plotter.renderer, scene.volume.actor.GetBounds(), view)
+        try:
+            pictures.append(scene.pixels())
+        finally:
+            scene.close()
+    return pictures
+
+
+@pytest.mark.parametrize("hu", [-209.5, -209.2])
+def test_skipping_is_exact_just_below_a_steep_opacity_edge(hu):
+    """The "spine" preset turns visible at -209.1 HU within a few HU; the GPU's sampled,
+    interpolated opacity table already shows a little a fraction of an HU below that."""
+    image = _cube()
+    values = np.full((32, 32, 32), hu, np.float32)
+    values[0, 0, 0], values[-1, -1, -1] = -1024, 3071  # the CT range the table spans
+    image.point_data["HU"] = values.reshape(-1)
+    assert sv.TransferFunction.preset("spine").visible_ranges((-1024, 3071))[0][0] > hu
+    off, auto = _skip_off_and_auto(image, tf="spine", mode="unshaded")
+    assert off.max() > 20  # the GPU does show it
+    assert np.abs(off - auto).max() <= 2
+
+
+def test_skipping_is_exact_for_an_average_over_two_visible_bands():
+    """VTK averages every sample between the lowest and highest visible value, the gap too."""
+    image = _cube(40)
+    r = np.linalg.norm(image.points, axis=1)
+    values = np.where(r < 8, 150.0, np.where(r < 14, 1000.0, 0.0))  # the core lies in the gap
+    values = np.where((r >= 14) & (image.points[:, 0] > 0), -500.0, values)
+    image.point_data["HU"] = ndimage.gaussian_filter(values.reshape(40, 40, 40), 0.7).reshape(-1).astype(np.float32)
+    white = (1, 1, 1)
+    two_bands = sv.TransferFunction([(-600, white, 0.0), (-400, white, 1.0), (-100, white, 1.0), (50, white, 0.0),
+                                     (600, white, 0.0), (900, white, 1.0), (3000, white, 1.0)], units="HU")
+    off, auto = _skip_off_and_auto(image, tf=two_bands, mode="aip")
+    assert off.max() > 50
+    assert np.abs(off - auto).max() <= 2
+
+
+def test_skipping_is_exact_next_to_nan_voxels():
+    image = _cube()
+    values = np.full((32, 32, 32), -1000.0, np.float32)
+    values[:, :, :2] = 800.0  # a bone slab two voxels thick, then a plane of NaN beside it
+    values[:, :, 2] = np.nan
+    image.point_data["HU"] = values.reshape(-1)
+    off, auto = _skip_off_and_auto(image, view="right", tf="ct-bone", mode="unshaded")
+    assert off[24:40, 24:40].mean() > 100
+    assert np.abs(off - auto).max() <= 2
+
+
 def test_skipping_follows_transfer_function_changes(small_phantom):
     image, _ = small_phantom
     scene = Scene(image, tf="ct-bone", mode="phong", skip="auto")

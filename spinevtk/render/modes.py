@@ -77,9 +77,10 @@ class Mode:
         VTK blend mode.
     vtk_shading : bool
         Whether VTK's gradient shading is on (its ambient/diffuse/specular/shininess apply).
-    skip_rule : {"opacity", "above_visible", "none"}
+    skip_rule : {"opacity", "above_visible", "visible_span", "none"}
         Which samples empty-space skipping may leap over: those with zero opacity (composite),
-        those below the lowest visible value (maximum projections), or none.
+        those below the lowest visible value (maximum projections), those outside the span from
+        the lowest to the highest visible value (average projections), or none.
     """
 
     name: str

@@ -60,11 +60,16 @@ class BrickRanges:
                 self.minimum.shape, dtype=bool
             )
         if skip_rule == "above_visible":  # maximum projections: any value above the lowest visible one
-            lowest = min(low for low, _ in visible_ranges)
-            visible_ranges = [(lowest, np.inf)]
+            visible_ranges = [(min(low for low, _ in visible_ranges), np.inf)]
+        elif skip_rule == "visible_span":  # averages: every value from the lowest to the highest visible one
+            visible_ranges = [(min(low for low, _ in visible_ranges), max(high for _, high in visible_ranges))]
         occupied = np.zeros(self.minimum.shape, dtype=bool)
         for low, high in visible_ranges:
             occupied |= (self.maximum >= low) & (self.minimum <= high)
+        if np.issubdtype(self.minimum.dtype, np.floating):
+            # a NaN voxel makes its brick's min and max NaN (every comparison False); what the GPU
+            # draws from a NaN is not known, so such bricks are sampled, never leapt over
+            occupied |= np.isnan(self.minimum) | np.isnan(self.maximum)
         return occupied
 
     def leap_map(self, occupied: np.ndarray, keep=None, mark=None, out=None) -> np.ndarray:

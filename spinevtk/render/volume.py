@@ -324,7 +324,7 @@ class SpineVolume:
             self._leap_image = None
             return
         if self._skip in ("auto", "mask") and mode.skip_rule != "none":
-            occupied = self._bricks.occupied(tf.visible_ranges(self.scalar_range), mode.skip_rule)
+            occupied = self._bricks.occupied(_gpu_visible_ranges(tf, self.scalar_range), mode.skip_rule)
         else:
             occupied = np.ones(self._bricks.minimum.shape, dtype=bool)
         keep = self._mask if self._skip == "mask" else None
@@ -344,6 +344,21 @@ class SpineVolume:
             self._bricks.leap_map(occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx))
             buffer.Modified()
             self._leap_image.Modified()
+
+
+# VTK samples the opacity function into a table of at least 1024 entries over the scalar range
+# (vtkOpenGLVolumeLookupTable) and the GPU reads it with linear filtering, half a texel off the
+# sampling points: a value up to about 1.5 entries below a visible range can already get a little
+# opacity. Skipping treats two entries on each side as visible.
+_TABLE_ENTRIES = 1024
+_TABLE_MARGIN_ENTRIES = 2.0
+
+
+def _gpu_visible_ranges(tf: TransferFunction, scalar_range) -> list[tuple[float, float]]:
+    """The value ranges the GPU may show: the transfer function's, widened by its table's step."""
+    low, high = scalar_range
+    margin = _TABLE_MARGIN_ENTRIES * (high - low) / (_TABLE_ENTRIES - 1)
+    return [(a - margin, b + margin) for a, b in tf.visible_ranges(scalar_range)]
 
 
 def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolume:
