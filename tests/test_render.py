@@ -393,8 +393,28 @@ def test_projections_follow_their_definitions():
     assert psnr(mip[inside], expected[inside]) >= 35.0
     aip = _luminance(render(image, tf=ramp, mode="aip", skip="off", parallel_scale=25.0))
     assert np.all(aip[inside] <= mip[inside] + 2) and aip[inside].mean() < 0.8 * mip[inside].mean()
+    # VTK's average is a grey level: the mean sample, normalised by the image's value range
+    low, high = image.get_data_range()
+    assert psnr(aip[inside], ((values.mean(axis=0) - low) / (high - low) * 255)[inside]) >= 35.0
     bright = _luminance(render(image, tf=ramp, mode="aip", skip="off", parallel_scale=25.0, brightness=2.0))
     assert bright[inside].mean() > 1.5 * aip[inside].mean()  # the grayscale enhancement of Fig. 6
+
+
+@pytest.mark.parametrize("mode", ["mip", "aip"])
+def test_colour_styles_on_projections_leave_empty_pixels_empty(mode):
+    """Contrast below 1 lifts dark grey toward mid grey, but must not paint where nothing is
+    visible; translucency lets the background through."""
+    image = _blob()
+    bone = sv.TransferFunction([(300, (1, 1, 1), 0.0), (600, (1, 1, 1), 1.0)], units="HU")
+    plain = _luminance(render(image, tf=bone, mode=mode, parallel_scale=25.0))
+    low_contrast = _luminance(render(image, tf=bone, mode=mode, parallel_scale=25.0, contrast=0.5))
+    faded = _luminance(render(image, tf=bone, mode=mode, parallel_scale=25.0, translucency=0.9))
+    values, inside = _ray_values(image, (96, 96), 25.0)
+    empty = inside & (values.max(axis=0) < 280)  # rays through the volume that meet no visible value
+    assert empty.mean() > 0.2 and plain.max() > 100
+    assert low_contrast[empty].max() == 0
+    shown = plain > 50
+    assert faded[shown].mean() < 0.3 * plain[shown].mean()
 
 
 @pytest.mark.parametrize("mode", SHADED_MODES)

@@ -91,7 +91,15 @@ LIGHTING_EXIT_GLSL = """
                               shading_gradient.xyz);
   finalColor = spinevtk_style(finalColor);
 """
-PROJECTION_EXIT_GLSL = "  g_fragColor = spinevtk_style(g_fragColor);\n"
+# VTK leaves the projection's colour premultiplied by its opacity: styled straight, then
+# premultiplied again, so that contrast cannot light up empty pixels and translucency shows
+PROJECTION_EXIT_GLSL = """
+  if (g_fragColor.a > 0.0)
+  {
+    vec4 l_styled = spinevtk_style(vec4(g_fragColor.rgb / g_fragColor.a, g_fragColor.a));
+    g_fragColor = vec4(l_styled.rgb * l_styled.a, l_styled.a);
+  }
+"""
 # Central differences over two cells, in image units per mm (VTK defines computeGradient when
 # shading). computeGradient works along the image's own axes; u_gradient_to_data (the inverse
 # transpose of the direction matrix) turns that into the data frame of the rays and the light,
