@@ -623,3 +623,33 @@ def test_shading_follows_the_direction_matrix(mode, lights):
     for name, direction in _ROTATIONS.items():
         turned = picture(direction)
         assert np.abs(turned - upright)[disc].mean() < 3, name
+
+
+@pytest.mark.parametrize("dtype, value", [(np.uint8, 255), (np.int16, 32767), (np.int16, -32768),
+                                          (np.float32, 1e8), (np.float32, -1024.0)])
+def test_a_constant_volume_at_its_type_limits_gets_a_real_range(dtype, value):
+    image = pv.ImageData(dimensions=(8, 8, 8))
+    image.point_data["v"] = np.full(512, value, dtype=dtype)
+    volume = sv.SpineVolume(image, tf="grayscale")
+    values = np.asarray(volume.image.active_scalars)
+    low, high = volume.scalar_range
+    assert (low, high) == (float(values.min()), float(values.max())) and high > low
+    assert value in (low, high) and (values == value).sum() == 511
+    assert np.all(np.asarray(image.active_scalars) == value)  # the caller's image is untouched
+
+
+def test_infinite_and_all_nan_images_and_scrambled_masks_are_refused_by_name():
+    image = pv.ImageData(dimensions=(20, 12, 6))
+    values = np.zeros(image.n_points, np.float32)
+    values[5] = np.inf
+    image.point_data["HU"] = values
+    with pytest.raises(sv.ParameterError, match="image: holds infinite values"):
+        sv.SpineVolume(image)
+    image.point_data["HU"] = np.full(image.n_points, np.nan, np.float32)
+    with pytest.raises(sv.ParameterError, match="image: every value is NaN"):
+        sv.SpineVolume(image)
+    image.point_data["HU"] = np.zeros(image.n_points, np.float32)
+    mask = np.zeros((6, 12, 20), bool)
+    assert sv.SpineVolume(image, mask=mask)._mask.shape == (6, 12, 20)
+    with pytest.raises(sv.ParameterError, match=r"mask must be flat .* \(6, 12, 20\), got shape \(20, 12, 6\)"):
+        sv.SpineVolume(image, mask=np.zeros((20, 12, 6), bool))

@@ -3,6 +3,8 @@ exact empty-space skipping."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pyvista as pv
 from vtkmodules.util.misc import calldata_type
@@ -78,13 +80,21 @@ class SpineVolume:
         mask = None if mask is None else _mask_array(mask, self.image.dimensions)
         self.image, self._mask = fit_texture_limit(self.image, mask, max_texture_size)
         values = np.asarray(self.image.active_scalars)
-        low, high = float(np.nanmin(values)), float(np.nanmax(values))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: said below
+            low, high = float(np.nanmin(values)), float(np.nanmax(values))
+        if np.isnan(low):
+            raise ParameterError("image: every value is NaN; there is nothing to render")
+        if not (np.isfinite(low) and np.isfinite(high)):
+            raise ParameterError(f"image: holds infinite values ({low:g} .. {high:g}); replace them first, "
+                                 "e.g. with numpy.nan_to_num")
         if high <= low:
             # VTK normalises the texture by the data range: a constant volume would divide by
-            # zero and render black. One corner voxel of a copy is moved by one unit instead.
+            # zero and render black. One corner voxel of a copy is moved instead.
             self.image = self.image.copy()
-            self.image.active_scalars[0] = low + 1
-            high = low + 1.0
+            values = np.asarray(self.image.active_scalars)
+            values[0] = _next_value(values.dtype, low)
+            low, high = float(np.min(values)), float(np.max(values))
         self.scalar_range = (low, high)
         nx, ny, nz = self.image.dimensions
         self._bricks = BrickRanges(values.reshape(nz, ny, nx))
@@ -388,6 +398,17 @@ def _error_recorder(errors: list):
     return record
 
 
+def _next_value(dtype, value: float):
+    """A value of ``dtype`` next to ``value``: one unit above (below at the type's maximum), or
+    the next float where one unit is lost to rounding."""
+    if dtype == bool:
+        return not value
+    if np.issubdtype(dtype, np.integer):
+        return value + 1 if value < np.iinfo(dtype).max else value - 1
+    above = dtype.type(value + 1)
+    return above if above != value else np.nextafter(dtype.type(value), dtype.type(np.inf))
+
+
 def _mask_array(mask, dimensions) -> np.ndarray:
     nx, ny, nz = dimensions
     if isinstance(mask, vtkImageData):
@@ -399,5 +420,8 @@ def _mask_array(mask, dimensions) -> np.ndarray:
         values = np.asarray(mask)
     if values.size != nx * ny * nz:
         raise ParameterError(f"mask has {values.size} voxels, the image {nx * ny * nz}")
+    if values.ndim != 1 and values.shape != (nz, ny, nx):
+        raise ParameterError(f"mask must be flat (VTK's point order) or shaped (slices, rows, columns) = "
+                             f"{(nz, ny, nx)}, got shape {values.shape}")
     values = values.reshape(nz, ny, nx)
     return values if values.dtype == bool else values != 0  # a boolean mask is used as it is
