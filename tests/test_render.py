@@ -439,12 +439,13 @@ def test_no_nan_or_black_speckles(mode, case):
     else:
         image = pv.ImageData(dimensions=(40, 40, 1), spacing=(1, 1, 1))
         image.point_data["HU"] = np.full(1600, 800, dtype=np.int16)
-    extent = np.ptp(np.array(image.bounds).reshape(3, 2), axis=1)
-    lum = _luminance(render(image, tf=tf, mode=mode, skip="auto", size=(96, 96), parallel_scale=0.6 * max(extent[0], extent[2], 1)))
-    assert np.isfinite(lum).all()
-    covered = lum > 0
-    if case == "one-slice":  # a slice seen edge-on from the front: a line at most
-        return
+    if case == "one-slice":  # seen from the head: the slice face on
+        lum = _luminance(sv.render_png(image, None, tf=tf, mode=mode, view="superior", size=(96, 96)))
+    else:
+        extent = np.ptp(np.array(image.bounds).reshape(3, 2), axis=1)
+        lum = _luminance(render(image, tf=tf, mode=mode, skip="auto", size=(96, 96),
+                                parallel_scale=0.6 * max(extent[0], extent[2], 1)))
+    covered = lum > 0  # a NaN colour reaches the screen as black: the speckle test below finds it
     assert covered.mean() > 0.05
     core = ndimage.binary_erosion(covered, iterations=3)
     neighbourhood = ndimage.median_filter(lum, size=5)

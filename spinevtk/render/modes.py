@@ -76,7 +76,9 @@ class Mode:
     blend : {"composite", "maximum", "average"}
         VTK blend mode.
     vtk_shading : bool
-        Whether VTK's gradient shading is on (its ambient/diffuse/specular/shininess apply).
+        Whether VTK computes gradients (``gradient`` is zero without). VTK's own lighting, with the
+        ambient/diffuse/specular/shininess parameters, is used only by modes without ``shade``;
+        a mode with ``shade`` reads the ``u_`` uniforms it wants.
     skip_rule : {"opacity", "above_visible", "visible_span", "none"}
         Which samples empty-space skipping may leap over: those with zero opacity (composite),
         those below the lowest visible value (maximum projections), those outside the span from
@@ -110,10 +112,10 @@ COMMON_PARAMETERS = (
     Parameter("max_steps", 4096, 1, 100000, "largest number of samples per ray"),
     Parameter("density_threshold", 0.0, 0.0, 1.0,
               "normalized intensity (0..1 of the image's range) below which samples are transparent", "python"),
-    Parameter("ambient", 0.2, 0.0, 1.0, "ambient light coefficient", "python"),
-    Parameter("diffuse", 0.8, 0.0, 2.0, "diffuse light coefficient", "python"),
-    Parameter("specular", 0.3, 0.0, 2.0, "specular light coefficient", "python"),
-    Parameter("shininess", 20.0, 1.0, 128.0, "specular exponent", "python"),
+    Parameter("ambient", 0.2, 0.0, 1.0, "ambient light coefficient (every mode that lights samples)", "python"),
+    Parameter("diffuse", 0.8, 0.0, 2.0, "diffuse light coefficient (phong, max_lighting)", "python"),
+    Parameter("specular", 0.3, 0.0, 2.0, "specular light coefficient (phong, max_lighting)", "python"),
+    Parameter("shininess", 20.0, 1.0, 128.0, "specular exponent (phong, max_lighting)", "python"),
     Parameter("brightness", 1.0, 0.0, 4.0, "multiplies the shaded colour"),
     Parameter("contrast", 1.0, 0.0, 4.0, "scales the colour about mid grey"),
     Parameter("saturation", 1.0, 0.0, 2.0, "0 grey, 1 unchanged, 2 doubled"),
