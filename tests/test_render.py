@@ -654,3 +654,33 @@ def test_infinite_and_all_nan_images_and_scrambled_masks_are_refused_by_name():
     assert sv.SpineVolume(image, mask=mask)._mask.shape == (6, 12, 20)
     with pytest.raises(sv.ParameterError, match=r"mask must be flat .* \(6, 12, 20\), got shape \(20, 12, 6\)"):
         sv.SpineVolume(image, mask=np.zeros((20, 12, 6), bool))
+
+
+def test_normals_under_the_light_kit_do_not_depend_on_the_volume_box():
+    """VTK's own light-kit Phong maps gradients to the eye with the texture-to-eye matrix, which
+    holds the volume's extents: a sphere in a long, flat box came out lit differently from the
+    same sphere in a cube (mean difference 5.3 grey levels). spinevtk maps them as normals."""
+
+    def picture(image):
+        plotter = pv.Plotter(off_screen=True, window_size=(96, 96), lighting="light kit")
+        volume = sv.SpineVolume(image, tf=SURFACE, mode="phong")
+        plotter.renderer.AddVolume(volume.actor)
+        centre = np.asarray(image.center)
+        camera = plotter.renderer.GetActiveCamera()
+        camera.ParallelProjectionOn()
+        camera.SetFocalPoint(*centre)
+        camera.SetPosition(centre[0], centre[1] - 500, centre[2])
+        camera.SetViewUp(0, 0, 1)
+        camera.SetParallelScale(16)
+        plotter.renderer.ResetCameraClippingRange()
+        plotter.camera_set = True
+        plotter.render()
+        pixels = plotter.screenshot(None, return_img=True).astype(float)
+        plotter.close()
+        return _luminance(pixels)
+
+    cube = picture(_sphere(n=(40, 40, 40)))
+    box = picture(_sphere(n=(80, 40, 24), spacing=(1.0, 1.0, 1.6)))
+    both = (cube > 5) & (box > 5)
+    assert both.mean() > 0.3
+    assert np.abs(cube - box)[both].mean() < 3.5

@@ -2,7 +2,8 @@
 
     python benchmarks/bench_render.py [--dicom FOLDER] [--size 40x512x512] [--window 512] [--frames 5]
 
-Every renderer draws the same image, transfer function ("ct-bone"), view and sample distance.
+Every renderer draws the same image, transfer function ("ct-bone"), view, sample distance and
+light (a headlight).
 Frame times are medians over ``--frames`` renders with the camera turning 2 degrees between
 frames; PSNR is against the stock GPU mapper (peers) or a fine-step reference (speed vs error).
 Peak memory is measured in a fresh process: load, segment and render one frame.
@@ -44,7 +45,11 @@ class Bench:
         self.mask = sv.segment_spine(image).mask  # for the modes that colour the segmentation
 
     def _plotter(self):
-        plotter = pv.Plotter(off_screen=True, window_size=(self.window, self.window))
+        # one headlight: under PyVista's light kit VTK's own Phong maps the gradient to the eye
+        # with the texture matrix, which bends normals by the volume's aspect ratio; spinevtk
+        # corrects that, so only under a headlight do the peers draw the same picture
+        plotter = pv.Plotter(off_screen=True, window_size=(self.window, self.window), lighting="none")
+        plotter.add_light(pv.Light(light_type="headlight"))
         plotter.set_background("black")
         return plotter
 
