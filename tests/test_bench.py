@@ -74,3 +74,23 @@ def test_viewer_interaction_is_measured(report):
     _, figures = report
     v = figures["viewer"]
     assert v["interactive_fps"] > v["still_fps"] and v["psnr_interactive_vs_still_db"] > 15
+
+
+def test_the_load_peers_read_only_the_chosen_series_of_a_real_folder(tmp_path, small_phantom):
+    """A localizer and a secondary capture beside the series used to break the peers, which
+    read whole folders (``spinevtk bench PATH`` crashed on an ordinary exam)."""
+    import numpy as np
+
+    from spinevtk.bench import load
+    from spinevtk.data import write_dicom_series
+
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path / "exam", localizer=True, secondary_capture=True, shuffle_names=True)
+    files = load.series_files(tmp_path / "exam")
+    assert len(files) == image.dimensions[2]
+    figures = load.measure(tmp_path / "exam", runs=1)
+    assert figures["shape"] == [12, 96, 96]
+    assert all(f["max_hu_difference"] == 0 for f in figures["readers"].values())
+    nx, ny, nz = image.dimensions
+    expected = np.clip(np.asarray(image.active_scalars).reshape(nz, ny, nx), -1024, 3071)
+    assert np.array_equal(load.read_pydicom_loop(files), expected)  # slice order kept

@@ -27,22 +27,47 @@ import numpy as np
 DEFAULT = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "dicom" / "philips_exam" / "S2020"
 
 
-def read_spinevtk(folder):
+def series_files(path) -> list[str]:
+    """The files of the series ``read_dicom`` takes from ``path``, in slice order.
+
+    Every reader gets these files: a localizer, a secondary capture, a DICOMDIR or a subfolder
+    beside the series would otherwise break the peers, which read whole folders.
+    """
+    from ..io import list_series
+    from ..io.reader import _choose
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        info, _ = _choose(list_series(path, progress=False), None, path)
+    frames = [f for f in info.frames if f.position is not None and f.orientation is not None]
+    if not frames:
+        return sorted(info.files)
+    row, column = np.asarray(frames[0].orientation[:3]), np.asarray(frames[0].orientation[3:])
+    normal = np.cross(row, column)
+    ordered = sorted(frames, key=lambda f: float(np.dot(f.position, normal)))
+    return list(dict.fromkeys(f.path for f in ordered))
+
+
+def read_spinevtk(files):
     import spinevtk as sv
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        image = sv.read_dicom(folder, progress=False)
+        # the peers stack a tilted series as it is: so does spinevtk here (values as SimpleITK's)
+        image = sv.read_dicom(files, progress=False, tilt="shear")
     nx, ny, nz = image.dimensions
     return np.asarray(image.active_scalars).reshape(nz, ny, nx)
 
 
-def read_simpleitk(folder):
+def read_simpleitk(files):
     import SimpleITK as sitk
 
-    reader = sitk.ImageSeriesReader()
-    reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder)))
-    image = reader.Execute()
+    if len(files) == 1:  # one multi-frame file
+        image = sitk.ReadImage(files[0])
+    else:
+        reader = sitk.ImageSeriesReader()
+        reader.SetFileNames(list(files))
+        image = reader.Execute()
     return _Kept(sitk.GetArrayViewFromImage(image), image)
 
 
@@ -55,11 +80,11 @@ class _Kept(np.ndarray):
         return kept
 
 
-def read_pydicom_loop(folder):
+def read_pydicom_loop(files):
     import pydicom
 
     slices = []
-    for path in sorted(Path(folder).iterdir()):
+    for path in files:
         try:
             ds = pydicom.dcmread(path)
         except pydicom.errors.InvalidDicomError:
@@ -84,7 +109,7 @@ def high_water_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def peak_memory(name: str, folder) -> dict:
+def peak_memory(name: str, files) -> dict:
     """Run one reader in a fresh interpreter; return its baseline and peak RSS in MB."""
     code = (
         "import json\n"
@@ -96,7 +121,7 @@ def peak_memory(name: str, folder) -> dict:
         "v = b.READERS[%r](%r)\n"
         "peak = b.high_water_mb()\n"
         "print(json.dumps({'baseline_mb': base, 'peak_mb': peak, 'volume_mb': v.nbytes / 2**20}))"
-    ) % (name, str(folder))
+    ) % (name, [str(f) for f in files])
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -104,24 +129,28 @@ def peak_memory(name: str, folder) -> dict:
 def measure(folder, runs: int = 7, readers=None) -> dict:
     """Median times (interleaved runs, warm cache), peak memory and HU agreement per reader."""
     readers = {name: READERS[name] for name in (readers or READERS) if _available(name)}
-    volumes = {name: np.array(reader(folder)) for name, reader in readers.items()}  # warm-up, copies
+    files = series_files(folder)
+    volumes = {name: np.array(reader(files)) for name, reader in readers.items()}  # warm-up, copies
     times: dict[str, list[float]] = {name: [] for name in readers}
     for _ in range(runs):
         for name, reader in readers.items():
             started = time.perf_counter()
-            reader(folder)
+            reader(files)
             times[name].append(time.perf_counter() - started)
     peer = "SimpleITK ImageSeriesReader" if "SimpleITK ImageSeriesReader" in readers else "spinevtk.read_dicom"
     reference, peer_median = volumes[peer], statistics.median(times[peer])
-    figures = {"folder": str(folder), "shape": list(reference.shape), "runs": runs, "reference": peer, "readers": {}}
+    figures = {"folder": str(folder), "files": len(files), "shape": list(reference.shape), "runs": runs,
+               "reference": peer, "readers": {}}
     for name in readers:
         median = statistics.median(times[name])
-        memory = peak_memory(name, folder)
+        memory = peak_memory(name, files)
         figures["readers"][name] = {
             "median_s": median, "ratio_to_reference": median / peer_median, **memory,
             "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
             "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"],
-            "max_hu_difference": int(np.abs(volumes[name].astype(np.int64) - reference).max()),
+            # None where the shapes differ (spinevtk resamples an irregular stack; the peers do not)
+            "max_hu_difference": (int(np.abs(volumes[name].astype(np.int64) - reference).max())
+                                  if volumes[name].shape == reference.shape else None),
         }
     return figures
 
@@ -131,7 +160,8 @@ def table(figures: dict) -> str:
              f"{'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
     for name, f in figures["readers"].items():
         lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {f['peak_mb']:8.0f} "
-                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {f['max_hu_difference']:13d}")
+                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} "
+                     f"{'-' if f['max_hu_difference'] is None else f['max_hu_difference']:>13}")
     return "\n".join(lines)
 
 

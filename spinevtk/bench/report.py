@@ -256,7 +256,7 @@ def markdown(figures: dict, plots=()) -> str:
               f"| reader | median s | vs {load['reference']} | peak MB | rise / volume | max HU difference |",
               "| --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['median_s']:.3f} | {v['ratio_to_reference']:.2f} | {v['peak_mb']:.0f} | "
-              f"{v['rise_per_volume']:.2f} | {v['max_hu_difference']} |" for k, v in load["readers"].items()]
+              f"{v['rise_per_volume']:.2f} | {'-' if v['max_hu_difference'] is None else v['max_hu_difference']} |" for k, v in load["readers"].items()]
     lines += ["", "## Segmentation (spinevtk beside the plain scikit-image/scipy pipeline)", "",
               "| method | median s | plain s | ratio | identical | Dice | mask voxels |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
