@@ -16,7 +16,7 @@ import pyvista as pv
 from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
 
 from ._files import atomic_path
-from .errors import ParameterError
+from .errors import ParameterError, SpinevtkError
 from .render import COMMON_PARAMETERS, SpineVolume, modes, set_view
 from .render.volume import vec3
 from .transfer import TransferFunction
@@ -41,6 +41,7 @@ KEYS = {
 }
 _VIEW_KEYS = dict(zip("123456", ("anterior", "posterior", "left", "right", "superior", "inferior")))
 LAYERS = ("volume", "surface", "slices", "outline")
+INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the mouse moves
 _HEADLIGHT = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
 
 
@@ -77,7 +78,7 @@ class Viewer:
         self.actors = {"volume": self.volume.actor}
         self._add_layers()
         # measured on llvmpipe at 800x800, 40x512x512: ~26 fps while moving, 33 dB from the still frame
-        self.interactive_quality = dict(interactive_quality or {"step_size": 3.0, "image_sample_distance": 4.0})
+        self.interactive_quality = dict(interactive_quality or INTERACTIVE_QUALITY)
         self._still_quality: dict | None = None
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None
@@ -152,9 +153,10 @@ class Viewer:
     def set_crop(self, bounds=None) -> None:
         """Keep only a box (xmin, xmax, ymin, ymax, zmin, zmax) in patient mm; None removes it."""
         if bounds is not None:
-            bounds = tuple(float(v) for v in bounds)
-            if len(bounds) != 6 or any(bounds[2 * i] >= bounds[2 * i + 1] for i in range(3)):
-                raise ParameterError(f"bounds must be (xmin, xmax, ymin, ymax, zmin, zmax), got {bounds!r}")
+            given = bounds
+            bounds = _numbers(bounds, 6, "bounds")
+            if any(bounds[2 * i] >= bounds[2 * i + 1] for i in range(3)):
+                raise ParameterError(f"bounds must be (xmin, xmax, ymin, ymax, zmin, zmax) mm, got {given!r}")
         self.crop_bounds = bounds
         self._apply_clipping()
 
@@ -192,16 +194,16 @@ class Viewer:
     # ------------------------------------------------------------- mode and parameters
     def set(self, **kwargs) -> None:
         """Change mode, transfer function or parameters (see :meth:`SpineVolume.set`)."""
-        if "brightness" in kwargs:  # the user's; the light intensity multiplies it
-            self._brightness = float(kwargs.pop("brightness"))
-            self.volume.set(**kwargs)
-            self._apply_brightness()
-            return
+        brightness = kwargs.pop("brightness", None)  # the user's; the light intensity multiplies it
+        if brightness is not None:
+            self._brightness = float(self.volume._parameter("brightness").check(brightness))
         if self._still_quality is not None:  # moving: remember still-frame values, keep the LOD ones
             for name in self.interactive_quality:
                 if name in kwargs:
-                    self._still_quality[name] = kwargs.pop(name)
+                    self._still_quality[name] = float(self.volume._parameter(name).check(kwargs.pop(name)))
         self.volume.set(**kwargs)
+        if brightness is not None or "mode" in kwargs:  # the light's gain depends on the mode
+            self._apply_brightness()
 
     def next_mode(self) -> str:
         names = modes()
@@ -287,7 +289,15 @@ class Viewer:
 
     def set_colormap(self, name: str, opacity=None) -> None:
         """Colours from a colour map by name (grayscale, rainbow, bone, any matplotlib map), keeping
-        the current opacity curve unless ``opacity`` is given."""
+        the current opacity curve unless ``opacity`` is given: a sequence of opacities in [0, 1]
+        spread evenly over the image's value range."""
+        if opacity is not None:
+            try:
+                opacity = np.asarray(opacity, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                opacity = np.array([np.nan])
+            if opacity.size < 2 or not (np.isfinite(opacity).all() and (opacity >= 0).all() and (opacity <= 1).all()):
+                raise ParameterError("opacity must be a sequence of at least two opacities in [0, 1]")
         current = self.volume.transfer_function.in_units(self.volume.scalar_range)
         low, high = self.volume.scalar_range
         colours = TransferFunction.from_colormap(name, units="HU", scalar_range=(low, high), n=16)
@@ -387,6 +397,7 @@ class Viewer:
             "lens": self.volume.lens,
             "light": dict(self.light),
             "window_size": list(self.plotter.window_size),
+            "user_set": sorted(self.volume._explicit),  # the rest follows each mode's defaults
         }
 
     def save_state(self, path) -> None:
@@ -394,42 +405,61 @@ class Viewer:
             Path(tmp).write_text(json.dumps(self.state(), indent=2))
 
     def apply_state(self, state) -> None:
-        """Restore a :meth:`state` (a dict, or a path to a saved JSON file)."""
+        """Restore a :meth:`state` (a dict, or a path to a saved JSON file).
+
+        All or nothing: a session that cannot be applied raises ParameterError and leaves the
+        viewer as it was.
+        """
         if not isinstance(state, dict):
             try:
                 state = json.loads(Path(state).read_text())
             except (OSError, ValueError, TypeError) as exc:
                 raise ParameterError(f"cannot read the session {state}: {exc}") from None
+            if not isinstance(state, dict):
+                raise ParameterError("the session must be a JSON object")
+        previous = self.state()
         try:
-            self.volume.set(mode=state["mode"], tf=TransferFunction.from_dict(state["transfer_function"]),
-                            skip=state.get("skip", "auto"))
-            lens = state.get("lens")  # before the parameters: they include the lens mode's own
-            if lens:
-                self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
-                              lens["context_saturation"], lens.get("edge_weight"))
-            else:
-                self.clear_lens()
-            parameters = dict(state["parameters"])
-            self._brightness = float(parameters.pop("brightness", self._brightness))
-            self.volume.set(**parameters)
-            if state.get("slices"):
-                self.move_slices(state["slices"])
-            plane = state.get("clip_plane")
-            self.clip_plane = None if plane is None else (tuple(plane[0]), tuple(plane[1]))
-            self.crop_bounds = None if state.get("crop") is None else tuple(state["crop"])
+            self._apply_state(state)
+        except (SpinevtkError, KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
+            self._apply_state(previous)
+            problem = f": {exc}" if isinstance(exc, SpinevtkError) else f" lacks or mangles {exc!r}"
+            raise ParameterError(f"the session{problem}") from None
+
+    def _apply_state(self, state: dict) -> None:
+        saved = state["camera"]
+        camera_values = [_numbers(saved[key], 3, key) for key in ("position", "focal_point", "view_up")]
+        view_angle, parallel_scale = float(saved["view_angle"]), float(saved["parallel_scale"])
+        self.volume.set(mode=state["mode"], tf=TransferFunction.from_dict(state["transfer_function"]),
+                        skip=state.get("skip", "auto"))
+        lens = state.get("lens")  # before the parameters: they include the lens mode's own
+        if lens:
+            self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
+                          lens["context_saturation"], lens.get("edge_weight"))
+        else:
+            self.clear_lens()
+        parameters = dict(state["parameters"])
+        self.set(**parameters)  # through the viewer: the light's gain, the still frame while moving
+        user_set = set(state.get("user_set", parameters))
+        self.volume._explicit = {name for name in self.volume._explicit if name in user_set}
+        if state.get("slices"):
+            self.move_slices(state["slices"])
+        plane = state.get("clip_plane")
+        if plane is None:
+            self.clip_plane = None
             self._apply_clipping()
-            for name, visible in state.get("layers", {}).items():
-                if name in self.actors:
-                    self.show_layer(name, visible)
-            camera, saved = self.plotter.renderer.GetActiveCamera(), state["camera"]
-        except (KeyError, TypeError, IndexError) as exc:
-            raise ParameterError(f"the session lacks or mangles {exc}") from None
-        camera.SetPosition(*saved["position"])
-        camera.SetFocalPoint(*saved["focal_point"])
-        camera.SetViewUp(*saved["view_up"])
-        camera.SetViewAngle(saved["view_angle"])
-        camera.SetParallelProjection(saved["parallel"])
-        camera.SetParallelScale(saved["parallel_scale"])
+        else:
+            self.set_clip_plane(plane[0], plane[1])
+        self.set_crop(state.get("crop"))
+        for name, visible in state.get("layers", {}).items():
+            if name in self.actors:
+                self.show_layer(name, bool(visible))
+        camera = self.plotter.renderer.GetActiveCamera()
+        camera.SetPosition(*camera_values[0])
+        camera.SetFocalPoint(*camera_values[1])
+        camera.SetViewUp(*camera_values[2])
+        camera.SetViewAngle(view_angle)
+        camera.SetParallelProjection(bool(saved["parallel"]))
+        camera.SetParallelScale(parallel_scale)
         self.plotter.renderer.ResetCameraClippingRange()
         self.plotter.camera_set = True
         self.set_light(**state.get("light", _HEADLIGHT))
@@ -445,7 +475,18 @@ class Viewer:
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
         for key, action in toggles.items():
             self.plotter.add_key_event(key, _rendering(self.plotter, action))
-        style = self.plotter.iren.interactor.GetInteractorStyle() if self.plotter.iren else None
+        interactor = self.plotter.iren.interactor if self.plotter.iren else None
+        if interactor is not None:
+            # VTK's own key handler also sees "3" (a view here) and toggles red-blue stereo: undo
+            # that after it (a lower priority runs later)
+            stereo = bool(self.plotter.ren_win.GetStereoRender())
+
+            def keep_stereo(obj, _):
+                if obj.GetKeyCode() == "3":
+                    self.plotter.ren_win.SetStereoRender(stereo)
+
+            interactor.AddObserver("CharEvent", keep_stereo, -1.0)
+        style = interactor.GetInteractorStyle() if interactor is not None else None
         if style is not None:
             style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
             style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
@@ -515,6 +556,17 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     viewer.add_transfer_function_editor()
     viewer.show()
     return viewer
+
+
+def _numbers(value, count: int, name: str) -> tuple[float, ...]:
+    """``count`` finite numbers, or a ParameterError naming ``name``."""
+    try:
+        array = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.size != count or not np.isfinite(array).all():
+        raise ParameterError(f"{name} must be {count} finite numbers, got {value!r}")
+    return tuple(float(v) for v in array)
 
 
 def oriented_outline(image: pv.ImageData) -> pv.PolyData:
@@ -636,8 +688,10 @@ class TransferFunctionEditor:
         bars.SetColor(90, 90, 90, 255)
 
     def _read_back(self, *_):
-        """The chart changed a VTK function: rebuild the TransferFunction from it (image units)."""
-        if self._syncing:
+        """The chart changed a VTK function: rebuild the TransferFunction from it (image units).
+
+        The volume's own refills of the functions (any parameter change) are not edits."""
+        if self._syncing or self.viewer.volume._writing_functions:
             return
         self._syncing = True
         try:

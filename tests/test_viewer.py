@@ -48,6 +48,17 @@ def test_crop_box_keeps_only_its_inside(viewer, small_phantom):
     assert 0 < _lit(cropped).sum() < 0.4 * _lit(whole).sum()
     width = np.nonzero(_lit(cropped).any(axis=0))[0]
     assert width.max() - width.min() < 0.4 * np.ptp(np.nonzero(_lit(whole).any(axis=0))[0])
+    # off-centre boxes land where they should: left and right of the middle by the same amount
+    def centre_column(pixels):
+        return np.nonzero(_lit(pixels).any(axis=0))[0].mean()
+
+    viewer.set_crop((20, 40, -200, 200, -200, 200))
+    right = centre_column(viewer.pixels())  # anterior view: the patient's left (+x) on the right
+    viewer.set_crop((-40, -20, -200, 200, -200, 200))
+    left = centre_column(viewer.pixels())
+    middle = centre_column(whole)
+    assert right - middle > 10 and middle - left > 10
+    assert abs((right - middle) - (middle - left)) <= 2
     with pytest.raises(sv.ParameterError, match="bounds must be"):
         viewer.set_crop((1, 0, 0, 1, 0, 1))
 
@@ -163,14 +174,16 @@ def test_magic_lens_changes_pixels_inside_and_not_outside(small_phantom):
         plain = v.pixels().astype(int)
         v.set_lens(center=(0.0, 30.0, 0.0), radius=25.0, mode="edge", context_opacity=1.0, context_saturation=1.0)
         lensed = v.pixels().astype(int)
-        programs_before = v.volume.actor.GetShaderProperty().GetFragmentCustomUniforms().GetMTime()
         changed = np.abs(lensed - plain).max(axis=-1) > 8
         rows, columns = np.nonzero(changed)
         assert changed.sum() > 50
         # the changed pixels gather around the lens's projection (image centre), not everywhere
         assert np.ptp(columns) < 0.6 * plain.shape[1]
+        programs = _programs(v)
+        v.pixels()
         v.set_lens(center=(-40.0, 30.0, 0.0))  # moving it: a uniform, no rebuild
         moved = v.pixels().astype(int)
+        assert len(set(programs)) == 1
         assert np.abs(moved - lensed).max() > 8
         v.set_lens(context_opacity=1.0, context_saturation=0.0)  # the context in grey
         grey = v.pixels().astype(int)
@@ -187,9 +200,24 @@ def test_magic_lens_changes_pixels_inside_and_not_outside(small_phantom):
         with pytest.raises(sv.ParameterError, match="magic lens needs modes"):
             v.set(mode="phong")
             v.set_lens()
-        assert programs_before > 0
     finally:
         v.plotter.close()
+
+
+def _programs(viewer) -> list:
+    """Handles of the shader programs the volume draws with, from now on."""
+    import vtk
+    from vtkmodules.util.misc import calldata_type
+
+    handles = []
+
+    @calldata_type(vtk.VTK_OBJECT)
+    def record(caller, event, program):
+        handles.append(program.GetHandle())
+
+    viewer.volume.mapper.AddObserver(vtk.vtkCommand.UpdateShaderEvent, record)
+    viewer._keep_recorder = record
+    return handles
 
 
 def ndimage_dilate(mask, iterations):
@@ -281,7 +309,8 @@ def test_widgets_drive_the_scene_through_their_callbacks(viewer, small_phantom):
     slices.InvokeEvent("EndInteractionEvent")
     assert viewer.slice_point == pytest.approx((20.0, 0.0, -3.0))
     x_slice = viewer._slices[0]
-    assert np.allclose(np.asarray(x_slice.points)[:, 0], x_slice.points[0, 0], atol=0.8)  # moved slab
+    # the x slice now lies at x = 20 mm: at the nearest voxel plane (1.5 mm spacing), flat
+    assert np.abs(np.asarray(x_slice.points)[:, 0] - 20.0).max() <= 0.76
 
     sliders = viewer.add_light_sliders()
     sliders[2].GetRepresentation().SetValue(0.5)
@@ -366,3 +395,119 @@ def test_the_outline_follows_a_tilted_image_axes():
         edge = box.points[end] - box.points[start]
         cosines = np.abs(direction.T @ (edge / np.linalg.norm(edge)))
         assert np.isclose(cosines.max(), 1.0)
+
+
+def test_a_mode_switch_keeps_the_light_intensity(small_phantom):
+    """The light's intensity scales VTK's lights in phong and the colour in the other modes: a
+    mode switch must redo that, or the picture differs from its own restored session."""
+    image, truth = small_phantom
+    pictures = []
+    for switched in (True, False):
+        v = Viewer(image, mask=truth, off_screen=True, window_size=(96, 72), mode="phong" if switched else "toon")
+        v.show_layer("outline", False)
+        v.plotter.hide_axes()
+        try:
+            v.set_light(intensity=0.5)
+            if switched:
+                v.set(mode="toon")
+            pictures.append(v.pixels().astype(int))
+        finally:
+            v.plotter.close()
+    assert _lit(pictures[1]).sum() > 100
+    assert np.abs(pictures[0] - pictures[1]).max() <= 2
+
+
+def test_the_editor_reads_back_edits_only_not_the_volumes_own_refills(small_phantom):
+    image, truth = small_phantom
+    v = Viewer(image, mask=truth, off_screen=True, window_size=(96, 96), mode="toon")
+    try:
+        v.add_transfer_function_editor()
+        low, high = v.volume.scalar_range
+        xs = np.linspace(low, high, 9)
+
+        def opacity():
+            return np.array([v.volume._opacity_function.GetValue(x) for x in xs])
+
+        start = opacity()
+        v.set(density_threshold=0.8)
+        assert opacity()[-3] == 0 < start[-3] and v.volume.get("density_threshold") == 0.8
+        v.set(density_threshold=0.0)  # undone: the threshold was not baked into the function
+        np.testing.assert_allclose(opacity(), start, atol=1e-6)
+        builds = []
+        original = v.volume._update_leap_map
+        v.volume._update_leap_map = lambda tf: (builds.append(1), original(tf))
+        v.set(levels=5)
+        assert len(builds) == 1
+        # an edit in the chart is read back: the volume's transfer function follows it
+        node = [0.0] * 4
+        v.volume._opacity_function.GetNodeValue(v.volume._opacity_function.GetSize() - 1, node)
+        v.volume._opacity_function.AddPoint(node[0], 0.05)
+        assert v.volume.transfer_function.opacity_at(node[0]) == pytest.approx(0.05)
+    finally:
+        v.plotter.close()
+
+
+def test_key_3_shows_the_left_view_without_turning_on_stereo(viewer):
+    interactor = viewer.plotter.iren.interactor
+    interactor.SetKeySym("3")
+    interactor.SetKeyCode("3")
+    interactor.InvokeEvent("KeyPressEvent")
+    interactor.InvokeEvent("CharEvent")
+    assert not viewer.plotter.ren_win.GetStereoRender()
+
+
+def test_a_bad_session_is_refused_whole_and_leaves_the_viewer_as_it_was(viewer, tmp_path):
+    viewer.set(mode="toon", levels=5)
+    before = viewer.state()
+    for damage in ({"camera": {}}, {"clip_plane": [[0, 0, 0], [0, 0, 0]]}, {"crop": [10, 0, 0, 1, 0, 1]},
+                   {"light": {"azimuth": 1, "colour": 2}}, {"mode": "nope"}, {"parameters": {"levels": "x"}}):
+        broken = {**before, "mode": "edge", **damage}
+        with pytest.raises(sv.ParameterError, match="the session"):
+            viewer.apply_state(broken)
+        after = viewer.state()
+        assert after["mode"] == "toon" and after["parameters"]["levels"] == 5, damage
+        assert after["camera"] == before["camera"] and after["clip_plane"] == before["clip_plane"], damage
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({**before, "camera": {}}))
+    assert main(["render", "-o", str(tmp_path / "x.png"), "--state", str(path)]) == 2
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_a_restored_session_keeps_following_each_modes_defaults(small_phantom):
+    image, truth = small_phantom
+    original = Viewer(image, mask=truth, off_screen=True, window_size=(64, 64), mode="edge")
+    restored = Viewer(image, mask=truth, off_screen=True, window_size=(64, 64))
+    try:
+        restored.apply_state(original.state())
+        assert restored.volume.get("edge_weight") == original.volume.get("edge_weight") == 0.6
+        for v in (original, restored):
+            v.set(mode="toon")
+        assert restored.volume.get("edge_weight") == original.volume.get("edge_weight") == 0.0
+    finally:
+        original.plotter.close()
+        restored.plotter.close()
+
+
+def test_still_frame_values_set_while_moving_survive_the_release(viewer):
+    viewer.start_interaction()
+    viewer.set(brightness=1.5, step_size=0.25)
+    assert viewer.volume.get("step_size") == 3.0  # still the interactive quality
+    session = {**viewer.state(), "parameters": {**viewer.state()["parameters"], "image_sample_distance": 2.0}}
+    viewer.apply_state(session)
+    viewer.end_interaction()
+    assert viewer.volume.get("step_size") == 0.25 and viewer.volume.get("image_sample_distance") == 2.0
+    assert viewer.volume.get("brightness") == 1.5
+
+
+def test_render_with_a_session_keeps_its_window_size(tmp_path, small_phantom):
+    image, truth = small_phantom
+    v = Viewer(image, mask=truth, off_screen=True, window_size=(72, 48))
+    try:
+        v.save_state(tmp_path / "s.json")
+    finally:
+        v.plotter.close()
+    picture = tmp_path / "again.png"
+    assert main(["render", "-o", str(picture), "--state", str(tmp_path / "s.json")]) == 0
+    import pyvista as pv
+
+    assert pv.read(picture).dimensions[:2] == (72, 48)

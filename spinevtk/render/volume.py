@@ -114,6 +114,7 @@ class SpineVolume:
         self.errors: list[str] = []  # what VTK reported while rendering (shader compile errors)
         self.mapper.AddObserver(vtkCommand.ErrorEvent, _error_recorder(self.errors))
         self._leap_image = None
+        self._writing_functions = False
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
         self._explicit: set[str] = set()  # parameters the user set: they survive mode switches
         self._mode: Mode | None = None
@@ -308,7 +309,11 @@ class SpineVolume:
         self.property.SetSpecularPower(values["shininess"])
         self.property.SetScalarOpacityUnitDistance(spacing)
         tf = self._effective_tf()
-        tf.update_vtk(self._color_function, self._opacity_function, self.scalar_range)
+        self._writing_functions = True  # observers of the VTK functions (an editor) see our own writes
+        try:
+            tf.update_vtk(self._color_function, self._opacity_function, self.scalar_range)
+        finally:
+            self._writing_functions = False
         if self._mode.blend == "average":  # average what the transfer function shows, every band
             visible = tf.visible_ranges(self.scalar_range) or [(0.0, 0.0)]
             low, high = min(r[0] for r in visible), max(r[1] for r in visible)
