@@ -67,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--mode", default="phong", help=MODE_HELP)
     render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
     render.add_argument("--view", default="anterior", help="anterior, posterior, left, right, superior or inferior")
-    render.add_argument("--size", default="800x800", help="width x height in pixels")
+    render.add_argument("--size", help="width x height in pixels (default: the session's, else 800x800)")
     render.add_argument("--state", help="a saved viewer session (JSON): camera, transfer function, mode, parameters")
     render.add_argument("--save-state", help="also write the session of this picture here")
     render.set_defaults(run=_render)
@@ -164,13 +164,18 @@ def _render(args) -> int:
     from .segment import segment_spine
     from .viewer import Viewer, load_image
 
-    width, height = _parse_pixels(args.size)
+    state = _read_session(args.state) if args.state else None
+    size = args.size or ("x".join(str(int(v)) for v in state["window_size"])
+                         if state and isinstance(state.get("window_size"), list) else "800x800")
+    width, height = _parse_pixels(size)
+    if Path(args.output).is_dir():
+        raise SpinevtkError(f"{args.output}: is a folder; -o takes the PNG file to write")
     image = load_image(_path_argument(args.path), series=args.series)
     viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode, view=args.view,
                     window_size=(width, height), off_screen=True)
     try:
-        if args.state:
-            viewer.apply_state(args.state)
+        if state is not None:
+            viewer.apply_state(state)
         viewer.screenshot(args.output)
         if args.save_state:
             viewer.save_state(args.save_state)
@@ -192,18 +197,38 @@ def _view(args) -> int:
     return 0
 
 
+def _read_session(path) -> dict:
+    import json
+
+    try:
+        state = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise SpinevtkError(f"{path}: cannot read the session: {exc}") from None
+    if not isinstance(state, dict):
+        raise SpinevtkError(f"{path}: a session is a JSON object")
+    return state
+
+
+MAX_PIXELS = 8192  # a side; larger off-screen windows exhaust memory in the GL stack
+
+
 def _parse_pixels(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
         width = height = 0
-    if width < 16 or height < 16:
-        raise SpinevtkError(f"--size must look like 800x800, got {text!r}")
+    if not (16 <= width <= MAX_PIXELS and 16 <= height <= MAX_PIXELS):
+        raise SpinevtkError(f"--size must look like 800x800, each side 16..{MAX_PIXELS} pixels, got {text!r}")
     return width, height
 
 
 def _bench(args) -> int:
     from .bench.report import run
+
+    if args.frames < 1:
+        raise SpinevtkError(f"--frames must be at least 1, got {args.frames}")
+    if not 16 <= args.window <= MAX_PIXELS:
+        raise SpinevtkError(f"--window must be 16..{MAX_PIXELS} pixels, got {args.window}")
 
     started = time.perf_counter()
     figures = run(args.path, _parse_size(args.size), args.out, args.frames, args.window, args.quick,

@@ -82,3 +82,15 @@ def test_render_takes_the_series_from_the_table(tmp_path, small_phantom, capsys)
     assert "(as requested)" in capsys.readouterr().out
     with pytest.raises(sv.ParameterError, match="needs a DICOM path"):
         sv.viewer.load_image(None, series=1)
+
+
+def test_bad_render_and_bench_arguments_are_one_line_errors(tmp_path, capsys):
+    cases = [(["bench", "--frames", "0", "--out", str(tmp_path / "r")], "--frames must be at least 1"),
+             (["bench", "--window", "0", "--out", str(tmp_path / "r")], "--window must be 16..8192"),
+             (["render", "-o", str(tmp_path)], "is a folder; -o takes the PNG file"),
+             (["render", "-o", str(tmp_path / "x.png"), "--size", "100000x100000"], "each side 16..8192")]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], argv
+    assert not (tmp_path / "r").exists() and not (tmp_path / "x.png").exists()

@@ -177,12 +177,16 @@ def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = 
         figures["peers"][label] = {"frame_s": seconds, "fps": 1 / seconds, "speedup_vs_stock": stock_s / seconds,
                                    "speedup_vs_fixed_point": fixed_s / seconds,
                                    "psnr_vs_stock_db": psnr(pixels, stock_px)}
+    from ..viewer import INTERACTIVE_QUALITY
+
     figures["modes"] = {}
+    figures["interactive_quality"] = dict(INTERACTIVE_QUALITY)  # what the viewer uses while moving
     for mode in progress_bar(sv.modes(), "render modes", progress):
         still, _ = bench.spinevtk(mode=mode)
-        moving, _ = bench.spinevtk(mode=mode, step_size=1.0, image_sample_distance=2.0)
-        figures["modes"][mode] = {"frame_s": still, "ratio_to_phong": still / auto_s, "fps": 1 / still,
-                                  "interactive_fps": 1 / moving}
+        moving, _ = bench.spinevtk(mode=mode, **INTERACTIVE_QUALITY)
+        figures["modes"][mode] = {"frame_s": still, "fps": 1 / still, "interactive_fps": 1 / moving}
+    for f in figures["modes"].values():  # against Phong timed in this same loop
+        f["ratio_to_phong"] = f["frame_s"] / figures["modes"]["phong"]["frame_s"]
     if not quick:
         reference_s, reference = bench.spinevtk(step_size=0.25, image_sample_distance=1.0)
         figures["speed_vs_error"] = []

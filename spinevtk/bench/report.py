@@ -283,7 +283,9 @@ def markdown(figures: dict, plots=()) -> str:
               "| --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['frame_s']:.3f} | {v['fps']:.2f} | {v['speedup_vs_stock']:.2f} | "
               f"{v['speedup_vs_fixed_point']:.2f} | {v['psnr_vs_stock_db']:.1f} dB |" for k, v in render["peers"].items()]
-    lines += ["", "| mode (skip=auto) | still fps | vs phong frame time | interactive fps (step 1, 1/4 rays) |",
+    moving = render["interactive_quality"]
+    lines += ["", f"| mode (skip=auto) | still fps | vs phong frame time | interactive fps (step "
+                  f"{moving['step_size']:g}, 1/{moving['image_sample_distance'] ** 2:g} rays) |",
               "| --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['fps']:.2f} | {v['ratio_to_phong']:.2f} | {v['interactive_fps']:.2f} |"
               for k, v in render["modes"].items()]
