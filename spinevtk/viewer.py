@@ -32,7 +32,7 @@ KEYS = {
     "o": "outline on/off",
     "g": "segmentation surface on/off",
     "h": "volume on/off (slices alone)",
-    "i": "fps and memory readout on/off",
+    "i": "readout on/off: fps, memory, and the voxel under the mouse (patient mm, index, HU)",
     "t": "next transfer-function preset",
     "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
@@ -83,6 +83,8 @@ class Viewer:
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None
         self._readout = None
+        self._hovered: dict | None = None  # the voxel under the mouse, while the readout is on
+        self._picker = None
         self._frame_times: list[float] = []
         self._preset = tf if isinstance(tf, str) else None
         self._brightness = self.volume.get("brightness")
@@ -358,7 +360,61 @@ class Viewer:
     def _readout_text(self) -> str:
         fps = 1.0 / np.median(self._frame_times) if self._frame_times else float("nan")
         rss = _rss_mb()
-        return f"{self.volume.mode.name}  {fps:.1f} fps  {rss:.0f} MB"
+        text = f"{self.volume.mode.name}  {fps:.1f} fps  {rss:.0f} MB"
+        return text if self._hovered is None else f"{text}\n{_describe_voxel(self._hovered)}"
+
+    def probe(self, point) -> dict | None:
+        """The voxel nearest a patient position (LPS mm): its index (i, j, k), its centre in mm
+        and its value (HU for CT); None outside the image."""
+        point = np.asarray(vec3(point, "point"))
+        axes = np.asarray(self.image.direction_matrix, dtype=float) * np.asarray(self.image.spacing)
+        index = np.rint(np.linalg.solve(axes, point - np.asarray(self.image.origin)))
+        dims = np.asarray(self.image.dimensions)
+        if (index < 0).any() or (index > dims - 1).any():
+            return None
+        i, j, k = (int(v) for v in index)
+        value = np.asarray(self.image.active_scalars)[(k * dims[1] + j) * dims[0] + i]
+        centre = np.asarray(self.image.origin) + axes @ index
+        return {"index": (i, j, k), "position_mm": tuple(float(v) for v in centre), "value": float(value),
+                "units": self.image.active_scalars_name or "value"}
+
+    def readout_at(self, x: int, y: int) -> dict | None:
+        """:meth:`probe` at the first visible point under display pixel (x, y): where the
+        volume's opacity passes 0.05 (clipping respected), or a slice or surface hit first."""
+        if self._picker is None:
+            from vtkmodules.vtkRenderingVolume import vtkVolumePicker
+
+            self._picker = vtkVolumePicker()
+            self._picker.SetVolumeOpacityIsovalue(0.05)
+            self._picker.PickClippingPlanesOff()
+        if not self._picker.Pick(x, y, 0, self.plotter.renderer):
+            return None
+        point = np.asarray(self._picker.GetPickPosition())
+        if self._picker.GetProp3D() is not self.volume.actor:
+            return self.probe(point)  # a slice or the surface
+        # The picker interpolates opacity, not values, so it stops early in the cell where the
+        # surface starts: name the visible corner of that cell nearest the hit.
+        corners = np.asarray(self._picker.GetCellIJK()) + np.array(list(np.ndindex(2, 2, 2)))
+        corners = np.minimum(corners, np.asarray(self.volume.image.dimensions) - 1)
+        image = self.volume.image
+        axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
+        centres = np.asarray(image.origin) + corners @ axes.T
+        nx, ny, _ = image.dimensions
+        values = np.asarray(image.active_scalars)[(corners[:, 2] * ny + corners[:, 1]) * nx + corners[:, 0]]
+        visible = self.volume._effective_tf().opacity_at(values) > 0  # density threshold included
+        distance = np.linalg.norm(centres - point, axis=1) + np.where(visible, 0.0, np.inf)
+        best = int(np.argmin(distance)) if visible.any() else int(np.argmin(np.linalg.norm(centres - point, axis=1)))
+        return self.probe(centres[best])
+
+    def _hover(self, interactor, event) -> None:
+        if self._readout is None:
+            return
+        x, y = interactor.GetEventPosition()
+        hovered = self.readout_at(x, y)
+        if hovered != self._hovered:
+            self._hovered = hovered
+            self._readout.SetText(0, self._readout_text())
+            self.plotter.render()
 
     def pixels(self) -> np.ndarray:
         """Render the scene as it is now and return its RGB pixels."""
@@ -486,6 +542,7 @@ class Viewer:
                     self.plotter.ren_win.SetStereoRender(stereo)
 
             interactor.AddObserver("CharEvent", keep_stereo, -1.0)
+            interactor.AddObserver("MouseMoveEvent", self._hover)
         style = interactor.GetInteractorStyle() if interactor is not None else None
         if style is not None:
             style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
@@ -556,6 +613,13 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     viewer.add_transfer_function_editor()
     viewer.show()
     return viewer
+
+
+def _describe_voxel(voxel: dict) -> str:
+    x, y, z = voxel["position_mm"]
+    i, j, k = voxel["index"]
+    return (f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm  voxel ({i}, {j}, {k})  "
+            f"{voxel['value']:.0f} {voxel['units']}")
 
 
 def _numbers(value, count: int, name: str) -> tuple[float, ...]:

@@ -511,3 +511,48 @@ def test_render_with_a_session_keeps_its_window_size(tmp_path, small_phantom):
     import pyvista as pv
 
     assert pv.read(picture).dimensions[:2] == (72, 48)
+
+
+def test_probe_names_the_voxel_at_a_patient_position_on_an_oblique_grid():
+    angle = np.radians(30)
+    direction = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+    image = pv.ImageData(dimensions=(20, 16, 12), spacing=(0.8, 1.1, 2.5), origin=(-5.0, 12.0, 40.0),
+                         direction_matrix=direction)
+    i, j, k = np.meshgrid(np.arange(20), np.arange(16), np.arange(12), indexing="ij")
+    values = np.zeros((12, 16, 20), np.int16)
+    values[k.T, j.T, i.T] = (7 * i + 3 * j + 11 * k - 200).T
+    image.point_data["HU"] = values.reshape(-1)
+    v = Viewer(image, off_screen=True, window_size=(64, 64))
+    try:
+        for index in [(0, 0, 0), (19, 15, 11), (7, 3, 9)]:
+            centre = image.origin + direction @ (np.array(index) * image.spacing)
+            nudge = direction @ (np.array([0.3, -0.4, 0.45]) * image.spacing)  # less than half a voxel
+            voxel = v.probe(centre + nudge)
+            assert voxel["index"] == index
+            assert voxel["value"] == 7 * index[0] + 3 * index[1] + 11 * index[2] - 200
+            np.testing.assert_allclose(voxel["position_mm"], centre, atol=1e-9)
+        assert v.probe(image.origin - direction @ np.array([2.0, 0, 0])) is None
+    finally:
+        v.plotter.close()
+
+
+def test_the_readout_names_the_first_visible_voxel_under_the_mouse():
+    """A bone slab (1000 HU) in air: the pixel in the middle of the anterior view hits its front
+    face, and the readout names a voxel of that face with its HU."""
+    image = pv.ImageData(dimensions=(30, 30, 30), spacing=(1.0, 1.0, 1.0), origin=(-14.5, -14.5, -14.5))
+    values = np.full((30, 30, 30), -1000, np.int16)
+    values[:, 10:20, :] = 1000  # y from -4.5 to 4.5 mm
+    image.point_data["HU"] = values.reshape(-1)
+    v = Viewer(image, off_screen=True, window_size=(80, 80), tf="ct-bone")
+    try:
+        v.pixels()
+        voxel = v.readout_at(40, 40)
+        assert voxel is not None and voxel["value"] == 1000
+        assert voxel["index"][1] == 10  # the first bone voxel row seen from the front (-y)
+        assert abs(voxel["position_mm"][0]) <= 1.5 and abs(voxel["position_mm"][2]) <= 1.5
+        assert v.readout_at(2, 2) is None  # past the volume
+        v.toggle_readout()
+        v._hovered = voxel
+        assert "voxel (" in v._readout_text() and "1000 HU" in v._readout_text()
+    finally:
+        v.plotter.close()
