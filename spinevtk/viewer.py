@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
+from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 
 from ._files import atomic_path
 from .errors import ParameterError, SpinevtkError
@@ -89,6 +90,8 @@ class Viewer:
         self._preset = tf if isinstance(tf, str) else None
         self._brightness = self.volume.get("brightness")
         self._light_intensities = [light.GetIntensity() for light in self._lights()]
+        self._light_setups = [(light.GetLightType(), light.GetPosition(), light.GetFocalPoint())
+                              for light in self._lights()]
         self.light = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
@@ -250,8 +253,10 @@ class Viewer:
     def set_light(self, azimuth: float = 0.0, elevation: float = 0.0, intensity: float = 1.0) -> None:
         """Light direction relative to the viewer (degrees) and intensity, applied on every frame.
 
-        Modes spinevtk shades take the direction; VTK's phong keeps the renderer's lights, whose
-        intensity is scaled. ``intensity`` multiplies the shaded colour (``brightness``) otherwise.
+        Modes spinevtk shades take the direction as their light; for VTK's own lighting (phong,
+        the slices, the surface) the renderer's key light is put there, the other lights stay.
+        ``intensity`` scales the renderer's lights, and the shaded colour (``brightness``) in the
+        modes spinevtk shades. Azimuth and elevation 0 give back the renderer's own lights.
         """
         try:
             values = np.array([azimuth, elevation, intensity], dtype=float)
@@ -262,8 +267,29 @@ class Viewer:
         self.light = {"azimuth": float(azimuth), "elevation": float(elevation), "intensity": float(intensity)}
         for light, base in zip(self._lights(), self._light_intensities):
             light.SetIntensity(base * intensity)
+        self._turn_renderer_lights()
         self._apply_brightness()
         self._aim_light()
+
+    def _turn_renderer_lights(self) -> None:
+        """The same direction for VTK's own lighting (phong, slices, surface): the key light (the
+        brightest of the viewer's lights; the fill, back and head lights stay) is put at that
+        direction from the viewer, in camera space (x right, y up, z toward the viewer)."""
+        lights = self._lights()
+        movable = [n for n, (kind, _, _) in enumerate(self._light_setups) if kind != VTK_LIGHT_TYPE_SCENE_LIGHT]
+        if not movable or len(lights) != len(self._light_setups):
+            return
+        key = max(movable, key=lambda n: self._light_intensities[n])
+        light, (kind, position, focal) = lights[key], self._light_setups[key]
+        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
+            light.SetLightType(kind)  # the renderer's own lights, as they were
+            light.SetPosition(*position)
+            light.SetFocalPoint(*focal)
+            return
+        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
+        light.SetLightTypeToCameraLight()
+        light.SetFocalPoint(0.0, 0.0, 0.0)
+        light.SetPosition(np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az))
 
     def _apply_brightness(self) -> None:
         """Effective brightness: the user's, times the light intensity in the modes spinevtk shades."""

@@ -556,3 +556,36 @@ def test_the_readout_names_the_first_visible_voxel_under_the_mouse():
         assert "voxel (" in v._readout_text() and "1000 HU" in v._readout_text()
     finally:
         v.plotter.close()
+
+
+@pytest.mark.parametrize("mode", ["phong", "toon"])
+def test_the_light_direction_turns_the_light_in_vtks_phong_too(mode):
+    """Light from the viewer's right brightens the right side of a sphere, whoever shades it."""
+    image = pv.ImageData(dimensions=(40, 40, 40), origin=(-19.5, -19.5, -19.5))
+    r = np.linalg.norm(image.points, axis=1)
+    from scipy import ndimage
+
+    image.point_data["HU"] = ndimage.gaussian_filter(np.where(r < 14, 1000.0, -1000.0).reshape(40, 40, 40),
+                                                     1.0).reshape(-1).astype(np.int16)
+    v = Viewer(image, off_screen=True, window_size=(96, 96), mode=mode, tf="ct-bone")
+    v.show_layer("outline", False)
+    v.plotter.hide_axes()
+    try:
+        def sides():  # mean brightness of the sphere's left and right halves on screen
+            lum = v.pixels().astype(float) @ np.array([0.299, 0.587, 0.114])
+            disc = lum > 5
+            columns = np.nonzero(disc.any(axis=0))[0]
+            middle = (columns.min() + columns.max()) // 2
+            return lum[:, :middle][disc[:, :middle]].mean(), lum[:, middle:][disc[:, middle:]].mean()
+
+        left, right = sides()
+        v.set_light(azimuth=70.0)
+        lit_left, lit_right = sides()
+        assert lit_right - lit_left > (right - left) + 20
+        v.set_light(azimuth=-70.0)
+        lit_left, lit_right = sides()
+        assert lit_left - lit_right > (left - right) + 20
+        v.set_light(azimuth=0.0)
+        assert np.allclose(sides(), (left, right), atol=0.5)  # back to the lights it had
+    finally:
+        v.plotter.close()
