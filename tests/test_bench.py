@@ -73,7 +73,10 @@ def test_readme_section_is_replaced(report, tmp_path):
 def test_viewer_interaction_is_measured(report):
     _, figures = report
     v = figures["viewer"]
-    assert v["interactive_fps"] > v["still_fps"] and v["psnr_interactive_vs_still_db"] > 15
+    # PSNR over the drawn pixels only (no longer padded by the background): at this 64-pixel
+    # window the moving frame has 16 x 16 rays, 12.6 dB (23.9 dB at 128 pixels); a black frame
+    # scores 5.3 dB. How close the moving frame is at full size is the README's 800-pixel figure.
+    assert v["interactive_fps"] > v["still_fps"] and v["psnr_interactive_vs_still_db"] > 10
 
 
 def test_the_load_peers_read_only_the_chosen_series_of_a_real_folder(tmp_path, small_phantom):

@@ -5,7 +5,8 @@
 Every renderer draws the same image, transfer function ("ct-bone"), view, sample distance and
 light (a headlight).
 Frame times are medians over ``--frames`` renders with the camera turning 2 degrees between
-frames; PSNR is against the stock GPU mapper (peers) or a fine-step reference (speed vs error).
+frames; PSNR, over the pixels either picture draws, is against the stock GPU mapper (peers) or a
+fine-step reference (speed vs error).
 Peak memory is measured in a fresh process: load, segment and render one frame.
 """
 
@@ -101,7 +102,15 @@ class Bench:
 
 
 def psnr(a, b) -> float:
-    mse = float(np.mean((a - b) ** 2))
+    """PSNR in dB over the pixels either picture draws (not black in both): the empty background
+    would otherwise pad every figure with perfect pixels."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    drawn = (a.reshape(-1, a.shape[-1]) if a.ndim > 1 else a[:, None]).max(axis=-1) > 0
+    drawn |= (b.reshape(-1, b.shape[-1]) if b.ndim > 1 else b[:, None]).max(axis=-1) > 0
+    if not drawn.any():
+        return float("inf")
+    difference = (a.reshape(drawn.size, -1) - b.reshape(drawn.size, -1))[drawn]
+    mse = float(np.mean(difference**2))
     return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
 
 

@@ -279,6 +279,7 @@ def markdown(figures: dict, plots=()) -> str:
     render = figures["render"]
     lines += ["", f"## Rendering ({render['window']}x{render['window']} window, step {render['step_mm']:.3g} mm, "
               f"median of {render['frames']} frames; first frame {render['first_frame_s']:.2f} s)", "",
+              "PSNR is taken over the pixels either picture draws, not over the empty background.", "",
               "| renderer | frame s | fps | vs stock GPU | vs fixed-point CPU | PSNR vs stock |",
               "| --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['frame_s']:.3f} | {v['fps']:.2f} | {v['speedup_vs_stock']:.2f} | "

@@ -12,6 +12,8 @@ import time
 
 import numpy as np
 
+from .render import psnr
+
 
 def measure(image, mask, window: int = 800, frames: int = 10) -> dict:
     """Median frame times while the camera turns, with and without the interaction's level of detail."""
@@ -27,10 +29,9 @@ def measure(image, mask, window: int = 800, frames: int = 10) -> dict:
         moving = viewer.pixels().astype(float)
         style.InvokeEvent("EndInteractionEvent")
         still = viewer.pixels().astype(float)  # the same camera, full quality
-        mse = float(np.mean((moving - still) ** 2))
         return {"window": window, "still_fps": 1 / still_s, "interactive_fps": 1 / moving_s,
                 "interactive_quality": dict(viewer.interactive_quality),
-                "psnr_interactive_vs_still_db": float("inf") if mse == 0 else 10 * np.log10(255**2 / mse)}
+                "psnr_interactive_vs_still_db": psnr(moving, still)}
     finally:
         viewer.plotter.close()
 
