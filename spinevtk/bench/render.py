@@ -101,6 +101,9 @@ class Bench:
         return result
 
 
+PEER_ROUNDS = 3  # the four peers are timed this many times, interleaved; medians of the rounds
+
+
 def psnr(a, b) -> float:
     """PSNR in dB over the pixels either picture draws (not black in both): the empty background
     would otherwise pad every figure with perfect pixels."""
@@ -166,23 +169,31 @@ def gl_renderer() -> str:
 
 
 def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = False, memory_args=None,
-            progress=None) -> dict:
+            progress=None, rounds: int | None = None) -> dict:
     """Every render figure: peers, modes (still and interactive), speed against error, memory."""
     from .._progress import progress_bar
 
     bench = Bench(image, window, frames)
     figures: dict = {"data": name, "dimensions": list(image.dimensions), "window": window, "frames": frames,
                      "step_mm": bench.step_mm, "gl_renderer": gl_renderer()}
-    stock_s, stock_px = bench.stock("gpu")
-    fixed_s, fixed_px = bench.stock("cpu")
-    off_s, off_px = bench.spinevtk(skip="off")
-    auto_s, auto_px = bench.spinevtk(skip="auto")
-    figures["first_frame_s"] = bench.first_frame_s
+    peers = {"VTK GPU mapper (stock)": lambda: bench.stock("gpu"),
+             "VTK fixed-point CPU mapper": lambda: bench.stock("cpu"),
+             "spinevtk phong, skip=off": lambda: bench.spinevtk(skip="off"),
+             "spinevtk phong, skip=auto": lambda: bench.spinevtk(skip="auto")}
+    rounds = rounds or (1 if quick else PEER_ROUNDS)
+    timed: dict = {label: [] for label in peers}
+    for _ in range(rounds):  # interleaved rounds: a slow spell of the machine hits every peer
+        for label, render in peers.items():
+            seconds, pixels = render()
+            timed[label].append((seconds, pixels))
+            if label == "spinevtk phong, skip=auto":
+                figures["first_frame_s"] = bench.first_frame_s
+    figures["peer_rounds"] = rounds
+    results = {label: (statistics.median(s for s, _ in runs), runs[-1][1]) for label, runs in timed.items()}
+    stock_s, stock_px = results["VTK GPU mapper (stock)"]
+    fixed_s = results["VTK fixed-point CPU mapper"][0]
     figures["peers"] = {}
-    for label, seconds, pixels in (("VTK GPU mapper (stock)", stock_s, stock_px),
-                                   ("VTK fixed-point CPU mapper", fixed_s, fixed_px),
-                                   ("spinevtk phong, skip=off", off_s, off_px),
-                                   ("spinevtk phong, skip=auto", auto_s, auto_px)):
+    for label, (seconds, pixels) in results.items():
         figures["peers"][label] = {"frame_s": seconds, "fps": 1 / seconds, "speedup_vs_stock": stock_s / seconds,
                                    "speedup_vs_fixed_point": fixed_s / seconds,
                                    "psnr_vs_stock_db": psnr(pixels, stock_px)}
@@ -239,11 +250,13 @@ def main(argv=None) -> int:
     parser.add_argument("--size", default="40x512x512")
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=5)
-    parser.add_argument("--quick", action="store_true", help="skip the speed-against-error grid")
+    parser.add_argument("--quick", action="store_true", help="skip the speed-against-error grid; one round of peers")
+    parser.add_argument("--rounds", type=int, help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args(argv)
     image, name = _image(args)
-    figures = measure(image, name, args.window, args.frames, args.quick, memory_args=args, progress=False)
+    figures = measure(image, name, args.window, args.frames, args.quick, memory_args=args, progress=False,
+                      rounds=args.rounds)
     print(f"render benchmark: {name} {image.dimensions}, {args.window}x{args.window} window, "
           f"step {figures['step_mm']:.3g} mm, median of {args.frames} frames; GL: {figures['gl_renderer']}")
     print(tables(figures))

@@ -279,6 +279,8 @@ def markdown(figures: dict, plots=()) -> str:
     render = figures["render"]
     lines += ["", f"## Rendering ({render['window']}x{render['window']} window, step {render['step_mm']:.3g} mm, "
               f"median of {render['frames']} frames; first frame {render['first_frame_s']:.2f} s)", "",
+              f"The four peers are timed in {render.get('peer_rounds', 1)} interleaved rounds (the median of "
+              "the rounds), so that a slow spell of the machine falls on all of them.", "",
               "PSNR is taken over the pixels either picture draws, not over the empty background.", "",
               "| renderer | frame s | fps | vs stock GPU | vs fixed-point CPU | PSNR vs stock |",
               "| --- | --- | --- | --- | --- | --- |"]
