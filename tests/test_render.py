@@ -684,3 +684,13 @@ def test_normals_under_the_light_kit_do_not_depend_on_the_volume_box():
     both = (cube > 5) & (box > 5)
     assert both.mean() > 0.3
     assert np.abs(cube - box)[both].mean() < 3.5
+
+
+def test_brick_ranges_are_computed_only_for_a_scene_that_skips():
+    image = _sphere(n=16)
+    plain = sv.SpineVolume(image, skip="off")
+    assert plain._brick_ranges is None and plain.mapper.GetMaskInput() is None
+    plain.set(tf="ct-soft-tissue")
+    assert plain._brick_ranges is None
+    plain.set(skip="auto")
+    assert plain._brick_ranges is not None and plain.mapper.GetMaskInput() is not None

@@ -96,8 +96,7 @@ class SpineVolume:
             values[0] = _next_value(values.dtype, low)
             low, high = float(np.min(values)), float(np.max(values))
         self.scalar_range = (low, high)
-        nx, ny, nz = self.image.dimensions
-        self._bricks = BrickRanges(values.reshape(nz, ny, nx))
+        self._brick_ranges: BrickRanges | None = None  # made when skipping first needs them
 
         self.mapper = vtkOpenGLGPUVolumeRayCastMapper()
         self.mapper.SetInputData(self.image)
@@ -332,6 +331,13 @@ class SpineVolume:
     def _uses_code_texture(self, mode: Mode) -> bool:
         return (self._skip in ("auto", "mask") and mode.skip_rule != "none") or mode.uses_mask
 
+    def _ranges(self) -> BrickRanges:
+        """Per-brick value ranges, computed once per image and only for a scene that skips."""
+        if self._brick_ranges is None:
+            nx, ny, nz = self.image.dimensions
+            self._brick_ranges = BrickRanges(np.asarray(self.image.active_scalars).reshape(nz, ny, nx))
+        return self._brick_ranges
+
     def _update_leap_map(self, tf: TransferFunction) -> None:
         mode = self._mode
         if not self._uses_code_texture(mode):
@@ -339,13 +345,13 @@ class SpineVolume:
             self._leap_image = None
             return
         if self._skip in ("auto", "mask") and mode.skip_rule != "none":
-            occupied = self._bricks.occupied(_gpu_visible_ranges(tf, self.scalar_range), mode.skip_rule)
+            occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range), mode.skip_rule)
         else:
-            occupied = np.ones(self._bricks.minimum.shape, dtype=bool)
+            occupied = np.ones(self._ranges().minimum.shape, dtype=bool)
         keep = self._mask if self._skip == "mask" else None
         mark = self._mask if mode.uses_mask else None
         if self._leap_image is None:
-            codes = self._bricks.leap_map(occupied, keep=keep, mark=mark)
+            codes = self._ranges().leap_map(occupied, keep=keep, mark=mark)
             self._leap_image = pv.ImageData(
                 dimensions=self.image.dimensions, spacing=self.image.spacing, origin=self.image.origin,
                 direction_matrix=self.image.direction_matrix,
@@ -356,7 +362,7 @@ class SpineVolume:
         else:  # refill the texture's own buffer: no second volume-sized array
             buffer = self._leap_image.point_data["leap"]
             nx, ny, nz = self.image.dimensions
-            self._bricks.leap_map(occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx))
+            self._ranges().leap_map(occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx))
             buffer.Modified()
             self._leap_image.Modified()
 
