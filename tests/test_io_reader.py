@@ -385,3 +385,81 @@ def test_deflated_transfer_syntax_reads_the_same_volume(tmp_path, small_phantom)
     loaded, _ = _read(tmp_path)
     np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
     np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-6)
+
+
+def _restack(paths, orientation, step_mm, axis, **attributes):
+    """Rewrite slices as a stack along ``axis`` (0, 1 or 2 of LPS) with another orientation."""
+    for k, path in enumerate(paths):
+        ds = pydicom.dcmread(path)
+        ds.ImageOrientationPatient = list(orientation)
+        ds.ImagePositionPatient = [float(step_mm * k) if a == axis else 0.0 for a in range(3)]
+        for keyword, value in attributes.items():
+            setattr(ds, keyword, value)
+        ds.save_as(path)
+
+
+def test_a_series_info_reads_its_own_group_even_beside_a_lookalike(tmp_path, small_phantom):
+    """One SeriesInstanceUID holding an axial and a coronal stack of the same size."""
+    image, _ = small_phantom
+    files = sorted(write_dicom_series(image, tmp_path))
+    _restack(files[:6], (1, 0, 0, 0, 1, 0), 3.0, 2)
+    _restack(files[6:], (1, 0, 0, 0, 0, -1), 3.0, 1)
+    series = sv.list_series(tmp_path, progress=False)
+    assert sorted((s.orientation, s.n_images) for s in series) == [("axial", 6), ("coronal", 6)]
+    for info in series:
+        loaded = sv.read_dicom(tmp_path, series=info, progress=False)
+        normal = np.asarray(loaded.direction_matrix)[:, 2]
+        assert abs(normal[2 if info.orientation == "axial" else 1]) == pytest.approx(1.0), info.orientation
+    with pytest.warns(sv.SpinevtkWarning, match="holds 2 volumes"):
+        sv.read_dicom(tmp_path, series=series[0].series_uid, progress=False)
+
+
+def test_a_stack_is_chosen_before_a_lone_axial_slice(tmp_path, small_phantom):
+    """A sagittal series beside a single axial image (a bolus-tracking monitor): the stack."""
+    image, _ = small_phantom
+    _restack(sorted(write_dicom_series(image, tmp_path / "sagittal")), (0, 1, 0, 0, 0, -1), 2.0, 0)
+    one = pv.ImageData(dimensions=(96, 96, 1), spacing=(1.5, 1.5, 3.0))
+    one.point_data["HU"] = np.zeros(96 * 96, np.int16)
+    write_dicom_series(one, tmp_path / "monitor")
+    loaded, messages = _read(tmp_path)
+    assert loaded.dimensions[2] == image.dimensions[2]
+    assert any("the largest volume" in m for m in messages)
+
+
+def test_two_fields_of_view_under_one_uid_are_two_volumes(tmp_path, small_phantom):
+    image, _ = small_phantom
+    first = write_dicom_series(image, tmp_path / "a")
+    second = write_dicom_series(image, tmp_path / "b")
+    uid = pydicom.dcmread(first[0]).SeriesInstanceUID
+    for path in second:
+        ds = pydicom.dcmread(path)
+        ds.SeriesInstanceUID = uid
+        ds.PixelSpacing = [1.8, 1.8]
+        ds.save_as(path)
+    series = sv.list_series(tmp_path, progress=False)
+    assert sorted((s.pixel_spacing, s.n_images, s.is_volume) for s in series) == [
+        ((1.5, 1.5), 12, True), ((1.8, 1.8), 12, True)]
+    for info in series:
+        loaded = sv.read_dicom(tmp_path, series=info, progress=False)
+        assert loaded.spacing[0] == pytest.approx(info.pixel_spacing[1])
+
+
+def test_a_wide_gap_is_not_filled_with_made_up_slices(tmp_path):
+    image, gradient, offset = _linear_field(dimensions=(16, 16, 13))
+    positions = [3.0 * k for k in range(12)] + [33.0 + 100.0]
+    write_dicom_series(image, tmp_path, slice_positions_mm=positions)
+    with pytest.raises(sv.DicomError, match=r"a gap of 100 mm .* 33 times the usual 3 mm"):
+        sv.read_dicom(tmp_path, progress=False)
+    loaded, _ = _read(tmp_path, spacing=3.0)  # asked for explicitly: resampled across the gap
+    assert loaded.dimensions[2] == 45
+
+
+def test_the_test_writer_keeps_the_localizer_apart_from_an_enhanced_volume(tmp_path, small_phantom):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path, multiframe=True, localizer=True)
+    classes = {}
+    for path in tmp_path.iterdir():
+        ds = pydicom.dcmread(path)
+        classes["LOCALIZER" in ds.ImageType] = (ds.SOPClassUID.name, "NumberOfFrames" in ds)
+    assert classes[True] == ("CT Image Storage", False)
+    assert classes[False] == ("Enhanced CT Image Storage", True)

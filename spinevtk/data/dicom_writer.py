@@ -7,6 +7,8 @@ files without preamble) is written from a volume whose true geometry and values 
 
 from __future__ import annotations
 
+import copy
+
 from pathlib import Path
 
 import numpy as np
@@ -235,9 +237,9 @@ def _base_dataset(image, uids, series_number, description, storage, slope, inter
 
 
 def _copy(ds: Dataset) -> Dataset:
-    new = Dataset()
-    new.update(ds)
-    return new
+    """An independent copy: Dataset.update would share the data elements, and pydicom changes an
+    existing element in place, so an attribute set on the copy would change ``ds`` too."""
+    return copy.deepcopy(ds)
 
 
 def _enhanced(base, uids, positions, stored) -> Dataset:

@@ -157,10 +157,14 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
         reasons = "; ".join(sorted({f.reason for f in found.skipped})) or "no files"
         raise DicomError(f"no DICOM image series found ({reasons})", path)
     if isinstance(series, SeriesInfo):
-        matches = [s for s in found if (s.series_uid, s.split, s.n_images) == (series.series_uid, series.split, series.n_images)]
+        def key(s: SeriesInfo):
+            return s.series_uid, s.split, s.n_images, s.rows, s.columns, s.orientation, s.pixel_spacing
+
+        matches = [s for s in found if key(s) == key(series)]
         if not matches:
             raise ParameterError(f"the SeriesInfo {series.label} is not among the series found in {path}")
-        return matches[0], "as requested"
+        # groups of one UID can still look alike (an axial and a coronal stack of the same size)
+        return next((s for s in matches if s.index == series.index), matches[0]), "as requested"
     if series is not None:
         return _by_uid_or_index(found, series, path), "as requested"
     volumes = [s for s in found if s.is_volume]
@@ -169,7 +173,8 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
         raise DicomError(f"no series is a volume ({listing})", path)
 
     def preference(s: SeriesInfo):
-        return (s.modality == "CT", s.orientation == "axial", s.is_original, s.n_images > 1, s.n_voxels)
+        # a stack before a lone slice (a bolus-tracking image is axial too), then axial, original
+        return (s.modality == "CT", s.n_images > 1, s.orientation == "axial", s.is_original, s.n_voxels)
 
     best = max(volumes, key=preference)
     patients = sorted({s.patient_id for s in volumes})
@@ -180,7 +185,7 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
             SpinevtkWarning,
             stacklevel=3,
         )
-    choice = "the largest axial CT volume" if preference(best)[:2] == (True, True) else "the largest volume"
+    choice = "the largest axial CT volume" if preference(best)[:3] == (True, True, True) else "the largest volume"
     if len(volumes) > 1:
         warnings.warn(
             f"{len(volumes)} volumes found; reading {best.label}, {choice}; pass series= to choose",
@@ -200,7 +205,15 @@ def _by_uid_or_index(found: SeriesList, key, path) -> SeriesInfo:
         if not matches:
             raise ParameterError(f"no series with SeriesInstanceUID {key!r} in {path}")
         volumes = [s for s in matches if s.is_volume]
-        return max(volumes or matches, key=lambda s: s.n_voxels)
+        chosen = max(volumes or matches, key=lambda s: s.n_voxels)
+        if len(volumes) > 1:
+            warnings.warn(
+                f"SeriesInstanceUID {key!r} holds {len(volumes)} volumes ({', '.join(s.label for s in volumes)}); "
+                f"reading {chosen.label}, the largest; pass its index to choose",
+                SpinevtkWarning,
+                stacklevel=4,
+            )
+        return chosen
     raise ParameterError(f"series must be an index, a SeriesInstanceUID or a SeriesInfo, got {key!r}")
 
 
@@ -232,11 +245,24 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
         )
 
 
+# More slices missing in a row than this are not made up by the default spacing="resample"
+MAX_FILLED_SLICES_IN_A_ROW = 3
+
+
 def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
     if stack.is_tilted and tilt == "error":
         raise DicomError(f"gantry tilt of {stack.tilt_degrees:.3f} degrees and tilt='error'", path)
     if spacing == "error" and not stack.is_regular:
         raise DicomError(f"{stack.spacing_problem()} and spacing='error'", path)
+    if spacing == "resample" and not stack.is_regular:
+        gaps = stack.gaps
+        median, widest = float(np.median(gaps)), float(gaps.max())
+        if widest > (MAX_FILLED_SLICES_IN_A_ROW + 1.5) * median:
+            raise DicomError(
+                f"a gap of {widest:.4g} mm between slices, {widest / median:.0f} times the usual "
+                f"{median:.4g} mm: filling it would make up {round(widest / median) - 1} slices in a row. "
+                "Pass spacing=<mm> to resample across it anyway, or read the slices on each side as "
+                "separate lists of files", path)
 
 
 def _slice_step(stack: Stack, distances: np.ndarray, first, messages: list[str]) -> float:

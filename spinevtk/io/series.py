@@ -200,6 +200,8 @@ def _group_key(frame: Frame) -> tuple:
         frame.rows,
         frame.columns,
         frame.samples_per_pixel,
+        # two fields of view reconstructed under one UID are two volumes (0.001 mm: header jitter)
+        None if frame.pixel_spacing is None else tuple(round(float(v), 3) for v in frame.pixel_spacing),
     )
 
 
