@@ -24,7 +24,7 @@ import vtk
 from vtkmodules.util.numpy_support import vtk_to_numpy
 
 import spinevtk as sv
-from spinevtk.bench.render import psnr
+from spinevtk.bench.render import peer_actor, psnr
 from spinevtk.render import set_view
 
 SIX_GRADIENT_FETCHES = "".join(
@@ -67,31 +67,10 @@ def _frames(actor, size, frames=5):
     return statistics.median(times), pixels
 
 
-def _fixed_point(image, step_mm):
-    colour, opacity = sv.TransferFunction.preset("ct-bone").to_vtk()
-    prop = vtk.vtkVolumeProperty()
-    prop.SetColor(colour)
-    prop.SetScalarOpacity(opacity)
-    prop.SetInterpolationTypeToLinear()
-    prop.ShadeOn()
-    prop.SetAmbient(0.2), prop.SetDiffuse(0.8), prop.SetSpecular(0.3), prop.SetSpecularPower(20)
-    prop.SetScalarOpacityUnitDistance(min(image.spacing))
-    mapper = vtk.vtkFixedPointVolumeRayCastMapper()
-    mapper.SetInputData(image)
-    mapper.AutoAdjustSampleDistancesOff()
-    mapper.SetSampleDistance(step_mm)
-    mapper.SetImageSampleDistance(1.0)
-    actor = vtk.vtkVolume()
-    actor.SetMapper(mapper)
-    actor.SetProperty(prop)
-    return actor
-
-
 def _spinevtk(image, mode="phong", tf="ct-bone", probe=None):
     volume = sv.SpineVolume(image, tf=tf, mode=mode, skip="auto")
     if probe is not None:
         volume.actor.GetShaderProperty().AddFragmentShaderReplacement(SIX_GRADIENT_FETCHES, False, probe, False)
-    volume._keep = volume  # the actor's owner must outlive the timing
     return volume.actor
 
 
@@ -133,7 +112,7 @@ def main(argv=None) -> int:
     step_mm = 0.5 * min(image.spacing)
     nothing = sv.TransferFunction.preset("ct-bone").with_opacity_below(1e9)
     rows = {
-        "VTK fixed-point CPU mapper": lambda: _fixed_point(image, step_mm),
+        "VTK fixed-point CPU mapper": lambda: peer_actor(image, "cpu", step_mm),
         "spinevtk phong": lambda: _spinevtk(image),
         "spinevtk unshaded (no gradient, no light)": lambda: _spinevtk(image, mode="unshaded"),
         "spinevtk phong, gradient unfetched (probe)": lambda: _spinevtk(

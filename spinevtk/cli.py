@@ -162,9 +162,9 @@ def _path_argument(paths):
 
 def _render(args) -> int:
     from .segment import segment_spine
-    from .viewer import Viewer, load_image
+    from .viewer import Viewer, load_image, load_session
 
-    state = _read_session(args.state) if args.state else None
+    state = load_session(args.state) if args.state else None
     size = args.size or ("x".join(str(int(v)) for v in state["window_size"])
                          if state and isinstance(state.get("window_size"), list) else "800x800")
     width, height = _parse_pixels(size)
@@ -195,18 +195,6 @@ def _view(args) -> int:
                             "spinevtk render -o out.png draws the same scene off-screen")
     view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
     return 0
-
-
-def _read_session(path) -> dict:
-    import json
-
-    try:
-        state = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as exc:
-        raise SpinevtkError(f"{path}: cannot read the session: {exc}") from None
-    if not isinstance(state, dict):
-        raise SpinevtkError(f"{path}: a session is a JSON object")
-    return state
 
 
 MAX_PIXELS = 8192  # a side; larger off-screen windows exhaust memory in the GL stack

@@ -393,16 +393,13 @@ class Viewer:
         """The voxel nearest a patient position (LPS mm): its index (i, j, k), its centre in mm
         and its value (HU for CT); None outside the image."""
         point = np.asarray(vec3(point, "point"))
-        axes = np.asarray(self.image.direction_matrix, dtype=float) * np.asarray(self.image.spacing)
-        index = np.rint(np.linalg.solve(axes, point - np.asarray(self.image.origin)))
-        dims = np.asarray(self.image.dimensions)
-        if (index < 0).any() or (index > dims - 1).any():
+        origin, axes = _index_axes(self.image)
+        index = np.rint(np.linalg.solve(axes, point - origin)).astype(int)
+        if (index < 0).any() or (index > np.asarray(self.image.dimensions) - 1).any():
             return None
-        i, j, k = (int(v) for v in index)
-        value = np.asarray(self.image.active_scalars)[(k * dims[1] + j) * dims[0] + i]
-        centre = np.asarray(self.image.origin) + axes @ index
-        return {"index": (i, j, k), "position_mm": tuple(float(v) for v in centre), "value": float(value),
-                "units": self.image.active_scalars_name or "value"}
+        centre, value = origin + axes @ index, _values_at(self.image, index[None])[0]
+        return {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
+                "value": float(value), "units": self.image.active_scalars_name or "value"}
 
     def readout_at(self, x: int, y: int) -> dict | None:
         """:meth:`probe` at the first visible point under display pixel (x, y): where the
@@ -421,16 +418,16 @@ class Viewer:
         # The picker interpolates opacity, not values, so it stops early in the cell where the
         # surface starts: name the visible corner of that cell nearest the hit.
         corners = np.asarray(self._picker.GetCellIJK()) + np.array(list(np.ndindex(2, 2, 2)))
-        corners = np.minimum(corners, np.asarray(self.volume.image.dimensions) - 1)
-        image = self.volume.image
-        axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
-        centres = np.asarray(image.origin) + corners @ axes.T
-        nx, ny, _ = image.dimensions
-        values = np.asarray(image.active_scalars)[(corners[:, 2] * ny + corners[:, 1]) * nx + corners[:, 0]]
-        visible = self.volume._effective_tf().opacity_at(values) > 0  # density threshold included
-        distance = np.linalg.norm(centres - point, axis=1) + np.where(visible, 0.0, np.inf)
-        best = int(np.argmin(distance)) if visible.any() else int(np.argmin(np.linalg.norm(centres - point, axis=1)))
-        return self.probe(centres[best])
+        image = self.volume.image  # the grid the mapper draws (a block-averaged copy if too large)
+        corners = np.minimum(corners, np.asarray(image.dimensions) - 1)
+        origin, axes = _index_axes(image)
+        centres = origin + corners @ axes.T
+        shown = self.volume._effective_tf()  # the density threshold included
+        visible = shown.opacity_at(_values_at(image, corners)) > 0
+        distance = np.linalg.norm(centres - point, axis=1)
+        if visible.any():
+            distance[~visible] = np.inf
+        return self.probe(centres[int(np.argmin(distance))])
 
     def _hover(self, interactor, event) -> None:
         if self._readout is None:
@@ -493,12 +490,7 @@ class Viewer:
         viewer as it was.
         """
         if not isinstance(state, dict):
-            try:
-                state = json.loads(Path(state).read_text())
-            except (OSError, ValueError, TypeError) as exc:
-                raise ParameterError(f"cannot read the session {state}: {exc}") from None
-            if not isinstance(state, dict):
-                raise ParameterError("the session must be a JSON object")
+            state = load_session(state)
         previous = self.state()
         try:
             self._apply_state(state)
@@ -639,6 +631,30 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     viewer.add_transfer_function_editor()
     viewer.show()
     return viewer
+
+
+def load_session(path) -> dict:
+    """A session saved by :meth:`Viewer.save_state`, read from its JSON file."""
+    try:
+        state = json.loads(Path(path).read_text())
+    except (OSError, ValueError, TypeError) as exc:
+        raise ParameterError(f"cannot read the session {path}: {exc}") from None
+    if not isinstance(state, dict):
+        raise ParameterError(f"the session {path} must be a JSON object")
+    return state
+
+
+def _index_axes(image: pv.ImageData) -> tuple[np.ndarray, np.ndarray]:
+    """Origin and the 3x3 matrix whose columns are the i, j, k steps in patient mm."""
+    axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
+    return np.asarray(image.origin, dtype=float), axes
+
+
+def _values_at(image: pv.ImageData, indices: np.ndarray) -> np.ndarray:
+    """The stored values at integer (i, j, k) rows of ``indices``."""
+    nx, ny, _ = image.dimensions
+    flat = (indices[:, 2] * ny + indices[:, 1]) * nx + indices[:, 0]
+    return np.asarray(image.active_scalars)[flat]
 
 
 def _describe_voxel(voxel: dict) -> str:

@@ -39,6 +39,29 @@ def _image(args):
     return sv.data.spine_phantom(shape=shape, seed=0)[0], f"phantom {args.size}"
 
 
+def peer_actor(image, kind: str, step_mm: float):
+    """VTK's own renderer of ``image`` ("gpu": the stock GPU mapper, "cpu": the fixed-point CPU
+    mapper) with spinevtk's ct-bone transfer function, Phong light and sample distance."""
+    colour, opacity = sv.TransferFunction.preset("ct-bone").to_vtk()
+    prop = vtk.vtkVolumeProperty()
+    prop.SetColor(colour)
+    prop.SetScalarOpacity(opacity)
+    prop.SetInterpolationTypeToLinear()
+    prop.ShadeOn()
+    prop.SetAmbient(0.2), prop.SetDiffuse(0.8), prop.SetSpecular(0.3), prop.SetSpecularPower(20)
+    prop.SetScalarOpacityUnitDistance(min(image.spacing))
+    mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper() if kind == "gpu" else vtk.vtkFixedPointVolumeRayCastMapper()
+    mapper.SetInputData(image)
+    mapper.AutoAdjustSampleDistancesOff()
+    mapper.SetSampleDistance(step_mm)
+    if kind != "gpu":
+        mapper.SetImageSampleDistance(1.0)
+    actor = vtk.vtkVolume()
+    actor.SetMapper(mapper)
+    actor.SetProperty(prop)
+    return actor
+
+
 class Bench:
     def __init__(self, image, window, frames):
         self.image, self.window, self.frames = image, window, frames
@@ -74,25 +97,7 @@ class Bench:
         return statistics.median(times), first
 
     def stock(self, kind: str):
-        tf = sv.TransferFunction.preset("ct-bone")
-        colour, opacity = tf.to_vtk()
-        prop = vtk.vtkVolumeProperty()
-        prop.SetColor(colour)
-        prop.SetScalarOpacity(opacity)
-        prop.SetInterpolationTypeToLinear()
-        prop.ShadeOn()
-        prop.SetAmbient(0.2), prop.SetDiffuse(0.8), prop.SetSpecular(0.3), prop.SetSpecularPower(20)
-        prop.SetScalarOpacityUnitDistance(min(self.image.spacing))
-        mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper() if kind == "gpu" else vtk.vtkFixedPointVolumeRayCastMapper()
-        mapper.SetInputData(self.image)
-        mapper.AutoAdjustSampleDistancesOff()
-        mapper.SetSampleDistance(self.step_mm)
-        if kind != "gpu":
-            mapper.SetImageSampleDistance(1.0)
-        actor = vtk.vtkVolume()
-        actor.SetMapper(mapper)
-        actor.SetProperty(prop)
-        return self._time(self._plotter(), actor)
+        return self._time(self._plotter(), peer_actor(self.image, kind, self.step_mm))
 
     def spinevtk(self, mode="phong", skip="auto", **params):
         volume = sv.SpineVolume(self.image, tf="ct-bone", mode=mode, skip=skip, mask=self.mask, **params)
@@ -251,7 +256,8 @@ def main(argv=None) -> int:
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="skip the speed-against-error grid; one round of peers")
-    parser.add_argument("--rounds", type=int, help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)")
+    parser.add_argument("--rounds", type=int,
+                        help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args(argv)
     image, name = _image(args)
