@@ -50,7 +50,7 @@ def reference_paper(hu, structure=BOX, connectivity=1):
 
 def labelling(way):
     """Force the run-linking labeller ("runs") or scipy's, which it falls back to ("scipy")."""
-    return mock.patch("spinevtk.segment._MAX_RUN_FRACTION", {"runs": np.inf, "scipy": -1.0}[way])
+    return mock.patch("spinevtk.segment.runs._MAX_RUN_FRACTION", {"runs": np.inf, "scipy": -1.0}[way])
 
 
 def hu_of(img):
