@@ -19,7 +19,7 @@ from skimage.filters import threshold_otsu
 from spinevtk import normalize
 from spinevtk.data import spine_phantom
 from spinevtk.errors import ParameterError, SpinevtkWarning
-from spinevtk.segment import Segmentation, dice, mask_to_surface, segment_spine
+from spinevtk.segment import METHODS, Segmentation, dice, mask_to_surface, segment_spine
 
 SHARED = Path(__file__).parents[1] / ".." / "shared"
 S2020 = SHARED / "data" / "dicom" / "philips_exam" / "S2020"
@@ -96,7 +96,7 @@ def small():
 # --------------------------------------------------------------------------------------------
 def test_bone_dice_on_realistic_phantom(realistic):
     img, truth, _ = realistic
-    seg = segment_spine(img)
+    seg = segment_spine(img, "bone")
     assert seg.method == "bone"
     assert dice(seg.mask, truth) >= 0.95
     assert seg.warnings == []
@@ -105,7 +105,7 @@ def test_bone_dice_on_realistic_phantom(realistic):
 def test_bone_rejects_table_and_extra_bones(realistic):
     img, _, (truth, table, extra) = realistic
     assert table.sum() > 1000 and extra.sum() > 1000  # the phantom does have them
-    mask = segment_spine(img).array.astype(bool)
+    mask = segment_spine(img, "bone").array.astype(bool)
     assert not (mask & table).any()
     assert not (mask & extra).any()
     assert (mask & truth).sum() >= 0.97 * truth.sum()
@@ -115,7 +115,7 @@ def test_bone_at_paper_size():
     """40 x 512 x 512 at 0.75 mm, the paper's size: Dice and the rejected bones."""
     shape, spacing = (40, 512, 512), (0.75, 0.75, 3.0)
     img, truth = spine_phantom(shape, spacing=spacing)
-    seg = segment_spine(img)
+    seg = segment_spine(img, "bone")
     _, table, extra = regions(shape, spacing)
     mask = seg.array.astype(bool)
     assert dice(mask, truth) >= 0.95
@@ -146,7 +146,7 @@ def test_bone_on_tilted_and_anisotropic_geometry():
     tilt = np.deg2rad(15)
     sheared = np.array([[1, 0, 0], [0, 1, np.sin(tilt)], [0, 0, np.cos(tilt)]])
     tilted = with_values(hu_of(img), spacing=(1.4, 1.6, 2.5), origin=(-180, -200, 40), direction=sheared)
-    seg = segment_spine(tilted)
+    seg = segment_spine(tilted, "bone")
     assert dice(seg.mask, truth) >= 0.95
 
 
@@ -242,7 +242,7 @@ def test_bone_roi_mask_limits_the_result(realistic):
     img, truth, _ = realistic
     roi = np.zeros(hu_of(img).shape, bool)
     roi[:, :, :128] = True  # the patient's right half
-    mask = segment_spine(img, roi=roi).array.astype(bool)
+    mask = segment_spine(img, "bone", roi=roi).array.astype(bool)
     assert mask.any() and not mask[:, :, 128:].any()
 
 
@@ -252,7 +252,7 @@ def test_bone_roi_mask_limits_the_result(realistic):
 TILTED = np.array([[np.cos(0.3), -np.sin(0.3), 0.0], [np.sin(0.3), np.cos(0.3), 0.25], [0.0, 0.0, 1.0]])
 
 
-@pytest.mark.parametrize("method", ["paper", "bone"])
+@pytest.mark.parametrize("method", ["paper", "bone"])  # "spine": tests/test_segment_spine.py
 @pytest.mark.parametrize("geometry", [
     {"spacing": (0.6, 0.9, 2.5), "origin": (-10.0, 5.0, 300.0), "direction": np.eye(3)},
     {"spacing": (0.7, 0.7, 3.0), "origin": (1.0, 2.0, 3.0), "direction": TILTED},
@@ -273,7 +273,7 @@ def test_mask_has_the_image_geometry(small, method, geometry):
 
 def test_result_reports_thresholds_components_and_timings(realistic):
     img, _, _ = realistic
-    seg = segment_spine(img)
+    seg = segment_spine(img, "bone")
     assert seg.threshold.low_hu <= seg.threshold.hu
     assert 0 < seg.threshold.normalized < 255
     assert seg.components >= seg.kept >= 1
@@ -287,7 +287,7 @@ def test_result_reports_thresholds_components_and_timings(realistic):
 
 def test_bone_mask_is_solid(realistic):
     img, _, _ = realistic
-    mask = segment_spine(img).array.astype(bool)
+    mask = segment_spine(img, "bone").array.astype(bool)
     np.testing.assert_array_equal(mask, ndi.binary_fill_holes(mask))
 
 
@@ -304,7 +304,7 @@ def test_mask_to_surface_is_closed_and_in_world_coordinates():
 
 
 def test_mask_to_surface_of_a_segmentation_and_of_nothing(small):
-    seg = segment_spine(small[0])
+    seg = segment_spine(small[0], "bone")
     surface = mask_to_surface(seg)
     assert surface.n_cells > 0
     lo, hi = np.array(surface.bounds[::2]), np.array(surface.bounds[1::2])
@@ -366,7 +366,7 @@ def test_thin_volumes(realistic, slices):
         seg = segment_spine(part, "bone")  # array input: 1 mm spacing, so the element is 3x3x3
     assert seg.parameters["structure_shape"] == (1, 3, 3)
     assert dice(seg.array, hu_of(truth)[18:18 + slices]) > 0.9
-    assert dice(segment_spine(thin).array, hu_of(truth)[18:18 + slices]) > 0.9
+    assert dice(segment_spine(thin, "bone").array, hu_of(truth)[18:18 + slices]) > 0.9
 
 
 def test_threshold_leaving_nothing(realistic):
@@ -392,8 +392,8 @@ def test_float64_gives_the_int16_result(small):
 def test_input_is_not_modified(small):
     img, _ = small
     before = hu_of(img).copy()
-    segment_spine(img)
-    segment_spine(img, "paper")
+    for method in METHODS:
+        segment_spine(img, method)
     np.testing.assert_array_equal(hu_of(img), before)
     assert list(img.point_data.keys()) == ["HU"]
 
@@ -402,13 +402,17 @@ def test_input_is_not_modified(small):
     ({"method": "otsu"}, "method"),
     ({"connectivity": 4}, "connectivity"),
     ({"connectivity": True}, "connectivity"),
-    ({"structure": np.ones((2, 3, 3))}, "structure"),
-    ({"structure": np.zeros((3, 3, 3))}, "structure"),
-    ({"structure": np.ones((3, 3))}, "structure"),
-    ({"threshold": (500, 100)}, "threshold"),
-    ({"threshold": float("nan")}, "threshold"),
+    ({"method": "bone", "structure": np.ones((2, 3, 3))}, "structure"),
+    ({"method": "bone", "structure": np.zeros((3, 3, 3))}, "structure"),
+    ({"method": "bone", "structure": np.ones((3, 3))}, "structure"),
+    ({"method": "bone", "threshold": (500, 100)}, "threshold"),
+    ({"method": "bone", "threshold": float("nan")}, "threshold"),
     ({"method": "paper", "threshold": 200}, "threshold"),
-    ({"fill_holes": "yes"}, "fill_holes"),
+    ({"method": "bone", "fill_holes": "yes"}, "fill_holes"),
+    ({"threshold": 200}, "threshold"),  # the spine method sizes its own steps
+    ({"structure": np.ones((3, 3, 3))}, "structure"),
+    ({"fill_holes": False}, "fill_holes"),
+    ({"connectivity": 2}, "connectivity"),
     ({"roi": np.ones((2, 2, 2), bool)}, "roi"),
     ({"roi": (slice(0, 2), slice(None), slice(5, 5))}, "roi"),
 ])

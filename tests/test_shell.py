@@ -183,7 +183,7 @@ def test_bad_input(mask, kind):
 
 def test_reduction_on_the_phantom_spine():
     img, _ = spine_phantom((20, 256, 256), spacing=(1.5, 1.5, 3.0))
-    seg = segment_spine(img)
+    seg = segment_spine(img, "bone")
     for kind in ("paper", "surface"):
         shell = binary_shell(seg.mask, kind)
         assert isinstance(shell, BinaryShell)

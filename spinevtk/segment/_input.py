@@ -95,8 +95,17 @@ class _Options:
         if not (isinstance(connectivity, Integral) and not isinstance(connectivity, bool)
                 and 1 <= connectivity <= 3):
             raise ParameterError(f"segment_spine: connectivity must be 1, 2 or 3, got {connectivity!r}")
+        if method == "spine":
+            given = [name for name, value in (("structure", structure), ("threshold", threshold),
+                                              ("fill_holes", fill_holes)) if value is not None]
+            if connectivity != 1:
+                given.append("connectivity")
+            if given:
+                raise ParameterError(f"segment_spine: {', '.join(given)} {'is' if len(given) == 1 else 'are'} "
+                                     "for method='bone' or 'paper'; method='spine' scales its own steps "
+                                     "to the anatomy")
         if fill_holes is None:
-            fill_holes = method == "bone"
+            fill_holes = method in ("bone", "spine")
         elif not isinstance(fill_holes, (bool, np.bool_)):
             raise ParameterError(f"segment_spine: fill_holes must be True, False or None, got {fill_holes!r}")
         levels = _check_threshold(method, threshold)
@@ -108,6 +117,7 @@ class _Options:
             element = np.ones((3, 3, 3), bool)
         else:
             element = bone
+        if structure is None and method == "bone":
             fine = _bone_element(vol.spacing, (3, 3, 3))
             notes = [f"the volume is {n} voxel{'s' if n > 1 else ''} thick along {axis}; the structuring "
                      f"element is 1 voxel along it" for axis, n, k, j in

@@ -2,7 +2,8 @@
 asked for, looked up by name in ``_METHODS``, and wraps the mask in a :class:`Segmentation`. A new
 method is a module with a function of the same signature as :func:`~spinevtk.segment.paper._paper`
 and one entry in ``_METHODS``; the per-method defaults of ``structure`` and ``fill_holes`` are set in
-:meth:`~spinevtk.segment._input._Options.check`."""
+:meth:`~spinevtk.segment._input._Options.check`. A method may return a fifth item, the result's
+``confidence``."""
 
 from __future__ import annotations
 
@@ -11,15 +12,16 @@ from ._input import _apply_roi, _Options, _output, _Timer, _Volume, _warn
 from .bone import _bone
 from .paper import _paper
 from .result import Segmentation
+from .spine import _spine, spine_parameters
 
-_METHODS = {"paper": _paper, "bone": _bone}
+_METHODS = {"spine": _spine, "bone": _bone, "paper": _paper}
 """Method name -> ``f(values, inside, vol, offset, opts, timer, log)`` returning
-``(box and mask or None, Threshold, components, kept)``."""
+``(box and mask or None, Threshold, components, kept[, confidence])``."""
 
 METHODS = tuple(_METHODS)
 
 
-def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=None, threshold=None,
+def segment_spine(img, method="spine", *, connectivity=1, structure=None, roi=None, threshold=None,
                   fill_holes=None) -> Segmentation:
     """Segment the spine of a CT volume.
 
@@ -31,12 +33,21 @@ def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=Non
         origin 0, identity direction). Any real dtype. NaN and +-inf voxels are left out of the
         histogram and never pass the threshold; like any other one-voxel hole, the closing or
         the hole filling may still cover them.
-    method : {"bone", "paper"}
-        ``"bone"`` (default): the vertebral column. ``"paper"``: the paper's pipeline exactly
-        (on a body CT this is the body; see :mod:`spinevtk.segment.paper`).
+    method : {"spine", "bone", "paper"}
+        ``"spine"`` (default): the vertebral column and nothing else (vertebral bodies with
+        their cancellous bone, posterior elements, sacrum, coccyx), found from the spinal canal
+        on real CT with the pelvis, ribs, femurs and contrast-filled vessels left out; an empty
+        mask and a warning when there is no column (see :mod:`spinevtk.segment.spine`).
+        ``"bone"``: all bone of the component(s) that straddle the body's midline in its back
+        half, with whatever is fused to them at the threshold (on a real abdomen CT: the
+        column with the pelvis and ribs; on the phantom, the vertebrae). ``"paper"``: the
+        paper's pipeline exactly (on a body CT this is the body; see
+        :mod:`spinevtk.segment.paper`).
     connectivity : {1, 2, 3}
         Neighbourhood of the connected components, as in :func:`scipy.ndimage.generate_binary_structure`
-        (1: 6 faces, the default of :func:`scipy.ndimage.label`; 2: 18; 3: 26).
+        (1: 6 faces, the default of :func:`scipy.ndimage.label`; 2: 18; 3: 26). "bone" and
+        "paper" only, as are ``structure``, ``threshold`` and ``fill_holes``: "spine" sizes its
+        own steps in mm and raises a ParameterError naming any of them that is given.
     structure : array_like of bool, optional
         3-D structuring element of the opening and closing, array order (z, y, x). Default for
         "paper": ``np.ones((3, 3, 3))`` (eq. 5). Default for "bone": 3 voxels along each axis
@@ -58,8 +69,10 @@ def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=Non
     -------
     Segmentation
         The mask (uint8 ImageData with the input's geometry), threshold, component counts,
-        per-step timings and warnings. An empty result (a warning says why) is returned for a
-        constant volume, a volume without finite values, or when nothing survives a step.
+        per-step timings and warnings; for "spine" also ``confidence`` (the canal's tracked
+        length, the fraction of slices with the column). An empty result (a warning says why)
+        is returned for a constant volume, a volume without finite values, when nothing survives
+        a step, or ("spine") when no spinal canal runs along the scan.
 
     Raises
     ------
@@ -68,6 +81,9 @@ def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=Non
 
     Notes
     -----
+    The Notes below are about ``method="bone"``; ``"spine"`` is described step by step in
+    :mod:`spinevtk.segment.spine`.
+
     *Bone threshold.* Voxels at or above the floor (150 HU) are bone; at the edge of dense
     cortical bone, blur makes a rim of voxels outside the bone cross the floor, so where a voxel
     is below the dense level it must also have all its in-plane neighbours at or above the floor
@@ -94,11 +110,13 @@ def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=Non
     --------
     >>> from spinevtk.data import spine_phantom
     >>> from spinevtk.segment import segment_spine, dice
-    >>> img, truth = spine_phantom((12, 128, 128), spacing=(3.0, 3.0, 3.0))
+    >>> img, truth = spine_phantom((24, 128, 128), spacing=(3.0, 3.0, 3.0))
     >>> seg = segment_spine(img)
     >>> seg.mask.dimensions == img.dimensions
     True
     >>> dice(seg.mask, truth) > 0.9
+    True
+    >>> seg.confidence["found"]
     True
     """
     timer, log = _Timer(), []
@@ -110,12 +128,14 @@ def segment_spine(img, method="bone", *, connectivity=1, structure=None, roi=Non
                                      fill_holes)
     for note in notes:
         _warn(log, note)
-    mask_box, thr, ncomp, kept = _METHODS[method](values, inside, vol, offset, opts, timer, log)
+    mask_box, thr, ncomp, kept, *extra = _METHODS[method](values, inside, vol, offset, opts, timer, log)
     with timer.step("output"):
         mask = _output(vol, mask_box, offset)
     timer.times["total"] = sum(timer.times.values())
+    parameters = spine_parameters() if method == "spine" else opts.as_dict()
     return Segmentation(mask=mask, method=method, threshold=thr, components=ncomp, kept=kept,
-                        timings=timer.times, warnings=log, parameters=opts.as_dict())
+                        timings=timer.times, warnings=log, parameters=parameters,
+                        confidence=extra[0] if extra else None)
 
 
 def _check_method(method):

@@ -20,16 +20,18 @@ class Threshold(NamedTuple):
     hu : float
         Voxels with a value >= ``hu`` (input units, HU for CT) passed the threshold. For
         ``method="paper"`` this is the smallest input level whose normalised value reaches
-        ``normalized``; for ``method="bone"`` it is the dense-bone threshold.
+        ``normalized``; for ``method="bone"`` it is the dense-bone threshold; for
+        ``method="spine"`` the bone level on its working grid.
     normalized : float
         The same level on the 0..255 scale of eq. (2). For "paper" it is eq. (3)'s tau: the
         lowest level of Otsu's upper class, i.e. ``skimage.filters.threshold_otsu`` of the
         normalised volume plus one (skimage returns the top of the lower class and takes
         ``V > t`` as foreground; ``V >= t`` would put the threshold's own level in the upper
-        class, and on a two-valued image select everything).
+        class, and on a two-valued image select everything). NaN for "spine".
     low_hu : float or None
-        ``method="bone"`` only: the bone floor (HU); bone at or above it is kept where it is
-        not the partial-volume rim of denser bone.
+        ``method="bone"``: the bone floor (HU); bone at or above it is kept where it is not the
+        partial-volume rim of denser bone. ``method="spine"``: the bone level at full resolution
+        (``hu`` is the one on its 3 mm working grid).
     """
 
     hu: float
@@ -47,11 +49,12 @@ class Segmentation:
         Point array ``"mask"`` (uint8, 0/1, active scalars) with the input's dimensions,
         spacing, origin and direction matrix.
     method : str
-        ``"paper"`` or ``"bone"``.
+        ``"spine"``, ``"bone"`` or ``"paper"``.
     threshold : Threshold
         The threshold in HU and on the normalised 0..255 scale.
     components : int
-        Connected components after thresholding ("paper") or after the opening ("bone").
+        Connected components after thresholding ("paper") or after the opening ("bone"); for
+        "spine" 1 when a column was found, else 0.
     kept : int
         How many of them are in the mask (1 for "paper"; the column's pieces for "bone").
     timings : dict of str to float
@@ -60,6 +63,12 @@ class Segmentation:
         What was repaired or odd (also issued as :class:`~spinevtk.errors.SpinevtkWarning`).
     parameters : dict
         The options in effect (connectivity, structuring element shape, hole filling, ...).
+    confidence : dict or None
+        ``method="spine"`` only: how sure it is that the mask is the vertebral column.
+        ``found`` (bool), ``canal_length_mm`` (the spinal canal's tracked length),
+        ``slices_fraction`` (the fraction of the slices that hold the column) and
+        ``canal_score`` (the mean canal score along the tracked canal, 0..1; about 0.2 to 0.5
+        on CT with a spine, and a column is not taken below 0.15).
     """
 
     mask: pv.ImageData
@@ -70,6 +79,7 @@ class Segmentation:
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     parameters: dict = field(default_factory=dict)
+    confidence: dict | None = None
 
     @property
     def array(self) -> np.ndarray:

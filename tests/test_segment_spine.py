@@ -1,0 +1,168 @@
+"""method="spine" on the shared real CT and on variants of it built here (flipped, prone, oblique,
+cropped, resampled, noisier, metal), scored by Dice against the reference transformed the same
+way; the no-column cases give an empty mask with a warning."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+from scipy import ndimage as ndi
+
+import spinevtk as sv
+from spinevtk.data import spine_phantom
+from spinevtk.errors import SpinevtkWarning
+from spinevtk.segment import dice, segment_spine
+
+from conftest import shared_dicom
+
+REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "ts_abdomen"
+
+
+@pytest.fixture(scope="module")
+def real_ct():
+    """(HU array (slices, rows, columns), reference spine mask, spacing) of the shared abdomen CT."""
+    if not REAL.exists():
+        pytest.skip(f"{REAL} is absent (the real CT with its reference lives in ../shared)")
+    img = sv.read_dicom(REAL / "dicom")
+    reference = np.load(REAL / "reference_spine.npz")
+    nx, ny, nz = img.dimensions
+    hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
+    labels = reference["labels"]
+    assert labels.shape == hu.shape
+    np.testing.assert_allclose(img.origin, reference["origin_lps_mm"], atol=1e-3)
+    return hu, labels > 0, tuple(float(s) for s in img.spacing)
+
+
+def image(values, spacing=(3.0, 3.0, 3.0), direction=np.eye(3)):
+    nz, ny, nx = values.shape
+    img = pv.ImageData(dimensions=(nx, ny, nz), spacing=spacing, direction_matrix=direction)
+    img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
+    img.set_active_scalars("HU")
+    return img
+
+
+def scores(seg, truth):
+    mask = seg.array.astype(bool)
+    both = np.count_nonzero(mask & truth)
+    return dice(mask, truth), both / max(1, np.count_nonzero(mask)), both / np.count_nonzero(truth)
+
+
+def test_spine_is_the_default_and_finds_the_column_on_the_real_ct(real_ct):
+    hu, truth, spacing = real_ct
+    seg = segment_spine(image(hu, spacing))
+    assert seg.method == "spine"
+    d, precision, recall = scores(seg, truth)
+    # Dice against TotalSegmentator; the bone method scores 0.39 here (pelvis, femurs, ribs)
+    assert d >= 0.80 and precision >= 0.80 and recall >= 0.75, (d, precision, recall)
+    assert seg.confidence["found"] and seg.confidence["canal_length_mm"] >= 150.0
+    assert seg.confidence["slices_fraction"] >= 0.7
+    # nothing of the femoral heads or the pubis: the mask starts at the coccyx
+    first = np.flatnonzero(seg.array.any(axis=(1, 2)))[0]
+    assert first >= np.flatnonzero(truth.any(axis=(1, 2)))[0] - 2
+
+
+def test_bone_method_is_kept_as_all_bone_of_the_column_component(real_ct):
+    hu, truth, spacing = real_ct
+    assert dice(segment_spine(image(hu, spacing), method="bone").array, truth) < 0.5
+
+
+@pytest.mark.parametrize("variant", ["flipped", "prone"])
+def test_flipped_and_prone_give_the_same_voxels(real_ct, variant):
+    hu, truth, spacing = real_ct
+    base = segment_spine(image(hu, spacing)).array
+    if variant == "flipped":  # columns stored right to left, the direction matrix says so
+        index, direction = np.s_[:, :, ::-1], np.diag([-1.0, 1.0, 1.0])
+    else:  # prone: rows and columns reversed (a rotation of 180 degrees about the body axis)
+        index, direction = np.s_[:, ::-1, ::-1], np.diag([-1.0, -1.0, 1.0])
+    seg = segment_spine(image(hu[index], spacing, direction))
+    np.testing.assert_array_equal(seg.array, base[index])
+    assert dice(seg.array, truth[index]) >= 0.80
+
+
+def rotated_about_z(values, truth, degrees):
+    """Resample onto a grid turned about the body axis: an oblique direction matrix."""
+    t = np.radians(degrees)
+    rotation = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0.0, 0.0, 1.0]])
+    centre = (np.array(values.shape[::-1]) - 1) / 2
+    swap = np.eye(3)[::-1]
+    matrix, offset = swap @ rotation @ swap, swap @ (centre - rotation @ centre)
+    hu = ndi.affine_transform(values.astype(np.float32), matrix, offset=offset, order=1, cval=-1024)
+    ref = ndi.affine_transform(truth.astype(np.uint8), matrix, offset=offset, order=0, cval=0) > 0
+    return np.rint(hu).astype(np.int16), ref, rotation
+
+
+def test_oblique_direction_matrix(real_ct):
+    hu, truth, spacing = real_ct
+    rotated, ref, direction = rotated_about_z(hu, truth, 20.0)
+    img = image(rotated, spacing, direction)
+    seg = segment_spine(img)
+    assert seg.mask.dimensions == img.dimensions
+    np.testing.assert_allclose(seg.mask.direction_matrix, direction)
+    np.testing.assert_allclose(seg.mask.bounds, img.bounds)
+    assert dice(seg.array, ref) >= 0.65
+
+
+@pytest.mark.parametrize("name, crop, floor", [
+    ("lumbar and lower thoracic only", np.s_[45:], 0.85),
+    ("thoracolumbar junction only", np.s_[70:], 0.85),
+    ("six slices of L2", np.s_[70:76], 0.85),
+])
+def test_partial_fields_of_view(real_ct, name, crop, floor):
+    hu, truth, spacing = real_ct
+    seg = segment_spine(image(hu[crop], spacing))
+    assert dice(seg.array, truth[crop]) >= floor, name
+
+
+def test_finer_in_plane_spacing(real_ct):
+    """The real CT interpolated to 1.5 mm in-plane (a clinical grid, without the sharpness)."""
+    hu, truth, spacing = real_ct
+    fine = np.rint(ndi.zoom(hu.astype(np.float32), (1, 2, 2), order=1)).astype(np.int16)
+    ref = ndi.zoom(truth.astype(np.uint8), (1, 2, 2), order=0) > 0
+    seg = segment_spine(image(fine, (1.5, 1.5, 3.0)))
+    assert dice(seg.array, ref) >= 0.70
+
+
+def test_noise_and_metal(real_ct):
+    hu, truth, spacing = real_ct
+    rng = np.random.default_rng(0)
+    noisy = np.clip(hu + rng.normal(0.0, 40.0, hu.shape), -1024, 3071).astype(np.int16)
+    assert dice(segment_spine(image(noisy, spacing)).array, truth) >= 0.75
+    metal = hu.astype(np.float32)
+    z = int(np.flatnonzero(truth.any(axis=(1, 2)))[-30])
+    ys, xs = np.nonzero(truth[z])
+    cy, cx = int(ys.mean()), int(xs.mean())
+    for side in (-1, 1):  # two pedicle screws at 3071 HU, with streaks across the slice
+        for k in range(8):
+            metal[z - 1:z + 2, cy - k, cx + side * (3 + k // 2)] = 3071
+    metal[z, cy - 6:cy + 2, :] += 400 * np.sin(np.arange(hu.shape[2]) / 1.3)
+    metal = np.clip(metal, -1024, 3071).astype(np.int16)
+    assert dice(segment_spine(image(metal, spacing)).array, truth) >= 0.80
+
+
+def test_phantom_still_above_095():
+    img, truth = spine_phantom(shape=(40, 256, 256), spacing=(1.5, 1.5, 3.0), seed=1)
+    assert dice(segment_spine(img), truth) >= 0.95
+
+
+def test_no_column_gives_an_empty_mask_and_a_warning():
+    """A body with two bone rods beside where a spine would be, and no canal."""
+    yy, xx = np.mgrid[:128, :128]
+    inside = ((yy - 64) / 40.0) ** 2 + ((xx - 64) / 55.0) ** 2 <= 1
+    values = np.where(inside, 40.0, -1000.0)[None].repeat(30, axis=0)
+    values += np.random.default_rng(0).normal(0.0, 15.0, values.shape)
+    for cx in (34, 94):
+        values[:, (yy - 64) ** 2 + (xx - cx) ** 2 <= 36] = 700.0
+    with pytest.warns(SpinevtkWarning, match="no spinal canal"):
+        seg = segment_spine(image(values.astype(np.float32)))
+    assert seg.empty and not seg.confidence["found"]
+    assert seg.confidence["canal_length_mm"] == 0.0
+
+
+def test_head_phantom_has_no_column():
+    img = sv.read_dicom(shared_dicom("philips_exam/S2020"))
+    with pytest.warns(SpinevtkWarning, match="no spinal canal"):
+        seg = segment_spine(img)
+    assert seg.empty
