@@ -142,6 +142,42 @@ def test_noise_and_metal(real_ct):
     assert dice(segment_spine(image(metal, spacing)).array, truth) >= 0.80
 
 
+def with_aorta(values, truth, level_hu=280.0, radius_mm=11.0, stent=True, seed=0):
+    """A contrast-filled aorta (a homogeneous bright tube, 280 HU) flush against the front of the
+    vertebral bodies from L4 up, optionally with a stent graft's struts (3071 HU) in its wall."""
+    out = values.astype(np.float32)
+    rng = np.random.default_rng(seed)
+    nz, ny, nx = values.shape
+    yy, xx = np.mgrid[:ny, :nx]
+    tube = np.zeros(values.shape, bool)
+    front = None
+    for z in range(int(np.flatnonzero(truth.any(axis=(1, 2)))[0]) + 35, nz):
+        ys, xs = np.nonzero(truth[z])
+        if ys.size:  # discs have no reference voxels: the tube keeps its last position there
+            column = int(np.median(xs))
+            front, centre_x = np.flatnonzero(truth[z, :, column]).min(), column + 2.0
+        if front is None:
+            continue
+        r2 = ((yy - (front - radius_mm / 3.0)) ** 2 + (xx - centre_x) ** 2) * 9.0
+        tube[z] = (r2 <= radius_mm ** 2) & ~truth[z]  # flush against the bone, never in it
+        out[z][tube[z]] = level_hu + rng.normal(0.0, 20.0, int(tube[z].sum()))
+        if stent:
+            wall = tube[z] & (r2 > (radius_mm - 3.0) ** 2) & (rng.random(tube[z].shape) < 0.4)
+            out[z][wall] = 3071.0
+    return np.clip(out, -1024, 3071).astype(np.int16), tube
+
+
+def test_contrast_aorta_and_stent_flush_against_the_spine_are_left_out(real_ct):
+    hu, truth, spacing = real_ct
+    values, tube = with_aorta(hu, truth)
+    assert not (tube & truth).any() and tube.sum() > 2000
+    mask = segment_spine(image(values, spacing)).array.astype(bool)
+    # the bone method takes all of the tube, the spine method without its vessel step 87%;
+    # with it, 14% is left (the partial-volume contact with the bodies)
+    assert np.count_nonzero(mask & tube) <= 0.20 * tube.sum()
+    assert dice(mask, truth) >= 0.80
+
+
 def test_phantom_still_above_095():
     img, truth = spine_phantom(shape=(40, 256, 256), spacing=(1.5, 1.5, 3.0), seed=1)
     assert dice(segment_spine(img), truth) >= 0.95

@@ -63,6 +63,12 @@ DISC_HU = (50.0, 125.0)
 """Intervertebral discs: voxels in this range that only coronal or sagittal filling would add
 (between two endplates) are left out; cancellous bone enclosed in an axial slice is kept."""
 
+VESSEL_HU = (150.0, 600.0)
+"""Blood with contrast: homogeneous regions in this range are vessels, not cancellous bone."""
+
+METAL_HU = 1200.0
+"""Metal (a stent, wires) beside a vessel belongs to the vessel."""
+
 FINE_BONE_HU = 150.0
 """Bone at full resolution, where partial volume is smaller."""
 
@@ -94,6 +100,7 @@ class Steps:
     symmetry: bool = True  # the canal score's left-right mirror term
     body_prior: bool = True  # the canal near the body's midline, in its back half
     follow_bone: bool = True  # the column continued along the midline bone past the canal's ends
+    vessels: bool = True  # contrast-filled vessels (and stents in them) kept out of the bone
     split_joints: bool = True  # the watershed between the column and the other bones
     fill_across: bool = True  # cancellous bone filled in coronal and sagittal planes too
     trim_rim: bool = True  # the partial-volume rim below RIM_HU dropped
@@ -148,7 +155,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if steps.follow_bone:
             centres.update(_follow_midline_bone(work, path, z0, z1, spacing))
         centres = _without_gaps(centres)
-        mask, lumen = _column_bone(work, centres, (z0, z1), spacing, steps)
+        mask, outside = _column_bone(work, centres, (z0, z1), spacing, steps)
     confidence = {"found": True, "canal_length_mm": float((z1 - z0 + 1) * sz),
                   "slices_fraction": float(np.count_nonzero(mask.any(axis=(1, 2))) / work.shape[0]),
                   "canal_score": float(along[z0:z1 + 1].mean())}
@@ -156,7 +163,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
         else:
-            full = _refine(values, frame, mask, lumen)
+            full = _refine(values, frame, mask, outside)
         if inside is not None:
             full &= inside
     return full, confidence, []
@@ -514,8 +521,9 @@ def _column_bone(work, centres, run, spacing, steps):
              if box[0].start <= z < box[0].stop}
     lrun = (run[0] - box[0].start, run[1] - box[0].start)
     lumen = _lumen(w, local, lrun, spacing)
-    bone = w >= BONE_HU  # not closed: a one-voxel joint line keeps the ilium and ribs apart
-    bone = _fill_planes(bone, 0) & ~lumen
+    vessels = _vessels(w, spacing) if steps.vessels else np.zeros(w.shape, bool)
+    bone = (w >= BONE_HU) & ~vessels  # not closed: a one-voxel joint line keeps the ilium and ribs apart
+    bone = _fill_planes(bone, 0) & ~lumen & ~vessels
     near = _boxes(w.shape, local, spacing, 35.0, 50.0, 40.0)
     markers = np.zeros(w.shape, np.int32)
     markers[bone & near] = 1
@@ -533,15 +541,73 @@ def _column_bone(work, centres, run, spacing, steps):
     across = _fill_planes(column, 1) | _fill_planes(column, 2) if steps.fill_across else column
     disc_like = (s > DISC_HU[0]) & (s < DISC_HU[1])  # enclosed between two endplates: a disc
     filled = _fill_planes(closed, 0) | (across & ~disc_like) | column
-    filled &= ~lumen
+    filled &= ~(lumen | vessels)
     if steps.trim_rim:
         rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
         filled &= ~(rim & (s < RIM_HU))
     out = np.zeros(work.shape, bool)
     out[sub] = filled
-    canal = np.zeros(work.shape, bool)
-    canal[sub] = lumen
-    return out, canal
+    outside = np.zeros(work.shape, bool)  # never bone of the column: the canal and the vessels
+    outside[sub] = lumen | vessels
+    return out, outside
+
+
+def _vessels(work, spacing):
+    """Bright blood (contrast) and what is in it, on the working grid.
+
+    Candidates are homogeneous (3 x 3 in-plane standard deviation below 1.5 times the noise, at
+    least 25 HU) regions of 150-600 HU, at least 6 mm thick. Cancellous bone can look like that
+    in places, but it lies inside a brighter cortex; a vessel, even one flush against a vertebral
+    body, is mostly surrounded by darker tissue. So a candidate region (3-D) is a vessel when
+    more than half of the voxels 6-12 mm outside it are 100 HU darker than it, and it holds at
+    least 0.3 mL. It is then grown out to its wall (up to 6 mm, through voxels within 60 HU of
+    its level, or metal: a stent's struts, >= 1200 HU), and its partial-volume ring is added.
+    """
+    sz, sy, sx = spacing
+    plain = work < METAL_HU  # the struts of a stent must not count as texture
+    weight = plain.astype(np.float32)
+    values = np.where(plain, work, 0.0).astype(np.float32)
+    size = (1, 3, 3)
+    count = np.maximum(ndimage.uniform_filter(weight, size), 1e-3)
+    mean = ndimage.uniform_filter(values, size) / count
+    spread = np.sqrt(np.maximum(ndimage.uniform_filter(values * values, size) / count - mean * mean, 0.0))
+    soft = (mean > -50.0) & (mean < 100.0)
+    noise = float(np.percentile(spread[soft], 25)) if soft.any() else 10.0  # the quiet quarter
+    candidate = (mean >= VESSEL_HU[0]) & (mean <= VESSEL_HU[1]) & plain
+    candidate &= spread < max(25.0, 1.5 * noise)
+    candidate = ndimage.binary_opening(candidate, _disk(3.0 / sx))
+    labels, n = ndimage.label(candidate)
+    if n == 0:
+        return candidate
+    cross = ndimage.generate_binary_structure(3, 1)
+    near, far = _disk(6.0 / sx), _disk(12.0 / sx)
+    inner = ndimage.binary_dilation(candidate, near)  # the vessel's own edge: not homogeneous
+    ring = ndimage.binary_dilation(candidate, far) & ~inner & plain
+    owner = ndimage.grey_dilation(labels, footprint=far)[ring]
+    voxels = np.bincount(labels.ravel(), minlength=n + 1)
+    level = np.bincount(labels.ravel(), weights=work.ravel(), minlength=n + 1) / np.maximum(voxels, 1)
+    darker = work[ring] < level[owner] - 100.0
+    around = np.bincount(owner, minlength=n + 1)
+    fraction = np.bincount(owner, weights=darker, minlength=n + 1) / np.maximum(around, 1)
+    big = voxels * sz * sy * sx >= 300.0
+    keep = (fraction > 0.5) & big
+    keep[0] = False
+    vessel = keep[labels]
+    if not vessel.any():
+        return vessel
+    # out to the vessel's wall: up to 6 mm into voxels within 60 HU of its level (or metal),
+    # then the partial-volume ring; a cortex (brighter) stops it
+    similar = (np.abs(work - level[ndimage.grey_dilation(labels * keep[labels], footprint=far)]) < 60.0)
+    similar = (similar & (work < 400.0)) | ~plain
+    grown = ndimage.binary_dilation(vessel, cross, iterations=max(1, int(round(6.0 / sx))), mask=similar)
+    return grown | (ndimage.binary_dilation(grown, cross) & ((work < VESSEL_HU[0]) | ~plain))
+
+
+def _disk(radius):
+    """In-plane disk (1, n, n) of ``radius`` voxels (at least 1)."""
+    r = max(1, int(round(radius)))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (yy ** 2 + xx ** 2 <= r * r)[None]
 
 
 def _bbox_of(mask, pad=0):
@@ -555,12 +621,12 @@ def _bbox_of(mask, pad=0):
 # --------------------------------------------------------------------------------------------
 # Back to the image's grid
 # --------------------------------------------------------------------------------------------
-def _refine(values, frame, mask, lumen):
+def _refine(values, frame, mask, outside):
     """The working mask on the image's grid, redone at full resolution.
 
     Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
     bone left out), closed and filled slice by slice (cancellous bone inside its cortex), the
-    canal's lumen left out. Where the cortex does not close at full resolution (a soft kernel,
+    canal's lumen and the vessels left out. Where the cortex does not close at full resolution (a soft kernel,
     an image interpolated from a coarser one) that keeps less than 55% of the coarse mask; then
     the coarse mask is kept where the image reaches SOFT_BONE_HU, with the fine bone added.
     """
@@ -569,7 +635,7 @@ def _refine(values, frame, mask, lumen):
         return region
     box = tuple(_bbox_of(region, pad=1))
     v, r = values[box], region[box]
-    canal = frame.to_image(lumen)[box]
+    canal = frame.to_image(outside)[box]
     coarse = frame.to_image(mask)[box]
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
