@@ -430,9 +430,9 @@ def _column_run(along, sz):
 
 def _follow_midline_bone(work, path, z0, z1, spacing):
     """Centres below and above the canal's run, following the bone on the midline (the sacrum
-    and coccyx below the sacral canal's end), until no bone is near for more than 6 mm."""
+    and coccyx below the sacral canal's end), until no bone is near for more than 9 mm."""
     sz, sy, sx = spacing
-    bone = work >= BONE_HU + 20
+    bone = work >= BONE_HU
     reach = int(np.ceil((1.2 * sz + 3.0) / sy))
     half = max(1, int(round(6.0 / sx)))
     centres = {}
@@ -444,7 +444,7 @@ def _follow_midline_bone(work, path, z0, z1, spacing):
             rows = np.flatnonzero(column) + lo
             if rows.size == 0:
                 missed += 1
-                if missed * sz > 6.0:
+                if missed * sz > 9.0:
                     break
                 continue
             missed = 0
@@ -529,7 +529,8 @@ def _column_bone(work, centres, run, spacing, steps):
     markers[bone & near] = 1
     markers[bone & ~c] = 2
     if steps.split_joints:
-        column = watershed(-s, markers, mask=bone) == 1
+        split = watershed(_landscape(s), markers, mask=bone)
+        column = split == 1
     else:  # the bone connected to the canal's ring, in the corridor
         labels, _ = ndimage.label(bone & c)
         seeds = np.unique(labels[markers == 1])
@@ -550,6 +551,12 @@ def _column_bone(work, centres, run, spacing, steps):
     outside = np.zeros(work.shape, bool)  # never bone of the column: the canal and the vessels
     outside[sub] = lumen | vessels
     return out, outside
+
+
+def _landscape(smooth):
+    """Where the watershed's floods meet: dark lines between bright bone (a black top-hat over
+    3 voxels, about 9 mm), i.e. the joint spaces, not the dimmest cancellous bone."""
+    return ndimage.black_tophat(smooth, size=(3, 3, 3))
 
 
 def _vessels(work, spacing):
