@@ -202,3 +202,13 @@ def test_head_phantom_has_no_column():
     with pytest.warns(SpinevtkWarning, match="no spinal canal"):
         seg = segment_spine(img)
     assert seg.empty
+
+
+def test_patient_rolled_on_the_table(real_ct):
+    """The anatomy turned 20 degrees about the body axis inside an axial grid (the direction
+    matrix says nothing of it): the canal's symmetry is looked for about turned planes too."""
+    hu, truth, spacing = real_ct
+    rolled, ref, _ = rotated_about_z(hu, truth, 20.0)
+    seg = segment_spine(image(rolled, spacing))
+    assert seg.confidence["found"] and seg.confidence["canal_length_mm"] >= 150.0
+    assert dice(seg.array, ref) >= 0.70

@@ -293,7 +293,9 @@ def _resampled_frame(values, spacing, direction):
 # --------------------------------------------------------------------------------------------
 _NRAYS = 16
 _ANGLES = 2 * np.pi * np.arange(_NRAYS) / _NRAYS  # 0 = towards the left (+x), pi / 2 = posterior (+y)
-_MIRROR = [(_NRAYS // 2 - i) % _NRAYS for i in range(_NRAYS)]  # mirrored about the sagittal plane
+# ray i mirrored about a plane turned by k * 11.25 degrees from the sagittal one: the patient may
+# lie rolled by up to about 25 degrees on the table
+_MIRRORS = [[(_NRAYS // 2 + 2 * k - i) % _NRAYS for i in range(_NRAYS)] for k in (-2, -1, 0, 1, 2)]
 
 
 def _ray_lengths(bone, step_mm, reach_mm):
@@ -334,7 +336,11 @@ def _canal_score(work, step_mm, symmetry=True):
     bone = work >= RAY_BONE_HU
     rays = _ray_lengths(bone, step_mm, _RAY_MM)
     enclosed = (rays <= _RAY_MM).mean(axis=0)
-    mirrored = np.exp(-np.abs(rays - rays[_MIRROR]).mean(axis=0) / 6.0) if symmetry else 1.0
+    if symmetry:
+        mismatch = np.min([np.abs(rays - rays[m]).mean(axis=0) for m in _MIRRORS], axis=0)
+        mirrored = np.exp(-mismatch / 6.0)
+    else:
+        mirrored = 1.0
     half_y, half_x = int(round(20 / step_mm)), int(round(12 / step_mm))
     in_front = ndimage.uniform_filter(bone.astype(np.float32), (1, 2 * half_y + 1, 2 * half_x + 1))
     body = np.clip(_shift(in_front, -int(round(25 / step_mm)), 0) / 0.25, 0, 1)
