@@ -80,6 +80,7 @@ _ALIGNED_COS = np.cos(np.radians(10.0))  # direction matrices closer than this t
 _SCORE_FOUND = 0.08  # smoothed canal score along the path above which the column is present
 _MIN_RUN_MM = 60.0  # a canal shorter than this (and than 60% of the scan) is not taken for a column
 _MIN_MEAN_SCORE = 0.15  # nor one whose mean canal score is below this
+_CLOSED_RING = 0.85  # fraction of the rays meeting bone where the canal is closed all round
 
 
 @dataclass(frozen=True)
@@ -140,11 +141,12 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         spacing = frame.spacing
         sz, sy, sx = spacing
     with timer.step("canal"):
-        score = _canal_score(work, sx, symmetry=steps.symmetry)
+        score, enclosed = _canal_score(work, sx, symmetry=steps.symmetry)
         prior = _body_prior(work, sx) if steps.body_prior else 1.0
         path = _track(score * prior, spacing)
-        along = score[np.arange(work.shape[0]), path[:, 0], path[:, 1]]
-        run = _column_run(along, sz)
+        on_path = (np.arange(work.shape[0]), path[:, 0], path[:, 1])
+        run = _column_run(score[on_path], enclosed[on_path], sz)
+        along = score[on_path]
     if run is None:
         confidence = {"found": False, "canal_length_mm": 0.0, "slices_fraction": 0.0, "canal_score": 0.0}
         return None, confidence, ["no spinal canal was found along the scan (no vertebral column in the "
@@ -332,7 +334,8 @@ def _shift(a, dy, dx, fill=0):
 
 
 def _canal_score(work, step_mm, symmetry=True):
-    """0..1 per voxel: how much it looks like the inside of the spinal canal (see module doc)."""
+    """0..1 per voxel: how much it looks like the inside of the spinal canal (see module doc),
+    and the fraction of the rays that met bone."""
     bone = work >= RAY_BONE_HU
     rays = _ray_lengths(bone, step_mm, _RAY_MM)
     enclosed = (rays <= _RAY_MM).mean(axis=0)
@@ -345,7 +348,7 @@ def _canal_score(work, step_mm, symmetry=True):
     in_front = ndimage.uniform_filter(bone.astype(np.float32), (1, 2 * half_y + 1, 2 * half_x + 1))
     body = np.clip(_shift(in_front, -int(round(25 / step_mm)), 0) / 0.25, 0, 1)
     soft = (work > SOFT_HU[0]) & (work < SOFT_HU[1])
-    return (soft * enclosed ** 2 * mirrored * body).astype(np.float32)
+    return (soft * enclosed ** 2 * mirrored * body).astype(np.float32), enclosed
 
 
 def _body_prior(work, step_mm):
@@ -412,8 +415,14 @@ def _track(score, spacing):
     return path
 
 
-def _column_run(along, sz):
-    """(first, last) slice of the longest stretch where the canal is present, or None."""
+def _column_run(along, enclosed, sz):
+    """(first, last) slice of the longest stretch where the canal is present, or None.
+
+    A stretch counts when it is long enough (60 mm, or 60% of a shorter scan), its mean canal
+    score reaches 0.15, and in at least a tenth of its slices (one at least) the canal is closed
+    all round (85% of the rays meet bone): a real canal is, at each vertebra's pedicles and
+    laminae, while a point beside one round bone (a femur, a rod in a phantom) never is.
+    """
     window = max(3, int(round(27.0 / sz)) | 1)
     present = ndimage.uniform_filter1d(along.astype(np.float64), window, mode="nearest") > _SCORE_FOUND
     gap = int(20.0 / sz)
@@ -430,6 +439,9 @@ def _column_run(along, sz):
     z0, z1 = max(runs, key=lambda r: r[1] - r[0])
     length = (z1 - z0 + 1) * sz
     if length < min(_MIN_RUN_MM, 0.6 * along.size * sz) or along[z0:z1 + 1].mean() < _MIN_MEAN_SCORE:
+        return None
+    closed = np.count_nonzero(enclosed[z0:z1 + 1] >= _CLOSED_RING)
+    if closed < max(1, 0.1 * (z1 - z0 + 1)):
         return None
     return int(z0), int(z1)
 
