@@ -109,6 +109,7 @@ def test_oblique_direction_matrix(real_ct):
     ("lumbar and lower thoracic only", np.s_[45:], 0.85),
     ("thoracolumbar junction only", np.s_[70:], 0.85),
     ("six slices of L2", np.s_[70:76], 0.85),
+    ("sacrum and pelvis only", np.s_[5:45], 0.55),  # the sacral canal shows over 33 mm only
 ])
 def test_partial_fields_of_view(real_ct, name, crop, floor):
     hu, truth, spacing = real_ct

@@ -78,7 +78,7 @@ SOFT_BONE_HU = 100.0
 _RAY_MM = 25.0  # how far a ray looks for bone: a canal is 12-25 mm wide
 _ALIGNED_COS = np.cos(np.radians(10.0))  # direction matrices closer than this to the axes are not resampled
 _SCORE_FOUND = 0.08  # smoothed canal score along the path above which the column is present
-_MIN_RUN_MM = 60.0  # a canal shorter than this (and than 60% of the scan) is not taken for a column
+_MIN_RUN_MM = 30.0  # a canal shorter than this (and than 60% of the scan) is not taken for a column
 _MIN_MEAN_SCORE = 0.15  # nor one whose mean canal score is below this
 _CLOSED_RING = 0.85  # fraction of the rays meeting bone where the canal is closed all round
 
@@ -99,7 +99,7 @@ class Steps:
     time to show what each is worth."""
 
     symmetry: bool = True  # the canal score's left-right mirror term
-    body_prior: bool = True  # the canal near the body's midline, in its back half
+    body_prior: bool = True  # the canal near the body's midline, in its back half, and unpaired
     follow_bone: bool = True  # the column continued along the midline bone past the canal's ends
     vessels: bool = True  # contrast-filled vessels (and stents in them) kept out of the bone
     split_joints: bool = True  # the watershed between the column and the other bones
@@ -142,7 +142,11 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         sz, sy, sx = spacing
     with timer.step("canal"):
         score, enclosed = _canal_score(work, sx, symmetry=steps.symmetry)
-        prior = _body_prior(work, sx) if steps.body_prior else 1.0
+        if steps.body_prior:
+            prior, mid = _body_prior(work, sx)
+            prior = prior * _unpaired(score, mid, sx)
+        else:
+            prior = 1.0
         path = _track(score * prior, spacing)
         on_path = (np.arange(work.shape[0]), path[:, 0], path[:, 1])
         run = _column_run(score[on_path], enclosed[on_path], sz)
@@ -381,7 +385,26 @@ def _body_prior(work, step_mm):
     depth = np.maximum(back - front, 1).astype(np.float32)
     rel = (np.arange(ny)[None, :, None] - front[:, None, :]) / depth[:, None, :]
     behind = np.clip((rel - 0.45) / 0.15, 0.0, 1.0)
-    return (lateral[:, None, :] * behind).astype(np.float32)
+    return (lateral[:, None, :] * behind).astype(np.float32), mid
+
+
+def _unpaired(score, mid, step_mm):
+    """(nz, ny, nx) weight against paired structures: a canal candidate more than 15 mm from
+    the body's midline whose mirror image across the midline scores as well (a femoral head, an
+    iliac wing; its twin may lie 9 mm off the exact mirror image) is one of a pair; the spine has
+    no twin. Full weight within 15 mm of the
+    midline, none for a perfect twin beyond 30 mm."""
+    nz, ny, nx = score.shape
+    xs = np.arange(nx)
+    twin_x = np.clip(np.rint(2 * mid[:, None] - xs[None, :]).astype(np.intp), 0, nx - 1)  # (nz, nx)
+    inside = (2 * mid[:, None] - xs[None, :] >= 0) & (2 * mid[:, None] - xs[None, :] <= nx - 1)
+    r = max(1, int(round(9.0 / step_mm)))  # a pair is symmetric to within about 9 mm
+    nearby = ndimage.maximum_filter(score, size=(3, 2 * r + 1, 2 * r + 1))
+    twin = np.take_along_axis(nearby, np.broadcast_to(twin_x[:, None, :], score.shape), axis=2)
+    twin = np.where(inside[:, None, :], twin, 0.0)
+    paired = np.minimum(twin, score) / np.maximum(score, 1e-6)
+    off = np.clip((np.abs(xs[None, :] - mid[:, None]) * step_mm - 15.0) / 15.0, 0.0, 1.0)
+    return (1.0 - paired * off[:, None, :]).astype(np.float32)
 
 
 def _track(score, spacing):
@@ -418,7 +441,8 @@ def _track(score, spacing):
 def _column_run(along, enclosed, sz):
     """(first, last) slice of the longest stretch where the canal is present, or None.
 
-    A stretch counts when it is long enough (60 mm, or 60% of a shorter scan), its mean canal
+    A stretch counts when it is long enough (30 mm, about a vertebra and a disc, or 60% of a
+    shorter scan), its mean canal
     score reaches 0.15, and in at least a tenth of its slices (one at least) the canal is closed
     all round (85% of the rays meet bone): a real canal is, at each vertebra's pedicles and
     laminae, while a point beside one round bone (a femur, a rod in a phantom) never is.
