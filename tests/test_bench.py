@@ -30,7 +30,10 @@ def test_peers_read_the_same_values_and_masks(report):
     readers = figures["load"]["readers"]
     assert set(readers) >= {"spinevtk.read_dicom", "plain pydicom loop"}
     assert all(r["max_hu_difference"] == 0 for r in readers.values())
-    assert all(m["same"] for m in figures["segmentation"]["methods"])  # identical to the plain pipeline
+    methods = {m["method"]: m for m in figures["segmentation"]["methods"]}
+    assert methods["paper"]["same"] and methods["bone"]["same"]  # identical to their plain pipelines
+    assert methods["spine"]["same"] is None and methods["spine"]["peer"] == "plain paper pipeline"
+    assert methods["spine"]["ref"] == methods["paper"]["ref"]
     bone = next(m for m in figures["segmentation"]["methods"] if m["method"] == "bone")
     assert bone["dice"] > 0.9
 

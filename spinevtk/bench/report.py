@@ -83,6 +83,8 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
                     {"variant": label, "median_s": t, "dice": d, "voxels": v}
                     for label, t, d, v in segment.tradeoffs(image, truth, runs)
                 ]
+            if not quick:
+                figures["segmentation"]["real_ct"] = segment.real_ct(runs, 3)
         elif stage == "shell":
             figures["shell"] = shell_figures(sv.segment_spine(image).mask, runs)
         elif stage == "resampling":
@@ -123,8 +125,8 @@ def machine() -> dict:
 
 
 def _plain(rows):
-    keep = ("method", "size", "time", "ref", "ratio", "same", "dice", "voxels")
-    return [{k: (bool(r[k]) if k == "same" else r[k]) for k in keep} for r in rows]
+    keep = ("method", "size", "time", "ref", "peer", "ratio", "same", "dice", "voxels")
+    return [{k: (r[k] if k != "same" or r[k] is None else bool(r[k])) for k in keep} for r in rows]
 
 
 def shell_figures(mask, runs) -> dict:
@@ -258,16 +260,24 @@ def markdown(figures: dict, plots=()) -> str:
     lines += [f"| {k} | {v['median_s']:.3f} | {v['ratio_to_reference']:.2f} | {v['peak_mb']:.0f} | "
               f"{v['rise_per_volume']:.2f} | {'-' if v['max_hu_difference'] is None else v['max_hu_difference']} |" for k, v in load["readers"].items()]
     lines += ["", "## Segmentation (spinevtk beside the plain scikit-image/scipy pipeline)", "",
-              "| method | median s | plain s | ratio | identical | Dice | mask voxels |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| method | median s | peer | peer s | ratio | identical | Dice | mask voxels |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in figures["segmentation"]["methods"]:
         dice = "-" if r["dice"] is None else f"{r['dice']:.4f}"
-        lines.append(f"| {r['method']} | {r['time']:.3f} | {r['ref']:.3f} | {r['ratio']:.1f} | "
-                     f"{'yes' if r['same'] else 'no'} | {dice} | {r['voxels']} |")
+        same = "-" if r["same"] is None else "yes" if r["same"] else "no"
+        lines.append(f"| {r['method']} | {r['time']:.3f} | {r.get('peer', 'plain pipeline')} | {r['ref']:.3f} | "
+                     f"{r['ratio']:.1f} | {same} | {dice} | {r['voxels']} |")
     if "variants" in figures["segmentation"]:
         lines += ["", "| variant | median s | Dice | mask voxels |", "| --- | --- | --- | --- |"]
         lines += [f"| {v['variant']} | {v['median_s']:.3f} | {v['dice']:.4f} | {v['voxels']} |"
                   for v in figures["segmentation"]["variants"]]
+    for case in figures["segmentation"].get("real_ct") or []:
+        lines += ["", f"{case['data']} ({case['size']}), Dice against TotalSegmentator; the plain paper pipeline "
+                      f"takes {case['plain_paper_s']:.3f} s on it:", "",
+                  "| variant | median s | plain paper s / this | Dice | precision | recall |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        lines += [f"| {r['variant']} | {r['median_s']:.3f} | {case['plain_paper_s'] / r['median_s']:.2f} | "
+                  f"{r['dice']:.3f} | {r['precision']:.3f} | {r['recall']:.3f} |" for r in case["rows"]]
     lines += ["", "## Binary shell of the bone segmentation", "",
               "| kind | median s | shell voxels | mask voxels | shell / all voxels |", "| --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['median_s']:.4f} | {v['shell_voxels']} | {v['mask_voxels']} | {v['shell_fraction_of_all']:.5f} |"

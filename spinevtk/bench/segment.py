@@ -3,9 +3,13 @@
 For each volume (the phantom at the paper's 40 x 512 x 512, and the real S2020 head-phantom CT
 when ../shared is there) and each method, it prints the median time of ``segment_spine`` over
 several runs, the median time of the plain pipeline doing the same steps with whole-volume
-scipy/scikit-image calls, the speed ratio, whether the two masks are identical, and the Dice
-against the phantom's truth (mask voxels for S2020, which has no truth). A second table trades
-options against accuracy on the phantom.
+scipy/scikit-image calls (for "spine", which has no plain twin, the plain paper pipeline: its
+time goal), the speed ratio, whether the two masks are identical, and the Dice against the
+phantom's truth (mask voxels for S2020, which has no truth). A second table trades options
+against accuracy on the phantom. A third, when ../shared holds the real abdomen CT with its
+reference, gives Dice, precision and recall against TotalSegmentator for each method and for
+the spine method with each of its steps switched off, on the CT as it is and resampled to
+0.75 mm in-plane (a clinical grid), with the plain paper pipeline's time beside.
 
 Run from the repository root::
 
@@ -29,9 +33,17 @@ from spinevtk import normalize, read_dicom
 from spinevtk.data import spine_phantom
 from spinevtk.errors import SpinevtkWarning
 from spinevtk.segment import AIR_HU, BONE_FLOOR_HU, dice, segment_spine
+from spinevtk.segment._input import _Volume
+from spinevtk.segment.spine import Steps, spine_mask
 
-S2020 = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "dicom" / "philips_exam" / "S2020"
+SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+S2020 = SHARED / "dicom" / "philips_exam" / "S2020"
+REAL_CT = SHARED / "real" / "ts_abdomen"
 GOALS = {"paper": 0.15, "bone": 0.30}  # seconds, at 40 x 512 x 512 (issue 3)
+ABLATION = [("spine (every step)", Steps())] + [
+    (f"spine without {name.replace('_', ' ')}", Steps(**{name: False}))
+    for name in ("symmetry", "body_prior", "follow_bone", "vessels", "split_joints", "fill_across", "trim_rim",
+                 "refine")]
 
 
 # --------------------------------------------------------------------------------------------
@@ -117,20 +129,68 @@ def median_time(fn, runs):
 
 
 def measure(name, img, truth, runs, ref_runs):
+    """Rows of each method beside its plain pipeline ("spine": beside the plain paper pipeline)."""
     rows = []
     nx, ny, nz = img.dimensions
     hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
     size = f"{nz}x{ny}x{nx}"
-    for method, plain in (("paper", lambda: plain_paper(hu)), ("bone", lambda: plain_bone(img))):
+    paper_ref = None
+    for method, plain in (("paper", lambda: plain_paper(hu)), ("bone", lambda: plain_bone(img)), ("spine", None)):
         fast, seg = median_time(lambda: segment_spine(img, method), runs)
-        ref, expected = median_time(plain, ref_runs)
+        if plain is None:
+            ref, same = paper_ref, None
+        else:
+            ref, expected = median_time(plain, ref_runs)
+            same = bool(np.array_equal(seg.array.astype(bool), expected))
+        paper_ref = ref if method == "paper" else paper_ref
         rows.append({
             "data": name, "method": method, "size": size, "time": fast, "ref": ref,
-            "ratio": ref / fast, "same": np.array_equal(seg.array.astype(bool), expected),
+            "peer": "plain paper pipeline" if plain is None else f"plain {method} pipeline",
+            "ratio": ref / fast, "same": same,
             "dice": dice(seg.mask, truth) if truth is not None else None, "voxels": seg.voxels,
-            "goal": GOALS[method] if name == "phantom" else None, "warnings": len(seg.warnings),
+            "goal": GOALS.get(method) if name == "phantom" else None, "warnings": len(seg.warnings),
         })
     return rows
+
+
+def real_ct(runs, ref_runs):
+    """Dice, precision, recall against TotalSegmentator on the shared real CT (as it is and at
+    0.75 mm in-plane): each method, and the spine method with each step off. None without it."""
+    if not REAL_CT.is_dir():
+        return None
+    from scipy import ndimage
+
+    import pyvista as pv
+
+    img = read_dicom(REAL_CT / "dicom", progress=False)
+    truth = np.load(REAL_CT / "reference_spine.npz")["labels"] > 0
+    nx, ny, nz = img.dimensions
+    hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
+    fine_hu = np.rint(ndimage.zoom(hu.astype(np.float32), (1, 4, 4), order=1)).astype(np.int16)
+    fine_truth = ndimage.zoom(truth.astype(np.uint8), (1, 4, 4), order=0) > 0
+    fine = pv.ImageData(dimensions=fine_hu.shape[::-1], spacing=(0.75, 0.75, img.spacing[2]), origin=img.origin)
+    fine.point_data["HU"] = fine_hu.reshape(-1)
+    cases = []
+    for label, image, values, reference in (("real CT, 3 mm", img, hu, truth),
+                                            ("real CT at 0.75 mm in-plane", fine, fine_hu, fine_truth)):
+        plain_s, _ = median_time(lambda: plain_paper(values), ref_runs)
+        rows = []
+        for method in ("paper", "bone", "spine"):
+            t, seg = median_time(lambda: segment_spine(image, method), runs)
+            rows.append(_scores(f"{method}", t, seg.array.astype(bool), reference))
+        volume = _Volume(values, tuple(map(float, image.spacing)), tuple(map(float, image.origin)), np.eye(3))
+        for variant, steps in ABLATION[1:]:
+            t, (mask, _, _) = median_time(lambda: spine_mask(volume, steps=steps), runs)
+            rows.append(_scores(variant, t, np.zeros(values.shape, bool) if mask is None else mask, reference))
+        cases.append({"data": label, "size": "x".join(map(str, values.shape)), "plain_paper_s": plain_s,
+                      "rows": rows})
+    return cases
+
+
+def _scores(label, seconds, mask, truth):
+    both = int(np.count_nonzero(mask & truth))
+    return {"variant": label, "median_s": seconds, "dice": dice(mask, truth),
+            "precision": both / max(1, int(np.count_nonzero(mask))), "recall": both / int(np.count_nonzero(truth))}
 
 
 def tradeoffs(img, truth, runs):
@@ -143,6 +203,7 @@ def tradeoffs(img, truth, runs):
         ("bone, plain 400 HU threshold", {"threshold": 400.0}),
         ("paper (default)", {"method": "paper"}),
         ("paper, 26-connectivity", {"method": "paper", "connectivity": 3}),
+        ("spine (the default method)", {"method": "spine"}),
     ]
     rows = []
     for label, options in variants:
@@ -155,19 +216,30 @@ def tradeoffs(img, truth, runs):
 
 def print_table(rows):
     print(f"{'data':8} {'method':6} {'size':12} {'median s':>9} {'plain s':>8} {'ratio':>6} "
-          f"{'identical':>9} {'Dice':>6} {'mask voxels':>11} {'goal s':>7}")
+          f"{'identical':>9} {'Dice':>6} {'mask voxels':>11} {'goal s':>7}  peer")
     for r in rows:
         dice_text = f"{r['dice']:.4f}" if r["dice"] is not None else "-"
         goal = "-" if r["goal"] is None else f"{r['goal']:.2f} {'ok' if r['time'] <= r['goal'] else 'MISSED'}"
+        same = "-" if r["same"] is None else "yes" if r["same"] else "NO"
         print(f"{r['data']:8} {r['method']:6} {r['size']:12} {r['time']:9.3f} {r['ref']:8.3f} {r['ratio']:6.1f} "
-              f"{'yes' if r['same'] else 'NO':>9} {dice_text:>6} {r['voxels']:11d} {goal:>7}")
+              f"{same:>9} {dice_text:>6} {r['voxels']:11d} {goal:>7}  {r['peer']}")
+
+
+def print_real_ct(cases):
+    for case in cases:
+        print(f"\n{case['data']} ({case['size']}), against TotalSegmentator; the plain paper pipeline takes "
+              f"{case['plain_paper_s']:.3f} s here:")
+        print(f"{'variant':34} {'median s':>9} {'vs paper':>8} {'Dice':>6} {'precision':>9} {'recall':>6}")
+        for r in case["rows"]:
+            print(f"{r['variant']:34} {r['median_s']:9.3f} {case['plain_paper_s'] / r['median_s']:8.2f} "
+                  f"{r['dice']:6.3f} {r['precision']:9.3f} {r['recall']:6.3f}")
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7, help="runs of segment_spine per median")
     parser.add_argument("--ref-runs", type=int, default=3, help="runs of the plain pipeline per median")
-    parser.add_argument("--no-s2020", action="store_true", help="skip the real CT")
+    parser.add_argument("--no-s2020", action="store_true", help="skip the real CTs (S2020 and the abdomen CT)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", SpinevtkWarning)
 
@@ -190,6 +262,11 @@ def main(argv=None):
     print(f"{'variant':32} {'median s':>9} {'Dice':>7} {'mask voxels':>11}")
     for label, t, d, voxels in tradeoffs(img, truth, args.runs):
         print(f"{label:32} {t:9.3f} {d:7.4f} {voxels:11d}")
+    cases = None if args.no_s2020 else real_ct(args.runs, args.ref_runs)
+    if cases:
+        print_real_ct(cases)
+    elif not args.no_s2020:
+        print(f"(the real CT with a reference is not at {REAL_CT}; skipped)")
 
 
 if __name__ == "__main__":

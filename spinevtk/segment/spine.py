@@ -252,17 +252,15 @@ def _aligned_frame(values, spacing, direction, world_axis):
 
 
 def _block_mean(values, factors):
-    """Every f-th voxel (the block's centre) of the image smoothed over about half a block:
-    noise averages out while thin cortex keeps more of its contrast than under a block mean."""
+    """The mean of each block of ``factors`` voxels (the last blocks padded with their edge)."""
     if all(f == 1 for f in factors):
         return values
-    sigma = [0.0 if f == 1 else 0.35 * f for f in factors]
-    start = [f // 2 for f in factors]
-    smooth = ndimage.gaussian_filter(values, sigma, mode="nearest", truncate=2.0)
     pad = [(0, (-n) % f) for n, f in zip(values.shape, factors)]
-    padded = np.pad(smooth, pad, mode="edge")
-    return np.ascontiguousarray(padded[tuple(slice(s, None, f) for s, f in zip(start, factors))],
-                                dtype=np.float32)
+    padded = np.pad(values, pad, mode="edge") if any(p for _, p in pad) else values
+    shape = []
+    for n, f in zip(padded.shape, factors):
+        shape += [n // f, f]
+    return padded.reshape(shape).mean(axis=(1, 3, 5), dtype=np.float32)
 
 
 def _resampled_frame(values, spacing, direction):
@@ -342,17 +340,18 @@ def _canal_score(work, step_mm, symmetry=True):
     and the fraction of the rays that met bone."""
     bone = work >= RAY_BONE_HU
     rays = _ray_lengths(bone, step_mm, _RAY_MM)
-    enclosed = (rays <= _RAY_MM).mean(axis=0)
-    if symmetry:
-        mismatch = np.min([np.abs(rays - rays[m]).mean(axis=0) for m in _MIRRORS], axis=0)
-        mirrored = np.exp(-mismatch / 6.0)
-    else:
-        mirrored = 1.0
+    enclosed = (rays <= _RAY_MM).mean(axis=0, dtype=np.float32)
     half_y, half_x = int(round(20 / step_mm)), int(round(12 / step_mm))
     in_front = ndimage.uniform_filter(bone.astype(np.float32), (1, 2 * half_y + 1, 2 * half_x + 1))
     body = np.clip(_shift(in_front, -int(round(25 / step_mm)), 0) / 0.25, 0, 1)
     soft = (work > SOFT_HU[0]) & (work < SOFT_HU[1])
-    return (soft * enclosed ** 2 * mirrored * body).astype(np.float32), enclosed
+    score = (soft * enclosed ** 2 * body).astype(np.float32)
+    if symmetry:  # only where the rest of the score is not already nil
+        where = np.nonzero(score)
+        lengths = rays[(slice(None),) + where]  # (16, candidates)
+        mismatch = np.min([np.abs(lengths - lengths[m]).mean(axis=0) for m in _MIRRORS], axis=0)
+        score[where] *= np.exp(-mismatch / 6.0)
+    return score, enclosed
 
 
 def _body_prior(work, step_mm):
