@@ -213,3 +213,14 @@ def test_patient_rolled_on_the_table(real_ct):
     seg = segment_spine(image(rolled, spacing))
     assert seg.confidence["found"] and seg.confidence["canal_length_mm"] >= 150.0
     assert dice(seg.array, ref) >= 0.70
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_plane_filling_equals_scipy_slice_by_slice(axis):
+    from spinevtk.segment.spine import _fill_planes
+
+    rng = np.random.default_rng(axis)
+    for _ in range(10):
+        mask = rng.random((5, 17, 23)) < rng.uniform(0.3, 0.7)
+        expected = np.moveaxis(np.stack([ndi.binary_fill_holes(p) for p in np.moveaxis(mask, axis, 0)]), 0, axis)
+        np.testing.assert_array_equal(_fill_planes(mask, axis), expected)

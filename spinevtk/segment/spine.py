@@ -517,11 +517,20 @@ def _boxes(shape, centres, spacing, half_width_mm, front_mm, back_mm):
 
 
 def _fill_planes(mask, axis):
+    """Holes filled in every plane normal to ``axis`` (as scipy's binary_fill_holes in 2-D),
+    with one labelling of the background: its components that touch a plane's border are
+    outside."""
     moved = np.moveaxis(mask, axis, 0)
-    filled = np.empty_like(moved)
-    for i, plane in enumerate(moved):
-        filled[i] = ndimage.binary_fill_holes(plane) if plane.any() else plane
-    return np.moveaxis(filled, 0, axis)
+    if not moved.any():
+        return mask.copy()
+    in_plane = np.zeros((3, 3, 3), bool)
+    in_plane[1] = ndimage.generate_binary_structure(2, 1)
+    labels, count = ndimage.label(~moved, in_plane)
+    border = np.zeros(count + 1, bool)
+    for edge in (labels[:, 0, :], labels[:, -1, :], labels[:, :, 0], labels[:, :, -1]):
+        border[edge] = True
+    border[0] = True  # the mask itself
+    return np.moveaxis(moved | ~border[labels], 0, axis)
 
 
 def _lumen(work, centres, run, spacing):
