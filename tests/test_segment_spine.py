@@ -55,8 +55,8 @@ def test_spine_is_the_default_and_finds_the_column_on_the_real_ct(real_ct):
     seg = segment_spine(image(hu, spacing))
     assert seg.method == "spine"
     d, precision, recall = scores(seg, truth)
-    # Dice against TotalSegmentator; the bone method scores 0.39 here (pelvis, femurs, ribs)
-    assert d >= 0.80 and precision >= 0.80 and recall >= 0.75, (d, precision, recall)
+    # Dice against TotalSegmentator (0.855 here); the bone method scores 0.39 (pelvis, femurs, ribs)
+    assert d >= 0.85 and precision >= 0.83 and recall >= 0.83, (d, precision, recall)
     assert seg.confidence["found"] and seg.confidence["canal_length_mm"] >= 150.0
     assert seg.confidence["slices_fraction"] >= 0.7
     # nothing of the femoral heads or the pubis: the mask starts at the coccyx
@@ -102,14 +102,14 @@ def test_oblique_direction_matrix(real_ct):
     assert seg.mask.dimensions == img.dimensions
     np.testing.assert_allclose(seg.mask.direction_matrix, direction)
     np.testing.assert_allclose(seg.mask.bounds, img.bounds)
-    assert dice(seg.array, ref) >= 0.65
+    assert dice(seg.array, ref) >= 0.68
 
 
 @pytest.mark.parametrize("name, crop, floor", [
     ("lumbar and lower thoracic only", np.s_[45:], 0.85),
     ("thoracolumbar junction only", np.s_[70:], 0.85),
     ("six slices of L2", np.s_[70:76], 0.85),
-    ("sacrum and pelvis only", np.s_[5:45], 0.55),  # the sacral canal shows over 33 mm only
+    ("sacrum and pelvis only", np.s_[5:45], 0.62),  # the sacral canal shows over 33 mm only
 ])
 def test_partial_fields_of_view(real_ct, name, crop, floor):
     hu, truth, spacing = real_ct
@@ -123,14 +123,14 @@ def test_finer_in_plane_spacing(real_ct):
     fine = np.rint(ndi.zoom(hu.astype(np.float32), (1, 2, 2), order=1)).astype(np.int16)
     ref = ndi.zoom(truth.astype(np.uint8), (1, 2, 2), order=0) > 0
     seg = segment_spine(image(fine, (1.5, 1.5, 3.0)))
-    assert dice(seg.array, ref) >= 0.70
+    assert dice(seg.array, ref) >= 0.78
 
 
 def test_noise_and_metal(real_ct):
     hu, truth, spacing = real_ct
     rng = np.random.default_rng(0)
     noisy = np.clip(hu + rng.normal(0.0, 40.0, hu.shape), -1024, 3071).astype(np.int16)
-    assert dice(segment_spine(image(noisy, spacing)).array, truth) >= 0.75
+    assert dice(segment_spine(image(noisy, spacing)).array, truth) >= 0.80
     metal = hu.astype(np.float32)
     z = int(np.flatnonzero(truth.any(axis=(1, 2)))[-30])
     ys, xs = np.nonzero(truth[z])
@@ -140,7 +140,7 @@ def test_noise_and_metal(real_ct):
             metal[z - 1:z + 2, cy - k, cx + side * (3 + k // 2)] = 3071
     metal[z, cy - 6:cy + 2, :] += 400 * np.sin(np.arange(hu.shape[2]) / 1.3)
     metal = np.clip(metal, -1024, 3071).astype(np.int16)
-    assert dice(segment_spine(image(metal, spacing)).array, truth) >= 0.80
+    assert dice(segment_spine(image(metal, spacing)).array, truth) >= 0.83
 
 
 def with_aorta(values, truth, level_hu=280.0, radius_mm=11.0, stent=True, seed=0):
@@ -173,10 +173,25 @@ def test_contrast_aorta_and_stent_flush_against_the_spine_are_left_out(real_ct):
     values, tube = with_aorta(hu, truth)
     assert not (tube & truth).any() and tube.sum() > 2000
     mask = segment_spine(image(values, spacing)).array.astype(bool)
-    # the bone method takes all of the tube, the spine method without its vessel step 87%;
-    # with it, 14% is left (the partial-volume contact with the bodies)
-    assert np.count_nonzero(mask & tube) <= 0.20 * tube.sum()
-    assert dice(mask, truth) >= 0.80
+    # the bone method takes all of the tube, the spine method without its vessel step 70%;
+    # with it, 11% is left (the partial-volume contact with the bodies)
+    assert np.count_nonzero(mask & tube) <= 0.15 * tube.sum()
+    assert dice(mask, truth) >= 0.82
+
+
+def test_without_the_sacral_marrow_step_the_alae_are_missed(real_ct):
+    """The sacrum's fatty marrow is what the sacral step adds: a third of the sacrum's voxels."""
+    from spinevtk.segment._input import _Volume
+    from spinevtk.segment.spine import Steps, spine_mask
+
+    hu, truth, spacing = real_ct
+    volume = _Volume(hu, spacing, (0.0, 0.0, 0.0), np.eye(3))
+    sacrum = np.load(REAL / "reference_spine.npz")["labels"] == 1
+    found = {}
+    for fill in (True, False):
+        mask, _, _ = spine_mask(volume, steps=Steps(sacral_fill=fill))
+        found[fill] = np.count_nonzero(mask & sacrum) / np.count_nonzero(sacrum)
+    assert found[True] >= 0.70 and found[True] - found[False] >= 0.15, found
 
 
 def test_phantom_still_above_095():
@@ -212,7 +227,7 @@ def test_patient_rolled_on_the_table(real_ct):
     rolled, ref, _ = rotated_about_z(hu, truth, 20.0)
     seg = segment_spine(image(rolled, spacing))
     assert seg.confidence["found"] and seg.confidence["canal_length_mm"] >= 150.0
-    assert dice(seg.array, ref) >= 0.70
+    assert dice(seg.array, ref) >= 0.72
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])

@@ -104,6 +104,7 @@ class Steps:
     vessels: bool = True  # contrast-filled vessels (and stents in them) kept out of the bone
     split_joints: bool = True  # the watershed between the column and the other bones
     fill_across: bool = True  # cancellous bone filled in coronal and sagittal planes too
+    sacral_fill: bool = True  # the sacrum's fatty marrow between the sacroiliac joints
     trim_rim: bool = True  # the partial-volume rim below RIM_HU dropped
     refine: bool = True  # the boundary redone at full resolution
 
@@ -161,7 +162,8 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if steps.follow_bone:
             centres.update(_follow_midline_bone(work, path, z0, z1, spacing))
         centres = _without_gaps(centres)
-        mask, outside = _column_bone(work, centres, (z0, z1), spacing, steps)
+        beside_ilia = _beside_ilia(work >= BONE_HU, centres, spacing)
+        mask, outside, marrow = _column_bone(work, centres, (z0, z1), spacing, steps, beside_ilia)
     confidence = {"found": True, "canal_length_mm": float((z1 - z0 + 1) * sz),
                   "slices_fraction": float(np.count_nonzero(mask.any(axis=(1, 2))) / work.shape[0]),
                   "canal_score": float(along[z0:z1 + 1].mean())}
@@ -169,7 +171,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
         else:
-            full = _refine(values, frame, mask, outside)
+            full = _refine(values, frame, mask, outside, marrow)
         if inside is not None:
             full &= inside
     return full, confidence, []
@@ -560,7 +562,7 @@ def _lumen(work, centres, run, spacing):
     return lumen
 
 
-def _column_bone(work, centres, run, spacing, steps):
+def _column_bone(work, centres, run, spacing, steps, beside_ilia):
     """The column's voxels on the working grid (see the module doc, steps 4 and 5)."""
     smooth = ndimage.gaussian_filter(work, 0.6)
     corridor = _boxes(work.shape, centres, spacing, 65.0, 70.0, 55.0)
@@ -596,11 +598,61 @@ def _column_bone(work, centres, run, spacing, steps):
     if steps.trim_rim:
         rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
         filled &= ~(rim & (s < RIM_HU))
+    marrow = np.zeros(w.shape, bool)
+    if steps.sacral_fill and steps.split_joints:
+        marrow = _sacral_marrow(column, split == 2, beside_ilia[box[0]], local, spacing) & ~(lumen | vessels)
+        filled |= marrow
     out = np.zeros(work.shape, bool)
     out[sub] = filled
     outside = np.zeros(work.shape, bool)  # never bone of the column: the canal and the vessels
     outside[sub] = lumen | vessels
-    return out, outside
+    enclosed = np.zeros(work.shape, bool)
+    enclosed[sub] = marrow
+    return out, outside, enclosed
+
+
+def _beside_ilia(bone, centres, spacing):
+    """Per slice: whether large bone lies on both sides of the column (over 600 mm2 on each side,
+    55-110 mm from the canal, within 50 mm of its front-back level): the iliac bones, or the
+    scapulae; ribs are thin. ``_sacral_marrow`` tells the two apart by contact."""
+    sz, sy, sx = spacing
+    out = np.zeros(bone.shape[0], bool)
+    near, far, half = int(55.0 / sx), int(110.0 / sx), int(50.0 / sy)
+    for z, (cy, cx) in centres.items():
+        rows = bone[z, max(0, cy - half):cy + half + 1]
+        left = np.count_nonzero(rows[:, cx + near:cx + far + 1]) * sx * sy
+        right = np.count_nonzero(rows[:, max(0, cx - far):max(0, cx - near + 1)]) * sx * sy
+        out[z] = min(left, right) > 600.0
+    return out
+
+
+def _sacral_marrow(column, other, beside_ilia, centres, spacing):
+    """The fatty marrow of the sacrum: in slices where both iliac bones lie beside the column
+    and touch it (other bone within 9 mm of the column on each side: the sacroiliac joints), the
+    holes of the column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
+    behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
+    nor a plain hole filling keeps them."""
+    sz, sy, sx = spacing
+    nz, ny, nx = column.shape
+    reach = _disk(9.0 / sx)
+    slices = []
+    for z in np.flatnonzero(beside_ilia):
+        if z not in centres or not column[z].any():
+            continue
+        touching = column[z] & ndimage.binary_dilation(other[z], reach[0])
+        xs = np.nonzero(touching)[1]
+        cx = centres[z][1]
+        if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
+            slices.append(z)
+    marrow = np.zeros(column.shape, bool)
+    if not slices:
+        return marrow
+    radius = max(1, int(round(15.0 / sx)))
+    pad = radius + 1
+    part = np.pad(column[slices], ((0, 0), (pad, pad), (pad, pad)))
+    closed = ndimage.binary_closing(part, _disk(radius))[:, pad:-pad, pad:-pad]
+    marrow[slices] = _fill_planes(closed, 0) & ~other[slices] & ~column[slices]
+    return marrow
 
 
 def _landscape(smooth):
@@ -678,7 +730,7 @@ def _bbox_of(mask, pad=0):
 # --------------------------------------------------------------------------------------------
 # Back to the image's grid
 # --------------------------------------------------------------------------------------------
-def _refine(values, frame, mask, outside):
+def _refine(values, frame, mask, outside, marrow):
     """The working mask on the image's grid, redone at full resolution.
 
     Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
@@ -697,6 +749,7 @@ def _refine(values, frame, mask, outside):
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
         fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
+    fine |= frame.to_image(marrow)[box] & ~canal  # fat, not bone, at any resolution
     out = np.zeros(values.shape, bool)
     out[box] = fine
     return out
