@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pydicom
 import pytest
+from pydicom.pixels import apply_modality_lut
 import pyvista as pv
 from scipy import ndimage
 from conftest import hu, stored_range_hu
@@ -247,6 +248,58 @@ def test_rescale_beyond_int16_switches_to_float(tmp_path, small_phantom):
     assert loaded.active_scalars.dtype == np.float32
     np.testing.assert_array_equal(hu(loaded), np.clip(hu(image), -32768, 32767) + 32000)
     assert any("beyond int16" in m for m in messages)
+
+
+def _small_ct(seed=0, dimensions=(20, 16, 6)):
+    """A few slices of random HU: small, and every stored value different from its neighbours."""
+    image = pv.ImageData(dimensions=dimensions, spacing=(0.8, 0.8, 2.0), origin=(-8.0, -6.0, 40.0))
+    image.point_data["HU"] = np.random.default_rng(seed).integers(-1000, 1600, image.n_points).astype(np.int16)
+    return image
+
+
+# whole-number slopes other than 1 take the integer path, where (stored + intercept) * slope
+# would differ from stored * slope + intercept by intercept * (slope - 1)
+WHOLE_SLOPES = [(2, -1024), (3, -1000), (1, -1024), (2, 37), (3, -2048), (1, 0)]
+
+
+@pytest.mark.parametrize("variant", ["uint12", "int16", "uint16"])
+def test_whole_number_slopes_give_stored_times_slope_plus_intercept(tmp_path, variant):
+    """Slopes 2 and 3 (and 1) with intercepts that change slice by slice, stored unsigned in an
+    int16 container (converted in place), signed, and unsigned 16-bit (a new int16 array)."""
+    image = _small_ct()
+    storage, write_intercept = ("int16", 0.0) if variant == "int16" else ("uint12", -1024.0)
+    files = write_dicom_series(image, tmp_path, storage=storage, rescale_slope=2.0, rescale_intercept=write_intercept)
+    expected = []
+    for path, (slope, intercept) in zip(files, WHOLE_SLOPES):
+        ds = pydicom.dcmread(path)
+        ds.RescaleSlope, ds.RescaleIntercept = slope, intercept
+        if variant == "uint16":
+            ds.BitsStored, ds.HighBit = 16, 15
+        ds.save_as(path)
+        expected.append(ds.pixel_array.astype(np.int64) * slope + intercept)
+        np.testing.assert_array_equal(apply_modality_lut(ds.pixel_array, ds), expected[-1])
+    assert variant != "int16" or min(e.min() for e in expected) < -3000  # negative stored values too
+    loaded, _ = _read(tmp_path)
+    assert loaded.active_scalars.dtype == np.int16
+    np.testing.assert_array_equal(hu(loaded), np.stack(expected))
+    assert sv.get_metadata(loaded)["rescale"] == "per frame"
+
+
+def test_per_frame_slopes_of_an_enhanced_file(tmp_path):
+    image = _small_ct(seed=1)
+    (path,) = write_dicom_series(image, tmp_path, multiframe=True, rescale_slope=2.0)
+    ds = pydicom.dcmread(path)
+    del ds.SharedFunctionalGroupsSequence[0].PixelValueTransformationSequence
+    for frame, (slope, intercept) in zip(ds.PerFrameFunctionalGroupsSequence, WHOLE_SLOPES):
+        item = pydicom.Dataset()
+        item.RescaleSlope, item.RescaleIntercept, item.RescaleType = slope, intercept, "HU"
+        frame.PixelValueTransformationSequence = pydicom.Sequence([item])
+    ds.save_as(path)
+    stored = ds.pixel_array.astype(np.int64)
+    expected = np.stack([stored[k] * slope + intercept for k, (slope, intercept) in enumerate(WHOLE_SLOPES)])
+    loaded, _ = _read(path)
+    assert loaded.active_scalars.dtype == np.int16
+    np.testing.assert_array_equal(hu(loaded), expected)
 
 
 def test_high_bits_are_masked_and_signed_values_extended(tmp_path, small_phantom):
