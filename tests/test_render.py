@@ -217,6 +217,31 @@ def test_skipping_is_exact_next_to_nan_voxels():
     assert np.abs(off - auto).max() <= 2
 
 
+def test_skipping_is_exact_at_sharp_steps_on_brick_boundaries_under_a_band_pass():
+    """An octant of bone in air, its three faces on brick boundaries (voxel 15 to 16, brick 2): no
+    voxel lies in the band, only the cells across each face, so a face vanishes if the bricks
+    beside it forget the next voxel layer on that axis. Seen face-on along each axis."""
+    image = _cube()
+    values = np.full((32, 32, 32), -1000, np.int16)
+    values[:16, :16, :16] = 1000
+    image.point_data["HU"] = values.reshape(-1)
+    white = (1.0, 1.0, 1.0)
+    band = sv.TransferFunction([(-1000, white, 0.0), (-700, white, 0.0), (-300, white, 1.0), (300, white, 1.0),
+                                (700, white, 0.0), (1000, white, 0.0)], units="HU")
+    scenes = [Scene(image, size=(48, 48), tf=band, mode="unshaded", skip=skip) for skip in ("off", "auto")]
+    try:
+        for view in ("left", "anterior", "superior"):  # along x, y and z
+            off, auto = [], []
+            for scene, pictures in zip(scenes, (off, auto)):
+                set_view(scene.plotter.renderer, scene.volume.actor.GetBounds(), view)
+                pictures.append(scene.pixels())
+            assert (off[0].max(-1) > 100).mean() > 0.05, view  # the face: about a quarter of the box
+            assert np.abs(off[0] - auto[0]).max() <= 2, view
+    finally:
+        for scene in scenes:
+            scene.close()
+
+
 def test_skipping_follows_transfer_function_changes(small_phantom):
     image, _ = small_phantom
     scene = Scene(image, tf="ct-bone", mode="phong", skip="auto")
