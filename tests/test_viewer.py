@@ -153,6 +153,77 @@ def test_saved_session_rerenders_the_same_picture(viewer, small_phantom, tmp_pat
         viewer.apply_state(tmp_path / "bad.json")
 
 
+def _camera(viewer) -> dict:
+    camera = viewer.plotter.renderer.GetActiveCamera()
+    return {"position": camera.GetPosition(), "focal_point": camera.GetFocalPoint(), "view_up": camera.GetViewUp(),
+            "view_angle": camera.GetViewAngle(), "parallel": camera.GetParallelProjection(),
+            "parallel_scale": camera.GetParallelScale()}
+
+
+def _clipping_planes(viewer) -> list:
+    planes = viewer.volume.mapper.GetClippingPlanes()
+    count = 0 if planes is None else planes.GetNumberOfItems()
+    return [(planes.GetItem(i).GetOrigin(), planes.GetItem(i).GetNormal()) for i in range(count)]
+
+
+def test_a_session_with_every_field_set_comes_back_field_by_field(small_phantom, tmp_path):
+    """Every field away from a fresh viewer's default, saved to a file and loaded into a fresh
+    viewer, then compared where it acts (the viewer, its volume, mapper and camera), not only
+    through the session dict: a field that is neither saved nor restored would compare equal there."""
+    image, truth = small_phantom
+    size = (64, 48)
+    v = Viewer(image, mask=truth, mode="toon", off_screen=True, window_size=size)
+    fresh = Viewer(image, mask=truth, off_screen=True, window_size=size)
+    for viewer in (v, fresh):
+        viewer.plotter.hide_axes()
+    try:
+        v.volume.set(tf="ct-soft-tissue", skip="off")
+        v.set(levels=5, brightness=1.3, step_size=0.75)
+        v.set_crop((-30.0, 25.0, -40.0, 30.0, -10.0, 12.0))
+        v.set_clip_plane(origin=(4.0, -3.0, 1.0), normal=(1.0, 0.5, 0.2))
+        v.set_lens(center=(5.0, 10.0, -2.0), radius=18.0, mode="edge", context_opacity=0.4,
+                   context_saturation=0.3)
+        v.set_light(azimuth=30.0, elevation=-15.0, intensity=0.8)
+        v.move_slices((7.5, -4.5, 3.0))
+        for name, visible in (("outline", False), ("slices", True), ("surface", True)):
+            v.show_layer(name, visible)
+        v.set_view("left")
+        camera = v.plotter.renderer.GetActiveCamera()
+        camera.Azimuth(20)
+        camera.Elevation(10)
+        camera.SetViewAngle(25.0)
+        camera.ParallelProjectionOn()
+        camera.SetParallelScale(70.0)
+        expected = v.pixels().astype(int)
+        assert 0.05 < _lit(expected).mean() < 0.9  # a picture, cut by the box and the plane
+        v.save_state(tmp_path / "every.json")
+        fresh.apply_state(tmp_path / "every.json")
+
+        assert fresh.crop_bounds == pytest.approx(v.crop_bounds) and fresh.crop_bounds is not None
+        assert fresh.clip_plane is not None
+        np.testing.assert_allclose(np.ravel(fresh.clip_plane), np.ravel(v.clip_plane))
+        assert len(_clipping_planes(v)) == 7  # the plane and the box's six
+        np.testing.assert_allclose(np.ravel(_clipping_planes(fresh)), np.ravel(_clipping_planes(v)))
+        lens, saved_lens = fresh.volume.lens, v.volume.lens
+        assert lens is not None and lens.keys() == saved_lens.keys() and lens["mode"] == saved_lens["mode"] == "edge"
+        for key in set(lens) - {"mode"}:
+            assert np.ravel(lens[key]) == pytest.approx(np.ravel(saved_lens[key])), key
+        assert fresh.light == v.light == {"azimuth": 30.0, "elevation": -15.0, "intensity": 0.8}
+        assert {n: fresh.layer_visible(n) for n in ("volume", "surface", "slices", "outline")} == {
+            "volume": True, "surface": True, "slices": True, "outline": False}
+        assert fresh.slice_point == pytest.approx(v.slice_point)
+        for key, value in _camera(v).items():
+            assert _camera(fresh)[key] == pytest.approx(value), key
+        assert fresh.volume.mode.name == "toon" and fresh.volume._skip == "off"
+        assert fresh.volume.transfer_function.to_dict() == v.volume.transfer_function.to_dict()
+        for name in ("levels", "brightness", "step_size", "edge_weight"):
+            assert fresh.volume.get(name) == pytest.approx(v.volume.get(name)), name
+        assert np.abs(fresh.pixels().astype(int) - expected).max() <= 2
+    finally:
+        v.plotter.close()
+        fresh.plotter.close()
+
+
 def test_render_command_reproduces_a_session(tmp_path, capsys):
     first, second, session = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "s.json"
     assert main(["render", "-o", str(first), "--mode", "toon", "--size", "120x90", "--view", "left",
