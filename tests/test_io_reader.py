@@ -302,6 +302,41 @@ def test_per_frame_slopes_of_an_enhanced_file(tmp_path):
     np.testing.assert_array_equal(hu(loaded), expected)
 
 
+def test_unsigned_16_bit_values_above_32767_keep_their_value(tmp_path):
+    """All 16 bits stored, unsigned, values past int16 (an intercept near -32768, as some
+    scanners write): the container must not be int16."""
+    image = _small_ct(seed=2)
+    files = write_dicom_series(image, tmp_path)
+    for path in files:
+        ds = pydicom.dcmread(path)
+        ds.PixelData = (np.frombuffer(ds.PixelData, dtype=np.uint16) + np.uint16(31000)).tobytes()
+        ds.BitsStored, ds.HighBit, ds.RescaleIntercept = 16, 15, -1024 - 31000
+        ds.save_as(path)
+    assert pydicom.dcmread(files[0]).pixel_array.max() > 32767
+    loaded, _ = _read(tmp_path)
+    np.testing.assert_array_equal(hu(loaded), hu(image))
+
+
+def test_signed_padding_written_as_unsigned_is_read_as_its_signed_value(tmp_path):
+    """(0028,0120) takes the pixels' VR, but files with signed pixels often carry it as US:
+    65536 - 2000 then means -2000."""
+    image = _small_ct(seed=3)
+    files = write_dicom_series(image, tmp_path, storage="int16", padding_value=-2000)
+    for path in files:
+        ds = pydicom.dcmread(path)
+        del ds.PixelPaddingValue
+        ds.add_new(0x00280120, "US", 65536 - 2000)
+        ds.save_as(path)
+    loaded, _ = _read(tmp_path)
+    nx, ny, nz = image.dimensions
+    jj, ii = np.ogrid[0:ny, 0:nx]
+    outside = ((ii - (nx - 1) / 2) / (nx / 2)) ** 2 + ((jj - (ny - 1) / 2) / (ny / 2)) ** 2 > 1
+    got = hu(loaded)
+    assert np.all(got[:, outside] == -1024)
+    np.testing.assert_array_equal(got[:, ~outside], hu(image)[:, ~outside])
+    assert sv.get_metadata(loaded)["padding"]["value"] == [-2000, -2000]
+
+
 def test_high_bits_are_masked_and_signed_values_extended(tmp_path, small_phantom):
     image, _ = small_phantom
     files = write_dicom_series(image, tmp_path / "u12")
