@@ -107,6 +107,9 @@ def test_no_leap_passes_a_cell_that_can_show(brick):
         ranges = BrickRanges(values, brick)
         occupied = ranges.occupied(BAND)
         codes = ranges.leap_map(occupied)
+        refilled = np.full(values.shape, 77, np.uint8)  # the texture's own buffer, after a TF change
+        assert ranges.leap_map(occupied, out=refilled) is refilled
+        np.testing.assert_array_equal(refilled, codes, err_msg=name)
         visible = _visible_cells(values, BAND)
         assert visible.any(), name
         assert _leap_violations(codes, visible) == [], name
