@@ -1,7 +1,14 @@
-"""Spine segmentation: the paper's pipeline (sections IV.B / V.B, eqs. 3-5) and a bone one.
+"""Spine segmentation: the vertebral column on real CT, the paper's pipeline (sections IV.B / V.B,
+eqs. 3-5) and a bone one.
 
-Both methods share one entry point, :func:`segment_spine`, and one result type,
+The methods share one entry point, :func:`segment_spine`, and one result type,
 :class:`Segmentation`:
+
+``method="spine"`` (the default)
+    The vertebral column and nothing else, found from its spinal canal: vertebral bodies with
+    their cancellous bone, posterior elements, sacrum and coccyx, with the pelvis, ribs, femurs
+    and contrast-filled vessels left out; an empty mask and a warning where there is no column
+    (see :mod:`.spine`, a package: :mod:`.spine.frame`, :mod:`.spine.canal`, :mod:`.spine.column`).
 
 ``method="paper"``
     Exactly the paper: normalise (eq. 2), Otsu threshold (eq. 3), the largest connected component
@@ -10,12 +17,13 @@ Both methods share one entry point, :func:`segment_spine`, and one result type,
     voxel the plain scipy/scikit-image pipeline, only faster (see :mod:`.paper`).
 
 ``method="bone"``
-    What a radiologist calls the spine: bone voxels (a fixed HU floor refined by Otsu), the CT
-    table and the bones that are not the vertebral column rejected, the paper's morphology, and
-    the holes inside the bone filled (see :mod:`.bone`).
+    All bone of the component(s) that straddle the body's midline in its back half: bone voxels
+    (a fixed HU floor refined by Otsu), the CT table and separate bones rejected, the paper's
+    morphology, and the holes inside the bone filled (see :mod:`.bone`). On a real CT whatever is
+    fused to the column at the threshold (pelvis, ribs) comes with it.
 
-The modules: :mod:`.api` (:func:`segment_spine` and the table of methods), :mod:`.paper` and
-:mod:`.bone` (one method each), :mod:`.result` (:class:`Segmentation`, :class:`Threshold`,
+The modules: :mod:`.api` (:func:`segment_spine` and the table of methods), :mod:`.spine`,
+:mod:`.paper` and :mod:`.bone` (one method each), :mod:`.result` (:class:`Segmentation`, :class:`Threshold`,
 :func:`dice`), :mod:`.surface` (:func:`mask_to_surface`), :mod:`._input` (input, options, region
 of interest, output), :mod:`.histogram` (value ranges, histograms, Otsu), :mod:`.runs` (connected
 components on runs of voxels) and :mod:`.morphology` (erosion, dilation, hole filling).

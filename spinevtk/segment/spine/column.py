@@ -1,0 +1,243 @@
+"""The column's bone around the tracked canal: the canal's lumen and contrast-filled vessels kept
+out, the column split from the other bones at the joints, its cancellous bone and the sacrum's
+fatty marrow filled."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from skimage.segmentation import watershed
+
+BONE_HU = 130.0
+"""Bone of the column on the working grid (cancellous and cortical, partial volume included)."""
+
+RIM_HU = 60.0
+"""Boundary voxels of the working mask below this (smoothed) are partial volume and dropped."""
+
+DISC_HU = (50.0, 125.0)
+"""Intervertebral discs: voxels in this range that only coronal or sagittal filling would add
+(between two endplates) are left out; cancellous bone enclosed in an axial slice is kept."""
+
+VESSEL_HU = (150.0, 600.0)
+"""Blood with contrast: homogeneous regions in this range are vessels, not cancellous bone."""
+
+METAL_HU = 1200.0
+"""Metal (a stent, wires) beside a vessel belongs to the vessel."""
+
+
+def _boxes(shape, centres, spacing, half_width_mm, front_mm, back_mm):
+    sz, sy, sx = spacing
+    out = np.zeros(shape, bool)
+    w, a, p = int(half_width_mm / sx), int(front_mm / sy), int(back_mm / sy)
+    for z, (cy, cx) in centres.items():
+        out[z, max(0, cy - a):cy + p + 1, max(0, cx - w):cx + w + 1] = True
+    return out
+
+
+def _fill_planes(mask, axis):
+    """Holes filled in every plane normal to ``axis`` (as scipy's binary_fill_holes in 2-D),
+    with one labelling of the background: its components that touch a plane's border are
+    outside."""
+    moved = np.moveaxis(mask, axis, 0)
+    if not moved.any():
+        return mask.copy()
+    in_plane = np.zeros((3, 3, 3), bool)
+    in_plane[1] = ndimage.generate_binary_structure(2, 1)
+    labels, count = ndimage.label(~moved, in_plane)
+    border = np.zeros(count + 1, bool)
+    for edge in (labels[:, 0, :], labels[:, -1, :], labels[:, :, 0], labels[:, :, -1]):
+        border[edge] = True
+    border[0] = True  # the mask itself
+    return np.moveaxis(moved | ~border[labels], 0, axis)
+
+
+def _lumen(work, centres, run, spacing):
+    """The canal's content: soft voxels within 14 mm of the path, connected to it in its slice
+    through more than a one-voxel neck (an opening by reconstruction), so that the canal does not
+    leak through the basivertebral foramen into the fatty marrow of the vertebral body."""
+    sz, sy, sx = spacing
+    nz, ny, nx = work.shape
+    lumen = np.zeros(work.shape, bool)
+    yy, xx = np.mgrid[:ny, :nx]
+    cross = ndimage.generate_binary_structure(2, 1)
+    for z, (cy, cx) in centres.items():
+        if not run[0] <= z <= run[1]:
+            continue
+        near = ((yy - cy) * sy) ** 2 + ((xx - cx) * sx) ** 2 <= 14.0 ** 2
+        soft = (work[z] < RIM_HU) & near
+        core = ndimage.binary_erosion(soft, cross)
+        labels, count = ndimage.label(core)
+        if count == 0:
+            continue
+        window = labels[max(0, cy - 1):cy + 2, max(0, cx - 1):cx + 2]
+        hit = window[window > 0]
+        if hit.size == 0:
+            continue
+        seed = labels == np.bincount(hit).argmax()
+        lumen[z] = ndimage.binary_dilation(seed, cross) & soft
+    return lumen
+
+
+def _column_bone(work, centres, run, spacing, steps, beside_ilia):
+    """The column's voxels on the working grid (see the module doc, steps 4 and 5)."""
+    smooth = ndimage.gaussian_filter(work, 0.6)
+    corridor = _boxes(work.shape, centres, spacing, 65.0, 70.0, 55.0)
+    box = _bbox_of(corridor, pad=2)
+    sub = tuple(box)
+    w, s, c = work[sub], smooth[sub], corridor[sub]
+    local = {z - box[0].start: (y - box[1].start, x - box[2].start) for z, (y, x) in centres.items()
+             if box[0].start <= z < box[0].stop}
+    lrun = (run[0] - box[0].start, run[1] - box[0].start)
+    lumen = _lumen(w, local, lrun, spacing)
+    vessels = _vessels(w, spacing) if steps.vessels else np.zeros(w.shape, bool)
+    bone = (w >= BONE_HU) & ~vessels  # not closed: a one-voxel joint line keeps the ilium and ribs apart
+    bone = _fill_planes(bone, 0) & ~lumen & ~vessels
+    near = _boxes(w.shape, local, spacing, 35.0, 50.0, 40.0)
+    markers = np.zeros(w.shape, np.int32)
+    markers[bone & near] = 1
+    markers[bone & ~c] = 2
+    if steps.split_joints:
+        split = watershed(_landscape(s), markers, mask=bone)
+        column = split == 1
+    else:  # the bone connected to the canal's ring, in the corridor
+        labels, _ = ndimage.label(bone & c)
+        seeds = np.unique(labels[markers == 1])
+        column = np.isin(labels, seeds[seeds > 0])
+    disk = np.zeros((1, 5, 5), bool)
+    yy, xx = np.mgrid[-2:3, -2:3]
+    disk[0] = yy ** 2 + xx ** 2 <= 4
+    closed = ndimage.binary_closing(np.pad(column, ((0, 0), (3, 3), (3, 3))), disk)[:, 3:-3, 3:-3]
+    across = _fill_planes(column, 1) | _fill_planes(column, 2) if steps.fill_across else column
+    disc_like = (s > DISC_HU[0]) & (s < DISC_HU[1])  # enclosed between two endplates: a disc
+    filled = _fill_planes(closed, 0) | (across & ~disc_like) | column
+    filled &= ~(lumen | vessels)
+    if steps.trim_rim:
+        rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
+        filled &= ~(rim & (s < RIM_HU))
+    marrow = np.zeros(w.shape, bool)
+    if steps.sacral_fill and steps.split_joints:
+        marrow = _sacral_marrow(column, split == 2, beside_ilia[box[0]], local, spacing) & ~(lumen | vessels)
+        filled |= marrow
+    out = np.zeros(work.shape, bool)
+    out[sub] = filled
+    outside = np.zeros(work.shape, bool)  # never bone of the column: the canal and the vessels
+    outside[sub] = lumen | vessels
+    enclosed = np.zeros(work.shape, bool)
+    enclosed[sub] = marrow
+    return out, outside, enclosed
+
+
+def _beside_ilia(bone, centres, spacing):
+    """Per slice: whether large bone lies on both sides of the column (over 600 mm2 on each side,
+    55-110 mm from the canal, within 50 mm of its front-back level): the iliac bones, or the
+    scapulae; ribs are thin. ``_sacral_marrow`` tells the two apart by contact."""
+    sz, sy, sx = spacing
+    out = np.zeros(bone.shape[0], bool)
+    near, far, half = int(55.0 / sx), int(110.0 / sx), int(50.0 / sy)
+    for z, (cy, cx) in centres.items():
+        rows = bone[z, max(0, cy - half):cy + half + 1]
+        left = np.count_nonzero(rows[:, cx + near:cx + far + 1]) * sx * sy
+        right = np.count_nonzero(rows[:, max(0, cx - far):max(0, cx - near + 1)]) * sx * sy
+        out[z] = min(left, right) > 600.0
+    return out
+
+
+def _sacral_marrow(column, other, beside_ilia, centres, spacing):
+    """The fatty marrow of the sacrum: in slices where both iliac bones lie beside the column
+    and touch it (other bone within 9 mm of the column on each side: the sacroiliac joints), the
+    holes of the column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
+    behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
+    nor a plain hole filling keeps them."""
+    sz, sy, sx = spacing
+    nz, ny, nx = column.shape
+    reach = _disk(9.0 / sx)
+    slices = []
+    for z in np.flatnonzero(beside_ilia):
+        if z not in centres or not column[z].any():
+            continue
+        touching = column[z] & ndimage.binary_dilation(other[z], reach[0])
+        xs = np.nonzero(touching)[1]
+        cx = centres[z][1]
+        if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
+            slices.append(z)
+    marrow = np.zeros(column.shape, bool)
+    if not slices:
+        return marrow
+    radius = max(1, int(round(15.0 / sx)))
+    pad = radius + 1
+    part = np.pad(column[slices], ((0, 0), (pad, pad), (pad, pad)))
+    closed = ndimage.binary_closing(part, _disk(radius))[:, pad:-pad, pad:-pad]
+    marrow[slices] = _fill_planes(closed, 0) & ~other[slices] & ~column[slices]
+    return marrow
+
+
+def _landscape(smooth):
+    """Where the watershed's floods meet: dark lines between bright bone (a black top-hat over
+    3 voxels, about 9 mm), i.e. the joint spaces, not the dimmest cancellous bone."""
+    return ndimage.black_tophat(smooth, size=(3, 3, 3))
+
+
+def _vessels(work, spacing):
+    """Bright blood (contrast) and what is in it, on the working grid.
+
+    Candidates are homogeneous (3 x 3 in-plane standard deviation below 1.5 times the noise, at
+    least 25 HU) regions of 150-600 HU, at least 6 mm thick. Cancellous bone can look like that
+    in places, but it lies inside a brighter cortex; a vessel, even one flush against a vertebral
+    body, is mostly surrounded by darker tissue. So a candidate region (3-D) is a vessel when
+    more than half of the voxels 6-12 mm outside it are 100 HU darker than it, and it holds at
+    least 0.3 mL. It is then grown out to its wall (up to 6 mm, through voxels within 60 HU of
+    its level, or metal: a stent's struts, >= 1200 HU), and its partial-volume ring is added.
+    """
+    sz, sy, sx = spacing
+    plain = work < METAL_HU  # the struts of a stent must not count as texture
+    weight = plain.astype(np.float32)
+    values = np.where(plain, work, 0.0).astype(np.float32)
+    size = (1, 3, 3)
+    count = np.maximum(ndimage.uniform_filter(weight, size), 1e-3)
+    mean = ndimage.uniform_filter(values, size) / count
+    spread = np.sqrt(np.maximum(ndimage.uniform_filter(values * values, size) / count - mean * mean, 0.0))
+    soft = (mean > -50.0) & (mean < 100.0)
+    noise = float(np.percentile(spread[soft], 25)) if soft.any() else 10.0  # the quiet quarter
+    candidate = (mean >= VESSEL_HU[0]) & (mean <= VESSEL_HU[1]) & plain
+    candidate &= spread < max(25.0, 1.5 * noise)
+    candidate = ndimage.binary_opening(candidate, _disk(3.0 / sx))
+    labels, n = ndimage.label(candidate)
+    if n == 0:
+        return candidate
+    cross = ndimage.generate_binary_structure(3, 1)
+    near, far = _disk(6.0 / sx), _disk(12.0 / sx)
+    inner = ndimage.binary_dilation(candidate, near)  # the vessel's own edge: not homogeneous
+    ring = ndimage.binary_dilation(candidate, far) & ~inner & plain
+    owner = ndimage.grey_dilation(labels, footprint=far)[ring]
+    voxels = np.bincount(labels.ravel(), minlength=n + 1)
+    level = np.bincount(labels.ravel(), weights=work.ravel(), minlength=n + 1) / np.maximum(voxels, 1)
+    darker = work[ring] < level[owner] - 100.0
+    around = np.bincount(owner, minlength=n + 1)
+    fraction = np.bincount(owner, weights=darker, minlength=n + 1) / np.maximum(around, 1)
+    big = voxels * sz * sy * sx >= 300.0
+    keep = (fraction > 0.5) & big
+    keep[0] = False
+    vessel = keep[labels]
+    if not vessel.any():
+        return vessel
+    # out to the vessel's wall: up to 6 mm into voxels within 60 HU of its level (or metal),
+    # then the partial-volume ring; a cortex (brighter) stops it
+    similar = (np.abs(work - level[ndimage.grey_dilation(labels * keep[labels], footprint=far)]) < 60.0)
+    similar = (similar & (work < 400.0)) | ~plain
+    grown = ndimage.binary_dilation(vessel, cross, iterations=max(1, int(round(6.0 / sx))), mask=similar)
+    return grown | (ndimage.binary_dilation(grown, cross) & ((work < VESSEL_HU[0]) | ~plain))
+
+
+def _disk(radius):
+    """In-plane disk (1, n, n) of ``radius`` voxels (at least 1)."""
+    r = max(1, int(round(radius)))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (yy ** 2 + xx ** 2 <= r * r)[None]
+
+
+def _bbox_of(mask, pad=0):
+    box = []
+    for axis in range(mask.ndim):
+        hit = np.flatnonzero(mask.any(axis=tuple(a for a in range(mask.ndim) if a != axis)))
+        box.append(slice(max(0, int(hit[0]) - pad), min(mask.shape[axis], int(hit[-1]) + 1 + pad)))
+    return box

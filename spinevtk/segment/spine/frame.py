@@ -1,0 +1,162 @@
+"""The spine method's working grid: the image in (superior, posterior, left) axes at about 3 mm,
+and the way back to the image's own grid, where the mask's boundary is redone at full
+resolution."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from skimage.filters import threshold_otsu
+
+from .column import _bbox_of, _fill_planes
+
+WORK_MM = 3.0
+"""Spacing (mm) of the working grid: finer images are block-averaged to about this."""
+
+FINE_BONE_HU = 150.0
+"""Bone at full resolution, where partial volume is smaller."""
+
+SOFT_BONE_HU = 100.0
+"""Bone at full resolution when the cortex does not close at FINE_BONE_HU (see ``_refine``)."""
+
+_ALIGNED_COS = np.cos(np.radians(10.0))  # direction matrices closer than this to the axes are not resampled
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """The working grid: the image's values in (S, P, L) axes at about WORK_MM."""
+
+    values: np.ndarray  # float32 (nz, ny, nx) with axes superior, posterior, left
+    spacing: tuple  # (sz, sy, sx) in mm of the working axes
+    to_image: object  # function: bool array on the working grid -> bool array on the image's grid
+    factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
+
+
+def _working_frame(values, spacing, direction):
+    """Values on an (S, P, L) grid of about WORK_MM, and the way back to the image's grid."""
+    direction = np.asarray(direction, float)
+    world_axis = np.argmax(np.abs(direction), axis=0)  # for array axes (x, y, z): world axis 0/1/2
+    cosines = np.abs(direction[world_axis, np.arange(3)])
+    if sorted(world_axis.tolist()) == [0, 1, 2] and cosines.min() >= _ALIGNED_COS:
+        return _aligned_frame(values, spacing, direction, world_axis)
+    return _resampled_frame(values, spacing, direction)
+
+
+def _aligned_frame(values, spacing, direction, world_axis):
+    sx, sy, sz = spacing
+    array_spacing = (sz, sy, sx)  # of the array axes (z, y, x)
+    factors = tuple(max(1, int(round(WORK_MM / s))) if s < WORK_MM / 1.5 else 1 for s in array_spacing)
+    small = _block_mean(values, factors)
+    # array axis a (0 = z, 1 = y, 2 = x) is image axis (x, y, z)[2 - a]
+    target = {2: 0, 1: 1, 0: 2}  # world axis (x=L, y=P, z=S) -> working axis (S=0, P=1, L=2)
+    order = [None, None, None]
+    flips = []
+    for a in range(3):
+        image_axis = 2 - a
+        w = world_axis[image_axis]
+        order[target[w]] = a
+        if direction[w, image_axis] < 0:
+            flips.append(target[w])
+    work = np.transpose(small, order)
+    for axis in flips:
+        work = np.flip(work, axis)
+    work = np.ascontiguousarray(work, dtype=np.float32)
+    work_spacing = tuple(array_spacing[a] * factors[a] for a in order)
+    inverse = np.argsort(order)
+
+    def to_image(mask):
+        m = mask
+        for axis in flips:
+            m = np.flip(m, axis)
+        m = np.transpose(m, inverse)
+        for a, f in enumerate(factors):
+            if f > 1:
+                m = np.repeat(m, f, axis=a)
+        return np.ascontiguousarray(m[tuple(slice(0, n) for n in values.shape)])
+
+    return _Frame(work, work_spacing, to_image, factors)
+
+
+def _block_mean(values, factors):
+    """The mean of each block of ``factors`` voxels (the last blocks padded with their edge)."""
+    if all(f == 1 for f in factors):
+        return values
+    pad = [(0, (-n) % f) for n, f in zip(values.shape, factors)]
+    padded = np.pad(values, pad, mode="edge") if any(p for _, p in pad) else values
+    shape = []
+    for n, f in zip(padded.shape, factors):
+        shape += [n // f, f]
+    return padded.reshape(shape).mean(axis=(1, 3, 5), dtype=np.float32)
+
+
+def _resampled_frame(values, spacing, direction):
+    """An oblique image resampled (linearly) onto an LPS-aligned grid covering it."""
+    nz, ny, nx = values.shape
+    scale = np.diag(spacing)  # image index (x, y, z) -> mm along the image's axes
+    to_world = direction @ scale  # index (x, y, z) -> world offset from the origin
+    corners = np.array(list(np.ndindex(2, 2, 2)), float) * (np.array([nx, ny, nz]) - 1)
+    world = corners @ to_world.T
+    lo, hi = world.min(0), world.max(0)
+    step = max(WORK_MM, min(spacing))
+    shape_xyz = np.maximum(1, np.floor((hi - lo) / step).astype(int) + 1)
+    # working voxel (S, P, L) index -> world (x, y, z) = lo + step * (L, P, S)
+    # image index (x, y, z) = inv(to_world) @ (world - 0); array index (z, y, x)
+    inv = np.linalg.inv(to_world)
+    swap = np.array([[0, 0, 1], [0, 1, 0], [1, 0, 0]], float)  # (a, b, c) <-> (c, b, a)
+    matrix = swap @ inv @ (step * swap)  # working (S, P, L) -> array (z, y, x)
+    offset = swap @ inv @ lo
+    work = ndimage.affine_transform(values, matrix, offset=offset,
+                                    output_shape=tuple(shape_xyz[::-1]), order=1, cval=-1024.0,
+                                    output=np.float32)
+    back = np.linalg.inv(matrix)
+
+    def to_image(mask):  # linear, then half-way: the mask's surface moves by less than a voxel
+        moved = ndimage.affine_transform(mask.astype(np.float32), back, offset=-back @ offset,
+                                         output_shape=values.shape, order=1, cval=0.0)
+        return moved >= 0.5
+
+    return _Frame(work, (step, step, step), to_image, None)
+
+
+def _refine(values, frame, mask, outside, marrow):
+    """The working mask on the image's grid, redone at full resolution.
+
+    Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
+    bone left out), closed and filled slice by slice (cancellous bone inside its cortex), the
+    canal's lumen and the vessels left out. Where the cortex does not close at full resolution (a soft kernel,
+    an image interpolated from a coarser one) that keeps less than 55% of the coarse mask; then
+    the coarse mask is kept where the image reaches SOFT_BONE_HU, with the fine bone added.
+    """
+    region = frame.to_image(ndimage.binary_dilation(mask))
+    if not region.any():
+        return region
+    box = tuple(_bbox_of(region, pad=1))
+    v, r = values[box], region[box]
+    canal = frame.to_image(outside)[box]
+    coarse = frame.to_image(mask)[box]
+    fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
+    if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
+        fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
+    fine |= frame.to_image(marrow)[box] & ~canal  # fat, not bone, at any resolution
+    out = np.zeros(values.shape, bool)
+    out[box] = fine
+    return out
+
+
+def _fine_bone(v, region, floor):
+    """Bone at ``floor`` HU in ``region``, its dense rim trimmed, closed and filled per slice."""
+    low = (v >= floor) & region
+    if np.count_nonzero(low) > 1 and np.ptp(v[low]) > 0:
+        dense = threshold_otsu(v[low])
+    else:
+        dense = floor
+    # the blurred rim of dense bone crosses the floor outside the bone: below the dense level a
+    # voxel must have its in-plane neighbours at the floor too (as the bone method does)
+    cross = np.zeros((1, 3, 3), bool)
+    cross[0, 1, :] = cross[0, :, 1] = True
+    bone = (low & (v >= dense)) | ndimage.binary_erosion(low, cross)
+    disk = np.ones((1, 3, 3), bool)
+    bone = ndimage.binary_closing(np.pad(bone, ((0, 0), (1, 1), (1, 1))), disk)[:, 1:-1, 1:-1]
+    return _fill_planes(bone, 0) & region
