@@ -42,8 +42,8 @@ REAL_CT = SHARED / "real" / "ts_abdomen"
 GOALS = {"paper": 0.15, "bone": 0.30}  # seconds, at 40 x 512 x 512 (issue 3)
 ABLATION = [("spine (every step)", Steps())] + [
     (f"spine without {name.replace('_', ' ')}", Steps(**{name: False}))
-    for name in ("symmetry", "body_prior", "follow_bone", "vessels", "split_joints", "fill_across", "trim_rim",
-                 "refine")]
+    for name in ("symmetry", "body_prior", "follow_bone", "vessels", "split_joints", "fill_across", "sacral_fill",
+                 "trim_rim", "refine")]
 
 
 # --------------------------------------------------------------------------------------------
