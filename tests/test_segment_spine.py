@@ -126,6 +126,19 @@ def test_finer_in_plane_spacing(real_ct):
     assert dice(seg.array, ref) >= 0.78
 
 
+def test_thicker_and_thinner_slices(real_ct):
+    """6 mm slices (pairs averaged, the reference where half a pair is spine) and 1.5 mm slices
+    (interpolated): the slice spacing a scan comes with is anywhere from 0.5 to 5 mm and more."""
+    hu, truth, spacing = real_ct
+    n = hu.shape[0] // 2 * 2
+    thick = np.rint(hu[:n].reshape(n // 2, 2, *hu.shape[1:]).mean(axis=1)).astype(np.int16)
+    thick_ref = truth[:n].reshape(n // 2, 2, *truth.shape[1:]).mean(axis=1) >= 0.5
+    assert dice(segment_spine(image(thick, (3.0, 3.0, 6.0))).array, thick_ref) >= 0.75
+    thin = np.rint(ndi.zoom(hu.astype(np.float32), (2, 1, 1), order=1)).astype(np.int16)
+    thin_ref = ndi.zoom(truth.astype(np.uint8), (2, 1, 1), order=0) > 0
+    assert dice(segment_spine(image(thin, (3.0, 3.0, 1.5))).array, thin_ref) >= 0.78
+
+
 def test_noise_and_metal(real_ct):
     hu, truth, spacing = real_ct
     rng = np.random.default_rng(0)
