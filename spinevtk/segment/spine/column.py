@@ -144,8 +144,9 @@ def _beside_ilia(bone, centres, spacing):
 
 def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     """The fatty marrow of the sacrum: in slices where both iliac bones lie beside the column
-    and touch it (other bone within 9 mm of the column on each side: the sacroiliac joints), the
-    holes of the column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
+    and touch it (a piece of other bone of at least 300 mm2 within 9 mm of the column on each
+    side: the sacroiliac joints; ribs are smaller, scapulae do not touch), the holes of the
+    column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
     behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
     nor a plain hole filling keeps them."""
     sz, sy, sx = spacing
@@ -155,7 +156,10 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     for z in np.flatnonzero(beside_ilia):
         if z not in centres or not column[z].any():
             continue
-        touching = column[z] & ndimage.binary_dilation(other[z], reach[0])
+        pieces, count = ndimage.label(other[z])
+        areas = np.bincount(pieces.ravel(), minlength=count + 1) * sy * sx
+        large = (areas >= 300.0)[pieces] & (pieces > 0)  # an iliac bone, not a rib's cross-section
+        touching = column[z] & ndimage.binary_dilation(large, reach[0])
         xs = np.nonzero(touching)[1]
         cx = centres[z][1]
         if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
