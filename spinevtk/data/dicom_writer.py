@@ -33,6 +33,7 @@ __all__ = ["write_dicom_series", "slice_world_positions"]
 
 _COMPRESSION = {None: ExplicitVRLittleEndian, "rle": RLELossless, "jpeg2000": JPEG2000Lossless}
 _STORAGE = ("uint12", "int16")
+_SOP_UIDS = ("unique", "empty", "missing", "repeated")
 
 
 def write_dicom_series(
@@ -55,6 +56,11 @@ def write_dicom_series(
     preamble: bool = True,
     series_number: int = 2,
     series_description: str = "spinevtk phantom",
+    series_uid: str | None = None,
+    sop_uids: str = "unique",
+    rescale: bool = True,
+    round_positions_mm: float | None = None,
+    no_geometry=(),
 ) -> list[Path]:
     """Write ``image`` (HU) as a CT series into ``folder``; return the image files written.
 
@@ -98,6 +104,21 @@ def write_dicom_series(
         False writes files without the 128-byte preamble and "DICM" marker.
     series_number, series_description : int, str
         Series identification.
+    series_uid : str or None
+        SeriesInstanceUID: None generates one; ``""`` writes it empty (what some anonymisers
+        do); ``"missing"`` leaves the attribute out; any other text is written as it is.
+    sop_uids : {"unique", "empty", "missing", "repeated"}
+        SOPInstanceUID of the slices: a new UID each, empty, left out, or one UID for every slice
+        (anonymisers that replace every UID by the same value).
+    rescale : bool
+        False leaves out RescaleSlope, RescaleIntercept and RescaleType: the stored values
+        (``HU - rescale_intercept``) are then all a reader gets.
+    round_positions_mm : float, optional
+        Round every coordinate of ImagePositionPatient to a multiple of this (exporters that
+        write positions with one decimal).
+    no_geometry : sequence of int
+        Indices (after ``drop_slices``) of slices written without ImagePositionPatient and
+        ImageOrientationPatient.
 
     Returns
     -------
@@ -108,6 +129,10 @@ def write_dicom_series(
         raise ParameterError(f"compression must be one of {list(_COMPRESSION)}, got {compression!r}")
     if storage not in _STORAGE:
         raise ParameterError(f"storage must be one of {_STORAGE}, got {storage!r}")
+    if sop_uids not in _SOP_UIDS:
+        raise ParameterError(f"sop_uids must be one of {_SOP_UIDS}, got {sop_uids!r}")
+    if multiframe and (sop_uids != "unique" or not rescale or len(no_geometry)):
+        raise ParameterError("sop_uids, rescale=False and no_geometry apply to single-frame files, not multiframe")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -118,6 +143,17 @@ def write_dicom_series(
     stored = [_encode(s, storage, rescale_slope, rescale_intercept, padding_value) for s in slices]
     base = _base_dataset(image, uids, series_number, series_description, storage, rescale_slope,
                          rescale_intercept, padding_value, row, column, tilt_degrees)
+    if series_uid == "missing":
+        del base.SeriesInstanceUID
+    elif series_uid is not None:
+        base.SeriesInstanceUID = series_uid
+    if not rescale:
+        for keyword in ("RescaleIntercept", "RescaleSlope", "RescaleType"):
+            delattr(base, keyword)
+    if round_positions_mm:
+        positions = np.round(positions / round_positions_mm) * round_positions_mm
+    repeated_uid = uids.next()
+    without_geometry = set(no_geometry)
     names = _names(len(keep), shuffle_names, rng)
     numbers = rng.permutation(len(keep)) + 1 if shuffle_names else np.arange(len(keep)) + 1
     syntax = _COMPRESSION[compression]
@@ -128,10 +164,15 @@ def write_dicom_series(
         written = []
         for n, (k, pixels) in enumerate(zip(keep, stored)):
             ds = _copy(base)
-            ds.SOPInstanceUID = uids.next()
+            ds.SOPInstanceUID = {"unique": uids.next, "repeated": lambda: repeated_uid}.get(sop_uids, str)()
+            if sop_uids == "missing":
+                del ds.SOPInstanceUID
             ds.InstanceNumber = int(numbers[n])
-            ds.ImagePositionPatient = [float(v) for v in positions[k]]
-            ds.SliceLocation = float(positions[k][2])
+            if n in without_geometry:
+                del ds.ImageOrientationPatient
+            else:
+                ds.ImagePositionPatient = [float(v) for v in positions[k]]
+                ds.SliceLocation = float(positions[k][2])
             ds.PixelData = pixels.tobytes()
             written.append(_save(ds, folder / names[n], syntax, preamble))
     if localizer:
@@ -318,14 +359,19 @@ def _names(count: int, shuffle: bool, rng) -> list[str]:
 def _save(ds: Dataset, path: Path, syntax, preamble: bool) -> Path:
     meta = FileMetaDataset()
     meta.MediaStorageSOPClassUID = ds.SOPClassUID
-    meta.MediaStorageSOPInstanceUID = ds.SOPInstanceUID
+    meta.MediaStorageSOPInstanceUID = ds.get("SOPInstanceUID", "")
     meta.TransferSyntaxUID = ExplicitVRLittleEndian
     meta.ImplementationClassUID = PYDICOM_IMPLEMENTATION_UID
     ds.file_meta = meta
     if syntax != ExplicitVRLittleEndian:
-        ds.compress(syntax, encoding_plugin="pylibjpeg" if syntax == JPEG2000Lossless else None)
+        ds.compress(syntax, encoding_plugin="pylibjpeg" if syntax == JPEG2000Lossless else None,
+                    generate_instance_uid=False)
     with atomic_path(path) as tmp:
-        ds.save_as(tmp, enforce_file_format=True)
+        # pydicom refuses an empty (0002,0003) in a checked file meta; anonymised files have one
+        checked = bool(meta.MediaStorageSOPInstanceUID)
+        if not checked:
+            ds.preamble = b"\0" * 128
+        ds.save_as(tmp, enforce_file_format=checked)
         if not preamble:  # the file then starts with the group 0002 meta elements
             data = Path(tmp).read_bytes()
             Path(tmp).write_bytes(data[132:])
