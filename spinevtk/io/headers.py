@@ -98,6 +98,8 @@ class Frame:
     spacing_between_slices: float | None = None
     gantry_tilt: float | None = None
     window: tuple[float, float] | None = None  # (centre, width) in HU
+    has_rescale: bool = True  # False when neither RescaleSlope nor RescaleIntercept was in the header
+    geometry_error: str | None = None  # a geometry attribute present but not numbers (damage, never guessed)
     extra: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -314,9 +316,9 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
     frame_bytes = common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
     for index in range(n_frames):
         groups = (_seq_item(per_frame, index), shared)
-        position = _vector(_group_attr(groups, "PlanePositionSequence", "ImagePositionPatient"))
-        orientation = _vector(_group_attr(groups, "PlaneOrientationSequence", "ImageOrientationPatient"))
-        spacing = _vector(_group_attr(groups, "PixelMeasuresSequence", "PixelSpacing"))
+        position = _group_attr(groups, "PlanePositionSequence", "ImagePositionPatient")
+        orientation = _group_attr(groups, "PlaneOrientationSequence", "ImageOrientationPatient")
+        spacing = _group_attr(groups, "PixelMeasuresSequence", "PixelSpacing")
         thickness = _float(_group_attr(groups, "PixelMeasuresSequence", "SliceThickness"))
         between = _float(_group_attr(groups, "PixelMeasuresSequence", "SpacingBetweenSlices"))
         slope = _float(_group_attr(groups, "PixelValueTransformationSequence", "RescaleSlope"))
@@ -324,18 +326,25 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
         centre = _float(_first(_group_attr(groups, "FrameVOILUTSequence", "WindowCenter")))
         width = _float(_first(_group_attr(groups, "FrameVOILUTSequence", "WindowWidth")))
         temporal = _int(_group_attr(groups, "FrameContentSequence", "TemporalPositionIndex"))
-        if n_frames == 1 or per_frame is None:
-            position = position or _vector(h.get("ImagePositionPatient"))
-            orientation = orientation or _vector(h.get("ImageOrientationPatient"))
-        spacing = spacing or _vector(h.get("PixelSpacing"))
+        top = n_frames == 1 or per_frame is None
+        raw = {
+            "ImagePositionPatient": _or_top(position, h, "ImagePositionPatient", top),
+            "ImageOrientationPatient": _or_top(orientation, h, "ImageOrientationPatient", top),
+            "PixelSpacing": _or_top(spacing, h, "PixelSpacing", True),
+        }
+        position, orientation, spacing = (_vector(v) for v in raw.values())
+        top_slope, top_intercept = _float(h.get("RescaleSlope")), _float(h.get("RescaleIntercept"))
+        has_rescale = any(v is not None for v in (slope, intercept, top_slope, top_intercept))
         frames.append(
             Frame(
                 frame_index=index,
                 position=tuple(position) if position and len(position) == 3 else None,
                 orientation=tuple(orientation) if orientation and len(orientation) == 6 else None,
                 pixel_spacing=tuple(spacing) if spacing and len(spacing) == 2 else None,
-                slope=slope if slope is not None else (_float(h.get("RescaleSlope")) or 1.0),
-                intercept=intercept if intercept is not None else (_float(h.get("RescaleIntercept")) or 0.0),
+                geometry_error=_geometry_error(raw),
+                has_rescale=has_rescale,
+                slope=slope if slope is not None else (top_slope or 1.0),
+                intercept=intercept if intercept is not None else (top_intercept or 0.0),
                 pixel_offset=None if pixel_offset is None else pixel_offset + index * frame_bytes,
                 slice_thickness=thickness if thickness is not None else _float(h.get("SliceThickness")),
                 spacing_between_slices=between if between is not None else _float(h.get("SpacingBetweenSlices")),
@@ -344,6 +353,30 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
             )
         )
     return frames
+
+
+def _or_top(value, h, keyword, use_top: bool):
+    """A valid functional-group value, else the top-level attribute (when ``use_top``) if it is
+    there, else the group's value as it is (absent, or present but not numbers)."""
+    if _vector(value):
+        return value
+    fallback = h.get(keyword) if use_top else None
+    return fallback if _multi(fallback) else value
+
+
+_GEOMETRY_SIZES = {"ImagePositionPatient": 3, "ImageOrientationPatient": 6, "PixelSpacing": 2}
+
+
+def _geometry_error(raw: dict) -> str | None:
+    """Which geometry attribute is present but not the right count of numbers (None: each is
+    either absent or valid)."""
+    for keyword, value in raw.items():
+        if not _multi(value):
+            continue
+        numbers = _vector(value)
+        if numbers is None or len(numbers) != _GEOMETRY_SIZES[keyword]:
+            return f"{keyword} {value!r} is not {_GEOMETRY_SIZES[keyword]} numbers"
+    return None
 
 
 def _window(centre, width, h):

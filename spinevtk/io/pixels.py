@@ -6,6 +6,8 @@ volume; everything else (compressed, big endian, odd bit depths) goes through py
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pydicom
 from pydicom.uid import UID
@@ -14,7 +16,7 @@ from .._progress import progress_bar
 from ..errors import DicomError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
 
-__all__ = ["read_stored_values", "to_modality_values", "CT_AIR_HU"]
+__all__ = ["read_stored_values", "to_modality_values", "frame_digest", "CT_AIR_HU"]
 
 CT_AIR_HU = -1024  # what scanners write for air; padding and regions outside the scan become this
 _CHUNK_SLICES = 16  # slices converted at a time, to keep temporaries small
@@ -47,6 +49,26 @@ def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
             target[...] = _decode_with_pydicom(frame, decoded)
         _fix_high_bits(target, frame)
     return stored
+
+
+def frame_digest(frame: Frame) -> bytes | None:
+    """A hash of one frame's stored pixel values, to tell identical images from different ones.
+
+    Native frames are hashed from their bytes; others are decoded first. None when the pixels
+    cannot be read (such frames are never taken for copies of another).
+    """
+    try:
+        if _is_native(frame):
+            with open(frame.path, "rb") as fp:
+                fp.seek(frame.pixel_offset)
+                data = fp.read(frame.frame_bytes)
+            if len(data) != frame.frame_bytes:
+                return None
+        else:
+            data = np.ascontiguousarray(_decode_with_pydicom(frame, {})).tobytes()
+    except (OSError, DicomError):
+        return None
+    return hashlib.blake2b(data, digest_size=16).digest()
 
 
 def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):

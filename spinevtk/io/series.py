@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,13 +11,14 @@ from .._progress import progress_bar
 from ..errors import DicomError
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
+from .pixels import frame_digest
 
 __all__ = ["SeriesInfo", "SeriesList", "list_series"]
 
 SECONDARY_CAPTURE_PREFIX = "1.2.840.10008.5.1.4.1.1.7"
 ORIENTATION_TOLERANCE = 1e-3  # direction cosines closer than this belong to one stack
 # Keys that can tell apart frames that share a position inside one series (tried in this order).
-_SPLIT_KEYS = ("acquisition_number", "temporal_index", "echo_number")
+_SPLIT_KEYS = ("series_number", "acquisition_number", "temporal_index", "echo_number")
 
 
 @dataclass
@@ -193,7 +194,8 @@ def _group_key(frame: Frame) -> tuple:
     return (
         frame.patient_id,
         frame.study_uid,
-        frame.series_uid,
+        # without a SeriesInstanceUID (anonymised exports) the SeriesNumber keeps series apart
+        frame.series_uid or ("no SeriesInstanceUID", frame.series_number),
         frame.sop_class_uid.startswith(SECONDARY_CAPTURE_PREFIX),
         image_type[:1],
         "LOCALIZER" in image_type,
@@ -240,7 +242,10 @@ def _orientation_clusters(frames: list[Frame]) -> list[list[Frame]]:
 
 def _describe(frames: list[Frame]) -> list[SeriesInfo]:
     """SeriesInfo for one group, split further where frames share positions."""
-    frames, notes = _drop_exact_duplicates(frames)
+    notes = _uid_notes(frames)
+    frames, dropped = _drop_frames_without_geometry(frames)
+    frames, duplicates = _drop_exact_duplicates(frames)
+    notes += dropped + duplicates
     reason = _not_volume_reason(frames[0]) or _missing_geometry(frames)
     if reason is None:
         clash = _position_clash(frames)
@@ -297,21 +302,94 @@ def _info(frames: list[Frame], notes: list[str], reason: str | None, split: str 
     )
 
 
+def _uid_notes(frames: list[Frame]) -> list[str]:
+    """What is missing or repeated among the identifiers that usually tell images apart."""
+    notes = []
+    if not frames[0].series_uid:
+        number = frames[0].series_number
+        notes.append(
+            "no SeriesInstanceUID (empty or missing): images grouped by StudyInstanceUID, "
+            f"SeriesNumber ({'absent' if number is None else number}), image type, size and orientation"
+        )
+    empty = [f for f in frames if not f.sop_instance_uid]
+    if empty:
+        notes.append(
+            f"{len(empty)} of {len(frames)} images have no SOPInstanceUID (empty or missing), "
+            f"e.g. {empty[0].path}: images told apart by position and pixel content"
+        )
+    counts = Counter((f.sop_instance_uid, f.frame_index) for f in frames if f.sop_instance_uid)
+    repeated = sum(n for n in counts.values() if n > 1)
+    if repeated:
+        notes.append(
+            f"{repeated} images share {sum(1 for n in counts.values() if n > 1)} SOPInstanceUID(s): "
+            "images told apart by position and pixel content"
+        )
+    return notes
+
+
+def _drop_frames_without_geometry(frames: list[Frame]) -> tuple[list[Frame], list[str]]:
+    """Frames that lack ImagePositionPatient, ImageOrientationPatient or PixelSpacing, left out
+    when fewer than the frames that have them (these must then form a volume on their own).
+
+    A geometry attribute present but not numbers is damage, not absence: such frames stay, and
+    make the group's reason.
+    """
+    without = [f for f in frames if _lacks_geometry(f)]
+    if not without or len(without) >= len(frames) - len(without) or len(frames) - len(without) < 2:
+        return frames, []
+    if any(f.geometry_error for f in frames):
+        return frames, []
+    kept = [f for f in frames if not _lacks_geometry(f)]
+    return kept, [
+        f"left out {len(without)} image(s) without patient geometry (ImagePositionPatient, "
+        f"ImageOrientationPatient or PixelSpacing missing), e.g. {without[0].path}"
+    ]
+
+
+def _lacks_geometry(frame: Frame) -> bool:
+    return frame.position is None or frame.orientation is None or frame.pixel_spacing is None
+
+
+# Identifiers that must agree for two images at one position with the same pixels to be one image
+_SAME_IMAGE_KEYS = ("frame_index", "series_number", "acquisition_number", "temporal_index", "echo_number", "slope", "intercept")
+
+
 def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]:
-    seen: dict[tuple[str, int], Frame] = {}
-    dropped = []
+    """Drop copies of one image: same position, orientation, pixels and identifiers.
+
+    SOPInstanceUIDs alone never merge images (anonymisers empty or repeat them): two frames are
+    one image when their positions and pixel values are identical, their SOPInstanceUIDs equal or
+    at least one of them empty, and their series, acquisition, temporal and echo numbers and
+    rescale agree.
+    Pixels are compared only between frames that share a position.
+    """
+    by_place: dict[tuple, list[Frame]] = defaultdict(list)
     for frame in frames:
-        key = (frame.sop_instance_uid, frame.frame_index)
-        if frame.sop_instance_uid and key in seen:
-            dropped.append(frame.path)
-        else:
-            seen[key] = frame
+        if frame.position is not None and frame.orientation is not None:
+            by_place[(frame.position, frame.orientation)].append(frame)
+    dropped: set[int] = set()
+    for members in by_place.values():
+        if len(members) < 2:
+            continue
+        digests = [frame_digest(f) for f in members]
+        for a in range(len(members)):
+            if id(members[a]) in dropped or digests[a] is None:
+                continue
+            for b in range(a + 1, len(members)):
+                if id(members[b]) not in dropped and digests[b] == digests[a] and _same_image(members[a], members[b]):
+                    dropped.add(id(members[b]))
+    kept = [f for f in frames if id(f) not in dropped]
     notes = []
     if dropped:
-        notes.append(
-            f"dropped {len(dropped)} exact duplicate(s) (same SOPInstanceUID), e.g. {dropped[0]}"
-        )
-    return list(seen.values()), notes
+        example = next(f.path for f in frames if id(f) in dropped)
+        notes.append(f"dropped {len(dropped)} exact duplicate(s) (same position, pixels and identifiers), e.g. {example}")
+    return kept, notes
+
+
+def _same_image(a: Frame, b: Frame) -> bool:
+    if a.sop_instance_uid and b.sop_instance_uid and a.sop_instance_uid != b.sop_instance_uid:
+        return False
+    return all(getattr(a, key) == getattr(b, key) for key in _SAME_IMAGE_KEYS)
 
 
 def _not_volume_reason(frame: Frame) -> str | None:
@@ -327,8 +405,13 @@ def _not_volume_reason(frame: Frame) -> str | None:
 
 
 def _missing_geometry(frames: list[Frame]) -> str | None:
-    if any(f.position is None for f in frames) or frames[0].orientation is None:
+    damaged = next((f for f in frames if f.geometry_error), None)
+    if damaged is not None:
+        return f"no patient geometry in {damaged.path} ({damaged.geometry_error})"
+    if any(f.position is None or f.orientation is None for f in frames):
         return "no patient geometry (ImagePositionPatient or ImageOrientationPatient missing)"
+    if any(f.pixel_spacing is None for f in frames[1:]):
+        return "no valid PixelSpacing in some frames"
     if frames[0].pixel_spacing is None or min(frames[0].pixel_spacing) <= 0:
         return "no valid PixelSpacing"
     spacings = np.array([f.pixel_spacing for f in frames], dtype=float)
