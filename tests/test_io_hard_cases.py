@@ -9,7 +9,9 @@ import warnings
 import numpy as np
 import pydicom
 import pytest
+import pyvista as pv
 from conftest import hu, stored_range_hu
+from scipy import ndimage
 
 import spinevtk as sv
 from spinevtk.data import write_dicom_series
@@ -29,6 +31,27 @@ def _sitk_read(folder):
     reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder)))
     image = reader.Execute()
     return image, sitk.GetArrayFromImage(image)
+
+
+def _linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
+                  gradient=(3.0, 10.0, 8.0), direction=None):
+    """An image whose HU are a linear function of the patient position: interpolation is exact."""
+    image = pv.ImageData(dimensions=dimensions, spacing=spacing, origin=origin)
+    if direction is not None:
+        image.direction_matrix = direction
+    values = image.points @ np.asarray(gradient)
+    image.point_data["HU"] = (values - values.mean()).astype(np.float32)
+    return image, np.asarray(gradient), values.mean()
+
+
+def _field_error_mm(image, gradient, offset, min_covered=0.5):
+    """Largest |HU - field(position)| over voxels away from air, as mm along the gradient."""
+    values = np.asarray(image.active_scalars, dtype=float)
+    expected = image.points @ gradient - offset
+    nx, ny, nz = image.dimensions
+    covered = ndimage.minimum_filter(values.reshape(nz, ny, nx), size=3, mode="nearest").ravel() > -1024
+    assert covered.mean() > min_covered
+    return np.abs(values - expected)[covered].max() / np.linalg.norm(gradient)
 
 
 # --- anonymised exports -------------------------------------------------------------------------
@@ -123,3 +146,79 @@ def test_half_the_slices_without_geometry_is_no_volume(tmp_path, small_phantom):
     write_dicom_series(image, tmp_path, no_geometry=range(6))
     (series,) = sv.list_series(tmp_path, progress=False)
     assert not series.is_volume and series.reason.startswith("no patient geometry")
+
+
+# --- the table speed changes part-way -----------------------------------------------------------
+
+# The GE exam of issue 13: 18.5 degrees of tilt, 14 slices 4.2 mm apart on the table, 1.1 mm to
+# the next part, 14 slices 7.4 mm apart; along the slice normal 3.983, 1.043 and 7.018 mm.
+GE_TABLE_MM = [4.2 * k for k in range(14)] + [4.2 * 13 + 1.1 + 7.4 * k for k in range(14)]
+
+
+def test_spacing_change_mid_series_is_resampled_at_the_smaller_spacing(tmp_path):
+    # the source reaches 20 mm beyond the slices, so that no tilted slice samples outside it
+    image, gradient, offset = _linear_field(dimensions=(48, 56, 200), origin=(-20.0, -30.0, 80.0))
+    write_dicom_series(image, tmp_path, tilt_degrees=18.5, slice_positions_mm=np.add(GE_TABLE_MM, 20.0))
+    loaded, messages = _read(tmp_path)
+    change = next(m for m in messages if "slice spacing changes" in m)
+    assert "3.983 mm (14 slices), then 7.018 mm (14 slices)" in change and "1.043 mm where they meet" in change
+    assert "resampled linearly to 38 slices 3.893 mm apart (the smallest regular spacing)" in change
+    extent = GE_TABLE_MM[-1] * np.cos(np.radians(18.5))
+    assert extent == pytest.approx(144.05, abs=0.01)
+    assert loaded.dimensions[2] == 38 and loaded.spacing[2] == pytest.approx(extent / 37)
+    assert sv.get_metadata(loaded)["tilt_handling"] == "resampled"
+    # every voxel at its patient position: the HU of the linear field there (1 HU = 0.076 mm)
+    assert _field_error_mm(loaded, gradient, offset, min_covered=0.35) < 0.1  # the tilted stack is wide
+    sheared, _ = _read(tmp_path, tilt="shear")
+    assert sheared.dimensions == (48, 56, 38)
+    assert _field_error_mm(sheared, gradient, offset) < 0.1
+    with pytest.raises(sv.DicomError, match="slice spacing changes.*spacing='error'"):
+        sv.read_dicom(tmp_path, spacing="error", progress=False)
+
+
+def test_spacing_change_untilted_matches_the_slices_it_keeps(tmp_path):
+    image, gradient, offset = _linear_field(dimensions=(16, 16, 60))
+    table = [2.0 * k for k in range(8)] + [14.5 + 5.0 * k for k in range(8)]
+    write_dicom_series(image, tmp_path, slice_positions_mm=table)
+    loaded, messages = _read(tmp_path)
+    assert any("2 mm (8 slices), then 5 mm (8 slices); 0.5 mm where they meet" in m for m in messages)
+    assert loaded.dimensions[2] == 26 and loaded.spacing[2] == pytest.approx(49.5 / 25)
+    np.testing.assert_allclose(loaded.origin, image.origin, atol=1e-6)
+    assert _field_error_mm(loaded, gradient, offset) < 0.1  # writer and reader round: 1 HU = 0.076 mm
+
+
+def test_holes_are_still_refused_in_regular_and_changing_series(tmp_path):
+    image, _, _ = _linear_field(dimensions=(16, 16, 140))
+    # a regular series with 5 slices missing in a row
+    write_dicom_series(image, tmp_path / "regular", slice_positions_mm=[3.0 * k for k in range(30) if not 10 <= k < 15])
+    with pytest.raises(sv.DicomError, match="a gap of 18 mm .* 6 times the usual 3 mm"):
+        sv.read_dicom(tmp_path / "regular", progress=False)
+    # two parts of different spacing with 40 mm between them
+    table = [2.0 * k for k in range(8)] + [14.0 + 40.0 + 5.0 * k for k in range(8)]
+    write_dicom_series(image, tmp_path / "parts", slice_positions_mm=table)
+    with pytest.raises(sv.DicomError, match="a gap of 40 mm .* 8 times the 5 mm spacing beside it"):
+        sv.read_dicom(tmp_path / "parts", progress=False)
+    loaded, _ = _read(tmp_path / "parts", spacing=2.0)  # asked for: resampled across the gap
+    assert loaded.dimensions[2] == 45
+
+
+# --- positions rounded to 0.1 mm in an oblique stack ---------------------------------------------
+
+@pytest.mark.parametrize("degrees", [17.0, 45.0])
+def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees):
+    angle = np.radians(degrees)
+    rotation = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+    image, gradient, offset = _linear_field(origin=(-20.03, -30.07, 100.02), direction=rotation)
+    files = write_dicom_series(image, tmp_path, round_positions_mm=0.1)
+    written = np.array([pydicom.dcmread(f).ImagePositionPatient for f in files], dtype=float)
+    assert np.allclose(written * 10, np.round(written * 10), atol=1e-6)  # (was refused: 0.063..0.079 mm off a line)
+    loaded, messages = _read(tmp_path)
+    assert messages == []  # no tilt, no irregular spacing made up from the rounding
+    assert loaded.dimensions == image.dimensions
+    np.testing.assert_allclose(loaded.direction_matrix, rotation, atol=1e-3)
+    np.testing.assert_allclose(loaded.origin, written[0], atol=1e-9)
+    assert loaded.spacing[2] == pytest.approx(1.0, abs=0.005)
+    assert _field_error_mm(loaded, gradient, offset) < 0.15  # rounding moves slices by <= 0.087 mm
+    reference, values = _sitk_read(tmp_path)
+    np.testing.assert_array_equal(hu(loaded), values)
+    np.testing.assert_allclose(loaded.origin, reference.GetOrigin(), atol=1e-6)

@@ -18,9 +18,14 @@ from ..errors import DicomError
 __all__ = ["Stack", "stack_geometry", "DUPLICATE_TOLERANCE_MM"]
 
 DUPLICATE_TOLERANCE_MM = 0.01  # slices closer than this along the normal share a position
+# The three tolerances below are floors: each grows to RELATIVE_TOLERANCE of the pixel size or
+# of the slice spacing, whichever is smaller, so that positions written with one decimal (0.05 mm
+# of rounding per coordinate, 0.09 mm along an oblique direction) are not taken for damage.
 LINE_TOLERANCE_MM = 0.05  # slice positions may stray this far from their fitted line
 TILT_TOLERANCE_MM = 0.05  # an in-plane drift below this over the whole stack is not a tilt
 POSITION_TOLERANCE_MM = 0.1  # a slice further than this from the uniform grid makes the stack irregular
+RELATIVE_TOLERANCE = 0.25
+MIN_RUN_GAPS = 3  # equal gaps in a row that make a regular part of a stack whose spacing changes
 
 
 @dataclass
@@ -41,6 +46,9 @@ class Stack:
         ImagePositionPatient of the first sorted slice (centre of its first pixel), mm.
     shear : ndarray, shape (3,)
         In-plane drift of the slice origin per mm along the normal (zero without tilt).
+    tolerance_mm : float
+        RELATIVE_TOLERANCE of the smaller of pixel size and median slice gap, mm: how far
+        header rounding may move a position (each check has its own floor in mm).
     """
 
     order: np.ndarray
@@ -51,6 +59,10 @@ class Stack:
     distances: np.ndarray
     origin: np.ndarray
     shear: np.ndarray
+    tolerance_mm: float = 0.0
+
+    def _tolerance(self, floor: float) -> float:
+        return max(floor, self.tolerance_mm)
 
     @property
     def n_slices(self) -> int:
@@ -68,7 +80,7 @@ class Stack:
     @property
     def is_tilted(self) -> bool:
         drift = np.linalg.norm(self.shear) * (self.distances[-1] if self.n_slices > 1 else 0.0)
-        return bool(drift > TILT_TOLERANCE_MM)
+        return bool(drift > self._tolerance(TILT_TOLERANCE_MM))
 
     @property
     def tilt_degrees(self) -> float:
@@ -87,19 +99,83 @@ class Stack:
         return float(self.distances[-1] / (self.n_slices - 1)) if self.n_slices > 1 else 0.0
 
     @property
+    def grid_tolerance_mm(self) -> float:
+        """How far a slice may lie from the uniform grid: 0.1 mm, or more with coarse pixels
+        and slices (:attr:`tolerance_mm`), never more than a quarter of the step."""
+        return min(self._tolerance(POSITION_TOLERANCE_MM), 0.25 * self.mean_step)
+
+    @property
     def is_regular(self) -> bool:
-        """Whether every slice lies within POSITION_TOLERANCE of a uniform grid (0.1 mm, or a
-        quarter of the step when slices are thinner than 0.4 mm)."""
+        """Whether every slice lies within :attr:`grid_tolerance_mm` of a uniform grid."""
         if self.n_slices < 3:
             return True
         step = self.mean_step
         deviation = np.abs(self.distances - step * np.arange(self.n_slices)).max()
-        return bool(deviation <= min(POSITION_TOLERANCE_MM, 0.25 * step))
+        return bool(deviation <= self.grid_tolerance_mm)
+
+    def regular_parts(self) -> list[tuple[int, int, float]] | None:
+        """The regular parts of a stack whose spacing changes part-way, or None.
+
+        A part is at least MIN_RUN_GAPS equal gaps in a row (equal within twice the grid
+        tolerance). The stack has parts when it is irregular, consists only of such parts and
+        at most one other gap between two neighbouring parts (where they meet, or a missing
+        slice), and at least two parts have different spacings.
+
+        Returns
+        -------
+        list of (first slice, number of gaps, spacing mm), in stacking order; or None.
+        """
+        if self.is_regular or self.n_slices < 2 * MIN_RUN_GAPS + 1:
+            return None
+        gaps, tolerance = self.gaps, 2 * self.grid_tolerance_mm
+        runs, start = [], 0
+        for k in range(1, len(gaps) + 1):
+            if k == len(gaps) or abs(gaps[k] - np.mean(gaps[start:k])) > tolerance:
+                runs.append((start, k - start))
+                start = k
+        parts = [(first, count, float(np.mean(gaps[first:first + count]))) for first, count in runs
+                 if count >= MIN_RUN_GAPS]
+        if len(parts) < 2 or runs[0][1] < MIN_RUN_GAPS or runs[-1][1] < MIN_RUN_GAPS:
+            return None
+        if any(a[1] < MIN_RUN_GAPS and b[1] < MIN_RUN_GAPS for a, b in zip(runs, runs[1:])):
+            return None  # two odd gaps in a row: irregular, not parts
+        spacings = [p[2] for p in parts]
+        if max(spacings) - min(spacings) <= tolerance:
+            return None  # one spacing with holes: missing slices, not a change of spacing
+        return parts
+
+    def junction_gaps(self) -> list[tuple[float, float]]:
+        """Each gap between two regular parts, with the larger spacing of the two parts (mm)."""
+        parts = self.regular_parts() or []
+        out = []
+        for a, b in zip(parts, parts[1:]):
+            for k in range(a[0] + a[1], b[0]):
+                out.append((float(self.gaps[k]), max(a[2], b[2])))
+        return out
+
+    @property
+    def resample_step(self) -> float:
+        """The step ``spacing="resample"`` uses: the smallest regular spacing of a stack whose
+        spacing changes part-way (a short gap where two parts meet would make up slices that
+        carry no data), else the smallest gap."""
+        parts = self.regular_parts()
+        if parts:
+            return min(p[2] for p in parts)
+        return float(np.min(self.gaps))
 
     def spacing_problem(self) -> str | None:
         """A sentence describing irregular spacing or missing slices, or None."""
         if self.is_regular:
             return None
+        parts = self.regular_parts()
+        if parts:
+            text = "slice spacing changes: " + ", then ".join(
+                f"{spacing:.4g} mm ({count + 1} slices)" for _, count, spacing in parts
+            )
+            meet = [gap for gap, _ in self.junction_gaps()]
+            if meet:
+                text += "; " + ", ".join(f"{g:.4g}" for g in meet) + " mm where they meet"
+            return text
         gaps = self.gaps
         median = float(np.median(gaps))
         ratios = gaps / median
@@ -155,16 +231,18 @@ def stack_geometry(positions, orientation, pixel_spacing, where=None) -> Stack:
     distances = along - along[0]
     offsets = positions - positions[0] - np.outer(distances, normal)
     shear = np.zeros(3)
+    spacing_row, spacing_column = (float(v) for v in pixel_spacing)
+    tolerance = RELATIVE_TOLERANCE * min(spacing_row, spacing_column,
+                                         float(np.median(np.diff(distances))) if len(order) > 1 else np.inf)
     if len(order) > 1 and distances[-1] > DUPLICATE_TOLERANCE_MM:
         shear = (distances @ offsets) / (distances @ distances)
         residual = np.linalg.norm(offsets - np.outer(distances, shear), axis=1).max()
-        if residual > LINE_TOLERANCE_MM:
+        if residual > max(LINE_TOLERANCE_MM, tolerance):
             raise DicomError(
                 f"slice positions do not lie on a line (off by up to {residual:.3g} mm); "
                 "the frames are not one volume",
                 where,
             )
-    spacing_row, spacing_column = (float(v) for v in pixel_spacing)
     return Stack(
         order=order,
         row=row,
@@ -174,6 +252,7 @@ def stack_geometry(positions, orientation, pixel_spacing, where=None) -> Stack:
         distances=distances,
         origin=positions[0],
         shear=shear,
+        tolerance_mm=float(tolerance) if np.isfinite(tolerance) else 0.0,
     )
 
 

@@ -40,6 +40,10 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     spacing : {"resample", "error"} or float
         Irregular slice spacing or missing slices are resampled linearly to the smallest gap
         ("resample", with a warning), refused ("error"), or resampled to this spacing in mm.
+        A stack whose spacing changes part-way (regular parts of different spacings, as when
+        the table speed changes) is resampled to the smallest regular spacing, not to the
+        short gap where two parts meet. More than three slices missing in a row are refused
+        unless a spacing in mm is given.
     progress : bool or None
         Progress bars; None shows them only on a terminal.
     max_memory : int or None
@@ -90,11 +94,12 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
 
     distances = stack.distances
     if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
-        targets = uniform_positions(distances, target_spacing, path)
+        targets = uniform_positions(distances, target_spacing, path, default_step=stack.resample_step)
         if not stack.is_regular:
             messages.append(
                 f"{stack.spacing_problem()}: resampled linearly to {len(targets)} slices "
                 f"{_slice_step(stack, targets, first, messages):.4g} mm apart"
+                + (" (the smallest regular spacing)" if target_spacing is None and stack.regular_parts() else "")
             )
         values = resample_along_normal(values, distances, targets)
         distances = targets
@@ -234,7 +239,7 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
     slice_bytes = first.rows * first.columns * (max(first.bits_allocated, 8) // 8 + 4)
     slices = len(frames)
     if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
-        gap = target_spacing or float(np.min(stack.gaps))
+        gap = target_spacing or stack.resample_step
         slices += int(stack.distances[-1] / max(gap, 1e-3)) + 1
     needed = slice_bytes * slices * (2 if stack.is_tilted else 1)
     if needed > budget:
@@ -254,7 +259,16 @@ def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
         raise DicomError(f"gantry tilt of {stack.tilt_degrees:.3f} degrees and tilt='error'", path)
     if spacing == "error" and not stack.is_regular:
         raise DicomError(f"{stack.spacing_problem()} and spacing='error'", path)
-    if spacing == "resample" and not stack.is_regular:
+    if spacing == "resample" and stack.regular_parts():
+        # parts of different spacing: only the gaps where they meet can be holes
+        for gap, spacing_mm in stack.junction_gaps():
+            if gap > (MAX_FILLED_SLICES_IN_A_ROW + 1.5) * spacing_mm:
+                raise DicomError(
+                    f"a gap of {gap:.4g} mm between slices, {gap / spacing_mm:.0f} times the "
+                    f"{spacing_mm:.4g} mm spacing beside it: filling it would make up "
+                    f"{round(gap / spacing_mm) - 1} slices in a row. Pass spacing=<mm> to resample "
+                    "across it anyway, or read the slices on each side as separate lists of files", path)
+    elif spacing == "resample" and not stack.is_regular:
         gaps = stack.gaps
         median, widest = float(np.median(gaps)), float(gaps.max())
         if widest > (MAX_FILLED_SLICES_IN_A_ROW + 1.5) * median:

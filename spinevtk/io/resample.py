@@ -18,15 +18,17 @@ __all__ = ["uniform_positions", "resample_along_normal", "remove_shear"]
 MAX_GROWTH = 4  # refuse to resample a stack into more than this many times its slices
 
 
-def uniform_positions(distances: np.ndarray, spacing_mm: float | None, where=None) -> np.ndarray:
+def uniform_positions(distances: np.ndarray, spacing_mm: float | None, where=None,
+                      default_step: float | None = None) -> np.ndarray:
     """Regular positions along the normal covering ``distances`` (sorted, first one 0), mm.
 
-    With ``spacing_mm=None`` the step is the smallest gap, shrunk so that the first and last slices
-    fall on the grid; otherwise ``spacing_mm`` from the first slice on.
+    With ``spacing_mm=None`` the step is ``default_step`` (the smallest gap when None), shrunk
+    so that the first and last slices fall on the grid; otherwise ``spacing_mm`` from the first
+    slice on.
     """
     extent = float(distances[-1])
     if spacing_mm is None:
-        smallest = float(np.min(np.diff(distances)))
+        smallest = float(np.min(np.diff(distances))) if default_step is None else float(default_step)
         count = math.ceil(extent / smallest - 1e-3) + 1
     else:
         count = math.floor(extent / spacing_mm + 1e-6) + 1
