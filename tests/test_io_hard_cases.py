@@ -222,3 +222,26 @@ def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees
     reference, values = _sitk_read(tmp_path)
     np.testing.assert_array_equal(hu(loaded), values)
     np.testing.assert_allclose(loaded.origin, reference.GetOrigin(), atol=1e-6)
+
+
+# --- a CT without RescaleSlope/Intercept ---------------------------------------------------------
+
+def test_ct_without_rescale_is_said_when_its_values_do_not_look_like_hu(tmp_path, small_phantom):
+    image, _ = small_phantom
+    files = write_dicom_series(image, tmp_path / "raw", rescale=False)  # stored = HU + 1024
+    assert "RescaleIntercept" not in pydicom.dcmread(files[0])
+    loaded, messages = _read(tmp_path / "raw")
+    np.testing.assert_array_equal(hu(loaded), stored_range_hu(image) + 1024)  # taken as they are
+    (warning,) = messages
+    top = int(stored_range_hu(image).max()) + 1024
+    assert "no RescaleSlope/RescaleIntercept in a CT" in warning and f"span 0..{top} with nothing below 0" in warning
+    assert "look like raw stored values" in warning
+    assert sv.get_metadata(loaded)["rescale"] == {"slope": 1.0, "intercept": 0.0, "missing": True}
+    _, values = _sitk_read(tmp_path / "raw")  # SimpleITK takes the same values, silently
+    np.testing.assert_array_equal(hu(loaded), values)
+
+    # stored values that are HU already (signed, air at -1024): nothing to say
+    write_dicom_series(image, tmp_path / "hu", rescale=False, storage="int16", rescale_intercept=0.0)
+    loaded, messages = _read(tmp_path / "hu")
+    assert messages == []
+    np.testing.assert_array_equal(hu(loaded), np.clip(hu(image), -32768, 32767))

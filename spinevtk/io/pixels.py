@@ -88,8 +88,9 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
     values : ndarray
         int16 when every rescaled value is an integer inside the int16 range, else float32.
     info : dict
-        "rescale" (slope and intercept, or "per frame"), "padding" (value, voxels, replaced by),
-        "warnings" (list of str).
+        "rescale" (slope and intercept, or "per frame"; with "missing": True for a CT whose
+        headers have neither, said in a warning when its values look like raw stored values),
+        "padding" (value, voxels, replaced by), "warnings" (list of str).
     """
     slopes = np.array([f.slope for f in frames], dtype=np.float64)
     intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
@@ -113,6 +114,10 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
         values = _rescale_integers(stored, frames, slopes, intercepts, info)
     if values.dtype.kind == "f":
         _replace_non_finite(values, CT_AIR_HU if modality == "CT" else None, info)
+    # float pixel data carries real values and never a rescale
+    if modality == "CT" and not frames[0].float_bits and not any(f.has_rescale for f in frames):
+        info["rescale"]["missing"] = True
+        _check_looks_like_hu(values, padding, info)
     if padding is not None:
         count = int(padding.sum())
         air = CT_AIR_HU if modality == "CT" or count == 0 else float(values[~padding].min(initial=0))
@@ -130,6 +135,24 @@ def _rescale_integers(stored, frames, slopes, intercepts, info) -> np.ndarray:
     if integral:
         info["warnings"].append(f"rescaled values span {low:g}..{high:g}, beyond int16: stored as float32")
     return _rescale_float32(stored, slopes, intercepts)
+
+
+def _check_looks_like_hu(values: np.ndarray, padding, info) -> None:
+    """Warn when a CT without RescaleSlope/Intercept holds no negative value.
+
+    Every CT of a patient holds air (about -1000 HU) or padding below it; values that start at 0
+    are the scanner's stored values, which the rescale (usually intercept -1024) would map to HU.
+    """
+    real = values if padding is None else values[~padding]
+    if real.size == 0:
+        return
+    low, high = float(real.min()), float(real.max())
+    if low >= 0:
+        info["warnings"].append(
+            "no RescaleSlope/RescaleIntercept in a CT: values taken as HU unchanged, but they span "
+            f"{low:g}..{high:g} with nothing below 0 (air would be near -1000 HU); they look like raw "
+            "stored values (most scanners' intercept is -1024)"
+        )
 
 
 def _replace_non_finite(values: np.ndarray, air, info) -> None:
