@@ -23,6 +23,7 @@ def main(argv=None) -> int:
     if not hasattr(args, "run"):
         parser.print_help()
         return 0
+    _quiet_vtk(args.debug)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -40,6 +41,14 @@ def main(argv=None) -> int:
         return 130
 
 
+def _quiet_vtk(debug: bool) -> None:
+    """VTK's messages to logging (shown with --debug) and, without a display, EGL straight away."""
+    from .render.vtk_output import choose_offscreen_window, route_vtk_messages
+
+    choose_offscreen_window()
+    route_vtk_messages(debug)
+
+
 SERIES_HELP = "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
 MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
 
@@ -51,7 +60,7 @@ def _series_argument(text: str):
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="spinevtk", description="Volume rendering of spine CT.")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks and VTK's own messages")
     commands = parser.add_subparsers(title="commands")
 
     info = commands.add_parser("info", help="list the DICOM series under PATH")

@@ -94,3 +94,59 @@ def test_bad_render_and_bench_arguments_are_one_line_errors(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], argv
     assert not (tmp_path / "r").exists() and not (tmp_path / "x.png").exists()
+
+
+def _command_line(*argv):
+    """The installed ``spinevtk`` script beside this interpreter, else ``python -m spinevtk.cli``."""
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("spinevtk")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "spinevtk.cli"]
+
+
+def test_render_without_a_display_prints_nothing_but_its_own_line(tmp_path, small_phantom):
+    """No "bad X server connection" from VTK: off-screen goes straight to EGL, VTK's log stays quiet."""
+    import os
+    import subprocess
+
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path / "exam")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW")}
+    picture = tmp_path / "out.png"
+    done = subprocess.run(_command_line() + ["render", str(tmp_path / "exam"), "-o", str(picture), "--size", "64x64"],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout
+    assert done.stdout == f"wrote {picture} (phong, 64x64)\n"
+    assert picture.stat().st_size > 0
+
+
+def test_vtk_messages_go_to_logging_and_reach_stderr_only_with_debug(capfd):
+    import logging
+
+    from vtkmodules.vtkIOImage import vtkPNGReader
+
+    from spinevtk.render.vtk_output import LOGGER, route_vtk_messages
+
+    records = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            records.append(record)
+
+    keep = Keep()
+    LOGGER.addHandler(keep)
+    try:
+        route_vtk_messages(debug=False)
+        reader = vtkPNGReader()
+        reader.SetFileName("/nonexistent/spinevtk.png")
+        reader.Update()
+        assert any(r.levelno == logging.ERROR and "spinevtk.png" in r.getMessage() for r in records)
+        assert "spinevtk.png" not in capfd.readouterr().err
+        route_vtk_messages(debug=True)
+        reader.Modified()
+        reader.Update()
+        assert "vtk: ERROR:" in capfd.readouterr().err
+    finally:
+        LOGGER.removeHandler(keep)
+        route_vtk_messages(debug=False)
