@@ -17,6 +17,8 @@ from pydicom.datadict import dictionary_VR
 from pydicom.dataelem import RawDataElement
 from pydicom.tag import Tag
 
+from .scan import scan_header
+
 __all__ = ["Frame", "find_files", "read_frames", "SkippedFile"]
 
 DICOMDIR_SOP_CLASS = "1.2.840.10008.1.3.10"
@@ -40,6 +42,8 @@ _KEYWORDS = (
         "DirectoryRecordSequence", "FloatPixelData", "DoubleFloatPixelData",
 )
 _KEYWORD_TAGS = {keyword: int(Tag(keyword)) for keyword in _KEYWORDS}
+_WANTED = {tag: keyword for keyword, tag in _KEYWORD_TAGS.items()}
+_WANTED_VRS: dict[int, str] = {}
 _TAGS = list(_KEYWORD_TAGS.values())
 _TEXT_VRS = {"AE", "AS", "CS", "DA", "DS", "DT", "IS", "LO", "LT", "PN", "SH", "ST", "TM", "UC", "UI", "UR", "UT"}
 _BINARY_VRS = {"US": "H", "SS": "h", "UL": "I", "SL": "i", "FL": "f", "FD": "d"}
@@ -177,7 +181,33 @@ def sniff(path: str) -> tuple[bool, bool]:
 
 
 def read_frames(path: str) -> list[Frame] | SkippedFile:
-    """Parse one file's header into :class:`Frame` records, or say why it was skipped."""
+    """Parse one file's header into :class:`Frame` records, or say why it was skipped.
+
+    Common files are scanned straight from their bytes (:mod:`spinevtk.io.scan`); pydicom reads
+    every other one. Both give the same records.
+    """
+    frames = _read_frames_fast(path)
+    if frames is not None:
+        return frames
+    return _read_frames_pydicom(path)
+
+
+def _read_frames_fast(path: str) -> list[Frame] | SkippedFile | None:
+    try:
+        with open(path, "rb") as fp:
+            header = scan_header(fp, _WANTED, _wanted_vrs(), _TEXT_VRS, _BINARY_VRS)
+    except OSError:  # said by the pydicom path, which opens the file again
+        return None
+    if header is None or header.media_sop_class == DICOMDIR_SOP_CLASS:
+        return None
+    try:
+        return _frames_from_values(path, header.transfer_syntax, header, None, None, header.pixel_offset, 0,
+                                   header.size)
+    except Exception:  # whatever surprised the scan: pydicom's path says it properly
+        return None
+
+
+def _read_frames_pydicom(path: str) -> list[Frame] | SkippedFile:
     try:
         is_dicom, force = sniff(path)
     except OSError as exc:
@@ -268,10 +298,17 @@ def _syntax(ds) -> str:
 
 
 def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: int) -> list[Frame] | SkippedFile:
-    syntax = _syntax(ds)
-    h = _HeaderValues(ds)
+    return _frames_from_values(
+        path, _syntax(ds), _HeaderValues(ds), ds.get("SharedFunctionalGroupsSequence"),
+        ds.get("PerFrameFunctionalGroupsSequence"), pixel_offset, float_bits, os.path.getsize(path),
+    )
+
+
+def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, pixel_offset: int | None,
+                        float_bits: int, size: int) -> list[Frame] | SkippedFile:
+    """Frame records from header values ``h`` (``.get(keyword)``, ``.text(keyword)``) and the
+    functional-group sequences (None for classic files)."""
     n_frames = _int(h.get("NumberOfFrames")) or 1
-    size = os.path.getsize(path)
     if not 1 <= n_frames <= size:  # every frame takes at least one byte
         return SkippedFile(path, f"NumberOfFrames {n_frames} is impossible in a file of {size} bytes")
     common = dict(
@@ -310,8 +347,7 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
             "PatientName": h.text("PatientName"),
         },
     )
-    shared = _seq_item(ds.get("SharedFunctionalGroupsSequence"), 0)
-    per_frame = ds.get("PerFrameFunctionalGroupsSequence")
+    shared = _seq_item(shared_sequence, 0)
     frames = []
     frame_bytes = common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
     for index in range(n_frames):
@@ -427,6 +463,13 @@ class _HeaderValues:
         return "\\".join(str(v) for v in value) if isinstance(value, (list, tuple)) else str(value)
 
 
+def _wanted_vrs() -> dict[int, str]:
+    """The dictionary VR of every wanted tag (what an implicit VR file's values are)."""
+    if not _WANTED_VRS:
+        _WANTED_VRS.update({tag: _dictionary_vr(tag) for tag in _WANTED})
+    return _WANTED_VRS
+
+
 def _dictionary_vr(tag: int) -> str:
     try:
         return dictionary_VR(tag).split(" ")[0]
@@ -466,7 +509,8 @@ def _first(value):
 
 
 def _float(value) -> float | None:
-    value = _first(value) if not isinstance(value, (int, float)) else value
+    if value.__class__ is not str and not isinstance(value, (int, float)):  # a str is its own first value
+        value = _first(value)
     if value is None or value == "":
         return None
     try:
