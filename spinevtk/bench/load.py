@@ -1,4 +1,4 @@
-"""Load benchmark: spinevtk.read_dicom beside SimpleITK and a plain pydicom loop.
+"""Load benchmark: spinevtk.read_dicom beside SimpleITK, a plain pydicom loop and reading the bytes.
 
 Times are medians of interleaved runs in this one process (warm file cache); peak memory is
 measured in a fresh process per reader, as the rise of the peak RSS over the RSS after imports.
@@ -97,8 +97,21 @@ def read_pydicom_loop(files):
     return np.stack([hu for _, hu in slices])
 
 
+def read_bytes(files):
+    """The floor: every file's bytes read into one buffer, nothing parsed."""
+    from pathlib import Path as _Path
+
+    sizes = [_Path(p).stat().st_size for p in files]
+    buffer = np.empty(sum(sizes), dtype=np.uint8)
+    offset = 0
+    for path, size in zip(files, sizes):
+        with open(path, "rb") as fp:
+            offset += fp.readinto(memoryview(buffer)[offset:offset + size])
+    return buffer
+
+
 READERS = {"spinevtk.read_dicom": read_spinevtk, "SimpleITK ImageSeriesReader": read_simpleitk,
-           "plain pydicom loop": read_pydicom_loop}
+           "plain pydicom loop": read_pydicom_loop, "read the files' bytes": read_bytes}
 
 
 def high_water_mb() -> float:

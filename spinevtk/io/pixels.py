@@ -7,27 +7,38 @@ volume; everything else (compressed, big endian, odd bit depths) goes through py
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pydicom
 from pydicom.uid import UID
 
-from .._progress import progress_bar
-from ..errors import DicomError
+from .._progress import show_progress
+from ..errors import DicomError, ParameterError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
 
-__all__ = ["read_stored_values", "to_modality_values", "frame_digest", "CT_AIR_HU"]
+__all__ = ["read_stored_values", "read_values_in_one_pass", "to_modality_values", "frame_digest", "worker_count",
+           "CT_AIR_HU"]
 
 CT_AIR_HU = -1024  # what scanners write for air; padding and regions outside the scan become this
 _CHUNK_SLICES = 16  # slices converted at a time, to keep temporaries small
 
 
-def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
+def read_stored_values(frames: list[Frame], progress=None, workers: int | None = None) -> np.ndarray:
     """Stored pixel values of ``frames`` (in this order) as an array of shape (n, rows, columns).
 
     Unsigned 16-bit data with at most 15 stored bits comes back as int16 (the same numbers), so
     that rescaling can happen in place. Bits above BitsStored are masked (unsigned) or the value
     is sign-extended (signed), as the standard says.
+
+    Uncompressed frames are read with one ``readinto`` each, here (threads did not pay: the copy
+    from the page cache is bound by memory, not by a core). Compressed single-frame files are
+    decoded by ``workers`` forked processes (None: every core this process may use; the decoders
+    hold the GIL, so threads would not help). The result does not depend on ``workers``.
 
     Raises
     ------
@@ -39,16 +50,152 @@ def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
     if len(formats) > 1:
         raise DicomError(f"frames disagree on the pixel format (bits, sign, float, size): {sorted(formats)}", first.path)
     dtype = _container_dtype(frames)
+    native = [_is_native(f) and dtype.itemsize * 8 == f.bits_allocated for f in frames]
+    parallel = [k for k, f in enumerate(frames) if not native[k] and f.n_frames_in_file == 1]
+    if worker_count(workers) < 2 or len(parallel) < MIN_PARALLEL_DECODES:
+        parallel = []
     stored = np.empty((len(frames), first.rows, first.columns), dtype=dtype)
-    decoded: dict[str, np.ndarray] = {}
-    for k, frame in enumerate(progress_bar(frames, "reading pixels", progress)):
-        target = stored[k]
-        if _is_native(frame) and dtype.itemsize * 8 == frame.bits_allocated:
-            _read_native(frame, target)
-        else:
-            target[...] = _decode_with_pydicom(frame, decoded)
-        _fix_high_bits(target, frame)
+    bar = _Bar(len(frames), progress)
+    try:
+        if parallel:
+            _decode_in_processes(frames, parallel, stored, bar, worker_count(workers))
+        in_parallel = set(parallel)
+        decoded: dict[str, np.ndarray] = {}
+        for k, frame in enumerate(frames):
+            if k in in_parallel:
+                continue
+            target = stored[k]
+            if native[k]:
+                _read_native(frame, target)
+            else:
+                target[...] = _decode_with_pydicom(frame, decoded)
+            _fix_high_bits(target, frame)
+            bar.update(1)
+    finally:
+        bar.close()
     return stored
+
+
+def read_values_in_one_pass(frames: list[Frame], progress=None):
+    """Read, mask and rescale uncompressed int16 slices one at a time, and measure their range.
+
+    The common CT case (native pixels in an int16 container, slope 1, integral intercepts that
+    keep every value BitsStored allows inside int16, no padding) makes the same values as
+    :func:`read_stored_values` then :func:`to_modality_values`, with each slice handled while it
+    is in the cache instead of three more passes over the volume.
+
+    Returns
+    -------
+    (values, info, (low, high)) or None
+        None when the frames are not that case (the caller takes the two-step path).
+    """
+    first = frames[0]
+    if first.float_bits or first.padding_value is not None or first.samples_per_pixel != 1:
+        return None
+    formats = {(f.bits_allocated, f.pixel_representation, f.float_bits, f.rows, f.columns) for f in frames}
+    if len(formats) > 1 or _container_dtype(frames) != np.int16 or first.bits_allocated != 16:
+        return None
+    if not all(_is_native(f) for f in frames) or (first.modality == "CT" and not any(f.has_rescale for f in frames)):
+        return None
+    slopes = np.array([f.slope for f in frames], dtype=np.float64)
+    intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
+    if not (np.all(slopes == 1) and np.all(np.isfinite(intercepts)) and np.all(intercepts == np.round(intercepts))):
+        return None
+    low_stored, high_stored = _stored_bounds(None, frames)
+    if intercepts.min() + low_stored < -32768 or intercepts.max() + high_stored > 32767:
+        return None
+    values = np.empty((len(frames), first.rows, first.columns), dtype=np.int16)
+    lows, highs = np.empty(len(frames)), np.empty(len(frames))
+    bar = _Bar(len(frames), progress)
+    try:
+        for k, frame in enumerate(frames):
+            target = values[k]
+            _read_native(frame, target)
+            _fix_high_bits(target, frame)
+            intercept = int(intercepts[k])
+            if intercept:
+                np.add(target, np.int16(intercept), out=target, casting="unsafe")
+            lows[k], highs[k] = target.min(), target.max()
+            bar.update(1)
+    finally:
+        bar.close()
+    uniform = np.all(intercepts == intercepts[0])
+    info = {"warnings": [], "rescale": {"slope": 1.0, "intercept": float(intercepts[0])} if uniform else "per frame"}
+    return values, info, (float(lows.min()), float(highs.max()))
+
+
+MIN_PARALLEL_DECODES = 4  # compressed frames below this are decoded here: a worker costs ~20 ms to start
+
+
+def worker_count(workers: int | None = None) -> int:
+    """Threads or processes to use: ``workers``, or every core this process may run on."""
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise ParameterError(f"workers must be a positive number of processes, got {workers!r}")
+        return int(workers)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _decode_in_processes(frames, indices, stored, bar, workers: int) -> None:
+    """Decode single-frame compressed files in forked worker processes, in frame order."""
+    if not hasattr(os, "fork") or "fork" not in multiprocessing.get_all_start_methods() or sys.platform == "darwin":
+        return _decode_here(frames, indices, stored, bar)
+    size = max(1, min(16, -(-len(indices) // (workers * 4))))
+    chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
+    context = multiprocessing.get_context("fork")
+    done = 0
+    try:
+        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context) as pool:
+            for part, results in zip(chunks, pool.map(_decode_chunk, [[frames[k] for k in part] for part in chunks])):
+                for k, (array, error) in zip(part, results):
+                    if error is not None:
+                        raise DicomError(error)
+                    stored[k] = array
+                    _fix_high_bits(stored[k], frames[k])
+                bar.update(len(part))
+                done += len(part)
+    except (BrokenProcessPool, OSError):  # a worker died (memory) or none could start: decode here
+        _decode_here(frames, indices[done:], stored, bar)
+
+
+def _decode_here(frames, indices, stored, bar) -> None:
+    for k in indices:
+        stored[k] = _decode_with_pydicom(frames[k], {})
+        _fix_high_bits(stored[k], frames[k])
+        bar.update(1)
+
+
+def _decode_chunk(chunk: list[Frame]) -> list[tuple]:
+    """In a worker: (array, None) per frame, or (None, the DicomError's text)."""
+    out = []
+    for frame in chunk:
+        try:
+            out.append((_decode_with_pydicom(frame, {}), None))
+        except DicomError as exc:
+            out.append((None, str(exc)))
+    return out
+
+
+class _Bar:
+    """A progress bar over frames, updated by count (None when nobody watches)."""
+
+    def __init__(self, total: int, progress):
+        self._bar = None
+        if show_progress(progress):
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=total, desc="reading pixels", leave=False, unit="slice")
+
+    def update(self, n: int) -> None:
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def frame_digest(frame: Frame) -> bytes | None:

@@ -11,7 +11,7 @@ import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
 from .geometry import Stack, stack_geometry
-from .pixels import CT_AIR_HU, read_stored_values, to_modality_values
+from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
 from .resample import remove_shear, resample_along_normal, uniform_positions
 from .series import SeriesInfo, SeriesList, list_series
 
@@ -22,7 +22,7 @@ _TILT_CHOICES = ("resample", "shear", "error")
 
 
 def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None,
-               max_memory=None) -> pv.ImageData:
+               max_memory=None, workers=None) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
     Parameters
@@ -49,6 +49,9 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     max_memory : int or None
         Largest volume, in bytes, the reader may allocate; checked against the sizes in the
         headers before any pixel is read. None: half of the machine's physical memory.
+    workers : int or None
+        Processes that decode compressed slices (None: every core this process may use; 1
+        decodes everything here). The volume does not depend on it.
 
     Returns
     -------
@@ -75,6 +78,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     if tilt not in _TILT_CHOICES:
         raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
     target_spacing = _check_spacing(spacing)
+    workers = worker_count(workers)
     found = list_series(path, progress=progress)
     info, choice = _choose(found, series, path)
     if not info.is_volume:
@@ -86,9 +90,14 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     _check_policies(stack, tilt, spacing, path)
     _check_memory(frames, stack, target_spacing, max_memory, path)
 
-    stored = read_stored_values(frames, progress=progress)
-    values, pixel_info = to_modality_values(stored, frames, first.modality)
-    del stored
+    one_pass = read_values_in_one_pass(frames, progress=progress)
+    if one_pass is not None:  # the common CT case: the same values, one pass over the volume
+        values, pixel_info, value_range = one_pass
+    else:
+        stored = read_stored_values(frames, progress=progress, workers=workers)
+        values, pixel_info = to_modality_values(stored, frames, first.modality)
+        del stored
+        value_range = None
     messages += pixel_info.pop("warnings")
     fill = CT_AIR_HU if first.modality == "CT" else float(values.min(initial=0))
 
@@ -103,6 +112,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
             )
         values = resample_along_normal(values, distances, targets)
         distances = targets
+        value_range = None
     slice_step = _slice_step(stack, distances, first, messages)
 
     origin = stack.origin.copy()
@@ -115,6 +125,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         )
         if not sheared:
             values, origin = _unshear(values, stack, distances, origin, fill)
+            value_range = None
     image = pv.ImageData(
         dimensions=(values.shape[2], values.shape[1], values.shape[0]),
         spacing=(stack.pixel_spacing[0], stack.pixel_spacing[1],
@@ -122,7 +133,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         origin=tuple(origin),
         direction_matrix=stack.direction_matrix(sheared),
     )
-    low, high = float(values.min()), float(values.max())
+    low, high = value_range or (float(values.min()), float(values.max()))
     if low == high:
         messages.append(f"every voxel has the value {low:g}")
     pixel_info["value_range"] = [low, high]
