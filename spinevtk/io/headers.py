@@ -8,6 +8,7 @@ uncompressed pixels can later be read straight into the volume without going thr
 from __future__ import annotations
 
 import os
+import stat
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,15 +137,20 @@ def find_files(path) -> list[str]:
             raise DicomError("the list of files is empty")
     found: list[str] = []
     for p in paths:
-        p = Path(p)
-        if p.is_dir():
-            found.extend(_walk(p))
-        elif p.is_file():
+        try:
+            mode = os.stat(p).st_mode  # one system call, where is_dir() and is_file() made two
+        except (FileNotFoundError, NotADirectoryError, ValueError):
+            mode = None
+        except OSError as exc:
+            raise DicomError(f"cannot be read ({exc.strerror or exc})", Path(p)) from None
+        if mode is not None and stat.S_ISDIR(mode):
+            found.extend(_walk(Path(p)))
+        elif mode is not None and stat.S_ISREG(mode):
             found.append(str(p))
-        elif not p.exists():
-            raise DicomError("no such file or folder", p)
+        elif mode is None:
+            raise DicomError("no such file or folder", Path(p))
         else:
-            raise DicomError("not a regular file or folder", p)
+            raise DicomError("not a regular file or folder", Path(p))
     return found
 
 
@@ -351,7 +357,7 @@ def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, p
     frames = []
     frame_bytes = common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
     for index in range(n_frames):
-        groups = (_seq_item(per_frame, index), shared)
+        groups = (_seq_item(per_frame, index), shared) if shared is not None or per_frame is not None else ()
         position = _group_attr(groups, "PlanePositionSequence", "ImagePositionPatient")
         orientation = _group_attr(groups, "PlaneOrientationSequence", "ImageOrientationPatient")
         spacing = _group_attr(groups, "PixelMeasuresSequence", "PixelSpacing")
@@ -377,7 +383,8 @@ def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, p
                 position=tuple(position) if position and len(position) == 3 else None,
                 orientation=tuple(orientation) if orientation and len(orientation) == 6 else None,
                 pixel_spacing=tuple(spacing) if spacing and len(spacing) == 2 else None,
-                geometry_error=_geometry_error(raw),
+                geometry_error=None if (position and len(position) == 3 and orientation and len(orientation) == 6
+                                        and spacing and len(spacing) == 2) else _geometry_error(raw),
                 has_rescale=has_rescale,
                 slope=slope if slope is not None else (top_slope or 1.0),
                 intercept=intercept if intercept is not None else (top_intercept or 0.0),
