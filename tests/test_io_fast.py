@@ -100,23 +100,44 @@ def test_one_pass_read_equals_read_then_rescale(tmp_path, small_phantom):
     np.testing.assert_array_equal(hu(sv.read_dicom(tmp_path, progress=False)), expected)
 
 
+@pytest.fixture
+def always_in_processes(monkeypatch):
+    """Small test slices decode in well under PARALLEL_DECODE_SECONDS: send them to workers anyway."""
+    monkeypatch.setattr(pixels, "PARALLEL_DECODE_SECONDS", 0.0)
+    calls = []
+    original = pixels._decode_in_processes
+    monkeypatch.setattr(pixels, "_decode_in_processes", lambda *a: calls.append(len(a[1])) or original(*a))
+    return calls
+
+
 @pytest.mark.parametrize("compression", ["rle", "jpeg2000"])
-def test_parallel_decoding_gives_the_same_volume(tmp_path, compression):
+def test_parallel_decoding_gives_the_same_volume(tmp_path, compression, always_in_processes):
     image, _ = sv.data.spine_phantom(shape=(12, 64, 64), seed=1, spacing=(1.5, 1.5, 3.0))
     write_dicom_series(image, tmp_path, compression=compression)
     here = sv.read_dicom(tmp_path, progress=False, workers=1)
     parallel = sv.read_dicom(tmp_path, progress=False, workers=2)
     np.testing.assert_array_equal(hu(here), hu(parallel))
     np.testing.assert_array_equal(hu(parallel), stored_range_hu(image))
+    assert always_in_processes == [11]  # one slice decoded here, to time the codec; 11 by the workers
 
 
-def test_a_broken_compressed_slice_is_named_from_a_worker(tmp_path):
+def test_a_cheap_codec_is_decoded_here(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(pixels, "_decode_in_processes", lambda *a: calls.append(a))
+    image, _ = sv.data.spine_phantom(shape=(12, 64, 64), seed=1, spacing=(1.5, 1.5, 3.0))
+    write_dicom_series(image, tmp_path, compression="rle")  # 64 x 64 RLE: well under 5 ms a slice
+    np.testing.assert_array_equal(hu(sv.read_dicom(tmp_path, progress=False, workers=2)), stored_range_hu(image))
+    assert calls == []
+
+
+def test_a_broken_compressed_slice_is_named_from_a_worker(tmp_path, always_in_processes):
     image, _ = sv.data.spine_phantom(shape=(8, 32, 32), seed=1, spacing=(1.5, 1.5, 3.0))
     files = write_dicom_series(image, tmp_path, compression="rle")
     data = files[5].read_bytes()
     files[5].write_bytes(data[:-200])  # the last RLE segment cut short
     with pytest.raises(sv.DicomError, match="IM0006.dcm"):
         sv.read_dicom(tmp_path, progress=False, workers=2)
+    assert always_in_processes == [7]
 
 
 def test_workers_must_be_a_positive_count(tmp_path, small_phantom):

@@ -4,6 +4,7 @@ Times are medians of interleaved runs in this one process (warm file cache); pea
 measured in a fresh process per reader, as the rise of the peak RSS over the RSS after imports.
 
     python benchmarks/bench_load.py [FOLDER] [--runs 7]
+    python benchmarks/bench_load.py FOLDER --workers 1,2     # compressed series: decoding on every core
 
 FOLDER defaults to ../shared/data/dicom/philips_exam/S2020 (140 x 512 x 512).
 """
@@ -168,6 +169,44 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
     return figures
 
 
+def measure_workers(folder, counts, runs: int = 5) -> dict:
+    """read_dicom with each ``workers`` count, interleaved runs: median wall and CPU seconds.
+
+    CPU seconds are this process's and its finished children's (the decoding workers), so that
+    a machine busy with other work shows as wall time well above CPU time / workers.
+    """
+    import os
+
+    import spinevtk as sv
+
+    files = series_files(folder)
+    timings: dict[int, list[tuple[float, float]]] = {n: [] for n in counts}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reference = np.array(sv.read_dicom(files, progress=False, tilt="shear", workers=1).active_scalars)
+        for _ in range(runs):
+            for n in counts:
+                before, started = os.times(), time.perf_counter()
+                image = sv.read_dicom(files, progress=False, tilt="shear", workers=n)
+                wall, after = time.perf_counter() - started, os.times()
+                cpu = sum(getattr(after, k) - getattr(before, k) for k in ("user", "system", "children_user",
+                                                                            "children_system"))
+                timings[n].append((wall, cpu))
+                if not np.array_equal(np.asarray(image.active_scalars), reference):
+                    raise AssertionError(f"workers={n} changed the volume")
+    return {"folder": str(folder), "files": len(files), "runs": runs,
+            "workers": {n: {"median_s": statistics.median(w for w, _ in t), "median_cpu_s": statistics.median(c for _, c in t)}
+                        for n, t in timings.items()}}
+
+
+def workers_table(figures: dict) -> str:
+    one = figures["workers"][min(figures["workers"])]["median_s"]
+    lines = [f"{'workers':>7s} {'median s':>9s} {'speed-up':>9s} {'CPU s':>7s}"]
+    for n, f in figures["workers"].items():
+        lines.append(f"{n:7d} {f['median_s']:9.3f} {one / f['median_s']:9.2f} {f['median_cpu_s']:7.3f}")
+    return "\n".join(lines)
+
+
 def table(figures: dict) -> str:
     lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'peak MB':>8s} "
              f"{'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
@@ -192,11 +231,22 @@ def main(argv=None) -> int:
     parser.add_argument("folder", nargs="?", default=str(DEFAULT))
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--json", help="also write the figures to this file")
+    parser.add_argument("--workers", help="only time read_dicom with these worker counts, e.g. 1,2 "
+                        "(decoding of compressed series on several cores)")
     args = parser.parse_args(argv)
     folder = Path(args.folder)
     if not folder.exists():
         print(f"bench_load: {folder} does not exist", file=sys.stderr)
         return 2
+    if args.workers:
+        counts = [int(v) for v in args.workers.split(",")]
+        figures = measure_workers(folder, counts, args.runs)
+        print(f"read_dicom by worker count: {folder} ({figures['files']} files), {args.runs} interleaved runs, "
+              f"{_cores()} cores")
+        print(workers_table(figures))
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=2))
+        return 0
     figures = measure(folder, args.runs)
     print(f"load benchmark: {folder} {tuple(figures['shape'])}, {args.runs} runs, "
           f"{platform.processor() or platform.machine()}, {_cores()} cores, Python {platform.python_version()}")

@@ -7,9 +7,11 @@ volume; everything else (compressed, big endian, odd bit depths) goes through py
 from __future__ import annotations
 
 import hashlib
+import mmap
 import multiprocessing
 import os
 import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -52,13 +54,24 @@ def read_stored_values(frames: list[Frame], progress=None, workers: int | None =
     dtype = _container_dtype(frames)
     native = [_is_native(f) and dtype.itemsize * 8 == f.bits_allocated for f in frames]
     parallel = [k for k, f in enumerate(frames) if not native[k] and f.n_frames_in_file == 1]
-    if worker_count(workers) < 2 or len(parallel) < MIN_PARALLEL_DECODES:
+    if worker_count(workers) < 2 or len(parallel) <= MIN_PARALLEL_DECODES or not _can_fork():
         parallel = []
-    stored = np.empty((len(frames), first.rows, first.columns), dtype=dtype)
+    shape = (len(frames), first.rows, first.columns)
+    # workers write their slices straight into memory shared with this process: nothing is copied back
+    stored = _shared_array(shape, dtype) if parallel else np.empty(shape, dtype=dtype)
     bar = _Bar(len(frames), progress)
     try:
-        if parallel:
-            _decode_in_processes(frames, parallel, stored, bar, worker_count(workers))
+        if parallel:  # one slice here first: a cheap codec (RLE, ~3 ms) is not worth the processes
+            k = parallel.pop(0)
+            started = time.perf_counter()
+            stored[k] = _decode_with_pydicom(frames[k], {})
+            _fix_high_bits(stored[k], frames[k])
+            bar.update(1)
+            if time.perf_counter() - started >= PARALLEL_DECODE_SECONDS:
+                _decode_in_processes(frames, parallel, stored, bar, worker_count(workers))
+            else:
+                parallel = []
+            parallel.append(k)
         in_parallel = set(parallel)
         decoded: dict[str, np.ndarray] = {}
         for k, frame in enumerate(frames):
@@ -124,7 +137,8 @@ def read_values_in_one_pass(frames: list[Frame], progress=None):
     return values, info, (float(lows.min()), float(highs.max()))
 
 
-MIN_PARALLEL_DECODES = 4  # compressed frames below this are decoded here: a worker costs ~20 ms to start
+MIN_PARALLEL_DECODES = 4  # compressed frames up to this are decoded here: a worker costs ~20 ms to start
+PARALLEL_DECODE_SECONDS = 0.005  # a slice that decodes faster than this (RLE) is not worth a process
 
 
 def worker_count(workers: int | None = None) -> int:
@@ -139,44 +153,56 @@ def worker_count(workers: int | None = None) -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _can_fork() -> bool:
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+
+
+def _shared_array(shape, dtype) -> np.ndarray:
+    """An array in anonymous shared memory: forked workers write into the parent's copy."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    return np.frombuffer(mmap.mmap(-1, max(nbytes, 1)), dtype=dtype, count=int(np.prod(shape))).reshape(shape)
+
+
+_SHARED: dict = {}  # what forked workers decode into: set before the pool starts, inherited by fork
+
+
 def _decode_in_processes(frames, indices, stored, bar, workers: int) -> None:
-    """Decode single-frame compressed files in forked worker processes, in frame order."""
-    if not hasattr(os, "fork") or "fork" not in multiprocessing.get_all_start_methods() or sys.platform == "darwin":
-        return _decode_here(frames, indices, stored, bar)
+    """Decode single-frame compressed files in forked worker processes, in frame order.
+
+    Each worker decodes a chunk of frames into ``stored`` (shared memory) and returns the text
+    of the first DicomError it met, if any; chunks are collected in frame order, so the error
+    raised is the first bad frame's, as when decoding here.
+    """
     size = max(1, min(16, -(-len(indices) // (workers * 4))))
     chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
-    context = multiprocessing.get_context("fork")
+    _SHARED.update(frames=frames, stored=stored)
     done = 0
     try:
-        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=context) as pool:
-            for part, results in zip(chunks, pool.map(_decode_chunk, [[frames[k] for k in part] for part in chunks])):
-                for k, (array, error) in zip(part, results):
-                    if error is not None:
-                        raise DicomError(error)
-                    stored[k] = array
-                    _fix_high_bits(stored[k], frames[k])
+        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=multiprocessing.get_context("fork")) as pool:
+            for part, error in zip(chunks, pool.map(_decode_chunk, chunks)):
+                if error is not None:
+                    raise DicomError(error)
                 bar.update(len(part))
                 done += len(part)
     except (BrokenProcessPool, OSError):  # a worker died (memory) or none could start: decode here
-        _decode_here(frames, indices[done:], stored, bar)
+        for k in indices[done:]:
+            stored[k] = _decode_with_pydicom(frames[k], {})
+            _fix_high_bits(stored[k], frames[k])
+            bar.update(1)
+    finally:
+        _SHARED.clear()
 
 
-def _decode_here(frames, indices, stored, bar) -> None:
+def _decode_chunk(indices: list[int]) -> str | None:
+    """In a worker: decode ``indices`` into the shared volume; the first DicomError's text, or None."""
+    frames, stored = _SHARED["frames"], _SHARED["stored"]
     for k in indices:
-        stored[k] = _decode_with_pydicom(frames[k], {})
-        _fix_high_bits(stored[k], frames[k])
-        bar.update(1)
-
-
-def _decode_chunk(chunk: list[Frame]) -> list[tuple]:
-    """In a worker: (array, None) per frame, or (None, the DicomError's text)."""
-    out = []
-    for frame in chunk:
         try:
-            out.append((_decode_with_pydicom(frame, {}), None))
+            stored[k] = _decode_with_pydicom(frames[k], {})
         except DicomError as exc:
-            out.append((None, str(exc)))
-    return out
+            return str(exc)
+        _fix_high_bits(stored[k], frames[k])
+    return None
 
 
 class _Bar:
