@@ -1,4 +1,4 @@
-"""Load benchmark: spinevtk.read_dicom beside SimpleITK, a plain pydicom loop and reading the bytes.
+"""Load benchmark: spinevtk.read_dicom beside SimpleITK and a plain pydicom loop, over the floor of reading the bytes.
 
 Times are medians of interleaved runs in this one process (warm file cache); peak memory is
 measured in a fresh process per reader, as the rise of the peak RSS over the RSS after imports.
@@ -112,7 +112,10 @@ def read_bytes(files):
 
 
 READERS = {"spinevtk.read_dicom": read_spinevtk, "SimpleITK ImageSeriesReader": read_simpleitk,
-           "plain pydicom loop": read_pydicom_loop, "read the files' bytes": read_bytes}
+           "plain pydicom loop": read_pydicom_loop}
+# not a reader (no volume to compare): the floor every reader's time is measured against
+FLOOR = "read the files' bytes"
+_TIMED = {**READERS, FLOOR: read_bytes}
 
 
 def high_water_mb() -> float:
@@ -132,7 +135,7 @@ def peak_memory(name: str, files) -> dict:
         "try:\n    import SimpleITK  # the same libraries loaded for every reader: a common baseline\n"
         "except ImportError:\n    pass\n"
         "base = b.high_water_mb()\n"
-        "v = b.READERS[%r](%r)\n"
+        "v = b._TIMED[%r](%r)\n"
         "peak = b.high_water_mb()\n"
         "print(json.dumps({'baseline_mb': base, 'peak_mb': peak, 'volume_mb': v.nbytes / 2**20}))"
     ) % (name, [str(f) for f in files])
@@ -145,9 +148,10 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
     readers = {name: READERS[name] for name in (readers or READERS) if _available(name)}
     files = series_files(folder)
     volumes = {name: np.array(reader(files)) for name, reader in readers.items()}  # warm-up, copies
-    times: dict[str, list[float]] = {name: [] for name in readers}
+    timed = {**readers, FLOOR: read_bytes}
+    times: dict[str, list[float]] = {name: [] for name in timed}
     for _ in range(runs):
-        for name, reader in readers.items():
+        for name, reader in timed.items():
             started = time.perf_counter()
             reader(files)
             times[name].append(time.perf_counter() - started)
@@ -166,6 +170,13 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
             "max_hu_difference": (int(np.abs(volumes[name].astype(np.int64) - reference).max())
                                   if volumes[name].shape == reference.shape else None),
         }
+    floor = statistics.median(times[FLOOR])
+    memory = peak_memory(FLOOR, files)
+    figures["floor"] = {"name": FLOOR, "median_s": floor, "ratio_to_reference": floor / peer_median, **memory,
+                        "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
+                        "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"]}
+    for f in figures["readers"].values():
+        f["ratio_to_floor"] = f["median_s"] / floor
     return figures
 
 
@@ -208,12 +219,15 @@ def workers_table(figures: dict) -> str:
 
 
 def table(figures: dict) -> str:
-    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'peak MB':>8s} "
-             f"{'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
-    for name, f in figures["readers"].items():
-        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {f['peak_mb']:8.0f} "
-                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} "
-                     f"{'-' if f['max_hu_difference'] is None else f['max_hu_difference']:>13}")
+    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'vs bytes':>9s} "
+             f"{'peak MB':>8s} {'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
+    rows = list(figures["readers"].items()) + ([(FLOOR, figures["floor"])] if "floor" in figures else [])
+    floor = figures.get("floor", {}).get("median_s")
+    for name, f in rows:
+        against = f"{f['median_s'] / floor:9.2f}" if floor else f"{'-':>9s}"
+        difference = f.get("max_hu_difference")
+        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {against} {f['peak_mb']:8.0f} "
+                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {'-' if difference is None else difference:>13}")
     return "\n".join(lines)
 
 

@@ -242,10 +242,9 @@ def _orientation_clusters(frames: list[Frame]) -> list[list[Frame]]:
 
 def _describe(frames: list[Frame]) -> list[SeriesInfo]:
     """SeriesInfo for one group, split further where frames share positions."""
-    notes = _uid_notes(frames)
     frames, dropped = _drop_frames_without_geometry(frames)
     frames, duplicates = _drop_exact_duplicates(frames)
-    notes += dropped + duplicates
+    notes = _uid_notes(frames) + dropped + duplicates  # UIDs of the images kept: a dropped copy is said once
     reason = _not_volume_reason(frames[0]) or _missing_geometry(frames)
     if reason is None:
         clash = _position_clash(frames)
