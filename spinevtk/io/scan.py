@@ -23,11 +23,12 @@ _SHORT_VRS = frozenset((b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FD", 
                         b"SH", b"SL", b"SS", b"ST", b"TM", b"UI", b"UL", b"US"))
 _VR_NAMES = {code: code.decode("ascii") for code in _LONG_VRS | _SHORT_VRS}
 _IMPLICIT_LE, _EXPLICIT_LE = "1.2.840.10008.1.2", "1.2.840.10008.1.2.1"
-_PIXEL_DATA = 0x7FE00010
-_FLOAT_PIXELS = (0x7FE00008, 0x7FE00009)
 _ITEM, _ITEM_END, _SEQUENCE_END = 0xFFFEE000, 0xFFFEE00D, 0xFFFEE0DD
 _UNDEFINED = 0xFFFFFFFF
 _U16, _U32, _TAG = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<HH")
+_EXPLICIT_HEAD, _IMPLICIT_HEAD = struct.Struct("<I2sH"), struct.Struct("<II")  # (tag, VR, length), (tag, length)
+_PIXEL_DATA_SWAPPED = 0x00107FE0
+_FLOAT_PIXELS_SWAPPED = (0x00087FE0, 0x00097FE0)
 _SIZES = {code: struct.calcsize(code) for code in "HhIifd"}
 _SINGLE = {code: struct.Struct("<" + code) for code in "HhIifd"}
 
@@ -88,6 +89,18 @@ def scan_header(fp, wanted: dict, vrs: dict, text_vrs, binary_vrs) -> ScannedHea
         return None
 
 
+_SWAPPED: dict[int, tuple[dict, dict]] = {}
+
+
+def _swapped(wanted: dict) -> dict:
+    """``wanted`` keyed by element << 16 | group (the tag as one little-endian number), made once."""
+    cached = _SWAPPED.get(id(wanted))
+    if cached is None or cached[0] is not wanted:
+        cached = (wanted, {(tag & 0xFFFF) << 16 | tag >> 16: keyword for tag, keyword in wanted.items()})
+        _SWAPPED[id(wanted)] = cached
+    return cached[1]
+
+
 class _Scanner:
     def __init__(self, fp, wanted, vrs, text_vrs, binary_vrs):
         self.fp = fp
@@ -115,46 +128,48 @@ class _Scanner:
         else:
             raise _Fallback  # big endian, deflate, unknown: pydicom knows what to do
         values: dict = {}
-        wanted = self.wanted
-        data = self.data
-        unpack_tag, unpack_u16, unpack_u32 = _TAG.unpack_from, _U16.unpack_from, _U32.unpack_from
+        # tags as one little-endian 32-bit number: element << 16 | group (one unpack per element)
+        wanted = _swapped(self.wanted)
+        data, end = self.data, len(self.data)
+        head = _IMPLICIT_HEAD.unpack_from if implicit else _EXPLICIT_HEAD.unpack_from
+        unpack_u32 = _U32.unpack_from
         while True:
-            if pos + 12 > len(data):  # a long VR's length ends at pos + 12; struct.error past the end
-                self.data += self.fp.read(_CHUNK + pos + 12 - len(data))
-                data = self.data
-                if pos + 8 > len(data):
+            if pos + 12 > end:  # a long VR's length ends at pos + 12; struct.error past the end
+                self.data += self.fp.read(_CHUNK + pos + 12 - end)
+                data, end = self.data, len(self.data)
+                if pos + 8 > end:
                     raise _Fallback
-            group, element = unpack_tag(data, pos)
-            tag = group << 16 | element
-            if tag == _PIXEL_DATA:
-                offset = self.pixel(pos, implicit, syntax)
-                size = self.fp.seek(0, 2)
-                return ScannedHeader(values, syntax, meta.get(0x00020002, ""), offset, size)
-            if tag in _FLOAT_PIXELS or group == 0xFFFE:
-                raise _Fallback
             if implicit:
-                vr, length, header = self.vrs.get(tag), unpack_u32(data, pos + 4)[0], 8
+                swapped, length = head(data, pos)
+                code, header = None, 8
             else:
-                code = data[pos + 4:pos + 6]
+                swapped, code, length = head(data, pos)
                 if code in _LONG_VRS:
                     length, header = unpack_u32(data, pos + 8)[0], 12
                 elif code in _SHORT_VRS:
-                    length, header = unpack_u16(data, pos + 6)[0], 8
+                    header = 8
                 else:
                     raise _Fallback  # not an explicit VR: the file is not what its meta says
-                vr = _VR_NAMES[code]
+            if swapped == _PIXEL_DATA_SWAPPED:
+                offset = self.pixel(pos, implicit, syntax)
+                size = self.fp.seek(0, 2)
+                return ScannedHeader(values, syntax, meta.get(0x00020002, ""), offset, size)
+            if swapped in _FLOAT_PIXELS_SWAPPED or swapped & 0xFFFF == 0xFFFE:
+                raise _Fallback
             start = pos + header
-            if tag in wanted:
+            if swapped in wanted:
+                tag = (swapped & 0xFFFF) << 16 | swapped >> 16
+                vr = self.vrs.get(tag) if implicit else _VR_NAMES[code]
                 if length == _UNDEFINED or vr == "SQ":
                     raise _Fallback  # functional groups, directory records: pydicom
                 pos = start + length
-                if pos > len(data):
+                if pos > end:
                     self.need(pos)
-                    data = self.data
-                values[wanted[tag]] = self.decode(vr, data[start:pos])
+                    data, end = self.data, len(self.data)
+                values[wanted[swapped]] = self.decode(vr, data[start:pos])
             elif length == _UNDEFINED:
-                pos = self.skip_undefined(start, implicit, vr, 0)
-                data = self.data
+                pos = self.skip_undefined(start, implicit, None if implicit else _VR_NAMES[code], 0)
+                data, end = self.data, len(self.data)
             else:
                 pos = start + length
 
