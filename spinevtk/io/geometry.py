@@ -260,7 +260,10 @@ def duplicate_groups(distances_sorted: np.ndarray) -> list[np.ndarray]:
     """Runs of sorted positions closer than :data:`DUPLICATE_TOLERANCE_MM`, as index arrays."""
     if len(distances_sorted) < 2:
         return []
-    breaks = np.flatnonzero(np.diff(distances_sorted) > DUPLICATE_TOLERANCE_MM) + 1
+    apart = np.diff(distances_sorted) > DUPLICATE_TOLERANCE_MM
+    if apart.all():  # the usual case: no two slices share a position (np.split would make n arrays)
+        return []
+    breaks = np.flatnonzero(apart) + 1
     return [run for run in np.split(np.arange(len(distances_sorted)), breaks) if len(run) > 1]
 
 
