@@ -145,3 +145,41 @@ def test_workers_must_be_a_positive_count(tmp_path, small_phantom):
     for bad in (0, -1, 1.5, True):
         with pytest.raises(sv.ParameterError, match="workers"):
             sv.read_dicom(tmp_path, progress=False, workers=bad)
+
+
+def test_a_damaged_length_never_makes_the_scanner_read_past_the_file(tmp_path, small_phantom, monkeypatch):
+    (path,) = write_dicom_series(small_phantom[0], tmp_path, drop_slices=range(1, 12))
+    ds = pydicom.dcmread(path)
+    ds.add_new(0x00090010, "LO", "SPINEVTK")
+    ds.add_new(0x00091001, "OB", b"ab")
+    ds.save_as(path)
+    data = bytearray(path.read_bytes())
+    at = data.find(b"\x09\x00\x01\x10OB\x00\x00")
+    data[at + 8:at + 12] = (0xFFFFFFF0).to_bytes(4, "little")  # 4 GiB claimed in a small file
+    path.write_bytes(bytes(data))
+    asked = []
+    real_open = open
+
+    class Watched:
+        def __init__(self, fp):
+            self._fp = fp
+
+        def read(self, n=-1):
+            asked.append(n)
+            return self._fp.read(n)
+
+        def __getattr__(self, name):
+            return getattr(self._fp, name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self._fp.close()
+
+    monkeypatch.setattr(headers, "open", lambda p, mode="r", *a, **k: Watched(real_open(p, mode, *a, **k)), raising=False)
+    assert headers._read_frames_fast(str(path)) is None  # handed to pydicom
+    assert max(asked) <= path.stat().st_size
+    monkeypatch.undo()
+    result = headers.read_frames(str(path))  # pydicom says what it makes of it; nothing raises
+    assert isinstance(result, (list, headers.SkippedFile))

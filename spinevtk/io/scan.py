@@ -12,6 +12,7 @@ caller reads the file with pydicom instead.
 
 from __future__ import annotations
 
+import os
 import struct
 
 __all__ = ["scan_header", "ScannedHeader"]
@@ -104,13 +105,16 @@ def _swapped(wanted: dict) -> dict:
 class _Scanner:
     def __init__(self, fp, wanted, vrs, text_vrs, binary_vrs):
         self.fp = fp
+        self.size = os.fstat(fp.fileno()).st_size
         self.data = fp.read(_CHUNK)
         self.wanted, self.vrs, self.text_vrs, self.binary_vrs = wanted, vrs, text_vrs, binary_vrs
 
     def need(self, end: int) -> None:
         """Make sure the buffer holds bytes up to ``end`` (else the file is too short)."""
+        if end > self.size:  # a damaged length: never ask for more bytes than the file has
+            raise _Fallback
         if end > len(self.data):
-            more = self.fp.read(max(end - len(self.data), _CHUNK))
+            more = self.fp.read(min(max(end - len(self.data), _CHUNK), self.size - len(self.data)))
             self.data += more
             if end > len(self.data):
                 raise _Fallback
@@ -135,7 +139,9 @@ class _Scanner:
         unpack_u32 = _U32.unpack_from
         while True:
             if pos + 12 > end:  # a long VR's length ends at pos + 12; struct.error past the end
-                self.data += self.fp.read(_CHUNK + pos + 12 - end)
+                if pos + 8 > self.size:
+                    raise _Fallback
+                self.data += self.fp.read(min(_CHUNK + pos + 12 - end, self.size - end))
                 data, end = self.data, len(self.data)
                 if pos + 8 > end:
                     raise _Fallback
@@ -152,8 +158,7 @@ class _Scanner:
                     raise _Fallback  # not an explicit VR: the file is not what its meta says
             if swapped == _PIXEL_DATA_SWAPPED:
                 offset = self.pixel(pos, implicit, syntax)
-                size = self.fp.seek(0, 2)
-                return ScannedHeader(values, syntax, meta.get(0x00020002, ""), offset, size)
+                return ScannedHeader(values, syntax, meta.get(0x00020002, ""), offset, self.size)
             if swapped in _FLOAT_PIXELS_SWAPPED or swapped & 0xFFFF == 0xFFFE:
                 raise _Fallback
             start = pos + header
