@@ -118,7 +118,7 @@ def test_parallel_decoding_gives_the_same_volume(tmp_path, compression, always_i
     parallel = sv.read_dicom(tmp_path, progress=False, workers=2)
     np.testing.assert_array_equal(hu(here), hu(parallel))
     np.testing.assert_array_equal(hu(parallel), stored_range_hu(image))
-    assert always_in_processes == [11]  # one slice decoded here, to time the codec; 11 by the workers
+    assert always_in_processes == [10]  # two slices decoded here, to time the codec; 10 by the workers
 
 
 def test_a_cheap_codec_is_decoded_here(tmp_path, monkeypatch):
@@ -137,7 +137,7 @@ def test_a_broken_compressed_slice_is_named_from_a_worker(tmp_path, always_in_pr
     files[5].write_bytes(data[:-200])  # the last RLE segment cut short
     with pytest.raises(sv.DicomError, match="IM0006.dcm"):
         sv.read_dicom(tmp_path, progress=False, workers=2)
-    assert always_in_processes == [7]
+    assert always_in_processes == [6]
 
 
 def test_workers_must_be_a_positive_count(tmp_path, small_phantom):

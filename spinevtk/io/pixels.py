@@ -61,17 +61,17 @@ def read_stored_values(frames: list[Frame], progress=None, workers: int | None =
     stored = _shared_array(shape, dtype) if parallel else np.empty(shape, dtype=dtype)
     bar = _Bar(len(frames), progress)
     try:
-        if parallel:  # one slice here first: a cheap codec (RLE, ~3 ms) is not worth the processes
-            k = parallel.pop(0)
-            started = time.perf_counter()
-            stored[k] = _decode_with_pydicom(frames[k], {})
-            _fix_high_bits(stored[k], frames[k])
-            bar.update(1)
+        if parallel:  # two slices here first, the second timed (the first loads the codec):
+            here = parallel[:2]  # a cheap codec (RLE, ~3 ms a slice) is not worth the processes
+            for k in here:
+                started = time.perf_counter()
+                stored[k] = _decode_with_pydicom(frames[k], {})
+                _fix_high_bits(stored[k], frames[k])
+                bar.update(1)
             if time.perf_counter() - started >= PARALLEL_DECODE_SECONDS:
-                _decode_in_processes(frames, parallel, stored, bar, worker_count(workers))
+                _decode_in_processes(frames, parallel[2:], stored, bar, worker_count(workers))
             else:
-                parallel = []
-            parallel.append(k)
+                parallel = here
         in_parallel = set(parallel)
         decoded: dict[str, np.ndarray] = {}
         for k, frame in enumerate(frames):
