@@ -205,9 +205,35 @@ def measure_workers(folder, counts, runs: int = 5) -> dict:
                 timings[n].append((wall, cpu))
                 if not np.array_equal(np.asarray(image.active_scalars), reference):
                     raise AssertionError(f"workers={n} changed the volume")
-    return {"folder": str(folder), "files": len(files), "runs": runs,
+    control = parallel_control(max(counts)) if max(counts) > 1 else None
+    return {"folder": str(folder), "files": len(files), "runs": runs, "control_speed_up": control,
             "workers": {n: {"median_s": statistics.median(w for w, _ in t), "median_cpu_s": statistics.median(c for _, c in t)}
                         for n, t in timings.items()}}
+
+
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def parallel_control(processes: int, n: int = 3_000_000) -> float:
+    """What the cores give right now: the speed-up of ``processes`` pure-Python CPU-bound tasks
+    run in as many forked processes against one after another (about ``processes`` on idle
+    cores; near 1 where other work holds them)."""
+    import multiprocessing
+
+    started = time.perf_counter()
+    for _ in range(processes):
+        _spin(n)
+    serial = time.perf_counter() - started
+    with multiprocessing.get_context("fork").Pool(processes) as pool:
+        pool.map(_spin, [1000] * processes)  # the workers exist before the clock starts
+        started = time.perf_counter()
+        pool.map(_spin, [n] * processes)
+        parallel = time.perf_counter() - started
+    return serial / parallel
 
 
 def workers_table(figures: dict) -> str:
@@ -215,6 +241,9 @@ def workers_table(figures: dict) -> str:
     lines = [f"{'workers':>7s} {'median s':>9s} {'speed-up':>9s} {'CPU s':>7s}"]
     for n, f in figures["workers"].items():
         lines.append(f"{n:7d} {f['median_s']:9.3f} {one / f['median_s']:9.2f} {f['median_cpu_s']:7.3f}")
+    if figures.get("control_speed_up"):
+        lines.append(f"control: {max(figures['workers'])} CPU-bound Python tasks in as many processes ran "
+                     f"{figures['control_speed_up']:.2f} times as fast as one after another (what the cores give now)")
     return "\n".join(lines)
 
 
