@@ -34,11 +34,12 @@ def written(tmp_path_factory):
     root = tmp_path_factory.mktemp("variants")
     files = {name: write_dicom_series(image, root / name, **kwargs) for name, kwargs in VARIANTS.items()}
     implicit = []
-    for path in files["plain"]:  # implicit VR little endian copies
-        ds = pydicom.dcmread(path)
-        ds.file_meta.TransferSyntaxUID = pydicom.uid.ImplicitVRLittleEndian
-        ds.save_as(root / f"implicit_{path.name}", enforce_file_format=True)
-        implicit.append(root / f"implicit_{path.name}")
+    for name in ("plain", "signed-padded"):  # implicit VR little endian copies (padding: "US or SS")
+        for path in files[name]:
+            ds = pydicom.dcmread(path)
+            ds.file_meta.TransferSyntaxUID = pydicom.uid.ImplicitVRLittleEndian
+            ds.save_as(root / f"implicit_{name}_{path.name}", enforce_file_format=True)
+            implicit.append(root / f"implicit_{name}_{path.name}")
     files["implicit"] = implicit
     return root, files
 
