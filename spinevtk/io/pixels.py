@@ -124,11 +124,14 @@ def read_values_in_one_pass(frames: list[Frame], progress=None):
         for k, frame in enumerate(frames):
             target = values[k]
             _read_native(frame, target)
-            _fix_high_bits(target, frame)
+            low, high = int(target.min()), int(target.max())
+            if not _within_bits_stored(frame, low, high):  # stray high bits: mask or sign-extend
+                _fix_high_bits(target, frame)
+                low, high = int(target.min()), int(target.max())
             intercept = int(intercepts[k])
-            if intercept:
+            if intercept:  # no wrap-around: the bounds above keep every sum inside int16
                 np.add(target, np.int16(intercept), out=target, casting="unsafe")
-            lows[k], highs[k] = target.min(), target.max()
+            lows[k], highs[k] = low + intercept, high + intercept
             bar.update(1)
     finally:
         bar.close()
@@ -413,6 +416,18 @@ def _decode_failure(syntax: UID, exc: Exception) -> str:
             f"(install pylibjpeg, pylibjpeg-libjpeg and pylibjpeg-openjpeg); pydicom said: {text}"
         )
     return f"cannot decode {name} pixel data ({type(exc).__name__}: {text})"
+
+
+def _within_bits_stored(frame: Frame, low: int, high: int) -> bool:
+    """Whether values from ``low`` to ``high`` already are what BitsStored allows, so that
+    :func:`_fix_high_bits` would leave every one of them as it is."""
+    unused = frame.bits_allocated - frame.bits_stored
+    if unused <= 0 or frame.float_bits:
+        return True
+    if frame.pixel_representation == 1:
+        half = 1 << (frame.bits_stored - 1)
+        return -half <= low and high < half
+    return 0 <= low and high < 1 << frame.bits_stored
 
 
 def _fix_high_bits(values: np.ndarray, frame: Frame) -> None:
