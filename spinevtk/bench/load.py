@@ -1,9 +1,10 @@
-"""Load benchmark: spinevtk.read_dicom beside SimpleITK and a plain pydicom loop.
+"""Load benchmark: spinevtk.read_dicom beside SimpleITK and a plain pydicom loop, over the floor of reading the bytes.
 
 Times are medians of interleaved runs in this one process (warm file cache); peak memory is
 measured in a fresh process per reader, as the rise of the peak RSS over the RSS after imports.
 
     python benchmarks/bench_load.py [FOLDER] [--runs 7]
+    python benchmarks/bench_load.py FOLDER --workers 1,2     # compressed series: decoding on every core
 
 FOLDER defaults to ../shared/data/dicom/philips_exam/S2020 (140 x 512 x 512).
 """
@@ -97,8 +98,24 @@ def read_pydicom_loop(files):
     return np.stack([hu for _, hu in slices])
 
 
+def read_bytes(files):
+    """The floor: every file's bytes read into one buffer, nothing parsed."""
+    from pathlib import Path as _Path
+
+    sizes = [_Path(p).stat().st_size for p in files]
+    buffer = np.empty(sum(sizes), dtype=np.uint8)
+    offset = 0
+    for path, size in zip(files, sizes):
+        with open(path, "rb") as fp:
+            offset += fp.readinto(memoryview(buffer)[offset:offset + size])
+    return buffer
+
+
 READERS = {"spinevtk.read_dicom": read_spinevtk, "SimpleITK ImageSeriesReader": read_simpleitk,
            "plain pydicom loop": read_pydicom_loop}
+# not a reader (no volume to compare): the floor every reader's time is measured against
+FLOOR = "read the files' bytes"
+_TIMED = {**READERS, FLOOR: read_bytes}
 
 
 def high_water_mb() -> float:
@@ -118,7 +135,7 @@ def peak_memory(name: str, files) -> dict:
         "try:\n    import SimpleITK  # the same libraries loaded for every reader: a common baseline\n"
         "except ImportError:\n    pass\n"
         "base = b.high_water_mb()\n"
-        "v = b.READERS[%r](%r)\n"
+        "v = b._TIMED[%r](%r)\n"
         "peak = b.high_water_mb()\n"
         "print(json.dumps({'baseline_mb': base, 'peak_mb': peak, 'volume_mb': v.nbytes / 2**20}))"
     ) % (name, [str(f) for f in files])
@@ -131,9 +148,10 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
     readers = {name: READERS[name] for name in (readers or READERS) if _available(name)}
     files = series_files(folder)
     volumes = {name: np.array(reader(files)) for name, reader in readers.items()}  # warm-up, copies
-    times: dict[str, list[float]] = {name: [] for name in readers}
+    timed = {**readers, FLOOR: read_bytes}
+    times: dict[str, list[float]] = {name: [] for name in timed}
     for _ in range(runs):
-        for name, reader in readers.items():
+        for name, reader in timed.items():
             started = time.perf_counter()
             reader(files)
             times[name].append(time.perf_counter() - started)
@@ -152,16 +170,93 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
             "max_hu_difference": (int(np.abs(volumes[name].astype(np.int64) - reference).max())
                                   if volumes[name].shape == reference.shape else None),
         }
+    floor = statistics.median(times[FLOOR])
+    memory = peak_memory(FLOOR, files)
+    figures["floor"] = {"name": FLOOR, "median_s": floor, "ratio_to_reference": floor / peer_median, **memory,
+                        "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
+                        "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"]}
+    for f in figures["readers"].values():
+        f["ratio_to_floor"] = f["median_s"] / floor
     return figures
 
 
+def measure_workers(folder, counts, runs: int = 5) -> dict:
+    """read_dicom with each ``workers`` count, interleaved runs: median wall and CPU seconds.
+
+    CPU seconds are this process's and its finished children's (the decoding workers), so that
+    a machine busy with other work shows as wall time well above CPU time / workers.
+    """
+    import os
+
+    import spinevtk as sv
+
+    files = series_files(folder)
+    timings: dict[int, list[tuple[float, float]]] = {n: [] for n in counts}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reference = np.array(sv.read_dicom(files, progress=False, tilt="shear", workers=1).active_scalars)
+        for _ in range(runs):
+            for n in counts:
+                before, started = os.times(), time.perf_counter()
+                image = sv.read_dicom(files, progress=False, tilt="shear", workers=n)
+                wall, after = time.perf_counter() - started, os.times()
+                cpu = sum(getattr(after, k) - getattr(before, k) for k in ("user", "system", "children_user",
+                                                                            "children_system"))
+                timings[n].append((wall, cpu))
+                if not np.array_equal(np.asarray(image.active_scalars), reference):
+                    raise AssertionError(f"workers={n} changed the volume")
+    control = parallel_control(max(counts)) if max(counts) > 1 else None
+    return {"folder": str(folder), "files": len(files), "runs": runs, "control_speed_up": control,
+            "workers": {n: {"median_s": statistics.median(w for w, _ in t), "median_cpu_s": statistics.median(c for _, c in t)}
+                        for n, t in timings.items()}}
+
+
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def parallel_control(processes: int, n: int = 3_000_000) -> float:
+    """What the cores give right now: the speed-up of ``processes`` pure-Python CPU-bound tasks
+    run in as many forked processes against one after another (about ``processes`` on idle
+    cores; near 1 where other work holds them)."""
+    import multiprocessing
+
+    started = time.perf_counter()
+    for _ in range(processes):
+        _spin(n)
+    serial = time.perf_counter() - started
+    with multiprocessing.get_context("fork").Pool(processes) as pool:
+        pool.map(_spin, [1000] * processes)  # the workers exist before the clock starts
+        started = time.perf_counter()
+        pool.map(_spin, [n] * processes)
+        parallel = time.perf_counter() - started
+    return serial / parallel
+
+
+def workers_table(figures: dict) -> str:
+    one = figures["workers"][min(figures["workers"])]["median_s"]
+    lines = [f"{'workers':>7s} {'median s':>9s} {'speed-up':>9s} {'CPU s':>7s}"]
+    for n, f in figures["workers"].items():
+        lines.append(f"{n:7d} {f['median_s']:9.3f} {one / f['median_s']:9.2f} {f['median_cpu_s']:7.3f}")
+    if figures.get("control_speed_up"):
+        lines.append(f"control: {max(figures['workers'])} CPU-bound Python tasks in as many processes ran "
+                     f"{figures['control_speed_up']:.2f} times as fast as one after another (what the cores give now)")
+    return "\n".join(lines)
+
+
 def table(figures: dict) -> str:
-    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'peak MB':>8s} "
-             f"{'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
-    for name, f in figures["readers"].items():
-        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {f['peak_mb']:8.0f} "
-                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} "
-                     f"{'-' if f['max_hu_difference'] is None else f['max_hu_difference']:>13}")
+    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'vs bytes':>9s} "
+             f"{'peak MB':>8s} {'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
+    rows = list(figures["readers"].items()) + ([(FLOOR, figures["floor"])] if "floor" in figures else [])
+    floor = figures.get("floor", {}).get("median_s")
+    for name, f in rows:
+        against = f"{f['median_s'] / floor:9.2f}" if floor else f"{'-':>9s}"
+        difference = f.get("max_hu_difference")
+        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {against} {f['peak_mb']:8.0f} "
+                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {'-' if difference is None else difference:>13}")
     return "\n".join(lines)
 
 
@@ -179,11 +274,22 @@ def main(argv=None) -> int:
     parser.add_argument("folder", nargs="?", default=str(DEFAULT))
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--json", help="also write the figures to this file")
+    parser.add_argument("--workers", help="only time read_dicom with these worker counts, e.g. 1,2 "
+                        "(decoding of compressed series on several cores)")
     args = parser.parse_args(argv)
     folder = Path(args.folder)
     if not folder.exists():
         print(f"bench_load: {folder} does not exist", file=sys.stderr)
         return 2
+    if args.workers:
+        counts = [int(v) for v in args.workers.split(",")]
+        figures = measure_workers(folder, counts, args.runs)
+        print(f"read_dicom by worker count: {folder} ({figures['files']} files), {args.runs} interleaved runs, "
+              f"{_cores()} cores")
+        print(workers_table(figures))
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=2))
+        return 0
     figures = measure(folder, args.runs)
     print(f"load benchmark: {folder} {tuple(figures['shape'])}, {args.runs} runs, "
           f"{platform.processor() or platform.machine()}, {_cores()} cores, Python {platform.python_version()}")

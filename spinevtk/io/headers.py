@@ -8,6 +8,7 @@ uncompressed pixels can later be read straight into the volume without going thr
 from __future__ import annotations
 
 import os
+import stat
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +17,8 @@ import pydicom
 from pydicom.datadict import dictionary_VR
 from pydicom.dataelem import RawDataElement
 from pydicom.tag import Tag
+
+from .scan import scan_header
 
 __all__ = ["Frame", "find_files", "read_frames", "SkippedFile"]
 
@@ -40,6 +43,8 @@ _KEYWORDS = (
         "DirectoryRecordSequence", "FloatPixelData", "DoubleFloatPixelData",
 )
 _KEYWORD_TAGS = {keyword: int(Tag(keyword)) for keyword in _KEYWORDS}
+_WANTED = {tag: keyword for keyword, tag in _KEYWORD_TAGS.items()}
+_WANTED_VRS: dict[int, str] = {}
 _TAGS = list(_KEYWORD_TAGS.values())
 _TEXT_VRS = {"AE", "AS", "CS", "DA", "DS", "DT", "IS", "LO", "LT", "PN", "SH", "ST", "TM", "UC", "UI", "UR", "UT"}
 _BINARY_VRS = {"US": "H", "SS": "h", "UL": "I", "SL": "i", "FL": "f", "FD": "d"}
@@ -98,6 +103,8 @@ class Frame:
     spacing_between_slices: float | None = None
     gantry_tilt: float | None = None
     window: tuple[float, float] | None = None  # (centre, width) in HU
+    has_rescale: bool = True  # False when neither RescaleSlope nor RescaleIntercept was in the header
+    geometry_error: str | None = None  # a geometry attribute present but not numbers (damage, never guessed)
     extra: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -130,15 +137,20 @@ def find_files(path) -> list[str]:
             raise DicomError("the list of files is empty")
     found: list[str] = []
     for p in paths:
-        p = Path(p)
-        if p.is_dir():
-            found.extend(_walk(p))
-        elif p.is_file():
+        try:
+            mode = os.stat(p).st_mode  # one system call, where is_dir() and is_file() made two
+        except (FileNotFoundError, NotADirectoryError, ValueError):
+            mode = None
+        except OSError as exc:
+            raise DicomError(f"cannot be read ({exc.strerror or exc})", Path(p)) from None
+        if mode is not None and stat.S_ISDIR(mode):
+            found.extend(_walk(Path(p)))
+        elif mode is not None and stat.S_ISREG(mode):
             found.append(str(p))
-        elif not p.exists():
-            raise DicomError("no such file or folder", p)
+        elif mode is None:
+            raise DicomError("no such file or folder", Path(p))
         else:
-            raise DicomError("not a regular file or folder", p)
+            raise DicomError("not a regular file or folder", Path(p))
     return found
 
 
@@ -175,7 +187,33 @@ def sniff(path: str) -> tuple[bool, bool]:
 
 
 def read_frames(path: str) -> list[Frame] | SkippedFile:
-    """Parse one file's header into :class:`Frame` records, or say why it was skipped."""
+    """Parse one file's header into :class:`Frame` records, or say why it was skipped.
+
+    Common files are scanned straight from their bytes (:mod:`spinevtk.io.scan`); pydicom reads
+    every other one. Both give the same records.
+    """
+    frames = _read_frames_fast(path)
+    if frames is not None:
+        return frames
+    return _read_frames_pydicom(path)
+
+
+def _read_frames_fast(path: str) -> list[Frame] | SkippedFile | None:
+    try:
+        with open(path, "rb") as fp:
+            header = scan_header(fp, _WANTED, _wanted_vrs(), _TEXT_VRS, _BINARY_VRS)
+    except OSError:  # said by the pydicom path, which opens the file again
+        return None
+    if header is None or header.media_sop_class == DICOMDIR_SOP_CLASS:
+        return None
+    try:
+        return _frames_from_values(path, header.transfer_syntax, header, None, None, header.pixel_offset, 0,
+                                   header.size)
+    except Exception:  # whatever surprised the scan: pydicom's path says it properly
+        return None
+
+
+def _read_frames_pydicom(path: str) -> list[Frame] | SkippedFile:
     try:
         is_dicom, force = sniff(path)
     except OSError as exc:
@@ -266,10 +304,17 @@ def _syntax(ds) -> str:
 
 
 def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: int) -> list[Frame] | SkippedFile:
-    syntax = _syntax(ds)
-    h = _HeaderValues(ds)
+    return _frames_from_values(
+        path, _syntax(ds), _HeaderValues(ds), ds.get("SharedFunctionalGroupsSequence"),
+        ds.get("PerFrameFunctionalGroupsSequence"), pixel_offset, float_bits, os.path.getsize(path),
+    )
+
+
+def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, pixel_offset: int | None,
+                        float_bits: int, size: int) -> list[Frame] | SkippedFile:
+    """Frame records from header values ``h`` (``.get(keyword)``, ``.text(keyword)``) and the
+    functional-group sequences (None for classic files)."""
     n_frames = _int(h.get("NumberOfFrames")) or 1
-    size = os.path.getsize(path)
     if not 1 <= n_frames <= size:  # every frame takes at least one byte
         return SkippedFile(path, f"NumberOfFrames {n_frames} is impossible in a file of {size} bytes")
     common = dict(
@@ -308,15 +353,14 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
             "PatientName": h.text("PatientName"),
         },
     )
-    shared = _seq_item(ds.get("SharedFunctionalGroupsSequence"), 0)
-    per_frame = ds.get("PerFrameFunctionalGroupsSequence")
+    shared = _seq_item(shared_sequence, 0)
     frames = []
     frame_bytes = common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
     for index in range(n_frames):
-        groups = (_seq_item(per_frame, index), shared)
-        position = _vector(_group_attr(groups, "PlanePositionSequence", "ImagePositionPatient"))
-        orientation = _vector(_group_attr(groups, "PlaneOrientationSequence", "ImageOrientationPatient"))
-        spacing = _vector(_group_attr(groups, "PixelMeasuresSequence", "PixelSpacing"))
+        groups = (_seq_item(per_frame, index), shared) if shared is not None or per_frame is not None else ()
+        position = _group_attr(groups, "PlanePositionSequence", "ImagePositionPatient")
+        orientation = _group_attr(groups, "PlaneOrientationSequence", "ImageOrientationPatient")
+        spacing = _group_attr(groups, "PixelMeasuresSequence", "PixelSpacing")
         thickness = _float(_group_attr(groups, "PixelMeasuresSequence", "SliceThickness"))
         between = _float(_group_attr(groups, "PixelMeasuresSequence", "SpacingBetweenSlices"))
         slope = _float(_group_attr(groups, "PixelValueTransformationSequence", "RescaleSlope"))
@@ -324,18 +368,26 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
         centre = _float(_first(_group_attr(groups, "FrameVOILUTSequence", "WindowCenter")))
         width = _float(_first(_group_attr(groups, "FrameVOILUTSequence", "WindowWidth")))
         temporal = _int(_group_attr(groups, "FrameContentSequence", "TemporalPositionIndex"))
-        if n_frames == 1 or per_frame is None:
-            position = position or _vector(h.get("ImagePositionPatient"))
-            orientation = orientation or _vector(h.get("ImageOrientationPatient"))
-        spacing = spacing or _vector(h.get("PixelSpacing"))
+        top = n_frames == 1 or per_frame is None
+        raw = {
+            "ImagePositionPatient": _or_top(position, h, "ImagePositionPatient", top),
+            "ImageOrientationPatient": _or_top(orientation, h, "ImageOrientationPatient", top),
+            "PixelSpacing": _or_top(spacing, h, "PixelSpacing", True),
+        }
+        position, orientation, spacing = (_vector(v) for v in raw.values())
+        top_slope, top_intercept = _float(h.get("RescaleSlope")), _float(h.get("RescaleIntercept"))
+        has_rescale = any(v is not None for v in (slope, intercept, top_slope, top_intercept))
         frames.append(
             Frame(
                 frame_index=index,
                 position=tuple(position) if position and len(position) == 3 else None,
                 orientation=tuple(orientation) if orientation and len(orientation) == 6 else None,
                 pixel_spacing=tuple(spacing) if spacing and len(spacing) == 2 else None,
-                slope=slope if slope is not None else (_float(h.get("RescaleSlope")) or 1.0),
-                intercept=intercept if intercept is not None else (_float(h.get("RescaleIntercept")) or 0.0),
+                geometry_error=None if (position and len(position) == 3 and orientation and len(orientation) == 6
+                                        and spacing and len(spacing) == 2) else _geometry_error(raw),
+                has_rescale=has_rescale,
+                slope=slope if slope is not None else (top_slope or 1.0),
+                intercept=intercept if intercept is not None else (top_intercept or 0.0),
                 pixel_offset=None if pixel_offset is None else pixel_offset + index * frame_bytes,
                 slice_thickness=thickness if thickness is not None else _float(h.get("SliceThickness")),
                 spacing_between_slices=between if between is not None else _float(h.get("SpacingBetweenSlices")),
@@ -344,6 +396,30 @@ def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: in
             )
         )
     return frames
+
+
+def _or_top(value, h, keyword, use_top: bool):
+    """A valid functional-group value, else the top-level attribute (when ``use_top``) if it is
+    there, else the group's value as it is (absent, or present but not numbers)."""
+    if _vector(value):
+        return value
+    fallback = h.get(keyword) if use_top else None
+    return fallback if _multi(fallback) else value
+
+
+_GEOMETRY_SIZES = {"ImagePositionPatient": 3, "ImageOrientationPatient": 6, "PixelSpacing": 2}
+
+
+def _geometry_error(raw: dict) -> str | None:
+    """Which geometry attribute is present but not the right count of numbers (None: each is
+    either absent or valid)."""
+    for keyword, value in raw.items():
+        if not _multi(value):
+            continue
+        numbers = _vector(value)
+        if numbers is None or len(numbers) != _GEOMETRY_SIZES[keyword]:
+            return f"{keyword} {value!r} is not {_GEOMETRY_SIZES[keyword]} numbers"
+    return None
 
 
 def _window(centre, width, h):
@@ -394,6 +470,13 @@ class _HeaderValues:
         return "\\".join(str(v) for v in value) if isinstance(value, (list, tuple)) else str(value)
 
 
+def _wanted_vrs() -> dict[int, str]:
+    """The dictionary VR of every wanted tag (what an implicit VR file's values are)."""
+    if not _WANTED_VRS:
+        _WANTED_VRS.update({tag: _dictionary_vr(tag) for tag in _WANTED})
+    return _WANTED_VRS
+
+
 def _dictionary_vr(tag: int) -> str:
     try:
         return dictionary_VR(tag).split(" ")[0]
@@ -433,7 +516,8 @@ def _first(value):
 
 
 def _float(value) -> float | None:
-    value = _first(value) if not isinstance(value, (int, float)) else value
+    if value.__class__ is not str and not isinstance(value, (int, float)):  # a str is its own first value
+        value = _first(value)
     if value is None or value == "":
         return None
     try:

@@ -6,26 +6,41 @@ volume; everything else (compressed, big endian, odd bit depths) goes through py
 
 from __future__ import annotations
 
+import hashlib
+import mmap
+import multiprocessing
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
 import numpy as np
 import pydicom
 from pydicom.uid import UID
 
-from .._progress import progress_bar
-from ..errors import DicomError
+from .._progress import show_progress
+from ..errors import DicomError, ParameterError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
 
-__all__ = ["read_stored_values", "to_modality_values", "CT_AIR_HU"]
+__all__ = ["read_stored_values", "read_values_in_one_pass", "to_modality_values", "frame_digest", "worker_count",
+           "CT_AIR_HU"]
 
 CT_AIR_HU = -1024  # what scanners write for air; padding and regions outside the scan become this
 _CHUNK_SLICES = 16  # slices converted at a time, to keep temporaries small
 
 
-def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
+def read_stored_values(frames: list[Frame], progress=None, workers: int | None = None) -> np.ndarray:
     """Stored pixel values of ``frames`` (in this order) as an array of shape (n, rows, columns).
 
     Unsigned 16-bit data with at most 15 stored bits comes back as int16 (the same numbers), so
     that rescaling can happen in place. Bits above BitsStored are masked (unsigned) or the value
     is sign-extended (signed), as the standard says.
+
+    Uncompressed frames are read with one ``readinto`` each, here (threads did not pay: the copy
+    from the page cache is bound by memory, not by a core). Compressed single-frame files are
+    decoded by ``workers`` forked processes (None: every core this process may use; the decoders
+    hold the GIL, so threads would not help). The result does not depend on ``workers``.
 
     Raises
     ------
@@ -37,16 +52,199 @@ def read_stored_values(frames: list[Frame], progress=None) -> np.ndarray:
     if len(formats) > 1:
         raise DicomError(f"frames disagree on the pixel format (bits, sign, float, size): {sorted(formats)}", first.path)
     dtype = _container_dtype(frames)
-    stored = np.empty((len(frames), first.rows, first.columns), dtype=dtype)
-    decoded: dict[str, np.ndarray] = {}
-    for k, frame in enumerate(progress_bar(frames, "reading pixels", progress)):
-        target = stored[k]
-        if _is_native(frame) and dtype.itemsize * 8 == frame.bits_allocated:
-            _read_native(frame, target)
-        else:
-            target[...] = _decode_with_pydicom(frame, decoded)
-        _fix_high_bits(target, frame)
+    native = [_is_native(f) and dtype.itemsize * 8 == f.bits_allocated for f in frames]
+    parallel = [k for k, f in enumerate(frames) if not native[k] and f.n_frames_in_file == 1]
+    if worker_count(workers) < 2 or len(parallel) <= MIN_PARALLEL_DECODES or not _can_fork():
+        parallel = []
+    shape = (len(frames), first.rows, first.columns)
+    # workers write their slices straight into memory shared with this process: nothing is copied back
+    stored = _shared_array(shape, dtype) if parallel else np.empty(shape, dtype=dtype)
+    bar = _Bar(len(frames), progress)
+    try:
+        if parallel:  # two slices here first, the second timed (the first loads the codec):
+            here = parallel[:2]  # a cheap codec (RLE, ~3 ms a slice) is not worth the processes
+            for k in here:
+                started = time.perf_counter()
+                stored[k] = _decode_with_pydicom(frames[k], {})
+                _fix_high_bits(stored[k], frames[k])
+                bar.update(1)
+            if time.perf_counter() - started >= PARALLEL_DECODE_SECONDS:
+                _decode_in_processes(frames, parallel[2:], stored, bar, worker_count(workers))
+            else:
+                parallel = here
+        in_parallel = set(parallel)
+        decoded: dict[str, np.ndarray] = {}
+        for k, frame in enumerate(frames):
+            if k in in_parallel:
+                continue
+            target = stored[k]
+            if native[k]:
+                _read_native(frame, target)
+            else:
+                target[...] = _decode_with_pydicom(frame, decoded)
+            _fix_high_bits(target, frame)
+            bar.update(1)
+    finally:
+        bar.close()
     return stored
+
+
+def read_values_in_one_pass(frames: list[Frame], progress=None):
+    """Read, mask and rescale uncompressed int16 slices one at a time, and measure their range.
+
+    The common CT case (native pixels in an int16 container, slope 1, integral intercepts that
+    keep every value BitsStored allows inside int16, no padding) makes the same values as
+    :func:`read_stored_values` then :func:`to_modality_values`, with each slice handled while it
+    is in the cache instead of three more passes over the volume.
+
+    Returns
+    -------
+    (values, info, (low, high)) or None
+        None when the frames are not that case (the caller takes the two-step path).
+    """
+    first = frames[0]
+    if first.float_bits or first.padding_value is not None or first.samples_per_pixel != 1:
+        return None
+    formats = {(f.bits_allocated, f.pixel_representation, f.float_bits, f.rows, f.columns) for f in frames}
+    if len(formats) > 1 or _container_dtype(frames) != np.int16 or first.bits_allocated != 16:
+        return None
+    if not all(_is_native(f) for f in frames) or (first.modality == "CT" and not any(f.has_rescale for f in frames)):
+        return None
+    slopes = np.array([f.slope for f in frames], dtype=np.float64)
+    intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
+    if not (np.all(slopes == 1) and np.all(np.isfinite(intercepts)) and np.all(intercepts == np.round(intercepts))):
+        return None
+    low_stored, high_stored = _stored_bounds(None, frames)
+    if intercepts.min() + low_stored < -32768 or intercepts.max() + high_stored > 32767:
+        return None
+    values = np.empty((len(frames), first.rows, first.columns), dtype=np.int16)
+    lows, highs = np.empty(len(frames)), np.empty(len(frames))
+    bar = _Bar(len(frames), progress)
+    try:
+        for k, frame in enumerate(frames):
+            target = values[k]
+            _read_native(frame, target)
+            low, high = int(target.min()), int(target.max())
+            if not _within_bits_stored(frame, low, high):  # stray high bits: mask or sign-extend
+                _fix_high_bits(target, frame)
+                low, high = int(target.min()), int(target.max())
+            intercept = int(intercepts[k])
+            if intercept:  # no wrap-around: the bounds above keep every sum inside int16
+                np.add(target, np.int16(intercept), out=target, casting="unsafe")
+            lows[k], highs[k] = low + intercept, high + intercept
+            bar.update(1)
+    finally:
+        bar.close()
+    uniform = np.all(intercepts == intercepts[0])
+    info = {"warnings": [], "rescale": {"slope": 1.0, "intercept": float(intercepts[0])} if uniform else "per frame"}
+    return values, info, (float(lows.min()), float(highs.max()))
+
+
+MIN_PARALLEL_DECODES = 4  # compressed frames up to this are decoded here: a worker costs ~20 ms to start
+PARALLEL_DECODE_SECONDS = 0.005  # a slice that decodes faster than this (RLE) is not worth a process
+
+
+def worker_count(workers: int | None = None) -> int:
+    """Threads or processes to use: ``workers``, or every core this process may run on."""
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise ParameterError(f"workers must be a positive number of processes, got {workers!r}")
+        return int(workers)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _can_fork() -> bool:
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+
+
+def _shared_array(shape, dtype) -> np.ndarray:
+    """An array in anonymous shared memory: forked workers write into the parent's copy."""
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    return np.frombuffer(mmap.mmap(-1, max(nbytes, 1)), dtype=dtype, count=int(np.prod(shape))).reshape(shape)
+
+
+_SHARED: dict = {}  # what forked workers decode into: set before the pool starts, inherited by fork
+
+
+def _decode_in_processes(frames, indices, stored, bar, workers: int) -> None:
+    """Decode single-frame compressed files in forked worker processes, in frame order.
+
+    Each worker decodes a chunk of frames into ``stored`` (shared memory) and returns the text
+    of the first DicomError it met, if any; chunks are collected in frame order, so the error
+    raised is the first bad frame's, as when decoding here.
+    """
+    size = max(1, min(16, -(-len(indices) // (workers * 4))))
+    chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
+    _SHARED.update(frames=frames, stored=stored)
+    done = 0
+    try:
+        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=multiprocessing.get_context("fork")) as pool:
+            for part, error in zip(chunks, pool.map(_decode_chunk, chunks)):
+                if error is not None:
+                    raise DicomError(error)
+                bar.update(len(part))
+                done += len(part)
+    except (BrokenProcessPool, OSError):  # a worker died (memory) or none could start: decode here
+        for k in indices[done:]:
+            stored[k] = _decode_with_pydicom(frames[k], {})
+            _fix_high_bits(stored[k], frames[k])
+            bar.update(1)
+    finally:
+        _SHARED.clear()
+
+
+def _decode_chunk(indices: list[int]) -> str | None:
+    """In a worker: decode ``indices`` into the shared volume; the first DicomError's text, or None."""
+    frames, stored = _SHARED["frames"], _SHARED["stored"]
+    for k in indices:
+        try:
+            stored[k] = _decode_with_pydicom(frames[k], {})
+        except DicomError as exc:
+            return str(exc)
+        _fix_high_bits(stored[k], frames[k])
+    return None
+
+
+class _Bar:
+    """A progress bar over frames, updated by count (None when nobody watches)."""
+
+    def __init__(self, total: int, progress):
+        self._bar = None
+        if show_progress(progress):
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=total, desc="reading pixels", leave=False, unit="slice")
+
+    def update(self, n: int) -> None:
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def frame_digest(frame: Frame) -> bytes | None:
+    """A hash of one frame's stored pixel values, to tell identical images from different ones.
+
+    Native frames are hashed from their bytes; others are decoded first. None when the pixels
+    cannot be read (such frames are never taken for copies of another).
+    """
+    try:
+        if _is_native(frame):
+            with open(frame.path, "rb") as fp:
+                fp.seek(frame.pixel_offset)
+                data = fp.read(frame.frame_bytes)
+            if len(data) != frame.frame_bytes:
+                return None
+        else:
+            data = np.ascontiguousarray(_decode_with_pydicom(frame, {})).tobytes()
+    except (OSError, DicomError):
+        return None
+    return hashlib.blake2b(data, digest_size=16).digest()
 
 
 def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
@@ -66,8 +264,9 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
     values : ndarray
         int16 when every rescaled value is an integer inside the int16 range, else float32.
     info : dict
-        "rescale" (slope and intercept, or "per frame"), "padding" (value, voxels, replaced by),
-        "warnings" (list of str).
+        "rescale" (slope and intercept, or "per frame"; with "missing": True for a CT whose
+        headers have neither, said in a warning when its values look like raw stored values),
+        "padding" (value, voxels, replaced by), "warnings" (list of str).
     """
     slopes = np.array([f.slope for f in frames], dtype=np.float64)
     intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
@@ -91,6 +290,10 @@ def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
         values = _rescale_integers(stored, frames, slopes, intercepts, info)
     if values.dtype.kind == "f":
         _replace_non_finite(values, CT_AIR_HU if modality == "CT" else None, info)
+    # float pixel data carries real values and never a rescale
+    if modality == "CT" and not frames[0].float_bits and not any(f.has_rescale for f in frames):
+        info["rescale"]["missing"] = True
+        _check_looks_like_hu(values, padding, info)
     if padding is not None:
         count = int(padding.sum())
         air = CT_AIR_HU if modality == "CT" or count == 0 else float(values[~padding].min(initial=0))
@@ -108,6 +311,24 @@ def _rescale_integers(stored, frames, slopes, intercepts, info) -> np.ndarray:
     if integral:
         info["warnings"].append(f"rescaled values span {low:g}..{high:g}, beyond int16: stored as float32")
     return _rescale_float32(stored, slopes, intercepts)
+
+
+def _check_looks_like_hu(values: np.ndarray, padding, info) -> None:
+    """Warn when a CT without RescaleSlope/Intercept holds no negative value.
+
+    Every CT of a patient holds air (about -1000 HU) or padding below it; values that start at 0
+    are the scanner's stored values, which the rescale (usually intercept -1024) would map to HU.
+    """
+    real = values if padding is None else values[~padding]
+    if real.size == 0:
+        return
+    low, high = float(real.min()), float(real.max())
+    if low >= 0:
+        info["warnings"].append(
+            "no RescaleSlope/RescaleIntercept in a CT: values taken as HU unchanged, but they span "
+            f"{low:g}..{high:g} with nothing below 0 (air would be near -1000 HU); they look like raw "
+            "stored values (most scanners' intercept is -1024)"
+        )
 
 
 def _replace_non_finite(values: np.ndarray, air, info) -> None:
@@ -195,6 +416,18 @@ def _decode_failure(syntax: UID, exc: Exception) -> str:
             f"(install pylibjpeg, pylibjpeg-libjpeg and pylibjpeg-openjpeg); pydicom said: {text}"
         )
     return f"cannot decode {name} pixel data ({type(exc).__name__}: {text})"
+
+
+def _within_bits_stored(frame: Frame, low: int, high: int) -> bool:
+    """Whether values from ``low`` to ``high`` already are what BitsStored allows, so that
+    :func:`_fix_high_bits` would leave every one of them as it is."""
+    unused = frame.bits_allocated - frame.bits_stored
+    if unused <= 0 or frame.float_bits:
+        return True
+    if frame.pixel_representation == 1:
+        half = 1 << (frame.bits_stored - 1)
+        return -half <= low and high < half
+    return 0 <= low and high < 1 << frame.bits_stored
 
 
 def _fix_high_bits(values: np.ndarray, frame: Frame) -> None:

@@ -11,7 +11,7 @@ import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
 from .geometry import Stack, stack_geometry
-from .pixels import CT_AIR_HU, read_stored_values, to_modality_values
+from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
 from .resample import remove_shear, resample_along_normal, uniform_positions
 from .series import SeriesInfo, SeriesList, list_series
 
@@ -22,7 +22,7 @@ _TILT_CHOICES = ("resample", "shear", "error")
 
 
 def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None,
-               max_memory=None) -> pv.ImageData:
+               max_memory=None, workers=None) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
     Parameters
@@ -40,11 +40,18 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     spacing : {"resample", "error"} or float
         Irregular slice spacing or missing slices are resampled linearly to the smallest gap
         ("resample", with a warning), refused ("error"), or resampled to this spacing in mm.
+        A stack whose spacing changes part-way (regular parts of different spacings, as when
+        the table speed changes) is resampled to the smallest regular spacing, not to the
+        short gap where two parts meet. More than three slices missing in a row are refused
+        unless a spacing in mm is given.
     progress : bool or None
         Progress bars; None shows them only on a terminal.
     max_memory : int or None
         Largest volume, in bytes, the reader may allocate; checked against the sizes in the
         headers before any pixel is read. None: half of the machine's physical memory.
+    workers : int or None
+        Processes that decode compressed slices (None: every core this process may use; 1
+        decodes everything here). The volume does not depend on it.
 
     Returns
     -------
@@ -71,6 +78,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     if tilt not in _TILT_CHOICES:
         raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
     target_spacing = _check_spacing(spacing)
+    workers = worker_count(workers)
     found = list_series(path, progress=progress)
     info, choice = _choose(found, series, path)
     if not info.is_volume:
@@ -82,22 +90,29 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     _check_policies(stack, tilt, spacing, path)
     _check_memory(frames, stack, target_spacing, max_memory, path)
 
-    stored = read_stored_values(frames, progress=progress)
-    values, pixel_info = to_modality_values(stored, frames, first.modality)
-    del stored
+    one_pass = read_values_in_one_pass(frames, progress=progress)
+    if one_pass is not None:  # the common CT case: the same values, one pass over the volume
+        values, pixel_info, value_range = one_pass
+    else:
+        stored = read_stored_values(frames, progress=progress, workers=workers)
+        values, pixel_info = to_modality_values(stored, frames, first.modality)
+        del stored
+        value_range = None
     messages += pixel_info.pop("warnings")
     fill = CT_AIR_HU if first.modality == "CT" else float(values.min(initial=0))
 
     distances = stack.distances
     if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
-        targets = uniform_positions(distances, target_spacing, path)
+        targets = uniform_positions(distances, target_spacing, path, default_step=stack.resample_step)
         if not stack.is_regular:
             messages.append(
                 f"{stack.spacing_problem()}: resampled linearly to {len(targets)} slices "
                 f"{_slice_step(stack, targets, first, messages):.4g} mm apart"
+                + (" (the smallest regular spacing)" if target_spacing is None and stack.regular_parts() else "")
             )
         values = resample_along_normal(values, distances, targets)
         distances = targets
+        value_range = None
     slice_step = _slice_step(stack, distances, first, messages)
 
     origin = stack.origin.copy()
@@ -110,6 +125,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         )
         if not sheared:
             values, origin = _unshear(values, stack, distances, origin, fill)
+            value_range = None
     image = pv.ImageData(
         dimensions=(values.shape[2], values.shape[1], values.shape[0]),
         spacing=(stack.pixel_spacing[0], stack.pixel_spacing[1],
@@ -117,7 +133,7 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         origin=tuple(origin),
         direction_matrix=stack.direction_matrix(sheared),
     )
-    low, high = float(values.min()), float(values.max())
+    low, high = value_range or (float(values.min()), float(values.max()))
     if low == high:
         messages.append(f"every voxel has the value {low:g}")
     pixel_info["value_range"] = [low, high]
@@ -234,7 +250,7 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
     slice_bytes = first.rows * first.columns * (max(first.bits_allocated, 8) // 8 + 4)
     slices = len(frames)
     if stack.n_slices > 1 and (not stack.is_regular or target_spacing is not None):
-        gap = target_spacing or float(np.min(stack.gaps))
+        gap = target_spacing or stack.resample_step
         slices += int(stack.distances[-1] / max(gap, 1e-3)) + 1
     needed = slice_bytes * slices * (2 if stack.is_tilted else 1)
     if needed > budget:
@@ -254,7 +270,16 @@ def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
         raise DicomError(f"gantry tilt of {stack.tilt_degrees:.3f} degrees and tilt='error'", path)
     if spacing == "error" and not stack.is_regular:
         raise DicomError(f"{stack.spacing_problem()} and spacing='error'", path)
-    if spacing == "resample" and not stack.is_regular:
+    if spacing == "resample" and stack.regular_parts():
+        # parts of different spacing: only the gaps where they meet can be holes
+        for gap, spacing_mm in stack.junction_gaps():
+            if gap > (MAX_FILLED_SLICES_IN_A_ROW + 1.5) * spacing_mm:
+                raise DicomError(
+                    f"a gap of {gap:.4g} mm between slices, {gap / spacing_mm:.0f} times the "
+                    f"{spacing_mm:.4g} mm spacing beside it: filling it would make up "
+                    f"{round(gap / spacing_mm) - 1} slices in a row. Pass spacing=<mm> to resample "
+                    "across it anyway, or read the slices on each side as separate lists of files", path)
+    elif spacing == "resample" and not stack.is_regular:
         gaps = stack.gaps
         median, widest = float(np.median(gaps)), float(gaps.max())
         if widest > (MAX_FILLED_SLICES_IN_A_ROW + 1.5) * median:
