@@ -5,9 +5,9 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 """
 
 from . import data, errors
-from .errors import DicomError, ParameterError, SpinevtkError, SpinevtkWarning
+from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
-from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom
+from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
 from .shell import BinaryShell, binary_shell
@@ -18,6 +18,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "read_dicom",
+    "read_image",
+    "write_image",
     "list_series",
     "get_metadata",
     "normalize",
@@ -42,6 +44,7 @@ __all__ = [
     "SeriesList",
     "SpinevtkError",
     "DicomError",
+    "FormatError",
     "ParameterError",
     "SpinevtkWarning",
     "data",

@@ -11,6 +11,7 @@ __all__ = [
     "SpinevtkError",
     "DicomError",
     "ParameterError",
+    "FormatError",
     "RenderError",
     "SpinevtkWarning",
 ]
@@ -29,6 +30,22 @@ class DicomError(SpinevtkError):
         What is wrong.
     path : str or os.PathLike, optional
         The file or folder concerned; it is prefixed to the message.
+    """
+
+    def __init__(self, message: str, path=None):
+        self.path = None if path is None else str(path)
+        super().__init__(f"{self.path}: {message}" if self.path else message)
+
+
+class FormatError(SpinevtkError):
+    """An image file (NIfTI, NRRD, MetaImage, DICOM SEG) cannot be read or written as asked.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    path : str or os.PathLike, optional
+        The file concerned; it is prefixed to the message.
     """
 
     def __init__(self, message: str, path=None):

@@ -1,6 +1,7 @@
-"""Reading DICOM series into :class:`pyvista.ImageData` (patient LPS millimetres, HU)."""
+"""Reading DICOM series (and NIfTI, NRRD, MetaImage files: :mod:`.formats`) into :class:`pyvista.ImageData` (patient LPS millimetres, HU)."""
 
+from .formats import read_image, write_image
 from .reader import get_metadata, read_dicom
 from .series import SeriesInfo, SeriesList, list_series
 
-__all__ = ["read_dicom", "list_series", "get_metadata", "SeriesInfo", "SeriesList"]
+__all__ = ["read_dicom", "read_image", "write_image", "list_series", "get_metadata", "SeriesInfo", "SeriesList"]
