@@ -35,9 +35,8 @@ def read(path: Path):
     if raw.dtype.fields is not None or not (np.issubdtype(raw.dtype, np.integer)
                                             or np.issubdtype(raw.dtype, np.floating)):
         raise FormatError(f"values of type {raw.dtype} (RGB or complex); spinevtk reads scalar volumes", path)
-    slope, intercept = header.get_slope_inter()
-    slope = 1.0 if slope is None else float(slope)
-    intercept = 0.0 if intercept is None else float(intercept)
+    # nibabel moves scl_slope/scl_inter from the loaded header into the array proxy (1 and 0 when unset)
+    slope, intercept = float(image.dataobj.slope), float(image.dataobj.inter)
     values = integer_if_exact(raw, slope, intercept)
 
     sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])

@@ -7,6 +7,7 @@ pynrrd returns ``space directions`` with one row per axis (the spacing included)
 
 from __future__ import annotations
 
+import io
 import warnings
 from pathlib import Path
 
@@ -91,10 +92,12 @@ def write(volume: Volume, path: Path) -> None:
             nrrd.write(tmp, data, header, index_order="F")
         return
     data_path = companion(path, ".raw.gz")
+    # pynrrd detaches the data only for a file named .nhdr; write header and data to memory and
+    # split them at the blank line that ends a NRRD header
+    buffer = io.BytesIO()
+    nrrd.write(buffer, data, header, index_order="F")
+    text, payload = buffer.getvalue().split(b"\n\n", 1)
+    text += f"\ndata file: {data_path.name}".encode("latin-1")  # pynrrd drops a given one
     with atomic_path(path) as tmp_header, atomic_path(data_path) as tmp_data:  # data renamed first
-        nrrd.write(tmp_header, data, header, detached_header=tmp_data, index_order="F")
-        # pynrrd names the temporary data file; point the header at the final one
-        text = Path(tmp_header).read_text(encoding="latin-1")
-        lines = [f"data file: {data_path.name}" if line.startswith("data file:") else line
-                 for line in text.split("\n")]
-        Path(tmp_header).write_text("\n".join(lines), encoding="latin-1")
+        Path(tmp_data).write_bytes(payload)
+        Path(tmp_header).write_bytes(text + b"\n\n")
