@@ -97,6 +97,17 @@ class Segmentation:
         """True when the mask holds no voxel."""
         return self.voxels == 0
 
+    def save(self, path, *, source=None, names=None):
+        """Write the mask: ``.dcm`` a DICOM SEG referencing ``source`` (the DICOM folder or files the
+        image was read from), any other extension through :func:`~spinevtk.write_image`.
+
+        See :func:`spinevtk.io.dicom_seg.write_dicom_seg` (``names``: segment labels by mask value).
+        Returns the path written.
+        """
+        from ..io.dicom_seg import save_segmentation
+
+        return save_segmentation(self, path, source=source, names=names)
+
     def __repr__(self):
         return (f"Segmentation(method={self.method!r}, voxels={self.voxels}, threshold={self.threshold}, "
                 f"components={self.components}, kept={self.kept}, "
