@@ -7,7 +7,7 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 from . import data, errors
 from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
-from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image
+from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image, write_mesh
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
 from .shell import BinaryShell, binary_shell
@@ -20,6 +20,7 @@ __all__ = [
     "read_dicom",
     "read_image",
     "write_image",
+    "write_mesh",
     "list_series",
     "get_metadata",
     "normalize",

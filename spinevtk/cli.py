@@ -80,6 +80,15 @@ def _parser() -> argparse.ArgumentParser:
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
 
+    segment = commands.add_parser("segment", help="segment the spine of PATH; write the mask (and its surface)")
+    segment.add_argument("path", help="a DICOM folder or file, or a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image")
+    segment.add_argument("-o", "--output", required=True,
+                         help="the mask: .nii.gz, .nii, .nrrd, .nhdr, .mha, .mhd, or .dcm (a DICOM SEG; DICOM input only)")
+    segment.add_argument("--method", default="spine", help="spine (default), bone or paper")
+    segment.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    segment.add_argument("--mesh", help="also write the mask's surface in patient mm: .stl, .ply, .obj or .vtp")
+    segment.set_defaults(run=_segment)
+
     bench = commands.add_parser("bench", help="benchmark every stage beside its peers; write a report")
     bench.add_argument("path", nargs="?", help="a DICOM folder (default: the phantom at --size)")
     bench.add_argument("--size", default="40x512x512", help="phantom slices x rows x columns (default 40x512x512)")
@@ -114,6 +123,34 @@ def _info(args) -> int:
     if args.read:
         print()
         print(describe_image(read_dicom(paths, series=args.series)))
+    return 0
+
+
+def _segment(args) -> int:
+    from .io import read_image, write_mesh
+    from .io.formats import image_format
+    from .io.mesh import check_mesh_path
+    from .segment import mask_to_surface, segment_spine
+
+    image_format(args.output)  # a bad extension fails before the work, not after
+    if args.mesh:
+        check_mesh_path(args.mesh)
+    source = Path(args.path)
+    from_dicom = source.is_dir() or (source.exists() and image_format(source) == "dicom")
+    if image_format(args.output) == "dicom" and not from_dicom:
+        raise SpinevtkError(f"{args.output}: a DICOM SEG needs DICOM input (it references the source slices); "
+                            "write .nii.gz, .nrrd or .mha instead")
+    options = {"series": args.series} if args.series is not None else {}
+    started = time.perf_counter()
+    image = read_image(source, **options)
+    segmentation = segment_spine(image, method=args.method)
+    segmentation.save(args.output, source=source if from_dicom else None)
+    print(f"wrote {args.output}: {segmentation.voxels} voxels ({segmentation.method} method, "
+          f"{time.perf_counter() - started:.2f} s)")
+    if args.mesh:
+        surface = mask_to_surface(segmentation)
+        write_mesh(surface, args.mesh)
+        print(f"wrote {args.mesh}: {surface.n_cells} triangles, patient mm (LPS)")
     return 0
 
 

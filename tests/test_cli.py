@@ -94,3 +94,74 @@ def test_bad_render_and_bench_arguments_are_one_line_errors(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], argv
     assert not (tmp_path / "r").exists() and not (tmp_path / "x.png").exists()
+
+
+def _lps_bounds(image):
+    """(min, max) LPS mm of the image's voxel boxes (centres +- half a voxel), direction included."""
+    import numpy as np
+
+    nx, ny, nz = image.dimensions
+    corners = np.array([[i, j, k] for i in (-0.5, nx - 0.5) for j in (-0.5, ny - 0.5) for k in (-0.5, nz - 0.5)])
+    world = np.asarray(image.origin) + (corners * image.spacing) @ np.asarray(image.direction_matrix).T
+    return world.min(axis=0), world.max(axis=0)
+
+
+def test_segment_writes_the_mask_and_its_surface_in_patient_mm(tmp_path, small_phantom, capsys):
+    import numpy as np
+    import pyvista as pv
+
+    import spinevtk as sv
+
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path / "exam", localizer=True, shuffle_names=True)
+    out, mesh = tmp_path / "out" / "spine.nii.gz", tmp_path / "out" / "spine.stl"
+    assert main(["segment", str(tmp_path / "exam"), "-o", str(out), "--mesh", str(mesh)]) == 0
+    printed = capsys.readouterr().out
+    ct = sv.read_dicom(tmp_path / "exam")
+    expected = sv.segment_spine(ct)
+    assert f"{expected.voxels} voxels (spine method" in printed and expected.voxels > 1000
+    mask = sv.read_image(out)
+    np.testing.assert_array_equal(mask.active_scalars, expected.mask.active_scalars)
+    np.testing.assert_allclose(mask.origin, ct.origin, atol=1e-4)
+    np.testing.assert_allclose(mask.spacing, ct.spacing, atol=1e-4)
+    surface = pv.read(mesh)
+    assert surface.n_cells > 100
+    low, high = _lps_bounds(ct)
+    bounds = np.asarray(surface.bounds).reshape(3, 2)
+    assert np.all(bounds[:, 0] >= low - 1e-3) and np.all(bounds[:, 1] <= high + 1e-3)
+    # the surface sits on the mask's voxels in patient mm (not in voxel indices): same centre
+    nx, ny, nz = ct.dimensions
+    k, j, i = np.nonzero(expected.array)
+    centre = np.asarray(ct.origin) + (np.column_stack([i, j, k]).mean(axis=0) * ct.spacing) @ np.asarray(
+        ct.direction_matrix).T
+    assert np.abs(np.asarray(surface.center) - centre).max() < 2 * max(ct.spacing)
+    # a DICOM SEG from the same command references the series it read
+    seg_path = tmp_path / "out" / "spine.dcm"
+    assert main(["segment", str(tmp_path / "exam"), "-o", str(seg_path), "--method", "bone"]) == 0
+    import highdicom as hd
+
+    dcm = hd.seg.segread(seg_path)
+    assert dcm.ReferencedSeriesSequence[0].SeriesInstanceUID == sv.get_metadata(ct)["SeriesInstanceUID"]
+
+
+def test_segment_bad_outputs_are_one_line_errors(tmp_path, small_phantom, capsys):
+    image, _ = small_phantom
+    write_dicom_series(image, tmp_path / "exam")
+    import spinevtk as sv
+
+    sv.write_image(image, tmp_path / "ct.nii.gz")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    exam = str(tmp_path / "exam")
+    cases = [(["segment", exam, "-o", str(tmp_path / "m.png")], "m.png: unknown image file extension"),
+             (["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--mesh", str(tmp_path / "m.xyz")],
+              "m.xyz: unknown mesh file extension"),
+             (["segment", exam, "-o", str(blocker / "m.nii.gz"), "--method", "bone"], "m.nii.gz: cannot write"),
+             (["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--method", "magic"], "method must be one of"),
+             (["segment", str(tmp_path / "ct.nii.gz"), "-o", str(tmp_path / "m.dcm")], "needs DICOM input"),
+             (["segment", str(tmp_path / "missing.nii"), "-o", str(tmp_path / "m.nrrd")], "no such file")]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], (argv, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ct.nii.gz", "exam", "file"]
