@@ -326,3 +326,58 @@ def test_a_missing_library_is_named(tmp_path, monkeypatch):
     _one_line_error(lambda: sv.write_image(image, tmp_path / "a.nii"), "nibabel", "pip install")
     monkeypatch.setitem(sys.modules, "nrrd", None)
     _one_line_error(lambda: sv.write_image(image, tmp_path / "a.nrrd"), "pynrrd", "pip install")
+
+
+@pytest.mark.parametrize("extension", EXTENSIONS)
+def test_truncated_files_raise_or_read_exactly(tmp_path, extension):
+    """Every prefix of a written file (its data file for .nhdr/.mhd) raises a spinevtk error, or,
+    where only a gzip trailer is cut (nibabel and pynrrd stop reading at the last voxel), gives
+    exactly the values written."""
+    image = _image(DIRECTIONS["oblique"], shape=(6, 20, 20))
+    path = tmp_path / f"t{extension}"
+    sv.write_image(image, path)
+    data_file = {".nhdr": tmp_path / "t.raw.gz", ".mhd": tmp_path / "t.zraw"}.get(extension, path)
+    full = data_file.read_bytes()
+    read = 0
+    for length in sorted(set(range(0, len(full), 97)) | {len(full) - 1, len(full) - 4}):
+        data_file.write_bytes(full[:length])
+        try:
+            back = sv.read_image(path)
+        except sv.SpinevtkError as exc:
+            assert "\n" not in str(exc) and str(path) in str(exc)
+            continue
+        read += 1
+        assert length >= len(full) - 8 and extension in (".nii.gz", ".nrrd", ".nhdr"), length
+        np.testing.assert_array_equal(back.active_scalars, image.active_scalars)
+    assert read <= 2
+
+
+def test_a_header_claiming_a_huge_volume_is_refused_before_allocating(tmp_path):
+    header = ("ObjectType = Image\nNDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_SHORT\n"
+              "ElementSpacing = 1 1 1\nElementDataFile = LOCAL\n")
+    (tmp_path / "huge.mha").write_bytes(header.encode() + b"\0" * 64)
+    _one_line_error(lambda: sv.read_image(tmp_path / "huge.mha"), "huge.mha", "memory budget")
+    nib.save(nib.Nifti1Image(np.zeros((4, 4, 4), np.int16), np.eye(4)), tmp_path / "small.nii")
+    data = bytearray((tmp_path / "small.nii").read_bytes())
+    data[42:48] = np.array([4000, 4000, 4000], "<i2").tobytes()  # dim[1..3]
+    (tmp_path / "claims.nii").write_bytes(bytes(data))
+    _one_line_error(lambda: sv.read_image(tmp_path / "claims.nii"), "claims.nii", "truncated or damaged")
+
+
+@pytest.mark.parametrize("extension", [".stl", ".ply", ".obj", ".vtp"])
+def test_write_mesh_keeps_the_surface_in_patient_mm(tmp_path, extension):
+    image = _image(DIRECTIONS["oblique"], dtype=np.uint8, name="mask", shape=(6, 8, 8))
+    nx, ny, nz = image.dimensions
+    block = np.zeros((nz, ny, nx), np.uint8)
+    block[1:5, 2:6, 3:7] = 1
+    image.point_data["mask"] = block.ravel()
+    surface = sv.mask_to_surface(image)
+    path = sv.write_mesh(surface, tmp_path / f"s{extension}")
+    back = pv.read(path)
+    assert back.n_cells == surface.n_cells
+    np.testing.assert_allclose(back.bounds, surface.bounds, atol=1e-4)  # STL stores float32
+    # the surface is the block's in LPS mm: its centre is the block's centre in the image
+    centre = _world(image, [[(3 + 6) / 2, (2 + 5) / 2, (1 + 4) / 2]])[0]
+    np.testing.assert_allclose(np.asarray(back.points).mean(axis=0), centre, atol=0.5)
+    _one_line_error(lambda: sv.write_mesh(surface, tmp_path / "s.xyz"), "s.xyz", "unknown mesh file extension")
+    assert [p.name for p in tmp_path.iterdir()] == [f"s{extension}"]  # no temporary file left

@@ -261,6 +261,22 @@ def integer_if_exact(raw: np.ndarray, slope: float, intercept: float) -> np.ndar
     return scaled.astype(np.float32)
 
 
+def check_size(shape, itemsize, path, compressed: bool) -> None:
+    """Refuse, before anything is allocated, a volume larger than the file can hold (uncompressed)
+    or than the memory budget (half the physical memory, as :func:`read_dicom`)."""
+    from .reader import default_memory_budget
+
+    nbytes = int(np.prod([int(n) for n in shape], dtype=object)) * int(itemsize)
+    if not compressed and nbytes > file_size(path):
+        raise FormatError(f"the header describes {nbytes} bytes of voxels ({' x '.join(map(str, shape))}), "
+                          f"more than the file's {file_size(path)} bytes: truncated or damaged", path)
+    budget = default_memory_budget()
+    if nbytes > budget:
+        raise FormatError(f"the header describes a volume of {nbytes / 2**30:.3g} GiB "
+                          f"({' x '.join(map(str, shape))}), more than the memory budget of {budget / 2**30:.3g} GiB",
+                          path)
+
+
 def require(module: str, what: str):
     """Import an optional library, or a one-line FormatError naming the package to install."""
     try:

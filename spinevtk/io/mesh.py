@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 
 import pyvista as pv
@@ -37,10 +39,17 @@ def write_mesh(surface, path) -> Path:
     writer = _writer(path.suffix.lower())
     try:
         with atomic_path(path) as tmp:
-            writer.SetFileName(str(tmp))
-            writer.SetInputData(surface)
-            if not writer.Write():
-                raise OSError(5, "the VTK writer failed")
+            # VTK's PLY library appends ".ply" to a name without it: write under the real extension
+            named = f"{tmp}{path.suffix.lower()}"
+            try:
+                writer.SetFileName(named)
+                writer.SetInputData(surface)
+                if not writer.Write() or not os.path.exists(named):
+                    raise OSError(5, "the VTK writer failed")
+                os.replace(named, tmp)
+            finally:
+                with contextlib.suppress(OSError):
+                    os.unlink(named)
     except OSError as exc:
         raise FormatError(f"cannot write: {exc.strerror or exc}", path) from None
     return path

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._files import atomic_path
 from ..errors import FormatError
-from .formats import Volume, clean_name, companion, make_image
+from .formats import Volume, check_size, clean_name, companion, make_image
 
 _TYPES = {
     "MET_UCHAR": np.uint8, "MET_CHAR": np.int8, "MET_USHORT": np.uint16, "MET_SHORT": np.int16,
@@ -54,6 +54,7 @@ def read(path: Path):
         sizes, spacing, offset = sizes + [1], spacing + [1.0], offset + [0.0]
         direction = np.block([[direction, np.zeros((2, 1))], [np.zeros((1, 2)), np.ones((1, 1))]])
     count = int(np.prod(sizes))
+    check_size(sizes, dtype.itemsize, path, compressed=True)  # the data may be in another file
     raw = _read_data(path, header, data_offset, count * dtype.itemsize)
     values = np.frombuffer(raw, dtype=dtype, count=count).astype(dtype.newbyteorder("="))
     affine = np.eye(4)
@@ -151,6 +152,9 @@ def _read_data(path: Path, header: dict, data_offset: int, nbytes: int) -> bytes
     if compressed:
         inflater = zlib.decompressobj(47)  # zlib or gzip header, detected
         raw = inflater.decompress(raw, nbytes)
+        inflater.decompress(inflater.unconsumed_tail, 1)  # on to the checksum
+        if len(raw) == nbytes and not inflater.eof:
+            raise FormatError(f"the compressed data of {data_path.name} end early or fail their checksum", path)
     if len(raw) < nbytes:
         raise FormatError(f"the data hold {len(raw)} bytes, the header needs {nbytes}: truncated", path)
     return raw[:nbytes]

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._files import atomic_path
 from ..errors import FormatError, SpinevtkWarning
-from .formats import Volume, clean_name, integer_if_exact, make_image, require
+from .formats import Volume, check_size, clean_name, integer_if_exact, make_image, require
 
 RAS_TO_LPS = np.diag([-1.0, -1.0, 1.0, 1.0])  # its own inverse
 _DESCRIP_PREFIX = "spinevtk:"
@@ -31,6 +31,7 @@ def read(path: Path):
         shape = shape[:-1]
     if len(shape) > 3:
         raise FormatError(f"a {len(shape)}-D image of shape {image.shape}; spinevtk reads 3-D scalar volumes", path)
+    check_size(image.shape, header.get_data_dtype().itemsize, path, compressed=path.name.lower().endswith(".gz"))
     raw = np.asanyarray(image.dataobj.get_unscaled()).reshape(shape + (1,) * (3 - len(shape)), order="F")
     if raw.dtype.fields is not None or not (np.issubdtype(raw.dtype, np.integer)
                                             or np.issubdtype(raw.dtype, np.floating)):

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._files import atomic_path
 from ..errors import FormatError, SpinevtkWarning
-from .formats import Volume, clean_name, companion, make_image, require
+from .formats import Volume, check_size, clean_name, companion, make_image, require
 
 # world frame of the file -> the signs that take it to LPS
 _SPACES = {
@@ -27,6 +27,12 @@ _SPACES = {
 
 def read(path: Path):
     nrrd = require("nrrd", "reading NRRD")
+    header = nrrd.read_header(str(path))
+    datatype = getattr(nrrd.reader, "_determine_datatype", None)  # pynrrd's type table, if it keeps the name
+    if datatype is not None and "sizes" in header and "type" in header:
+        detached = "data file" in header or "datafile" in header
+        check_size(header["sizes"], np.dtype(datatype(header)).itemsize, path,
+                   compressed=detached or header.get("encoding", "raw") not in ("raw",))
     data, header = nrrd.read(str(path), index_order="F")  # data[i, j, k], i fastest in the file
     if data.ndim not in (2, 3):
         raise FormatError(f"a {data.ndim}-D NRRD of sizes {list(data.shape)}; spinevtk reads 2-D and 3-D "
