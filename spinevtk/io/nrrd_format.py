@@ -95,13 +95,13 @@ def write(volume: Volume, path: Path) -> None:
     data = data.transpose(2, 1, 0)
     if path.suffix.lower() != ".nhdr":
         with atomic_path(path) as tmp:
-            nrrd.write(tmp, data, header, index_order="F")
+            nrrd.write(tmp, data, header, index_order="F", compression_level=4)  # 9 is 10x slower
         return
     data_path = companion(path, ".raw.gz")
     # pynrrd detaches the data only for a file named .nhdr; write header and data to memory and
     # split them at the blank line that ends a NRRD header
     buffer = io.BytesIO()
-    nrrd.write(buffer, data, header, index_order="F")
+    nrrd.write(buffer, data, header, index_order="F", compression_level=4)
     text, payload = buffer.getvalue().split(b"\n\n", 1)
     text += f"\ndata file: {data_path.name}".encode("latin-1")  # pynrrd drops a given one
     with atomic_path(path) as tmp_header, atomic_path(data_path) as tmp_data:  # data renamed first
