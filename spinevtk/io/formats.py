@@ -168,6 +168,8 @@ def write_image(image, path) -> Path:
         module.write(volume, path)
     except OSError as exc:
         raise FormatError(f"cannot write: {exc.strerror or _one_line(exc)}", path) from None
+    except (ValueError, TypeError) as exc:  # the format library refusing the values (e.g. a dtype)
+        raise FormatError(f"cannot write as {kind}: {type(exc).__name__}: {_one_line(exc)}", path) from None
     return path
 
 

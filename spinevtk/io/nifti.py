@@ -22,7 +22,7 @@ _UNITS_TO_MM = {"meter": 1000.0, "mm": 1.0, "micron": 0.001, "unknown": 1.0}
 
 def read(path: Path):
     nib = require("nibabel", "reading NIfTI")
-    image = nib.load(str(path))
+    image = nib.load(str(path), mmap=False)  # own the voxels: no read-only map of a file that may be replaced
     if not isinstance(image, (nib.Nifti1Image, nib.Nifti2Image)):
         raise FormatError(f"not a NIfTI image (nibabel reads it as {type(image).__name__})", path)
     header = image.header
