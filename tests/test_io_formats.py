@@ -268,10 +268,19 @@ def test_nifti_scaling_is_applied_and_exact_integers_stay_integer(tmp_path):
 
 def test_a_dicom_folder_reads_through_read_dicom(tmp_path, small_phantom):
     image, _ = small_phantom
-    sv.data.write_dicom_series(image, tmp_path / "exam")
+    files = sv.data.write_dicom_series(image, tmp_path / "exam", localizer=True)
     via_image = sv.read_image(tmp_path / "exam")
     np.testing.assert_array_equal(via_image.active_scalars, sv.read_dicom(tmp_path / "exam").active_scalars)
     assert sv.get_metadata(via_image)["Modality"] == "CT"
+    from_files = sv.read_image(files[::-1])  # a list of files, in any order
+    np.testing.assert_array_equal(from_files.active_scalars, via_image.active_scalars)
+    np.testing.assert_allclose(from_files.origin, image.origin, atol=1e-4)
+    single = sv.read_image(files[3])
+    assert single.dimensions == (96, 96, 1)
+    np.testing.assert_allclose(single.origin, _world(image, [[0, 0, 3]])[0], atol=1e-4)
+    sv.write_image(image, tmp_path / "a.mha")
+    with pytest.raises(sv.ParameterError, match="only apply to DICOM"):
+        sv.read_image(tmp_path / "a.mha", series=1)
 
 
 def _one_line_error(call, *needles):

@@ -75,9 +75,9 @@ def read_image(path, **dicom_options) -> pv.ImageData:
 
     Parameters
     ----------
-    path : str or os.PathLike
-        ``.nii``, ``.nii.gz``, ``.nrrd``, ``.nhdr``, ``.mha``, ``.mhd``; a folder or a ``.dcm``
-        file is read by :func:`~spinevtk.read_dicom`.
+    path : str, os.PathLike or a sequence of DICOM files
+        ``.nii``, ``.nii.gz``, ``.nrrd``, ``.nhdr``, ``.mha``, ``.mhd``; a folder, a ``.dcm``
+        file or a list of files is read by :func:`~spinevtk.read_dicom`.
     **dicom_options
         Passed to :func:`~spinevtk.read_dicom` (``series``, ``tilt``, ``spacing``, ...) for DICOM.
 
@@ -102,6 +102,10 @@ def read_image(path, **dicom_options) -> pv.ImageData:
     >>> img = sv.read_image("verse/sub-gl003_ct.nii.gz")        # doctest: +SKIP
     >>> img.direction_matrix, img.origin                         # doctest: +SKIP
     """
+    if not isinstance(path, (str, os.PathLike)):  # a list of DICOM files
+        from .reader import read_dicom
+
+        return read_dicom(path, **dicom_options)
     path = Path(path)
     if path.is_dir():
         from .reader import read_dicom
