@@ -18,7 +18,6 @@ import pyvista as pv
 import SimpleITK as sitk
 
 import spinevtk as sv
-from spinevtk.errors import FormatError
 
 EXTENSIONS = [".nii", ".nii.gz", ".nrrd", ".nhdr", ".mha", ".mhd"]
 
