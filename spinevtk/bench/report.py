@@ -282,7 +282,7 @@ def markdown(figures: dict, plots=()) -> str:
                   "| --- | --- | --- | --- | --- | --- |"]
         lines += [f"| {r['variant']} | {r['median_s']:.3f} | {case['plain_paper_s'] / r['median_s']:.2f} | "
                   f"{r['dice']:.3f} | {r['precision']:.3f} | {r['recall']:.3f} |" for r in case["rows"]]
-    lines += ["", "## Binary shell of the bone segmentation", "",
+    lines += ["", "## Binary shell of the spine segmentation (the default method)", "",
               "| kind | median s | shell voxels | mask voxels | shell / all voxels |", "| --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['median_s']:.4f} | {v['shell_voxels']} | {v['mask_voxels']} | {v['shell_fraction_of_all']:.5f} |"
               for k, v in figures["shell"].items()]
