@@ -226,11 +226,15 @@ def test_no_column_gives_an_empty_mask_and_a_warning():
     assert seg.confidence["canal_length_mm"] == 0.0
 
 
-def test_head_phantom_has_no_column():
-    img = sv.read_dicom(shared_dicom("philips_exam/S2020"))
+@pytest.mark.parametrize("series, index", [("philips_exam/S2010", None), ("philips_exam/S2020", None),
+                                           ("philips_tilt", 1)])
+def test_head_ct_has_no_column(series, index):
+    """The shared Philips head-phantom exams (5 mm, 1 mm, and tilted 18.5 degrees): no canal runs
+    along them, so the mask is empty and said to be; the bone and paper methods find the skull."""
+    img = sv.read_dicom(shared_dicom(series), series=index)
     with pytest.warns(SpinevtkWarning, match="no spinal canal"):
         seg = segment_spine(img)
-    assert seg.empty
+    assert seg.empty and not seg.confidence["found"]
 
 
 def test_patient_rolled_on_the_table(real_ct):
