@@ -230,7 +230,7 @@ def test_no_column_gives_an_empty_mask_and_a_warning():
                                            ("philips_tilt", 1)])
 def test_head_ct_has_no_column(series, index):
     """The shared Philips head-phantom exams (5 mm, 1 mm, and tilted 18.5 degrees): no canal runs
-    along them, so the mask is empty and said to be; the bone and paper methods find the skull."""
+    along them, so the mask is empty and said to be."""
     img = sv.read_dicom(shared_dicom(series), series=index)
     with pytest.warns(SpinevtkWarning, match="no spinal canal"):
         seg = segment_spine(img)
