@@ -18,6 +18,7 @@ from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 
 from ._files import atomic_path
 from .errors import ParameterError, SpinevtkError
+from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from .render import COMMON_PARAMETERS, SpineVolume, modes, set_view
 from .render.volume import vec3
 from .transfer import TransferFunction
@@ -32,7 +33,8 @@ KEYS = {
     "n": "slices on/off",
     "o": "outline on/off",
     "g": "segmentation surface on/off",
-    "h": "volume on/off (slices alone)",
+    "u": "volume on/off (slices alone)",
+    "h": "help on/off: this list of keys (also ?)",
     "i": "readout on/off: fps, memory, and the voxel under the mouse (patient mm, index, HU)",
     "t": "next transfer-function preset",
     "L": "magic lens on/off (edge mode inside)",
@@ -65,13 +67,25 @@ class Viewer:
         Parameters used while the mouse moves (level of detail); the still frame uses the
         others. Default: step 3 voxels, image sample distance 4.
     window_size, off_screen
-        For a new plotter.
+        For a new plotter. Without ``window_size``: 80% of the screen when one is known, else
+        1024 x 768. The window's title names the series.
     """
 
     def __init__(self, image, plotter=None, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
-                 view="anterior", interactive_quality=None, window_size=(800, 800), off_screen=None, **params):
+                 view="anterior", interactive_quality=None, window_size=None, off_screen=None, **params):
         self.image = image
-        self.plotter = plotter or pv.Plotter(window_size=tuple(window_size), off_screen=off_screen)
+        if plotter is None:
+            size = tuple(window_size) if window_size is not None else _default_window_size(off_screen)
+            plotter = pv.Plotter(window_size=size, off_screen=off_screen, title=window_title(image))
+        self.plotter = plotter
+        self._sliders: list = []  # the widgets in the side column, top to bottom
+        self._panel = None  # the side column's renderer
+        self._status = None  # (renderer, text actor) of the status line
+        self._help = None
+        self.editor = None
+        self._editor_in_layout = False
+        self.layout = viewer_layout(*self.plotter.ren_win.GetSize())
+        self._layout_size = None
         self.plotter.set_background("black")
         self.mask = mask
         self.volume = SpineVolume(image, tf=tf, mode=mode, mask=mask, skip=skip, **params)
@@ -96,6 +110,7 @@ class Viewer:
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
         self._bind()
+        self.plotter.ren_win.AddObserver("StartEvent", self._before_window_render)
 
     # ------------------------------------------------------------- layers and views
     def _add_layers(self) -> None:
@@ -225,13 +240,136 @@ class Viewer:
         mode = self.volume.mode
         controlled = tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
         sliders = []
-        for n, parameter in enumerate(mode.parameters + controlled):
-            sliders.append(self.plotter.add_slider_widget(
+        for parameter in mode.parameters + controlled:
+            sliders.append(self._add_slider(
                 lambda value, name=parameter.name: self.set(**{name: value}),
-                (parameter.minimum, parameter.maximum), value=self.volume.get(parameter.name),
-                title=parameter.name, pointa=(0.02, 0.92 - 0.09 * n), pointb=(0.3, 0.92 - 0.09 * n),
-                style="modern"))
+                (parameter.minimum, parameter.maximum), self.volume.get(parameter.name), parameter.name))
         return sliders
+
+    def _add_slider(self, callback, span, value, title):
+        """A slider in the side column (its own renderer: nothing of it is drawn over the scene)."""
+        widget = self.plotter.add_slider_widget(callback, span, value=value, title=title, style="modern")
+        if self._panel is None:
+            # VTK's 2D sliders draw in display pixels counted from their renderer's corner, so they
+            # live in a renderer over the whole window (a top layer, nothing else in it), placed in
+            # the column; under them, the column's own background renderer.
+            from vtkmodules.vtkRenderingCore import vtkRenderer
+
+            self._panel, self._sliders_layer = vtkRenderer(), vtkRenderer()
+            self._panel.SetBackground(0.12, 0.12, 0.14)
+            window = self.plotter.ren_win
+            window.SetNumberOfLayers(max(3, window.GetNumberOfLayers()))
+            self._sliders_layer.SetLayer(2)
+            self._sliders_layer.SetViewport(0.0, 0.0, 1.0, 1.0)
+            for renderer in (self._panel, self._sliders_layer):
+                renderer.InteractiveOff()
+                window.AddRenderer(renderer)
+        widget.Off()
+        widget.SetDefaultRenderer(self._sliders_layer)
+        widget.SetCurrentRenderer(self._sliders_layer)
+        widget.On()
+        self._sliders.append(widget)
+        self.apply_layout()
+        return widget
+
+    # ------------------------------------------------------------- layout, status line, help
+    def apply_layout(self) -> dict:
+        """Put the 3D view, the editor strip, the slider column and the status line where
+        :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
+        render after a resize). Returns the layout."""
+        width, height = self.plotter.ren_win.GetSize()
+        layout = viewer_layout(width, height, sliders=len(self._sliders), editor=self._editor_in_layout,
+                               status=self._status is not None)
+        self.layout, self._layout_size = layout, (width, height)
+        scene = layout["scene"]
+        self.plotter.renderer.SetViewport(*scene)
+        axes = getattr(self.plotter.renderer, "axes_widget", None)
+        if axes is not None:  # the orientation marker: the scene's lower left corner
+            side = 0.2 * min((scene[2] - scene[0]) * width, (scene[3] - scene[1]) * height)
+            axes.SetViewport(scene[0], scene[1], scene[0] + side / width, scene[1] + side / height)
+        if self._editor_in_layout:
+            self.editor.renderer.SetViewport(*layout["editor"])
+        if self._status is not None:
+            renderer, text = self._status
+            renderer.SetViewport(*layout["status"])
+            text.GetTextProperty().SetFontSize(max(8, int(0.6 * layout["status"][3] * height)))
+            text.SetPosition(6, max(1, int(0.2 * layout["status"][3] * height)))
+        if self._panel is not None:
+            self._panel.SetViewport(*layout["column"])
+            for widget, (a, b) in zip(self._sliders, layout["sliders"]):
+                rep = widget.GetRepresentation()
+                rep.GetPoint1Coordinate().SetValue(*a)
+                rep.GetPoint2Coordinate().SetValue(*b)
+                rep.SetTitleHeight(layout["text_height"])
+                rep.SetLabelHeight(layout["text_height"])
+                rep.SetTubeWidth(layout["tube_width"])
+                rep.SetSliderWidth(layout["handle_width"])
+                rep.SetEndCapWidth(layout["handle_width"])
+                rep.Modified()
+                rep.BuildRepresentation()
+        return layout
+
+    def _before_window_render(self, *_) -> None:
+        if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
+                self._sliders or self._editor_in_layout or self._status is not None):
+            self.apply_layout()  # the window was resized: the same layout at the new size
+        if self._status is not None:
+            self._status[1].SetInput(self.status_text())
+
+    def add_status_line(self):
+        """A line under everything: mode, preset, step and sampling, fps while the mouse moves,
+        and the voxel under the mouse (patient mm, HU). Its own renderer."""
+        if self._status is None:
+            from vtkmodules.vtkRenderingCore import vtkRenderer, vtkTextActor
+
+            renderer = vtkRenderer()
+            renderer.SetBackground(0.05, 0.05, 0.08)
+            renderer.InteractiveOff()
+            text = vtkTextActor()
+            text.GetTextProperty().SetColor(0.9, 0.9, 0.9)
+            text.GetTextProperty().SetFontFamilyToCourier()
+            renderer.AddActor(text)
+            self.plotter.ren_win.AddRenderer(renderer)
+            self._status = (renderer, text)
+            self.apply_layout()
+            text.SetInput(self.status_text())
+        return self._status[1]
+
+    def status_text(self) -> str:
+        """What the status line says now."""
+        parts = [f"mode {self.volume.mode.name}", f"preset {self._preset or 'custom'}",
+                 f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}"]
+        if self._still_quality is not None and self._frame_times:
+            parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
+        if self._hovered is not None:
+            x, y, z = self._hovered["position_mm"]
+            parts.append(f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm  {self._hovered['value']:.0f} {self._hovered['units']}")
+        return "   |   ".join(parts)
+
+    def toggle_help(self) -> bool:
+        """Show or hide the list of keys over the 3D view; returns whether it is shown."""
+        if self._help is None:
+            from vtkmodules.vtkRenderingCore import vtkTextActor
+
+            self._help = vtkTextActor()
+            self._help.SetInput(help_text())
+            prop = self._help.GetTextProperty()
+            prop.SetFontFamilyToCourier()
+            prop.SetFontSize(14)
+            prop.SetColor(1.0, 1.0, 0.85)
+            prop.SetBackgroundColor(0.0, 0.0, 0.0)
+            prop.SetBackgroundOpacity(0.75)
+            prop.SetVerticalJustificationToTop()
+            self._help.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+            self._help.SetPosition(0.02, 0.98)
+            self._help.SetVisibility(False)
+            self.plotter.renderer.AddActor(self._help)
+        self._help.SetVisibility(not self._help.GetVisibility())
+        return self.help_shown
+
+    @property
+    def help_shown(self) -> bool:
+        return self._help is not None and bool(self._help.GetVisibility())
 
     # ------------------------------------------------------------- lens, light, transfer function
     def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None,
@@ -343,9 +481,7 @@ class Viewer:
         for n, (name, span) in enumerate(specs):
             def apply(value, name=name):
                 self.set_light(**{**self.light, name: value})
-            sliders.append(self.plotter.add_slider_widget(apply, span, value=self.light[name], title=f"light {name}",
-                                                          pointa=(0.7, 0.92 - 0.09 * n), pointb=(0.98, 0.92 - 0.09 * n),
-                                                          style="modern"))
+            sliders.append(self._add_slider(apply, span, self.light[name], f"light {name}"))
         return sliders
 
     def next_preset(self) -> str:
@@ -356,9 +492,14 @@ class Viewer:
         self.set_preset(self._preset)
         return self._preset
 
-    def add_transfer_function_editor(self, viewport=(0.0, 0.0, 1.0, 0.25)) -> "TransferFunctionEditor":
-        """The transfer-function editor in a strip of this window (no Qt needed)."""
-        self.editor = TransferFunctionEditor(self, viewport)
+    def add_transfer_function_editor(self, viewport=None) -> "TransferFunctionEditor":
+        """The transfer-function editor in a strip of this window (no Qt needed): by default its
+        own strip under the 3D view (the layout's), else ``viewport`` (fractions of the window)."""
+        self._editor_in_layout = viewport is None
+        self.editor = TransferFunctionEditor(self, viewport or (0.0, 0.0, 1.0, 0.25))
+        if self._editor_in_layout:
+            self.editor.renderer.SetLayer(0)  # a strip of its own: it clears its background
+            self.apply_layout()
         return self.editor
 
     # ------------------------------------------------------------- level of detail
@@ -430,13 +571,14 @@ class Viewer:
         return self.probe(centres[int(np.argmin(distance))])
 
     def _hover(self, interactor, event) -> None:
-        if self._readout is None:
-            return
+        if (self._readout is None and self._status is None) or self._still_quality is not None:
+            return  # nothing shows it, or the camera is moving
         x, y = interactor.GetEventPosition()
-        hovered = self.readout_at(x, y)
+        hovered = self.readout_at(x, y) if self.plotter.renderer.IsInViewport(x, y) else None
         if hovered != self._hovered:
             self._hovered = hovered
-            self._readout.SetText(0, self._readout_text())
+            if self._readout is not None:
+                self._readout.SetText(0, self._readout_text())
             self.plotter.render()
 
     def pixels(self) -> np.ndarray:
@@ -542,7 +684,8 @@ class Viewer:
     def _bind(self) -> None:
         toggles = {"k": self._toggle_clip, "x": self._toggle_crop, "n": lambda: self._toggle("slices"),
                    "o": lambda: self._toggle("outline"), "g": lambda: self._toggle("surface"),
-                   "h": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
+                   "u": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
+                   "h": self.toggle_help, "question": self.toggle_help,
                    "t": self.next_preset,
                    "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
                    "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png")}
@@ -629,8 +772,46 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     viewer.add_parameter_sliders()
     viewer.add_light_sliders()
     viewer.add_transfer_function_editor()
+    viewer.add_status_line()
     viewer.show()
     return viewer
+
+
+def window_title(image) -> str:
+    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
+    from .io import get_metadata
+
+    series = get_metadata(image).get("series")
+    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"
+
+
+def help_text() -> str:
+    """Every key the viewer binds, and PyVista's own it keeps."""
+    lines = [f"{key:>3}  {what}" for key, what in KEYS.items() if key not in _VIEW_KEYS]
+    lines.insert(0, "1-6  anterior, posterior, left, right, superior, inferior view")
+    lines += ["  r  reset the camera (PyVista)", "  v  isometric view (PyVista)", "  q  quit"]
+    return "keys\n" + "\n".join(lines)
+
+
+def _default_window_size(off_screen) -> tuple[int, int]:
+    """80% of the screen when a display says its size, else 1024 x 768."""
+    import os
+    import sys
+
+    if off_screen or (off_screen is None and pv.OFF_SCREEN):
+        return DEFAULT_WINDOW
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        return DEFAULT_WINDOW
+    try:
+        import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the platform's window class)
+        from vtkmodules.vtkRenderingCore import vtkRenderWindow
+
+        window = vtkRenderWindow()  # never shown: asked for the screen's size only
+        screen = window.GetScreenSize()
+        window.Finalize()
+    except Exception:  # noqa: BLE001  (no display after all)
+        return DEFAULT_WINDOW
+    return window_size_for_screen(screen)
 
 
 def load_session(path) -> dict:
@@ -756,14 +937,15 @@ class TransferFunctionEditor:
         viewer.plotter.ren_win.AddRenderer(self.renderer)
         self.chart = vtkChartXY()
         self.chart.SetAutoSize(True)
-        self._add_histogram()
         colours = vtkColorTransferFunctionItem()
         colours.SetColorTransferFunction(volume._color_function)
+        self.chart.AddPlot(colours)
+        self._add_histogram()  # over the colour band, so that it shows
         opacity = vtkPiecewiseFunctionItem()
         opacity.SetPiecewiseFunction(volume._opacity_function)
         self.points = vtkPiecewiseControlPointsItem()
         self.points.SetPiecewiseFunction(volume._opacity_function)
-        for item in (colours, opacity, self.points):
+        for item in (opacity, self.points):
             self.chart.AddPlot(item)
         scene = vtkContextScene()
         scene.AddItem(self.chart)
@@ -791,7 +973,7 @@ class TransferFunctionEditor:
         self._histogram_table = table
         bars = self.chart.AddPlot(vtkChart.BAR)
         bars.SetInputData(table, 0, 1)
-        bars.SetColor(90, 90, 90, 255)
+        bars.SetColor(40, 90, 200, 170)
 
     def _read_back(self, *_):
         """The chart changed a VTK function: rebuild the TransferFunction from it (image units).
