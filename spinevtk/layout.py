@@ -70,4 +70,5 @@ def overlaps(a, b) -> bool:
     """Whether two (xmin, ymin, xmax, ymax) rectangles share any area (touching edges do not)."""
     if a is None or b is None:
         return False
-    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+    eps = 1e-9  # rounding where two panels meet
+    return a[0] < b[2] - eps and b[0] < a[2] - eps and a[1] < b[3] - eps and b[1] < a[3] - eps
