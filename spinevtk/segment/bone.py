@@ -12,11 +12,10 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
-from scipy import ndimage
 
 from ._input import _empty, _slabs, _thin_note, _warn
 from .histogram import _Histogram, _nan_threshold, _value_range
-from .morphology import _dilate, _erode, _fill_cavities, _pad_for, _unpad
+from .morphology import _dilate, _erode, _fill_cavities, _fill_planes, _pad_for, _unpad
 from .result import Threshold
 from .runs import _Runs
 
@@ -177,7 +176,7 @@ class _Body:
         keep[np.argmax(runs.sizes())] = True
         box, work = runs.paint(keep, (1, 1, 1))
         body = np.zeros(coarse.shape, bool)
-        body[box] = _unpad(_fill_slices(work), (1, 1, 1))
+        body[box] = _unpad(_fill_planes(work, 0), (1, 1, 1))  # bowel gas and lungs count as body
         z, y, x = np.nonzero(body)
         centre = vol.world(np.array([[x.mean() * step, y.mean() * step, z.mean()]]))[0]
         xr, _ = _world_ranges(vol, np.array([[x.min() * step, y.min() * step, z.min()]]),
@@ -189,17 +188,3 @@ class _Body:
         idx = np.rint(centre_xyz / (self.step, self.step, 1)).astype(int)
         idx = np.clip(idx, 0, np.array(self.mask.shape[::-1]) - 1)
         return self.mask[idx[:, 2], idx[:, 1], idx[:, 0]]
-
-
-def _fill_slices(work):
-    """Holes filled slice by slice (bowel gas, lungs), so a centre inside the body counts as in it.
-
-    ``work`` is padded with background in y and x, so each slice's outside touches its border.
-    """
-    background = ~work
-    in_plane = np.zeros((3, 3, 3), bool)
-    in_plane[1] = ndimage.generate_binary_structure(2, 1)
-    labels, _ = ndimage.label(background, in_plane)
-    border = np.r_[labels[:, 0, :].ravel(), labels[:, -1, :].ravel(), labels[:, :, 0].ravel(),
-                   labels[:, :, -1].ravel()]
-    return work | (background & ~np.isin(labels, np.unique(border)))

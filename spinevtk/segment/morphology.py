@@ -1,6 +1,7 @@
 """Binary morphology on padded boxes, voxel for voxel as scipy's: erosion and dilation (a box
 element as separable 1-D passes of width 3, any other element through scipy), the padding and its
-removal, and the filling of cavities (scipy's ``binary_fill_holes``) on runs of background."""
+removal, the filling of cavities (scipy's ``binary_fill_holes``) on runs of background, and
+the filling of holes plane by plane."""
 
 from __future__ import annotations
 
@@ -68,3 +69,20 @@ def _fill_cavities(work, pad):
     for a, b in zip(starts[hole].tolist(), ends[hole].tolist()):
         flat[a:b] = True
     return work
+
+
+def _fill_planes(mask, axis):
+    """Holes filled in every plane normal to ``axis`` (as scipy's binary_fill_holes in 2-D),
+    with one labelling of the background: its components that touch a plane's border are
+    outside."""
+    moved = np.moveaxis(mask, axis, 0)
+    if not moved.any():
+        return mask.copy()
+    in_plane = np.zeros((3, 3, 3), bool)
+    in_plane[1] = ndimage.generate_binary_structure(2, 1)
+    labels, count = ndimage.label(~moved, in_plane)
+    border = np.zeros(count + 1, bool)
+    for edge in (labels[:, 0, :], labels[:, -1, :], labels[:, :, 0], labels[:, :, -1]):
+        border[edge] = True
+    border[0] = True  # the mask itself
+    return np.moveaxis(moved | ~border[labels], 0, axis)

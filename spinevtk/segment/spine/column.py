@@ -8,6 +8,9 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
+from .._input import _bbox
+from ..morphology import _fill_planes
+
 BONE_HU = 130.0
 """Bone of the column on the working grid (cancellous and cortical, partial volume included)."""
 
@@ -32,23 +35,6 @@ def _boxes(shape, centres, spacing, half_width_mm, front_mm, back_mm):
     for z, (cy, cx) in centres.items():
         out[z, max(0, cy - a):cy + p + 1, max(0, cx - w):cx + w + 1] = True
     return out
-
-
-def _fill_planes(mask, axis):
-    """Holes filled in every plane normal to ``axis`` (as scipy's binary_fill_holes in 2-D),
-    with one labelling of the background: its components that touch a plane's border are
-    outside."""
-    moved = np.moveaxis(mask, axis, 0)
-    if not moved.any():
-        return mask.copy()
-    in_plane = np.zeros((3, 3, 3), bool)
-    in_plane[1] = ndimage.generate_binary_structure(2, 1)
-    labels, count = ndimage.label(~moved, in_plane)
-    border = np.zeros(count + 1, bool)
-    for edge in (labels[:, 0, :], labels[:, -1, :], labels[:, :, 0], labels[:, :, -1]):
-        border[edge] = True
-    border[0] = True  # the mask itself
-    return np.moveaxis(moved | ~border[labels], 0, axis)
 
 
 def _lumen(work, centres, run, spacing):
@@ -240,8 +226,6 @@ def _disk(radius):
 
 
 def _bbox_of(mask, pad=0):
-    box = []
-    for axis in range(mask.ndim):
-        hit = np.flatnonzero(mask.any(axis=tuple(a for a in range(mask.ndim) if a != axis)))
-        box.append(slice(max(0, int(hit[0]) - pad), min(mask.shape[axis], int(hit[-1]) + 1 + pad)))
-    return box
+    """The bounding box of a non-empty mask (as :func:`.._input._bbox`), widened by ``pad``."""
+    return [slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(_bbox(mask), mask.shape)]
+
