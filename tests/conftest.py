@@ -38,6 +38,21 @@ def stored_range_hu(image) -> np.ndarray:
     return np.clip(hu(image), -1024, 3071)
 
 
+def linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
+                 gradient=(3.0, 10.0, 8.0), direction=None):
+    """An image whose HU are a linear function of the patient position: interpolation is exact.
+
+    Returns (image, gradient in HU/mm, the mean subtracted from the values)."""
+    import pyvista as pv
+
+    image = pv.ImageData(dimensions=dimensions, spacing=spacing, origin=origin)
+    if direction is not None:
+        image.direction_matrix = direction
+    values = image.points @ np.asarray(gradient)
+    image.point_data["HU"] = (values - values.mean()).astype(np.float32)
+    return image, np.asarray(gradient), values.mean()
+
+
 _ROBUSTNESS = Counter()
 
 

@@ -9,8 +9,7 @@ import warnings
 import numpy as np
 import pydicom
 import pytest
-import pyvista as pv
-from conftest import hu, stored_range_hu
+from conftest import hu, linear_field, stored_range_hu
 from scipy import ndimage
 
 import spinevtk as sv
@@ -31,17 +30,6 @@ def _sitk_read(folder):
     reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder)))
     image = reader.Execute()
     return image, sitk.GetArrayFromImage(image)
-
-
-def _linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
-                  gradient=(3.0, 10.0, 8.0), direction=None):
-    """An image whose HU are a linear function of the patient position: interpolation is exact."""
-    image = pv.ImageData(dimensions=dimensions, spacing=spacing, origin=origin)
-    if direction is not None:
-        image.direction_matrix = direction
-    values = image.points @ np.asarray(gradient)
-    image.point_data["HU"] = (values - values.mean()).astype(np.float32)
-    return image, np.asarray(gradient), values.mean()
 
 
 def _field_error_mm(image, gradient, offset, min_covered=0.5):
@@ -157,7 +145,7 @@ GE_TABLE_MM = [4.2 * k for k in range(14)] + [4.2 * 13 + 1.1 + 7.4 * k for k in 
 
 def test_spacing_change_mid_series_is_resampled_at_the_smaller_spacing(tmp_path):
     # the source reaches 20 mm beyond the slices, so that no tilted slice samples outside it
-    image, gradient, offset = _linear_field(dimensions=(48, 56, 200), origin=(-20.0, -30.0, 80.0))
+    image, gradient, offset = linear_field(dimensions=(48, 56, 200), origin=(-20.0, -30.0, 80.0))
     write_dicom_series(image, tmp_path, tilt_degrees=18.5, slice_positions_mm=np.add(GE_TABLE_MM, 20.0))
     loaded, messages = _read(tmp_path)
     change = next(m for m in messages if "slice spacing changes" in m)
@@ -177,7 +165,7 @@ def test_spacing_change_mid_series_is_resampled_at_the_smaller_spacing(tmp_path)
 
 
 def test_spacing_change_untilted_matches_the_slices_it_keeps(tmp_path):
-    image, gradient, offset = _linear_field(dimensions=(16, 16, 60))
+    image, gradient, offset = linear_field(dimensions=(16, 16, 60))
     table = [2.0 * k for k in range(8)] + [14.5 + 5.0 * k for k in range(8)]
     write_dicom_series(image, tmp_path, slice_positions_mm=table)
     loaded, messages = _read(tmp_path)
@@ -188,7 +176,7 @@ def test_spacing_change_untilted_matches_the_slices_it_keeps(tmp_path):
 
 
 def test_holes_are_still_refused_in_regular_and_changing_series(tmp_path):
-    image, _, _ = _linear_field(dimensions=(16, 16, 140))
+    image, _, _ = linear_field(dimensions=(16, 16, 140))
     # a regular series with 5 slices missing in a row
     write_dicom_series(image, tmp_path / "regular", slice_positions_mm=[3.0 * k for k in range(30) if not 10 <= k < 15])
     with pytest.raises(sv.DicomError, match="a gap of 18 mm .* 6 times the usual 3 mm"):
@@ -208,7 +196,7 @@ def test_holes_are_still_refused_in_regular_and_changing_series(tmp_path):
 def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees):
     angle = np.radians(degrees)
     rotation = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
-    image, gradient, offset = _linear_field(origin=(-20.03, -30.07, 100.02), direction=rotation)
+    image, gradient, offset = linear_field(origin=(-20.03, -30.07, 100.02), direction=rotation)
     files = write_dicom_series(image, tmp_path, round_positions_mm=0.1)
     written = np.array([pydicom.dcmread(f).ImagePositionPatient for f in files], dtype=float)
     assert np.allclose(written * 10, np.round(written * 10), atol=1e-6)  # (was refused: 0.063..0.079 mm off a line)

@@ -11,7 +11,7 @@ import pytest
 from pydicom.pixels import apply_modality_lut
 import pyvista as pv
 from scipy import ndimage
-from conftest import hu, stored_range_hu
+from conftest import hu, linear_field, stored_range_hu
 
 import spinevtk as sv
 from spinevtk.data import write_dicom_series
@@ -22,17 +22,6 @@ def _read(path, **kwargs):
         warnings.simplefilter("always")
         image = sv.read_dicom(path, progress=False, **kwargs)
     return image, [str(w.message) for w in caught]
-
-
-def _linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
-                  gradient=(3.0, 10.0, 8.0), direction=None):
-    """An image whose HU are a linear function of the patient position: interpolation is exact."""
-    image = pv.ImageData(dimensions=dimensions, spacing=spacing, origin=origin)
-    if direction is not None:
-        image.direction_matrix = direction
-    values = image.points @ np.asarray(gradient)
-    image.point_data["HU"] = (values - values.mean()).astype(np.float32)
-    return image, np.asarray(gradient), values.mean()
 
 
 def _field_error_mm(image, gradient, offset):
@@ -78,7 +67,7 @@ def test_shuffled_names_localizer_and_capture_do_not_enter_the_volume(tmp_path, 
 def test_oblique_direction_matrix_is_kept(tmp_path):
     angle = np.radians(30)
     rotation = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
-    image, gradient, offset = _linear_field(direction=rotation)
+    image, gradient, offset = linear_field(direction=rotation)
     write_dicom_series(image, tmp_path)
     loaded, _ = _read(tmp_path)
     np.testing.assert_allclose(loaded.direction_matrix, rotation, atol=1e-6)
@@ -89,7 +78,7 @@ def test_oblique_direction_matrix_is_kept(tmp_path):
 
 @pytest.mark.parametrize("tilt_degrees", [-20.0, 12.5])
 def test_tilt_resampled_voxels_sit_at_their_true_positions(tmp_path, tilt_degrees):
-    image, gradient, offset = _linear_field()
+    image, gradient, offset = linear_field()
     write_dicom_series(image, tmp_path, tilt_degrees=tilt_degrees, slice_positions_mm=np.arange(5, 35, 2.5))
     loaded, messages = _read(tmp_path)
     meta = sv.get_metadata(loaded)
@@ -104,7 +93,7 @@ def test_tilt_resampled_voxels_sit_at_their_true_positions(tmp_path, tilt_degree
 
 
 def test_tilt_shear_keeps_raw_grid_and_error_refuses(tmp_path):
-    image, gradient, offset = _linear_field()
+    image, gradient, offset = linear_field()
     write_dicom_series(image, tmp_path, tilt_degrees=15.0, slice_positions_mm=np.arange(5, 35, 2.5))
     sheared, _ = _read(tmp_path, tilt="shear")
     assert sheared.dimensions == (48, 56, 12)
@@ -117,7 +106,7 @@ def test_tilt_shear_keeps_raw_grid_and_error_refuses(tmp_path):
 
 
 def test_irregular_spacing_is_resampled_and_said(tmp_path):
-    image, gradient, offset = _linear_field()
+    image, gradient, offset = linear_field()
     positions = [0.0, 2.0, 4.0, 6.0, 9.0, 12.0, 15.0, 16.0, 18.0]
     write_dicom_series(image, tmp_path, slice_positions_mm=positions)
     loaded, messages = _read(tmp_path)
@@ -442,7 +431,7 @@ def test_rounded_positions_give_the_least_squares_spacing(tmp_path):
 def test_orientation_jitter_does_not_split_a_series(tmp_path):
     angle = np.radians(20)
     oblique = np.array([[1, 0, 0], [0, np.cos(angle), np.sin(angle)], [0, -np.sin(angle), np.cos(angle)]])
-    image, gradient, offset = _linear_field(dimensions=(16, 16, 20), direction=oblique)
+    image, gradient, offset = linear_field(dimensions=(16, 16, 20), direction=oblique)
     files = write_dicom_series(image, tmp_path)
     for k, path in enumerate(files):  # +-1e-9 around a rounding edge, alternating
         ds = pydicom.dcmread(path)
@@ -455,7 +444,7 @@ def test_orientation_jitter_does_not_split_a_series(tmp_path):
 
 
 def test_spacing_beyond_the_extent_is_refused(tmp_path):
-    image, _, _ = _linear_field()
+    image, _, _ = linear_field()
     write_dicom_series(image, tmp_path, slice_positions_mm=[0.0, 1.0, 3.0, 4.0])
     with pytest.raises(sv.DicomError, match="exceeds the stack's extent"):
         sv.read_dicom(tmp_path, spacing=10.0, progress=False)
@@ -533,7 +522,7 @@ def test_two_fields_of_view_under_one_uid_are_two_volumes(tmp_path, small_phanto
 
 
 def test_a_wide_gap_is_not_filled_with_made_up_slices(tmp_path):
-    image, gradient, offset = _linear_field(dimensions=(16, 16, 13))
+    image, gradient, offset = linear_field(dimensions=(16, 16, 13))
     positions = [3.0 * k for k in range(12)] + [33.0 + 100.0]
     write_dicom_series(image, tmp_path, slice_positions_mm=positions)
     with pytest.raises(sv.DicomError, match=r"a gap of 100 mm .* 33 times the usual 3 mm"):
