@@ -61,7 +61,7 @@ def _normalize_array(values: np.ndarray, vmin, vmax) -> np.ndarray:
     out = np.zeros(values.shape, dtype=np.uint8)
     if high <= low:
         return out
-    scaled = (values.astype(np.float64) - low) * (255.0 / (high - low))
+    scaled = (values.astype(np.float64) - low) * 255.0 / (high - low)  # see _lookup on the order
     np.clip(scaled, 0, 255, out=scaled)
     np.rint(scaled, out=scaled)
     np.copyto(out, scaled, casting="unsafe", where=np.isfinite(scaled))
@@ -87,7 +87,9 @@ def _lookup(values: np.ndarray, low: float, high: float) -> np.ndarray:
     levels = np.arange(info.min, info.max + 1, dtype=np.float64)
     table = np.zeros(levels.size, dtype=np.uint8)
     if high > low:
-        table[:] = np.rint(np.clip((levels - low) * (255.0 / (high - low)), 0, 255))
+        # (v - low) * 255 is exact for integers, so one division leaves an exact half exact and
+        # rint takes it to even; multiplying by 255 / (high - low) can push a half over it
+        table[:] = np.rint(np.clip((levels - low) * 255.0 / (high - low), 0, 255))
     unsigned = values.view(np.dtype(f"u{values.itemsize}"))
     if info.min < 0:  # int16 value v sits at index v - min, i.e. its bit pattern with the sign bit flipped
         unsigned = unsigned ^ np.array(1 << (8 * values.itemsize - 1), dtype=unsigned.dtype)

@@ -13,7 +13,9 @@ import spinevtk as sv
 
 
 def _reference(values, low, high):
-    return np.rint(np.clip((values.astype(np.float64) - low) / (high - low) * 255, 0, 255)).astype(np.uint8)
+    """Eq. (2) rounded half to even. The product (v - low) * 255 comes first: exact for integers,
+    so an exact half stays one (dividing first rounds 1/6 before the * 255 that makes it 42.5)."""
+    return np.rint(np.clip((values.astype(np.float64) - low) * 255 / (high - low), 0, 255)).astype(np.uint8)
 
 
 def test_equation_2_endpoints_and_rounding():
@@ -55,3 +57,11 @@ def test_image_keeps_geometry_and_is_not_modified():
     assert result.active_scalars_name == "normalized" and result.active_scalars.dtype == np.uint8
     np.testing.assert_array_equal(result.active_scalars, _reference(before, -1000, 1300))
     np.testing.assert_array_equal(image.point_data["HU"], before)
+
+
+def test_an_exact_half_rounds_to_even_on_both_paths():
+    """(-6227 + 11111) / (18193 + 11111) * 255 is exactly 42.5: 42, on the table and the float path
+    alike (found by hypothesis in a fresh clone)."""
+    values = np.array([-6227, -11111, 18193], dtype=np.int16)
+    np.testing.assert_array_equal(sv.normalize(values), [42, 0, 255])
+    np.testing.assert_array_equal(sv.normalize(values.astype(np.float64)), [42, 0, 255])
