@@ -1,0 +1,264 @@
+"""Vertebra levels: the spine's mask split into vertebrae at the intervertebral discs and named
+from the anatomy's own landmarks (the sacrum, the lowest rib-bearing vertebra).
+
+:func:`label_vertebrae` works on the spine method's working grid (about 3 mm, patient axes; see
+:mod:`spinevtk.segment.spine.frame`):
+
+1. *Axis* (:mod:`.discs`): per slice, the centroid of the column's mask weighted by the fourth
+   power of the in-plane distance to its edge (the body, the thickest part), smoothed over 12 mm.
+2. *Discs* (:mod:`.discs`): a disk of the body's core radius across the axis, tilted over
+   -40..40 degrees sagittally and -15..15 coronally about the axis' tangent (lordosis, kyphosis,
+   scoliosis), holds little of the mask at a disc (the mask leaves discs out). The deep local
+   minima of that profile between two body-like stretches are disc candidates; a candidate whose
+   plane is ringed by bone (a hole in the mask inside a body: cortex all round) or that is not
+   darker than both endplates beside it is dropped.
+3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
+   the mask through a black top-hat of the HU, so floods meet in the joint lines and each
+   vertebra's posterior elements stay with its body (they reach it through the pedicles).
+4. *Anchors and names* (:mod:`.anchors`): the sacrum is the lowest level both iliac bones touch
+   (the sacroiliac joints); a level that reaches well above the joints holds L5 too (a bridged,
+   tilted L5-S1 disc) and is split at its darkest plane. The lowest rib-bearing vertebra is T12
+   when a level without ribs lies below it. Names count up from the sacrum (L5, L4, ... T12, ...),
+   else from T12; with no anchor in view the levels are numbered from the top and their names are
+   None, with a warning. Disagreeing anchors (six vertebrae without ribs above the sacrum, or
+   four) are warned about, naming what was seen.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pyvista as pv
+from scipy import ndimage
+
+from ...errors import ParameterError, SpinevtkWarning
+from .._input import _Volume
+from ..spine.column import BONE_HU
+from ..spine.frame import _working_frame
+from .anchors import CODES, SUCCESSION, rib_sides, sacroiliac_contact
+from .discs import body_axis, disc_profile, enclosed, find_discs, valley
+from .result import VertebraLevels
+from .split import best_valley, split_levels
+
+__all__ = ["label_vertebrae", "VertebraLevels", "CODES"]
+
+ENCLOSED_MAX = 0.7
+"""A disc candidate whose plane meets bone on this fraction of its rays or more is a hole in a body."""
+
+VALLEY_MIN_HU = 20.0
+"""A disc is at least this much darker (HU, disk means) than the endplates on both sides."""
+
+SACRUM_REACH_MM = 15.0
+"""A sacral level reaching more than this above its highest sacroiliac contact holds L5 as well."""
+
+
+def label_vertebrae(img, seg=None) -> VertebraLevels:
+    """Split the spine into vertebrae and name them.
+
+    Parameters
+    ----------
+    img : pyvista.ImageData
+        The CT in HU (as from :func:`~spinevtk.read_dicom`).
+    seg : Segmentation, pyvista.ImageData or ndarray, optional
+        The spine's mask on the image's grid (nonzero = spine), e.g. from
+        :func:`~spinevtk.segment_spine` or read from another tool's file; by default
+        ``segment_spine(img)`` is run.
+
+    Returns
+    -------
+    VertebraLevels
+        ``image``, a uint8 label map on the input's grid; ``names``, label -> name (``"L3"``,
+        ``"sacrum"``, or None where no anchor was in view); ``centroids`` (patient mm, LPS),
+        ``voxels`` and ``volumes_ml`` per level, the ``anchors`` seen and every warning. Named
+        labels use the VerSe convention's values (C1 = 1 ... T12 = 19, L1 = 20 ... L5 = 24,
+        sacrum = 26, coccyx included); unnamed levels are numbered 1, 2, ... from the top.
+
+    Raises
+    ------
+    ParameterError
+        If ``seg`` is not on the image's grid.
+
+    Examples
+    --------
+    >>> import spinevtk as sv
+    >>> img, truth = sv.data.spine_levels_phantom()
+    >>> levels = sv.label_vertebrae(img)
+    >>> sorted(name for name in levels.names.values())
+    ['L1', 'L2', 'L3', 'L4', 'L5', 'T11', 'T12', 'sacrum']
+    """
+    start = time.perf_counter()
+    vol = _Volume.from_input(img)
+    timings = {}
+    if seg is None:
+        from ..api import segment_spine
+
+        seg = segment_spine(img)
+        timings["segment"] = float(seg.timings.get("total", 0.0))
+    mask = _mask_array(seg, vol.values.shape)
+    t0 = time.perf_counter()
+    values = np.asarray(vol.values, dtype=np.float32)
+    frame = _working_frame(values, vol.spacing, vol.direction)
+    work_mask = _working_frame(mask.astype(np.float32), vol.spacing, vol.direction).values >= 0.5
+    ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
+    labels = _to_image(ordinal, len(names), frame, mask)
+    timings["levels"] = time.perf_counter() - t0
+    values_by_ordinal = _label_values(names)
+    out = np.zeros(mask.shape, np.uint8)
+    for k, value in values_by_ordinal.items():
+        out[labels == k] = value
+    names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
+    for message in info["warnings"]:
+        warnings.warn(message, SpinevtkWarning, stacklevel=2)
+    timings["total"] = time.perf_counter() - start + timings.get("segment", 0.0)
+    return VertebraLevels.from_labels(out, vol, names_by_value, anchors=info["anchors"],
+                                      warnings=info["warnings"], timings=timings)
+
+
+def _mask_array(seg, shape):
+    if hasattr(seg, "mask") and isinstance(seg.mask, pv.ImageData):
+        seg = seg.mask
+    if isinstance(seg, pv.ImageData):
+        if seg.active_scalars is None:
+            raise ParameterError("label_vertebrae: seg has no active point scalars")
+        nx, ny, nz = seg.dimensions
+        array = np.asarray(seg.active_scalars).reshape(nz, ny, nx)
+    else:
+        array = np.asarray(seg)
+    if array.shape != shape:
+        raise ParameterError(f"label_vertebrae: seg has shape {array.shape} (slices, rows, columns); the "
+                             f"image has {shape}")
+    return array != 0
+
+
+CROP_MM = (6.0, 15.0, 75.0)
+"""Around the mask's bounding box (superior, posterior, left): ribs are followed 60 mm to each side."""
+
+
+def _levels(hu, mask, spacing):
+    """Ordinal labels (1 = the lowest level) on the working grid, names by ordinal, and what was
+    seen (``anchors``, ``warnings``, ``discs``)."""
+    if not mask.any():
+        info = {"warnings": ["label_vertebrae: the spine's mask is empty; no levels"], "anchors": {}, "discs": []}
+        return np.zeros(mask.shape, np.int16), {}, info
+    box = tuple(slice(max(0, s.start - int(np.ceil(pad / step))), s.stop + int(np.ceil(pad / step)))
+                for s, pad, step in zip(ndimage.find_objects(mask.astype(np.uint8))[0], CROP_MM, spacing))
+    labels, names, info = _levels_in_box(hu[box], mask[box], spacing)
+    out = np.zeros(mask.shape, np.int16)
+    out[box] = labels
+    return out, names, info
+
+
+def _levels_in_box(hu, mask, spacing):
+    info = {"warnings": [], "anchors": {}, "discs": []}
+    axis, radius = body_axis(mask, spacing)
+    profile, normals = disc_profile(mask, axis, radius, spacing)
+    discs = []
+    for disc in find_discs(profile, normals, axis, spacing):
+        ring = enclosed(hu, disc.point, disc.normal, spacing)
+        dark = valley(hu, disc.point, disc.normal, radius, spacing)
+        if ring < ENCLOSED_MAX and dark >= VALLEY_MIN_HU:
+            discs.append(disc)
+    other = (hu >= BONE_HU) & ~mask
+    contact = sacroiliac_contact(mask, other, axis, spacing)
+    labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+    sacrum = _sacral_levels(labels, count, contact)
+    if sacrum:
+        top = max(sacrum)
+        contact_top = int(np.nonzero(contact & (labels == top))[0].max())
+        level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+        if (level_top - contact_top) * spacing[0] > SACRUM_REACH_MM:
+            # the promontory (S1's top) may lie a little above the joints' top
+            low = contact_top - int(round(SACRUM_REACH_MM / 2 / spacing[0]))
+            high = level_top - int(round(SACRUM_REACH_MM / spacing[0]))
+            hidden = best_valley(hu, axis, radius, spacing, (low, high))
+            if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
+                discs = sorted(discs + [hidden[1]], key=lambda d: d.z)
+                labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+                sacrum = _sacral_levels(labels, count, contact)
+    info["discs"] = discs
+    present = [k for k in range(1, count + 1) if np.any(labels == k)]
+    names = {k: None for k in present}
+    exclude = np.zeros(mask.shape, bool)  # the iliac bones: other bone in the sacrum's joint slices
+    exclude[np.flatnonzero((contact & np.isin(labels, sacrum)).any(axis=(1, 2)))] = True
+    sides = rib_sides(labels, count, other, axis, spacing, exclude & other)
+    ribbed = [k for k in present if sides[k] == {"left", "right"}]
+    lowest_ribs = next((k for k in ribbed if any(j < k and j not in ribbed for j in present)), None)
+    if sacrum:
+        base = max(sacrum)
+        for k in present:
+            if k <= base:
+                labels[labels == k] = base
+        names = {base: "sacrum"}
+        for k in present:
+            if k > base:
+                names[k] = SUCCESSION[k - base - 1] if k - base - 1 < len(SUCCESSION) else None
+        info["anchors"]["sacrum"] = True
+        if lowest_ribs is not None:
+            info["anchors"]["lowest_ribs"] = names[lowest_ribs]
+            free = lowest_ribs - base - 1
+            if free != 5:
+                info["warnings"].append(
+                    f"label_vertebrae: transitional anatomy: {free} vertebrae without ribs between the sacrum "
+                    f"and the lowest rib-bearing vertebra (5 expected: a lumbarised S1 or a sixth lumbar "
+                    f"vertebra, a sacralised L5, or ribs missing at T12 / present at L1); names count up from "
+                    f"the sacrum, so the lowest rib-bearing vertebra is called {names[lowest_ribs]}")
+    elif lowest_ribs is not None:
+        info["anchors"]["lowest_ribs"] = "T12"
+        t12 = SUCCESSION.index("T12")
+        for k in present:
+            i = t12 + (k - lowest_ribs)
+            names[k] = SUCCESSION[i] if 0 <= i < len(SUCCESSION) else None
+    else:
+        info["warnings"].append(
+            f"label_vertebrae: no anchor in the field of view (no sacrum touching both iliac bones, no "
+            f"rib-bearing vertebra above one without ribs): the {len(present)} levels are numbered 1 to "
+            f"{len(present)} from the top and their names are None")
+    return labels, names, info
+
+
+def _sacral_levels(labels, count, contact):
+    """The lowest run of levels that touch both iliac bones in two slices or more, with any
+    level below it (the coccyx): the sacrum."""
+    touching = []
+    for k in range(1, count + 1):
+        slices = np.unique(np.nonzero(contact & (labels == k))[0])
+        touching.append(slices.size >= 2)
+    if not any(touching):
+        return []
+    first = touching.index(True)
+    last = first
+    while last + 1 < count and touching[last + 1]:
+        last += 1
+    return list(range(1, last + 2))
+
+
+def _label_values(names):
+    """Label value per ordinal: the VerSe code of its name, or 1, 2, ... from the top when unnamed."""
+    if names and all(name is not None for name in names.values()):
+        return {k: CODES[name] for k, name in names.items()}
+    ordered = sorted(names, reverse=True)
+    return {k: i + 1 for i, k in enumerate(ordered)}
+
+
+def _to_image(ordinal, count, frame, mask):
+    """The working labels on the image's grid, every voxel of the image's mask labelled (those the
+    coarse grid left out take their nearest level)."""
+    if count == 0:
+        return np.zeros(mask.shape, np.int16)
+    if frame.factors is not None:
+        coarse = frame.to_image(ordinal)
+    else:
+        coarse = np.zeros(mask.shape, np.int16)
+        for k in np.unique(ordinal[ordinal > 0]):
+            coarse[frame.to_image(ordinal == k)] = k
+    coarse = np.where(mask, coarse, 0)
+    missing = mask & (coarse == 0)
+    if missing.any() and (coarse > 0).any():
+        box = ndimage.find_objects(mask.astype(np.uint8))[0]
+        part = coarse[box]
+        _, index = ndimage.distance_transform_edt(part == 0, return_indices=True)
+        gaps = missing[box]
+        part[gaps] = part[tuple(i[gaps] for i in index)]
+    return coarse

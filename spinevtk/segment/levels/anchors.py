@@ -1,0 +1,105 @@
+"""What names the levels: the sacrum (both iliac bones beside the column and touching it, the
+sacroiliac joints) and the lowest rib-bearing vertebra (T12: bone outside the column that touches
+it and reaches far to both sides), both on the working grid."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+ILIUM_MM2 = 300.0
+"""A piece of other bone in one slice at least this large is an iliac bone, not a rib's section."""
+
+ILIUM_HALF_MM = 6.0
+"""...and at least this thick from its edge inwards (12 mm across): a rib's section is thinner."""
+
+JOINT_MM = 9.0
+"""Other bone this close to the column in the same slice touches it (a joint)."""
+
+RIB_REACH_MM = 60.0
+"""A rib reaches at least this far to the side of the column's axis."""
+
+SUCCESSION = (["L5", "L4", "L3", "L2", "L1"] + [f"T{k}" for k in range(12, 0, -1)]
+              + [f"C{k}" for k in range(7, 0, -1)])
+"""Level names from the sacrum upwards."""
+
+CODES = {**{f"C{k}": k for k in range(1, 8)}, **{f"T{k}": 7 + k for k in range(1, 13)},
+         **{f"L{k}": 19 + k for k in range(1, 6)}, "L6": 25, "sacrum": 26, "T13": 28}
+"""Label value of each name, as in the VerSe benchmark's label maps (C1 = 1 ... L5 = 24, sacrum = 26)."""
+
+
+def _disk(radius):
+    r = max(1, int(round(radius)))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return yy ** 2 + xx ** 2 <= r * r
+
+
+def sacroiliac_contact(mask, other, axis, spacing):
+    """The column's voxels that touch both iliac bones: in each working slice, the mask within
+    JOINT_MM of a piece of ``other`` bone of at least ILIUM_MM2 and ILIUM_HALF_MM thick, where there are 3 such voxels or
+    more on each side of the axis (the sacroiliac joints); empty elsewhere."""
+    sz, sy, sx = spacing
+    reach = _disk(JOINT_MM / sx)
+    out = np.zeros(mask.shape, bool)
+    for z in range(mask.shape[0]):
+        if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():
+            continue
+        pieces, count = ndimage.label(other[z])
+        areas = np.bincount(pieces.ravel(), minlength=count + 1) * sy * sx
+        large = (areas >= ILIUM_MM2)[pieces] & (pieces > 0)
+        if not large.any():
+            continue
+        depth = ndimage.distance_transform_edt(large, sampling=(sy, sx))
+        thick = np.zeros(count + 1, bool)
+        thick[np.unique(pieces[depth >= ILIUM_HALF_MM])] = True
+        large &= thick[pieces]
+        if not large.any():
+            continue
+        touching = mask[z] & ndimage.binary_dilation(large, reach)
+        xs = np.nonzero(touching)[1]
+        cx = axis[z, 1]
+        if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
+            out[z] = touching
+    return out
+
+
+def rib_sides(levels, count, other, axis, spacing, exclude):
+    """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it.
+
+    A rib is a connected piece of ``other`` bone (3-D) that touches the level (within one voxel)
+    and reaches RIB_REACH_MM to that side of the axis; pieces in ``exclude`` (the iliac bones) are
+    not ribs."""
+    sz, sy, sx = spacing
+    pieces, n = ndimage.label(other)
+    sides = {k: set() for k in range(1, count + 1)}
+    if n == 0:
+        return sides
+    banned = set(np.unique(pieces[exclude & (pieces > 0)]).tolist())
+    zz, yy, xx = np.nonzero(pieces)
+    ids = pieces[zz, yy, xx]
+    ax = axis[:, 1]
+    valid = ~np.isnan(ax[zz])
+    offset = np.zeros(zz.size)
+    offset[valid] = (xx[valid] - ax[zz[valid]]) * sx
+    reach_left = np.zeros(n + 1)
+    reach_right = np.zeros(n + 1)
+    np.maximum.at(reach_left, ids, np.where(valid, offset, 0.0))
+    np.maximum.at(reach_right, ids, np.where(valid, -offset, 0.0))
+    cross = ndimage.generate_binary_structure(3, 3)
+    boxes = ndimage.find_objects(levels.astype(np.int32), max_label=count)
+    for k, box in enumerate(boxes, start=1):
+        if box is None:
+            continue
+        box = tuple(slice(max(0, b.start - 1), b.stop + 1) for b in box)
+        near = ndimage.binary_dilation(levels[box] == k, cross) & (pieces[box] > 0)
+        if not near.any():
+            continue
+        z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
+        for piece, zi, xi in zip(pieces[z, y, x], z, x):
+            if piece in banned or np.isnan(ax[zi]):
+                continue
+            if xi > ax[zi] and reach_left[piece] >= RIB_REACH_MM:
+                sides[k].add("left")
+            elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
+                sides[k].add("right")
+    return sides

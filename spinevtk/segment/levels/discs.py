@@ -1,0 +1,286 @@
+"""The column's axis and its intervertebral discs, on the spine method's working grid (about 3 mm,
+axes superior, posterior, left).
+
+The axis runs through the vertebral bodies: per slice, the centroid of the column's mask weighted
+by the fourth power of its in-plane distance to the mask's edge (the body is the thickest part of
+a vertebra, so the weight lands there, not in the posterior elements), smoothed along the column.
+A disc is a plane across the axis where a disk the size of the body's core holds little bone:
+the mask's fraction there, times how far the HU stand above a disc's (discs are 60-120 HU, bodies
+above 150 HU). The plane is searched over tilts about the axis' own tangent (lordosis puts the
+L5-S1 disc 30-40 degrees off the axial plane) and the profile's deep local minima between two
+bodies are the discs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+AXIS_SMOOTH_MM = 12.0
+"""Gaussian sigma (mm) of the axis along the column."""
+
+DISC_TOP_HU = 130.0
+"""A disk whose mean HU is at or below this is disc-like (discs are 60-120 HU)."""
+
+BODY_HU = 180.0
+"""A disk whose mean HU is at or above this is body-like: its HU term is 1."""
+
+SAGITTAL_TILTS_DEG = np.arange(-40.0, 40.1, 5.0)
+CORONAL_TILTS_DEG = np.array([-15.0, 0.0, 15.0])
+
+
+@dataclass(frozen=True)
+class Disc:
+    """An intervertebral disc's plane on the working grid: a point (z, y, x in working voxels), its
+    unit normal (in mm, pointing superior) and the depth of the dip (0..1)."""
+
+    point: np.ndarray
+    normal: np.ndarray
+    depth: float
+    z: int  # the axis slice it was found at
+    edge: bool = False  # found within a window of the column's end (its far side cut by the scan)
+
+
+def body_axis(mask, spacing):
+    """Per working slice, the (y, x) of the column's axis (voxels, float; NaN outside the column)
+    and the body's core radius (mm).
+
+    Returns
+    -------
+    axis : float ndarray (nz, 2)
+        Smoothed centre line, interpolated across slices where the mask is thin and extrapolated
+        flat beyond its ends (NaN where there is no mask at all above or below).
+    radius_mm : float
+        0.7 times the median (over slices) of the largest in-plane distance to the mask's edge,
+        clipped to 4-12 mm: a disk of this radius lies inside a body.
+    """
+    sz, sy, sx = spacing
+    nz = mask.shape[0]
+    centre = np.full((nz, 2), np.nan)
+    depth = np.zeros(nz)
+    yy, xx = np.mgrid[:mask.shape[1], :mask.shape[2]]
+    for z in range(nz):
+        if not mask[z].any():
+            continue
+        d = ndimage.distance_transform_edt(mask[z], sampling=(sy, sx))
+        depth[z] = d.max()
+        if depth[z] < 3.0:
+            continue
+        w = d ** 4
+        centre[z] = (w * yy).sum() / w.sum(), (w * xx).sum() / w.sum()
+    good = np.flatnonzero(~np.isnan(centre[:, 0]))
+    if good.size == 0:
+        return centre, 0.0
+    zs = np.arange(nz)
+    axis = np.stack([np.interp(zs, good, centre[good, k]) for k in range(2)], axis=1)
+    sigma = AXIS_SMOOTH_MM / sz
+    axis = np.stack([ndimage.gaussian_filter1d(axis[:, k], sigma, mode="nearest") for k in range(2)], axis=1)
+    present = mask.any(axis=(1, 2))
+    first, last = np.flatnonzero(present)[[0, -1]]
+    axis[:first] = np.nan
+    axis[last + 1:] = np.nan
+    radius = float(np.clip(0.7 * np.median(depth[good]), 4.0, 12.0))
+    return axis, radius
+
+
+def _tangents(axis, spacing):
+    """Unit tangent (mm, pointing superior) of the axis per slice, in (z, y, x) components."""
+    sz, sy, sx = spacing
+    t = np.zeros((axis.shape[0], 3))
+    t[:, 0] = sz
+    t[:, 1] = np.gradient(axis[:, 0]) * sy
+    t[:, 2] = np.gradient(axis[:, 1]) * sx
+    t[np.isnan(t).any(axis=1)] = (1.0, 0.0, 0.0)
+    return t / np.linalg.norm(t, axis=1, keepdims=True)
+
+
+def _rotation(about, degrees):
+    """Rotation matrix (3 x 3, (z, y, x) components) about a unit vector."""
+    a = np.radians(degrees)
+    k = np.asarray(about, float)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * cross + (1 - np.cos(a)) * cross @ cross
+
+
+def _disk_offsets(radius_mm, step_mm):
+    """Points (n, 2) of a disk of ``radius_mm`` on a polar grid of about ``step_mm``."""
+    points = [(0.0, 0.0)]
+    for r in np.arange(step_mm, radius_mm + 1e-6, step_mm):
+        count = max(6, int(round(2 * np.pi * r / step_mm)))
+        angles = np.arange(count) * 2 * np.pi / count
+        points += list(zip(r * np.cos(angles), r * np.sin(angles)))
+    return np.array(points)
+
+
+def _plane_points(centre_mm, n, offsets, scale):
+    """The disk ``offsets`` (m, 2) mm in the plane through ``centre_mm`` with normal ``n``, as
+    working-voxel coordinates (3, m)."""
+    left = np.array([0.0, 0.0, 1.0]) - n[2] * n
+    left /= np.linalg.norm(left)
+    u = np.cross(n, left)
+    pts = centre_mm + offsets[:, :1] * left + offsets[:, 1:] * u
+    return (pts / scale).T
+
+
+def _tilt_coefficients():
+    """Each candidate normal as (a, b, c) in the frame (tangent, left, front): the tangent tilted
+    by each sagittal angle about the left axis and each coronal angle about the front one."""
+    e = np.eye(3)  # tangent, left, front as the frame's own axes
+    out = [_rotation(e[1], s) @ _rotation(e[2], c) @ e[0] for s in SAGITTAL_TILTS_DEG for c in CORONAL_TILTS_DEG]
+    return np.array(out)
+
+
+_TILTS = None
+
+
+def _normals(t):
+    """Candidate plane normals (k, 3): the tangent ``t`` tilted in the sagittal and coronal planes."""
+    global _TILTS
+    if _TILTS is None:
+        _TILTS = _tilt_coefficients()
+    left = np.array([0.0, 0.0, 1.0]) - t[2] * t
+    left /= np.linalg.norm(left)
+    front = np.cross(t, left)
+    return _TILTS @ np.stack([t, left, front])
+
+
+def _planes_points(centre_mm, normals, offsets, scale):
+    """:func:`_plane_points` for every normal (k, 3) at once (``centre_mm`` (3,) or one per
+    normal, (k, 1, 3)): coordinates (3, k * m)."""
+    left = np.array([0.0, 0.0, 1.0])[None] - normals[:, 2:3] * normals
+    left /= np.linalg.norm(left, axis=1, keepdims=True)
+    u = np.cross(normals, left)
+    pts = centre_mm + offsets[None, :, :1] * left[:, None] + offsets[None, :, 1:] * u[:, None]
+    return (pts.reshape(-1, 3) / scale).T
+
+
+def disc_profile(mask, axis, radius_mm, spacing):
+    """How much of a disk of the body's core across the axis is in the mask (0..1), at the tilt
+    where the least is, and that tilt's unit normal, per slice.
+
+    Returns
+    -------
+    profile : float ndarray (nz,)
+        NaN where the axis is not defined.
+    normals : float ndarray (nz, 3)
+        The plane's normal (mm, (z, y, x) components) where the profile was taken.
+    """
+    sz, sy, sx = spacing
+    scale = np.array([sz, sy, sx])
+    offsets = _disk_offsets(radius_mm, min(sy, sx, 3.0))
+    fraction = mask.astype(np.float32)
+    nz = mask.shape[0]
+    profile = np.full(nz, np.nan)
+    normals = np.zeros((nz, 3))
+    tangents = _tangents(axis, spacing)
+    for z in range(nz):
+        if np.isnan(axis[z, 0]):
+            continue
+        centre_mm = np.array([z, axis[z, 0], axis[z, 1]]) * scale
+        planes = _normals(tangents[z])
+        coords = _planes_points(centre_mm, planes, offsets, scale)
+        f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
+        k = int(np.argmin(f))
+        profile[z] = f[k]
+        normals[z] = planes[k]
+    return profile, normals
+
+
+def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
+    """The fraction of ``rays`` rays in the plane (through ``point``, working voxels, with
+    ``normal``) that meet bone within ``reach_mm``: near 1 in a hole inside a vertebral body
+    (its cortex all round), lower across a disc (the annulus is soft; only the posterior arch)."""
+    scale = np.array(spacing)
+    centre_mm = np.asarray(point) * scale
+    step = min(spacing)
+    radii = np.arange(step, reach_mm + 1e-6, step)
+    angles = np.arange(rays) * 2 * np.pi / rays
+    offsets = np.array([(r * np.cos(a), r * np.sin(a)) for a in angles for r in radii])
+    values = ndimage.map_coordinates(hu, _plane_points(centre_mm, normal, offsets, scale), order=1,
+                                     cval=-1000.0).reshape(rays, radii.size)
+    return float(np.mean((values >= bone_hu).any(axis=1)))
+
+
+def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
+    """How much darker (HU) the disk at the plane is than the endplates on both sides of it: the
+    smaller of the brightest disk mean within ``offsets_mm`` above and below, minus the plane's.
+    ``normal`` may be one (3,) or several (k, 3) normals; the result is a float or a (k,) array."""
+    scale = np.array(spacing)
+    disk = _disk_offsets(radius_mm, min(spacing))
+    centre_mm = np.asarray(point) * scale
+    normals = np.atleast_2d(np.asarray(normal, float))
+    shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
+    coords = []
+    for d in shifts:
+        coords.append(_planes_points(centre_mm + d * normals[:, None, :], normals, disk, scale))
+    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
+    means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+    k = len(offsets_mm)
+    above = means[1:1 + k].max(axis=0)
+    below = means[1 + k:].max(axis=0)
+    out = np.minimum(above, below) - means[0]
+    return float(out[0]) if np.ndim(normal) == 1 else out
+
+
+END_DIP = 0.3
+"""At an end of the column, a drop of the profile to this after a body is a disc at the scan's edge."""
+
+
+def _end_candidates(p, w, body):
+    """Discs cut by the scan's edge: within ``w`` slices of an end of the profile, the first slice
+    (coming from a body at least ``body``) where the profile falls to END_DIP."""
+    valid = np.flatnonzero(p >= 0)
+    if valid.size < 2 * w:
+        return []
+    out = []
+    for ends, inner in (((valid[-1], -1), valid[-1] - w), ((valid[0], 1), valid[0] + w)):
+        (end, step) = ends
+        if p[inner] < body and p[max(0, inner - w):inner + w].max() < body:
+            continue
+        z = inner
+        while z != end and p[z] > END_DIP:
+            z -= step
+        if z != end and p[z] <= END_DIP:
+            out.append((p[z] / max(body, 1e-6), int(z), True))
+    return out
+
+
+def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0, body=0.6, dip=0.6):
+    """The discs: slices where the profile has a local minimum at most ``dip`` times the body-like
+    level on both sides (the maximum within ``window_mm`` above and below, each at least ``body``),
+    at least ``min_gap_mm`` apart (deepest first)."""
+    sz = spacing[0]
+    nz = profile.size
+    w = max(2, int(round(window_mm / sz)))
+    p = np.where(np.isnan(profile), -1.0, profile)
+    candidates = []
+    for z in range(nz):
+        if p[z] < 0:
+            continue
+        below = p[max(0, z - w):z]
+        above = p[z + 1:z + w + 1]
+        if below.size == 0 or above.size == 0:
+            continue
+        lo, hi = below.max(), above.max()
+        if min(lo, hi) < body:
+            continue
+        ref = min(lo, hi)
+        if p[z] > dip * ref:
+            continue
+        window = p[max(0, z - 1):z + 2]
+        if p[z] > window[window >= 0].min():
+            continue
+        candidates.append((p[z] / ref, z, False))
+    candidates += _end_candidates(p, w, body)
+    chosen = []
+    gap = min_gap_mm / sz
+    for depth, z, edge in sorted(candidates):
+        if all(abs(z - c) >= gap for _, c, _ in chosen):
+            chosen.append((depth, z, edge))
+    scale = np.array(spacing)
+    discs = []
+    for depth, z, edge in sorted(chosen, key=lambda c: c[1]):
+        point = np.array([z, axis[z, 0], axis[z, 1]])
+        discs.append(Disc(point=point, normal=normals[z], depth=float(1.0 - depth), z=int(z), edge=edge))
+    return discs

@@ -1,0 +1,61 @@
+"""The column split into vertebrae on the working grid: seeds in each body between two disc
+planes, flooded through the column's mask (posterior elements reach their own body through the
+pedicles) with the floods meeting in the joint lines."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from skimage.segmentation import watershed
+
+from .discs import Disc, valley, _normals, _tangents
+
+SEED_CLEARANCE_MM = 3.0
+"""Seeds stay this far from a disc plane."""
+
+
+def signed_distance(shape, disc, spacing):
+    """Signed distance (mm) of every working voxel to a disc's plane (positive above it)."""
+    sz, sy, sx = spacing
+    z, y, x = np.ogrid[:shape[0], :shape[1], :shape[2]]
+    p, n = disc.point, disc.normal
+    return ((z - p[0]) * sz * n[0]) + ((y - p[1]) * sy * n[1]) + ((x - p[2]) * sx * n[2])
+
+
+def split_levels(mask, hu, discs, axis, radius_mm, spacing):
+    """Labels 1..len(discs)+1 from the bottom (0 outside the mask) and the count."""
+    sz, sy, sx = spacing
+    shape = mask.shape
+    count = len(discs) + 1
+    below = np.zeros(shape, np.int16)  # how many disc planes lie below each voxel
+    clear = np.ones(shape, bool)
+    for disc in discs:
+        d = signed_distance(shape, disc, spacing)
+        below += d > 0
+        clear &= np.abs(d) >= SEED_CLEARANCE_MM
+    zz, yy, xx = np.ogrid[:shape[0], :shape[1], :shape[2]]
+    ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
+    ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
+    core = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (1.6 * radius_mm) ** 2
+    markers = np.where(mask & clear & core, below + 1, 0).astype(np.int32)
+    smooth = ndimage.gaussian_filter(hu, 0.6)
+    landscape = ndimage.black_tophat(smooth, size=(3, 3, 3))
+    labels = watershed(landscape, markers, mask=mask)
+    return labels.astype(np.int16), count
+
+
+def best_valley(hu, axis, radius_mm, spacing, z_range):
+    """The disc plane of largest HU valley with its axis point in ``z_range`` (working slices),
+    over the tilts of :func:`.discs._normals`; None when the axis is undefined there."""
+    tangents = _tangents(axis, spacing)
+    best = None
+    for z in range(max(0, z_range[0]), min(axis.shape[0], z_range[1] + 1)):
+        if np.isnan(axis[z, 0]):
+            continue
+        point = np.array([z, axis[z, 0], axis[z, 1]])
+        normals = _normals(tangents[z])
+        dark = valley(hu, point, normals, radius_mm, spacing)
+        k = int(np.argmax(dark))
+        if best is None or dark[k] > best[0]:
+            best = (float(dark[k]), Disc(point=point, normal=normals[k], depth=0.0, z=z))
+    return best
