@@ -9,7 +9,7 @@ from .errors import DicomError, FormatError, ParameterError, SpinevtkError, Spin
 from .intensity import normalize
 from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image, write_mesh
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
-from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
+from .segment import Segmentation, Threshold, VertebraLevels, dice, label_vertebrae, mask_to_surface, segment_spine
 from .shell import BinaryShell, binary_shell
 from .transfer import ControlPoint, TransferFunction, transfer_presets
 from .viewer import Viewer, view
@@ -26,6 +26,8 @@ __all__ = [
     "normalize",
     "SeriesInfo",
     "segment_spine",
+    "label_vertebrae",
+    "VertebraLevels",
     "mask_to_surface",
     "dice",
     "Segmentation",

@@ -22,6 +22,10 @@ The methods share one entry point, :func:`segment_spine`, and one result type,
     morphology, and the holes inside the bone filled (see :mod:`.bone`). On a real CT whatever is
     fused to the column at the threshold (pelvis, ribs) comes with it.
 
+:func:`label_vertebrae` splits the spine's mask into vertebrae at the discs and names them from the
+sacrum and the lowest ribs (see :mod:`.levels`, a package: :mod:`.levels.discs`,
+:mod:`.levels.split`, :mod:`.levels.anchors`, :mod:`.levels.result`).
+
 The modules: :mod:`.api` (:func:`segment_spine` and the table of methods), :mod:`.spine`,
 :mod:`.paper` and :mod:`.bone` (one method each), :mod:`.result` (:class:`Segmentation`, :class:`Threshold`,
 :func:`dice`), :mod:`.surface` (:func:`mask_to_surface`), :mod:`._input` (input, options, region
@@ -33,8 +37,9 @@ from __future__ import annotations
 
 from .api import METHODS, segment_spine
 from .bone import AIR_HU, BONE_FLOOR_HU
+from .levels import VertebraLevels, label_vertebrae
 from .result import Segmentation, Threshold, dice
 from .runs import _Runs  # noqa: F401  (tests import it from here)
 from .surface import mask_to_surface
 
-__all__ = ["segment_spine", "mask_to_surface", "dice", "Segmentation", "Threshold", "METHODS"]
+__all__ = ["segment_spine", "label_vertebrae", "VertebraLevels", "mask_to_surface", "dice", "Segmentation", "Threshold", "METHODS"]

@@ -154,12 +154,14 @@ def _levels_in_box(hu, mask, spacing):
     info = {"warnings": [], "anchors": {}, "discs": []}
     axis, radius = body_axis(mask, spacing)
     profile, normals = disc_profile(mask, axis, radius, spacing)
-    discs = []
+    discs, strength = [], {}
     for disc in find_discs(profile, normals, axis, spacing):
         ring = enclosed(hu, disc.point, disc.normal, spacing)
         dark = valley(hu, disc.point, disc.normal, radius, spacing)
         if ring < ENCLOSED_MAX and dark >= VALLEY_MIN_HU:
             discs.append(disc)
+            strength[disc.z] = dark * (1.0 - ring)
+    discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
     other = (hu >= BONE_HU) & ~mask
     contact = sacroiliac_contact(mask, other, axis, spacing)
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
@@ -216,6 +218,47 @@ def _levels_in_box(hu, mask, spacing):
             f"rib-bearing vertebra above one without ribs): the {len(present)} levels are numbered 1 to "
             f"{len(present)} from the top and their names are None")
     return labels, names, info
+
+
+TOO_CLOSE = 0.65
+"""Two discs closer than this times the median level height: the weaker is a hole in a body."""
+
+TOO_TALL = 1.5
+"""A level taller than this times the median level height hides a disc (the mask bridges it)."""
+
+
+def _regular(discs, strength, hu, mask, axis, radius, spacing):
+    """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
+    times openness) is dropped; a level much taller than the others (the lowest excepted: the sacrum
+    is long) gets the darkest plane in its middle as a disc when that plane passes the disc tests."""
+    def median_gap(ds):
+        gaps = np.diff([d.z for d in ds])
+        return float(np.median(gaps)) if gaps.size >= 2 else None
+
+    discs = list(discs)
+    while (gap := median_gap(discs)) is not None:
+        close = [i for i in range(len(discs) - 1) if discs[i + 1].z - discs[i].z < TOO_CLOSE * gap]
+        if not close:
+            break
+        i = close[0]
+        discs.pop(i if strength[discs[i].z] < strength[discs[i + 1].z] else i + 1)
+    gap = median_gap(discs)
+    if gap is None:
+        return discs
+    top = int(np.nonzero(mask.any(axis=(1, 2)))[0].max())
+    bounds = [d.z for d in discs] + [top]
+    added = []
+    for lower, upper in zip(bounds[:-1], bounds[1:]):
+        if upper - lower <= TOO_TALL * gap:
+            continue
+        margin = int(round(0.6 * gap))
+        found = best_valley(hu, axis, radius, spacing, (lower + margin, upper - margin))
+        if found is None or found[0] < VALLEY_MIN_HU:
+            continue
+        disc = found[1]
+        if enclosed(hu, disc.point, disc.normal, spacing) < ENCLOSED_MAX:
+            added.append(disc)
+    return sorted(discs + added, key=lambda d: d.z)
 
 
 def _sacral_levels(labels, count, contact):

@@ -60,6 +60,26 @@ def sacroiliac_contact(mask, other, axis, spacing):
         cx = axis[z, 1]
         if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
             out[z] = touching
+    return _longest_run(out, spacing[0])
+
+
+JOINT_SPAN_MM = 9.0
+"""The sacroiliac joints span at least this along the column (they span 40-60 mm)."""
+
+
+def _longest_run(contact, sz):
+    """``contact`` kept only in its longest stretch of slices (gaps of one slice bridged), and
+    only when that stretch spans JOINT_SPAN_MM: stray touches higher up (an iliac crest beside a
+    transverse process) are not the joints."""
+    slices = np.flatnonzero(contact.any(axis=(1, 2)))
+    out = np.zeros_like(contact)
+    if slices.size == 0:
+        return out
+    breaks = np.flatnonzero(np.diff(slices) > 2)
+    runs = np.split(slices, breaks + 1)
+    run = max(runs, key=lambda r: r[-1] - r[0])
+    if (run[-1] - run[0] + 1) * sz >= JOINT_SPAN_MM:
+        out[run[0]:run[-1] + 1] = contact[run[0]:run[-1] + 1]
     return out
 
 
