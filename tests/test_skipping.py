@@ -12,7 +12,7 @@ import itertools
 import numpy as np
 import pytest
 
-from spinevtk.render.skipping import IN_MASK_VALUE, BrickRanges
+from spinevtk.render.skipping import LEAP_MAX_CODE, BrickRanges
 
 HIGH, LOW = 1000, -1000
 BAND = [(-700.0, 700.0)]  # neither HIGH nor LOW is visible; every cell between them is
@@ -48,7 +48,7 @@ def _leap_violations(codes, visible):
     moves less than c - 1 voxels along every axis: every sample it passes lies in a cell whose
     lower corner is within [v - c, v + c - 1] on each axis, and none of those cells may show."""
     bad = []
-    for v in zip(*np.nonzero((codes >= 2) & (codes < IN_MASK_VALUE))):
+    for v in zip(*np.nonzero((codes >= 2) & (codes <= LEAP_MAX_CODE))):
         c = int(codes[v])
         box = tuple(slice(max(i - c, 0), max(i + c, 0)) for i in v)  # lower corners i-c .. i+c-1
         if visible[box].any():
@@ -131,4 +131,4 @@ def test_leap_codes_are_as_long_as_the_bricks_allow():
     expected = np.where(distance >= 2, (distance - 1) * 2, 0)
     np.testing.assert_array_equal(codes, np.repeat(np.repeat(np.repeat(expected, 2, 0), 2, 1), 2, 2))
     empty = BrickRanges(np.full((6, 6, 6), LOW, np.int16), 2)
-    assert (empty.leap_map(empty.occupied(BAND)) == IN_MASK_VALUE - 1).all()  # nothing to show: the longest leap
+    assert (empty.leap_map(empty.occupied(BAND)) == LEAP_MAX_CODE).all()  # nothing to show: the longest leap

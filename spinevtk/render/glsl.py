@@ -15,6 +15,7 @@ DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
 
 STYLE_GLSL = """
 float g_spinevtkInMask = 0.0;
+int g_spinevtkLevel = -1;  // the level colour of a sample in a vertebra level map (-1: none)
 float g_spinevtkInLens = 0.0;  // set by the magic lens for the sample being shaded
 
 vec3 spinevtk_hue_rotate(vec3 rgb, float turns)

@@ -47,7 +47,7 @@ def set_view(renderer, bounds, view: str = "anterior", zoom: float = 1.0) -> Non
 
 
 def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "anterior", zoom: float = 1.0,
-               background=(0.0, 0.0, 0.0), **kwargs) -> np.ndarray:
+               background=(0.0, 0.0, 0.0), labels=None, **kwargs) -> np.ndarray:
     """Render ``image`` off-screen and write a PNG (atomically); returns the RGB pixels.
 
     Parameters
@@ -63,6 +63,9 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         One of :data:`VIEWS`.
     zoom : float
         Camera zoom after fitting the volume.
+    labels : VertebraLevels, optional
+        Write each level's name beside it (see :func:`~spinevtk.render.labels.add_level_labels`);
+        with ``mode="spine_color", mask=labels, levels=1`` the levels are coloured too.
     """
     try:
         width, height = (int(v) for v in size)
@@ -83,6 +86,10 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         volume = SpineVolume(image, mode=mode, **kwargs)
         renderer.AddVolume(volume.actor)
         set_view(renderer, volume.actor.GetBounds(), view, zoom)
+        if labels is not None:
+            from .labels import add_level_labels
+
+            add_level_labels(renderer, labels)
         window.Render()
         volume.check()
         grab = vtkWindowToImageFilter()

@@ -17,18 +17,21 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE"]
+__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE", "LEVEL_CODES", "level_codes"]
 
 BRICK = 2  # measured: 2 renders 20% faster than 4 (phantom and S2020); a TF change then costs ~60 ms
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
 IN_MASK_VALUE = 255  # "render, and the sample lies in the segmentation" (for modes that colour it)
-# Texture values: 0 render; 1 skip without leaping; 2..254 skip and leap up to value - 1 voxels;
-# 255 render, inside the mask.
+LEVEL_CODES = 10  # 254 - i: "render, inside the segmentation, in level colour i" (a vertebra level map)
+LEAP_MAX_CODE = IN_MASK_VALUE - LEVEL_CODES - 1  # 244: the longest leap is 243 voxels
+# Texture values: 0 render; 1 skip without leaping; 2..244 skip and leap up to value - 1 voxels;
+# 245..254 render, inside the mask, level colour 254 - value; 255 render, inside the mask.
 LEAP_GLSL = """
   {
     float l_code = texture3D(in_mask, g_dataPos).r * 255.0;
-    g_spinevtkInMask = l_code > 254.5 ? 1.0 : 0.0;
-    if (l_code >= 0.5 && l_code < 254.5)
+    g_spinevtkInMask = l_code > 244.5 ? 1.0 : 0.0;
+    g_spinevtkLevel = (l_code > 244.5 && l_code < 254.5) ? int(254.5 - l_code) : -1;
+    if (l_code >= 0.5 && l_code < 244.5)
     {
       g_skip = true;
       vec3 l_voxelsPerStep = abs(g_dirStep * u_volumeDimensions);
@@ -81,8 +84,9 @@ class BrickRanges:
             Pass all True to skip nothing (only ``keep`` and ``mark`` then matter).
         keep : bool array of the volume's shape, optional
             A segmentation: voxels outside it are skipped (code >= 1) even inside occupied bricks.
-        mark : bool array of the volume's shape, optional
-            A segmentation to tell the shader about: rendered voxels inside it get IN_MASK_VALUE.
+        mark : bool or uint8 array of the volume's shape, optional
+            A segmentation to tell the shader about: rendered voxels inside it get IN_MASK_VALUE
+            (bool), or their own code (uint8 from :func:`level_codes`, 0 outside).
         out : uint8 array of the volume's shape, optional
             Written in place (the texture's own buffer), instead of a new array.
         """
@@ -100,16 +104,25 @@ class BrickRanges:
         leap -= 1
         leap *= self.brick
         leap -= 1
-        np.clip(leap, 0, IN_MASK_VALUE - 2, out=leap)
+        np.clip(leap, 0, LEAP_MAX_CODE - 1, out=leap)
         leap += leap >= 1  # code = leap + 1 where the ray may leap, 0 where it samples
         full = _upsample_to(self.shape, leap.astype(np.uint8), self.brick, out)
         if keep is not None:  # MASK_SKIP_VALUE is 1: "outside" as uint8, without an int64 temporary
             np.maximum(full, np.logical_not(keep).view(np.uint8), out=full)
         if mark is not None:
             rendered_in_mask = full == 0
-            rendered_in_mask &= mark
-            full[rendered_in_mask] = IN_MASK_VALUE
+            rendered_in_mask &= mark if mark.dtype == bool else mark > 0
+            full[rendered_in_mask] = IN_MASK_VALUE if mark.dtype == bool else mark[rendered_in_mask]
         return full
+
+
+def level_codes(labels: np.ndarray) -> np.ndarray:
+    """Texture codes of a label map (0 outside): label value v gets colour ``v % LEVEL_CODES``,
+    code ``254 - v % LEVEL_CODES``, as :func:`spinevtk.segment.levels.result.level_colours` colours it."""
+    labels = np.asarray(labels)
+    codes = (IN_MASK_VALUE - 1 - (labels.astype(np.int64) % LEVEL_CODES)).astype(np.uint8)
+    codes[labels == 0] = 0
+    return codes
 
 
 def _upsample_to(shape, codes: np.ndarray, brick: int, out=None) -> np.ndarray:

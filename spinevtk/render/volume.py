@@ -17,7 +17,7 @@ from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
 from . import glsl
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
-from .skipping import BrickRanges
+from .skipping import BrickRanges, level_codes
 from .texture_limit import fit_texture_limit
 
 __all__ = ["SpineVolume", "add_volume"]
@@ -77,8 +77,14 @@ class SpineVolume:
         if max_texture_size is not None and (not isinstance(max_texture_size, (int, np.integer))
                                              or max_texture_size < 2):
             raise ParameterError(f"max_texture_size must be an integer >= 2, got {max_texture_size!r}")
-        mask = None if mask is None else _mask_array(mask, self.image.dimensions)
+        mask, levels = (None, None) if mask is None else _mask_and_levels(mask, self.image.dimensions)
         self.image, self._mask = fit_texture_limit(self.image, mask, max_texture_size)
+        self._level_codes = None  # texture codes of a level map, for the modes that colour levels
+        if levels is not None:
+            if self._mask.shape != levels.shape:  # reduced to fit the texture limit: nearest level
+                steps = [-(-n // m) for n, m in zip(levels.shape, self._mask.shape)]
+                levels = levels[::steps[0], ::steps[1], ::steps[2]][tuple(slice(0, m) for m in self._mask.shape)]
+            self._level_codes = level_codes(levels)
         values = np.asarray(self.image.active_scalars)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: said below
@@ -349,7 +355,7 @@ class SpineVolume:
         else:
             occupied = np.ones(self._ranges().minimum.shape, dtype=bool)
         keep = self._mask if self._skip == "mask" else None
-        mark = self._mask if mode.uses_mask else None
+        mark = (self._mask if self._level_codes is None else self._level_codes) if mode.uses_mask else None
         if self._leap_image is None:
             codes = self._ranges().leap_map(occupied, keep=keep, mark=mark)
             self._leap_image = pv.ImageData(
@@ -421,7 +427,19 @@ def _next_value(dtype, value: float):
 
 
 def _mask_array(mask, dimensions) -> np.ndarray:
+    """The mask as a bool (nz, ny, nx) array; see :func:`_mask_and_levels`."""
+    return _mask_and_levels(mask, dimensions)[0]
+
+
+def _mask_and_levels(mask, dimensions):
+    """(bool mask, label map or None): a label map (integer values above 1, e.g. the image of
+    :func:`~spinevtk.label_vertebrae`) is kept for the modes that colour each level."""
     nx, ny, nz = dimensions
+    for attribute in ("image", "mask"):  # a VertebraLevels, a Segmentation
+        inner = getattr(mask, attribute, None)
+        if isinstance(inner, vtkImageData):
+            mask = inner
+            break
     if isinstance(mask, vtkImageData):
         mask = pv.wrap(mask)
         if tuple(mask.dimensions) != tuple(dimensions):
@@ -435,4 +453,7 @@ def _mask_array(mask, dimensions) -> np.ndarray:
         raise ParameterError(f"mask must be flat (VTK's point order) or shaped (slices, rows, columns) = "
                              f"{(nz, ny, nx)}, got shape {values.shape}")
     values = values.reshape(nz, ny, nx)
-    return values if values.dtype == bool else values != 0  # a boolean mask is used as it is
+    if values.dtype == bool:  # a boolean mask is used as it is
+        return values, None
+    levels = values if np.issubdtype(values.dtype, np.integer) and values.max(initial=0) > 1 else None
+    return values != 0, levels
