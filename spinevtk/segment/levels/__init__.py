@@ -85,8 +85,8 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     >>> import spinevtk as sv
     >>> img, truth = sv.data.spine_levels_phantom()
     >>> levels = sv.label_vertebrae(img)
-    >>> sorted(name for name in levels.names.values())
-    ['L1', 'L2', 'L3', 'L4', 'L5', 'T11', 'T12', 'sacrum']
+    >>> levels.label_names()
+    ['T10', 'T11', 'T12', 'L1', 'L2', 'L3', 'L4', 'L5', 'sacrum']
     """
     start = time.perf_counter()
     vol = _Volume.from_input(img)
@@ -98,22 +98,42 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         timings["segment"] = float(seg.timings.get("total", 0.0))
     mask = _mask_array(seg, vol.values.shape)
     t0 = time.perf_counter()
-    values = np.asarray(vol.values, dtype=np.float32)
+    box = _region(mask, vol)  # the column and the ribs and iliac bones beside it
+    values = np.asarray(vol.values[box], dtype=np.float32)
     frame = _working_frame(values, vol.spacing, vol.direction)
-    work_mask = _working_frame(mask.astype(np.float32), vol.spacing, vol.direction).values >= 0.5
+    work_mask = _working_frame(mask[box].astype(np.float32), vol.spacing, vol.direction).values >= 0.5
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
-    labels = _to_image(ordinal, len(names), frame, mask)
+    labels = np.zeros(mask.shape, np.int16)
+    labels[box] = _to_image(ordinal, len(names), frame, mask[box])
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
-    out = np.zeros(mask.shape, np.uint8)
+    lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)
     for k, value in values_by_ordinal.items():
-        out[labels == k] = value
+        lookup[k] = value
+    out = lookup[labels]
     names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
     for message in info["warnings"]:
         warnings.warn(message, SpinevtkWarning, stacklevel=2)
     timings["total"] = time.perf_counter() - start + timings.get("segment", 0.0)
     return VertebraLevels.from_labels(out, vol, names_by_value, anchors=info["anchors"],
                                       warnings=info["warnings"], timings=timings)
+
+
+def _region(mask, vol):
+    """Index box of the mask widened by CROP_MM (the lateral reach on the in-plane axes whose
+    direction is not the patient's z; the whole image when the mask is empty)."""
+    found = ndimage.find_objects(mask.view(np.uint8))
+    if not found:
+        return tuple(slice(0, n) for n in mask.shape)
+    direction = np.abs(np.asarray(vol.direction, float))
+    box = []
+    for array_axis, s in enumerate(found[0]):
+        image_axis = 2 - array_axis  # (z, y, x) array axes are image axes (2, 1, 0)
+        along_z = direction[2, image_axis] > 0.9
+        pad_mm = CROP_MM[0] if along_z else CROP_MM[2]
+        pad = int(np.ceil(pad_mm / vol.spacing[image_axis])) + 1
+        box.append(slice(max(0, s.start - pad), min(mask.shape[array_axis], s.stop + pad)))
+    return tuple(box)
 
 
 def _mask_array(seg, shape):
@@ -290,6 +310,13 @@ def _to_image(ordinal, count, frame, mask):
     coarse grid left out take their nearest level)."""
     if count == 0:
         return np.zeros(mask.shape, np.int16)
+    # the fine mask reaches a little past the coarse one: grow the labels two working voxels
+    # into the background first (cheap on the coarse grid), so few voxels need the distance map
+    ordinal = ordinal.copy()
+    for _ in range(3):
+        grown = ndimage.grey_dilation(ordinal, size=(3, 3, 3))
+        empty = ordinal == 0
+        ordinal[empty] = grown[empty]
     if frame.factors is not None:
         coarse = frame.to_image(ordinal)
     else:
@@ -298,10 +325,12 @@ def _to_image(ordinal, count, frame, mask):
             coarse[frame.to_image(ordinal == k)] = k
     coarse = np.where(mask, coarse, 0)
     missing = mask & (coarse == 0)
-    if missing.any() and (coarse > 0).any():
-        box = ndimage.find_objects(mask.astype(np.uint8))[0]
+    if missing.any() and (coarse > 0).any():  # rare: far from the coarse mask; the nearest level
+        box = ndimage.find_objects(missing.view(np.uint8))[0]
+        box = tuple(slice(max(0, b.start - 8), b.stop + 8) for b in box)
         part = coarse[box]
-        _, index = ndimage.distance_transform_edt(part == 0, return_indices=True)
-        gaps = missing[box]
-        part[gaps] = part[tuple(i[gaps] for i in index)]
+        if (part > 0).any():
+            _, index = ndimage.distance_transform_edt(part == 0, return_indices=True)
+            gaps = missing[box]
+            part[gaps] = part[tuple(i[gaps] for i in index)]
     return coarse

@@ -58,15 +58,20 @@ class VertebraLevels:
         image.set_active_scalars("level")
         voxel_ml = float(np.prod(vol.spacing)) / 1000.0
         centroids, voxels, volumes = {}, {}, {}
-        for value, name in sorted(names.items()):
-            z, y, x = np.nonzero(labels == value)
-            if z.size == 0:
+        flat = np.flatnonzero(labels)  # one pass over the grid; the rest over the spine's voxels
+        values_at = labels.reshape(-1)[flat]
+        length = max(names, default=0) + 1
+        counts = np.bincount(values_at, minlength=length)
+        sums = [np.bincount(values_at, weights=index, minlength=length) for index in np.unravel_index(flat, labels.shape)]
+        for value in sorted(names):
+            if counts[value] == 0:
                 continue
+            name = names[value]
             key = name if name is not None else value
-            centre = vol.world(np.array([[x.mean(), y.mean(), z.mean()]]))[0]
-            centroids[key] = tuple(float(c) for c in centre)
-            voxels[key] = int(z.size)
-            volumes[key] = z.size * voxel_ml
+            z, y, x = (s[value] / counts[value] for s in sums)
+            centroids[key] = tuple(float(c) for c in vol.world(np.array([[x, y, z]]))[0])
+            voxels[key] = int(counts[value])
+            volumes[key] = counts[value] * voxel_ml
         names = {v: n for v, n in names.items() if (n if n is not None else v) in voxels}
         return cls(image=image, names=names, centroids=centroids, voxels=voxels, volumes_ml=volumes, **kwargs)
 
