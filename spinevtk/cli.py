@@ -96,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
     segment.add_argument("--method", default="spine", help="spine (default), bone or paper")
     segment.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     segment.add_argument("--mesh", help="also write the mask's surface in patient mm: .stl, .ply, .obj or .vtp")
+    segment.add_argument("--levels", action="store_true",
+                         help="write the vertebra levels (one label per vertebra, named; a .ctbl colour table "
+                              "beside a NIfTI/NRRD/MetaImage file) instead of the 0/1 mask")
     segment.set_defaults(run=_segment)
 
     bench = commands.add_parser("bench", help="benchmark every stage beside its peers; write a report")
@@ -153,9 +156,17 @@ def _segment(args) -> int:
     started = time.perf_counter()
     image = read_image(source, **options)
     segmentation = segment_spine(image, method=args.method)
-    segmentation.save(args.output, source=source if from_dicom else None)
-    print(f"wrote {args.output}: {segmentation.voxels} voxels ({segmentation.method} method, "
-          f"{time.perf_counter() - started:.2f} s)")
+    if args.levels:
+        from .segment import label_vertebrae
+
+        levels = label_vertebrae(image, segmentation)
+        levels.save(args.output, source=source if from_dicom else None)
+        print(f"wrote {args.output}: {', '.join(levels.label_names()) or 'no levels'} "
+              f"({time.perf_counter() - started:.2f} s)")
+    else:
+        segmentation.save(args.output, source=source if from_dicom else None)
+        print(f"wrote {args.output}: {segmentation.voxels} voxels ({segmentation.method} method, "
+              f"{time.perf_counter() - started:.2f} s)")
     if args.mesh:
         surface = mask_to_surface(segmentation)
         write_mesh(surface, args.mesh)

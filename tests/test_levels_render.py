@@ -112,3 +112,18 @@ def test_label_map_as_dicom_seg_with_one_segment_per_level(tmp_path):
     seg = pydicom.dcmread(path)
     labels = sorted(s.SegmentLabel for s in seg.SegmentSequence)
     assert labels == sorted(levels.names.values())
+
+
+def test_segment_command_writes_the_levels(tmp_path, capsys):
+    from spinevtk.cli import main
+
+    img, truth = spine_levels_phantom(spacing=(4.0, 4.0, 4.0))
+    sv.data.write_dicom_series(img, tmp_path / "exam")
+    out = tmp_path / "levels.nrrd"
+    assert main(["segment", str(tmp_path / "exam"), "-o", str(out), "--levels"]) == 0
+    printed = capsys.readouterr().out
+    expected = sv.label_vertebrae(sv.read_dicom(tmp_path / "exam"))
+    assert f"wrote {out}: {', '.join(expected.label_names())}" in printed
+    back = sv.read_image(out)
+    np.testing.assert_array_equal(np.asarray(back.active_scalars), np.asarray(expected.image["level"]))
+    assert "L3" in (tmp_path / "levels.ctbl").read_text()

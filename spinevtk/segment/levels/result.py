@@ -151,9 +151,10 @@ def _colour_table_path(path):
 
 
 PALETTE = ((0.894, 0.102, 0.110), (0.216, 0.494, 0.722), (0.302, 0.686, 0.290), (0.596, 0.306, 0.639),
-           (1.000, 0.498, 0.000), (1.000, 1.000, 0.200), (0.651, 0.337, 0.157), (0.969, 0.506, 0.749),
-           (0.400, 0.761, 0.647), (0.553, 0.627, 0.796))
-"""A qualitative palette (ColorBrewer Set1 and Set2 colours): neighbouring levels never share one."""
+           (1.000, 0.498, 0.000), (1.000, 1.000, 0.200), (0.400, 0.761, 0.647), (0.969, 0.506, 0.749),
+           (0.651, 0.337, 0.157), (0.553, 0.627, 0.796))
+"""A qualitative palette (ColorBrewer Set1 and Set2 colours), indexed by label value modulo 10: the
+sacrum (26) is teal beside L5's orange (24), and no two levels within two of each other share a hue."""
 
 
 def level_colours(names):
