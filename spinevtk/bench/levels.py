@@ -88,7 +88,8 @@ def measure(runs=5):
             mine = sorted(levels.names, key=lambda v: levels.centroids[levels._key(v)][2])
             theirs = sorted(names, key=lambda v: np.nonzero(reference == v)[0].mean())
             for a, b in zip(mine, theirs):
-                scores[f"{names[b]} (ours {levels.names[a]})"] = sv.dice(levels.array == a, reference == b)
+                label = names[b] if levels.names[a] == names[b] else f"{names[b]} (ours {levels.names[a]})"
+                scores[label] = sv.dice(levels.array == a, reference == b)
         rows.append({"case": label, "segment_s": t_seg, "levels_s": t_lev, "ratio": t_lev / t_seg,
                      "levels": levels.label_names(), "reference": list(names.values()), "dice": scores,
                      "warnings": levels.warnings, "names_right": ours == sorted(names.values())})
