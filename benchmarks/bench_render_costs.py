@@ -19,7 +19,6 @@ import sys
 import time
 import warnings
 
-import numpy as np
 import vtk
 from vtkmodules.util.numpy_support import vtk_to_numpy
 

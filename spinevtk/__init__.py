@@ -7,7 +7,16 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 from . import data, errors
 from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
-from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image, write_mesh
+from .io import (
+    SeriesInfo,
+    SeriesList,
+    get_metadata,
+    list_series,
+    read_dicom,
+    read_image,
+    write_image,
+    write_mesh,
+)
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import Segmentation, Threshold, dice, mask_to_surface, segment_spine
 from .shell import BinaryShell, binary_shell

@@ -62,8 +62,8 @@ def test_view_without_a_display_says_so(monkeypatch, capsys):
 
 
 def test_render_takes_the_series_from_the_table(tmp_path, small_phantom, capsys):
-    import pyvista as pv
     import pytest
+    import pyvista as pv
 
     import spinevtk as sv
 

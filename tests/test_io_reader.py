@@ -8,10 +8,10 @@ import warnings
 import numpy as np
 import pydicom
 import pytest
-from pydicom.pixels import apply_modality_lut
 import pyvista as pv
-from scipy import ndimage
 from conftest import hu, linear_field, stored_range_hu
+from pydicom.pixels import apply_modality_lut
+from scipy import ndimage
 
 import spinevtk as sv
 from spinevtk.data import write_dicom_series

@@ -7,10 +7,10 @@ import re
 from importlib.metadata import EntryPoint
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import spinevtk as sv
+
 registry = importlib.import_module("spinevtk.render.modes")  # the module, not the modes() function
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"

@@ -9,14 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import pyvista as pv
+from conftest import shared_dicom
 from scipy import ndimage as ndi
 
 import spinevtk as sv
 from spinevtk.data import spine_phantom
 from spinevtk.errors import SpinevtkWarning
 from spinevtk.segment import dice, segment_spine
-
-from conftest import shared_dicom
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "ts_abdomen"
 

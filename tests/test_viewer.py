@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pyvista as pv
 import pytest
+import pyvista as pv
 
 import spinevtk as sv
 from spinevtk.cli import main

@@ -73,7 +73,8 @@ CHILD = textwrap.dedent("""
     v.editor.renderer.DrawOff()
     v._status[0].DrawOff()
     bare = v.pixels()
-    report["scene_unchanged_without_widgets"] = bool(np.array_equal(region(bare, layout["scene"]), region(shown, layout["scene"])))
+    report["scene_unchanged_without_widgets"] = bool(np.array_equal(region(bare, layout["scene"]),
+                                                                     region(shown, layout["scene"])))
     report["column_changed_without_widgets"] = int(np.abs(region(bare, layout["column"]).astype(int)
                                                     - region(shown, layout["column"])).max())
     print("REPORT " + json.dumps(report))

@@ -258,7 +258,8 @@ def markdown(figures: dict, plots=()) -> str:
               f"| reader | median s | vs {load['reference']} | peak MB | rise / volume | max HU difference |",
               "| --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['median_s']:.3f} | {v['ratio_to_reference']:.2f} | {v['peak_mb']:.0f} | "
-              f"{v['rise_per_volume']:.2f} | {'-' if v['max_hu_difference'] is None else v['max_hu_difference']} |" for k, v in load["readers"].items()]
+              f"{v['rise_per_volume']:.2f} | {'-' if v['max_hu_difference'] is None else v['max_hu_difference']} |"
+              for k, v in load["readers"].items()]
     if "floor" in load:  # not a reader: what reading the files' bytes alone costs, timed in the same rounds
         floor = load["floor"]
         lines += [f"| {floor['name']} (the floor) | {floor['median_s']:.3f} | {floor['ratio_to_reference']:.2f} | "

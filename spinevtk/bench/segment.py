@@ -158,9 +158,8 @@ def real_ct(runs, ref_runs):
     0.75 mm in-plane): each method, and the spine method with each step off. None without it."""
     if not REAL_CT.is_dir():
         return None
-    from scipy import ndimage
-
     import pyvista as pv
+    from scipy import ndimage
 
     img = read_dicom(REAL_CT / "dicom", progress=False)
     truth = np.load(REAL_CT / "reference_spine.npz")["labels"] > 0

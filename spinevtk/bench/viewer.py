@@ -1,6 +1,6 @@
 """Fluid interaction: the viewer driven from a script, frame rate while moving and the still frame.
 
-    python benchmarks/bench_viewer.py [--size 40x512x512] [--window 800] [--frames 10]
+python benchmarks/bench_viewer.py [--size 40x512x512] [--window 800] [--frames 10]
 """
 
 from __future__ import annotations
@@ -9,8 +9,6 @@ import argparse
 import statistics
 import sys
 import time
-
-import numpy as np
 
 from .render import psnr
 

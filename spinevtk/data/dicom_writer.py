@@ -8,18 +8,17 @@ files without preamble) is written from a volume whose true geometry and values 
 from __future__ import annotations
 
 import copy
-
 from pathlib import Path
 
 import numpy as np
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.sequence import Sequence
 from pydicom.uid import (
+    PYDICOM_IMPLEMENTATION_UID,
     CTImageStorage,
     EnhancedCTImageStorage,
     ExplicitVRLittleEndian,
     JPEG2000Lossless,
-    PYDICOM_IMPLEMENTATION_UID,
     RLELossless,
     SecondaryCaptureImageStorage,
     generate_uid,

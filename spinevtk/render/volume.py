@@ -412,7 +412,7 @@ def _error_recorder(errors: list):
 def _next_value(dtype, value: float):
     """A value of ``dtype`` next to ``value``: one unit above (below at the type's maximum), or
     the next float where one unit is lost to rounding."""
-    if dtype == bool:
+    if np.issubdtype(dtype, np.bool_):
         return not value
     if np.issubdtype(dtype, np.integer):
         return value + 1 if value < np.iinfo(dtype).max else value - 1

@@ -32,7 +32,7 @@ components on runs of voxels) and :mod:`.morphology` (erosion, dilation, hole fi
 from __future__ import annotations
 
 from .api import METHODS, segment_spine
-from .bone import AIR_HU, BONE_FLOOR_HU
+from .bone import AIR_HU, BONE_FLOOR_HU  # noqa: F401  (the benchmark imports them from here)
 from .result import Segmentation, Threshold, dice
 from .runs import _Runs  # noqa: F401  (tests import it from here)
 from .surface import mask_to_surface

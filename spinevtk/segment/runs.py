@@ -102,10 +102,10 @@ class _Runs:
         z, y = np.divmod(row, self.shape[1])
         lo = np.array([z.min(), y.min(), x0.min()])
         hi = np.array([z.max() + 1, y.max() + 1, x1.max()])
-        shape = tuple(int(h - l + 2 * p) for l, h, p in zip(lo, hi, pad))
+        shape = tuple(int(h - low + 2 * p) for low, h, p in zip(lo, hi, pad))
         start = ((z - lo[0] + pad[0]) * shape[1] + (y - lo[1] + pad[1])) * shape[2] + (x0 - lo[2] + pad[2])
         work = _fill_spans(start, start + (x1 - x0), int(np.prod(shape))).reshape(shape)
-        return tuple(slice(int(l), int(h)) for l, h in zip(lo, hi)), work
+        return tuple(slice(int(low), int(h)) for low, h in zip(lo, hi)), work
 
 
 def _run_bounds(mask):

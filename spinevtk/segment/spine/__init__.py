@@ -44,8 +44,17 @@ import numpy as np
 
 from .._input import _Volume, _warn
 from ..result import Threshold
-from .canal import RAY_BONE_HU, SOFT_HU, _body_prior, _canal_score, _column_run, _follow_midline_bone, \
-    _track, _unpaired, _without_gaps
+from .canal import (
+    RAY_BONE_HU,
+    SOFT_HU,
+    _body_prior,
+    _canal_score,
+    _column_run,
+    _follow_midline_bone,
+    _track,
+    _unpaired,
+    _without_gaps,
+)
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
 from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _refine, _working_frame
 
