@@ -758,9 +758,16 @@ def load_image(path_or_image=None, series=None):
 def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
 
-    ``state`` is a saved session (a dict or a JSON path) to start from; ``series`` chooses the
-    volume of a DICOM path; ``options`` go to :class:`Viewer` (a segmentation of the image is
-    the default ``mask``).
+    Parameters
+    ----------
+    path_or_image : str, os.PathLike, pyvista.ImageData or None
+        A DICOM folder or file, an image, or None for the built-in phantom.
+    state : dict, str or os.PathLike, optional
+        A saved session (a dict or a JSON path) to start from.
+    series : int or str, optional
+        Chooses the volume of a DICOM path (as for :func:`read_dicom`).
+    **options
+        Passed to :class:`Viewer`; a segmentation of the image is the default ``mask``.
     """
     from .segment import segment_spine
 

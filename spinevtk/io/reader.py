@@ -148,7 +148,18 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
 
 
 def get_metadata(image: pv.ImageData) -> dict:
-    """The DICOM metadata and warnings :func:`read_dicom` stored with ``image`` ({} if none)."""
+    """The DICOM metadata and warnings :func:`read_dicom` stored with ``image`` ({} if none).
+
+    Parameters
+    ----------
+    image : pyvista.ImageData
+        A volume from :func:`read_dicom` (or any image: those without metadata give {}).
+
+    Returns
+    -------
+    dict
+        Header fields, rescale, padding, tilt and every warning, as plain JSON data.
+    """
     if METADATA_KEY not in image.field_data.keys():
         return {}
     return json.loads(str(image.field_data[METADATA_KEY][0]))

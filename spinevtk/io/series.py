@@ -56,6 +56,13 @@ class SeriesInfo:
         Irregular spacing or missing slices, described; None for a regular stack.
     files : tuple of str
         The files holding the frames.
+    frames : list
+        The frames' parsed headers, in the order read (what :func:`read_dicom` stacks).
+    is_original : bool
+        False when ImageType says DERIVED (a reconstruction rather than the acquired images).
+    split : str
+        Where one SeriesInstanceUID held several stacks, what told this one apart (", acquisition
+        2"), shown in its label and table row; "" otherwise.
     """
 
     index: int
@@ -97,7 +104,15 @@ class SeriesInfo:
 
 
 class SeriesList(list):
-    """A list of :class:`SeriesInfo`, with the files that were skipped and a table view."""
+    """A list of :class:`SeriesInfo`, with the files that were skipped and a table view.
+
+    Parameters
+    ----------
+    items : iterable of SeriesInfo
+        The series, in the order of their ``index``.
+    skipped : iterable
+        The files that are not images of a series, each with the reason (``.skipped``).
+    """
 
     def __init__(self, items=(), skipped=()):
         super().__init__(items)

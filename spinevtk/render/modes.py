@@ -134,7 +134,13 @@ def modes() -> list[str]:
 
 
 def get_mode(name: str) -> Mode:
-    """The :class:`Mode` registered as ``name``."""
+    """The :class:`Mode` registered as ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`modes` (an entry point of the ``spinevtk.modes`` group).
+    """
     registry = _registry()
     if name not in registry:
         raise ParameterError(f"unknown mode {name!r}; registered modes: {', '.join(sorted(registry))}")

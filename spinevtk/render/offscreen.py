@@ -63,6 +63,8 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         One of :data:`VIEWS`.
     zoom : float
         Camera zoom after fitting the volume.
+    background : (float, float, float)
+        Background colour, RGB in 0..1.
     """
     try:
         width, height = (int(v) for v in size)

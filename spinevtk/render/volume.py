@@ -383,7 +383,17 @@ def _gpu_visible_ranges(tf: TransferFunction, scalar_range) -> list[tuple[float,
 
 
 def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolume:
-    """Create a :class:`SpineVolume` and add it to a PyVista plotter; returns it."""
+    """Create a :class:`SpineVolume` and add it to a PyVista plotter; returns it.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter whose renderer gets the volume (its camera is reset to fit it).
+    image : pyvista.ImageData
+        The volume, in patient mm.
+    **kwargs
+        Passed to :class:`SpineVolume` (``tf``, ``mode``, ``mask``, ``skip`` and any parameter).
+    """
     volume = SpineVolume(image, **kwargs)
     plotter.renderer.AddVolume(volume.actor)
     plotter.renderer.ResetCamera()
