@@ -268,7 +268,7 @@ def duplicate_groups(distances_sorted: np.ndarray) -> list[np.ndarray]:
 
 
 def orientation_label(orientation) -> str:
-    """"axial", "coronal" or "sagittal" by the patient axis closest to the slice normal.
+    """Name it "axial", "coronal" or "sagittal" by the patient axis closest to the slice normal.
 
     "oblique" when the normal is more than 30 degrees from every patient axis; a gantry tilt of
     20 degrees still makes an axial series.
