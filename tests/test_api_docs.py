@@ -56,7 +56,7 @@ def test_public_name_has_a_numpydoc_docstring(name):
     assert not missing, f"spinevtk.{name}: parameters or fields not documented: {missing}"
 
 
-def test_the_built_reference_lists_every_public_name(tmp_path):
+def test_the_built_reference_lists_every_public_name(tmp_path, monkeypatch):
     _need("sphinx")
     _need("numpydoc")
     _need("myst_parser")
@@ -73,12 +73,11 @@ def test_the_built_reference_lists_every_public_name(tmp_path):
     )
     for name in ("README.md", "CONTRIBUTING.md", "CHANGELOG.md"):
         shutil.copy(ROOT / name, source / name)
-    os.environ["SPINEVTK_DOCS_GALLERY"] = "0"
-    try:
-        status = build_main(["-W", "-q", "-b", "html", str(source / "docs"), str(tmp_path / "html")])
-    finally:
-        del os.environ["SPINEVTK_DOCS_GALLERY"]
-        sys.modules.pop("api_pages", None)
+    monkeypatch.setenv("SPINEVTK_DOCS_GALLERY", "0")  # the reference alone: seconds, not a minute
+    monkeypatch.setattr(sys, "path", list(sys.path))  # conf.py puts the copied docs folder first
+    monkeypatch.delitem(sys.modules, "api_pages", raising=False)
+    status = build_main(["-W", "-q", "-b", "html", str(source / "docs"), str(tmp_path / "html")])
+    sys.modules.pop("api_pages", None)
     assert status == 0, "the reference build failed or warned (run python -m sphinx -W docs docs/_build)"
     with open(tmp_path / "html" / "objects.inv", "rb") as stream:
         inventory = InventoryFile.load(stream, "", lambda base, uri: uri)
