@@ -63,6 +63,8 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         One of :data:`VIEWS`.
     zoom : float
         Camera zoom after fitting the volume.
+    background : (float, float, float)
+        Background colour, RGB in 0..1.
     labels : VertebraLevels, optional
         Write each level's name beside it (see :func:`~spinevtk.render.labels.add_level_labels`);
         with ``mode="spine_color", mask=labels, levels=1`` the levels are coloured too.

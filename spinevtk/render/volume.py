@@ -389,7 +389,17 @@ def _gpu_visible_ranges(tf: TransferFunction, scalar_range) -> list[tuple[float,
 
 
 def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolume:
-    """Create a :class:`SpineVolume` and add it to a PyVista plotter; returns it."""
+    """Create a :class:`SpineVolume` and add it to a PyVista plotter; returns it.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter whose renderer gets the volume (its camera is reset to fit it).
+    image : pyvista.ImageData
+        The volume, in patient mm.
+    **kwargs
+        Passed to :class:`SpineVolume` (``tf``, ``mode``, ``mask``, ``skip`` and any parameter).
+    """
     volume = SpineVolume(image, **kwargs)
     plotter.renderer.AddVolume(volume.actor)
     plotter.renderer.ResetCamera()
@@ -418,7 +428,7 @@ def _error_recorder(errors: list):
 def _next_value(dtype, value: float):
     """A value of ``dtype`` next to ``value``: one unit above (below at the type's maximum), or
     the next float where one unit is lost to rounding."""
-    if dtype == bool:
+    if np.issubdtype(dtype, np.bool_):
         return not value
     if np.issubdtype(dtype, np.integer):
         return value + 1 if value < np.iinfo(dtype).max else value - 1
