@@ -18,7 +18,15 @@ from .io import (
     write_mesh,
 )
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
-from .segment import Segmentation, Threshold, VertebraLevels, dice, label_vertebrae, mask_to_surface, segment_spine
+from .segment import (
+    Segmentation,
+    Threshold,
+    VertebraLevels,
+    dice,
+    label_vertebrae,
+    mask_to_surface,
+    segment_spine,
+)
 from .shell import BinaryShell, binary_shell
 from .transfer import ControlPoint, TransferFunction, transfer_presets
 from .viewer import Viewer, view

@@ -42,4 +42,13 @@ from .result import Segmentation, Threshold, dice
 from .runs import _Runs  # noqa: F401  (tests import it from here)
 from .surface import mask_to_surface
 
-__all__ = ["segment_spine", "label_vertebrae", "VertebraLevels", "mask_to_surface", "dice", "Segmentation", "Threshold", "METHODS"]
+__all__ = [
+    "segment_spine",
+    "label_vertebrae",
+    "VertebraLevels",
+    "mask_to_surface",
+    "dice",
+    "Segmentation",
+    "Threshold",
+    "METHODS",
+]

@@ -278,7 +278,6 @@ def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0,
     for depth, z, edge in sorted(candidates):
         if all(abs(z - c) >= gap for _, c, _ in chosen):
             chosen.append((depth, z, edge))
-    scale = np.array(spacing)
     discs = []
     for depth, z, edge in sorted(chosen, key=lambda c: c[1]):
         point = np.array([z, axis[z, 0], axis[z, 1]])

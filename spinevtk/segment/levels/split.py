@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
-from .discs import Disc, valley, _normals, _tangents
+from .discs import Disc, _normals, _tangents, valley
 
 SEED_CLEARANCE_MM = 3.0
 """Seeds stay this far from a disc plane."""
