@@ -1,14 +1,12 @@
-"""The interactive viewer: a PyVista plotter around a SpineVolume, with layers, clipping, slicing,
-named views, mode and parameter controls, level of detail while the mouse moves, and sessions.
-
-Everything is reachable from a script (the tests drive it off-screen): widgets only call the
-methods below.
+"""The viewer's scene: a SpineVolume and its layers, clipping, slicing, lens, light, named
+views, level of detail while the camera moves, the voxel under a point, and sessions, in a
+PyVista plotter's renderer. It knows no GUI: the desktop window (:mod:`.desktop`) and the web
+page (:mod:`.web`) are front ends over it, so a feature is written once.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,76 +14,46 @@ import pyvista as pv
 from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
 from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 
-from ._files import atomic_path
-from .errors import ParameterError, SpinevtkError
-from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
-from .render import COMMON_PARAMETERS, SpineVolume, modes, set_view
-from .render.volume import vec3
-from .transfer import TransferFunction
+from .._files import atomic_path
+from ..errors import ParameterError, SpinevtkError
+from ..render import SpineVolume, modes, set_view
+from ..render.volume import vec3
+from ..transfer import TransferFunction
 
-__all__ = ["Viewer", "view", "KEYS", "TransferFunctionEditor", "transfer_function_from_vtk"]
+__all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "load_image", "load_session",
+           "oriented_outline"]
 
-# keys the viewer binds (PyVista keeps its own: q quit, r reset camera, v isometric, ...)
-KEYS = {
-    "m": "next rendering mode",
-    "k": "clip plane on/off",
-    "x": "crop box on/off",
-    "n": "slices on/off",
-    "o": "outline on/off",
-    "g": "segmentation surface on/off",
-    "u": "volume on/off (slices alone)",
-    "h": "help on/off: this list of keys (also ?)",
-    "i": "readout on/off: fps, memory, and the voxel under the mouse (patient mm, index, HU)",
-    "t": "next transfer-function preset",
-    "L": "magic lens on/off (edge mode inside)",
-    "P": "screenshot (spinevtk-<time>.png)",
-    "1": "anterior view", "2": "posterior view", "3": "left view", "4": "right view",
-    "5": "superior view", "6": "inferior view",
-}
-_VIEW_KEYS = dict(zip("123456", ("anterior", "posterior", "left", "right", "superior", "inferior")))
 LAYERS = ("volume", "surface", "slices", "outline")
-INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the mouse moves
+VIEWS = ("anterior", "posterior", "left", "right", "superior", "inferior")  # patient LPS
+INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the camera moves
 _HEADLIGHT = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
 
 
-class Viewer:
-    """A volume, its segmentation surface, three slices and an outline in one plotter.
+class Scene:
+    """A volume, its segmentation surface, three slices and an outline in a plotter's renderer.
 
     Parameters
     ----------
     image : pyvista.ImageData
         HU volume, e.g. from :func:`spinevtk.read_dicom`.
-    plotter : pyvista.Plotter, optional
-        Draw into an existing plotter (a new one otherwise).
+    plotter : pyvista.Plotter
+        Where the scene is drawn (its renderer and render window).
     mask : pyvista.ImageData, optional
-        A segmentation; gives the "surface" layer and the modes that colour it.
+        A segmentation; gives the "surface" layer, the modes that colour it, and the label
+        :meth:`probe` reports.
     tf, mode, skip, **params
         As for :class:`spinevtk.SpineVolume`.
     view : str
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
-        Parameters used while the mouse moves (level of detail); the still frame uses the
+        Parameters used while the camera moves (level of detail); the still frame uses the
         others. Default: step 3 voxels, image sample distance 4.
-    window_size, off_screen
-        For a new plotter. Without ``window_size``: 80% of the screen when one is known, else
-        1024 x 768. The window's title names the series.
     """
 
-    def __init__(self, image, plotter=None, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
-                 view="anterior", interactive_quality=None, window_size=None, off_screen=None, **params):
+    def __init__(self, image, plotter, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
+                 view="anterior", interactive_quality=None, **params):
         self.image = image
-        if plotter is None:
-            size = tuple(window_size) if window_size is not None else _default_window_size(off_screen)
-            plotter = pv.Plotter(window_size=size, off_screen=off_screen, title=window_title(image))
         self.plotter = plotter
-        self._sliders: list = []  # the widgets in the side column, top to bottom
-        self._panel = None  # the side column's renderer
-        self._status = None  # (renderer, text actor) of the status line
-        self._help = None
-        self.editor = None
-        self._editor_in_layout = False
-        self.layout = viewer_layout(*self.plotter.ren_win.GetSize())
-        self._layout_size = None
         self.plotter.set_background("black")
         self.mask = mask
         self.volume = SpineVolume(image, tf=tf, mode=mode, mask=mask, skip=skip, **params)
@@ -97,8 +65,7 @@ class Viewer:
         self._still_quality: dict | None = None
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None
-        self._readout = None
-        self._hovered: dict | None = None  # the voxel under the mouse, while the readout is on
+        self._hovered: dict | None = None  # the voxel under the mouse, where a front end shows it
         self._picker = None
         self._frame_times: list[float] = []
         self._preset = tf if isinstance(tf, str) else None
@@ -106,11 +73,18 @@ class Viewer:
         self._light_intensities = [light.GetIntensity() for light in self._lights()]
         self._light_setups = [(light.GetLightType(), light.GetPosition(), light.GetFocalPoint())
                               for light in self._lights()]
-        self.light = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
+        self.light = dict(_HEADLIGHT)
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
-        self._bind()
-        self.plotter.ren_win.AddObserver("StartEvent", self._before_window_render)
+        self.plotter.renderer.AddObserver("EndEvent", self._record_frame)
+        self.plotter.renderer.AddObserver("StartEvent", self._before_frame)
+
+    def attach_interactor(self, interactor) -> None:
+        """Lower quality while the interactor's style moves the camera, full quality after."""
+        style = interactor.GetInteractorStyle() if interactor is not None else None
+        if style is not None:
+            style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
+            style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
 
     # ------------------------------------------------------------- layers and views
     def _add_layers(self) -> None:
@@ -122,7 +96,7 @@ class Viewer:
                                              lighting=False)  # grey levels as the window gives them, unlit
         self.actors["outline"], self.actors["slices"] = outline, slice_actors
         if self.mask is not None:
-            from .segment import mask_to_surface
+            from ..segment import mask_to_surface
 
             self.actors["surface"] = self.plotter.add_mesh(mask_to_surface(self.mask), color=(1.0, 0.75, 0.45),
                                                            opacity=0.6, smooth_shading=True)
@@ -145,12 +119,6 @@ class Viewer:
             block.copy_from(moved)  # in place: the actor keeps drawing the same blocks
         self._slices.Modified()
         self.slice_point = (x, y, z)
-
-    def add_slice_widget(self):
-        """A point widget that moves the three slices."""
-        return self.plotter.add_sphere_widget(self.move_slices, center=self.image.center,
-                                              radius=0.02 * max(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
-                                              color="white")
 
     def layer_visible(self, name: str) -> bool:
         return name in self.actors and bool(self.actors[name].GetVisibility())
@@ -200,17 +168,6 @@ class Viewer:
         else:
             self.volume.mapper.RemoveAllClippingPlanes()
 
-    def add_clip_plane_widget(self):
-        """An interactive plane widget that drives :meth:`set_clip_plane`."""
-        origin, normal = self.clip_plane or (self.image.center, (1.0, 0.0, 0.0))
-        return self.plotter.add_plane_widget(lambda n, o: self.set_clip_plane(o, n), normal=normal, origin=origin,
-                                             bounds=self.image.bounds, color="yellow")
-
-    def add_crop_widget(self):
-        """An interactive box widget that drives :meth:`set_crop`."""
-        return self.plotter.add_box_widget(lambda box: self.set_crop(box.bounds), bounds=self.image.bounds,
-                                           rotation_enabled=False, color="yellow")
-
     # ------------------------------------------------------------- mode and parameters
     def set(self, **kwargs) -> None:
         """Change mode, transfer function or parameters (see :meth:`SpineVolume.set`)."""
@@ -234,143 +191,6 @@ class Viewer:
         self.set(mode=following)
         return following
 
-    def add_parameter_sliders(self) -> list:
-        """One slider per parameter of the current mode (its own, then the common ones it is about,
-        such as the edge mode's edge weight), from the plugin's own specification."""
-        mode = self.volume.mode
-        controlled = tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
-        sliders = []
-        for parameter in mode.parameters + controlled:
-            sliders.append(self._add_slider(
-                lambda value, name=parameter.name: self.set(**{name: value}),
-                (parameter.minimum, parameter.maximum), self.volume.get(parameter.name), parameter.name))
-        return sliders
-
-    def _add_slider(self, callback, span, value, title):
-        """A slider in the side column (its own renderer: nothing of it is drawn over the scene)."""
-        widget = self.plotter.add_slider_widget(callback, span, value=value, title=title, style="modern")
-        if self._panel is None:
-            # VTK's 2D sliders draw in display pixels counted from their renderer's corner, so they
-            # live in a renderer over the whole window (a top layer, nothing else in it), placed in
-            # the column; under them, the column's own background renderer.
-            from vtkmodules.vtkRenderingCore import vtkRenderer
-
-            self._panel, self._sliders_layer = vtkRenderer(), vtkRenderer()
-            self._panel.SetBackground(0.12, 0.12, 0.14)
-            window = self.plotter.ren_win
-            window.SetNumberOfLayers(max(3, window.GetNumberOfLayers()))
-            self._sliders_layer.SetLayer(2)
-            self._sliders_layer.SetViewport(0.0, 0.0, 1.0, 1.0)
-            for renderer in (self._panel, self._sliders_layer):
-                renderer.InteractiveOff()
-                window.AddRenderer(renderer)
-        widget.Off()
-        widget.SetDefaultRenderer(self._sliders_layer)
-        widget.SetCurrentRenderer(self._sliders_layer)
-        widget.On()
-        self._sliders.append(widget)
-        self.apply_layout()
-        return widget
-
-    # ------------------------------------------------------------- layout, status line, help
-    def apply_layout(self) -> dict:
-        """Put the 3D view, the editor strip, the slider column and the status line where
-        :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
-        render after a resize). Returns the layout."""
-        width, height = self.plotter.ren_win.GetSize()
-        layout = viewer_layout(width, height, sliders=len(self._sliders), editor=self._editor_in_layout,
-                               status=self._status is not None)
-        self.layout, self._layout_size = layout, (width, height)
-        scene = layout["scene"]
-        self.plotter.renderer.SetViewport(*scene)
-        axes = getattr(self.plotter.renderer, "axes_widget", None)
-        if axes is not None:  # the orientation marker: the scene's lower left corner
-            side = 0.2 * min((scene[2] - scene[0]) * width, (scene[3] - scene[1]) * height)
-            axes.SetViewport(scene[0], scene[1], scene[0] + side / width, scene[1] + side / height)
-        if self._editor_in_layout:
-            self.editor.renderer.SetViewport(*layout["editor"])
-        if self._status is not None:
-            renderer, text = self._status
-            renderer.SetViewport(*layout["status"])
-            text.GetTextProperty().SetFontSize(max(8, int(0.6 * layout["status"][3] * height)))
-            text.SetPosition(6, max(1, int(0.2 * layout["status"][3] * height)))
-        if self._panel is not None:
-            self._panel.SetViewport(*layout["column"])
-            for widget, (a, b) in zip(self._sliders, layout["sliders"]):
-                rep = widget.GetRepresentation()
-                rep.GetPoint1Coordinate().SetValue(*a)
-                rep.GetPoint2Coordinate().SetValue(*b)
-                rep.SetTitleHeight(layout["text_height"])
-                rep.SetLabelHeight(layout["text_height"])
-                rep.SetTubeWidth(layout["tube_width"])
-                rep.SetSliderWidth(layout["handle_width"])
-                rep.SetEndCapWidth(layout["handle_width"])
-                rep.Modified()
-                rep.BuildRepresentation()
-        return layout
-
-    def _before_window_render(self, *_) -> None:
-        if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
-                self._sliders or self._editor_in_layout or self._status is not None):
-            self.apply_layout()  # the window was resized: the same layout at the new size
-        if self._status is not None:
-            self._status[1].SetInput(self.status_text())
-
-    def add_status_line(self):
-        """A line under everything: mode, preset, step and sampling, fps while the mouse moves,
-        and the voxel under the mouse (patient mm, HU). Its own renderer."""
-        if self._status is None:
-            from vtkmodules.vtkRenderingCore import vtkRenderer, vtkTextActor
-
-            renderer = vtkRenderer()
-            renderer.SetBackground(0.05, 0.05, 0.08)
-            renderer.InteractiveOff()
-            text = vtkTextActor()
-            text.GetTextProperty().SetColor(0.9, 0.9, 0.9)
-            text.GetTextProperty().SetFontFamilyToCourier()
-            renderer.AddActor(text)
-            self.plotter.ren_win.AddRenderer(renderer)
-            self._status = (renderer, text)
-            self.apply_layout()
-            text.SetInput(self.status_text())
-        return self._status[1]
-
-    def status_text(self) -> str:
-        """What the status line says now."""
-        parts = [f"mode {self.volume.mode.name}", f"preset {self._preset or 'custom'}",
-                 f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}"]
-        if self._still_quality is not None and self._frame_times:
-            parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
-        if self._hovered is not None:
-            x, y, z = self._hovered["position_mm"]
-            parts.append(f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm  {self._hovered['value']:.0f} {self._hovered['units']}")
-        return "   |   ".join(parts)
-
-    def toggle_help(self) -> bool:
-        """Show or hide the list of keys over the 3D view; returns whether it is shown."""
-        if self._help is None:
-            from vtkmodules.vtkRenderingCore import vtkTextActor
-
-            self._help = vtkTextActor()
-            self._help.SetInput(help_text())
-            prop = self._help.GetTextProperty()
-            prop.SetFontFamilyToCourier()
-            prop.SetFontSize(14)
-            prop.SetColor(1.0, 1.0, 0.85)
-            prop.SetBackgroundColor(0.0, 0.0, 0.0)
-            prop.SetBackgroundOpacity(0.75)
-            prop.SetVerticalJustificationToTop()
-            self._help.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
-            self._help.SetPosition(0.02, 0.98)
-            self._help.SetVisibility(False)
-            self.plotter.renderer.AddActor(self._help)
-        self._help.SetVisibility(not self._help.GetVisibility())
-        return self.help_shown
-
-    @property
-    def help_shown(self) -> bool:
-        return self._help is not None and bool(self._help.GetVisibility())
-
     # ------------------------------------------------------------- lens, light, transfer function
     def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None,
                  edge_weight=None):
@@ -379,14 +199,6 @@ class Viewer:
 
     def clear_lens(self) -> None:
         self.volume.clear_lens()
-
-    def add_lens_widget(self):
-        """A sphere widget that moves the lens (its radius: :meth:`set_lens`)."""
-        if self.volume.lens is None:
-            self.set_lens()
-        lens = self.volume.lens
-        return self.plotter.add_sphere_widget(lambda centre: self.set_lens(center=centre, mode=None),
-                                              center=lens["center"], radius=lens["radius"], color="cyan")
 
     def set_light(self, azimuth: float = 0.0, elevation: float = 0.0, intensity: float = 1.0) -> None:
         """Light direction relative to the viewer (degrees) and intensity, applied on every frame.
@@ -474,33 +286,13 @@ class Viewer:
                               units="HU")
         self.set(tf=tf)
 
-    def add_light_sliders(self) -> list:
-        """Sliders for the light's azimuth, elevation (degrees from the viewer) and intensity."""
-        specs = (("azimuth", (-90.0, 90.0)), ("elevation", (-90.0, 90.0)), ("intensity", (0.0, 2.0)))
-        sliders = []
-        for n, (name, span) in enumerate(specs):
-            def apply(value, name=name):
-                self.set_light(**{**self.light, name: value})
-            sliders.append(self._add_slider(apply, span, self.light[name], f"light {name}"))
-        return sliders
-
     def next_preset(self) -> str:
-        from .transfer import transfer_presets
+        from ..transfer import transfer_presets
 
         names = transfer_presets()
         self._preset = names[(names.index(self._preset) + 1) % len(names)] if self._preset in names else names[0]
         self.set_preset(self._preset)
         return self._preset
-
-    def add_transfer_function_editor(self, viewport=None) -> "TransferFunctionEditor":
-        """The transfer-function editor in a strip of this window (no Qt needed): by default its
-        own strip under the 3D view (the layout's), else ``viewport`` (fractions of the window)."""
-        self._editor_in_layout = viewport is None
-        self.editor = TransferFunctionEditor(self, viewport or (0.0, 0.0, 1.0, 0.25))
-        if self._editor_in_layout:
-            self.editor.renderer.SetLayer(0)  # a strip of its own: it clears its background
-            self.apply_layout()
-        return self.editor
 
     # ------------------------------------------------------------- level of detail
     def start_interaction(self) -> None:
@@ -516,31 +308,29 @@ class Viewer:
             self.volume.set(**still)
             self.plotter.render()
 
-    # ------------------------------------------------------------- readout and screenshots
-    def toggle_readout(self) -> None:
-        if self._readout is None:
-            self._readout = self.plotter.add_text(self._readout_text(), position="lower_left", font_size=9)
-        else:
-            self.plotter.remove_actor(self._readout)
-            self._readout = None
-
-    def _readout_text(self) -> str:
-        fps = 1.0 / np.median(self._frame_times) if self._frame_times else float("nan")
-        rss = _rss_mb()
-        text = f"{self.volume.mode.name}  {fps:.1f} fps  {rss:.0f} MB"
-        return text if self._hovered is None else f"{text}\n{_describe_voxel(self._hovered)}"
-
+    # ------------------------------------------------------------- the voxel under a point, pictures
     def probe(self, point) -> dict | None:
-        """The voxel nearest a patient position (LPS mm): its index (i, j, k), its centre in mm
-        and its value (HU for CT); None outside the image."""
+        """The voxel nearest a patient position (LPS mm).
+
+        Returns
+        -------
+        dict or None
+            ``index`` (i, j, k), ``position_mm`` (its centre), ``value`` and ``units`` (HU for
+            CT), and ``label``: the segmentation's value there (0 outside it; None without
+            ``mask=``). None outside the image. Both front ends' status lines show this dict
+            through :func:`describe_voxel`.
+        """
         point = np.asarray(vec3(point, "point"))
         origin, axes = _index_axes(self.image)
         index = np.rint(np.linalg.solve(axes, point - origin)).astype(int)
         if (index < 0).any() or (index > np.asarray(self.image.dimensions) - 1).any():
             return None
         centre, value = origin + axes @ index, _values_at(self.image, index[None])[0]
+        label = None
+        if self.mask is not None and tuple(self.mask.dimensions) == tuple(self.image.dimensions):
+            label = int(_values_at(self.mask, index[None])[0])
         return {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
-                "value": float(value), "units": self.image.active_scalars_name or "value"}
+                "value": float(value), "units": self.image.active_scalars_name or "value", "label": label}
 
     def readout_at(self, x: int, y: int) -> dict | None:
         """:meth:`probe` at the first visible point under display pixel (x, y): where the
@@ -570,16 +360,15 @@ class Viewer:
             distance[~visible] = np.inf
         return self.probe(centres[int(np.argmin(distance))])
 
-    def _hover(self, interactor, event) -> None:
-        if (self._readout is None and self._status is None) or self._still_quality is not None:
-            return  # nothing shows it, or the camera is moving
-        x, y = interactor.GetEventPosition()
-        hovered = self.readout_at(x, y) if self.plotter.renderer.IsInViewport(x, y) else None
-        if hovered != self._hovered:
-            self._hovered = hovered
-            if self._readout is not None:
-                self._readout.SetText(0, self._readout_text())
-            self.plotter.render()
+    def status_text(self) -> str:
+        """What the status line says now."""
+        parts = [f"mode {self.volume.mode.name}", f"preset {self._preset or 'custom'}",
+                 f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}"]
+        if self._still_quality is not None and self._frame_times:
+            parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
+        if self._hovered is not None:
+            parts.append(describe_voxel(self._hovered, index=False))
+        return "   |   ".join(parts)
 
     def pixels(self) -> np.ndarray:
         """Render the scene as it is now and return its RGB pixels."""
@@ -590,7 +379,7 @@ class Viewer:
 
     def screenshot(self, path) -> np.ndarray:
         """Render and write a PNG atomically; returns the pixels."""
-        from .render.offscreen import _write_png
+        from ..render.offscreen import _write_png
 
         pixels = self.pixels()
         with atomic_path(path) as tmp:
@@ -681,44 +470,12 @@ class Viewer:
         self.set_light(**state.get("light", _HEADLIGHT))
 
     # ------------------------------------------------------------- wiring
-    def _bind(self) -> None:
-        toggles = {"k": self._toggle_clip, "x": self._toggle_crop, "n": lambda: self._toggle("slices"),
-                   "o": lambda: self._toggle("outline"), "g": lambda: self._toggle("surface"),
-                   "u": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
-                   "h": self.toggle_help, "question": self.toggle_help,
-                   "t": self.next_preset,
-                   "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
-                   "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png")}
-        toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
-        for key, action in toggles.items():
-            self.plotter.add_key_event(key, _rendering(self.plotter, action))
-        interactor = self.plotter.iren.interactor if self.plotter.iren else None
-        if interactor is not None:
-            # VTK's own key handler also sees "3" (a view here) and toggles red-blue stereo: undo
-            # that after it (a lower priority runs later)
-            stereo = bool(self.plotter.ren_win.GetStereoRender())
-
-            def keep_stereo(obj, _):
-                if obj.GetKeyCode() == "3":
-                    self.plotter.ren_win.SetStereoRender(stereo)
-
-            interactor.AddObserver("CharEvent", keep_stereo, -1.0)
-            interactor.AddObserver("MouseMoveEvent", self._hover)
-        style = interactor.GetInteractorStyle() if interactor is not None else None
-        if style is not None:
-            style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
-            style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
-        self.plotter.renderer.AddObserver("EndEvent", self._record_frame)
-        self.plotter.renderer.AddObserver("StartEvent", self._before_frame)
-
     def _before_frame(self, renderer, event) -> None:
         if self.light["azimuth"] or self.light["elevation"]:  # the light turns with the camera
             self._aim_light()
 
     def _record_frame(self, renderer, event) -> None:
         self._frame_times = (self._frame_times + [renderer.GetLastRenderTimeInSeconds()])[-20:]
-        if self._readout is not None:
-            self._readout.SetText(0, self._readout_text())
 
     def _toggle(self, name: str) -> None:
         if name in self.actors:
@@ -736,82 +493,20 @@ class Viewer:
             quarter = (b[:, 1] - b[:, 0]) / 4
             self.set_crop(np.column_stack([b[:, 0] + quarter, b[:, 1] - quarter]).ravel())
 
-    def show(self, **kwargs):
-        return self.plotter.show(**kwargs)
-
 
 def load_image(path_or_image=None, series=None):
     """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom.
 
     ``series`` chooses the volume of a DICOM path (see :func:`spinevtk.read_dicom`).
     """
-    from .data import spine_phantom
-    from .io import read_dicom
+    from ..data import spine_phantom
+    from ..io import read_dicom
 
     if path_or_image is None or isinstance(path_or_image, pv.ImageData):
         if series is not None:
             raise ParameterError("series= chooses among DICOM series; it needs a DICOM path")
         return spine_phantom(seed=0)[0] if path_or_image is None else path_or_image
     return read_dicom(path_or_image, series=series)
-
-
-def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
-    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
-
-    ``state`` is a saved session (a dict or a JSON path) to start from; ``series`` chooses the
-    volume of a DICOM path; ``options`` go to :class:`Viewer` (a segmentation of the image is
-    the default ``mask``).
-    """
-    from .segment import segment_spine
-
-    image = load_image(path_or_image, series=series)
-    options.setdefault("mask", segment_spine(image).mask)
-    viewer = Viewer(image, **options)
-    if state is not None:
-        viewer.apply_state(state)
-    viewer.add_parameter_sliders()
-    viewer.add_light_sliders()
-    viewer.add_transfer_function_editor()
-    viewer.add_status_line()
-    viewer.show()
-    return viewer
-
-
-def window_title(image) -> str:
-    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
-    from .io import get_metadata
-
-    series = get_metadata(image).get("series")
-    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"
-
-
-def help_text() -> str:
-    """Every key the viewer binds, and PyVista's own it keeps."""
-    lines = [f"{key:>3}  {what}" for key, what in KEYS.items() if key not in _VIEW_KEYS]
-    lines.insert(0, "1-6  anterior, posterior, left, right, superior, inferior view")
-    lines += ["  r  reset the camera (PyVista)", "  v  isometric view (PyVista)", "  q  quit"]
-    return "keys\n" + "\n".join(lines)
-
-
-def _default_window_size(off_screen) -> tuple[int, int]:
-    """80% of the screen when a display says its size, else 1024 x 768."""
-    import os
-    import sys
-
-    if off_screen or (off_screen is None and pv.OFF_SCREEN):
-        return DEFAULT_WINDOW
-    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
-        return DEFAULT_WINDOW
-    try:
-        import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the platform's window class)
-        from vtkmodules.vtkRenderingCore import vtkRenderWindow
-
-        window = vtkRenderWindow()  # never shown: asked for the screen's size only
-        screen = window.GetScreenSize()
-        window.Finalize()
-    except Exception:  # noqa: BLE001  (no display after all)
-        return DEFAULT_WINDOW
-    return window_size_for_screen(screen)
 
 
 def load_session(path) -> dict:
@@ -838,11 +533,17 @@ def _values_at(image: pv.ImageData, indices: np.ndarray) -> np.ndarray:
     return np.asarray(image.active_scalars)[flat]
 
 
-def _describe_voxel(voxel: dict) -> str:
+def describe_voxel(voxel: dict, index: bool = True) -> str:
+    """One line for a :meth:`Scene.probe` result: patient mm, the voxel index (``index``), the
+    value, and the segmentation label where there is one."""
     x, y, z = voxel["position_mm"]
-    i, j, k = voxel["index"]
-    return (f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm  voxel ({i}, {j}, {k})  "
-            f"{voxel['value']:.0f} {voxel['units']}")
+    parts = [f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm"]
+    if index:
+        parts.append("voxel ({}, {}, {})".format(*voxel["index"]))
+    parts.append(f"{voxel['value']:.0f} {voxel['units']}")
+    if voxel.get("label") is not None:
+        parts.append(f"label {voxel['label']}")
+    return "  ".join(parts)
 
 
 def _numbers(value, count: int, name: str) -> tuple[float, ...]:
@@ -874,7 +575,7 @@ def _plane(origin, normal) -> vtkPlane:
 
 def _window(image) -> tuple[float, float]:
     """Grey window from the DICOM header (centre, width) if known, else the data range."""
-    from .io import get_metadata
+    from ..io import get_metadata
 
     window = get_metadata(image).get("window")
     if window:
@@ -882,14 +583,6 @@ def _window(image) -> tuple[float, float]:
         return centre - width / 2, centre + width / 2
     low, high = image.get_data_range()
     return float(low), float(high)
-
-
-def _rendering(plotter, action):
-    def run():
-        action()
-        plotter.render()
-
-    return run
 
 
 def _rss_mb() -> float:
@@ -901,108 +594,3 @@ def _rss_mb() -> float:
         pass
     return float("nan")
 
-
-class TransferFunctionEditor:
-    """Opacity and colour control points over the image's histogram, in a strip of the window.
-
-    VTK's chart items do the mouse work (click adds a point, drag moves it, Delete removes
-    it); every change is read back into the volume's :class:`TransferFunction`, so skipping
-    and sessions follow.
-
-    Parameters
-    ----------
-    viewer : Viewer
-    viewport : (xmin, ymin, xmax, ymax)
-        Where the chart goes, as fractions of the window.
-    """
-
-    def __init__(self, viewer: Viewer, viewport=(0.0, 0.0, 1.0, 0.25)):
-        import vtkmodules.vtkRenderingContextOpenGL2  # noqa: F401  (the chart's OpenGL back end)
-        from vtkmodules.vtkChartsCore import (
-            vtkChartXY,
-            vtkColorTransferFunctionItem,
-            vtkPiecewiseControlPointsItem,
-            vtkPiecewiseFunctionItem,
-        )
-        from vtkmodules.vtkRenderingContext2D import vtkContextActor, vtkContextScene
-        from vtkmodules.vtkRenderingCore import vtkRenderer
-
-        self.viewer = viewer
-        volume = viewer.volume
-        self.renderer = vtkRenderer()
-        self.renderer.SetViewport(*viewport)
-        self.renderer.SetBackground(0.1, 0.1, 0.1)
-        viewer.plotter.ren_win.SetNumberOfLayers(max(2, viewer.plotter.ren_win.GetNumberOfLayers()))
-        self.renderer.SetLayer(1)
-        viewer.plotter.ren_win.AddRenderer(self.renderer)
-        self.chart = vtkChartXY()
-        self.chart.SetAutoSize(True)
-        colours = vtkColorTransferFunctionItem()
-        colours.SetColorTransferFunction(volume._color_function)
-        self.chart.AddPlot(colours)
-        self._add_histogram()  # over the colour band, so that it shows
-        opacity = vtkPiecewiseFunctionItem()
-        opacity.SetPiecewiseFunction(volume._opacity_function)
-        self.points = vtkPiecewiseControlPointsItem()
-        self.points.SetPiecewiseFunction(volume._opacity_function)
-        for item in (opacity, self.points):
-            self.chart.AddPlot(item)
-        scene = vtkContextScene()
-        scene.AddItem(self.chart)
-        actor = vtkContextActor()
-        actor.SetScene(scene)
-        self.renderer.AddActor(actor)
-        scene.SetRenderer(self.renderer)
-        self._syncing = False
-        volume._opacity_function.AddObserver("ModifiedEvent", self._read_back)
-
-    def _add_histogram(self) -> None:
-        from vtkmodules.util.numpy_support import numpy_to_vtk
-        from vtkmodules.vtkChartsCore import vtkChart
-        from vtkmodules.vtkCommonDataModel import vtkTable
-
-        values = np.asarray(self.viewer.image.active_scalars)
-        counts, edges = np.histogram(values[:: max(1, values.size // 2_000_000)], bins=128,
-                                     range=self.viewer.volume.scalar_range)
-        heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)  # log counts, scaled to the 0..1 axis
-        table = vtkTable()
-        for name, column in (("value", (edges[:-1] + edges[1:]) / 2), ("log count", heights)):
-            array = numpy_to_vtk(np.ascontiguousarray(column, dtype=np.float64), deep=True)
-            array.SetName(name)
-            table.AddColumn(array)
-        self._histogram_table = table
-        bars = self.chart.AddPlot(vtkChart.BAR)
-        bars.SetInputData(table, 0, 1)
-        bars.SetColor(40, 90, 200, 170)
-
-    def _read_back(self, *_):
-        """The chart changed a VTK function: rebuild the TransferFunction from it (image units).
-
-        The volume's own refills of the functions (any parameter change) are not edits."""
-        if self._syncing or self.viewer.volume._writing_functions:
-            return
-        self._syncing = True
-        try:
-            volume = self.viewer.volume
-            tf = transfer_function_from_vtk(volume._color_function, volume._opacity_function)
-            volume.set(tf=tf, density_threshold=0.0)
-        finally:
-            self._syncing = False
-
-
-def transfer_function_from_vtk(color_function, opacity_function) -> TransferFunction:
-    """A TransferFunction (image units) with a point at every node of either VTK function."""
-    xs = set()
-    node = [0.0] * 4
-    for index in range(opacity_function.GetSize()):
-        opacity_function.GetNodeValue(index, node)
-        xs.add(node[0])
-    colour_node = [0.0] * 6
-    for index in range(color_function.GetSize()):
-        color_function.GetNodeValue(index, colour_node)
-        xs.add(colour_node[0])
-    points = [(x, tuple(color_function.GetColor(x)), float(np.clip(opacity_function.GetValue(x), 0, 1)))
-              for x in sorted(xs)]
-    if len(points) < 2:
-        raise ParameterError("the transfer function needs at least two control points")
-    return TransferFunction(points, units="HU")

@@ -1,0 +1,386 @@
+"""The desktop front end: the scene in a PyVista window, with keys, widgets, sliders generated
+from the mode plugin's parameters, the transfer-function editor, a status line and help.
+
+Everything is reachable from a script (the tests drive it off-screen): widgets only call the
+scene's methods.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pyvista as pv
+
+from ..errors import ParameterError
+from ..layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
+from ..render import COMMON_PARAMETERS
+from .editor import TransferFunctionEditor
+from .scene import VIEWS, Scene, _rss_mb, describe_voxel, load_image
+
+__all__ = ["Viewer", "view", "KEYS", "help_text", "window_title"]
+
+# keys the viewer binds (PyVista keeps its own: q quit, r reset camera, v isometric, ...)
+KEYS = {
+    "m": "next rendering mode",
+    "k": "clip plane on/off",
+    "x": "crop box on/off",
+    "n": "slices on/off",
+    "o": "outline on/off",
+    "g": "segmentation surface on/off",
+    "u": "volume on/off (slices alone)",
+    "h": "help on/off: this list of keys (also ?)",
+    "i": "readout on/off: fps, memory, and the voxel under the mouse (patient mm, index, HU)",
+    "t": "next transfer-function preset",
+    "L": "magic lens on/off (edge mode inside)",
+    "P": "screenshot (spinevtk-<time>.png)",
+    "1": "anterior view", "2": "posterior view", "3": "left view", "4": "right view",
+    "5": "superior view", "6": "inferior view",
+}
+_VIEW_KEYS = dict(zip("123456", VIEWS))
+
+
+class Viewer(Scene):
+    """A volume, its segmentation surface, three slices and an outline in one plotter.
+
+    Parameters
+    ----------
+    image : pyvista.ImageData
+        HU volume, e.g. from :func:`spinevtk.read_dicom`.
+    plotter : pyvista.Plotter, optional
+        Draw into an existing plotter (a new one otherwise).
+    mask : pyvista.ImageData, optional
+        A segmentation; gives the "surface" layer and the modes that colour it.
+    tf, mode, skip, **params
+        As for :class:`spinevtk.SpineVolume`.
+    view : str
+        Initial named view (see :data:`spinevtk.render.VIEWS`).
+    interactive_quality : dict
+        Parameters used while the mouse moves (level of detail); the still frame uses the
+        others. Default: step 3 voxels, image sample distance 4.
+    window_size, off_screen
+        For a new plotter. Without ``window_size``: 80% of the screen when one is known, else
+        1024 x 768. The window's title names the series.
+    """
+
+    def __init__(self, image, plotter=None, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
+                 view="anterior", interactive_quality=None, window_size=None, off_screen=None, **params):
+        if plotter is None:
+            size = tuple(window_size) if window_size is not None else _default_window_size(off_screen)
+            plotter = pv.Plotter(window_size=size, off_screen=off_screen, title=window_title(image))
+        self._sliders: list = []  # the widgets in the side column, top to bottom
+        self._panel = None  # the side column's renderer
+        self._status = None  # (renderer, text actor) of the status line
+        self._help = None
+        self._readout = None
+        self.editor = None
+        self._editor_in_layout = False
+        self.layout = viewer_layout(*plotter.ren_win.GetSize())
+        self._layout_size = None
+        super().__init__(image, plotter, mask=mask, tf=tf, mode=mode, skip=skip, view=view,
+                         interactive_quality=interactive_quality, **params)
+        self._bind()
+        self.plotter.ren_win.AddObserver("StartEvent", self._before_window_render)
+
+    def add_slice_widget(self):
+        """A point widget that moves the three slices."""
+        return self.plotter.add_sphere_widget(self.move_slices, center=self.image.center,
+                                              radius=0.02 * max(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
+                                              color="white")
+
+    def add_clip_plane_widget(self):
+        """An interactive plane widget that drives :meth:`set_clip_plane`."""
+        origin, normal = self.clip_plane or (self.image.center, (1.0, 0.0, 0.0))
+        return self.plotter.add_plane_widget(lambda n, o: self.set_clip_plane(o, n), normal=normal, origin=origin,
+                                             bounds=self.image.bounds, color="yellow")
+
+    def add_crop_widget(self):
+        """An interactive box widget that drives :meth:`set_crop`."""
+        return self.plotter.add_box_widget(lambda box: self.set_crop(box.bounds), bounds=self.image.bounds,
+                                           rotation_enabled=False, color="yellow")
+
+    def add_parameter_sliders(self) -> list:
+        """One slider per parameter of the current mode (its own, then the common ones it is about,
+        such as the edge mode's edge weight), from the plugin's own specification."""
+        mode = self.volume.mode
+        controlled = tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
+        sliders = []
+        for parameter in mode.parameters + controlled:
+            sliders.append(self._add_slider(
+                lambda value, name=parameter.name: self.set(**{name: value}),
+                (parameter.minimum, parameter.maximum), self.volume.get(parameter.name), parameter.name))
+        return sliders
+
+    def _add_slider(self, callback, span, value, title):
+        """A slider in the side column (its own renderer: nothing of it is drawn over the scene)."""
+        widget = self.plotter.add_slider_widget(callback, span, value=value, title=title, style="modern")
+        if self._panel is None:
+            # VTK's 2D sliders draw in display pixels counted from their renderer's corner, so they
+            # live in a renderer over the whole window (a top layer, nothing else in it), placed in
+            # the column; under them, the column's own background renderer.
+            from vtkmodules.vtkRenderingCore import vtkRenderer
+
+            self._panel, self._sliders_layer = vtkRenderer(), vtkRenderer()
+            self._panel.SetBackground(0.12, 0.12, 0.14)
+            window = self.plotter.ren_win
+            window.SetNumberOfLayers(max(3, window.GetNumberOfLayers()))
+            self._sliders_layer.SetLayer(2)
+            self._sliders_layer.SetViewport(0.0, 0.0, 1.0, 1.0)
+            for renderer in (self._panel, self._sliders_layer):
+                renderer.InteractiveOff()
+                window.AddRenderer(renderer)
+        widget.Off()
+        widget.SetDefaultRenderer(self._sliders_layer)
+        widget.SetCurrentRenderer(self._sliders_layer)
+        widget.On()
+        self._sliders.append(widget)
+        self.apply_layout()
+        return widget
+
+    # ------------------------------------------------------------- layout, status line, help
+    def apply_layout(self) -> dict:
+        """Put the 3D view, the editor strip, the slider column and the status line where
+        :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
+        render after a resize). Returns the layout."""
+        width, height = self.plotter.ren_win.GetSize()
+        layout = viewer_layout(width, height, sliders=len(self._sliders), editor=self._editor_in_layout,
+                               status=self._status is not None)
+        self.layout, self._layout_size = layout, (width, height)
+        scene = layout["scene"]
+        self.plotter.renderer.SetViewport(*scene)
+        axes = getattr(self.plotter.renderer, "axes_widget", None)
+        if axes is not None:  # the orientation marker: the scene's lower left corner
+            side = 0.2 * min((scene[2] - scene[0]) * width, (scene[3] - scene[1]) * height)
+            axes.SetViewport(scene[0], scene[1], scene[0] + side / width, scene[1] + side / height)
+        if self._editor_in_layout:
+            self.editor.renderer.SetViewport(*layout["editor"])
+        if self._status is not None:
+            renderer, text = self._status
+            renderer.SetViewport(*layout["status"])
+            text.GetTextProperty().SetFontSize(max(8, int(0.6 * layout["status"][3] * height)))
+            text.SetPosition(6, max(1, int(0.2 * layout["status"][3] * height)))
+        if self._panel is not None:
+            self._panel.SetViewport(*layout["column"])
+            for widget, (a, b) in zip(self._sliders, layout["sliders"]):
+                rep = widget.GetRepresentation()
+                rep.GetPoint1Coordinate().SetValue(*a)
+                rep.GetPoint2Coordinate().SetValue(*b)
+                rep.SetTitleHeight(layout["text_height"])
+                rep.SetLabelHeight(layout["text_height"])
+                rep.SetTubeWidth(layout["tube_width"])
+                rep.SetSliderWidth(layout["handle_width"])
+                rep.SetEndCapWidth(layout["handle_width"])
+                rep.Modified()
+                rep.BuildRepresentation()
+        return layout
+
+    def _before_window_render(self, *_) -> None:
+        if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
+                self._sliders or self._editor_in_layout or self._status is not None):
+            self.apply_layout()  # the window was resized: the same layout at the new size
+        if self._status is not None:
+            self._status[1].SetInput(self.status_text())
+
+    def add_status_line(self):
+        """A line under everything: mode, preset, step and sampling, fps while the mouse moves,
+        and the voxel under the mouse (patient mm, HU). Its own renderer."""
+        if self._status is None:
+            from vtkmodules.vtkRenderingCore import vtkRenderer, vtkTextActor
+
+            renderer = vtkRenderer()
+            renderer.SetBackground(0.05, 0.05, 0.08)
+            renderer.InteractiveOff()
+            text = vtkTextActor()
+            text.GetTextProperty().SetColor(0.9, 0.9, 0.9)
+            text.GetTextProperty().SetFontFamilyToCourier()
+            renderer.AddActor(text)
+            self.plotter.ren_win.AddRenderer(renderer)
+            self._status = (renderer, text)
+            self.apply_layout()
+            text.SetInput(self.status_text())
+        return self._status[1]
+
+    def toggle_help(self) -> bool:
+        """Show or hide the list of keys over the 3D view; returns whether it is shown."""
+        if self._help is None:
+            from vtkmodules.vtkRenderingCore import vtkTextActor
+
+            self._help = vtkTextActor()
+            self._help.SetInput(help_text())
+            prop = self._help.GetTextProperty()
+            prop.SetFontFamilyToCourier()
+            prop.SetFontSize(14)
+            prop.SetColor(1.0, 1.0, 0.85)
+            prop.SetBackgroundColor(0.0, 0.0, 0.0)
+            prop.SetBackgroundOpacity(0.75)
+            prop.SetVerticalJustificationToTop()
+            self._help.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+            self._help.SetPosition(0.02, 0.98)
+            self._help.SetVisibility(False)
+            self.plotter.renderer.AddActor(self._help)
+        self._help.SetVisibility(not self._help.GetVisibility())
+        return self.help_shown
+
+    @property
+    def help_shown(self) -> bool:
+        return self._help is not None and bool(self._help.GetVisibility())
+
+    def add_lens_widget(self):
+        """A sphere widget that moves the lens (its radius: :meth:`set_lens`)."""
+        if self.volume.lens is None:
+            self.set_lens()
+        lens = self.volume.lens
+        return self.plotter.add_sphere_widget(lambda centre: self.set_lens(center=centre, mode=None),
+                                              center=lens["center"], radius=lens["radius"], color="cyan")
+
+    def add_light_sliders(self) -> list:
+        """Sliders for the light's azimuth, elevation (degrees from the viewer) and intensity."""
+        specs = (("azimuth", (-90.0, 90.0)), ("elevation", (-90.0, 90.0)), ("intensity", (0.0, 2.0)))
+        sliders = []
+        for n, (name, span) in enumerate(specs):
+            def apply(value, name=name):
+                self.set_light(**{**self.light, name: value})
+            sliders.append(self._add_slider(apply, span, self.light[name], f"light {name}"))
+        return sliders
+
+    def add_transfer_function_editor(self, viewport=None) -> "TransferFunctionEditor":
+        """The transfer-function editor in a strip of this window (no Qt needed): by default its
+        own strip under the 3D view (the layout's), else ``viewport`` (fractions of the window)."""
+        self._editor_in_layout = viewport is None
+        self.editor = TransferFunctionEditor(self, viewport or (0.0, 0.0, 1.0, 0.25))
+        if self._editor_in_layout:
+            self.editor.renderer.SetLayer(0)  # a strip of its own: it clears its background
+            self.apply_layout()
+        return self.editor
+
+    # ------------------------------------------------------------- readout and screenshots
+    def toggle_readout(self) -> None:
+        if self._readout is None:
+            self._readout = self.plotter.add_text(self._readout_text(), position="lower_left", font_size=9)
+        else:
+            self.plotter.remove_actor(self._readout)
+            self._readout = None
+
+    def _readout_text(self) -> str:
+        fps = 1.0 / np.median(self._frame_times) if self._frame_times else float("nan")
+        rss = _rss_mb()
+        text = f"{self.volume.mode.name}  {fps:.1f} fps  {rss:.0f} MB"
+        return text if self._hovered is None else f"{text}\n{describe_voxel(self._hovered)}"
+
+    def _hover(self, interactor, event) -> None:
+        if (self._readout is None and self._status is None) or self._still_quality is not None:
+            return  # nothing shows it, or the camera is moving
+        x, y = interactor.GetEventPosition()
+        hovered = self.readout_at(x, y) if self.plotter.renderer.IsInViewport(x, y) else None
+        if hovered != self._hovered:
+            self._hovered = hovered
+            if self._readout is not None:
+                self._readout.SetText(0, self._readout_text())
+            self.plotter.render()
+
+    # ------------------------------------------------------------- wiring
+    def _bind(self) -> None:
+        toggles = {"k": self._toggle_clip, "x": self._toggle_crop, "n": lambda: self._toggle("slices"),
+                   "o": lambda: self._toggle("outline"), "g": lambda: self._toggle("surface"),
+                   "u": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
+                   "h": self.toggle_help, "question": self.toggle_help,
+                   "t": self.next_preset,
+                   "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
+                   "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png")}
+        toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
+        for key, action in toggles.items():
+            self.plotter.add_key_event(key, _rendering(self.plotter, action))
+        interactor = self.plotter.iren.interactor if self.plotter.iren else None
+        if interactor is not None:
+            # VTK's own key handler also sees "3" (a view here) and toggles red-blue stereo: undo
+            # that after it (a lower priority runs later)
+            stereo = bool(self.plotter.ren_win.GetStereoRender())
+
+            def keep_stereo(obj, _):
+                if obj.GetKeyCode() == "3":
+                    self.plotter.ren_win.SetStereoRender(stereo)
+
+            interactor.AddObserver("CharEvent", keep_stereo, -1.0)
+            interactor.AddObserver("MouseMoveEvent", self._hover)
+        self.attach_interactor(interactor)
+        self.plotter.renderer.AddObserver("EndEvent", self._update_readout)
+
+    def _update_readout(self, *_) -> None:
+        if self._readout is not None:
+            self._readout.SetText(0, self._readout_text())
+
+    def show(self, jupyter: bool = False, **kwargs):
+        """Open the window; with ``jupyter=True``, the web viewer of this scene in the notebook
+        cell instead (rendered here, streamed to the cell; needs the ``web`` extra)."""
+        if jupyter:
+            from .web import WebViewer
+
+            return WebViewer(self).show_in_notebook(**kwargs)
+        return self.plotter.show(**kwargs)
+
+
+def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
+    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
+
+    ``state`` is a saved session (a dict or a JSON path) to start from; ``series`` chooses the
+    volume of a DICOM path; ``options`` go to :class:`Viewer` (a segmentation of the image is
+    the default ``mask``).
+    """
+    from ..segment import segment_spine
+
+    image = load_image(path_or_image, series=series)
+    options.setdefault("mask", segment_spine(image).mask)
+    viewer = Viewer(image, **options)
+    if state is not None:
+        viewer.apply_state(state)
+    viewer.add_parameter_sliders()
+    viewer.add_light_sliders()
+    viewer.add_transfer_function_editor()
+    viewer.add_status_line()
+    viewer.show()
+    return viewer
+
+
+def window_title(image) -> str:
+    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
+    from ..io import get_metadata
+
+    series = get_metadata(image).get("series")
+    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"
+
+
+def help_text() -> str:
+    """Every key the viewer binds, and PyVista's own it keeps."""
+    lines = [f"{key:>3}  {what}" for key, what in KEYS.items() if key not in _VIEW_KEYS]
+    lines.insert(0, "1-6  anterior, posterior, left, right, superior, inferior view")
+    lines += ["  r  reset the camera (PyVista)", "  v  isometric view (PyVista)", "  q  quit"]
+    return "keys\n" + "\n".join(lines)
+
+
+def _default_window_size(off_screen) -> tuple[int, int]:
+    """80% of the screen when a display says its size, else 1024 x 768."""
+    import os
+    import sys
+
+    if off_screen or (off_screen is None and pv.OFF_SCREEN):
+        return DEFAULT_WINDOW
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        return DEFAULT_WINDOW
+    try:
+        import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the platform's window class)
+        from vtkmodules.vtkRenderingCore import vtkRenderWindow
+
+        window = vtkRenderWindow()  # never shown: asked for the screen's size only
+        screen = window.GetScreenSize()
+        window.Finalize()
+    except Exception:  # noqa: BLE001  (no display after all)
+        return DEFAULT_WINDOW
+    return window_size_for_screen(screen)
+
+
+def _rendering(plotter, action):
+    def run():
+        action()
+        plotter.render()
+
+    return run
