@@ -89,6 +89,17 @@ def _parser() -> argparse.ArgumentParser:
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
 
+    serve = commands.add_parser("serve", help="serve the viewer as a web page (rendered here, streamed to the browser)")
+    serve.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    serve.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    serve.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; 0 takes a free one)")
+    serve.add_argument("--host", default="127.0.0.1",
+                       help="interface to listen on (default 127.0.0.1, this machine only; others are warned about)")
+    serve.add_argument("--mode", default="phong", help=MODE_HELP)
+    serve.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
+    serve.set_defaults(run=_serve)
+
     segment = commands.add_parser("segment", help="segment the spine of PATH; write the mask (and its surface)")
     segment.add_argument("path", help="a DICOM folder or file, or a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image")
     segment.add_argument("-o", "--output", required=True,
@@ -240,6 +251,14 @@ def _view(args) -> int:
         raise SpinevtkError("spinevtk view needs a display (DISPLAY is not set); "
                             "spinevtk render -o out.png draws the same scene off-screen")
     view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
+    return 0
+
+
+def _serve(args) -> int:
+    from .viewer.web import serve
+
+    serve(_path_argument(args.path), port=args.port, host=args.host, series=args.series, state=args.state,
+          tf=args.preset, mode=args.mode)
     return 0
 
 

@@ -63,11 +63,13 @@ class Scene:
         # measured on llvmpipe at 800x800, 40x512x512: ~26 fps while moving, 33 dB from the still frame
         self.interactive_quality = dict(interactive_quality or INTERACTIVE_QUALITY)
         self._still_quality: dict | None = None
+        self.render_when_still = True
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None
         self._hovered: dict | None = None  # the voxel under the mouse, where a front end shows it
         self._picker = None
         self._frame_times: list[float] = []
+        self._watched_styles: list = []
         self._preset = tf if isinstance(tf, str) else None
         self._brightness = self.volume.get("brightness")
         self._light_intensities = [light.GetIntensity() for light in self._lights()]
@@ -80,9 +82,11 @@ class Scene:
         self.plotter.renderer.AddObserver("StartEvent", self._before_frame)
 
     def attach_interactor(self, interactor) -> None:
-        """Lower quality while the interactor's style moves the camera, full quality after."""
+        """Lower quality while the interactor's style moves the camera, full quality after
+        (once per interactor: a second call changes nothing)."""
         style = interactor.GetInteractorStyle() if interactor is not None else None
-        if style is not None:
+        if style is not None and style not in self._watched_styles:
+            self._watched_styles.append(style)
             style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
             style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
 
@@ -136,6 +140,11 @@ class Scene:
         if np.linalg.norm(normal) == 0:
             raise ParameterError("normal must not be the zero vector")
         self.clip_plane = (tuple(origin), tuple(normal / np.linalg.norm(normal)))
+        self._apply_clipping()
+
+    def remove_clip_plane(self) -> None:
+        """No clip plane (the crop box stays)."""
+        self.clip_plane = None
         self._apply_clipping()
 
     def set_crop(self, bounds=None) -> None:
@@ -302,11 +311,13 @@ class Scene:
             self.volume.set(**self.interactive_quality)
 
     def end_interaction(self) -> None:
-        """Back to full quality, and one still frame."""
+        """Back to full quality, and one still frame (unless :attr:`render_when_still` is off:
+        the web front end's server renders the still frame itself, at full size)."""
         if self._still_quality is not None:
             still, self._still_quality = self._still_quality, None
             self.volume.set(**still)
-            self.plotter.render()
+            if self.render_when_still:
+                self.plotter.render()
 
     # ------------------------------------------------------------- the voxel under a point, pictures
     def probe(self, point) -> dict | None:

@@ -1,0 +1,495 @@
+"""The web front end: the scene rendered here by VTK and streamed to a browser page (trame's
+remote rendering), with the desktop's controls as page widgets. The same page embeds in a
+Jupyter cell.
+
+spinevtk's modes are shaders that vtk.js cannot run, so nothing is rendered in the browser:
+every frame is a JPEG from the server's render window. Needs the ``web`` extra (trame,
+trame-vtk, trame-vuetify).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import sys
+
+import numpy as np
+
+from ..errors import ParameterError, SpinevtkError
+from ..render import COMMON_PARAMETERS, modes
+from ..transfer import TransferFunction, transfer_presets
+from .scene import VIEWS, Scene, load_image
+
+__all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO"]
+
+LOCAL_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+# the moving frame's size against the still one's: with the scene's own level of detail this
+# keeps dragging above 15 frames a second at 800 x 800 on llvmpipe (benchmarks/bench_web.py)
+INTERACTIVE_RATIO = 0.5
+_AXES = {"L-R (x)": 0, "P-A (y)": 1, "I-S (z)": 2}
+_names = itertools.count()
+
+
+def _trame():
+    try:
+        from trame.app import get_server
+        from trame.ui.vuetify3 import SinglePageWithDrawerLayout
+        from trame.widgets import html, vuetify3
+        from trame.widgets import vtk as vtk_widgets
+    except ImportError as exc:
+        raise SpinevtkError(f"the web viewer needs the web extra (pip install 'spinevtk[web]'): {exc}") from None
+    return get_server, SinglePageWithDrawerLayout, html, vuetify3, vtk_widgets
+
+
+class WebViewer:
+    """A trame app over a :class:`~spinevtk.viewer.scene.Scene`: the picture rendered by VTK
+    here, streamed as JPEG frames; controls for mode, preset, the mode's parameters (from the
+    plugin's parameter list), clip plane, crop box, slices, named views, the segmentation, the
+    light and the transfer function's opacity points over the histogram.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to show; its plotter should be off-screen (``spinevtk.viewer.Viewer(...,
+        off_screen=True)`` or a ``Scene`` on ``pyvista.Plotter(off_screen=True)``).
+    interactive_ratio : float
+        Size of the moving frames against the still ones (0.1..1).
+    """
+
+    def __init__(self, scene: Scene, interactive_ratio: float = INTERACTIVE_RATIO):
+        if not 0.1 <= float(interactive_ratio) <= 1.0:
+            raise ParameterError(f"interactive_ratio must lie in [0.1, 1], got {interactive_ratio!r}")
+        get_server, self._layout_class, self._html, self._v, self._vtk = _trame()
+        self.scene = scene
+        self.server = get_server(f"spinevtk_{next(_names)}", client_type="vue3")
+        self.state, self.ctrl = self.server.state, self.server.controller
+        self.interactive_ratio = float(interactive_ratio)
+        self._histogram = _histogram(scene)
+        self._attach_interactor()
+        self._init_state()
+        self._bind_state()
+        self.layout = self._build_ui()
+
+    # ------------------------------------------------------------- the render window
+    def _attach_interactor(self) -> None:
+        """trame-vtk sends the page's mouse events to the window's interactor (PyVista's, or a
+        generic one: no X); the scene's level of detail follows its style's interaction events."""
+        from vtkmodules.vtkInteractionStyle import vtkInteractorStyleTrackballCamera
+        from vtkmodules.vtkRenderingUI import vtkGenericRenderWindowInteractor
+
+        window = self.scene.plotter.ren_win
+        window.SetOffScreenRendering(1)
+        interactor = window.GetInteractor()
+        if interactor is None:
+            interactor = vtkGenericRenderWindowInteractor()
+            interactor.SetRenderWindow(window)
+            interactor.SetInteractorStyle(vtkInteractorStyleTrackballCamera())
+        self.scene.attach_interactor(interactor)  # once per interactor
+        self.scene.render_when_still = False  # trame-vtk renders the still frame, at full size
+        interactor.GetInteractorStyle().AddObserver("EndInteractionEvent", self._after_interaction)
+        interactor.EnableRenderOff()  # trame-vtk renders each frame itself: not twice
+        if not interactor.GetInitialized():
+            interactor.Initialize()  # a disabled interactor drops every mouse event the page sends
+        self._interactor = interactor
+
+    def _after_interaction(self, *_) -> None:
+        with self.state:
+            self.state.camera = self._camera()
+            self.state.status = self.status_text()
+
+    # ------------------------------------------------------------- state
+    def _init_state(self) -> None:
+        scene, volume = self.scene, self.scene.volume
+        names = modes() if scene.mask is not None else [n for n in modes() if n != "spine_color"]
+        bounds = np.asarray(scene.image.bounds, dtype=float).reshape(3, 2)
+        s = self.state
+        s.modes, s.mode = names, volume.mode.name
+        s.presets, s.preset = transfer_presets(), scene._preset or "custom"
+        s.views = list(VIEWS)
+        s.has_mask = scene.mask is not None
+        current = _mode_parameter_names(volume.mode.name)
+        for name, parameter in self._parameters().items():
+            s[_param_key(name)] = volume.get(name) if name in current else parameter.default
+        s.clip_on, s.clip_axes, s.clip_axis = False, list(_AXES), "L-R (x)"
+        s.clip_position, s.clip_flip = float(bounds[0].mean()), False
+        s.crop_on = False
+        for axis, name in enumerate("xyz"):
+            s[f"bounds_{name}"] = [float(v) for v in bounds[axis]]
+            s[f"crop_{name}"] = [float(bounds[axis, 0]), float(bounds[axis, 1])]
+            s[f"slice_{name}"] = float(scene.slice_point[axis])
+        for layer in ("slices", "outline", "surface", "volume"):
+            s[f"layer_{layer}"] = scene.layer_visible(layer)
+        s.light_azimuth, s.light_elevation, s.light_intensity = (scene.light[k] for k in
+                                                                 ("azimuth", "elevation", "intensity"))
+        s.value_range = [float(v) for v in volume.scalar_range]
+        self._tf_to_state()
+        s.camera = self._camera()
+        s.status = self.status_text()
+
+    @staticmethod
+    def _parameters() -> dict:
+        """Every parameter some mode's sliders show: its own, then the common ones it is about
+        (what the desktop's ``add_parameter_sliders`` shows for it)."""
+        return {p.name: p for name in modes() for p in _mode_parameters(name)}
+
+    def _bind_state(self) -> None:
+        s = self.state
+        s.change("mode")(self._on_mode)
+        s.change("preset")(self._on_preset)
+        for name in self._parameters():
+            s.change(_param_key(name))(lambda name=name, **kw: self._on_parameter(name, kw[_param_key(name)]))
+        s.change("clip_on", "clip_axis", "clip_position", "clip_flip")(self._on_clip)
+        s.change("crop_on", "crop_x", "crop_y", "crop_z")(self._on_crop)
+        s.change("slice_x", "slice_y", "slice_z")(self._on_slices)
+        for layer in ("slices", "outline", "surface", "volume"):
+            s.change(f"layer_{layer}")(lambda layer=layer, **kw: self._on_layer(layer, kw[f"layer_{layer}"]))
+        s.change("light_azimuth", "light_elevation", "light_intensity")(self._on_light)
+
+    def _changed(self) -> None:
+        """After any change of the scene: the status line, and a new frame to the page."""
+        self.state.status = self.status_text()
+        self.ctrl.view_update()
+
+    def status_text(self) -> str:
+        """The scene's status line, and the voxel where the three slices cross (HU, label)."""
+        scene = self.scene
+        voxel = scene.probe(scene.slice_point)
+        if voxel is None:
+            return scene.status_text()
+        from .scene import describe_voxel
+
+        return f"{scene.status_text()}   |   slices at {describe_voxel(voxel, index=False)}"
+
+    def _on_mode(self, mode, **_) -> None:
+        if mode != self.scene.volume.mode.name:
+            self.scene.set(mode=mode)
+            for name in _mode_parameter_names(mode):  # each mode has its own defaults
+                self.state[_param_key(name)] = self.scene.volume.get(name)
+        self._changed()
+
+    def _on_preset(self, preset, **_) -> None:
+        if preset in transfer_presets() and preset != self.scene._preset:
+            self.scene._preset = preset
+            self.scene.set_preset(preset)
+            self._tf_to_state()
+        self._changed()
+
+    def _on_parameter(self, name: str, value) -> None:
+        if value is None or name not in _mode_parameter_names(self.scene.volume.mode.name):
+            return
+        if not np.isclose(float(value), self.scene.volume.get(name)):  # not the echo of a mode switch
+            self.scene.set(**{name: float(value)})
+            self._changed()
+
+    def _on_clip(self, clip_on, clip_axis, clip_position, clip_flip, **_) -> None:
+        if clip_on:
+            normal = np.eye(3)[_AXES.get(clip_axis, 0)] * (-1.0 if clip_flip else 1.0)
+            origin = np.asarray(self.scene.image.center, dtype=float)
+            origin[_AXES.get(clip_axis, 0)] = float(clip_position)
+            self.scene.set_clip_plane(origin, normal)
+        else:
+            self.scene.remove_clip_plane()
+        self._changed()
+
+    def _on_crop(self, crop_on, crop_x, crop_y, crop_z, **_) -> None:
+        bounds = [float(v) for pair in (crop_x, crop_y, crop_z) for v in pair] if crop_on else None
+        with contextlib.suppress(ParameterError):  # an empty range while a slider is dragged
+            self.scene.set_crop(bounds)
+            self._changed()
+
+    def _on_slices(self, slice_x, slice_y, slice_z, **_) -> None:
+        self.scene.move_slices((slice_x, slice_y, slice_z))
+        self._changed()
+
+    def _on_layer(self, layer: str, visible) -> None:
+        if layer in self.scene.actors and bool(visible) != self.scene.layer_visible(layer):
+            self.scene.show_layer(layer, bool(visible))
+            self._changed()
+
+    def _on_light(self, light_azimuth, light_elevation, light_intensity, **_) -> None:
+        self.scene.set_light(float(light_azimuth), float(light_elevation), float(light_intensity))
+        self._changed()
+
+    def set_view(self, name: str) -> None:
+        """A named view in patient terms (see :data:`~spinevtk.viewer.scene.VIEWS`)."""
+        self.scene.set_view(name)
+        self.state.camera = self._camera()
+        self._changed()
+
+    def _camera(self) -> dict:
+        camera = self.scene.plotter.renderer.GetActiveCamera()
+        return {"position": list(camera.GetPosition()), "focal_point": list(camera.GetFocalPoint()),
+                "view_up": list(camera.GetViewUp())}
+
+    # ------------------------------------------------------------- transfer function
+    def _tf_to_state(self) -> None:
+        tf = self.scene.volume.transfer_function.in_units(self.scene.volume.scalar_range)
+        self.state.tf_points = [{"hu": float(p.x), "opacity": float(p.opacity)} for p in tf.points]
+        self.state.tf_plot = self._histogram.plot(tf)
+
+    def _tf_in_hu(self) -> TransferFunction:
+        return self.scene.volume.transfer_function.in_units(self.scene.volume.scalar_range).copy()
+
+    def set_opacity_point(self, index: int, hu=None, opacity=None) -> None:
+        """Move one point of the transfer function (HU, opacity 0..1); its colour stays."""
+        tf = self._tf_in_hu()
+        tf.move_point(int(index), x=hu, opacity=opacity)
+        self._set_tf(tf)
+
+    def add_opacity_point(self) -> None:
+        """A new point in the middle of the widest gap, on the curve as it is."""
+        tf = self._tf_in_hu()
+        xs = np.array([p.x for p in tf.points])
+        gap = int(np.argmax(np.diff(xs)))
+        tf.add_point(float((xs[gap] + xs[gap + 1]) / 2))
+        self._set_tf(tf)
+
+    def remove_opacity_point(self, index: int) -> None:
+        tf = self._tf_in_hu()
+        tf.remove_point(int(index))
+        self._set_tf(tf)
+
+    def _set_tf(self, tf: TransferFunction) -> None:
+        self.scene.set(tf=tf)
+        self.scene._preset = None
+        self.state.preset = "custom"
+        self._tf_to_state()
+        self._changed()
+
+    def _on_tf_point(self, index, field, value) -> None:
+        try:
+            self.set_opacity_point(int(index), **{field: float(value)})
+        except ParameterError:
+            self._tf_to_state()  # the page shows the function as it stays
+
+    # ------------------------------------------------------------- the page
+    def _build_ui(self):
+        v, html, vtk_widgets = self._v, self._html, self._vtk
+        with self._layout_class(self.server, full_height=True) as layout:
+            layout.title.set_text("spinevtk")
+            with layout.toolbar:
+                v.VSpacer()
+                html.Div("{{ status }}", id="status", style="font-family: monospace; font-size: 12px;")
+            with layout.drawer as drawer:
+                drawer.width = 340
+                with v.VContainer(classes="pa-2", fluid=True):
+                    v.VSelect(v_model=("mode",), items=("modes",), label="mode", density="compact", id="mode",
+                              hide_details=True, classes="mb-2")
+                    v.VSelect(v_model=("preset",), items=("presets",), label="preset", density="compact",
+                              id="preset", hide_details=True, classes="mb-2")
+                    for mode_name in modes():
+                        for p in _mode_parameters(mode_name):
+                            v.VSlider(v_model=(_param_key(p.name),), v_if=f"mode === '{mode_name}'", label=p.name,
+                                      min=p.minimum, max=p.maximum, step=_step(p), density="compact",
+                                      hide_details=True, thumb_label=True, classes="mb-1")
+                    html.Div("views", classes="text-caption mt-2")
+                    with html.Div(classes="d-flex flex-wrap"):
+                        for name in VIEWS:
+                            v.VBtn(name, click=(self.set_view, f"['{name}']"), size="x-small", classes="ma-1",
+                                   id=f"view-{name}")
+                    html.Div("layers", classes="text-caption mt-2")
+                    with html.Div(classes="d-flex flex-wrap"):
+                        v.VCheckbox(v_model=("layer_volume",), label="volume", density="compact", hide_details=True)
+                        v.VCheckbox(v_model=("layer_surface",), label="segmentation", density="compact",
+                                    hide_details=True, v_if=("has_mask",), id="layer-surface")
+                        v.VCheckbox(v_model=("layer_slices",), label="slices", density="compact", hide_details=True)
+                        v.VCheckbox(v_model=("layer_outline",), label="outline", density="compact",
+                                    hide_details=True)
+                    for name in "xyz":
+                        v.VSlider(v_model=(f"slice_{name}",), min=(f"bounds_{name}[0]",), max=(f"bounds_{name}[1]",),
+                                  label=f"slice {name} mm", density="compact", hide_details=True,
+                                  v_if=("layer_slices",))
+                    v.VSwitch(v_model=("clip_on",), label="clip plane", density="compact", hide_details=True,
+                              id="clip-on")
+                    with html.Div(v_if=("clip_on",)):
+                        v.VSelect(v_model=("clip_axis",), items=("clip_axes",), label="normal", density="compact",
+                                  hide_details=True)
+                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
+                                  min=("bounds_x[0]",), max=("bounds_x[1]",), v_if="clip_axis[0] === 'L'")
+                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
+                                  min=("bounds_y[0]",), max=("bounds_y[1]",), v_if="clip_axis[0] === 'P'")
+                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
+                                  min=("bounds_z[0]",), max=("bounds_z[1]",), v_if="clip_axis[0] === 'I'")
+                        v.VCheckbox(v_model=("clip_flip",), label="keep the other half", density="compact",
+                                    hide_details=True)
+                    v.VSwitch(v_model=("crop_on",), label="crop box", density="compact", hide_details=True)
+                    for name in "xyz":
+                        v.VRangeSlider(v_model=(f"crop_{name}",), min=(f"bounds_{name}[0]",),
+                                       max=(f"bounds_{name}[1]",), label=f"crop {name} mm", density="compact",
+                                       hide_details=True, v_if=("crop_on",))
+                    html.Div("light", classes="text-caption mt-2")
+                    v.VSlider(v_model=("light_azimuth",), min=-90, max=90, label="azimuth", density="compact",
+                              hide_details=True)
+                    v.VSlider(v_model=("light_elevation",), min=-90, max=90, label="elevation", density="compact",
+                              hide_details=True)
+                    v.VSlider(v_model=("light_intensity",), min=0, max=2, step=0.05, label="intensity",
+                              density="compact", hide_details=True)
+                    html.Div("transfer function: opacity points over the histogram (log counts)",
+                             classes="text-caption mt-2")
+                    html.Img(src=("tf_plot",), style="width: 100%;", id="tf-plot")
+                    with html.Div(v_for="(point, i) in tf_points", key="i", classes="d-flex align-center"):
+                        html.Span("{{ i }}", classes="text-caption mr-1")
+                        v.VSlider(v_model=("point.hu",), min=("value_range[0]",), max=("value_range[1]",),
+                                  density="compact", hide_details=True, end=(self._on_tf_point, "[i, 'hu', $event]"))
+                        v.VSlider(v_model=("point.opacity",), min=0, max=1, step=0.01, density="compact",
+                                  hide_details=True, end=(self._on_tf_point, "[i, 'opacity', $event]"))
+                        v.VBtn("x", size="x-small", variant="text", click=(self.remove_opacity_point, "[i]"))
+                    v.VBtn("add point", size="x-small", click=self.add_opacity_point)
+            with layout.content:
+                with v.VContainer(fluid=True, classes="pa-0 fill-height"):
+                    view = vtk_widgets.VtkRemoteView(self.scene.plotter.ren_win, interactive_ratio=self.interactive_ratio,
+                                                     interactive_quality=60, still_quality=95, ref="view")
+                    self.ctrl.view_update = view.update
+                    self.view = view
+        return layout
+
+    # ------------------------------------------------------------- running
+    def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, **kwargs):
+        """Serve the page (blocking); ``port=0`` takes a free one. Anywhere but the loopback
+        interface is said in a warning: the page has no login."""
+        _warn_if_exposed(host)
+        self.server.controller.on_server_ready.add(
+            lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/", flush=True))
+        with _argv_of_our_own():
+            return self.server.start(port=port, host=host, open_browser=False, show_connection_info=False,
+                                     timeout=0, **kwargs)
+
+    async def show_in_notebook(self, height: int = 600):
+        """The page in the output cell (served from the kernel on 127.0.0.1, a free port).
+
+        ``await viewer.show(jupyter=True)`` in a cell: the kernel's event loop runs the server."""
+        self.layout.iframe_base_url = f"http://{LOCAL_HOST}"
+        with _argv_of_our_own():
+            self.server.start(exec_mode="task", port=0, host=LOCAL_HOST, open_browser=False,
+                              show_connection_info=False, disable_logging=True, timeout=0)
+        await self.server.ready
+        self.layout.iframe_style = f"border: none; width: 100%; height: {int(height)}px;"
+        from IPython.display import HTML, display
+
+        display(HTML(self.layout._jupyter_content()))
+        return self
+
+    @property
+    def url(self) -> str:
+        return f"http://{LOCAL_HOST}:{self.server.port}/"
+
+    async def stop(self) -> None:
+        await self.server.stop()
+
+
+def serve(path_or_image=None, *, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, series=None, state=None,
+          window_size=(800, 800), **options) -> None:
+    """Serve the web viewer of a DICOM path, an ImageData or (None) the built-in phantom.
+
+    Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise (anything else is
+    said in a warning); ``state`` is a saved session; ``options`` go to the scene (``mode``,
+    ``tf``, ...; a segmentation of the image is the default ``mask``).
+    """
+    import pyvista as pv
+
+    from ..segment import segment_spine
+
+    _trame()  # a missing extra, a taken port: said before the volume is read
+    _check_port(host, port)
+    image = load_image(path_or_image, series=series)
+    options.setdefault("mask", segment_spine(image).mask)
+    plotter = pv.Plotter(off_screen=True, window_size=tuple(window_size))
+    scene = Scene(image, plotter, **options)
+    if state is not None:
+        scene.apply_state(state)
+    WebViewer(scene).start(port=port, host=host)
+
+
+class _Histogram:
+    """The image's histogram (log counts) as a picture with the opacity curve over it."""
+
+    def __init__(self, values, value_range):
+        counts, self.edges = np.histogram(values[:: max(1, values.size // 2_000_000)], bins=128, range=value_range)
+        self.heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)
+        self.range = value_range
+
+    def plot(self, tf: TransferFunction) -> str:
+        """A PNG data URL: histogram bars, the opacity curve and its numbered points."""
+        import base64
+        import io
+
+        from matplotlib.figure import Figure
+
+        figure = Figure(figsize=(3.2, 1.3), dpi=100)
+        axes = figure.add_axes((0.1, 0.22, 0.88, 0.74))
+        axes.bar(self.edges[:-1], self.heights, width=np.diff(self.edges), align="edge", color=(0.16, 0.35, 0.78, 0.6))
+        xs = np.linspace(*self.range, 256)
+        axes.plot(xs, tf.opacity_at(xs), color="white", lw=1)
+        points = [(p.x, p.opacity) for p in tf.points]
+        axes.scatter(*zip(*points), c=[tuple(p.color) for p in tf.points], edgecolors="white", s=18, zorder=3)
+        for n, (x, y) in enumerate(points):
+            axes.annotate(str(n), (x, y), textcoords="offset points", xytext=(2, 3), color="white", fontsize=6)
+        axes.set_xlim(*self.range)
+        axes.set_ylim(0, 1.05)
+        axes.set_facecolor("black")
+        figure.patch.set_facecolor((0.12, 0.12, 0.14))
+        axes.tick_params(colors="white", labelsize=6)
+        axes.set_xlabel("HU", color="white", fontsize=6, labelpad=1)
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", facecolor=figure.get_facecolor())
+        return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _histogram(scene: Scene) -> _Histogram:
+    return _Histogram(np.asarray(scene.image.active_scalars), scene.volume.scalar_range)
+
+
+def _mode_parameters(name: str):
+    from ..render import get_mode
+
+    mode = get_mode(name)
+    return tuple(mode.parameters) + tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
+
+
+def _mode_parameter_names(name: str) -> list[str]:
+    return [p.name for p in _mode_parameters(name)]
+
+
+def _param_key(name: str) -> str:
+    return f"param_{name}"
+
+
+def _step(parameter) -> float:
+    """Slider steps: whole numbers for integer ranges of few values, else a hundredth."""
+    span = parameter.maximum - parameter.minimum
+    integral = float(parameter.minimum).is_integer() and float(parameter.maximum).is_integer()
+    if integral and float(parameter.default).is_integer() and span <= 20:
+        return 1
+    return float(f"{span / 100:.2g}")
+
+
+def _warn_if_exposed(host: str) -> None:
+    """Said on stderr at once (not a deferred warning): the server runs until interrupted."""
+    if host not in (LOCAL_HOST, "localhost", "::1"):
+        print(f"spinevtk serve: warning: listening on {host}, not only on this machine: anyone who can reach "
+              "it sees the images and can drive the viewer (the page has no login)", file=sys.stderr, flush=True)
+
+
+def _check_port(host: str, port: int) -> None:
+    """A port already taken or a host that is not this machine's, named before the volume is read."""
+    import socket
+
+    if not 0 <= int(port) <= 65535:
+        raise ParameterError(f"port must be 0..65535, got {port!r}")
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+            probe.bind((host, int(port)))
+    except OSError as exc:
+        raise SpinevtkError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+
+
+@contextlib.contextmanager
+def _argv_of_our_own():
+    """trame's server parses sys.argv for its own options (--port, --host, ...): hide ours from it."""
+    saved = sys.argv
+    sys.argv = saved[:1]
+    try:
+        yield
+    finally:
+        sys.argv = saved
