@@ -84,6 +84,7 @@ def running_server(arguments=(), port=None, timeout_s: float = 180.0):
     command = [sys.executable, "-m", "spinevtk.cli", "serve", *map(str, arguments), "--port", str(port)]
     log = tempfile.TemporaryFile()
     process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    process.log = log
     url = f"http://127.0.0.1:{port}/"
     try:
         deadline = time.monotonic() + timeout_s
@@ -105,6 +106,13 @@ def running_server(arguments=(), port=None, timeout_s: float = 180.0):
             process.kill()
             process.wait()
         log.close()
+
+
+def server_output(process) -> str:
+    """What a :func:`running_server` process has printed so far."""
+    process.log.flush()
+    process.log.seek(0)
+    return process.log.read().decode(errors="replace")
 
 
 @contextlib.contextmanager

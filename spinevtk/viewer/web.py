@@ -87,13 +87,16 @@ class WebViewer:
             interactor.SetInteractorStyle(vtkInteractorStyleTrackballCamera())
         self.scene.attach_interactor(interactor)  # once per interactor
         self.scene.render_when_still = False  # trame-vtk renders the still frame, at full size
-        interactor.GetInteractorStyle().AddObserver("EndInteractionEvent", self._after_interaction)
+        style = interactor.GetInteractorStyle()
+        for event in ("StartInteractionEvent", "EndInteractionEvent"):  # after the scene's LOD switch
+            style.AddObserver(event, self._report_interaction, -1.0)
         interactor.EnableRenderOff()  # trame-vtk renders each frame itself: not twice
         if not interactor.GetInitialized():
             interactor.Initialize()  # a disabled interactor drops every mouse event the page sends
         self._interactor = interactor
 
-    def _after_interaction(self, *_) -> None:
+    def _report_interaction(self, *_) -> None:
+        """The camera and the status line (its step and sampling: the moving or the still ones)."""
         with self.state:
             self.state.camera = self._camera()
             self.state.status = self.status_text()
@@ -355,24 +358,26 @@ class WebViewer:
             return self.server.start(port=port, host=host, open_browser=False, show_connection_info=False,
                                      timeout=0, **kwargs)
 
-    async def show_in_notebook(self, height: int = 600):
-        """The page in the output cell (served from the kernel on 127.0.0.1, a free port).
+    def show_in_notebook(self, height: int = 700):
+        """The page in the output cell, served from the kernel on 127.0.0.1 (a free port).
 
-        ``await viewer.show(jupyter=True)`` in a cell: the kernel's event loop runs the server."""
-        self.layout.iframe_base_url = f"http://{LOCAL_HOST}"
+        The server runs as a task on the kernel's event loop, so the cell returns at once and
+        the page connects when the cell is done. Returns this WebViewer (:attr:`url`,
+        :meth:`stop`)."""
+        from IPython.display import IFrame, display
+
+        port = free_port()
         with _argv_of_our_own():
-            self.server.start(exec_mode="task", port=0, host=LOCAL_HOST, open_browser=False,
+            self.server.start(exec_mode="task", port=port, host=LOCAL_HOST, open_browser=False,
                               show_connection_info=False, disable_logging=True, timeout=0)
-        await self.server.ready
-        self.layout.iframe_style = f"border: none; width: 100%; height: {int(height)}px;"
-        from IPython.display import HTML, display
-
-        display(HTML(self.layout._jupyter_content()))
+        self._port = port
+        display(IFrame(self.url, width="100%", height=int(height)))
         return self
 
     @property
     def url(self) -> str:
-        return f"http://{LOCAL_HOST}:{self.server.port}/"
+        """Where the page is (once started)."""
+        return f"http://{LOCAL_HOST}:{getattr(self, '_port', None) or self.server.port}/"
 
     async def stop(self) -> None:
         await self.server.stop()
@@ -462,6 +467,15 @@ def _step(parameter) -> float:
     if integral and float(parameter.default).is_integer() and span <= 20:
         return 1
     return float(f"{span / 100:.2g}")
+
+
+def free_port(host: str = LOCAL_HOST) -> int:
+    """A TCP port nobody listens on now."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
 
 
 def _warn_if_exposed(host: str) -> None:
