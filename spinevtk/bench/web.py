@@ -236,6 +236,43 @@ def rss_peak_mb(pid: int) -> float:
     return float("nan")
 
 
+def render_alone(view: int = 800, frames: int = 9) -> dict:
+    """The peer in the same run: the server's scene (the phantom ``spinevtk serve`` shows) rendered
+    in this process with no browser, still at ``view`` pixels and moving as the page gets it (the
+    interactive ratio of the size, the scene's level of detail), median seconds a frame."""
+    import pyvista as pv
+
+    from ..data import spine_phantom
+    from ..segment import segment_spine
+    from ..viewer import Scene
+    from ..viewer.web import INTERACTIVE_RATIO
+
+    image, _ = spine_phantom(seed=0)
+    scene = Scene(image, pv.Plotter(off_screen=True, window_size=(view, view)), mask=segment_spine(image).mask)
+    window, camera = scene.plotter.ren_win, scene.plotter.renderer.GetActiveCamera()
+
+    def turn() -> float:
+        camera.Azimuth(2.0)
+        window.Render()  # a first frame at this size and quality builds its shader variant
+        times = []
+        for _ in range(frames):
+            camera.Azimuth(2.0)
+            started = time.perf_counter()
+            window.Render()
+            times.append(time.perf_counter() - started)
+        return statistics.median(times)
+
+    try:
+        still_s = turn()
+        moving = round(view * INTERACTIVE_RATIO)
+        window.SetSize(moving, moving)
+        scene.start_interaction()
+        moving_s = turn()
+        return {"still_render_s": still_s, "moving_render_s": moving_s, "moving_size": moving}
+    finally:
+        scene.plotter.close()
+
+
 def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> dict:
     """Frames per second while dragging, the round trip of a click to the next frame, memory."""
     from selenium.webdriver.common.by import By
@@ -263,8 +300,7 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             wait_for_still_frame(driver)
         return {"view": view, "first_frame_s": first_frame_s, "still_round_trip_s": statistics.median(still_s),
                 "drag_fps": statistics.median(fps), "drag_frame_interval_s": statistics.median(intervals),
-                "drag_fps_runs": fps, "server_peak_rss_mb": rss_peak_mb(process.pid),
-                "interactive_ratio": None}
+                "drag_fps_runs": fps, "server_peak_rss_mb": rss_peak_mb(process.pid)}
 
 
 def main(argv=None) -> int:
@@ -281,7 +317,10 @@ def main(argv=None) -> int:
     from ..viewer import INTERACTIVE_QUALITY
     from ..viewer.web import INTERACTIVE_RATIO
 
+    load_before = os.getloadavg()[0]
+    alone = render_alone(args.view)
     figures = measure(args.path, args.view, args.drags, args.clicks)
+    load_after = os.getloadavg()[0]
     print(f"web viewer, {args.view}x{args.view} view, phong, ct-bone, {os.cpu_count()} cores, Chromium headless on "
           f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load; a click to its frame "
           f"{1000 * figures['still_round_trip_s']:.0f} ms (median of {args.clicks}); while dragging "
@@ -289,6 +328,12 @@ def main(argv=None) -> int:
           f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
           f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "
           f"{INTERACTIVE_QUALITY}); server peak memory {figures['server_peak_rss_mb']:.0f} MB")
+    print(f"the same scene rendered alone in this run (no browser, no encoding): still {args.view}x{args.view} "
+          f"{alone['still_render_s']:.3f} s a frame, moving {alone['moving_size']}x{alone['moving_size']} "
+          f"{alone['moving_render_s']:.3f} s ({1 / alone['moving_render_s']:.1f} fps); the page gets "
+          f"{figures['drag_fps'] * alone['moving_render_s']:.2f} of that rate while dragging and a click's frame "
+          f"after {figures['still_round_trip_s'] / alone['still_render_s']:.1f} still renders' time; "
+          f"load average {load_before:.1f} before, {load_after:.1f} after (2 cores)")
     return 0
 
 
