@@ -97,10 +97,16 @@ def test_mode_switch_gives_the_modes_own_parameters_and_defaults(app):
 def test_clip_crop_slices_and_layers_reach_the_scene(app, small):
     image, truth = small
     b = np.asarray(image.bounds).reshape(3, 2)
-    app._on_clip(True, "P-A (y)", float(b[1].mean()) + 5.0, True)
+    app._on_clip(True, "P-A (y)", 0.0, True)  # a new normal: the plane starts through the centre
+    assert np.allclose(app.scene.clip_plane[0], image.center)
+    app._on_clip(True, "P-A (y)", float(b[1].mean()) + 5.0, True)  # then its slider moves it
     origin, normal = app.scene.clip_plane
     assert np.allclose(normal, (0, -1, 0)) and origin[1] == pytest.approx(b[1].mean() + 5.0)
-    app._on_clip(False, "P-A (y)", 0.0, False)
+    app._on_clip(True, "I-S (z)", float(b[1].mean()) + 5.0, False)  # another normal: the centre again
+    origin, normal = app.scene.clip_plane
+    assert np.allclose(normal, (0, 0, 1)) and np.allclose(origin, image.center)
+    assert app.state.clip_position == pytest.approx(image.center[2])
+    app._on_clip(False, "I-S (z)", 0.0, False)
     assert app.scene.clip_plane is None
     crop = [[b[0, 0] + 2, b[0, 1] - 2], [b[1, 0] + 3, b[1, 1] - 3], [b[2, 0], b[2, 1]]]
     app._on_crop(True, *crop)

@@ -272,7 +272,19 @@ class Scene:
         self.volume.set_light(np.cos(el) * (np.cos(az) * back + np.sin(az) * right) + np.sin(el) * up)
 
     def set_preset(self, name: str) -> None:
+        """A transfer-function preset by name (see :func:`spinevtk.transfer_presets`)."""
         self.set(tf=name)
+        self._preset = name
+
+    def set_transfer_function(self, tf: TransferFunction) -> None:
+        """A transfer function of one's own (the status line then says preset "custom")."""
+        self.set(tf=tf)
+        self._preset = None
+
+    @property
+    def preset(self) -> str | None:
+        """The preset shown, or None for a transfer function of one's own."""
+        return self._preset
 
     def set_colormap(self, name: str, opacity=None) -> None:
         """Colours from a colour map by name (grayscale, rainbow, bone, any matplotlib map), keeping

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ParameterError, SpinevtkError
 from ..render import COMMON_PARAMETERS, modes
 from ..transfer import TransferFunction, transfer_presets
-from .scene import VIEWS, Scene, load_image
+from .scene import VIEWS, Scene, describe_voxel, load_image
 
 __all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO"]
 
@@ -108,14 +108,15 @@ class WebViewer:
         bounds = np.asarray(scene.image.bounds, dtype=float).reshape(3, 2)
         s = self.state
         s.modes, s.mode = names, volume.mode.name
-        s.presets, s.preset = transfer_presets(), scene._preset or "custom"
+        s.presets, s.preset = transfer_presets(), scene.preset or "custom"
         s.views = list(VIEWS)
         s.has_mask = scene.mask is not None
         current = _mode_parameter_names(volume.mode.name)
         for name, parameter in self._parameters().items():
             s[_param_key(name)] = volume.get(name) if name in current else parameter.default
         s.clip_on, s.clip_axes, s.clip_axis = False, list(_AXES), "L-R (x)"
-        s.clip_position, s.clip_flip = float(bounds[0].mean()), False
+        s.clip_position, s.clip_flip = float(scene.image.center[0]), False
+        self._clip_axis = 0
         s.crop_on = False
         for axis, name in enumerate("xyz"):
             s[f"bounds_{name}"] = [float(v) for v in bounds[axis]]
@@ -160,8 +161,6 @@ class WebViewer:
         voxel = scene.probe(scene.slice_point)
         if voxel is None:
             return scene.status_text()
-        from .scene import describe_voxel
-
         return f"{scene.status_text()}   |   slices at {describe_voxel(voxel, index=False)}"
 
     def _on_mode(self, mode, **_) -> None:
@@ -172,8 +171,7 @@ class WebViewer:
         self._changed()
 
     def _on_preset(self, preset, **_) -> None:
-        if preset in transfer_presets() and preset != self.scene._preset:
-            self.scene._preset = preset
+        if preset in transfer_presets() and preset != self.scene.preset:
             self.scene.set_preset(preset)
             self._tf_to_state()
         self._changed()
@@ -186,10 +184,14 @@ class WebViewer:
             self._changed()
 
     def _on_clip(self, clip_on, clip_axis, clip_position, clip_flip, **_) -> None:
+        axis = _AXES.get(clip_axis, 0)
+        origin = np.asarray(self.scene.image.center, dtype=float)
+        if axis != self._clip_axis:  # another normal: the plane starts through the centre
+            self._clip_axis, clip_position = axis, float(origin[axis])
+            self.state.clip_position = clip_position
         if clip_on:
-            normal = np.eye(3)[_AXES.get(clip_axis, 0)] * (-1.0 if clip_flip else 1.0)
-            origin = np.asarray(self.scene.image.center, dtype=float)
-            origin[_AXES.get(clip_axis, 0)] = float(clip_position)
+            normal = np.eye(3)[axis] * (-1.0 if clip_flip else 1.0)
+            origin[axis] = float(clip_position)
             self.scene.set_clip_plane(origin, normal)
         else:
             self.scene.remove_clip_plane()
@@ -254,8 +256,7 @@ class WebViewer:
         self._set_tf(tf)
 
     def _set_tf(self, tf: TransferFunction) -> None:
-        self.scene.set(tf=tf)
-        self.scene._preset = None
+        self.scene.set_transfer_function(tf)
         self.state.preset = "custom"
         self._tf_to_state()
         self._changed()
