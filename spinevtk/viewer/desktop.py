@@ -12,7 +12,6 @@ import time
 import numpy as np
 import pyvista as pv
 
-from ..errors import ParameterError
 from ..layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from ..render import COMMON_PARAMETERS
 from .editor import TransferFunctionEditor

@@ -342,8 +342,8 @@ class WebViewer:
                     v.VBtn("add point", size="x-small", click=self.add_opacity_point)
             with layout.content:
                 with v.VContainer(fluid=True, classes="pa-0 fill-height"):
-                    view = vtk_widgets.VtkRemoteView(self.scene.plotter.ren_win, interactive_ratio=self.interactive_ratio,
-                                                     interactive_quality=60, still_quality=95, ref="view")
+                    view = vtk_widgets.VtkRemoteView(self.scene.plotter.ren_win, ref="view", still_quality=95,
+                                                     interactive_ratio=self.interactive_ratio, interactive_quality=60)
                     self.ctrl.view_update = view.update
                     self.view = view
         return layout
