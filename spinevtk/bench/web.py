@@ -190,7 +190,7 @@ def view_pixels(driver) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
 
-def wait_for_still_frame(driver, quiet_s: float = 1.5, timeout_s: float = 60.0) -> np.ndarray:
+def wait_for_still_frame(driver, quiet_s: float = 2.5, timeout_s: float = 90.0) -> np.ndarray:
     """The picture once no new frame has come for ``quiet_s`` (the full-quality one)."""
     deadline = time.monotonic() + timeout_s
     count, since = frame_count(driver), time.monotonic()
