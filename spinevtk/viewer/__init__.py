@@ -6,7 +6,8 @@
 
 from .desktop import KEYS, Viewer, help_text, view, window_title
 from .editor import TransferFunctionEditor, transfer_function_from_vtk
-from .scene import INTERACTIVE_QUALITY, LAYERS, VIEWS, Scene, describe_voxel, load_image, load_session, oriented_outline
+from .scene import INTERACTIVE_QUALITY, LAYERS, VIEWS, Scene, describe_voxel, oriented_outline
+from .sources import load_image, load_session
 
 __all__ = ["Viewer", "view", "KEYS", "TransferFunctionEditor", "transfer_function_from_vtk", "Scene", "LAYERS",
            "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "load_image", "load_session", "oriented_outline",

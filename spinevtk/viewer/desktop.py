@@ -8,6 +8,7 @@ scene's methods.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pyvista as pv
@@ -15,7 +16,8 @@ import pyvista as pv
 from ..layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from ..render import COMMON_PARAMETERS
 from .editor import TransferFunctionEditor
-from .scene import VIEWS, Scene, _rss_mb, describe_voxel, load_image
+from .scene import VIEWS, Scene, describe_voxel
+from .sources import load_image
 
 __all__ = ["Viewer", "view", "KEYS", "help_text", "window_title"]
 
@@ -383,3 +385,14 @@ def _rendering(plotter, action):
         plotter.render()
 
     return run
+
+
+def _rss_mb() -> float:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+

@@ -19,9 +19,9 @@ from ..errors import ParameterError, SpinevtkError
 from ..render import SpineVolume, modes, set_view
 from ..render.volume import vec3
 from ..transfer import TransferFunction
+from .sources import load_session
 
-__all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "load_image", "load_session",
-           "oriented_outline"]
+__all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "oriented_outline"]
 
 LAYERS = ("volume", "surface", "slices", "outline")
 VIEWS = ("anterior", "posterior", "left", "right", "superior", "inferior")  # patient LPS
@@ -517,32 +517,6 @@ class Scene:
             self.set_crop(np.column_stack([b[:, 0] + quarter, b[:, 1] - quarter]).ravel())
 
 
-def load_image(path_or_image=None, series=None):
-    """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom.
-
-    ``series`` chooses the volume of a DICOM path (see :func:`spinevtk.read_dicom`).
-    """
-    from ..data import spine_phantom
-    from ..io import read_dicom
-
-    if path_or_image is None or isinstance(path_or_image, pv.ImageData):
-        if series is not None:
-            raise ParameterError("series= chooses among DICOM series; it needs a DICOM path")
-        return spine_phantom(seed=0)[0] if path_or_image is None else path_or_image
-    return read_dicom(path_or_image, series=series)
-
-
-def load_session(path) -> dict:
-    """A session saved by :meth:`Viewer.save_state`, read from its JSON file."""
-    try:
-        state = json.loads(Path(path).read_text())
-    except (OSError, ValueError, TypeError) as exc:
-        raise ParameterError(f"cannot read the session {path}: {exc}") from None
-    if not isinstance(state, dict):
-        raise ParameterError(f"the session {path} must be a JSON object")
-    return state
-
-
 def _index_axes(image: pv.ImageData) -> tuple[np.ndarray, np.ndarray]:
     """Origin and the 3x3 matrix whose columns are the i, j, k steps in patient mm."""
     axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
@@ -606,14 +580,3 @@ def _window(image) -> tuple[float, float]:
         return centre - width / 2, centre + width / 2
     low, high = image.get_data_range()
     return float(low), float(high)
-
-
-def _rss_mb() -> float:
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return float("nan")
-

@@ -18,7 +18,8 @@ import numpy as np
 from ..errors import ParameterError, SpinevtkError
 from ..render import COMMON_PARAMETERS, modes
 from ..transfer import TransferFunction, transfer_presets
-from .scene import VIEWS, Scene, describe_voxel, load_image
+from .scene import VIEWS, Scene, describe_voxel
+from .sources import load_image
 
 __all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO"]
 
@@ -274,7 +275,8 @@ class WebViewer:
             layout.title.set_text("spinevtk")
             with layout.toolbar:
                 v.VSpacer()
-                html.Div("{{ status }}", id="status", style="font-family: monospace; font-size: 12px;")
+                html.Div("{{ status }}", id="status",
+                         style="font-family: monospace; font-size: 12px; white-space: pre;")
             with layout.drawer as drawer:
                 drawer.width = 340
                 with v.VContainer(classes="pa-2", fluid=True):
