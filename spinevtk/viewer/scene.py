@@ -1,0 +1,582 @@
+"""The viewer's scene: a SpineVolume and its layers, clipping, slicing, lens, light, named
+views, level of detail while the camera moves, the voxel under a point, and sessions, in a
+PyVista plotter's renderer. It knows no GUI: the desktop window (:mod:`.desktop`) and the web
+page (:mod:`.web`) are front ends over it, so a feature is written once.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
+from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
+
+from .._files import atomic_path
+from ..errors import ParameterError, SpinevtkError
+from ..render import SpineVolume, modes, set_view
+from ..render.volume import vec3
+from ..transfer import TransferFunction
+from .sources import load_session
+
+__all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "oriented_outline"]
+
+LAYERS = ("volume", "surface", "slices", "outline")
+VIEWS = ("anterior", "posterior", "left", "right", "superior", "inferior")  # patient LPS
+INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the camera moves
+_HEADLIGHT = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
+
+
+class Scene:
+    """A volume, its segmentation surface, three slices and an outline in a plotter's renderer.
+
+    Parameters
+    ----------
+    image : pyvista.ImageData
+        HU volume, e.g. from :func:`spinevtk.read_dicom`.
+    plotter : pyvista.Plotter
+        Where the scene is drawn (its renderer and render window).
+    mask : pyvista.ImageData, optional
+        A segmentation; gives the "surface" layer, the modes that colour it, and the label
+        :meth:`probe` reports.
+    tf, mode, skip, **params
+        As for :class:`spinevtk.SpineVolume`.
+    view : str
+        Initial named view (see :data:`spinevtk.render.VIEWS`).
+    interactive_quality : dict
+        Parameters used while the camera moves (level of detail); the still frame uses the
+        others. Default: step 3 voxels, image sample distance 4.
+    """
+
+    def __init__(self, image, plotter, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
+                 view="anterior", interactive_quality=None, **params):
+        self.image = image
+        self.plotter = plotter
+        self.plotter.set_background("black")
+        self.mask = mask
+        self.volume = SpineVolume(image, tf=tf, mode=mode, mask=mask, skip=skip, **params)
+        self.plotter.renderer.AddVolume(self.volume.actor)
+        self.actors = {"volume": self.volume.actor}
+        self._add_layers()
+        # measured on llvmpipe at 800x800, 40x512x512: ~26 fps while moving, 33 dB from the still frame
+        self.interactive_quality = dict(interactive_quality or INTERACTIVE_QUALITY)
+        self._still_quality: dict | None = None
+        self.render_when_still = True
+        self.clip_plane: tuple | None = None
+        self.crop_bounds: tuple | None = None
+        self._hovered: dict | None = None  # the voxel under the mouse, where a front end shows it
+        self._picker = None
+        self._frame_times: list[float] = []
+        self._watched_styles: list = []
+        self._preset = tf if isinstance(tf, str) else None
+        self._brightness = self.volume.get("brightness")
+        self._light_intensities = [light.GetIntensity() for light in self._lights()]
+        self._light_setups = [(light.GetLightType(), light.GetPosition(), light.GetFocalPoint())
+                              for light in self._lights()]
+        self.light = dict(_HEADLIGHT)
+        self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
+        self.set_view(view)
+        self.plotter.renderer.AddObserver("EndEvent", self._record_frame)
+        self.plotter.renderer.AddObserver("StartEvent", self._before_frame)
+
+    def attach_interactor(self, interactor) -> None:
+        """Lower quality while the interactor's style moves the camera, full quality after
+        (once per interactor: a second call changes nothing)."""
+        style = interactor.GetInteractorStyle() if interactor is not None else None
+        if style is not None and style not in self._watched_styles:
+            self._watched_styles.append(style)
+            style.AddObserver("StartInteractionEvent", lambda *_: self.start_interaction())
+            style.AddObserver("EndInteractionEvent", lambda *_: self.end_interaction())
+
+    # ------------------------------------------------------------- layers and views
+    def _add_layers(self) -> None:
+        outline = self.plotter.add_mesh(oriented_outline(self.image), color="white", line_width=1)
+        self._slices = self.image.slice_orthogonal()
+        self.slice_point = tuple(self.image.center)
+        window = _window(self.image)
+        slice_actors = self.plotter.add_mesh(self._slices, cmap="gray", clim=window, show_scalar_bar=False,
+                                             lighting=False)  # grey levels as the window gives them, unlit
+        self.actors["outline"], self.actors["slices"] = outline, slice_actors
+        if self.mask is not None:
+            from ..segment import mask_to_surface
+
+            self.actors["surface"] = self.plotter.add_mesh(mask_to_surface(self.mask), color=(1.0, 0.75, 0.45),
+                                                           opacity=0.6, smooth_shading=True)
+        for name in ("outline", "slices", "surface"):
+            if name in self.actors:
+                self.actors[name].SetVisibility(name == "outline")
+
+    def show_layer(self, name: str, visible: bool = True) -> None:
+        """Show or hide one of :data:`LAYERS` ("surface" needs ``mask=``)."""
+        if name not in LAYERS:
+            raise ParameterError(f"layer must be one of {LAYERS}, got {name!r}")
+        if name not in self.actors:
+            raise ParameterError(f"the {name!r} layer needs mask= (a segmentation)")
+        self.actors[name].SetVisibility(bool(visible))
+
+    def move_slices(self, point) -> None:
+        """Put the three orthogonal slices through ``point`` (patient mm)."""
+        x, y, z = vec3(point, "point")
+        for block, moved in zip(self._slices, self.image.slice_orthogonal(x=x, y=y, z=z)):
+            block.copy_from(moved)  # in place: the actor keeps drawing the same blocks
+        self._slices.Modified()
+        self.slice_point = (x, y, z)
+
+    def layer_visible(self, name: str) -> bool:
+        return name in self.actors and bool(self.actors[name].GetVisibility())
+
+    def set_view(self, name: str, zoom: float = 1.0) -> None:
+        """A named view in patient terms: anterior, posterior, left, right, superior, inferior."""
+        set_view(self.plotter.renderer, self.volume.actor.GetBounds(), name, zoom)
+        self.plotter.camera_set = True
+
+    # ------------------------------------------------------------- clipping
+    def set_clip_plane(self, origin=None, normal=(1.0, 0.0, 0.0)) -> None:
+        """Cut the volume with a plane (patient mm); the half the normal points to stays."""
+        origin = np.asarray(vec3(self.image.center if origin is None else origin, "origin"))
+        normal = np.asarray(vec3(normal, "normal"))
+        if np.linalg.norm(normal) == 0:
+            raise ParameterError("normal must not be the zero vector")
+        self.clip_plane = (tuple(origin), tuple(normal / np.linalg.norm(normal)))
+        self._apply_clipping()
+
+    def remove_clip_plane(self) -> None:
+        """No clip plane (the crop box stays)."""
+        self.clip_plane = None
+        self._apply_clipping()
+
+    def set_crop(self, bounds=None) -> None:
+        """Keep only a box (xmin, xmax, ymin, ymax, zmin, zmax) in patient mm; None removes it."""
+        if bounds is not None:
+            given = bounds
+            bounds = _numbers(bounds, 6, "bounds")
+            if any(bounds[2 * i] >= bounds[2 * i + 1] for i in range(3)):
+                raise ParameterError(f"bounds must be (xmin, xmax, ymin, ymax, zmin, zmax) mm, got {given!r}")
+        self.crop_bounds = bounds
+        self._apply_clipping()
+
+    def clear_clipping(self) -> None:
+        self.clip_plane, self.crop_bounds = None, None
+        self._apply_clipping()
+
+    def _apply_clipping(self) -> None:
+        planes = vtkPlaneCollection()
+        if self.clip_plane is not None:
+            planes.AddItem(_plane(*self.clip_plane))
+        if self.crop_bounds is not None:
+            for axis in range(3):
+                low, high = self.crop_bounds[2 * axis], self.crop_bounds[2 * axis + 1]
+                towards = np.eye(3)[axis]
+                planes.AddItem(_plane(towards * low, towards))
+                planes.AddItem(_plane(towards * high, -towards))
+        # the mapper's own clipping planes: no copy of the data is made
+        if planes.GetNumberOfItems():
+            self.volume.mapper.SetClippingPlanes(planes)
+        else:
+            self.volume.mapper.RemoveAllClippingPlanes()
+
+    # ------------------------------------------------------------- mode and parameters
+    def set(self, **kwargs) -> None:
+        """Change mode, transfer function or parameters (see :meth:`SpineVolume.set`)."""
+        brightness = kwargs.pop("brightness", None)  # the user's; the light intensity multiplies it
+        if brightness is not None:
+            self._brightness = float(self.volume._parameter("brightness").check(brightness))
+        if self._still_quality is not None:  # moving: remember still-frame values, keep the LOD ones
+            for name in self.interactive_quality:
+                if name in kwargs:
+                    self._still_quality[name] = float(self.volume._parameter(name).check(kwargs.pop(name)))
+        self.volume.set(**kwargs)
+        if brightness is not None or "mode" in kwargs:  # the light's gain depends on the mode
+            self._apply_brightness()
+
+    def next_mode(self) -> str:
+        names = modes()
+        if self.mask is None:
+            names = [n for n in names if n != "spine_color"]
+        current = self.volume.mode.name
+        following = names[(names.index(current) + 1) % len(names)] if current in names else names[0]
+        self.set(mode=following)
+        return following
+
+    # ------------------------------------------------------------- lens, light, transfer function
+    def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None,
+                 edge_weight=None):
+        """The magic lens: ``mode`` inside a sphere (patient mm), the main mode faded outside."""
+        self.volume.set_lens(center, radius, mode, context_opacity, context_saturation, edge_weight)
+
+    def clear_lens(self) -> None:
+        self.volume.clear_lens()
+
+    def set_light(self, azimuth: float = 0.0, elevation: float = 0.0, intensity: float = 1.0) -> None:
+        """Light direction relative to the viewer (degrees) and intensity, applied on every frame.
+
+        Modes spinevtk shades take the direction as their light; for VTK's own lighting (phong,
+        the slices, the surface) the renderer's key light is put there, the other lights stay.
+        ``intensity`` scales the renderer's lights, and the shaded colour (``brightness``) in the
+        modes spinevtk shades. Azimuth and elevation 0 give back the renderer's own lights.
+        """
+        try:
+            values = np.array([azimuth, elevation, intensity], dtype=float)
+        except (TypeError, ValueError):
+            values = np.array([np.nan])
+        if not (np.isfinite(values).all() and values[-1] >= 0):
+            raise ParameterError("light: azimuth and elevation in degrees, intensity >= 0")
+        self.light = {"azimuth": float(azimuth), "elevation": float(elevation), "intensity": float(intensity)}
+        for light, base in zip(self._lights(), self._light_intensities):
+            light.SetIntensity(base * intensity)
+        self._turn_renderer_lights()
+        self._apply_brightness()
+        self._aim_light()
+
+    def _turn_renderer_lights(self) -> None:
+        """The same direction for VTK's own lighting (phong, slices, surface): the key light (the
+        brightest of the viewer's lights; the fill, back and head lights stay) is put at that
+        direction from the viewer, in camera space (x right, y up, z toward the viewer)."""
+        lights = self._lights()
+        movable = [n for n, (kind, _, _) in enumerate(self._light_setups) if kind != VTK_LIGHT_TYPE_SCENE_LIGHT]
+        if not movable or len(lights) != len(self._light_setups):
+            return
+        key = max(movable, key=lambda n: self._light_intensities[n])
+        light, (kind, position, focal) = lights[key], self._light_setups[key]
+        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
+            light.SetLightType(kind)  # the renderer's own lights, as they were
+            light.SetPosition(*position)
+            light.SetFocalPoint(*focal)
+            return
+        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
+        light.SetLightTypeToCameraLight()
+        light.SetFocalPoint(0.0, 0.0, 0.0)
+        light.SetPosition(np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az))
+
+    def _apply_brightness(self) -> None:
+        """Effective brightness: the user's, times the light intensity in the modes spinevtk shades."""
+        gain = self.light["intensity"] if self.volume.mode.shade is not None else 1.0
+        self.volume.set(brightness=min(4.0, self._brightness * gain))
+
+    def _lights(self):
+        lights = self.plotter.renderer.GetLights()
+        lights.InitTraversal()
+        return [lights.GetNextItem() for _ in range(lights.GetNumberOfItems())]
+
+    def _aim_light(self, *_):
+        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
+            self.volume.set_light(None)  # a headlight: exactly the view direction
+            return
+        camera = self.plotter.renderer.GetActiveCamera()
+        back = -np.asarray(camera.GetDirectionOfProjection())
+        up = np.asarray(camera.GetViewUp())
+        right = np.cross(-back, up)
+        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
+        self.volume.set_light(np.cos(el) * (np.cos(az) * back + np.sin(az) * right) + np.sin(el) * up)
+
+    def set_preset(self, name: str) -> None:
+        """A transfer-function preset by name (see :func:`spinevtk.transfer_presets`)."""
+        self.set(tf=name)
+        self._preset = name
+
+    def set_transfer_function(self, tf: TransferFunction) -> None:
+        """A transfer function of one's own (the status line then says preset "custom")."""
+        self.set(tf=tf)
+        self._preset = None
+
+    @property
+    def preset(self) -> str | None:
+        """The preset shown, or None for a transfer function of one's own."""
+        return self._preset
+
+    def set_colormap(self, name: str, opacity=None) -> None:
+        """Colours from a colour map by name (grayscale, rainbow, bone, any matplotlib map), keeping
+        the current opacity curve unless ``opacity`` is given: a sequence of opacities in [0, 1]
+        spread evenly over the image's value range."""
+        if opacity is not None:
+            try:
+                opacity = np.asarray(opacity, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                opacity = np.array([np.nan])
+            if opacity.size < 2 or not (np.isfinite(opacity).all() and (opacity >= 0).all() and (opacity <= 1).all()):
+                raise ParameterError("opacity must be a sequence of at least two opacities in [0, 1]")
+        current = self.volume.transfer_function.in_units(self.volume.scalar_range)
+        low, high = self.volume.scalar_range
+        colours = TransferFunction.from_colormap(name, units="HU", scalar_range=(low, high), n=16)
+        xs = sorted({p.x for p in current.points} | {p.x for p in colours.points})
+        alphas = current.opacity_at(np.asarray(xs)) if opacity is None else np.interp(
+            xs, np.linspace(low, high, len(opacity)), opacity)
+        tf = TransferFunction([(x, tuple(float(c) for c in colours.color_at(x)), float(a)) for x, a in zip(xs, alphas)],
+                              units="HU")
+        self.set(tf=tf)
+
+    def next_preset(self) -> str:
+        from ..transfer import transfer_presets
+
+        names = transfer_presets()
+        self._preset = names[(names.index(self._preset) + 1) % len(names)] if self._preset in names else names[0]
+        self.set_preset(self._preset)
+        return self._preset
+
+    # ------------------------------------------------------------- level of detail
+    def start_interaction(self) -> None:
+        """While the mouse moves: the cheaper parameters of ``interactive_quality``."""
+        if self._still_quality is None:
+            self._still_quality = {name: self.volume.get(name) for name in self.interactive_quality}
+            self.volume.set(**self.interactive_quality)
+
+    def end_interaction(self) -> None:
+        """Back to full quality, and one still frame (unless :attr:`render_when_still` is off:
+        the web front end's server renders the still frame itself, at full size)."""
+        if self._still_quality is not None:
+            still, self._still_quality = self._still_quality, None
+            self.volume.set(**still)
+            if self.render_when_still:
+                self.plotter.render()
+
+    # ------------------------------------------------------------- the voxel under a point, pictures
+    def probe(self, point) -> dict | None:
+        """The voxel nearest a patient position (LPS mm).
+
+        Returns
+        -------
+        dict or None
+            ``index`` (i, j, k), ``position_mm`` (its centre), ``value`` and ``units`` (HU for
+            CT), and ``label``: the segmentation's value there (0 outside it; None without
+            ``mask=``). None outside the image. Both front ends' status lines show this dict
+            through :func:`describe_voxel`.
+        """
+        point = np.asarray(vec3(point, "point"))
+        origin, axes = _index_axes(self.image)
+        index = np.rint(np.linalg.solve(axes, point - origin)).astype(int)
+        if (index < 0).any() or (index > np.asarray(self.image.dimensions) - 1).any():
+            return None
+        centre, value = origin + axes @ index, _values_at(self.image, index[None])[0]
+        label = None
+        if self.mask is not None and tuple(self.mask.dimensions) == tuple(self.image.dimensions):
+            label = int(_values_at(self.mask, index[None])[0])
+        return {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
+                "value": float(value), "units": self.image.active_scalars_name or "value", "label": label}
+
+    def readout_at(self, x: int, y: int) -> dict | None:
+        """:meth:`probe` at the first visible point under display pixel (x, y): where the
+        volume's opacity passes 0.05 (clipping respected), or a slice or surface hit first."""
+        if self._picker is None:
+            from vtkmodules.vtkRenderingVolume import vtkVolumePicker
+
+            self._picker = vtkVolumePicker()
+            self._picker.SetVolumeOpacityIsovalue(0.05)
+            self._picker.PickClippingPlanesOff()
+        if not self._picker.Pick(x, y, 0, self.plotter.renderer):
+            return None
+        point = np.asarray(self._picker.GetPickPosition())
+        if self._picker.GetProp3D() is not self.volume.actor:
+            return self.probe(point)  # a slice or the surface
+        # The picker interpolates opacity, not values, so it stops early in the cell where the
+        # surface starts: name the visible corner of that cell nearest the hit.
+        corners = np.asarray(self._picker.GetCellIJK()) + np.array(list(np.ndindex(2, 2, 2)))
+        image = self.volume.image  # the grid the mapper draws (a block-averaged copy if too large)
+        corners = np.minimum(corners, np.asarray(image.dimensions) - 1)
+        origin, axes = _index_axes(image)
+        centres = origin + corners @ axes.T
+        shown = self.volume._effective_tf()  # the density threshold included
+        visible = shown.opacity_at(_values_at(image, corners)) > 0
+        distance = np.linalg.norm(centres - point, axis=1)
+        if visible.any():
+            distance[~visible] = np.inf
+        return self.probe(centres[int(np.argmin(distance))])
+
+    def status_text(self) -> str:
+        """What the status line says now."""
+        parts = [f"mode {self.volume.mode.name}", f"preset {self._preset or 'custom'}",
+                 f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}"]
+        if self._still_quality is not None and self._frame_times:
+            parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
+        if self._hovered is not None:
+            parts.append(describe_voxel(self._hovered, index=False))
+        return "   |   ".join(parts)
+
+    def pixels(self) -> np.ndarray:
+        """Render the scene as it is now and return its RGB pixels."""
+        self.plotter.render()
+        pixels = self.plotter.screenshot(None, return_img=True)
+        self.volume.check()
+        return pixels
+
+    def screenshot(self, path) -> np.ndarray:
+        """Render and write a PNG atomically; returns the pixels."""
+        from ..render.offscreen import _write_png
+
+        pixels = self.pixels()
+        with atomic_path(path) as tmp:
+            _write_png(tmp, pixels)
+        return pixels
+
+    # ------------------------------------------------------------- sessions
+    def state(self) -> dict:
+        """Everything needed to draw the same picture again, as plain JSON-able data."""
+        camera = self.plotter.renderer.GetActiveCamera()
+        return {
+            "version": 1,
+            "camera": {"position": list(camera.GetPosition()), "focal_point": list(camera.GetFocalPoint()),
+                       "view_up": list(camera.GetViewUp()), "view_angle": camera.GetViewAngle(),
+                       "parallel": bool(camera.GetParallelProjection()), "parallel_scale": camera.GetParallelScale()},
+            "mode": self.volume.mode.name,
+            "transfer_function": self.volume.transfer_function.to_dict(),
+            "parameters": {**{p.name: self.volume.get(p.name) for p in self.volume.parameters},
+                           **(self._still_quality or {}), "brightness": self._brightness},
+            "slices": list(self.slice_point),
+            "skip": self.volume._skip,
+            "clip_plane": None if self.clip_plane is None else [list(v) for v in self.clip_plane],
+            "crop": None if self.crop_bounds is None else list(self.crop_bounds),
+            "layers": {name: self.layer_visible(name) for name in LAYERS if name in self.actors},
+            "lens": self.volume.lens,
+            "light": dict(self.light),
+            "window_size": list(self.plotter.window_size),
+            "user_set": sorted(self.volume._explicit),  # the rest follows each mode's defaults
+        }
+
+    def save_state(self, path) -> None:
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text(json.dumps(self.state(), indent=2))
+
+    def apply_state(self, state) -> None:
+        """Restore a :meth:`state` (a dict, or a path to a saved JSON file).
+
+        All or nothing: a session that cannot be applied raises ParameterError and leaves the
+        viewer as it was.
+        """
+        if not isinstance(state, dict):
+            state = load_session(state)
+        previous = self.state()
+        try:
+            self._apply_state(state)
+        except (SpinevtkError, KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
+            self._apply_state(previous)
+            problem = f": {exc}" if isinstance(exc, SpinevtkError) else f" lacks or mangles {exc!r}"
+            raise ParameterError(f"the session{problem}") from None
+
+    def _apply_state(self, state: dict) -> None:
+        saved = state["camera"]
+        camera_values = [_numbers(saved[key], 3, key) for key in ("position", "focal_point", "view_up")]
+        view_angle, parallel_scale = float(saved["view_angle"]), float(saved["parallel_scale"])
+        self.volume.set(mode=state["mode"], tf=TransferFunction.from_dict(state["transfer_function"]),
+                        skip=state.get("skip", "auto"))
+        lens = state.get("lens")  # before the parameters: they include the lens mode's own
+        if lens:
+            self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
+                          lens["context_saturation"], lens.get("edge_weight"))
+        else:
+            self.clear_lens()
+        parameters = dict(state["parameters"])
+        self.set(**parameters)  # through the viewer: the light's gain, the still frame while moving
+        user_set = set(state.get("user_set", parameters))
+        self.volume._explicit = {name for name in self.volume._explicit if name in user_set}
+        if state.get("slices"):
+            self.move_slices(state["slices"])
+        plane = state.get("clip_plane")
+        if plane is None:
+            self.clip_plane = None
+            self._apply_clipping()
+        else:
+            self.set_clip_plane(plane[0], plane[1])
+        self.set_crop(state.get("crop"))
+        for name, visible in state.get("layers", {}).items():
+            if name in self.actors:
+                self.show_layer(name, bool(visible))
+        camera = self.plotter.renderer.GetActiveCamera()
+        camera.SetPosition(*camera_values[0])
+        camera.SetFocalPoint(*camera_values[1])
+        camera.SetViewUp(*camera_values[2])
+        camera.SetViewAngle(view_angle)
+        camera.SetParallelProjection(bool(saved["parallel"]))
+        camera.SetParallelScale(parallel_scale)
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.plotter.camera_set = True
+        self.set_light(**state.get("light", _HEADLIGHT))
+
+    # ------------------------------------------------------------- wiring
+    def _before_frame(self, renderer, event) -> None:
+        if self.light["azimuth"] or self.light["elevation"]:  # the light turns with the camera
+            self._aim_light()
+
+    def _record_frame(self, renderer, event) -> None:
+        self._frame_times = (self._frame_times + [renderer.GetLastRenderTimeInSeconds()])[-20:]
+
+    def _toggle(self, name: str) -> None:
+        if name in self.actors:
+            self.show_layer(name, not self.layer_visible(name))
+
+    def _toggle_clip(self) -> None:
+        self.clip_plane = None if self.clip_plane else (tuple(self.image.center), (1.0, 0.0, 0.0))
+        self._apply_clipping()
+
+    def _toggle_crop(self) -> None:
+        if self.crop_bounds:
+            self.set_crop(None)
+        else:
+            b = np.asarray(self.image.bounds, dtype=float).reshape(3, 2)
+            quarter = (b[:, 1] - b[:, 0]) / 4
+            self.set_crop(np.column_stack([b[:, 0] + quarter, b[:, 1] - quarter]).ravel())
+
+
+def _index_axes(image: pv.ImageData) -> tuple[np.ndarray, np.ndarray]:
+    """Origin and the 3x3 matrix whose columns are the i, j, k steps in patient mm."""
+    axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
+    return np.asarray(image.origin, dtype=float), axes
+
+
+def _values_at(image: pv.ImageData, indices: np.ndarray) -> np.ndarray:
+    """The stored values at integer (i, j, k) rows of ``indices``."""
+    nx, ny, _ = image.dimensions
+    flat = (indices[:, 2] * ny + indices[:, 1]) * nx + indices[:, 0]
+    return np.asarray(image.active_scalars)[flat]
+
+
+def describe_voxel(voxel: dict, index: bool = True) -> str:
+    """One line for a :meth:`Scene.probe` result: patient mm, the voxel index (``index``), the
+    value, and the segmentation label where there is one."""
+    x, y, z = voxel["position_mm"]
+    parts = [f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm"]
+    if index:
+        parts.append("voxel ({}, {}, {})".format(*voxel["index"]))
+    parts.append(f"{voxel['value']:.0f} {voxel['units']}")
+    if voxel.get("label") is not None:
+        parts.append(f"label {voxel['label']}")
+    return "  ".join(parts)
+
+
+def _numbers(value, count: int, name: str) -> tuple[float, ...]:
+    """``count`` finite numbers, or a ParameterError naming ``name``."""
+    try:
+        array = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.size != count or not np.isfinite(array).all():
+        raise ParameterError(f"{name} must be {count} finite numbers, got {value!r}")
+    return tuple(float(v) for v in array)
+
+
+def oriented_outline(image: pv.ImageData) -> pv.PolyData:
+    """The 12 edges of the image's voxel-centre box in patient mm, along its own axes (a tilted
+    or oblique image gets a tilted box, not the axis-aligned box around it)."""
+    box = pv.ImageData(dimensions=image.dimensions, spacing=image.spacing).outline()
+    direction = np.asarray(image.direction_matrix, dtype=float)
+    box.points = np.asarray(box.points) @ direction.T + np.asarray(image.origin, dtype=float)
+    return box
+
+
+def _plane(origin, normal) -> vtkPlane:
+    plane = vtkPlane()
+    plane.SetOrigin(*np.asarray(origin, dtype=float))
+    plane.SetNormal(*np.asarray(normal, dtype=float))
+    return plane
+
+
+def _window(image) -> tuple[float, float]:
+    """Grey window from the DICOM header (centre, width) if known, else the data range."""
+    from ..io import get_metadata
+
+    window = get_metadata(image).get("window")
+    if window:
+        centre, width = window
+        return centre - width / 2, centre + width / 2
+    low, high = image.get_data_range()
+    return float(low), float(high)
