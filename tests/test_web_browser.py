@@ -242,10 +242,9 @@ def test_the_notebook_runs_and_its_cell_shows_the_viewer():
             assert "mode toon" in driver.find_element("id", "status").text
     # the notebook's scene, here: the small phantom in toon mode
     import pyvista as pv
+    from scipy import ndimage
 
     from spinevtk.viewer import Scene
-
-    from scipy import ndimage
 
     image, _ = sv.data.spine_phantom(shape=(24, 256, 256), seed=0)
     scene = Scene(image, pv.Plotter(off_screen=True, window_size=VIEW), mask=sv.segment_spine(image).mask,
