@@ -79,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--size", help="width x height in pixels (default: the session's, else 800x800)")
     render.add_argument("--state", help="a saved viewer session (JSON): camera, transfer function, mode, parameters")
     render.add_argument("--save-state", help="also write the session of this picture here")
+    render.add_argument("--levels", action="store_true",
+                        help="label the vertebrae (spinevtk.label_vertebrae): spine_color colours each level, "
+                             "and every mode gets the names written beside the levels")
     render.set_defaults(run=_render)
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
@@ -239,11 +242,19 @@ def _render(args) -> int:
     if Path(args.output).is_dir():
         raise SpinevtkError(f"{args.output}: is a folder; -o takes the PNG file to write")
     image = load_image(_path_argument(args.path), series=args.series)
-    viewer = Viewer(image, mask=segment_spine(image).mask, tf=args.preset, mode=args.mode, view=args.view,
+    segmentation = segment_spine(image)
+    mask = segmentation.mask
+    if args.levels:
+        from .segment import label_vertebrae
+
+        mask = label_vertebrae(image, segmentation)
+    viewer = Viewer(image, mask=mask, tf=args.preset, mode=args.mode, view=args.view,
                     window_size=(width, height), off_screen=True)
     try:
         if state is not None:
             viewer.apply_state(state)
+        if args.levels:
+            viewer.show_level_names()
         viewer.screenshot(args.output)
         if args.save_state:
             viewer.save_state(args.save_state)

@@ -127,3 +127,47 @@ def test_segment_command_writes_the_levels(tmp_path, capsys):
     back = sv.read_image(out)
     np.testing.assert_array_equal(np.asarray(back.active_scalars), np.asarray(expected.image["level"]))
     assert "L3" in (tmp_path / "levels.ctbl").read_text()
+
+
+def test_viewer_reads_out_the_level_under_the_mouse(phantom_levels):
+    from spinevtk.viewer import Viewer
+    from spinevtk.viewer.scene import describe_voxel
+
+    img, levels = phantom_levels
+    viewer = Viewer(img, mask=levels, mode="spine_color", view="anterior", window_size=SIZE, off_screen=True)
+    try:
+        assert viewer.volume.get("levels") == 1.0  # a level map: each vertebra in its colour
+        voxel = viewer.probe(levels.centroids["L3"])
+        assert voxel["level"] == "L3" and voxel["label"] == levels.value("L3")
+        assert "L3" in describe_voxel(voxel)
+        outside = viewer.probe(np.asarray(levels.centroids["L3"]) + (0.0, -60.0, 0.0))  # in front of the body
+        assert outside["level"] is None and "label" not in describe_voxel(outside)
+        # the pixel over L4's body: the readout names L4 (the first visible sample is L4's front)
+        viewer.set_view("anterior", zoom=1.6)
+        viewer.pixels()
+        (row, col), = screen_positions(img, [levels.centroids["L4"]])
+        read = viewer.readout_at(col, SIZE[1] - 1 - row)
+        assert read is not None and read["level"] == "L4", read
+        viewer.set(mode="phong")
+        viewer.set(mode="spine_color")
+        assert viewer.volume.get("levels") == 1.0
+    finally:
+        viewer.plotter.close()
+
+
+def test_render_command_writes_the_level_names(tmp_path, capsys):
+    from spinevtk.cli import main
+
+    img, truth = spine_levels_phantom(spacing=(4.0, 4.0, 4.0))
+    sv.data.write_dicom_series(img, tmp_path / "exam")
+    plain, named = tmp_path / "plain.png", tmp_path / "named.png"
+    common = ["render", str(tmp_path / "exam"), "--mode", "spine_color", "--size", "300x420"]
+    assert main(common + ["-o", str(plain)]) == 0
+    assert main(common + ["-o", str(named), "--levels"]) == 0
+    import pyvista as pv
+
+    a = np.asarray(pv.read(str(plain)).active_scalars, int)
+    b = np.asarray(pv.read(str(named)).active_scalars, int)
+    assert a.shape == b.shape
+    # names and per-level colours change many pixels; the plain picture has only the one spine colour
+    assert np.count_nonzero(np.abs(a - b).sum(axis=1) > 60) > 500

@@ -38,9 +38,10 @@ class Scene:
         HU volume, e.g. from :func:`spinevtk.read_dicom`.
     plotter : pyvista.Plotter
         Where the scene is drawn (its renderer and render window).
-    mask : pyvista.ImageData, optional
+    mask : pyvista.ImageData or VertebraLevels, optional
         A segmentation; gives the "surface" layer, the modes that colour it, and the label
-        :meth:`probe` reports.
+        :meth:`probe` reports. Vertebra levels (:func:`~spinevtk.label_vertebrae`) also give
+        the level's name under the mouse, and ``spine_color`` shows each level in its colour.
     tf, mode, skip, **params
         As for :class:`spinevtk.SpineVolume`.
     view : str
@@ -55,8 +56,11 @@ class Scene:
         self.image = image
         self.plotter = plotter
         self.plotter.set_background("black")
-        self.mask = mask
-        self.volume = SpineVolume(image, tf=tf, mode=mode, mask=mask, skip=skip, **params)
+        self.levels = mask if _is_levels(mask) else None
+        self.mask = mask.image if self.levels is not None else mask
+        if self.levels is not None and mode == "spine_color":
+            params.setdefault("levels", 1.0)
+        self.volume = SpineVolume(image, tf=tf, mode=mode, mask=self.mask, skip=skip, **params)
         self.plotter.renderer.AddVolume(self.volume.actor)
         self.actors = {"volume": self.volume.actor}
         self._add_layers()
@@ -102,11 +106,25 @@ class Scene:
         if self.mask is not None:
             from ..segment import mask_to_surface
 
-            self.actors["surface"] = self.plotter.add_mesh(mask_to_surface(self.mask), color=(1.0, 0.75, 0.45),
+            mask = self.mask if self.levels is None else _binary(self.mask)
+            self.actors["surface"] = self.plotter.add_mesh(mask_to_surface(mask), color=(1.0, 0.75, 0.45),
                                                            opacity=0.6, smooth_shading=True)
         for name in ("outline", "slices", "surface"):
             if name in self.actors:
                 self.actors[name].SetVisibility(name == "outline")
+
+    def show_level_names(self, visible: bool = True) -> None:
+        """Write each vertebra's name beside it for the current camera (``mask=`` vertebra levels;
+        see :func:`spinevtk.render.labels.add_level_labels`); False removes them."""
+        from ..render.labels import add_level_labels
+
+        for actor in self.actors.pop("level_names", []):
+            self.plotter.renderer.RemoveActor(actor)
+        if not visible:
+            return
+        if self.levels is None:
+            raise ParameterError("level names need mask= vertebra levels (spinevtk.label_vertebrae)")
+        self.actors["level_names"] = add_level_labels(self.plotter.renderer, self.levels)
 
     def show_layer(self, name: str, visible: bool = True) -> None:
         """Show or hide one of :data:`LAYERS` ("surface" needs ``mask=``)."""
@@ -187,6 +205,8 @@ class Scene:
             for name in self.interactive_quality:
                 if name in kwargs:
                     self._still_quality[name] = float(self.volume._parameter(name).check(kwargs.pop(name)))
+        if self.levels is not None and kwargs.get("mode") == "spine_color":
+            kwargs.setdefault("levels", 1.0)  # a level map: each vertebra in its colour
         self.volume.set(**kwargs)
         if brightness is not None or "mode" in kwargs:  # the light's gain depends on the mode
             self._apply_brightness()
@@ -339,8 +359,9 @@ class Scene:
         -------
         dict or None
             ``index`` (i, j, k), ``position_mm`` (its centre), ``value`` and ``units`` (HU for
-            CT), and ``label``: the segmentation's value there (0 outside it; None without
-            ``mask=``). None outside the image. Both front ends' status lines show this dict
+            CT), ``label``: the segmentation's value there (0 outside it; None without
+            ``mask=``), and with vertebra levels ``level``: the level's name ("L3"; its number
+            where unnamed; None outside the spine). None outside the image. Both front ends' status lines show this dict
             through :func:`describe_voxel`.
         """
         point = np.asarray(vec3(point, "point"))
@@ -352,8 +373,12 @@ class Scene:
         label = None
         if self.mask is not None and tuple(self.mask.dimensions) == tuple(self.image.dimensions):
             label = int(_values_at(self.mask, index[None])[0])
-        return {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
-                "value": float(value), "units": self.image.active_scalars_name or "value", "label": label}
+        voxel = {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
+                 "value": float(value), "units": self.image.active_scalars_name or "value", "label": label}
+        if self.levels is not None:
+            name = self.levels.names.get(label) if label else None
+            voxel["level"] = name if name is not None else (label or None)
+        return voxel
 
     def readout_at(self, x: int, y: int) -> dict | None:
         """:meth:`probe` at the first visible point under display pixel (x, y): where the
@@ -538,9 +563,25 @@ def describe_voxel(voxel: dict, index: bool = True) -> str:
     if index:
         parts.append("voxel ({}, {}, {})".format(*voxel["index"]))
     parts.append(f"{voxel['value']:.0f} {voxel['units']}")
-    if voxel.get("label") is not None:
+    if voxel.get("level") is not None:
+        parts.append(str(voxel["level"]))
+    elif voxel.get("label") is not None and "level" not in voxel:
         parts.append(f"label {voxel['label']}")
     return "  ".join(parts)
+
+
+def _is_levels(mask) -> bool:
+    """A VertebraLevels (a label image with level names), not a plain mask."""
+    return hasattr(mask, "names") and isinstance(getattr(mask, "image", None), pv.ImageData)
+
+
+def _binary(labels: pv.ImageData) -> pv.ImageData:
+    """A 0/1 mask on a label image's grid (the surface of the whole spine, not of label 1)."""
+    out = pv.ImageData(dimensions=labels.dimensions, spacing=labels.spacing, origin=labels.origin,
+                       direction_matrix=labels.direction_matrix)
+    out.point_data["mask"] = (np.asarray(labels.active_scalars) > 0).astype(np.uint8)
+    out.set_active_scalars("mask")
+    return out
 
 
 def _numbers(value, count: int, name: str) -> tuple[float, ...]:
