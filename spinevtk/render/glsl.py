@@ -9,7 +9,8 @@ compositor that calls them, so every custom mode composites, leaps and terminate
 from __future__ import annotations
 
 from .modes import Mode
-from .skipping import LEAP_GLSL
+from .preintegration import PREINTEGRATION_GLSL
+from .skipping import LEAP_GLSL, LEAP_PREINTEGRATED_GLSL
 
 DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
 
@@ -117,6 +118,19 @@ VTK_LIGHTING_GRADIENT = (
 )
 # Every sample position from the step count: leaping then visits exactly the positions a plain
 # march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
+# Pre-integration (preintegration.py): the segment's opacity and colour replace the sample's,
+# in spinevtk's compositor and, after VTK's own pass, in VTK's (phong); VTK's lighting still applies.
+PREINTEGRATED_COMPOSITE = (
+    ("float l_alpha = computeOpacity(l_scalar);",
+     "vec4 l_preint = spinevtk_preintegrated(l_scalar.w);\n      float l_alpha = l_preint.a;"),
+    ("vec3 l_color = texture2D(in_colorTransferFunc_0[0], vec2(l_scalar.w, 0.0)).xyz;", "vec3 l_color = l_preint.rgb;"),
+)
+PREINTEGRATED_VTK = (
+    ("g_srcColor.a = computeOpacity(scalar);",
+     "vec4 l_preint = spinevtk_preintegrated(scalar.w);\n      g_srcColor.a = l_preint.a;"),
+    ("g_srcColor = computeColor(scalar, g_srcColor.a);",
+     "g_srcColor = clamp(computeLighting(vec4(l_preint.rgb, g_srcColor.a), 0, 0.0), 0.0, 1.0);"),
+)
 POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
 MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
 
@@ -140,13 +154,16 @@ vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toE
 """
 
 
-def replacements(mode: Mode, leaping: bool, lens: Mode | None = None) -> list[tuple[str, bool, str, bool]]:
+def replacements(mode: Mode, leaping: bool, lens: Mode | None = None,
+                 preintegrate: bool = False) -> list[tuple[str, bool, str, bool]]:
     """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``.
 
     ``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask).
     ``lens``: the mode drawn inside the magic lens (needs a main mode with its own ``shade``).
+    ``preintegrate``: pre-integrated segments instead of point samples (composite modes only).
     """
-    declarations = STYLE_GLSL
+    preintegrate = preintegrate and mode.blend == "composite"
+    declarations = STYLE_GLSL + (PREINTEGRATION_GLSL if preintegrate else "")
     if mode.shade is not None:
         declarations += mode.declarations + f"\n{SHADE_SIGNATURE}\n{{\n{mode.shade}\n}}\n"
     if lens is not None:
@@ -164,13 +181,17 @@ def replacements(mode: Mode, leaping: bool, lens: Mode | None = None) -> list[tu
         gradient = GRADIENT_GLSL if shades_gradient else "vec3(0.0)"
         call = LENS_CALL if lens is not None else "spinevtk_shade" + SHADE_ARGUMENTS
         code = COMPOSITE_GLSL.replace("GRADIENT", gradient).replace("SHADE_CALL", call)
+        for original, preintegrated in PREINTEGRATED_COMPOSITE if preintegrate else ():
+            code = code.replace(original, preintegrated)
         result.append(("//VTK::Shading::Impl", True, code, False))
     elif mode.blend == "composite":
         # the tag only exists inside the computeLighting() VTK generates: replace after VTK's pass
         result.append(("//VTK::ComputeLighting::Exit", False, LIGHTING_EXIT_GLSL, False))
         result += [(original, False, code, False) for original, code in VTK_LIGHTING_GRADIENT]
+        if preintegrate:
+            result += [(original, False, code, False) for original, code in PREINTEGRATED_VTK]
     else:
         result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
     if leaping:
-        result.append(("//VTK::BinaryMask::Impl", True, LEAP_GLSL, False))
+        result.append(("//VTK::BinaryMask::Impl", True, LEAP_PREINTEGRATED_GLSL if preintegrate else LEAP_GLSL, False))
     return result

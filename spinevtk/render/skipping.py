@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["BrickRanges", "LEAP_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE"]
+__all__ = ["BrickRanges", "LEAP_GLSL", "LEAP_PREINTEGRATED_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE"]
 
 BRICK = 2  # measured: 2 renders 20% faster than 4 (phantom and S2020); a TF change then costs ~60 ms
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
@@ -39,6 +39,38 @@ LEAP_GLSL = """
       {
         g_dataPos += l_leap * g_dirStep;
         g_currentT += l_leap;
+      }
+    }
+  }
+"""
+
+# With pre-integration a sample stands for the segment from the previous sample, so it may be
+# skipped only where that whole segment lies in empty bricks: inside the reach of a leap taken
+# from an earlier sample (g_spinevtkSafeUntil). The first sample past an occupied brick is drawn.
+LEAP_PREINTEGRATED_GLSL = """
+  {
+    float l_code = texture3D(in_mask, g_dataPos).r * 255.0;
+    g_spinevtkInMask = l_code > 254.5 ? 1.0 : 0.0;
+    if (l_code >= 0.5 && l_code < 1.5)
+    {
+      g_skip = true;
+    }
+    else if (l_code >= 1.5 && l_code < 254.5)
+    {
+      vec3 l_voxelsPerStep = abs(g_dirStep * u_volumeDimensions);
+      float l_largest = max(l_voxelsPerStep.x, max(l_voxelsPerStep.y, l_voxelsPerStep.z));
+      float l_leap = floor((l_code - 1.0 - 1e-3) / max(l_largest, 1e-6));
+      l_leap = min(l_leap, g_terminatePointMax - g_currentT - 1.0);
+      bool l_safe = g_currentT <= g_spinevtkSafeUntil;
+      g_skip = l_safe;
+      if (l_leap >= 1.0)
+      {
+        g_spinevtkSafeUntil = g_currentT + l_leap;
+        if (l_safe)
+        {
+          g_dataPos += l_leap * g_dirStep;
+          g_currentT += l_leap;
+        }
       }
     }
   }

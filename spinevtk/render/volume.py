@@ -17,6 +17,7 @@ from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
 from . import glsl
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
+from .preintegration import integral_tables, margin_entries
 from .skipping import BrickRanges
 from .texture_limit import fit_texture_limit
 
@@ -46,6 +47,10 @@ class SpineVolume:
         "auto" leaps over space the transfer function shows nothing in (exact: the picture does
         not change); "mask" renders only inside ``mask`` (the paper's focus rendering), leaping
         over the rest; "off" samples everywhere.
+    preintegrate : bool
+        Pre-integrated transfer functions (:mod:`spinevtk.render.preintegration`): each ray
+        segment gets the opacity and colour of every value between its two samples, so large
+        steps keep thin opacity peaks; composite modes only (mip and aip ignore it).
     max_texture_size : int, optional
         Largest side, in voxels, of the texture sent to the GPU. By default the OpenGL limit
         (asked only for an image longer than 2048 voxels on a side). A longer image is rendered
@@ -68,7 +73,7 @@ class SpineVolume:
     """
 
     def __init__(self, image: pv.ImageData, tf="spine", mode: str = "phong", mask=None, skip: str = "auto",
-                 max_texture_size: int | None = None, **params):
+                 max_texture_size: int | None = None, preintegrate: bool = False, **params):
         if not isinstance(image, vtkImageData) or image.GetPointData().GetScalars() is None:
             raise ParameterError("image must be a pyvista.ImageData with active point scalars")
         self.image = image if isinstance(image, pv.ImageData) else pv.wrap(image)
@@ -121,7 +126,8 @@ class SpineVolume:
         self._light = None
         self._skip = None
         self._tf = None
-        self.set(tf=tf, mode=mode, skip=skip, **params)
+        self._preintegrate = False
+        self.set(tf=tf, mode=mode, skip=skip, preintegrate=preintegrate, **params)
 
     # ------------------------------------------------------------------ public
     @property
@@ -146,11 +152,23 @@ class SpineVolume:
         self._parameter(name)
         return self._values[name]
 
-    def set(self, *, mode=None, tf=None, skip=None, **params) -> None:
-        """Change the mode, transfer function, skipping or parameters; effective on the next render.
+    @property
+    def preintegrate(self) -> bool:
+        return self._preintegrate
 
-        A mode change rebuilds the shader once; parameters only set uniforms or VTK properties.
+    def set(self, *, mode=None, tf=None, skip=None, preintegrate=None, **params) -> None:
+        """Change the mode, transfer function, skipping, pre-integration or parameters; effective
+        on the next render.
+
+        A mode change or turning pre-integration on or off rebuilds the shader once; parameters
+        and transfer functions only set uniforms, textures or VTK properties.
         """
+        if preintegrate is not None and not isinstance(preintegrate, (bool, np.bool_)):
+            raise ParameterError(f"preintegrate must be True or False, got {preintegrate!r}")
+        if preintegrate is not None and bool(preintegrate) != self._preintegrate:
+            self._preintegrate = bool(preintegrate)
+            if self._mode is not None and mode is None:
+                self._apply_mode(self._mode)
         if mode is not None and not isinstance(mode, (str, Mode)):
             raise ParameterError(f"mode must be a mode name or a Mode, got {mode!r}")
         if tf is not None and not isinstance(tf, (str, TransferFunction)):
@@ -279,7 +297,7 @@ class SpineVolume:
         shader.ClearAllFragmentShaderReplacements()
         if mode.uses_mask and self._mask is None:
             raise ParameterError(f"mode {mode.name!r} colours the segmentation: pass mask=")
-        for replacement in glsl.replacements(mode, self._uses_code_texture(mode), lens):
+        for replacement in glsl.replacements(mode, self._uses_code_texture(mode), lens, self._preintegrate):
             shader.AddFragmentShaderReplacement(*replacement)
         uniforms = shader.GetFragmentCustomUniforms()
         uniforms.RemoveAllUniforms()
@@ -317,6 +335,10 @@ class SpineVolume:
             visible = tf.visible_ranges(self.scalar_range) or [(0.0, 0.0)]
             low, high = min(r[0] for r in visible), max(r[1] for r in visible)
             self.mapper.SetAverageIPScalarRange(max(low, self.scalar_range[0]), min(high, self.scalar_range[1]))
+        if self._preintegrate:
+            tables = integral_tables(tf, self.scalar_range)
+            uniforms.SetUniform1fv("u_preint", tables.size, [float(v) for v in tables.reshape(-1)])
+            uniforms.SetUniformf("u_preint_distance", float(values["step_size"]))
         self._update_leap_map(tf)
 
     def _effective_tf(self) -> TransferFunction:
@@ -345,7 +367,8 @@ class SpineVolume:
             self._leap_image = None
             return
         if self._skip in ("auto", "mask") and mode.skip_rule != "none":
-            occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range), mode.skip_rule)
+            extra = margin_entries(self.scalar_range, _TABLE_ENTRIES) if self._preintegrate else 0.0
+            occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule)
         else:
             occupied = np.ones(self._ranges().minimum.shape, dtype=bool)
         keep = self._mask if self._skip == "mask" else None
@@ -375,10 +398,11 @@ _TABLE_ENTRIES = 1024
 _TABLE_MARGIN_ENTRIES = 2.0
 
 
-def _gpu_visible_ranges(tf: TransferFunction, scalar_range) -> list[tuple[float, float]]:
-    """The value ranges the GPU may show: the transfer function's, widened by its table's step."""
+def _gpu_visible_ranges(tf: TransferFunction, scalar_range, extra_entries: float = 0.0) -> list[tuple[float, float]]:
+    """The value ranges the GPU may show: the transfer function's, widened by its table's step
+    (and by ``extra_entries`` more, for lookups that reach further: pre-integration)."""
     low, high = scalar_range
-    margin = _TABLE_MARGIN_ENTRIES * (high - low) / (_TABLE_ENTRIES - 1)
+    margin = (_TABLE_MARGIN_ENTRIES + extra_entries) * (high - low) / (_TABLE_ENTRIES - 1)
     return [(a - margin, b + margin) for a, b in tf.visible_ranges(scalar_range)]
 
 
