@@ -107,6 +107,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="fewer runs, no step/sample-distance grid")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.add_argument("--readme", help="also put the report into this README between <!-- bench:start/end -->")
+    bench.add_argument("--scaling", default="40,160", help="slice counts (of 512x512) for the cost-as-volumes-grow "
+                       "stage, e.g. 40,160,640,1500; 'none' skips it (default 40,160)")
+    bench.add_argument("--full-pareto", action="store_true", help="the finer grid of spinevtk settings in the "
+                       "speed-against-error stage")
     bench.set_defaults(run=_bench)
 
     demo = commands.add_parser(
@@ -264,9 +268,15 @@ def _bench(args) -> int:
     if not 16 <= args.window <= MAX_PIXELS:
         raise SpinevtkError(f"--window must be 16..{MAX_PIXELS} pixels, got {args.window}")
 
+    try:
+        scaling = () if args.scaling == "none" else tuple(int(v) for v in args.scaling.split(","))
+    except ValueError:
+        raise SpinevtkError(f"--scaling must be slice counts like 40,160,640 or 'none', got {args.scaling!r}") from None
+    if any(n < 1 for n in scaling):
+        raise SpinevtkError(f"--scaling: slice counts must be at least 1, got {args.scaling!r}")
     started = time.perf_counter()
     figures = run(args.path, _parse_size(args.size), args.out, args.frames, args.window, args.quick,
-                  progress=False if args.quiet else None)
+                  progress=False if args.quiet else None, scaling_slices=scaling, full_pareto=args.full_pareto)
     table = figures["table_i"]
     print(f"wrote {Path(args.out) / 'report.md'} in {time.perf_counter() - started:.0f} s: load {table['load_s']:.3f} s, "
           f"paper segmentation {table['segmentation_s']:.3f} s, Phong {table['fps']:.2f} fps")

@@ -201,3 +201,17 @@ def _camera_like(image, tf, **kwargs):
 def test_preintegrate_must_be_a_boolean():
     with pytest.raises(ParameterError, match="preintegrate"):
         sv.SpineVolume(_sphere(16), preintegrate="yes")
+
+
+def test_rays_stop_at_the_termination_opacity():
+    """A constant slab of opacity 0.1 a step: the ray stops at the first step past the threshold,
+    1 - 0.9^7 = 0.522 for 0.5; with VTK's threshold it runs through all 40 voxels."""
+    image = pv.ImageData(dimensions=(40, 40, 40), origin=(-19.5,) * 3)
+    image.point_data["HU"] = np.full(40**3, 1000, dtype=np.int16)
+    white = sv.TransferFunction([(0, (1, 1, 1), 0.1), (2000, (1, 1, 1), 0.1)], units="HU")
+    centre = {}
+    for threshold in (0.5, 0.9, 1.0 - 1.0 / 255.0):
+        centre[threshold] = _gpu(image, white, step_size=1.0, termination_opacity=threshold)[32, 32, 0]
+    assert centre[0.5] == pytest.approx(255 * (1 - 0.9**7), abs=2)
+    assert centre[0.9] == pytest.approx(255 * (1 - 0.9**22), abs=2)
+    assert centre[1.0 - 1.0 / 255.0] >= 255 * (1 - 0.9**35)

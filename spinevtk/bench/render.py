@@ -1,12 +1,12 @@
-"""Render benchmark: spinevtk beside VTK's stock GPU and fixed-point CPU mappers, modes, speed vs error.
+"""Render benchmark: spinevtk beside VTK's stock GPU and fixed-point CPU mappers, modes, memory.
 
     python benchmarks/bench_render.py [--dicom FOLDER] [--size 40x512x512] [--window 512] [--frames 5]
 
 Every renderer draws the same image, transfer function ("ct-bone"), view, sample distance and
 light (a headlight).
 Frame times are medians over ``--frames`` renders with the camera turning 2 degrees between
-frames; PSNR, over the pixels either picture draws, is against the stock GPU mapper (peers) or a
-fine-step reference (speed vs error).
+frames; PSNR, over the pixels either picture draws, is against the stock GPU mapper. Speed
+against error on one converged reference is spinevtk.bench.pareto (bench_render_pareto.py).
 Peak memory is measured in a fresh process: load, segment and render one frame.
 """
 
@@ -212,15 +212,6 @@ def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = 
         figures["modes"][mode] = {"frame_s": still, "fps": 1 / still, "interactive_fps": 1 / moving}
     for f in figures["modes"].values():  # against Phong timed in this same loop
         f["ratio_to_phong"] = f["frame_s"] / figures["modes"]["phong"]["frame_s"]
-    if not quick:
-        reference_s, reference = bench.spinevtk(step_size=0.25, image_sample_distance=1.0)
-        figures["speed_vs_error"] = []
-        grid = [(step, distance) for step in (0.25, 0.5, 1.0, 2.0) for distance in (1.0, 2.0, 4.0)]
-        for step, distance in progress_bar(grid, "step x image sample distance", progress):
-            seconds, pixels = bench.spinevtk(step_size=step, image_sample_distance=distance)
-            figures["speed_vs_error"].append({"step_voxels": step, "image_sample_distance": distance,
-                                              "frame_s": seconds, "fps": 1 / seconds,
-                                              "psnr_db": psnr(pixels, reference)})
     if memory_args is not None:
         figures["memory"] = peak_memory(memory_args)
     return figures
@@ -235,12 +226,6 @@ def tables(figures: dict) -> str:
     for mode, f in figures["modes"].items():
         lines.append(f"{mode:20s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['ratio_to_phong']:9.2f} "
                      f"{f['interactive_fps']:16.2f}")
-    if "speed_vs_error" in figures:
-        lines += ["", "speed against error (phong, skip=auto; reference: step 0.25 voxel, 1 ray per pixel)",
-                  f"{'step voxels':>11s} {'rays/pixel':>10s} {'frame s':>8s} {'fps':>7s} {'PSNR dB':>8s}"]
-        for f in figures["speed_vs_error"]:
-            lines.append(f"{f['step_voxels']:11.2f} {1 / f['image_sample_distance'] ** 2:10.3g} {f['frame_s']:8.3f} "
-                         f"{f['fps']:7.2f} {f['psnr_db']:8.1f}")
     if "memory" in figures:
         m = figures["memory"]
         lines += ["", f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB with render_png, "
@@ -255,7 +240,7 @@ def main(argv=None) -> int:
     parser.add_argument("--size", default="40x512x512")
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=5)
-    parser.add_argument("--quick", action="store_true", help="skip the speed-against-error grid; one round of peers")
+    parser.add_argument("--quick", action="store_true", help="one round of peers")
     parser.add_argument("--rounds", type=int,
                         help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)")
     parser.add_argument("--json", help="also write the figures here")

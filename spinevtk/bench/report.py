@@ -3,8 +3,8 @@
 Stages: load (``read_dicom`` / SimpleITK / a plain pydicom loop), segmentation (each method and
 the plain scikit-image/scipy pipeline, with Dice), the binary shell, resampling of tilted and
 irregular series (error at the original sample positions), rendering (stock VTK GPU and
-fixed-point mappers, every mode still and interactive, step and image sample distance against
-PSNR) and peak memory.
+fixed-point mappers, every mode still and interactive, peak memory), speed against error on one
+converged reference per scene (pareto.py) and cost as volumes grow (scaling.py).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ __all__ = ["run", "PAPER_TABLE_I"]
 PAPER_TABLE_I = {"load_s": 0.25, "segmentation_s": 0.97, "fps": 59.89, "memory_mb": 1001.22}
 
 
-def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quick=False, progress=None) -> dict:
+def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quick=False, progress=None,
+        scaling_slices=(40, 160), full_pareto=False) -> dict:
     """Run every benchmark and write ``out/report.md``, ``out/figures.json`` and ``out/*.png``.
 
     Parameters
@@ -44,6 +45,10 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
         Fewer runs and no step/sample-distance grid (for tests and a first look).
     progress : bool or None
         Progress bars; None shows them only on a terminal.
+    scaling_slices : tuple of int
+        Slice counts (of 512 x 512) for the cost-as-volumes-grow stage; empty skips it (as ``quick`` does).
+    full_pareto : bool
+        The finer grid of spinevtk settings in the speed-against-error stage.
 
     Returns
     -------
@@ -52,14 +57,14 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
     """
     import spinevtk as sv
 
-    from . import load, render, segment, viewer
+    from . import load, pareto, render, scaling, segment, viewer
 
     warnings.simplefilter("ignore", sv.SpinevtkWarning)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs = 3 if quick else 7
     figures: dict = {"machine": machine(), "paper_table_i": PAPER_TABLE_I}
-    stages = ["load", "segmentation", "shell", "resampling", "render", "viewer"]
+    stages = ["load", "segmentation", "shell", "resampling", "render", "pareto", "scaling", "viewer"]
     bar = progress_bar(stages, "spinevtk bench", progress)
     truth = None
     for stage in bar:
@@ -92,6 +97,15 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
         elif stage == "render":
             memory_args = _MemoryArgs(path, size, window)
             figures["render"] = render.measure(image, name, window, frames, quick, memory_args, progress=progress)
+        elif stage == "pareto":  # one converged reference per scene; the real CT beside the data
+            figures["pareto"] = {"data": pareto.measure(image, name, window, 1 if quick else 3,
+                                                        "quick" if quick else full_pareto, progress=progress)}
+            real, label = (None, None) if quick else pareto.scene("real")
+            if real is not None:
+                figures["pareto"]["real"] = pareto.measure(real, label, window, 3, full_pareto, progress=progress)
+        elif stage == "scaling":
+            if scaling_slices and not quick:
+                figures["scaling"] = scaling.measure(tuple(scaling_slices), window, 3, progress=progress)
         else:  # the issue's fluid-interaction goal is set at 800 x 800; a fresh process, as a user has
             figures["viewer"] = viewer.measure_in_fresh_process(size, window if quick else 800, max(frames, 5), path)
     figures["table_i"] = table_i(figures)
@@ -306,10 +320,6 @@ def markdown(figures: dict, plots=()) -> str:
               "| --- | --- | --- | --- |"]
     lines += [f"| {k} | {v['fps']:.2f} | {v['ratio_to_phong']:.2f} | {v['interactive_fps']:.2f} |"
               for k, v in render["modes"].items()]
-    if "speed_vs_error" in render:
-        lines += ["", "| step (voxels) | rays per pixel | fps | PSNR vs step 0.25, 1 ray |", "| --- | --- | --- | --- |"]
-        lines += [f"| {r['step_voxels']:g} | {1 / r['image_sample_distance'] ** 2:g} | {r['fps']:.2f} | "
-                  f"{r['psnr_db']:.1f} dB |" for r in render["speed_vs_error"]]
     if "viewer" in figures:
         v = figures["viewer"]
         lines += ["", f"Viewer driven from a script ({v['window']}x{v['window']}, phong): still frame "
@@ -322,8 +332,24 @@ def markdown(figures: dict, plots=()) -> str:
         lines += ["", f"Peak memory of load + segment + render one frame: {m['peak_mb']:.0f} MB through "
                       f"`render_png` (a bare VTK window), {m['viewer_peak_mb']:.0f} MB in the viewer (a PyVista "
                       f"plotter with its layers); the interpreter with spinevtk imported: {m['baseline_mb']:.0f} MB."]
+    lines += _pareto_markdown(figures)
     lines += [""] + [f"![{name}]({name}.png)" for name in plots]
     return "\n".join(lines) + "\n"
+
+
+def _pareto_markdown(figures) -> list[str]:
+    from . import pareto, scaling
+
+    lines = []
+    for key, scene in figures.get("pareto", {}).items():
+        lines += ["", f"## Speed against error: {scene['data']} ({scene['window']}x{scene['window']} window, "
+                      f"median of {scene['frames']} frames)", "",
+                  "Every renderer and setting against one converged reference: PSNR over the drawn pixels, "
+                  "SSIM over the box around them; Phong, ct-bone, one headlight.", "", pareto.tables(scene)]
+    if figures.get("scaling"):
+        lines += ["", "## Cost as volumes grow (512 x 512 slices of 0.75 mm, 1 mm apart; phong, step 0.5 voxel; "
+                      "each row a fresh process)", "", scaling.tables(figures["scaling"])]
+    return lines
 
 
 def _plots(figures, out: Path) -> list[str]:
@@ -333,19 +359,14 @@ def _plots(figures, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     made = []
-    grid = figures["render"].get("speed_vs_error")
-    if grid:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        for distance in sorted({r["image_sample_distance"] for r in grid}):
-            rows = [r for r in grid if r["image_sample_distance"] == distance and np.isfinite(r["psnr_db"])]
-            ax.plot([r["fps"] for r in rows], [r["psnr_db"] for r in rows], "o-", label=f"{1 / distance**2:g} rays/pixel")
-            for r in rows:
-                ax.annotate(f"{r['step_voxels']:g}", (r["fps"], r["psnr_db"]), fontsize=7)
-        ax.set_xlabel("frames per second")
-        ax.set_ylabel("PSNR against the finest step (dB)")
-        ax.set_title("rendering: fps against PSNR (labels: step in voxels)", fontsize=9)
-        ax.legend(fontsize=7)
-        made.append(_save(fig, out, "speed_vs_error", plt))
+    from . import pareto, scaling
+
+    for key, scene in figures.get("pareto", {}).items():
+        pareto.plot(scene, out / f"pareto_{key}.png")
+        made.append(f"pareto_{key}")
+    if figures.get("scaling"):
+        scaling.plot(figures["scaling"], out / "scaling.png")
+        made.append("scaling")
     variants = figures["segmentation"].get("variants")
     if variants:
         fig, ax = plt.subplots(figsize=(5, 3.5))

@@ -133,6 +133,8 @@ PREINTEGRATED_VTK = (
 )
 POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
 MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
+# early ray termination at an opacity the user sets (VTK's constant is 1 - 1/255)
+TERMINATION = ("(g_fragColor.a > g_opacityThreshold)", "(g_fragColor.a > u_termination_opacity)")
 
 
 SHADE_ARGUMENTS = "(l_color, l_alpha, l_gradient, l_value, l_toEye, l_toLight)"
@@ -175,6 +177,7 @@ def replacements(mode: Mode, leaping: bool, lens: Mode | None = None,
         (DECLARATIONS_TAG, True, DECLARATIONS_TAG + "\n" + declarations, False),
         ("//VTK::Terminate::Impl", True, "//VTK::Terminate::Impl" + MAX_STEPS_GLSL, False),
         ("//VTK::PreComputeGradients::Impl", True, "//VTK::PreComputeGradients::Impl" + POSITION_GLSL, False),
+        (TERMINATION[0], False, TERMINATION[1], False),
     ]
     if mode.shade is not None:
         shades_gradient = mode.vtk_shading or (lens is not None and lens.vtk_shading)

@@ -110,6 +110,8 @@ COMMON_PARAMETERS = (
     Parameter("step_size", 0.5, 0.05, 4.0, "ray step in voxels of the finest spacing", "python"),
     Parameter("image_sample_distance", 1.0, 0.5, 8.0, "pixels per ray along each screen axis", "python"),
     Parameter("max_steps", 4096, 1, 100000, "largest number of samples per ray"),
+    Parameter("termination_opacity", 1.0 - 1.0 / 255.0, 0.5, 1.0,
+              "accumulated opacity at which a ray stops (early ray termination; VTK's own is 1 - 1/255)"),
     Parameter("density_threshold", 0.0, 0.0, 1.0,
               "normalized intensity (0..1 of the image's range) below which samples are transparent", "python"),
     Parameter("ambient", 0.2, 0.0, 1.0, "ambient light coefficient (every mode that lights samples)", "python"),
