@@ -72,3 +72,13 @@ def test_a_scaling_child_reports_rendering_memory_beyond_the_volume():
     # the int16 texture (20 MB) and the uint8 leap map (10 MB) at least, above the volume itself
     assert row["rise_mb"] >= 30
     assert row["first_frame_s"] >= row["frame_s"] > 0 and row["tf_change_s"] > 0
+
+
+def test_ssim_of_a_few_drawn_pixels_uses_a_box_that_holds_its_window():
+    a = np.zeros((32, 32, 3))
+    a[10:12, 10:12] = 200.0
+    b = a.copy()
+    b[10, 10] = 100.0
+    value = pareto.ssim_drawn(a, b)
+    assert 0.0 < value < 1.0 and pareto.ssim_drawn(a, a) == pytest.approx(1.0)
+    assert np.isnan(pareto.ssim_drawn(a[9:11, 9:11], b[9:11, 9:11]))  # no 3 x 3 window fits

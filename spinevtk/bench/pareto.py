@@ -32,7 +32,7 @@ REFERENCE_STEP = 0.05  # voxels of the finest spacing
 STOCK_STEPS = (0.25, 0.5, 1.0, 2.0)
 FIXED_POINT_STEPS = (0.25, 0.5, 1.0, 2.0)
 SPINEVTK_STEPS = (0.25, 0.5, 1.0, 2.0, 4.0)
-SPINEVTK_RAYS = (1.0, 1.5, 2.0)  # image sample distances
+SPINEVTK_RAYS = (1.0, 2.0)  # image sample distances (pre-integration at 1 only: it does not change the rays)
 SPINEVTK_SKIP_OFF_STEPS = (0.5, 1.0)  # skipping off costs ~10x a frame: two steps show its place
 EARLY_STOP = 0.95  # a lower early-ray-termination opacity than VTK's 1 - 1/255, at a few steps
 EARLY_STOP_STEPS = (0.5, 1.0, 2.0)
@@ -127,8 +127,20 @@ def ssim_drawn(a, b) -> float:
     rows, columns = np.nonzero(_drawn(a, b))
     if rows.size == 0:
         return 1.0
-    box = (slice(rows.min(), rows.max() + 1), slice(columns.min(), columns.max() + 1))
-    return float(structural_similarity(a[box], b[box], channel_axis=-1, data_range=255.0))
+    window = 7  # scikit-image's default window: the box is widened to hold it where the picture allows
+    box = tuple(_widened(lo, hi + 1, n, window) for lo, hi, n in ((rows.min(), rows.max(), a.shape[0]),
+                                                                   (columns.min(), columns.max(), a.shape[1])))
+    side = min(s.stop - s.start for s in box)
+    if side < 3:
+        return float("nan")
+    return float(structural_similarity(a[box], b[box], channel_axis=-1, data_range=255.0,
+                                       win_size=min(window, side - (1 - side % 2))))
+
+
+def _widened(start: int, stop: int, size: int, least: int) -> slice:
+    missing = max(0, least - (stop - start))
+    start = max(0, start - missing // 2 - missing % 2)
+    return slice(start, min(size, max(stop, start + least)))
 
 
 def _settings(full):
@@ -143,7 +155,7 @@ def _settings(full):
         "VTK GPU mapper (stock)": [{"step": s} for s in STOCK_STEPS],
         "VTK fixed-point CPU mapper": [{"step": s} for s in FIXED_POINT_STEPS],
         "spinevtk": [{"step": s, "image_sample_distance": d, "preintegrate": p, "skip": "auto"}
-                     for s in steps for d in rays for p in (False, True)],
+                     for s in steps for d in rays for p in (False, True) if d == 1.0 or not p],
         "spinevtk, skip off": [{"step": s, "image_sample_distance": 1.0, "preintegrate": False, "skip": "off"}
                                for s in SPINEVTK_SKIP_OFF_STEPS],
         "spinevtk, early stop": [{"step": s, "image_sample_distance": 1.0, "preintegrate": False, "skip": "auto",
