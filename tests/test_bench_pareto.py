@@ -82,3 +82,12 @@ def test_ssim_of_a_few_drawn_pixels_uses_a_box_that_holds_its_window():
     value = pareto.ssim_drawn(a, b)
     assert 0.0 < value < 1.0 and pareto.ssim_drawn(a, a) == pytest.approx(1.0)
     assert np.isnan(pareto.ssim_drawn(a[9:11, 9:11], b[9:11, 9:11]))  # no 3 x 3 window fits
+
+
+def test_bench_refuses_bad_scaling_slice_counts_by_name(tmp_path, capsys):
+    from spinevtk.cli import main
+
+    for bad in ("40,x", "0,160"):
+        assert main(["bench", "--quick", "--quiet", "--out", str(tmp_path / "r"), "--scaling", bad]) == 2
+        assert "--scaling" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()  # refused before anything was written

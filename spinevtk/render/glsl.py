@@ -116,8 +116,6 @@ VTK_LIGHTING_GRADIENT = (
     ("normalize((in_textureToEye[0] * vec4(shading_gradient.xyz, 0.0)).xyz)",
      "normalize((in_modelViewMatrix * in_volumeMatrix[0] * vec4(shading_gradient.xyz, 0.0)).xyz)"),
 )
-# Every sample position from the step count: leaping then visits exactly the positions a plain
-# march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
 # Pre-integration (preintegration.py): the segment's opacity and colour replace the sample's,
 # in spinevtk's compositor and, after VTK's own pass, in VTK's (phong); VTK's lighting still applies.
 PREINTEGRATED_COMPOSITE = (
@@ -131,6 +129,8 @@ PREINTEGRATED_VTK = (
     ("g_srcColor = computeColor(scalar, g_srcColor.a);",
      "g_srcColor = clamp(computeLighting(vec4(l_preint.rgb, g_srcColor.a), 0, 0.0), 0.0, 1.0);"),
 )
+# Every sample position from the step count: leaping then visits exactly the positions a plain
+# march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
 POSITION_GLSL = "\n    g_dataPos = g_rayOrigin + g_currentT * g_dirStep;\n"
 MAX_STEPS_GLSL = "\n    if (g_currentT >= u_max_steps) { break; }\n"
 # early ray termination at an opacity the user sets (VTK's constant is 1 - 1/255)
