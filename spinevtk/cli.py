@@ -109,8 +109,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--readme", help="also put the report into this README between <!-- bench:start/end -->")
     bench.add_argument("--scaling", default="40,160", help="slice counts (of 512x512) for the cost-as-volumes-grow "
                        "stage, e.g. 40,160,640,1500; 'none' skips it (default 40,160)")
-    bench.add_argument("--full-pareto", action="store_true", help="the finer grid of spinevtk settings in the "
-                       "speed-against-error stage")
+    bench.add_argument("--full-pareto", action="store_true", help="the speed-against-error stage also on the "
+                       "shared real CT, with a finer grid of spinevtk settings")
     bench.set_defaults(run=_bench)
 
     demo = commands.add_parser(

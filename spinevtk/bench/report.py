@@ -48,7 +48,8 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
     scaling_slices : tuple of int
         Slice counts (of 512 x 512) for the cost-as-volumes-grow stage; empty skips it (as ``quick`` does).
     full_pareto : bool
-        The finer grid of spinevtk settings in the speed-against-error stage.
+        The speed-against-error stage also on the shared real CT (where ../shared has it), and
+        with the finer grid of spinevtk settings; off, it runs the default grid on the data only.
 
     Returns
     -------
@@ -100,7 +101,7 @@ def run(path=None, size=(40, 512, 512), out="report", frames=5, window=512, quic
         elif stage == "pareto":  # one converged reference per scene; the real CT beside the data
             figures["pareto"] = {"data": pareto.measure(image, name, window, 1 if quick else 3,
                                                         "quick" if quick else full_pareto, progress=progress)}
-            real, label = (None, None) if quick else pareto.scene("real")
+            real, label = pareto.scene("real") if full_pareto and not quick else (None, None)
             if real is not None:
                 figures["pareto"]["real"] = pareto.measure(real, label, window, 3, full_pareto, progress=progress)
         elif stage == "scaling":
