@@ -50,9 +50,8 @@ def scene(name: str):
         return sv.data.spine_phantom(shape=(40, 512, 512), seed=0)[0], "phantom 40x512x512"
     if name != "real":
         raise ValueError(f"unknown scene {name!r}")
-    from scipy import ndimage
-
     import pyvista as pv
+    from scipy import ndimage
 
     from .segment import REAL_CT
 
