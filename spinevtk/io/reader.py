@@ -13,6 +13,7 @@ from ..errors import DicomError, ParameterError, SpinevtkWarning
 from .geometry import Stack, stack_geometry
 from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
 from .resample import remove_shear, resample_along_normal, uniform_positions
+from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .series import SeriesInfo, SeriesList, list_series
 
 __all__ = ["read_dicom", "get_metadata", "METADATA_KEY"]
@@ -22,13 +23,15 @@ _TILT_CHOICES = ("resample", "shear", "error")
 
 
 def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None,
-               max_memory=None, workers=None) -> pv.ImageData:
+               max_memory=None, workers=None, study=None) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
     Parameters
     ----------
     path : str, os.PathLike or sequence of them
-        A folder (searched recursively), a list of files or one multi-frame file.
+        A folder (searched recursively), a list of files or one multi-frame file; or a DICOMweb
+        root (``http://...`` or a :class:`spinevtk.pacs.DicomwebServer`), whose instances are
+        fetched into a local cache (keyed by SOPInstanceUID) and read like a folder.
     series : int, str, SeriesInfo or None
         Which series: its index in :func:`list_series`, its SeriesInstanceUID, or a SeriesInfo.
         None takes the largest axial CT volume (original images before derived ones) and warns
@@ -52,6 +55,10 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
     workers : int or None
         Processes that decode compressed slices (None: every core this process may use; 1
         decodes everything here). The volume does not depend on it.
+    study : str, optional
+        StudyInstanceUID: read from that study only (needed for a DICOMweb root that holds
+        more than one study). With a DICOMweb root and a SeriesInstanceUID only that series is
+        fetched.
 
     Returns
     -------
@@ -79,7 +86,9 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
         raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
     target_spacing = _check_spacing(spacing)
     workers = worker_count(workers)
-    found = list_series(path, progress=progress)
+    if is_dicomweb_url(path):
+        path = fetch_for_reading(path, study, series, progress=progress)
+    found = list_series(path, progress=progress, study=study)
     info, choice = _choose(found, series, path)
     if not info.is_volume:
         raise DicomError(f"{info.label} is not a volume: {info.reason}", path)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._progress import progress_bar
+from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from ..errors import DicomError
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
@@ -137,15 +138,20 @@ class SeriesList(list):
         return self.table()
 
 
-def list_series(path, progress=None) -> SeriesList:
+def list_series(path, progress=None, study=None) -> SeriesList:
     """Find every DICOM series under ``path`` and say which ones are volumes.
 
     Parameters
     ----------
     path : str, os.PathLike or sequence of them
-        A folder (searched recursively), a list of files or a single (multi-frame) file.
+        A folder (searched recursively), a list of files or a single (multi-frame) file; or a
+        DICOMweb root (``http://...``, or a :class:`spinevtk.pacs.DicomwebServer`): the study's
+        instances are fetched into the local cache and listed like a folder.
     progress : bool or None
         Show a progress bar while reading headers; None shows one only on a terminal.
+    study : str, optional
+        StudyInstanceUID: only that study's series. Needed for a DICOMweb root that holds more
+        than one study.
 
     Returns
     -------
@@ -164,6 +170,8 @@ def list_series(path, progress=None) -> SeriesList:
     >>> series = sv.list_series("exam/")             # doctest: +SKIP
     >>> print(series.table())                         # doctest: +SKIP
     """
+    if is_dicomweb_url(path):
+        path = fetch_for_reading(path, study, None, progress=progress)
     files = find_files(path)
     if not files:
         raise DicomError("the folder holds no files", path)
@@ -182,6 +190,10 @@ def list_series(path, progress=None) -> SeriesList:
     for members in groups.values():
         for cluster in _orientation_clusters(members):
             infos.extend(_describe(cluster))
+    if study is not None:
+        infos = [info for info in infos if info.study_uid == study]
+        if not infos:
+            raise DicomError(f"no series of study {study!r}", path)
     infos.sort(key=lambda s: (s.study_uid, s.series_number if s.series_number is not None else 1 << 30,
                               s.series_uid, not s.is_volume, -s.n_voxels))
     for index, info in enumerate(infos):

@@ -1,0 +1,275 @@
+"""DICOMweb input: studies and series listed with QIDO-RS, instances fetched with WADO-RS.
+
+Fetched instances are kept as DICOM files in a local cache keyed by SOPInstanceUID and then read
+by the folder reader, so a series from a PACS gets exactly the grouping, geometry, values and
+error rules of the same files on disk.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from pathlib import Path
+
+from .._files import atomic_path
+from .._progress import progress_bar
+from ..errors import DicomError, ParameterError
+
+__all__ = ["DicomwebServer", "is_dicomweb_url", "default_cache_dir", "CACHE_ENV"]
+
+CACHE_ENV = "SPINEVTK_DICOMWEB_CACHE"
+_UID = re.compile(r"^[0-9]+(\.[0-9]+)*$")
+
+
+def is_dicomweb_url(path) -> bool:
+    """True when ``path`` is an ``http://`` or ``https://`` address (or a :class:`DicomwebServer`)."""
+    return isinstance(path, DicomwebServer) or (isinstance(path, str) and path.lower().startswith(("http://", "https://")))
+
+
+def default_cache_dir() -> Path:
+    """``$SPINEVTK_DICOMWEB_CACHE``, else ``$XDG_CACHE_HOME/spinevtk/dicomweb`` (``~/.cache`` by default)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "spinevtk" / "dicomweb"
+
+
+class FetchedFiles(list):
+    """Cached DICOM files of one fetch; its text names the server and study, for error messages.
+
+    Attributes
+    ----------
+    fetched, from_cache : int
+        Instances downloaded by this fetch, and instances found in the cache.
+    """
+
+    def __init__(self, files, label: str, fetched: int, from_cache: int):
+        super().__init__(files)
+        self.label, self.fetched, self.from_cache = label, fetched, from_cache
+
+    def __str__(self) -> str:
+        return self.label
+
+    __repr__ = __str__
+
+
+class DicomwebServer:
+    """A DICOMweb root (QIDO-RS, WADO-RS, STOW-RS) with a local instance cache.
+
+    Parameters
+    ----------
+    url : str
+        The DICOMweb root, such as ``http://127.0.0.1:8042/dicom-web``.
+    cache_dir : str or os.PathLike, optional
+        Folder of the cached instances, one ``<SOPInstanceUID>.dcm`` each (default
+        :func:`default_cache_dir`).
+    timeout_s : float
+        Seconds to wait for the server to connect or answer, per request.
+    workers : int
+        Instances fetched at once.
+
+    Examples
+    --------
+    >>> server = DicomwebServer("http://127.0.0.1:8042/dicom-web")   # doctest: +SKIP
+    >>> [s["StudyInstanceUID"] for s in server.studies()]             # doctest: +SKIP
+    """
+
+    def __init__(self, url: str, cache_dir=None, timeout_s: float = 30.0, workers: int = 8):
+        if not (isinstance(url, str) and url.lower().startswith(("http://", "https://"))):
+            raise ParameterError(f"a DICOMweb root must be an http:// or https:// address, got {url!r}")
+        if not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
+            raise ParameterError(f"timeout_s must be a positive number of seconds, got {timeout_s!r}")
+        if not (isinstance(workers, int) and workers >= 1):
+            raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+        try:
+            import dicomweb_client  # noqa: F401
+        except ImportError:
+            raise DicomError("reading from DICOMweb needs dicomweb-client: pip install 'spinevtk[pacs]'", url) from None
+        self.url = url.rstrip("/")
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        self.timeout_s = float(timeout_s)
+        self.workers = workers
+        self._local = threading.local()
+
+    def __repr__(self) -> str:
+        return f"DicomwebServer({self.url!r})"
+
+    __str__ = __repr__
+
+    @property
+    def client(self):
+        """This thread's ``dicomweb_client.DICOMwebClient`` (a requests session is not shared across threads)."""
+        if getattr(self._local, "client", None) is None:
+            from dicomweb_client import DICOMwebClient
+
+            client = DICOMwebClient(self.url, timeout=self.timeout_s)
+            client.set_http_retry_params(retry=False)  # a down server is said at once, not after back-offs
+            self._local.client = client
+        return self._local.client
+
+    @contextmanager
+    def _calls(self, what: str):
+        """Turn the HTTP and DICOM errors of a request into one-line DicomErrors naming the URL."""
+        import requests
+        from pydicom.errors import InvalidDicomError
+
+        try:
+            yield
+        except requests.exceptions.Timeout:
+            raise DicomError(f"{what}: no answer within {self.timeout_s:g} s (timeout)", self.url) from None
+        except requests.exceptions.ConnectionError:
+            raise DicomError(f"{what}: cannot connect to the DICOMweb server (is it running?)", self.url) from None
+        except requests.exceptions.HTTPError as exc:
+            status = exc.response.status_code if exc.response is not None else "?"
+            reason = exc.response.reason if exc.response is not None else str(exc)
+            raise DicomError(f"{what}: HTTP {status} {reason}", self.url) from None
+        except requests.exceptions.RequestException as exc:
+            raise DicomError(f"{what}: {type(exc).__name__}: {exc}", self.url) from None
+        except (InvalidDicomError, ValueError, KeyError) as exc:  # a reply that is not what DICOMweb promises
+            raise DicomError(f"{what}: the server's reply cannot be read ({exc})", self.url) from None
+
+    def studies(self) -> list[dict]:
+        """Every study on the server (QIDO-RS): UIDs, patient, date, description, counts."""
+        with self._calls("listing studies"):
+            found = self.client.search_for_studies(fields=["NumberOfStudyRelatedSeries", "NumberOfStudyRelatedInstances",
+                                                           "StudyDescription"])
+        return sorted((_attributes(item) for item in found), key=lambda s: (s.get("StudyDate", ""), s["StudyInstanceUID"]))
+
+    def series(self, study: str) -> list[dict]:
+        """The series of ``study`` (QIDO-RS), each with its number of instances."""
+        _check_uid(study, "study")
+        with self._calls(f"listing the series of study {study}"):
+            found = self.client.search_for_series(study, fields=["NumberOfSeriesRelatedInstances", "SeriesDescription"])
+        if not found:
+            raise DicomError(f"no study {study} on the server (HTTP 404 or an empty answer)", self.url)
+        return sorted((_attributes(item) for item in found), key=lambda s: (s.get("SeriesNumber") or 0, s["SeriesInstanceUID"]))
+
+    def instances(self, study: str, series: str) -> list[str]:
+        """SOPInstanceUIDs of one series (QIDO-RS)."""
+        _check_uid(study, "study")
+        _check_uid(series, "series")
+        with self._calls(f"listing the instances of series {series}"):
+            found = self.client.search_for_instances(study, series, fields=["SOPInstanceUID"])
+        return [_attributes(item)["SOPInstanceUID"] for item in found]
+
+    def only_study(self) -> str:
+        """The StudyInstanceUID when the server holds exactly one study; otherwise a ParameterError."""
+        studies = self.studies()
+        if len(studies) != 1:
+            raise ParameterError(f"{self.url} holds {len(studies)} studies; pass study= (spinevtk info {self.url} lists them)")
+        return studies[0]["StudyInstanceUID"]
+
+    def fetch(self, study: str, series=None, progress=None) -> FetchedFiles:
+        """The cached files of a study, or of one of its series (WADO-RS for what is not cached).
+
+        Parameters
+        ----------
+        study : str
+            StudyInstanceUID.
+        series : str, optional
+            SeriesInstanceUID; None fetches every series of the study.
+        progress : bool or None
+            A progress bar; None shows it only on a terminal.
+
+        Raises
+        ------
+        DicomError
+            The server is down, does not answer in time, does not hold the study or series, or
+            lists instances it then does not deliver (a partial series).
+        """
+        listed = self.series(study)
+        if series is not None:
+            _check_uid(series, "series")
+            listed = [s for s in listed if s["SeriesInstanceUID"] == series]
+            if not listed:
+                raise DicomError(f"no series {series} in study {study}", self.url)
+        wanted: list[tuple[str, str]] = []
+        for entry in listed:
+            uid = entry["SeriesInstanceUID"]
+            sops = self.instances(study, uid)
+            expected = entry.get("NumberOfSeriesRelatedInstances")
+            if expected is not None and len(sops) < int(expected):
+                raise DicomError(f"partial series {uid}: the server counts {expected} instances but lists {len(sops)}", self.url)
+            wanted.extend((uid, sop) for sop in sops)
+        for _, sop in wanted:
+            _check_uid(sop, "SOP instance")
+        self.cache_dir.mkdir(parents=True, exist_ok=True)
+        missing = [(uid, sop) for uid, sop in wanted if not self._cached(sop).exists()]
+        failures: list[str] = []
+
+        def fetch_one(item):
+            try:
+                self._download(study, *item)
+            except DicomError as exc:
+                failures.append(f"{item[1]}: {exc}")
+
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            for _ in progress_bar(pool.map(fetch_one, missing), "fetching instances", progress, total=len(missing)):
+                pass
+        label = f"{self.url} study {study}" + (f" series {series}" if series else "")
+        if failures:
+            raise DicomError(f"partial series: {len(failures)} of {len(wanted)} instances could not be fetched "
+                             f"(first: {failures[0]})", label)
+        return FetchedFiles([str(self._cached(sop)) for _, sop in wanted], label,
+                            fetched=len(missing), from_cache=len(wanted) - len(missing))
+
+    def _cached(self, sop: str) -> Path:
+        return self.cache_dir / f"{sop}.dcm"
+
+    def _download(self, study: str, series: str, sop: str) -> None:
+        import pydicom
+
+        with self._calls(f"fetching instance {sop}"):
+            ds = self.client.retrieve_instance(study, series, sop, media_types=(("application/dicom", "*"),))
+        if str(ds.get("SOPInstanceUID", "")) != sop:
+            raise DicomError(f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url)
+        with atomic_path(self._cached(sop)) as tmp:
+            pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
+
+    def store(self, datasets, study: str) -> None:
+        """Send ``datasets`` to the server into ``study`` (STOW-RS)."""
+        _check_uid(study, "study")
+        with self._calls(f"storing {len(datasets)} instances into study {study}"):
+            reply = self.client.store_instances(list(datasets), study_instance_uid=study)
+        failed = reply.get("FailedSOPSequence") if reply is not None else None
+        if failed:
+            reasons = sorted({str(item.get("FailureReason", "?")) for item in failed})
+            raise DicomError(f"the server refused {len(failed)} of {len(datasets)} instances (failure reasons {reasons})", self.url)
+
+
+def as_server(source, cache_dir=None) -> DicomwebServer:
+    """``source`` itself when it is a :class:`DicomwebServer`, else a server for the URL."""
+    return source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
+
+
+def fetch_for_reading(source, study, series, progress=None) -> FetchedFiles:
+    """The files :func:`spinevtk.read_dicom` reads for a DICOMweb source: one series when its UID is given."""
+    server = as_server(source)
+    if study is None:
+        study = server.only_study()
+    uid = series if isinstance(series, str) else getattr(series, "series_uid", None)
+    return server.fetch(study, uid or None, progress=progress)
+
+
+def _check_uid(uid, what: str) -> None:
+    if not (isinstance(uid, str) and len(uid) <= 64 and _UID.match(uid)):
+        raise ParameterError(f"{what} must be a DICOM UID (digits and dots, at most 64), got {uid!r}")
+
+
+def _attributes(item: dict) -> dict:
+    """A QIDO-RS JSON item as {keyword: value} of its single-valued attributes."""
+    from pydicom.datadict import keyword_for_tag
+
+    out = {}
+    for tag, element in item.items():
+        values = element.get("Value") or []
+        if not values:
+            continue
+        value = values[0]
+        if isinstance(value, dict):  # person names
+            value = value.get("Alphabetic", "")
+        out[keyword_for_tag(int(tag, 16)) or tag] = value
+    return out
