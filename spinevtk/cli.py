@@ -67,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("path", nargs="+", help="a folder, DICOM files, or one multi-frame file")
     info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
     info.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    info.add_argument("--study", help="StudyInstanceUID: only this study (a DICOMweb URL: list its series)")
     info.set_defaults(run=_info)
 
     render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
@@ -109,6 +110,18 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--readme", help="also put the report into this README between <!-- bench:start/end -->")
     bench.set_defaults(run=_bench)
 
+    batch = commands.add_parser("batch", help="read, segment and render every study of SOURCE on a Dask cluster")
+    batch.add_argument("source", nargs="+", help="DICOM folders (every study in them) or DICOMweb roots (every study)")
+    batch.add_argument("--out", required=True, help="output folder: <study>/ views, mask.mha, metrics.json; manifest.jsonl")
+    batch.add_argument("--views", default="anterior,left", help="comma-separated views (default anterior,left)")
+    batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
+    batch.add_argument("--workers", type=int, help="LocalCluster worker processes (default: every core)")
+    batch.add_argument("--store", help="DICOMweb root: store the views as Secondary Capture into each study (STOW-RS)")
+    batch.add_argument("--size", default="256x256", help="width x height of the views (default 256x256)")
+    batch.add_argument("--mode", default="phong", help=MODE_HELP)
+    batch.add_argument("--method", default="spine", help="segmentation method: spine (default), bone or paper")
+    batch.set_defaults(run=_batch)
+
     demo = commands.add_parser(
         "demo", help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG"
     )
@@ -122,17 +135,41 @@ def _parser() -> argparse.ArgumentParser:
 
 def _info(args) -> int:
     from .io import list_series, read_dicom
+    from .pacs.dicomweb import is_dicomweb_url
 
     paths = args.path[0] if len(args.path) == 1 else args.path
-    series = list_series(paths)
+    if is_dicomweb_url(paths) and args.study is None:
+        from .pacs.cli_tables import studies_table
+
+        print(studies_table(paths))
+        return 0
+    series = list_series(paths, study=args.study)
     if not series:
         reasons = "; ".join(sorted({f.reason for f in series.skipped}))
         raise DicomError(f"no DICOM image series found ({reasons})", paths)
     print(series.table())
     if args.read:
         print()
-        print(describe_image(read_dicom(paths, series=args.series)))
+        print(describe_image(read_dicom(paths, series=args.series, study=args.study)))
     return 0
+
+
+def _batch(args) -> int:
+    from .batch import run_batch
+
+    result = run_batch(args.source, args.out, views=[v.strip() for v in args.views.split(",") if v.strip()],
+                       scheduler=args.scheduler, workers=args.workers, store=args.store,
+                       size=_batch_size(args.size), mode=args.mode, method=args.method)
+    print(result.table())
+    return 1 if result.errors else 0
+
+
+def _batch_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise SpinevtkError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+    return width, height
 
 
 def _segment(args) -> int:

@@ -67,3 +67,37 @@ def pytest_terminal_summary(terminalreporter):
         total = sum(_ROBUSTNESS.values())
         parts = ", ".join(f"{name} {count}" for name, count in sorted(_ROBUSTNESS.items()))
         terminalreporter.write_line(f"robustness: {total} bad inputs tried: {parts}")
+
+
+# --- a private Orthanc PACS and the Dask extras (issue 16) ------------------------------------
+
+def skip_unless_available(reason: str | None) -> None:
+    """Skip with ``reason`` (something the test needs is missing); fail instead when CI is set."""
+    import os
+
+    if reason:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI is set and {reason} (.ci/run installs it)")
+        pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def orthanc():
+    """An Orthanc of its own on 127.0.0.1 (free port, temporary storage), stopped after the session."""
+    from spinevtk.pacs.orthanc import OrthancServer, orthanc_missing
+
+    reason = orthanc_missing()
+    if reason is None:
+        try:
+            import dicomweb_client  # noqa: F401
+        except ImportError:
+            reason = "dicomweb-client is missing (pip install -e '.[pacs]')"
+    skip_unless_available(reason)
+    # a real server that lists an instance it then refuses: test_pacs's partial series
+    server = OrthancServer(lua_script='''
+function IncomingHttpRequestFilter(method, uri, ip, username, httpHeaders)
+  return string.find(uri, "2.25.161616161616161616", 1, true) == nil
+end
+''')
+    yield server
+    server.stop()

@@ -64,6 +64,8 @@ class OrthancServer:
         removed by :meth:`stop`).
     start_timeout_s : float
         Seconds to wait for the REST API to answer.
+    lua_script : str, optional
+        Lua code Orthanc runs (for instance an ``IncomingHttpRequestFilter`` refusing requests).
 
     Examples
     --------
@@ -72,7 +74,7 @@ class OrthancServer:
     ...     sv.list_series(pacs.dicomweb_url, study=...)
     """
 
-    def __init__(self, storage=None, start_timeout_s: float = 60.0):
+    def __init__(self, storage=None, start_timeout_s: float = 60.0, lua_script: str | None = None):
         reason = orthanc_missing()
         if reason:
             raise SpinevtkError(f"cannot start Orthanc: {reason}")
@@ -96,8 +98,12 @@ class OrthancServer:
             "Plugins": [_dicomweb_plugin()],
             "DicomWeb": {"Enable": True, "Root": "/dicom-web/", "EnableWado": True, "StudiesMetadata": "Full"},
             "StableAge": 1,
+            "MaximumStorageCacheSize": 0,  # every read goes to the storage folder (tests remove files there)
             "SaveJobs": False,
         }
+        if lua_script:
+            (self.folder / "filter.lua").write_text(lua_script)
+            config["LuaScripts"] = [str(self.folder / "filter.lua")]
         self.config_path = self.folder / "orthanc.json"
         self.config_path.write_text(json.dumps(config, indent=2))
         self.log_path = self.folder / "orthanc.log"
