@@ -5,6 +5,7 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 """
 
 from . import data, errors
+from . import batch, pacs  # many studies on Dask, DICOMweb (issue 16)
 from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
 from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image, write_mesh
@@ -50,4 +51,6 @@ __all__ = [
     "SpinevtkWarning",
     "data",
     "errors",
+    "batch",
+    "pacs",
 ]
