@@ -155,7 +155,11 @@ def _info(args) -> int:
 
 
 def _batch(args) -> int:
+    import logging
+
     from .batch import run_batch
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # not a line per worker started and stopped
 
     result = run_batch(args.source, args.out, views=[v.strip() for v in args.views.split(",") if v.strip()],
                        scheduler=args.scheduler, workers=args.workers, store=args.store,

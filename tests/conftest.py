@@ -93,9 +93,12 @@ def orthanc():
         except ImportError:
             reason = "dicomweb-client is missing (pip install -e '.[pacs]')"
     skip_unless_available(reason)
-    # a real server that lists an instance it then refuses: test_pacs's partial series
+    # a real server that lists an instance it then refuses, alone or in its whole series
+    # (test_pacs's partial series: instance 2.25.161616161616161616 of series ...17)
     server = OrthancServer(lua_script='''
 function IncomingHttpRequestFilter(method, uri, ip, username, httpHeaders)
+  local series = "2.25.161616161616161617"
+  if string.sub(uri, -string.len(series)) == series then return false end
   return string.find(uri, "2.25.161616161616161616", 1, true) == nil
 end
 ''')

@@ -22,7 +22,8 @@ from conftest import SHARED_DICOM, hu
 from spinevtk.pacs import DicomwebServer
 from spinevtk.pacs.orthanc import free_port
 
-DENIED_SOP_UID = "2.25.161616161616161616"  # conftest's Orthanc refuses to deliver this instance
+DENIED_SOP_UID = "2.25.161616161616161616"  # conftest's Orthanc refuses to deliver this instance,
+DENIED_SERIES_UID = "2.25.161616161616161617"  # and this series as a whole
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -88,6 +89,9 @@ def test_cache_is_keyed_by_sop_instance_uid_and_reused(phantom_exam, orthanc, tm
         assert Path(name).stem == pydicom.dcmread(name, stop_before_pixels=True).SOPInstanceUID
     again = server.fetch(study)
     assert (again.fetched, again.from_cache) == (0, 14) and sorted(again) == sorted(first)
+    for name in first[:2]:  # part of a series cached: the rest is fetched instance by instance
+        Path(name).unlink()
+    assert (lambda f: (f.fetched, f.from_cache))(server.fetch(study)) == (2, 12)
     # the cached files hold the very data elements of the originals
     originals = {pydicom.dcmread(p).SOPInstanceUID: pydicom.dcmread(p) for p in folder.iterdir()}
     for name in first:
@@ -157,7 +161,7 @@ def test_a_partial_series_is_refused_and_leaves_no_half_file(orthanc, tmp_path):
     import pydicom
 
     image, _ = sv.data.spine_phantom(shape=(6, 32, 32), seed=1)
-    files = sv.data.write_dicom_series(image, tmp_path / "src", seed=1616)
+    files = sv.data.write_dicom_series(image, tmp_path / "src", seed=1616, series_uid=DENIED_SERIES_UID)
     ds = pydicom.dcmread(files[3])
     ds.SOPInstanceUID = DENIED_SOP_UID  # listed by QIDO-RS, refused (HTTP 403) by the server's Lua filter
     ds.save_as(files[3])

@@ -7,6 +7,7 @@ error rules of the same files on disk.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import threading
@@ -35,6 +36,10 @@ def default_cache_dir() -> Path:
         return Path(os.environ[CACHE_ENV])
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "spinevtk" / "dicomweb"
+
+
+class _HttpStatusError(DicomError):
+    """The server answered with an HTTP error status."""
 
 
 class FetchedFiles(list):
@@ -125,7 +130,7 @@ class DicomwebServer:
         except requests.exceptions.HTTPError as exc:
             status = exc.response.status_code if exc.response is not None else "?"
             reason = exc.response.reason if exc.response is not None else str(exc)
-            raise DicomError(f"{what}: HTTP {status} {reason}", self.url) from None
+            raise _HttpStatusError(f"{what}: HTTP {status} {reason}", self.url) from None
         except requests.exceptions.RequestException as exc:
             raise DicomError(f"{what}: {type(exc).__name__}: {exc}", self.url) from None
         except (InvalidDicomError, ValueError, KeyError) as exc:  # a reply that is not what DICOMweb promises
@@ -197,24 +202,43 @@ class DicomwebServer:
         for _, sop in wanted:
             _check_uid(sop, "SOP instance")
         self.cache_dir.mkdir(parents=True, exist_ok=True)
-        missing = [(uid, sop) for uid, sop in wanted if not self._cached(sop).exists()]
+        missing: dict[str, list[str]] = {}
+        for uid, sop in wanted:
+            if not self._cached(sop).exists():
+                missing.setdefault(uid, []).append(sop)
+        counts = {uid: sum(1 for u, _ in wanted if u == uid) for uid in missing}
         failures: list[str] = []
+        bar = progress_bar(None, "fetching instances", progress, total=sum(map(len, missing.values())))
+        bar_update = getattr(bar, "update", lambda n=1: None)
 
-        def fetch_one(item):
+        def fetch_series(uid):
+            # one streamed WADO-RS request per series: Orthanc serves a 140-slice series that way
+            # in 0.8 s, one request per instance took 11-18 s whatever the number of threads
+            sops = missing[uid]
+            if len(sops) == counts[uid] and len(sops) > 1:
+                with contextlib.suppress(_HttpStatusError):  # a server that refuses whole series: one by one below
+                    for sop in self._download_series(study, uid, set(sops)):
+                        bar_update()
+            return [(uid, sop) for sop in sops if not self._cached(sop).exists()]
+
+        def fetch_instance(item):
             try:
                 self._download(study, *item)
+                bar_update()
             except DicomError as exc:
                 failures.append(f"{item[1]}: {exc}")
 
         with ThreadPoolExecutor(max_workers=self.workers) as pool:
-            for _ in progress_bar(pool.map(fetch_one, missing), "fetching instances", progress, total=len(missing)):
-                pass
+            left = [item for items in pool.map(fetch_series, list(missing)) for item in items]
+            list(pool.map(fetch_instance, left))
+        getattr(bar, "close", lambda: None)()
         label = f"{self.url} study {study}" + (f" series {series}" if series else "")
         if failures:
             raise DicomError(f"partial series: {len(failures)} of {len(wanted)} instances could not be fetched "
-                             f"(first: {failures[0]})", label)
+                             f"(first: {sorted(failures)[0]})", label)
+        n_missing = sum(map(len, missing.values()))
         return FetchedFiles([str(self._cached(sop)) for _, sop in wanted], label,
-                            fetched=len(missing), from_cache=len(wanted) - len(missing))
+                            fetched=n_missing, from_cache=len(wanted) - n_missing)
 
     def _cached(self, sop: str) -> Path:
         return self.cache_dir / f"{sop}.dcm"
@@ -228,6 +252,18 @@ class DicomwebServer:
             raise DicomError(f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url)
         with atomic_path(self._cached(sop)) as tmp:
             pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
+
+    def _download_series(self, study: str, series: str, wanted: set[str]):
+        """Stream one series (WADO-RS) into the cache; yields each SOPInstanceUID written."""
+        import pydicom
+
+        with self._calls(f"fetching series {series}"):
+            for ds in self.client.iter_series(study, series, media_types=(("application/dicom", "*"),)):
+                sop = str(ds.get("SOPInstanceUID", ""))
+                if sop in wanted:
+                    with atomic_path(self._cached(sop)) as tmp:
+                        pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
+                    yield sop
 
     def store(self, datasets, study: str) -> None:
         """Send ``datasets`` to the server into ``study`` (STOW-RS)."""
