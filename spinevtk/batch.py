@@ -132,7 +132,7 @@ def process_study(job: StudyJob, out, settings: dict) -> dict:
     so that one failing study never stops the others.
     """
     out = Path(out)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     work = Path(tempfile.mkdtemp(prefix=f".{job.key}.", suffix=".part", dir=out))
     record = {"study": job.key, "StudyInstanceUID": job.study_uid, "PatientID": job.patient_id,
               "source": job.source, "worker_pid": os.getpid()}
@@ -142,6 +142,7 @@ def process_study(job: StudyJob, out, settings: dict) -> dict:
             record.update(_process(job, work, settings))
         record["warnings"] = [str(w.message) for w in caught]
         record["seconds"]["total"] = time.perf_counter() - started
+        record["seconds"]["cpu"] = time.process_time() - cpu_started  # this process's CPU: wall minus waiting for a core
         record["status"] = "ok"
         with atomic_path(work / METRICS) as tmp:
             Path(tmp).write_text(json.dumps(record, indent=2))

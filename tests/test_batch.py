@@ -129,7 +129,7 @@ def test_200_studies_10_broken_and_a_worker_killed_mid_run(tmp_path, cluster, ph
         folder = out / record["study"]
         assert sorted(p.name for p in folder.iterdir()) == ["anterior.png", "mask.mha", "metrics.json"]
         assert record["voxels"] == 8 * 64 * 64 and record["mask_voxels"] > 0
-        assert set(record["seconds"]) == {"read", "segment", "render", "write", "total"}
+        assert set(record["seconds"]) == {"read", "segment", "render", "write", "total", "cpu"}
 
     # the mask written by a worker is the one segment_spine makes here
     uid = result.done[0]["study"]

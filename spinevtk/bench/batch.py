@@ -46,6 +46,7 @@ def measure(studies: int, rounds: int, counts, views=("anterior", "left"), size=
                 run_batch([warm], tmp / f"warm-out-{n}", views=views, size=size, scheduler=cluster.scheduler_address,
                           progress=False)
             seconds = {n: [] for n in counts}
+            cpu = {n: [] for n in counts}
             load = [os.getloadavg()[0]]
             for r in range(rounds):
                 for n, cluster in clusters.items():
@@ -54,6 +55,7 @@ def measure(studies: int, rounds: int, counts, views=("anterior", "left"), size=
                     if len(result.done) != studies:
                         raise RuntimeError(f"{len(result.errors)} studies failed: {result.errors[:1]}")
                     seconds[n].append(result.seconds)
+                    cpu[n].append(sum(r["seconds"]["cpu"] for r in result.done) / studies)
                     load.append(os.getloadavg()[0])
         finally:
             for cluster in clusters.values():
@@ -61,17 +63,20 @@ def measure(studies: int, rounds: int, counts, views=("anterior", "left"), size=
     medians = {n: statistics.median(v) for n, v in seconds.items()}
     return {"studies": studies, "rounds": rounds, "seconds": seconds, "median_s": medians,
             "studies_per_minute": {n: 60 * studies / s for n, s in medians.items()},
+            "cpu_s_per_study": {n: statistics.median(v) for n, v in cpu.items()},
             "load_average": load, "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()}
 
 
 def table(figures: dict) -> str:
     counts = sorted(figures["median_s"])
     base = figures["studies_per_minute"][counts[0]]
-    lines = ["| workers | median s | studies per minute | vs 1 worker | rounds (s) |", "| --- | --- | --- | --- | --- |"]
+    lines = ["| workers | median s | studies per minute | vs 1 worker | worker CPU s per study | rounds (s) |",
+             "| --- | --- | --- | --- | --- | --- |"]
     for n in counts:
         rate = figures["studies_per_minute"][n]
         runs = ", ".join(f"{s:.1f}" for s in figures["seconds"][n])
-        lines.append(f"| {n} | {figures['median_s'][n]:.2f} | {rate:.1f} | {rate / base:.2f} | {runs} |")
+        lines.append(f"| {n} | {figures['median_s'][n]:.2f} | {rate:.1f} | {rate / base:.2f} | "
+                     f"{figures['cpu_s_per_study'][n]:.2f} | {runs} |")
     return "\n".join(lines)
 
 
