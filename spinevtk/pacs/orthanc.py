@@ -1,7 +1,7 @@
-"""A private Orthanc PACS for tests and benchmarks: its own process, ports and storage folder.
+"""A private Orthanc PACS for tests and benchmarks: its own process, port and storage folder.
 
 Debian's ``orthanc`` and ``orthanc-dicomweb`` packages provide the server and its DICOMweb
-plugin; :class:`OrthancServer` starts the binary on 127.0.0.1 with a generated configuration,
+plugin; :class:`OrthancServer` starts the binary for 127.0.0.1 only with a generated configuration,
 loads instances through the REST API and stops it again. Nothing of a system Orthanc is used.
 """
 
@@ -92,6 +92,8 @@ class OrthancServer:
             "DicomPort": self.dicom_port,
             # the DICOM (C-STORE) listener binds every interface: DICOMweb over HTTP is all we use
             "DicomServerEnabled": False,
+            # Orthanc 1.10 has no bind address: its HTTP server listens on every interface and
+            # this makes it refuse every client that is not on 127.0.0.1
             "RemoteAccessAllowed": False,
             "AuthenticationEnabled": False,
             "HttpServerEnabled": True,
