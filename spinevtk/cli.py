@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DicomError, SpinevtkError
+from .errors import DicomError, ParameterError, SpinevtkError
 
 __all__ = ["main"]
 
@@ -160,7 +160,6 @@ def _batch(args) -> int:
     from .batch import run_batch
 
     logging.getLogger("distributed").setLevel(logging.WARNING)  # not a line per worker started and stopped
-
     result = run_batch(args.source, args.out, views=[v.strip() for v in args.views.split(",") if v.strip()],
                        scheduler=args.scheduler, workers=args.workers, store=args.store,
                        size=_batch_size(args.size), mode=args.mode, method=args.method)
@@ -172,7 +171,7 @@ def _batch_size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise SpinevtkError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+        raise ParameterError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
     return width, height
 
 
