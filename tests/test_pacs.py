@@ -28,6 +28,12 @@ DENIED_SERIES_UID = "2.25.161616161616161617"  # and this series as a whole
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 
+@pytest.fixture(autouse=True)
+def _cache_in_tmp(tmp_path, monkeypatch):
+    """A URL read without cache_dir= caches under the test's folder, never in the user's ~/.cache."""
+    monkeypatch.setenv("SPINEVTK_DICOMWEB_CACHE", str(tmp_path / "default-cache"))
+
+
 def _study_of(files) -> str:
     import pydicom
 
