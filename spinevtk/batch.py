@@ -50,6 +50,8 @@ class BatchResult:
     records: list[dict]
     workers: int
     seconds: float
+    scheduler: str = ""  # the Dask scheduler's address
+    worker_addresses: list[str] = field(default_factory=list)
 
     @property
     def done(self) -> list[dict]:
@@ -318,7 +320,9 @@ def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None
         cluster = None
     try:
         with Client(cluster if cluster is not None else scheduler) as client:
-            n_workers = len(client.scheduler_info()["workers"])
+            info = client.scheduler_info()
+            n_workers, address = len(info["workers"]), info["address"]
+            worker_addresses = sorted(info["workers"])
             futures = {client.submit(process_study, job, str(out), settings, key=f"study-{job.key}", pure=False): job
                        for job in todo}
             bar = None
@@ -346,4 +350,4 @@ def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None
     _remove_partial(out)
     order = {job.key: i for i, job in enumerate(jobs)}
     records.sort(key=lambda r: order.get(r["study"], len(order)))
-    return BatchResult(out, records, n_workers, time.perf_counter() - started)
+    return BatchResult(out, records, n_workers, time.perf_counter() - started, address, worker_addresses)

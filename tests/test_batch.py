@@ -186,6 +186,9 @@ def test_batch_from_dicomweb_stores_the_views_back(tmp_path, phantom):
         result = sv.batch.run_batch([pacs.dicomweb_url], tmp_path / "out", views=("anterior", "left"), size=(48, 48),
                                     workers=1, store=pacs.dicomweb_url, cache_dir=tmp_path / "cache", progress=False)
         assert sorted(r["study"] for r in result.done) == sorted(uids) and not result.errors
+        # the LocalCluster run_batch started: its scheduler and worker on 127.0.0.1 only
+        assert result.scheduler.startswith("tcp://127.0.0.1:") and result.workers == 1
+        assert [a.split(":")[1] for a in result.worker_addresses] == ["//127.0.0.1"]
         server = sv.pacs.DicomwebServer(pacs.dicomweb_url, cache_dir=tmp_path / "cache2")
         for record in result.done:
             assert record["seconds"]["store"] > 0
