@@ -260,3 +260,33 @@ def test_views_stored_as_secondary_capture_in_the_source_study(orthanc, tmp_path
     assert list(by_view["left"].PatientOrientation) == ["P", "F"]
     with pytest.raises(sv.ParameterError, match="RGB uint8"):
         views_to_secondary_capture({"left": views["left"].astype(float)}, files[0])
+
+
+def test_a_server_that_answers_nonsense_is_one_line(tmp_path):
+    """An HTTP server that is not a DICOMweb one: 200 with an HTML page to every request."""
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    class Nonsense(BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = b"<html>not DICOMweb</html>"
+            self.send_response(200)
+            self.send_header("Content-Type", "application/dicom+json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Nonsense)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{httpd.server_address[1]}/dicom-web"
+    try:
+        _one_line_error(lambda: sv.read_dicom(DicomwebServer(url, cache_dir=tmp_path), study="1.2.3"),
+                        url, "the server's reply cannot be read")
+        _one_line_error(lambda: sv.batch.find_studies([url]), url, "cannot be read")
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    assert not list(tmp_path.iterdir())

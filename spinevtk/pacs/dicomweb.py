@@ -131,6 +131,8 @@ class DicomwebServer:
             status = exc.response.status_code if exc.response is not None else "?"
             reason = exc.response.reason if exc.response is not None else str(exc)
             raise _HttpStatusError(f"{what}: HTTP {status} {reason}", self.url) from None
+        except requests.exceptions.JSONDecodeError as exc:
+            raise DicomError(f"{what}: the server's reply cannot be read (not JSON: {exc})", self.url) from None
         except requests.exceptions.RequestException as exc:
             raise DicomError(f"{what}: {type(exc).__name__}: {exc}", self.url) from None
         except (InvalidDicomError, ValueError, KeyError) as exc:  # a reply that is not what DICOMweb promises
