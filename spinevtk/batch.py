@@ -107,7 +107,9 @@ def find_studies(sources, cache_dir=None, progress=None) -> list[StudyJob]:
             uid = info.study_uid or ""
             key = uid or "nostudy-" + hashlib.sha1(str(Path(source).resolve()).encode()).hexdigest()[:12]
             job = jobs.setdefault(key, StudyJob(key, str(source), uid, patient_id=info.patient_id or ""))
-            job.files.extend(f for f in info.files if f not in job.files)
+            job.files.extend(info.files)
+    for job in jobs.values():
+        job.files = list(dict.fromkeys(job.files))  # a file listed under two sources once
     return [jobs[k] for k in sorted(jobs)]
 
 

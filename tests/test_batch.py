@@ -160,14 +160,27 @@ def test_an_interrupted_batch_resumes_where_it_stopped(tmp_path, cluster, phanto
         time.sleep(0.02)
     process.kill()
     process.communicate()
-    time.sleep(2)  # tasks already running on the cluster may still finish their folder
-    finished = {p.name for p in out.iterdir() if (p / "metrics.json").exists()}
+    finished = _settled(out)  # tasks already running on the cluster may still finish their folder
     assert 10 <= len(finished) < 40
     before = {p: p.stat().st_mtime_ns for p in out.glob("*/*")}
     again = sv.batch.run_batch([tmp_path / "src"], out, scheduler=cluster.scheduler_address, **SMALL)
     assert {r["study"] for r in again.skipped} == finished
     assert {r["study"] for r in again.done} == set(studies) - finished and not again.errors
     assert all(p.stat().st_mtime_ns == mtime for p, mtime in before.items())
+
+
+def _settled(out: Path, quiet_s: float = 1.0, timeout_s: float = 60.0) -> set[str]:
+    """The finished studies once no study folder is being written and none has appeared for ``quiet_s``."""
+    deadline = time.monotonic() + timeout_s
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline:
+        finished = {p.name for p in out.iterdir() if (p / "metrics.json").exists()}
+        if finished != last or list(out.glob(".*.part")):
+            last, since = finished, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return finished
+        time.sleep(0.05)
+    raise AssertionError(f"studies still being written into {out} after {timeout_s} s")
 
 
 def test_batch_from_dicomweb_stores_the_views_back(tmp_path, phantom):
