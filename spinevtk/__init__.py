@@ -4,8 +4,7 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 -> segmentation -> binary shell -> rendering. See the README for the two set-up commands.
 """
 
-from . import data, errors
-from . import batch, pacs  # many studies on Dask, DICOMweb (issue 16)
+from . import batch, data, errors, pacs  # batch, pacs: many studies on Dask, DICOMweb (issue 16)
 from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
 from .io import SeriesInfo, SeriesList, get_metadata, list_series, read_dicom, read_image, write_image, write_mesh

@@ -79,9 +79,14 @@ class BatchResult:
             seconds = f"{r['seconds']['total']:.2f}" if "seconds" in r else "-"
             rows.append((r["study"], r["status"], seconds, str(r.get("mask_voxels", "-")), detail))
         widths = [max(len(row[i]) for row in rows) for i in range(4)]
-        lines = ["  ".join(cell.ljust(width) for cell, width in zip(row[:4], widths)) + "  " + row[4] for row in rows]
-        lines.append(f"{len(self.done)} done, {len(self.errors)} failed, {len(self.skipped)} skipped (done before); "
-                     f"{self.workers} workers, {self.seconds:.1f} s, {self.studies_per_minute:.1f} studies per minute")
+        lines = [
+            "  ".join(cell.ljust(width) for cell, width in zip(row[:4], widths)) + "  " + row[4]
+            for row in rows
+        ]
+        lines.append(
+            f"{len(self.done)} done, {len(self.errors)} failed, {len(self.skipped)} skipped (done before); "
+            f"{self.workers} workers, {self.seconds:.1f} s, {self.studies_per_minute:.1f} studies per minute"
+        )
         return "\n".join(line.rstrip() for line in lines)
 
 
@@ -98,10 +103,14 @@ def find_studies(sources, cache_dir=None, progress=None) -> list[StudyJob]:
     jobs: dict[str, StudyJob] = {}
     for source in sources:
         if is_dicomweb_url(source):
-            server = source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
+            server = (
+                source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
+            )
             for study in server.studies():
                 uid = study["StudyInstanceUID"]
-                jobs.setdefault(uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", ""))))
+                jobs.setdefault(
+                    uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", "")))
+                )
             continue
         for info in list_series(source, progress=progress):
             uid = info.study_uid or ""
@@ -125,8 +134,14 @@ def _settings(views, size, mode, method, store, cache_dir) -> dict:
         raise ParameterError(f"size must be (width, height) in pixels, got {size!r}") from None
     if width < 1 or height < 1:
         raise ParameterError(f"size must be (width, height) in pixels, got {size!r}")
-    return {"views": views, "size": (width, height), "mode": mode, "method": method,
-            "store": store, "cache_dir": None if cache_dir is None else str(cache_dir)}
+    return {
+        "views": views,
+        "size": (width, height),
+        "mode": mode,
+        "method": method,
+        "store": store,
+        "cache_dir": None if cache_dir is None else str(cache_dir),
+    }
 
 
 def process_study(job: StudyJob, out, settings: dict) -> dict:
@@ -138,15 +153,21 @@ def process_study(job: StudyJob, out, settings: dict) -> dict:
     out = Path(out)
     started, cpu_started = time.perf_counter(), time.process_time()
     work = Path(tempfile.mkdtemp(prefix=f".{job.key}.", suffix=".part", dir=out))
-    record = {"study": job.key, "StudyInstanceUID": job.study_uid, "PatientID": job.patient_id,
-              "source": job.source, "worker_pid": os.getpid()}
+    record = {
+        "study": job.key,
+        "StudyInstanceUID": job.study_uid,
+        "PatientID": job.patient_id,
+        "source": job.source,
+        "worker_pid": os.getpid(),
+    }
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             record.update(_process(job, work, settings))
         record["warnings"] = [str(w.message) for w in caught]
         record["seconds"]["total"] = time.perf_counter() - started
-        record["seconds"]["cpu"] = time.process_time() - cpu_started  # this process's CPU: wall minus waiting for a core
+        # this process's CPU: the wall time less the waits for a core
+        record["seconds"]["cpu"] = time.process_time() - cpu_started
         record["status"] = "ok"
         with atomic_path(work / METRICS) as tmp:
             Path(tmp).write_text(json.dumps(record, indent=2))
@@ -160,8 +181,11 @@ def process_study(job: StudyJob, out, settings: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - one study's failure is its record, never the batch's
         shutil.rmtree(work, ignore_errors=True)
         message = str(exc) if isinstance(exc, SpinevtkError) else f"{type(exc).__name__}: {exc}"
-        record.update(status="error", error=message.splitlines()[0] if message else type(exc).__name__,
-                      seconds={"total": time.perf_counter() - started})
+        record.update(
+            status="error",
+            error=message.splitlines()[0] if message else type(exc).__name__,
+            seconds={"total": time.perf_counter() - started},
+        )
         if not isinstance(exc, SpinevtkError):
             record["traceback"] = traceback.format_exc(limit=6)
         return record
@@ -192,15 +216,27 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     tick = time.perf_counter()
     views = {}
     for view in settings["views"]:
-        views[view] = render_png(image, work / f"{view}.png", mode=settings["mode"], mask=segmentation.mask,
-                                 view=view, size=settings["size"])
+        views[view] = render_png(
+            image,
+            work / f"{view}.png",
+            mode=settings["mode"],
+            mask=segmentation.mask,
+            view=view,
+            size=settings["size"],
+        )
     seconds["render"] = time.perf_counter() - tick
     tick = time.perf_counter()
     segmentation.save(work / "mask.mha")
     seconds["write"] = time.perf_counter() - tick
-    record = {"series": metadata.get("series"), "SeriesInstanceUID": metadata.get("SeriesInstanceUID"),
-              "voxels": int(image.n_points), "dimensions": list(image.dimensions),
-              "mask_voxels": int(segmentation.voxels), "views": list(views), "seconds": seconds}
+    record = {
+        "series": metadata.get("series"),
+        "SeriesInstanceUID": metadata.get("SeriesInstanceUID"),
+        "voxels": int(image.n_points),
+        "dimensions": list(image.dimensions),
+        "mask_voxels": int(segmentation.voxels),
+        "views": list(views),
+        "seconds": seconds,
+    }
     if settings["store"]:
         tick = time.perf_counter()
         record["stored"] = _store(views, job, metadata, settings)
@@ -223,11 +259,16 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
             reference = ds
             break
     if reference is None:
-        raise SpinevtkError(f"no source image of series {metadata.get('SeriesInstanceUID')} to refer the views to")
+        raise SpinevtkError(
+            f"no source image of series {metadata.get('SeriesInstanceUID')} to refer the views to"
+        )
     images = views_to_secondary_capture(views, reference)
     server.store(images, str(reference.StudyInstanceUID))
-    return {"url": server.url, "SeriesInstanceUID": str(images[0].SeriesInstanceUID),
-            "SOPInstanceUIDs": [str(i.SOPInstanceUID) for i in images]}
+    return {
+        "url": server.url,
+        "SeriesInstanceUID": str(images[0].SeriesInstanceUID),
+        "SOPInstanceUIDs": [str(i.SOPInstanceUID) for i in images],
+    }
 
 
 def read_manifest(out) -> dict[str, dict]:
@@ -259,8 +300,20 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None, store=None, size=(256, 256),
-              mode="phong", method="spine", cache_dir=None, progress=None) -> BatchResult:
+def run_batch(
+    sources,
+    out,
+    *,
+    views=DEFAULT_VIEWS,
+    scheduler=None,
+    workers=None,
+    store=None,
+    size=(256, 256),
+    mode="phong",
+    method="spine",
+    cache_dir=None,
+    progress=None,
+) -> BatchResult:
     """Process every study of ``sources`` on a Dask cluster; skip those done before.
 
     Parameters
@@ -311,13 +364,20 @@ def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None
     todo = []
     for job in jobs:
         if (out / job.key / METRICS).exists():
-            records.append({**manifest.get(job.key, {"study": job.key}), "study": job.key, "status": "skipped"})
+            records.append(
+                {**manifest.get(job.key, {"study": job.key}), "study": job.key, "status": "skipped"}
+            )
         else:
             todo.append(job)
     started = time.perf_counter()
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or _cores(), threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=workers or _cores(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
     else:
         cluster = None
     try:
@@ -325,8 +385,10 @@ def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None
             info = client.scheduler_info()
             n_workers, address = len(info["workers"]), info["address"]
             worker_addresses = sorted(info["workers"])
-            futures = {client.submit(process_study, job, str(out), settings, key=f"study-{job.key}", pure=False): job
-                       for job in todo}
+            futures = {
+                client.submit(process_study, job, str(out), settings, key=f"study-{job.key}", pure=False): job
+                for job in todo
+            }
             bar = None
             if show_progress(progress) and todo:
                 from tqdm.auto import tqdm
@@ -337,8 +399,12 @@ def run_batch(sources, out, *, views=DEFAULT_VIEWS, scheduler=None, workers=None
                 try:
                     record = future.result()
                 except Exception as exc:  # noqa: BLE001 - a task the cluster gave up on (its worker kept dying)
-                    record = {"study": job.key, "StudyInstanceUID": job.study_uid, "status": "error",
-                              "error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
+                    record = {
+                        "study": job.key,
+                        "StudyInstanceUID": job.study_uid,
+                        "status": "error",
+                        "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
+                    }
                 manifest[job.key] = record
                 _write_manifest(out, manifest)
                 records.append(record)

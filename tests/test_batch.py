@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import skip_unless_available
 
 import spinevtk as sv
-from conftest import skip_unless_available
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::DeprecationWarning")
 
@@ -47,8 +47,9 @@ def cluster():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                             dashboard_address=None)
+        local = LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
     yield local
     local.close()
 
@@ -59,8 +60,13 @@ def phantom():
 
 
 def _write_study(image, folder: Path, seed: int, broken: str | None = None) -> Path:
-    files = sv.data.write_dicom_series(image, folder, seed=seed, drop_slices=(2, 3, 4, 5) if broken == "gap" else (),
-                                       no_geometry=range(8) if broken == "no geometry" else ())
+    files = sv.data.write_dicom_series(
+        image,
+        folder,
+        seed=seed,
+        drop_slices=(2, 3, 4, 5) if broken == "gap" else (),
+        no_geometry=range(8) if broken == "no geometry" else (),
+    )
     if broken == "truncated":
         data = files[-1].read_bytes()
         files[-1].write_bytes(data[:-3000])
@@ -152,8 +158,21 @@ def test_an_interrupted_batch_resumes_where_it_stopped(tmp_path, cluster, phanto
     image, _ = phantom
     studies = _write_studies(tmp_path / "src", image, 40, 0)
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "spinevtk.cli", "batch", str(tmp_path / "src"), "--out", str(out),
-               "--scheduler", cluster.scheduler_address, "--views", "anterior", "--size", "48x48"]
+    command = [
+        sys.executable,
+        "-m",
+        "spinevtk.cli",
+        "batch",
+        str(tmp_path / "src"),
+        "--out",
+        str(out),
+        "--scheduler",
+        cluster.scheduler_address,
+        "--views",
+        "anterior",
+        "--size",
+        "48x48",
+    ]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and len(_manifest_lines(out)) < 10 and process.poll() is None:
@@ -196,8 +215,16 @@ def test_batch_from_dicomweb_stores_the_views_back(tmp_path, phantom):
             folder = _write_study(image, tmp_path / f"s{n}", seed=30000 + n)
             pacs.upload(sorted(folder.iterdir()))
             uids.append(_study_uid(folder))
-        result = sv.batch.run_batch([pacs.dicomweb_url], tmp_path / "out", views=("anterior", "left"), size=(48, 48),
-                                    workers=1, store=pacs.dicomweb_url, cache_dir=tmp_path / "cache", progress=False)
+        result = sv.batch.run_batch(
+            [pacs.dicomweb_url],
+            tmp_path / "out",
+            views=("anterior", "left"),
+            size=(48, 48),
+            workers=1,
+            store=pacs.dicomweb_url,
+            cache_dir=tmp_path / "cache",
+            progress=False,
+        )
         assert sorted(r["study"] for r in result.done) == sorted(uids) and not result.errors
         # the LocalCluster run_batch started: its scheduler and worker on 127.0.0.1 only
         assert result.scheduler.startswith("tcp://127.0.0.1:") and result.workers == 1
@@ -212,7 +239,9 @@ def test_batch_from_dicomweb_stores_the_views_back(tmp_path, phantom):
                 ds = pydicom.dcmread(name)
                 view = ds.ImageComments.split(", ")[1].split()[0]
                 assert ds.StudyInstanceUID == record["study"] and ds.PatientID == record["PatientID"]
-                np.testing.assert_array_equal(ds.pixel_array, _read_png(tmp_path / "out" / record["study"] / f"{view}.png"))
+                np.testing.assert_array_equal(
+                    ds.pixel_array, _read_png(tmp_path / "out" / record["study"] / f"{view}.png")
+                )
 
 
 def _read_png(path: Path) -> np.ndarray:
@@ -232,9 +261,26 @@ def test_cli_batch_reports_a_failing_study_and_goes_on(tmp_path, phantom):
     image, _ = phantom
     _write_study(image, tmp_path / "src" / "good", seed=40000)
     _write_study(image, tmp_path / "src" / "bad", seed=40001, broken="no geometry")
-    run = subprocess.run([sys.executable, "-m", "spinevtk.cli", "batch", str(tmp_path / "src"), "--out",
-                          str(tmp_path / "out"), "--workers", "1", "--views", "left", "--size", "32x32"],
-                         capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "spinevtk.cli",
+            "batch",
+            str(tmp_path / "src"),
+            "--out",
+            str(tmp_path / "out"),
+            "--workers",
+            "1",
+            "--views",
+            "left",
+            "--size",
+            "32x32",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 1, run.stderr
     assert "1 done, 1 failed, 0 skipped" in run.stdout and "no series is a volume" in run.stdout
     assert (tmp_path / "out" / _study_uid(tmp_path / "src" / "good") / "left.png").exists()

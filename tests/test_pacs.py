@@ -11,14 +11,13 @@ import subprocess
 import sys
 import threading
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DICOM, hu
 
 import spinevtk as sv
-from conftest import SHARED_DICOM, hu
 from spinevtk.pacs import DicomwebServer
 from spinevtk.pacs.orthanc import free_port
 
@@ -45,8 +44,9 @@ def phantom_exam(tmp_path_factory, orthanc):
     """A tilted 12-slice phantom series with a localizer and a secondary capture, on disk and in Orthanc."""
     folder = tmp_path_factory.mktemp("exam")
     image, _ = sv.data.spine_phantom(shape=(12, 48, 64), seed=5)
-    files = sv.data.write_dicom_series(image, folder, seed=161, tilt_degrees=12.0, localizer=True,
-                                       secondary_capture=True, shuffle_names=True)
+    files = sv.data.write_dicom_series(
+        image, folder, seed=161, tilt_degrees=12.0, localizer=True, secondary_capture=True, shuffle_names=True
+    )
     orthanc.upload(sorted(folder.iterdir()))
     return folder, _study_of(files)
 
@@ -113,8 +113,11 @@ def test_real_140_slice_series_equals_the_folder_read(orthanc, tmp_path):
     orthanc.upload([f for series in sv.list_series(folder) for f in series.files])  # not the DIRFILE
     local = sv.read_dicom(folder)
     meta = sv.get_metadata(local)
-    remote = sv.read_dicom(DicomwebServer(orthanc.dicomweb_url, cache_dir=tmp_path / "c"),
-                           study=meta["StudyInstanceUID"], series=meta["SeriesInstanceUID"])
+    remote = sv.read_dicom(
+        DicomwebServer(orthanc.dicomweb_url, cache_dir=tmp_path / "c"),
+        study=meta["StudyInstanceUID"],
+        series=meta["SeriesInstanceUID"],
+    )
     assert local.dimensions[2] == 140
     _same_volume(remote, local)
 
@@ -154,8 +157,11 @@ def test_a_server_that_never_answers_times_out(tmp_path):
     url = f"http://127.0.0.1:{listener.getsockname()[1]}/dicom-web"
     started = time.monotonic()
     try:
-        _one_line_error(lambda: sv.read_dicom(DicomwebServer(url, timeout_s=0.5, cache_dir=tmp_path), study="1.2.3"),
-                        url, "no answer within 0.5 s")
+        _one_line_error(
+            lambda: sv.read_dicom(DicomwebServer(url, timeout_s=0.5, cache_dir=tmp_path), study="1.2.3"),
+            url,
+            "no answer within 0.5 s",
+        )
         assert time.monotonic() - started < 10
     finally:
         listener.close()
@@ -173,9 +179,12 @@ def test_a_partial_series_is_refused_and_leaves_no_half_file(orthanc, tmp_path):
     ds.save_as(files[3])
     orthanc.upload(files)
     cache = tmp_path / "cache"
-    text = _one_line_error(lambda: sv.read_dicom(DicomwebServer(orthanc.dicomweb_url, cache_dir=cache),
-                                                 study=_study_of(files)), "partial series: 1 of 6 instances",
-                           DENIED_SOP_UID, "403")
+    text = _one_line_error(
+        lambda: sv.read_dicom(DicomwebServer(orthanc.dicomweb_url, cache_dir=cache), study=_study_of(files)),
+        "partial series: 1 of 6 instances",
+        DENIED_SOP_UID,
+        "403",
+    )
     assert orthanc.dicomweb_url in text
     assert len(list(cache.glob("*.dcm"))) == 5 and not list(cache.glob(".*"))
 
@@ -187,12 +196,19 @@ def test_a_server_error_is_one_line(orthanc, tmp_path):
     # the file of one instance disappears from Orthanc's storage: Orthanc answers HTTP 500
     uuid = orthanc.rest("GET", f"/instances/{ids[3]}/attachments/dicom/info")["Uuid"]
     (orthanc.storage / uuid[:2] / uuid[2:4] / uuid).unlink()
-    _one_line_error(lambda: sv.read_dicom(DicomwebServer(orthanc.dicomweb_url, cache_dir=tmp_path / "c"),
-                                          study=_study_of(files)), orthanc.dicomweb_url, "HTTP 500")
+    _one_line_error(
+        lambda: sv.read_dicom(
+            DicomwebServer(orthanc.dicomweb_url, cache_dir=tmp_path / "c"), study=_study_of(files)
+        ),
+        orthanc.dicomweb_url,
+        "HTTP 500",
+    )
 
 
 def _cli(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "spinevtk.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "spinevtk.cli", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_info_lists_studies_and_series(orthanc, phantom_exam, tmp_path, monkeypatch):
@@ -201,7 +217,8 @@ def test_info_lists_studies_and_series(orthanc, phantom_exam, tmp_path, monkeypa
     listing = _cli("info", orthanc.dicomweb_url)
     assert listing.returncode == 0, listing.stderr
     block = listing.stdout.split(f"study {study}")[1].split("\nstudy ")[0]
-    assert "spinevtk phantom" in block and " 13 " in block and " 1 " in block  # 12 slices + localizer; the capture
+    # 12 slices and the localizer in one series; the capture in another
+    assert "spinevtk phantom" in block and " 13 " in block and " 1 " in block
     detailed = _cli("info", orthanc.dicomweb_url, "--study", study)
     assert detailed.returncode == 0, detailed.stderr
     assert detailed.stdout.strip() == sv.list_series(folder).table().strip()
@@ -210,6 +227,7 @@ def test_info_lists_studies_and_series(orthanc, phantom_exam, tmp_path, monkeypa
 
 
 # --- rendered views back into the study -------------------------------------------------------
+
 
 def test_view_orientation_matches_the_rendered_picture():
     """A bright block at the patient's left and head shows where PatientOrientation says."""
@@ -252,8 +270,11 @@ def test_views_stored_as_secondary_capture_in_the_source_study(orthanc, tmp_path
     by_view = {ds.ImageComments.split(", ")[1].split()[0]: ds for ds in fetched}
     for name, ds in by_view.items():
         assert ds.SOPClassUID == pydicom.uid.SecondaryCaptureImageStorage
-        assert (ds.PatientID, ds.PatientName, ds.StudyInstanceUID) == (source.PatientID, source.PatientName,
-                                                                       source.StudyInstanceUID)
+        assert (ds.PatientID, ds.PatientName, ds.StudyInstanceUID) == (
+            source.PatientID,
+            source.PatientName,
+            source.StudyInstanceUID,
+        )
         assert list(ds.ImageType)[:2] == ["DERIVED", "SECONDARY"]
         assert ds.ReferencedSeriesSequence[0].SeriesInstanceUID == source.SeriesInstanceUID
         np.testing.assert_array_equal(ds.pixel_array, views[name])
@@ -283,8 +304,11 @@ def test_a_server_that_answers_nonsense_is_one_line(tmp_path):
     thread.start()
     url = f"http://127.0.0.1:{httpd.server_address[1]}/dicom-web"
     try:
-        _one_line_error(lambda: sv.read_dicom(DicomwebServer(url, cache_dir=tmp_path), study="1.2.3"),
-                        url, "the server's reply cannot be read")
+        _one_line_error(
+            lambda: sv.read_dicom(DicomwebServer(url, cache_dir=tmp_path), study="1.2.3"),
+            url,
+            "the server's reply cannot be read",
+        )
         _one_line_error(lambda: sv.batch.find_studies([url]), url, "cannot be read")
     finally:
         httpd.shutdown()

@@ -39,19 +39,35 @@ def measure(studies: int, rounds: int, counts, views=("anterior", "left"), size=
         tmp = Path(tmp)
         source = write_studies(tmp / "src", studies)
         warm = write_studies(tmp / "warm", max(counts))
-        clusters = {n: LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                    dashboard_address=None) for n in counts}
+        clusters = {
+            n: LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            )
+            for n in counts
+        }
         try:
             for n, cluster in clusters.items():
-                run_batch([warm], tmp / f"warm-out-{n}", views=views, size=size, scheduler=cluster.scheduler_address,
-                          progress=False)
+                run_batch(
+                    [warm],
+                    tmp / f"warm-out-{n}",
+                    views=views,
+                    size=size,
+                    scheduler=cluster.scheduler_address,
+                    progress=False,
+                )
             seconds = {n: [] for n in counts}
             cpu = {n: [] for n in counts}
             load = [os.getloadavg()[0]]
             for r in range(rounds):
                 for n, cluster in clusters.items():
-                    result = run_batch([source], tmp / f"out-{n}-{r}", views=views, size=size,
-                                       scheduler=cluster.scheduler_address, progress=False)
+                    result = run_batch(
+                        [source],
+                        tmp / f"out-{n}-{r}",
+                        views=views,
+                        size=size,
+                        scheduler=cluster.scheduler_address,
+                        progress=False,
+                    )
                     if len(result.done) != studies:
                         raise RuntimeError(f"{len(result.errors)} studies failed: {result.errors[:1]}")
                     seconds[n].append(result.seconds)
@@ -61,22 +77,32 @@ def measure(studies: int, rounds: int, counts, views=("anterior", "left"), size=
             for cluster in clusters.values():
                 cluster.close()
     medians = {n: statistics.median(v) for n, v in seconds.items()}
-    return {"studies": studies, "rounds": rounds, "seconds": seconds, "median_s": medians,
-            "studies_per_minute": {n: 60 * studies / s for n, s in medians.items()},
-            "cpu_s_per_study": {n: statistics.median(v) for n, v in cpu.items()},
-            "load_average": load, "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()}
+    return {
+        "studies": studies,
+        "rounds": rounds,
+        "seconds": seconds,
+        "median_s": medians,
+        "studies_per_minute": {n: 60 * studies / s for n, s in medians.items()},
+        "cpu_s_per_study": {n: statistics.median(v) for n, v in cpu.items()},
+        "load_average": load,
+        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+    }
 
 
 def table(figures: dict) -> str:
     counts = sorted(figures["median_s"])
     base = figures["studies_per_minute"][counts[0]]
-    lines = ["| workers | median s | studies per minute | vs 1 worker | worker CPU s per study | rounds (s) |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| workers | median s | studies per minute | vs 1 worker | worker CPU s per study | rounds (s) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for n in counts:
         rate = figures["studies_per_minute"][n]
         runs = ", ".join(f"{s:.1f}" for s in figures["seconds"][n])
-        lines.append(f"| {n} | {figures['median_s'][n]:.2f} | {rate:.1f} | {rate / base:.2f} | "
-                     f"{figures['cpu_s_per_study'][n]:.2f} | {runs} |")
+        lines.append(
+            f"| {n} | {figures['median_s'][n]:.2f} | {rate:.1f} | {rate / base:.2f} | "
+            f"{figures['cpu_s_per_study'][n]:.2f} | {runs} |"
+        )
     return "\n".join(lines)
 
 
@@ -92,9 +118,11 @@ def main(argv=None) -> int:
     counts = [int(v) for v in args.workers.split(",")]
     started = time.perf_counter()
     figures = measure(args.studies, args.rounds, counts)
-    print(f"batch throughput: {args.studies} phantom studies (32 x 160 x 160, 2 views at 256 x 256), "
-          f"{args.rounds} interleaved rounds, {figures['cores']} cores, load average "
-          f"{min(figures['load_average']):.1f}-{max(figures['load_average']):.1f}")
+    print(
+        f"batch throughput: {args.studies} phantom studies (32 x 160 x 160, 2 views at 256 x 256), "
+        f"{args.rounds} interleaved rounds, {figures['cores']} cores, load average "
+        f"{min(figures['load_average']):.1f}-{max(figures['load_average']):.1f}"
+    )
     print(table(figures))
     print(f"({time.perf_counter() - started:.0f} s in all)")
     return 0

@@ -41,8 +41,11 @@ def measure(folder: Path, runs: int, workers: int) -> dict:
     from spinevtk.pacs.orthanc import OrthancServer
 
     info = _series(folder)
-    with OrthancServer() as pacs, tempfile.TemporaryDirectory(prefix="spinevtk-bench-dicomweb-") as cache, \
-            warnings.catch_warnings():
+    with (
+        OrthancServer() as pacs,
+        tempfile.TemporaryDirectory(prefix="spinevtk-bench-dicomweb-") as cache,
+        warnings.catch_warnings(),
+    ):
         warnings.simplefilter("ignore")
         pacs.upload(info.files)
         reference = sv.read_dicom(info.files, progress=False)
@@ -56,28 +59,43 @@ def measure(folder: Path, runs: int, workers: int) -> dict:
                 if name == "folder":
                     image = sv.read_dicom(info.files, progress=False)
                 else:
-                    image = sv.read_dicom(server, study=info.study_uid, series=info.series_uid, progress=False)
+                    image = sv.read_dicom(
+                        server, study=info.study_uid, series=info.series_uid, progress=False
+                    )
                 times[name].append(time.perf_counter() - started)
                 checks[name] = _identical(image, reference)
     medians = {name: statistics.median(v) for name, v in times.items()}
-    return {"series": info.label, "images": info.n_images, "shape": [info.n_images, info.rows, info.columns],
-            "runs": runs, "workers": workers, "seconds": times, "median_s": medians, "identical": checks,
-            "load_average": os.getloadavg()[0]}
+    return {
+        "series": info.label,
+        "images": info.n_images,
+        "shape": [info.n_images, info.rows, info.columns],
+        "runs": runs,
+        "workers": workers,
+        "seconds": times,
+        "median_s": medians,
+        "identical": checks,
+        "load_average": os.getloadavg()[0],
+    }
 
 
 def _identical(image, reference) -> bool:
-    return (image.dimensions == reference.dimensions and image.origin == reference.origin
-            and image.spacing == reference.spacing
-            and np.array_equal(image.direction_matrix, reference.direction_matrix)
-            and image.active_scalars.dtype == reference.active_scalars.dtype
-            and np.array_equal(image.active_scalars, reference.active_scalars))
+    return (
+        image.dimensions == reference.dimensions
+        and image.origin == reference.origin
+        and image.spacing == reference.spacing
+        and np.array_equal(image.direction_matrix, reference.direction_matrix)
+        and image.active_scalars.dtype == reference.active_scalars.dtype
+        and np.array_equal(image.active_scalars, reference.active_scalars)
+    )
 
 
 def table(figures: dict) -> str:
     base = figures["median_s"]["folder"]
     lines = ["| read | median s | vs folder | identical voxels and geometry |", "| --- | --- | --- | --- |"]
     for name, seconds in figures["median_s"].items():
-        lines.append(f"| {name} | {seconds:.3f} | {seconds / base:.1f} | {'yes' if figures['identical'][name] else 'NO'} |")
+        lines.append(
+            f"| {name} | {seconds:.3f} | {seconds / base:.1f} | {'yes' if figures['identical'][name] else 'NO'} |"
+        )
     return "\n".join(lines)
 
 
@@ -97,8 +115,10 @@ def main(argv=None) -> int:
             sv.data.write_dicom_series(image, Path(tmp) / "phantom")
             folder = Path(tmp) / "phantom"
         figures = measure(folder, args.runs, args.workers)
-    print(f"DICOMweb read: {figures['series']} {tuple(figures['shape'])} from a private Orthanc on 127.0.0.1, "
-          f"{args.runs} interleaved runs, {args.workers} fetches at once, load average {figures['load_average']:.1f}")
+    print(
+        f"DICOMweb read: {figures['series']} {tuple(figures['shape'])} from a private Orthanc on 127.0.0.1, "
+        f"{args.runs} interleaved runs, {args.workers} fetches at once, load average {figures['load_average']:.1f}"
+    )
     print(table(figures))
     return 0 if all(figures["identical"].values()) else 1
 

@@ -10,10 +10,10 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
+from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
 from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
 from .resample import remove_shear, resample_along_normal, uniform_positions
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .series import SeriesInfo, SeriesList, list_series
 
 __all__ = ["read_dicom", "get_metadata", "METADATA_KEY"]

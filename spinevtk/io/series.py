@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._progress import progress_bar
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from ..errors import DicomError
+from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
 from .pixels import frame_digest

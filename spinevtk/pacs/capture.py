@@ -52,7 +52,7 @@ def views_to_secondary_capture(views: dict, reference, *, series_uid: str | None
     Returns
     -------
     list of highdicom.sc.SCImage
-        One image per view (ImageType DERIVED\\SECONDARY, ConversionType WSD).
+        One image per view (ImageType DERIVED, SECONDARY; ConversionType WSD).
     """
     try:
         import highdicom as hd
@@ -80,8 +80,10 @@ def views_to_secondary_capture(views: dict, reference, *, series_uid: str | None
     for number, name in enumerate(names, start=1):
         pixels = np.ascontiguousarray(views[name])
         if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] != 3:
-            raise ParameterError(f"view {name!r} must be an RGB uint8 array (rows, columns, 3), got "
-                                 f"{pixels.dtype} {pixels.shape}")
+            raise ParameterError(
+                f"view {name!r} must be an RGB uint8 array (rows, columns, 3), got "
+                f"{pixels.dtype} {pixels.shape}"
+            )
         image = hd.sc.SCImage.from_ref_dataset(
             ref_dataset=reference,
             pixel_array=pixels,

@@ -27,7 +27,9 @@ _UID = re.compile(r"^[0-9]+(\.[0-9]+)*$")
 
 def is_dicomweb_url(path) -> bool:
     """True when ``path`` is an ``http://`` or ``https://`` address (or a :class:`DicomwebServer`)."""
-    return isinstance(path, DicomwebServer) or (isinstance(path, str) and path.lower().startswith(("http://", "https://")))
+    return isinstance(path, DicomwebServer) or (
+        isinstance(path, str) and path.lower().startswith(("http://", "https://"))
+    )
 
 
 def default_cache_dir() -> Path:
@@ -92,7 +94,9 @@ class DicomwebServer:
         try:
             import dicomweb_client  # noqa: F401
         except ImportError:
-            raise DicomError("reading from DICOMweb needs dicomweb-client: pip install 'spinevtk[pacs]'", url) from None
+            raise DicomError(
+                "reading from DICOMweb needs dicomweb-client: pip install 'spinevtk[pacs]'", url
+            ) from None
         self.url = url.rstrip("/")
         self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         self.timeout_s = float(timeout_s)
@@ -106,7 +110,7 @@ class DicomwebServer:
 
     @property
     def client(self):
-        """This thread's ``dicomweb_client.DICOMwebClient`` (a requests session is not shared across threads)."""
+        """The ``dicomweb_client.DICOMwebClient`` of this thread (a requests session is not shared across threads)."""
         if getattr(self._local, "client", None) is None:
             from dicomweb_client import DICOMwebClient
 
@@ -126,13 +130,17 @@ class DicomwebServer:
         except requests.exceptions.Timeout:
             raise DicomError(f"{what}: no answer within {self.timeout_s:g} s (timeout)", self.url) from None
         except requests.exceptions.ConnectionError:
-            raise DicomError(f"{what}: cannot connect to the DICOMweb server (is it running?)", self.url) from None
+            raise DicomError(
+                f"{what}: cannot connect to the DICOMweb server (is it running?)", self.url
+            ) from None
         except requests.exceptions.HTTPError as exc:
             status = exc.response.status_code if exc.response is not None else "?"
             reason = exc.response.reason if exc.response is not None else str(exc)
             raise _HttpStatusError(f"{what}: HTTP {status} {reason}", self.url) from None
         except requests.exceptions.JSONDecodeError as exc:
-            raise DicomError(f"{what}: the server's reply cannot be read (not JSON: {exc})", self.url) from None
+            raise DicomError(
+                f"{what}: the server's reply cannot be read (not JSON: {exc})", self.url
+            ) from None
         except requests.exceptions.RequestException as exc:
             raise DicomError(f"{what}: {type(exc).__name__}: {exc}", self.url) from None
         except (InvalidDicomError, ValueError, KeyError) as exc:  # a reply that is not what DICOMweb promises
@@ -141,18 +149,27 @@ class DicomwebServer:
     def studies(self) -> list[dict]:
         """Every study on the server (QIDO-RS): UIDs, patient, date, description, counts."""
         with self._calls("listing studies"):
-            found = self.client.search_for_studies(fields=["NumberOfStudyRelatedSeries", "NumberOfStudyRelatedInstances",
-                                                           "StudyDescription"])
-        return sorted((_attributes(item) for item in found), key=lambda s: (s.get("StudyDate", ""), s["StudyInstanceUID"]))
+            found = self.client.search_for_studies(
+                fields=["NumberOfStudyRelatedSeries", "NumberOfStudyRelatedInstances", "StudyDescription"]
+            )
+        return sorted(
+            (_attributes(item) for item in found),
+            key=lambda s: (s.get("StudyDate", ""), s["StudyInstanceUID"]),
+        )
 
     def series(self, study: str) -> list[dict]:
         """The series of ``study`` (QIDO-RS), each with its number of instances."""
         _check_uid(study, "study")
         with self._calls(f"listing the series of study {study}"):
-            found = self.client.search_for_series(study, fields=["NumberOfSeriesRelatedInstances", "SeriesDescription"])
+            found = self.client.search_for_series(
+                study, fields=["NumberOfSeriesRelatedInstances", "SeriesDescription"]
+            )
         if not found:
             raise DicomError(f"no study {study} on the server (HTTP 404 or an empty answer)", self.url)
-        return sorted((_attributes(item) for item in found), key=lambda s: (s.get("SeriesNumber") or 0, s["SeriesInstanceUID"]))
+        return sorted(
+            (_attributes(item) for item in found),
+            key=lambda s: (s.get("SeriesNumber") or 0, s["SeriesInstanceUID"]),
+        )
 
     def instances(self, study: str, series: str) -> list[str]:
         """SOPInstanceUIDs of one series (QIDO-RS)."""
@@ -166,7 +183,9 @@ class DicomwebServer:
         """The StudyInstanceUID when the server holds exactly one study; otherwise a ParameterError."""
         studies = self.studies()
         if len(studies) != 1:
-            raise ParameterError(f"{self.url} holds {len(studies)} studies; pass study= (spinevtk info {self.url} lists them)")
+            raise ParameterError(
+                f"{self.url} holds {len(studies)} studies; pass study= (spinevtk info {self.url} lists them)"
+            )
         return studies[0]["StudyInstanceUID"]
 
     def fetch(self, study: str, series=None, progress=None) -> FetchedFiles:
@@ -199,7 +218,10 @@ class DicomwebServer:
             sops = self.instances(study, uid)
             expected = entry.get("NumberOfSeriesRelatedInstances")
             if expected is not None and len(sops) < int(expected):
-                raise DicomError(f"partial series {uid}: the server counts {expected} instances but lists {len(sops)}", self.url)
+                raise DicomError(
+                    f"partial series {uid}: the server counts {expected} instances but lists {len(sops)}",
+                    self.url,
+                )
             wanted.extend((uid, sop) for sop in sops)
         for _, sop in wanted:
             _check_uid(sop, "SOP instance")
@@ -218,7 +240,8 @@ class DicomwebServer:
             # in 0.8 s, one request per instance took 11-18 s whatever the number of threads
             sops = missing[uid]
             if len(sops) == counts[uid] and len(sops) > 1:
-                with contextlib.suppress(_HttpStatusError):  # a server that refuses whole series: one by one below
+                # a server that refuses whole series gets them one by one below
+                with contextlib.suppress(_HttpStatusError):
                     for sop in self._download_series(study, uid, set(sops)):
                         bar_update()
             return [(uid, sop) for sop in sops if not self._cached(sop).exists()]
@@ -236,11 +259,18 @@ class DicomwebServer:
         getattr(bar, "close", lambda: None)()
         label = f"{self.url} study {study}" + (f" series {series}" if series else "")
         if failures:
-            raise DicomError(f"partial series: {len(failures)} of {len(wanted)} instances could not be fetched "
-                             f"(first: {sorted(failures)[0]})", label)
+            raise DicomError(
+                f"partial series: {len(failures)} of {len(wanted)} instances could not be fetched "
+                f"(first: {sorted(failures)[0]})",
+                label,
+            )
         n_missing = sum(map(len, missing.values()))
-        return FetchedFiles([str(self._cached(sop)) for _, sop in wanted], label,
-                            fetched=n_missing, from_cache=len(wanted) - n_missing)
+        return FetchedFiles(
+            [str(self._cached(sop)) for _, sop in wanted],
+            label,
+            fetched=n_missing,
+            from_cache=len(wanted) - n_missing,
+        )
 
     def _cached(self, sop: str) -> Path:
         return self.cache_dir / f"{sop}.dcm"
@@ -251,7 +281,9 @@ class DicomwebServer:
         with self._calls(f"fetching instance {sop}"):
             ds = self.client.retrieve_instance(study, series, sop, media_types=(("application/dicom", "*"),))
         if str(ds.get("SOPInstanceUID", "")) != sop:
-            raise DicomError(f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url)
+            raise DicomError(
+                f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url
+            )
         with atomic_path(self._cached(sop)) as tmp:
             pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
 
@@ -275,7 +307,10 @@ class DicomwebServer:
         failed = reply.get("FailedSOPSequence") if reply is not None else None
         if failed:
             reasons = sorted({str(item.get("FailureReason", "?")) for item in failed})
-            raise DicomError(f"the server refused {len(failed)} of {len(datasets)} instances (failure reasons {reasons})", self.url)
+            raise DicomError(
+                f"the server refused {len(failed)} of {len(datasets)} instances (failure reasons {reasons})",
+                self.url,
+            )
 
 
 def as_server(source, cache_dir=None) -> DicomwebServer:

@@ -24,7 +24,9 @@ DICOMWEB_PLUGIN_FOLDERS = ("/usr/share/orthanc/plugins", "/usr/lib/orthanc")
 
 
 def _binary() -> str | None:
-    return shutil.which("Orthanc") or next((p for p in ("/usr/sbin/Orthanc", "/usr/bin/Orthanc") if os.path.exists(p)), None)
+    return shutil.which("Orthanc") or next(
+        (p for p in ("/usr/sbin/Orthanc", "/usr/bin/Orthanc") if os.path.exists(p)), None
+    )
 
 
 def _dicomweb_plugin() -> str | None:
@@ -98,7 +100,12 @@ class OrthancServer:
             "AuthenticationEnabled": False,
             "HttpServerEnabled": True,
             "Plugins": [_dicomweb_plugin()],
-            "DicomWeb": {"Enable": True, "Root": "/dicom-web/", "EnableWado": True, "StudiesMetadata": "Full"},
+            "DicomWeb": {
+                "Enable": True,
+                "Root": "/dicom-web/",
+                "EnableWado": True,
+                "StudiesMetadata": "Full",
+            },
             "StableAge": 1,
             "MaximumStorageCacheSize": 0,  # every read goes to the storage folder (tests remove files there)
             "SaveJobs": False,
@@ -110,8 +117,9 @@ class OrthancServer:
         self.config_path.write_text(json.dumps(config, indent=2))
         self.log_path = self.folder / "orthanc.log"
         self._log = open(self.log_path, "wb")
-        self.process = subprocess.Popen([_binary(), str(self.config_path)], stdout=self._log,
-                                        stderr=subprocess.STDOUT, cwd=self.folder)
+        self.process = subprocess.Popen(
+            [_binary(), str(self.config_path)], stdout=self._log, stderr=subprocess.STDOUT, cwd=self.folder
+        )
         self._wait(start_timeout_s)
 
     def _wait(self, timeout_s: float) -> None:
@@ -121,7 +129,9 @@ class OrthancServer:
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
                 self.stop()
-                raise SpinevtkError(f"Orthanc exited with status {self.process.returncode}; see {self.log_path}")
+                raise SpinevtkError(
+                    f"Orthanc exited with status {self.process.returncode}; see {self.log_path}"
+                )
             try:
                 if requests.get(f"{self.url}/system", timeout=2).ok:
                     return
@@ -139,7 +149,9 @@ class OrthancServer:
             for name in files:
                 reply = session.post(f"{self.url}/instances", data=Path(name).read_bytes(), timeout=60)
                 if not reply.ok:
-                    raise SpinevtkError(f"Orthanc refused {name}: HTTP {reply.status_code} {reply.text[:200]}")
+                    raise SpinevtkError(
+                        f"Orthanc refused {name}: HTTP {reply.status_code} {reply.text[:200]}"
+                    )
                 ids.append(reply.json()["ID"])
         return ids
 
