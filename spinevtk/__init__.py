@@ -4,7 +4,7 @@ The data flows one way: DICOM files -> :func:`read_dicom` (HU, LPS mm) -> :func:
 -> segmentation -> binary shell -> rendering. See the README for the two set-up commands.
 """
 
-from . import data, errors
+from . import batch, data, errors, pacs  # batch, pacs: many studies on Dask, DICOMweb (issue 16)
 from .errors import DicomError, FormatError, ParameterError, SpinevtkError, SpinevtkWarning
 from .intensity import normalize
 from .io import (
@@ -69,4 +69,6 @@ __all__ = [
     "SpinevtkWarning",
     "data",
     "errors",
+    "batch",
+    "pacs",
 ]
