@@ -21,8 +21,16 @@ import spinevtk as sv
 from spinevtk.bench.pareto import psnr_drawn
 from spinevtk.render import set_view
 
-BAND = sv.TransferFunction([(-1024, (0.2, 0.2, 0.2), 0.0), (250, (1.0, 0.9, 0.7), 0.0), (300, (1.0, 0.6, 0.3), 0.8),
-                            (350, (0.9, 0.9, 1.0), 0.0), (3071, (1, 1, 1), 0.0)], units="HU")
+BAND = sv.TransferFunction(
+    [
+        (-1024, (0.2, 0.2, 0.2), 0.0),
+        (250, (1.0, 0.9, 0.7), 0.0),
+        (300, (1.0, 0.6, 0.3), 0.8),
+        (350, (0.9, 0.9, 1.0), 0.0),
+        (3071, (1, 1, 1), 0.0),
+    ],
+    units="HU",
+)
 
 
 def sphere(n=40, radius=12.0):
@@ -58,14 +66,20 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     image = sphere()
     reference, _ = render(image, args.window, 1, step_size=0.05)
-    print(f"thin band (250..350 HU) on a sharp sphere, {args.window}x{args.window}, unshaded; "
-          "reference: step 0.05 voxel, point samples")
-    print(f"{'step voxels':>11s} {'plain dB':>9s} {'pre-integrated dB':>18s} {'plain ms':>9s} {'pre-integrated ms':>18s}")
+    print(
+        f"thin band (250..350 HU) on a sharp sphere, {args.window}x{args.window}, unshaded; "
+        "reference: step 0.05 voxel, point samples"
+    )
+    print(
+        f"{'step voxels':>11s} {'plain dB':>9s} {'pre-integrated dB':>18s} {'plain ms':>9s} {'pre-integrated ms':>18s}"
+    )
     for step in (0.5, 1.0, 2.0, 4.0):
         plain, plain_s = render(image, args.window, args.frames, step_size=step)
         pre, pre_s = render(image, args.window, args.frames, step_size=step, preintegrate=True)
-        print(f"{step:11g} {psnr_drawn(plain, reference):9.1f} {psnr_drawn(pre, reference):18.1f} "
-              f"{plain_s * 1e3:9.1f} {pre_s * 1e3:18.1f}")
+        print(
+            f"{step:11g} {psnr_drawn(plain, reference):9.1f} {psnr_drawn(pre, reference):18.1f} "
+            f"{plain_s * 1e3:9.1f} {pre_s * 1e3:18.1f}"
+        )
     return 0
 
 

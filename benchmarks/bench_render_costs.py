@@ -28,7 +28,8 @@ from spinevtk.render import set_view
 
 SIX_GRADIENT_FETCHES = "".join(
     f"  g{k}.{axis} = texture3D(volume, vec3(texPos{side}vec[{i}]))[c];\n"
-    for k, side in ((1, "P"), (2, "N")) for i, axis in enumerate("xyz")
+    for k, side in ((1, "P"), (2, "N"))
+    for i, axis in enumerate("xyz")
 ).rstrip("\n")
 
 
@@ -69,7 +70,9 @@ def _frames(actor, size, frames=5):
 def _spinevtk(image, mode="phong", tf="ct-bone", probe=None):
     volume = sv.SpineVolume(image, tf=tf, mode=mode, skip="auto")
     if probe is not None:
-        volume.actor.GetShaderProperty().AddFragmentShaderReplacement(SIX_GRADIENT_FETCHES, False, probe, False)
+        volume.actor.GetShaderProperty().AddFragmentShaderReplacement(
+            SIX_GRADIENT_FETCHES, False, probe, False
+        )
     return volume.actor
 
 
@@ -78,21 +81,33 @@ def sample_counts(image, size) -> dict:
     volume = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="auto")
     shader = volume.actor.GetShaderProperty()
     for original, replacement in (
-        ("//VTK::ComputeDensityGradient::Dec",
-         "//VTK::ComputeDensityGradient::Dec\nfloat c_iterations = 0.0, c_fetches = 0.0, c_shaded = 0.0;\n"),
+        (
+            "//VTK::ComputeDensityGradient::Dec",
+            "//VTK::ComputeDensityGradient::Dec\nfloat c_iterations = 0.0, c_fetches = 0.0, c_shaded = 0.0;\n",
+        ),
         ("    g_skip = false;\n", "    g_skip = false; c_iterations += 1.0;\n"),
-        ("g_srcColor.a = computeOpacity(scalar);", "g_srcColor.a = computeOpacity(scalar); c_fetches += 1.0;"),
-        ("g_srcColor = computeColor(scalar, g_srcColor.a);",
-         "g_srcColor = computeColor(scalar, g_srcColor.a); c_shaded += 1.0;"),
-        ("//VTK::RenderToImage::Exit",
-         "fragOutput0 = vec4(c_iterations, c_fetches, c_shaded, 1020.0) / 1020.0;"),
+        (
+            "g_srcColor.a = computeOpacity(scalar);",
+            "g_srcColor.a = computeOpacity(scalar); c_fetches += 1.0;",
+        ),
+        (
+            "g_srcColor = computeColor(scalar, g_srcColor.a);",
+            "g_srcColor = computeColor(scalar, g_srcColor.a); c_shaded += 1.0;",
+        ),
+        (
+            "//VTK::RenderToImage::Exit",
+            "fragOutput0 = vec4(c_iterations, c_fetches, c_shaded, 1020.0) / 1020.0;",
+        ),
     ):
         shader.AddFragmentShaderReplacement(original, False, replacement, False)
     _, window = _window(volume.actor, size)
     counts = _pixels(window).reshape(size * size, -1)[:, :3] * 4  # 1/1020 per count, 8-bit channels
     window.Finalize()
-    return {"loop iterations": counts[:, 0].sum(), "volume fetches": counts[:, 1].sum(),
-            "shaded samples": counts[:, 2].sum()}
+    return {
+        "loop iterations": counts[:, 0].sum(),
+        "volume fetches": counts[:, 1].sum(),
+        "shaded samples": counts[:, 2].sum(),
+    }
 
 
 def main(argv=None) -> int:
@@ -106,8 +121,10 @@ def main(argv=None) -> int:
     if args.dicom:
         image, name = sv.read_dicom(args.dicom, progress=False), args.dicom
     else:
-        image, name = sv.data.spine_phantom(shape=tuple(int(v) for v in args.size.split("x")), seed=0)[0], \
-            f"phantom {args.size}"
+        image, name = (
+            sv.data.spine_phantom(shape=tuple(int(v) for v in args.size.split("x")), seed=0)[0],
+            f"phantom {args.size}",
+        )
     step_mm = 0.5 * min(image.spacing)
     nothing = sv.TransferFunction.preset("ct-bone").with_opacity_below(1e9)
     rows = {
@@ -115,9 +132,11 @@ def main(argv=None) -> int:
         "spinevtk phong": lambda: _spinevtk(image),
         "spinevtk unshaded (no gradient, no light)": lambda: _spinevtk(image, mode="unshaded"),
         "spinevtk phong, gradient unfetched (probe)": lambda: _spinevtk(
-            image, probe="  g1 = vec3(0.3, 0.5, 0.7); g2 = vec3(0.0);"),
+            image, probe="  g1 = vec3(0.3, 0.5, 0.7); g2 = vec3(0.0);"
+        ),
         "spinevtk phong, 1 gradient fetch (probe)": lambda: _spinevtk(
-            image, probe="  g1 = texture3D(volume, texPos).xxx; g2 = vec3(0.5);"),
+            image, probe="  g1 = texture3D(volume, texPos).xxx; g2 = vec3(0.5);"
+        ),
         "spinevtk, nothing visible": lambda: _spinevtk(image, tf=nothing),
     }
     times: dict = {label: [] for label in rows}
@@ -129,14 +148,18 @@ def main(argv=None) -> int:
             pictures[label] = pixels
     reference = pictures["spinevtk phong"]
     phong_s = statistics.median(times["spinevtk phong"])
-    print(f"render costs: {name} {image.dimensions}, {args.window}x{args.window} window, step {step_mm:.3g} mm, "
-          f"median over {args.rounds} rounds of 5 frames")
+    print(
+        f"render costs: {name} {image.dimensions}, {args.window}x{args.window} window, step {step_mm:.3g} mm, "
+        f"median over {args.rounds} rounds of 5 frames"
+    )
     print(f"{'renderer':44s} {'frame s':>8s} {'vs phong':>9s} {'PSNR vs phong':>14s}")
     for label in rows:
         seconds = statistics.median(times[label])
         print(f"{label:44s} {seconds:8.3f} {seconds / phong_s:9.2f} {psnr(pictures[label], reference):14.1f}")
-    print("per frame, spinevtk phong: " + ", ".join(f"{value / 1e6:.2f} M {key}"
-                                                   for key, value in sample_counts(image, args.window).items()))
+    print(
+        "per frame, spinevtk phong: "
+        + ", ".join(f"{value / 1e6:.2f} M {key}" for key, value in sample_counts(image, args.window).items())
+    )
     return 0
 
 

@@ -25,12 +25,29 @@ def main(argv=None) -> int:
     mask = sv.segment_spine(image).mask
     OUT.mkdir(parents=True, exist_ok=True)
     for mode in sv.modes():
-        sv.render_png(image, OUT / f"{mode}.png", mode=mode, tf="ct-bone", mask=mask, view="anterior",
-                      size=(args.size, args.size), zoom=1.7)
+        sv.render_png(
+            image,
+            OUT / f"{mode}.png",
+            mode=mode,
+            tf="ct-bone",
+            mask=mask,
+            view="anterior",
+            size=(args.size, args.size),
+            zoom=1.7,
+        )
         print(f"wrote {OUT / f'{mode}.png'}")
     # the paper's Fig. 4: Phong shading with edge enhancement
-    sv.render_png(image, OUT / "phong_edges.png", mode="phong", tf="ct-bone", view="anterior",
-                  size=(args.size, args.size), zoom=1.7, edge_weight=0.6, gradient_threshold=400.0)
+    sv.render_png(
+        image,
+        OUT / "phong_edges.png",
+        mode="phong",
+        tf="ct-bone",
+        view="anterior",
+        size=(args.size, args.size),
+        zoom=1.7,
+        edge_weight=0.6,
+        gradient_threshold=400.0,
+    )
     print(f"wrote {OUT / 'phong_edges.png'}")
     viewer_pictures(image, mask, args.size)
     return 0
@@ -44,10 +61,16 @@ def viewer_pictures(image, mask, size):
     folder.mkdir(parents=True, exist_ok=True)
     scenes = {
         "editor": lambda v: (v.add_transfer_function_editor(), v.set_view("anterior", zoom=1.5)),
-        "lens": lambda v: (v.set(mode="toon"), v.set_lens(center=(0.0, 30.0, 0.0), radius=35.0, mode="edge"),
-                           v.set_view("anterior", zoom=1.5)),
-        "clip_and_slices": lambda v: (v.set_clip_plane(normal=(0.0, 0.0, -1.0)), v.show_layer("slices", True),
-                                      v.set_view("superior", zoom=1.3)),
+        "lens": lambda v: (
+            v.set(mode="toon"),
+            v.set_lens(center=(0.0, 30.0, 0.0), radius=35.0, mode="edge"),
+            v.set_view("anterior", zoom=1.5),
+        ),
+        "clip_and_slices": lambda v: (
+            v.set_clip_plane(normal=(0.0, 0.0, -1.0)),
+            v.show_layer("slices", True),
+            v.set_view("superior", zoom=1.3),
+        ),
     }
     for name, arrange in scenes.items():
         viewer = Viewer(image, mask=mask, off_screen=True, window_size=(int(size * 1.5), size))

@@ -40,8 +40,15 @@ def overlay(ax, hu_slice, labels_slice, names, title):
         if where.any():
             rgba[where] = (*colours[value], 0.55)
             rows, cols = np.nonzero(where)
-            ax.text(cols.max() + 3, rows.mean(), name or str(value), color=colours[value], fontsize=9,
-                    va="center", weight="bold")
+            ax.text(
+                cols.max() + 3,
+                rows.mean(),
+                name or str(value),
+                color=colours[value],
+                fontsize=9,
+                va="center",
+                weight="bold",
+            )
     ax.imshow(rgba, origin="lower")
     ax.set_title(title, fontsize=10)
     ax.set_axis_off()
@@ -60,12 +67,23 @@ def real_ct():
     for value, name in ref_names.items():
         ref[reference["labels"] == value] = CODES[name]
     fig, axes = plt.subplots(1, 2, figsize=(9, 6.2))
-    overlay(axes[0], hu[:, :, column], ref[:, :, column], {CODES[n]: n for n in ref_names.values()},
-            "TotalSegmentator (reference)")
+    overlay(
+        axes[0],
+        hu[:, :, column],
+        ref[:, :, column],
+        {CODES[n]: n for n in ref_names.values()},
+        "TotalSegmentator (reference)",
+    )
     overlay(axes[1], hu[:, :, column], levels.array[:, :, column], levels.names, "spinevtk label_vertebrae")
-    fig.suptitle(f"real abdomen CT, sagittal slice {column}: Dice per level against TotalSegmentator "
-                 + ", ".join(f"{n} {sv.dice(levels.mask(n), reference['labels'] == v):.2f}"
-                             for v, n in ref_names.items() if n in levels.voxels), fontsize=8)
+    fig.suptitle(
+        f"real abdomen CT, sagittal slice {column}: Dice per level against TotalSegmentator "
+        + ", ".join(
+            f"{n} {sv.dice(levels.mask(n), reference['labels'] == v):.2f}"
+            for v, n in ref_names.items()
+            if n in levels.voxels
+        ),
+        fontsize=8,
+    )
     fig.tight_layout()
     fig.savefig(OUT / "real_ct_levels.png", dpi=90)
     plt.close(fig)
@@ -73,8 +91,21 @@ def real_ct():
 
 
 def views(image, levels, path):
-    pictures = [sv.render_png(image, None, mode="spine_color", mask=levels, levels=1, labels=levels, view=view,
-                              size=(420, 560), tf="ct-bone", zoom=1.5) for view in ("anterior", "left")]
+    pictures = [
+        sv.render_png(
+            image,
+            None,
+            mode="spine_color",
+            mask=levels,
+            levels=1,
+            labels=levels,
+            view=view,
+            size=(420, 560),
+            tf="ct-bone",
+            zoom=1.5,
+        )
+        for view in ("anterior", "left")
+    ]
     fig, axes = plt.subplots(1, 2, figsize=(8.4, 5.6))
     for ax, picture, title in zip(axes, pictures, ("from the front", "from the left")):
         ax.imshow(picture)

@@ -19,7 +19,9 @@ from spinevtk.cli import _parse_size
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", help="folder to write (created; existing files with the same names are replaced)")
+    parser.add_argument(
+        "out", help="folder to write (created; existing files with the same names are replaced)"
+    )
     parser.add_argument("--size", default="40x512x512", help="slices x rows x columns")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tilt", type=float, default=0.0, help="gantry tilt in degrees")
@@ -37,11 +39,19 @@ def main(argv=None) -> int:
     try:
         image, _ = sv.data.spine_phantom(shape=_parse_size(args.size), seed=args.seed)
         files = sv.data.write_dicom_series(
-            image, args.out, seed=args.seed, tilt_degrees=args.tilt,
+            image,
+            args.out,
+            seed=args.seed,
+            tilt_degrees=args.tilt,
             slice_positions_mm=[float(v) for v in args.positions.split(",")] if args.positions else None,
-            drop_slices=[int(v) for v in args.drop.split(",") if v], shuffle_names=args.shuffle,
-            localizer=args.localizer, secondary_capture=args.capture, compression=args.compression,
-            multiframe=args.multiframe, storage=args.storage, padding_value=args.padding,
+            drop_slices=[int(v) for v in args.drop.split(",") if v],
+            shuffle_names=args.shuffle,
+            localizer=args.localizer,
+            secondary_capture=args.capture,
+            compression=args.compression,
+            multiframe=args.multiframe,
+            storage=args.storage,
+            padding_value=args.padding,
             preamble=not args.no_preamble,
         )
     except sv.SpinevtkError as exc:

@@ -42,8 +42,12 @@ def main() -> int:
     masks += [spine.array.astype(bool), sv.segment_spine(image, method="bone").array.astype(bool)]
     OUT.mkdir(parents=True, exist_ok=True)
     slices(hu, masks, OUT / "real_ct_slices.png", image.spacing)
-    sides = [sv.render_png(image, None, mode="spine_color", tf="ct-bone", mask=spine.mask, view=view, size=(420, 420))
-             for view in ("anterior", "left")]
+    sides = [
+        sv.render_png(
+            image, None, mode="spine_color", tf="ct-bone", mask=spine.mask, view=view, size=(420, 420)
+        )
+        for view in ("anterior", "left")
+    ]
     plt.imsave(OUT / "real_ct_spine_color.png", np.concatenate(sides, axis=1))
     for name in ("real_ct_slices.png", "real_ct_spine_color.png"):
         print(f"wrote {OUT / name}")

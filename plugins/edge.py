@@ -7,8 +7,8 @@ from ._common import NORMAL_GLSL
 MODE = Mode(
     name="edge",
     doc="Lambert shading with the common edge enhancement turned up: where the gradient exceeds "
-        "`gradient_threshold` the colour moves toward white by `edge_weight` (0.6 here) and the "
-        "opacity grows by `edge_enhancement`.",
+    "`gradient_threshold` the colour moves toward white by `edge_weight` (0.6 here) and the "
+    "opacity grows by `edge_enhancement`.",
     declarations=NORMAL_GLSL,
     shade="""
   vec3 n = spinevtk_normal(gradient, toEye);

@@ -7,7 +7,7 @@ from ._common import NORMAL_GLSL
 MODE = Mode(
     name="max_lighting",
     doc="Every light term turned up: a fill light of at least `fill`, diffuse and specular "
-        "scaled by `light_gain`, two-sided so no surface falls into shadow.",
+    "scaled by `light_gain`, two-sided so no surface falls into shadow.",
     parameters=(
         Parameter("light_gain", 1.6, 0.0, 4.0, "multiplies the diffuse and specular light"),
         Parameter("fill", 0.5, 0.0, 1.0, "lowest ambient light"),

@@ -7,15 +7,20 @@ from ._common import NORMAL_GLSL
 MODE = Mode(
     name="pbr",
     doc="GGX microfacet specular with Smith-Schlick geometry and Schlick Fresnel over a Lambert base; "
-        "metalness tints the reflection with the transfer-function colour; shading fades out where "
-        "the gradient is weaker than a surface's.",
+    "metalness tints the reflection with the transfer-function colour; shading fades out where "
+    "the gradient is weaker than a surface's.",
     parameters=(
         Parameter("roughness", 0.4, 0.05, 1.0, "perceptual roughness (alpha = roughness^2)"),
         Parameter("metalness", 0.1, 0.0, 1.0, "0 dielectric, 1 metal"),
         Parameter("light_intensity", 3.0, 0.0, 10.0, "radiance of the headlight"),
-        Parameter("surface_threshold", 50.0, 0.0, 2000.0,
-                  "gradient magnitude (HU/mm) at which a sample is fully a surface; below it the "
-                  "shading fades to the unlit colour, so noise in flat tissue does not sparkle"),
+        Parameter(
+            "surface_threshold",
+            50.0,
+            0.0,
+            2000.0,
+            "gradient magnitude (HU/mm) at which a sample is fully a surface; below it the "
+            "shading fades to the unlit colour, so noise in flat tissue does not sparkle",
+        ),
     ),
     declarations=NORMAL_GLSL,
     shade="""

@@ -7,7 +7,7 @@ from ._common import NORMAL_GLSL
 MODE = Mode(
     name="red_blue",
     doc="A diverging colour by value: blue below `center` (image units, HU for CT), red above, "
-        "blended over +-`width`; Lambert-shaded. The transfer function still sets opacity.",
+    "blended over +-`width`; Lambert-shaded. The transfer function still sets opacity.",
     parameters=(
         Parameter("center", 400.0, -1024.0, 3071.0, "value between the blue and the red side (HU)"),
         Parameter("width", 300.0, 1.0, 2000.0, "half width of the blend (HU)"),

@@ -7,13 +7,14 @@ from spinevtk.segment.levels.result import PALETTE
 from ._common import NORMAL_GLSL
 
 PALETTE_GLSL = "const vec3 spinevtk_level_palette[{n}] = vec3[{n}]({colours});\n".format(
-    n=len(PALETTE), colours=", ".join("vec3({:.3f}, {:.3f}, {:.3f})".format(*c) for c in PALETTE))
+    n=len(PALETTE), colours=", ".join("vec3({:.3f}, {:.3f}, {:.3f})".format(*c) for c in PALETTE)
+)
 
 MODE = Mode(
     name="spine_color",
     doc="Samples inside the segmentation (mask=) take a warm bone colour, or with `levels` and a "
-        "level map (mask=label_vertebrae(img)) their vertebra's colour; the context keeps the "
-        "transfer function's colour at `context_opacity` of its opacity. Lambert-shaded.",
+    "level map (mask=label_vertebrae(img)) their vertebra's colour; the context keeps the "
+    "transfer function's colour at `context_opacity` of its opacity. Lambert-shaded.",
     parameters=(
         Parameter("highlight", 1.0, 0.0, 1.0, "how far segmented samples move to the spine colour"),
         Parameter("context_opacity", 0.25, 0.0, 1.0, "opacity factor outside the segmentation"),

@@ -49,7 +49,9 @@ def _quiet_vtk(debug: bool) -> None:
     route_vtk_messages(debug)
 
 
-SERIES_HELP = "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
+SERIES_HELP = (
+    "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
+)
 MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
 
 
@@ -65,7 +67,9 @@ def _parser() -> argparse.ArgumentParser:
 
     info = commands.add_parser("info", help="list the DICOM series under PATH")
     info.add_argument("path", nargs="+", help="a folder, DICOM files, or one multi-frame file")
-    info.add_argument("--read", action="store_true", help="also read the chosen volume and print its geometry")
+    info.add_argument(
+        "--read", action="store_true", help="also read the chosen volume and print its geometry"
+    )
     info.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     info.add_argument("--study", help="StudyInstanceUID: only this study (a DICOMweb URL: list its series)")
     info.set_defaults(run=_info)
@@ -76,13 +80,20 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     render.add_argument("--mode", default="phong", help=MODE_HELP)
     render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
-    render.add_argument("--view", default="anterior", help="anterior, posterior, left, right, superior or inferior")
+    render.add_argument(
+        "--view", default="anterior", help="anterior, posterior, left, right, superior or inferior"
+    )
     render.add_argument("--size", help="width x height in pixels (default: the session's, else 800x800)")
-    render.add_argument("--state", help="a saved viewer session (JSON): camera, transfer function, mode, parameters")
+    render.add_argument(
+        "--state", help="a saved viewer session (JSON): camera, transfer function, mode, parameters"
+    )
     render.add_argument("--save-state", help="also write the session of this picture here")
-    render.add_argument("--levels", action="store_true",
-                        help="label the vertebrae (spinevtk.label_vertebrae): spine_color colours each level, "
-                             "and every mode gets the names written beside the levels")
+    render.add_argument(
+        "--levels",
+        action="store_true",
+        help="label the vertebrae (spinevtk.label_vertebrae): spine_color colours each level, "
+        "and every mode gets the names written beside the levels",
+    )
     render.set_defaults(run=_render)
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
@@ -93,62 +104,107 @@ def _parser() -> argparse.ArgumentParser:
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
 
-    serve = commands.add_parser("serve", help="serve the viewer as a web page (rendered here, streamed to the browser)")
+    serve = commands.add_parser(
+        "serve", help="serve the viewer as a web page (rendered here, streamed to the browser)"
+    )
     serve.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
     serve.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     serve.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; 0 takes a free one)")
-    serve.add_argument("--host", default="127.0.0.1",
-                       help="interface to listen on (default 127.0.0.1, this machine only; others are warned about)")
+    serve.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to listen on (default 127.0.0.1, this machine only; others are warned about)",
+    )
     serve.add_argument("--mode", default="phong", help=MODE_HELP)
     serve.add_argument("--preset", default="ct-bone", help="transfer-function preset")
     serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
     serve.set_defaults(run=_serve)
 
-    segment = commands.add_parser("segment", help="segment the spine of PATH; write the mask (and its surface)")
+    segment = commands.add_parser(
+        "segment", help="segment the spine of PATH; write the mask (and its surface)"
+    )
     segment.add_argument("path", help="a DICOM folder or file, or a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image")
-    segment.add_argument("-o", "--output", required=True,
-                         help="the mask: .nii.gz, .nii, .nrrd, .nhdr, .mha, .mhd, or .dcm (a DICOM SEG; DICOM input only)")
+    segment.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="the mask: .nii.gz, .nii, .nrrd, .nhdr, .mha, .mhd, or .dcm (a DICOM SEG; DICOM input only)",
+    )
     segment.add_argument("--method", default="spine", help="spine (default), bone or paper")
     segment.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    segment.add_argument("--mesh", help="also write the mask's surface in patient mm: .stl, .ply, .obj or .vtp")
-    segment.add_argument("--levels", action="store_true",
-                         help="write the vertebra levels (one label per vertebra, named; a .ctbl colour table "
-                              "beside a NIfTI/NRRD/MetaImage file) instead of the 0/1 mask")
+    segment.add_argument(
+        "--mesh", help="also write the mask's surface in patient mm: .stl, .ply, .obj or .vtp"
+    )
+    segment.add_argument(
+        "--levels",
+        action="store_true",
+        help="write the vertebra levels (one label per vertebra, named; a .ctbl colour table "
+        "beside a NIfTI/NRRD/MetaImage file) instead of the 0/1 mask",
+    )
     segment.set_defaults(run=_segment)
 
     bench = commands.add_parser("bench", help="benchmark every stage beside its peers; write a report")
     bench.add_argument("path", nargs="?", help="a DICOM folder (default: the phantom at --size)")
-    bench.add_argument("--size", default="40x512x512", help="phantom slices x rows x columns (default 40x512x512)")
-    bench.add_argument("--out", default="report", help="folder of report.md, figures.json and plots (default report/)")
+    bench.add_argument(
+        "--size", default="40x512x512", help="phantom slices x rows x columns (default 40x512x512)"
+    )
+    bench.add_argument(
+        "--out", default="report", help="folder of report.md, figures.json and plots (default report/)"
+    )
     bench.add_argument("--frames", type=int, default=5, help="frames per render median (default 5)")
     bench.add_argument("--window", type=int, default=512, help="render window in pixels (default 512)")
     bench.add_argument("--quick", action="store_true", help="fewer runs, no step/sample-distance grid")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
-    bench.add_argument("--readme", help="also put the report into this README between <!-- bench:start/end -->")
-    bench.add_argument("--scaling", default="40,160", help="slice counts (of 512x512) for the cost-as-volumes-grow "
-                       "stage, e.g. 40,160,640,1500; 'none' skips it (default 40,160)")
-    bench.add_argument("--full-pareto", action="store_true", help="the speed-against-error stage also on the "
-                       "shared real CT, with a finer grid of spinevtk settings")
+    bench.add_argument(
+        "--readme", help="also put the report into this README between <!-- bench:start/end -->"
+    )
+    bench.add_argument(
+        "--scaling",
+        default="40,160",
+        help="slice counts (of 512x512) for the cost-as-volumes-grow "
+        "stage, e.g. 40,160,640,1500; 'none' skips it (default 40,160)",
+    )
+    bench.add_argument(
+        "--full-pareto",
+        action="store_true",
+        help="the speed-against-error stage also on the "
+        "shared real CT, with a finer grid of spinevtk settings",
+    )
     bench.set_defaults(run=_bench)
 
-    batch = commands.add_parser("batch", help="read, segment and render every study of SOURCE on a Dask cluster")
-    batch.add_argument("source", nargs="+", help="DICOM folders (every study in them) or DICOMweb roots (every study)")
-    batch.add_argument("--out", required=True, help="output folder: <study>/ views, mask.mha, metrics.json; manifest.jsonl")
-    batch.add_argument("--views", default="anterior,left", help="comma-separated views (default anterior,left)")
+    batch = commands.add_parser(
+        "batch", help="read, segment and render every study of SOURCE on a Dask cluster"
+    )
+    batch.add_argument(
+        "source", nargs="+", help="DICOM folders (every study in them) or DICOMweb roots (every study)"
+    )
+    batch.add_argument(
+        "--out", required=True, help="output folder: <study>/ views, mask.mha, metrics.json; manifest.jsonl"
+    )
+    batch.add_argument(
+        "--views", default="anterior,left", help="comma-separated views (default anterior,left)"
+    )
     batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)")
     batch.add_argument("--workers", type=int, help="LocalCluster worker processes (default: every core)")
-    batch.add_argument("--store", help="DICOMweb root: store the views as Secondary Capture into each study (STOW-RS)")
+    batch.add_argument(
+        "--store", help="DICOMweb root: store the views as Secondary Capture into each study (STOW-RS)"
+    )
     batch.add_argument("--size", default="256x256", help="width x height of the views (default 256x256)")
     batch.add_argument("--mode", default="phong", help=MODE_HELP)
-    batch.add_argument("--method", default="spine", help="segmentation method: spine (default), bone or paper")
+    batch.add_argument(
+        "--method", default="spine", help="segmentation method: spine (default), bone or paper"
+    )
     batch.set_defaults(run=_batch)
 
     demo = commands.add_parser(
-        "demo", help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG"
+        "demo",
+        help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG",
     )
     demo.add_argument("--size", default="40x512x512", help="slices x rows x columns (default 40x512x512)")
     demo.add_argument("--out", help="folder for the DICOM files (default: a temporary folder, removed)")
-    demo.add_argument("--png", default="spinevtk-demo.png", help="picture to write (default spinevtk-demo.png)")
+    demo.add_argument(
+        "--png", default="spinevtk-demo.png", help="picture to write (default spinevtk-demo.png)"
+    )
     demo.add_argument("--mode", default="spine_color", help="rendering mode (default spine_color)")
     demo.set_defaults(run=_demo)
     return parser
@@ -181,9 +237,17 @@ def _batch(args) -> int:
     from .batch import run_batch
 
     logging.getLogger("distributed").setLevel(logging.WARNING)  # not a line per worker started and stopped
-    result = run_batch(args.source, args.out, views=[v.strip() for v in args.views.split(",") if v.strip()],
-                       scheduler=args.scheduler, workers=args.workers, store=args.store,
-                       size=_batch_size(args.size), mode=args.mode, method=args.method)
+    result = run_batch(
+        args.source,
+        args.out,
+        views=[v.strip() for v in args.views.split(",") if v.strip()],
+        scheduler=args.scheduler,
+        workers=args.workers,
+        store=args.store,
+        size=_batch_size(args.size),
+        mode=args.mode,
+        method=args.method,
+    )
     print(result.table())
     return 1 if result.errors else 0
 
@@ -208,8 +272,10 @@ def _segment(args) -> int:
     source = Path(args.path)
     from_dicom = source.is_dir() or (source.exists() and image_format(source) == "dicom")
     if image_format(args.output) == "dicom" and not from_dicom:
-        raise SpinevtkError(f"{args.output}: a DICOM SEG needs DICOM input (it references the source slices); "
-                            "write .nii.gz, .nrrd or .mha instead")
+        raise SpinevtkError(
+            f"{args.output}: a DICOM SEG needs DICOM input (it references the source slices); "
+            "write .nii.gz, .nrrd or .mha instead"
+        )
     options = {"series": args.series} if args.series is not None else {}
     started = time.perf_counter()
     image = read_image(source, **options)
@@ -219,12 +285,16 @@ def _segment(args) -> int:
 
         levels = label_vertebrae(image, segmentation)
         levels.save(args.output, source=source if from_dicom else None)
-        print(f"wrote {args.output}: {', '.join(levels.label_names()) or 'no levels'} "
-              f"({time.perf_counter() - started:.2f} s)")
+        print(
+            f"wrote {args.output}: {', '.join(levels.label_names()) or 'no levels'} "
+            f"({time.perf_counter() - started:.2f} s)"
+        )
     else:
         segmentation.save(args.output, source=source if from_dicom else None)
-        print(f"wrote {args.output}: {segmentation.voxels} voxels ({segmentation.method} method, "
-              f"{time.perf_counter() - started:.2f} s)")
+        print(
+            f"wrote {args.output}: {segmentation.voxels} voxels ({segmentation.method} method, "
+            f"{time.perf_counter() - started:.2f} s)"
+        )
     if args.mesh:
         surface = mask_to_surface(segmentation)
         write_mesh(surface, args.mesh)
@@ -259,11 +329,21 @@ def _demo(args) -> int:
         print(f"largest HU difference to the phantom: {error}; origin offset: {offset:.3g} mm")
     started = time.perf_counter()
     segmentation = segment_spine(loaded)
-    print(f"\nspine segmented in {time.perf_counter() - started:.3f} s: {segmentation.voxels} voxels, "
-          f"Dice {dice(segmentation.mask, truth):.3f} against the phantom's truth")
+    print(
+        f"\nspine segmented in {time.perf_counter() - started:.3f} s: {segmentation.voxels} voxels, "
+        f"Dice {dice(segmentation.mask, truth):.3f} against the phantom's truth"
+    )
     started = time.perf_counter()
-    render_png(loaded, args.png, mode=args.mode, tf="ct-bone", mask=segmentation.mask, view="anterior",
-               size=(800, 800), zoom=1.6)
+    render_png(
+        loaded,
+        args.png,
+        mode=args.mode,
+        tf="ct-bone",
+        mask=segmentation.mask,
+        view="anterior",
+        size=(800, 800),
+        zoom=1.6,
+    )
     print(f"rendered {args.png} ({args.mode}, anterior view) in {time.perf_counter() - started:.2f} s")
     return 0
 
@@ -280,8 +360,11 @@ def _render(args) -> int:
     from .viewer import Viewer, load_image, load_session
 
     state = load_session(args.state) if args.state else None
-    size = args.size or ("x".join(str(int(v)) for v in state["window_size"])
-                         if state and isinstance(state.get("window_size"), list) else "800x800")
+    size = args.size or (
+        "x".join(str(int(v)) for v in state["window_size"])
+        if state and isinstance(state.get("window_size"), list)
+        else "800x800"
+    )
     width, height = _parse_pixels(size)
     if Path(args.output).is_dir():
         raise SpinevtkError(f"{args.output}: is a folder; -o takes the PNG file to write")
@@ -292,8 +375,15 @@ def _render(args) -> int:
         from .segment import label_vertebrae
 
         mask = label_vertebrae(image, segmentation)
-    viewer = Viewer(image, mask=mask, tf=args.preset, mode=args.mode, view=args.view,
-                    window_size=(width, height), off_screen=True)
+    viewer = Viewer(
+        image,
+        mask=mask,
+        tf=args.preset,
+        mode=args.mode,
+        view=args.view,
+        window_size=(width, height),
+        off_screen=True,
+    )
     try:
         if state is not None:
             viewer.apply_state(state)
@@ -313,9 +403,13 @@ def _view(args) -> int:
 
     from .viewer import view
 
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise SpinevtkError("spinevtk view needs a display (DISPLAY is not set); "
-                            "spinevtk render -o out.png draws the same scene off-screen")
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise SpinevtkError(
+            "spinevtk view needs a display (DISPLAY is not set); "
+            "spinevtk render -o out.png draws the same scene off-screen"
+        )
     view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
     return 0
 
@@ -323,8 +417,15 @@ def _view(args) -> int:
 def _serve(args) -> int:
     from .viewer.web import serve
 
-    serve(_path_argument(args.path), port=args.port, host=args.host, series=args.series, state=args.state,
-          tf=args.preset, mode=args.mode)
+    serve(
+        _path_argument(args.path),
+        port=args.port,
+        host=args.host,
+        series=args.series,
+        state=args.state,
+        tf=args.preset,
+        mode=args.mode,
+    )
     return 0
 
 
@@ -352,15 +453,28 @@ def _bench(args) -> int:
     try:
         scaling = () if args.scaling == "none" else tuple(int(v) for v in args.scaling.split(","))
     except ValueError:
-        raise SpinevtkError(f"--scaling must be slice counts like 40,160,640 or 'none', got {args.scaling!r}") from None
+        raise SpinevtkError(
+            f"--scaling must be slice counts like 40,160,640 or 'none', got {args.scaling!r}"
+        ) from None
     if any(n < 1 for n in scaling):
         raise SpinevtkError(f"--scaling: slice counts must be at least 1, got {args.scaling!r}")
     started = time.perf_counter()
-    figures = run(args.path, _parse_size(args.size), args.out, args.frames, args.window, args.quick,
-                  progress=False if args.quiet else None, scaling_slices=scaling, full_pareto=args.full_pareto)
+    figures = run(
+        args.path,
+        _parse_size(args.size),
+        args.out,
+        args.frames,
+        args.window,
+        args.quick,
+        progress=False if args.quiet else None,
+        scaling_slices=scaling,
+        full_pareto=args.full_pareto,
+    )
     table = figures["table_i"]
-    print(f"wrote {Path(args.out) / 'report.md'} in {time.perf_counter() - started:.0f} s: load {table['load_s']:.3f} s, "
-          f"paper segmentation {table['segmentation_s']:.3f} s, Phong {table['fps']:.2f} fps")
+    print(
+        f"wrote {Path(args.out) / 'report.md'} in {time.perf_counter() - started:.0f} s: load {table['load_s']:.3f} s, "
+        f"paper segmentation {table['segmentation_s']:.3f} s, Phong {table['fps']:.2f} fps"
+    )
     if args.readme:
         _update_readme(Path(args.readme), Path(args.out))
         print(f"updated {args.readme}")

@@ -42,7 +42,9 @@ def normalize(image, vmin: float | None = None, vmax: float | None = None):
         if values is None:
             raise ParameterError("normalize: the image has no active point scalars")
         result = pv.ImageData(
-            dimensions=image.dimensions, spacing=image.spacing, origin=image.origin,
+            dimensions=image.dimensions,
+            spacing=image.spacing,
+            origin=image.origin,
             direction_matrix=image.direction_matrix,
         )
         result.point_data["normalized"] = _normalize_array(np.asarray(values).reshape(-1), vmin, vmax)

@@ -19,8 +19,9 @@ def window_size_for_screen(screen=None, fraction: float = 0.8) -> tuple[int, int
     return DEFAULT_WINDOW
 
 
-def viewer_layout(width: int, height: int, *, sliders: int = 0, editor: bool = False,
-                  status: bool = False) -> dict:
+def viewer_layout(
+    width: int, height: int, *, sliders: int = 0, editor: bool = False, status: bool = False
+) -> dict:
     """Viewports and slider places for a ``width`` x ``height`` pixel window.
 
     The status line (when ``status``) spans the bottom; the slider column (when ``sliders`` > 0)

@@ -97,7 +97,7 @@ class ShellSlices(Sequence):
         if isinstance(z, slice):
             return [self[k] for k in range(*z.indices(len(self)))]
         k = range(len(self))[z]  # negative indices and IndexError as for a list
-        return self.xy[self.offsets[k]:self.offsets[k + 1]]
+        return self.xy[self.offsets[k] : self.offsets[k + 1]]
 
     @property
     def counts(self) -> np.ndarray:
@@ -165,8 +165,12 @@ class BinaryShell:
     def to_image(self) -> pv.ImageData:
         """The shell as a uint8 ImageData (point array "shell") with the mask's geometry."""
         nz, ny, nx = self.shape
-        image = pv.ImageData(dimensions=(nx, ny, nz), spacing=self.spacing, origin=self.origin,
-                             direction_matrix=self._direction())
+        image = pv.ImageData(
+            dimensions=(nx, ny, nz),
+            spacing=self.spacing,
+            origin=self.origin,
+            direction_matrix=self._direction(),
+        )
         image.point_data["shell"] = self.to_mask().view(np.uint8).reshape(-1)
         return image
 
@@ -212,14 +216,20 @@ class BinaryShell:
         size = [self.shape[a] for a in keep]
         image = np.bincount(idx[:, 1] * size[0] + idx[:, 0], minlength=size[0] * size[1])
         matrix = self._direction()
-        return Projection(image.reshape(size[1], size[0]).astype(np.int64), np.asarray(self.origin, float),
-                          matrix[:, 2 - keep[0]], matrix[:, 2 - keep[1]],
-                          (self.spacing[2 - keep[0]], self.spacing[2 - keep[1]]))
+        return Projection(
+            image.reshape(size[1], size[0]).astype(np.int64),
+            np.asarray(self.origin, float),
+            matrix[:, 2 - keep[0]],
+            matrix[:, 2 - keep[1]],
+            (self.spacing[2 - keep[0]], self.spacing[2 - keep[1]]),
+        )
 
     def _world_projection(self, direction, pixel):
         d = np.asarray(direction, float).reshape(-1)
         if d.size != 3 or not np.all(np.isfinite(d)) or not np.linalg.norm(d):
-            raise ParameterError(f"projection: direction must be a non-zero finite 3-vector, got {direction!r}")
+            raise ParameterError(
+                f"projection: direction must be a non-zero finite 3-vector, got {direction!r}"
+            )
         pixel = min(self.spacing) if pixel is None else pixel
         if not (np.isfinite(pixel) and pixel > 0):
             raise ParameterError(f"projection: pixel must be a positive number of mm, got {pixel!r}")
@@ -238,8 +248,10 @@ class BinaryShell:
 
     def __repr__(self):
         s = self.stats
-        return (f"BinaryShell(kind={self.kind!r}, shape={self.shape}, shell_voxels={s.shell_voxels}, "
-                f"mask_voxels={s.mask_voxels}, {self.slices.nbytes} bytes)")
+        return (
+            f"BinaryShell(kind={self.kind!r}, shape={self.shape}, shell_voxels={s.shell_voxels}, "
+            f"mask_voxels={s.mask_voxels}, {self.slices.nbytes} bytes)"
+        )
 
 
 def _plane_axes(d, matrix):
@@ -294,7 +306,9 @@ def binary_shell(mask, kind="paper") -> BinaryShell:
     offsets = np.zeros(inside.shape[0] + 1, np.int64)
     np.cumsum(np.bincount(z, minlength=inside.shape[0]), out=offsets[1:])
     xy = np.column_stack([x, y]).astype(dtype)
-    return BinaryShell(kind, inside.shape, ShellSlices(offsets, xy), int(np.count_nonzero(inside)), **geometry)
+    return BinaryShell(
+        kind, inside.shape, ShellSlices(offsets, xy), int(np.count_nonzero(inside)), **geometry
+    )
 
 
 def _as_mask(mask):
@@ -307,12 +321,17 @@ def _as_mask(mask):
         if values.ndim != 1:
             raise ParameterError("binary_shell: the mask's active scalars must have one component")
         nx, ny, nz = mask.dimensions
-        geometry = {"spacing": tuple(map(float, mask.spacing)), "origin": tuple(map(float, mask.origin)),
-                    "direction": np.asarray(mask.direction_matrix, float)}
+        geometry = {
+            "spacing": tuple(map(float, mask.spacing)),
+            "origin": tuple(map(float, mask.origin)),
+            "direction": np.asarray(mask.direction_matrix, float),
+        }
         return values.reshape(nz, ny, nx) != 0, geometry
     values = np.asarray(mask)
     if values.ndim != 3 or 0 in values.shape:
-        raise ParameterError(f"binary_shell: need a 3-D mask (nz, ny, nx) or an ImageData, got shape {values.shape}")
+        raise ParameterError(
+            f"binary_shell: need a 3-D mask (nz, ny, nx) or an ImageData, got shape {values.shape}"
+        )
     if not (values.dtype == np.bool_ or np.issubdtype(values.dtype, np.number)):
         raise ParameterError(f"binary_shell: the mask must be bool or numbers, got dtype {values.dtype}")
     return (values if values.dtype == np.bool_ else values != 0), {}

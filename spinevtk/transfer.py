@@ -117,7 +117,8 @@ def _control_point(value, field: str) -> ControlPoint:
             raise ParameterError(f"{field}: must be (x, (r, g, b), opacity), got {value!r}")
         x, color, opacity = value
     return ControlPoint(
-        _real(x, f"{field}.x"), _color(color, f"{field}.color"),
+        _real(x, f"{field}.x"),
+        _color(color, f"{field}.color"),
         _unit_interval(opacity, f"{field}.opacity"),
     )
 
@@ -134,7 +135,11 @@ def _scalar_range(scalar_range, field: str = "scalar_range") -> tuple:
     """(lo, hi) floats from a pair or from an image (its active scalars' range)."""
     if hasattr(scalar_range, "get_data_range"):
         scalar_range = scalar_range.get_data_range()
-    if isinstance(scalar_range, (str, bytes)) or not hasattr(scalar_range, "__len__") or len(scalar_range) != 2:
+    if (
+        isinstance(scalar_range, (str, bytes))
+        or not hasattr(scalar_range, "__len__")
+        or len(scalar_range) != 2
+    ):
         raise ParameterError(f"{field}: must be (lo, hi) in image units, got {scalar_range!r}")
     lo, hi = _real(scalar_range[0], f"{field}[0]"), _real(scalar_range[1], f"{field}[1]")
     if not hi > lo:
@@ -154,11 +159,12 @@ def _arrange(entries: list, field: str = "points") -> list:
         j = i
         while j + 1 < len(entries) and entries[j + 1][0] == entries[i][0]:
             j += 1
-        group = entries[i:j + 1]
+        group = entries[i : j + 1]
         if len(group) > 2:
             raise ParameterError(
                 f"{field}: {len(group)} points at x={group[0][0]!r}; at most two points may share an "
-                "x (a step)")
+                "x (a step)"
+            )
         if len(group) == 2:
             x = group[0][0]
             prev = out[-1][0] if out else -math.inf
@@ -168,7 +174,9 @@ def _arrange(entries: list, field: str = "points") -> list:
             if cand <= prev:
                 cand = 0.5 * (prev + x)
             if not (prev < cand < x) or not math.isfinite(cand):
-                raise ParameterError(f"{field}: no room for a step at x={x!r} (its left neighbour is too near)")
+                raise ParameterError(
+                    f"{field}: no room for a step at x={x!r} (its left neighbour is too near)"
+                )
             out.append((cand,) + tuple(group[0][1:]))
             out.append(group[1])
         else:
@@ -393,7 +401,7 @@ class TransferFunction:
         index = self._index(index)
         if len(self._points) <= 2:
             raise ParameterError("index: cannot remove a point, a transfer function keeps at least 2")
-        self._points = self._points[:index] + self._points[index + 1:]
+        self._points = self._points[:index] + self._points[index + 1 :]
 
     def copy(self) -> "TransferFunction":
         """An independent copy."""
@@ -403,13 +411,18 @@ class TransferFunction:
         if not isinstance(other, TransferFunction):
             return NotImplemented
         return (self._units, self._interpolation, self._points) == (
-            other._units, other._interpolation, other._points)
+            other._units,
+            other._interpolation,
+            other._points,
+        )
 
     __hash__ = None
 
     def __repr__(self):
-        return (f"TransferFunction({len(self._points)} points, units={self._units!r}, "
-                f"interpolation={self._interpolation!r})")
+        return (
+            f"TransferFunction({len(self._points)} points, units={self._units!r}, "
+            f"interpolation={self._interpolation!r})"
+        )
 
     # -- serialisation --------------------------------------------------------------------
 
@@ -435,8 +448,9 @@ class TransferFunction:
             raise ParameterError(f"version: only {_FORMAT_VERSION} is known, got {d['version']!r}")
         if "points" not in d:
             raise ParameterError("points: missing")
-        return cls(d["points"], units=d.get("units", "normalized"),
-                   interpolation=d.get("interpolation", "linear"))
+        return cls(
+            d["points"], units=d.get("units", "normalized"), interpolation=d.get("interpolation", "linear")
+        )
 
     def to_json(self, indent=None) -> str:
         """JSON text of :meth:`to_dict` (floats written exactly, as Python's repr)."""
@@ -494,8 +508,13 @@ class TransferFunction:
         below = [ControlPoint(p.x, p.color, 0.0) for p in self._points if p.x < threshold]
         above = [p for p in self._points if p.x > threshold]
         if not above:  # everything lies below: transparent throughout
-            return TransferFunction(below + [ControlPoint(threshold, color, 0.0)], self._units, self._interpolation)
-        step = [ControlPoint(threshold, color, 0.0), ControlPoint(threshold, color, float(self.opacity_at(threshold)))]
+            return TransferFunction(
+                below + [ControlPoint(threshold, color, 0.0)], self._units, self._interpolation
+            )
+        step = [
+            ControlPoint(threshold, color, 0.0),
+            ControlPoint(threshold, color, float(self.opacity_at(threshold))),
+        ]
         return TransferFunction(below + step + above, self._units, self._interpolation)
 
     # -- evaluation -----------------------------------------------------------------------
@@ -572,12 +591,15 @@ class TransferFunction:
         """
         if self._units == "normalized" and scalar_range is None:
             raise ParameterError(
-                "scalar_range: required for a normalized transfer function (the image's (Vmin, Vmax))")
+                "scalar_range: required for a normalized transfer function (the image's (Vmin, Vmax))"
+            )
         xs, colors, opac = self._arrays(scalar_range)
         sharp = self._sharpness
         if color_function is not None:
             if not hasattr(color_function, "AddRGBPoint"):
-                raise ParameterError(f"color_function: must be a vtkColorTransferFunction, got {color_function!r}")
+                raise ParameterError(
+                    f"color_function: must be a vtkColorTransferFunction, got {color_function!r}"
+                )
             color_function.RemoveAllPoints()
             color_function.SetColorSpaceToRGB()
             color_function.SetClamping(1)
@@ -586,7 +608,9 @@ class TransferFunction:
                 color_function.AddRGBPoint(float(x), float(r), float(g), float(b), _MIDPOINT, sharp)
         if opacity_function is not None:
             if not hasattr(opacity_function, "AddPoint") or hasattr(opacity_function, "AddRGBPoint"):
-                raise ParameterError(f"opacity_function: must be a vtkPiecewiseFunction, got {opacity_function!r}")
+                raise ParameterError(
+                    f"opacity_function: must be a vtkPiecewiseFunction, got {opacity_function!r}"
+                )
             opacity_function.RemoveAllPoints()
             opacity_function.SetClamping(1)
             opacity_function.SetAllowDuplicateScalars(0)
@@ -671,14 +695,23 @@ class TransferFunction:
         builder, knobs = _PRESETS[key]
         unknown = sorted(set(kw) - set(knobs))
         if unknown:
-            raise ParameterError(f"preset {key!r}: unknown keyword(s) {unknown}; it takes {sorted(knobs) + ['interpolation']}")
+            raise ParameterError(
+                f"preset {key!r}: unknown keyword(s) {unknown}; it takes {sorted(knobs) + ['interpolation']}"
+            )
         args = {k: _unit_interval(kw.get(k, v), k) for k, v in knobs.items()}
         points, units = builder(**args)
         return cls(points, units=units, interpolation=interpolation)
 
     @classmethod
-    def from_colormap(cls, name: str, opacity=(0.0, 1.0), units: str = "normalized", n: int = 16,
-                      scalar_range=None, interpolation: str = "linear") -> "TransferFunction":
+    def from_colormap(
+        cls,
+        name: str,
+        opacity=(0.0, 1.0),
+        units: str = "normalized",
+        n: int = 16,
+        scalar_range=None,
+        interpolation: str = "linear",
+    ) -> "TransferFunction":
         """Sample a colour map into ``n`` evenly spaced control points.
 
         Parameters
@@ -719,7 +752,8 @@ class TransferFunction:
             if match is None:
                 raise ParameterError(
                     f"name: unknown colour map {name!r}; try 'grayscale', 'rainbow', 'bone', 'viridis', "
-                    f"'plasma', 'gray', 'jet' (any of matplotlib's {len(names)})")
+                    f"'plasma', 'gray', 'jet' (any of matplotlib's {len(names)})"
+                )
             colors = np.asarray(matplotlib.colormaps[match](t))[:, :3]
         if isinstance(opacity, (numbers.Real, np.number)) and not isinstance(opacity, bool):
             opac = np.full(n, _unit_interval(opacity, "opacity"))
@@ -736,8 +770,10 @@ class TransferFunction:
         else:
             xs = t
         colors = np.clip(colors, 0.0, 1.0)
-        pts = [ControlPoint(float(x), tuple(float(c) for c in col), float(np.clip(a, 0.0, 1.0)))
-               for x, col, a in zip(xs, colors, opac)]
+        pts = [
+            ControlPoint(float(x), tuple(float(c) for c in col), float(np.clip(a, 0.0, 1.0)))
+            for x, col, a in zip(xs, colors, opac)
+        ]
         return cls(pts, units=units, interpolation=interpolation)
 
 

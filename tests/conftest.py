@@ -38,8 +38,13 @@ def stored_range_hu(image) -> np.ndarray:
     return np.clip(hu(image), -1024, 3071)
 
 
-def linear_field(dimensions=(48, 56, 40), spacing=(0.8, 0.7, 1.0), origin=(-20.0, -30.0, 100.0),
-                 gradient=(3.0, 10.0, 8.0), direction=None):
+def linear_field(
+    dimensions=(48, 56, 40),
+    spacing=(0.8, 0.7, 1.0),
+    origin=(-20.0, -30.0, 100.0),
+    gradient=(3.0, 10.0, 8.0),
+    direction=None,
+):
     """An image whose HU are a linear function of the patient position: interpolation is exact.
 
     Returns (image, gradient in HU/mm, the mean subtracted from the values)."""
@@ -71,6 +76,7 @@ def pytest_terminal_summary(terminalreporter):
 
 # --- a private Orthanc PACS and the Dask extras (issue 16) ------------------------------------
 
+
 def skip_unless_available(reason: str | None) -> None:
     """Skip with ``reason`` (something the test needs is missing); fail instead when CI is set."""
     import os
@@ -95,12 +101,14 @@ def orthanc():
     skip_unless_available(reason)
     # a real server that lists an instance it then refuses, alone or in its whole series
     # (test_pacs's partial series: instance 2.25.161616161616161616 of series ...17)
-    server = OrthancServer(lua_script='''
+    server = OrthancServer(
+        lua_script="""
 function IncomingHttpRequestFilter(method, uri, ip, username, httpHeaders)
   local series = "2.25.161616161616161617"
   if string.sub(uri, -string.len(series)) == series then return false end
   return string.find(uri, "2.25.161616161616161616", 1, true) == nil
 end
-''')
+"""
+    )
     yield server
     server.stop()

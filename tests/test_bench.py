@@ -19,7 +19,12 @@ def report(tmp_path_factory):
 
 def test_report_files_and_json_agree(report):
     out, figures = report
-    assert {p.name for p in out.iterdir()} >= {"report.md", "figures.json", "resampling.png", "segmentation.png"}
+    assert {p.name for p in out.iterdir()} >= {
+        "report.md",
+        "figures.json",
+        "resampling.png",
+        "segmentation.png",
+    }
     assert json.loads((out / "figures.json").read_text())["table_i"] == pytest.approx(figures["table_i"])
     text = (out / "report.md").read_text()
     assert "The paper's Table I beside spinevtk" in text and "| volume loading | 0.25 s |" in text
@@ -52,7 +57,8 @@ def test_render_peers_draw_the_same_picture(report):
     peers = figures["render"]["peers"]
     assert peers["spinevtk phong, skip=auto"]["psnr_vs_stock_db"] > 40
     assert peers["spinevtk phong, skip=auto"]["psnr_vs_stock_db"] == pytest.approx(
-        peers["spinevtk phong, skip=off"]["psnr_vs_stock_db"])
+        peers["spinevtk phong, skip=off"]["psnr_vs_stock_db"]
+    )
     assert set(figures["render"]["modes"]) >= {"phong", "toon", "pbr", "mip"}
     assert figures["render"]["memory"]["peak_mb"] > figures["render"]["memory"]["baseline_mb"]
 
@@ -69,8 +75,26 @@ def test_readme_section_is_replaced(report, tmp_path):
     assert "stale figures" not in text and "### The paper's Table I" in text
     assert f"]({out.as_posix()}/segmentation.png)" in text
     readme.write_text("no markers")
-    assert main(["bench", "--size", "4x32x32", "--quick", "--quiet", "--frames", "1", "--window", "32",
-                 "--out", str(tmp_path / "r"), "--readme", str(readme)]) == 2
+    assert (
+        main(
+            [
+                "bench",
+                "--size",
+                "4x32x32",
+                "--quick",
+                "--quiet",
+                "--frames",
+                "1",
+                "--window",
+                "32",
+                "--out",
+                str(tmp_path / "r"),
+                "--readme",
+                str(readme),
+            ]
+        )
+        == 2
+    )
 
 
 def test_viewer_interaction_is_measured(report):

@@ -11,22 +11,43 @@ from spinevtk.bench import pareto, scaling
 
 
 def _point(renderer, fps, psnr, step=1.0, **extra):
-    return {"renderer": renderer, "fps": fps, "psnr_db": psnr, "step": step, "image_sample_distance": 1.0,
-            "preintegrate": False, "skip": "auto", **extra}
+    return {
+        "renderer": renderer,
+        "fps": fps,
+        "psnr_db": psnr,
+        "step": step,
+        "image_sample_distance": 1.0,
+        "preintegrate": False,
+        "skip": "auto",
+        **extra,
+    }
 
 
 def test_pareto_front_keeps_only_points_nothing_beats_on_both_axes():
-    points = [_point("a", 10, 30), _point("a", 5, 35), _point("a", 4, 33), _point("a", 20, 20), _point("a", 1, 40),
-              _point("a", 20, 25)]
+    points = [
+        _point("a", 10, 30),
+        _point("a", 5, 35),
+        _point("a", 4, 33),
+        _point("a", 20, 20),
+        _point("a", 1, 40),
+        _point("a", 20, 25),
+    ]
     front = pareto.pareto_front(points)
     assert [(p["fps"], p["psnr_db"]) for p in front] == [(20, 25), (10, 30), (5, 35), (1, 40)]
 
 
 def test_goal_takes_the_fastest_spinevtk_setting_at_least_as_close():
-    points = [_point("VTK GPU mapper (stock)", 2.0, 34.0, step=0.5), _point("VTK GPU mapper (stock)", 0.5, 41.0),
-              _point("spinevtk", 9.0, 33.9), _point("spinevtk", 6.0, 36.0), _point("spinevtk", 3.0, 38.0)]
+    points = [
+        _point("VTK GPU mapper (stock)", 2.0, 34.0, step=0.5),
+        _point("VTK GPU mapper (stock)", 0.5, 41.0),
+        _point("spinevtk", 9.0, 33.9),
+        _point("spinevtk", 6.0, 36.0),
+        _point("spinevtk", 3.0, 38.0),
+    ]
     rows = {r["peer_fps"]: r for r in pareto.goal(points)}
-    assert rows[2.0]["spinevtk_fps"] == 6.0 and rows[2.0]["ratio"] == pytest.approx(3.0)  # 33.9 dB is not enough
+    assert rows[2.0]["spinevtk_fps"] == 6.0 and rows[2.0]["ratio"] == pytest.approx(
+        3.0
+    )  # 33.9 dB is not enough
     assert rows[0.5]["spinevtk"] is None and rows[0.5]["ratio"] is None  # nobody reaches 41 dB
 
 
@@ -35,7 +56,9 @@ def test_psnr_and_ssim_count_only_the_drawn_pixels():
     a[16:48, 16:48] = 100.0
     b = a.copy()
     b[16:48, 16:48] += 10.0
-    assert pareto.psnr_drawn(a, b) == pytest.approx(10 * np.log10(255.0**2 / 100.0))  # 28.13, background left out
+    assert pareto.psnr_drawn(a, b) == pytest.approx(
+        10 * np.log10(255.0**2 / 100.0)
+    )  # 28.13, background left out
     assert pareto.psnr_drawn(a, a) == float("inf") and pareto.ssim_drawn(a, a) == pytest.approx(1.0)
     noisy = a + np.random.default_rng(0).normal(0, 20, a.shape) * (a > 0)
     assert pareto.ssim_drawn(a, noisy) < 0.9

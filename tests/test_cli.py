@@ -73,9 +73,17 @@ def test_render_takes_the_series_from_the_table(tmp_path, small_phantom, capsys)
     volume = next(i for i, s in enumerate(table) if s.is_volume)
     localizer = next(i for i, s in enumerate(table) if not s.is_volume)
     picture = tmp_path / "series.png"
-    assert main(["render", str(tmp_path / "exam"), "--series", str(volume), "-o", str(picture), "--size", "64x48"]) == 0
+    assert (
+        main(
+            ["render", str(tmp_path / "exam"), "--series", str(volume), "-o", str(picture), "--size", "64x48"]
+        )
+        == 0
+    )
     assert pv.read(picture).dimensions[:2] == (64, 48)
-    assert main(["render", str(tmp_path / "exam"), "--series", str(localizer), "-o", str(tmp_path / "no.png")]) == 2
+    assert (
+        main(["render", str(tmp_path / "exam"), "--series", str(localizer), "-o", str(tmp_path / "no.png")])
+        == 2
+    )
     assert "is not a volume: localizer" in capsys.readouterr().err
     assert not (tmp_path / "no.png").exists()
     assert main(["info", str(tmp_path / "exam"), "--read", "--series", table[volume].series_uid]) == 0
@@ -85,10 +93,12 @@ def test_render_takes_the_series_from_the_table(tmp_path, small_phantom, capsys)
 
 
 def test_bad_render_and_bench_arguments_are_one_line_errors(tmp_path, capsys):
-    cases = [(["bench", "--frames", "0", "--out", str(tmp_path / "r")], "--frames must be at least 1"),
-             (["bench", "--window", "0", "--out", str(tmp_path / "r")], "--window must be 16..8192"),
-             (["render", "-o", str(tmp_path)], "is a folder; -o takes the PNG file"),
-             (["render", "-o", str(tmp_path / "x.png"), "--size", "100000x100000"], "each side 16..8192")]
+    cases = [
+        (["bench", "--frames", "0", "--out", str(tmp_path / "r")], "--frames must be at least 1"),
+        (["bench", "--window", "0", "--out", str(tmp_path / "r")], "--window must be 16..8192"),
+        (["render", "-o", str(tmp_path)], "is a folder; -o takes the PNG file"),
+        (["render", "-o", str(tmp_path / "x.png"), "--size", "100000x100000"], "each side 16..8192"),
+    ]
     for argv, message in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
@@ -112,10 +122,20 @@ def test_render_without_a_display_prints_nothing_but_its_own_line(tmp_path, smal
 
     image, _ = small_phantom
     write_dicom_series(image, tmp_path / "exam")
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW")
+    }
     picture = tmp_path / "out.png"
-    done = subprocess.run(_command_line() + ["render", str(tmp_path / "exam"), "-o", str(picture), "--size", "64x64"],
-                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=300)
+    done = subprocess.run(
+        _command_line() + ["render", str(tmp_path / "exam"), "-o", str(picture), "--size", "64x64"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stdout
     assert done.stdout == f"wrote {picture} (phong, 64x64)\n"
     assert picture.stat().st_size > 0
@@ -157,7 +177,9 @@ def _lps_bounds(image):
     import numpy as np
 
     nx, ny, nz = image.dimensions
-    corners = np.array([[i, j, k] for i in (-0.5, nx - 0.5) for j in (-0.5, ny - 0.5) for k in (-0.5, nz - 0.5)])
+    corners = np.array(
+        [[i, j, k] for i in (-0.5, nx - 0.5) for j in (-0.5, ny - 0.5) for k in (-0.5, nz - 0.5)]
+    )
     world = np.asarray(image.origin) + (corners * image.spacing) @ np.asarray(image.direction_matrix).T
     return world.min(axis=0), world.max(axis=0)
 
@@ -188,8 +210,10 @@ def test_segment_writes_the_mask_and_its_surface_in_patient_mm(tmp_path, small_p
     # the surface sits on the mask's voxels in patient mm (not in voxel indices): same centre
     nx, ny, nz = ct.dimensions
     k, j, i = np.nonzero(expected.array)
-    centre = np.asarray(ct.origin) + (np.column_stack([i, j, k]).mean(axis=0) * ct.spacing) @ np.asarray(
-        ct.direction_matrix).T
+    centre = (
+        np.asarray(ct.origin)
+        + (np.column_stack([i, j, k]).mean(axis=0) * ct.spacing) @ np.asarray(ct.direction_matrix).T
+    )
     assert np.abs(np.asarray(surface.center) - centre).max() < 2 * max(ct.spacing)
     # a DICOM SEG from the same command references the series it read
     seg_path = tmp_path / "out" / "spine.dcm"
@@ -209,13 +233,17 @@ def test_segment_bad_outputs_are_one_line_errors(tmp_path, small_phantom, capsys
     blocker = tmp_path / "file"
     blocker.write_text("x")
     exam = str(tmp_path / "exam")
-    cases = [(["segment", exam, "-o", str(tmp_path / "m.png")], "m.png: unknown image file extension"),
-             (["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--mesh", str(tmp_path / "m.xyz")],
-              "m.xyz: unknown mesh file extension"),
-             (["segment", exam, "-o", str(blocker / "m.nii.gz"), "--method", "bone"], "m.nii.gz: cannot write"),
-             (["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--method", "magic"], "method must be one of"),
-             (["segment", str(tmp_path / "ct.nii.gz"), "-o", str(tmp_path / "m.dcm")], "needs DICOM input"),
-             (["segment", str(tmp_path / "missing.nii"), "-o", str(tmp_path / "m.nrrd")], "no such file")]
+    cases = [
+        (["segment", exam, "-o", str(tmp_path / "m.png")], "m.png: unknown image file extension"),
+        (
+            ["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--mesh", str(tmp_path / "m.xyz")],
+            "m.xyz: unknown mesh file extension",
+        ),
+        (["segment", exam, "-o", str(blocker / "m.nii.gz"), "--method", "bone"], "m.nii.gz: cannot write"),
+        (["segment", exam, "-o", str(tmp_path / "m.nrrd"), "--method", "magic"], "method must be one of"),
+        (["segment", str(tmp_path / "ct.nii.gz"), "-o", str(tmp_path / "m.dcm")], "needs DICOM input"),
+        (["segment", str(tmp_path / "missing.nii"), "-o", str(tmp_path / "m.nrrd")], "no such file"),
+    ]
     for argv, message in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()

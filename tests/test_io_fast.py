@@ -18,14 +18,29 @@ from spinevtk.io import headers, pixels
 from spinevtk.io.geometry import stack_geometry
 
 VARIANTS = {
-    "plain": dict(), "rle": dict(compression="rle"), "jpeg2000": dict(compression="jpeg2000"),
-    "multiframe": dict(multiframe=True), "no-preamble": dict(preamble=False),
-    "signed-padded": dict(storage="int16", padding_value=-2000), "others": dict(localizer=True, secondary_capture=True),
-    "anonymised": dict(sop_uids="empty", series_uid=""), "no-rescale": dict(rescale=False),
-    "no-geometry": dict(no_geometry=[1]), "rounded-tilted": dict(round_positions_mm=0.1, tilt_degrees=12.0),
+    "plain": dict(),
+    "rle": dict(compression="rle"),
+    "jpeg2000": dict(compression="jpeg2000"),
+    "multiframe": dict(multiframe=True),
+    "no-preamble": dict(preamble=False),
+    "signed-padded": dict(storage="int16", padding_value=-2000),
+    "others": dict(localizer=True, secondary_capture=True),
+    "anonymised": dict(sop_uids="empty", series_uid=""),
+    "no-rescale": dict(rescale=False),
+    "no-geometry": dict(no_geometry=[1]),
+    "rounded-tilted": dict(round_positions_mm=0.1, tilt_degrees=12.0),
 }
 # every one of these is a common file: the scanner must read it, not hand it to pydicom
-SCANNED = {"plain", "rle", "jpeg2000", "signed-padded", "anonymised", "no-rescale", "no-geometry", "rounded-tilted"}
+SCANNED = {
+    "plain",
+    "rle",
+    "jpeg2000",
+    "signed-padded",
+    "anonymised",
+    "no-rescale",
+    "no-geometry",
+    "rounded-tilted",
+}
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +105,9 @@ def test_one_pass_read_equals_read_then_rescale(tmp_path, small_phantom):
         ds.PixelData = (np.frombuffer(ds.PixelData, np.uint16) | np.uint16(0x5000)).tobytes()
         ds.save_as(path)
     info = sv.list_series(tmp_path, progress=False)[0]
-    stack = stack_geometry([f.position for f in info.frames], info.frames[0].orientation, info.frames[0].pixel_spacing)
+    stack = stack_geometry(
+        [f.position for f in info.frames], info.frames[0].orientation, info.frames[0].pixel_spacing
+    )
     frames = [info.frames[i] for i in stack.order]
     values, details, (low, high) = pixels.read_values_in_one_pass(frames)
     reference, reference_details = pixels.to_modality_values(pixels.read_stored_values(frames), frames, "CT")
@@ -127,7 +144,9 @@ def test_a_cheap_codec_is_decoded_here(tmp_path, monkeypatch):
     monkeypatch.setattr(pixels, "_decode_in_processes", lambda *a: calls.append(a))
     image, _ = sv.data.spine_phantom(shape=(12, 64, 64), seed=1, spacing=(1.5, 1.5, 3.0))
     write_dicom_series(image, tmp_path, compression="rle")  # 64 x 64 RLE: well under 5 ms a slice
-    np.testing.assert_array_equal(hu(sv.read_dicom(tmp_path, progress=False, workers=2)), stored_range_hu(image))
+    np.testing.assert_array_equal(
+        hu(sv.read_dicom(tmp_path, progress=False, workers=2)), stored_range_hu(image)
+    )
     assert calls == []
 
 
@@ -156,7 +175,7 @@ def test_a_damaged_length_never_makes_the_scanner_read_past_the_file(tmp_path, s
     ds.save_as(path)
     data = bytearray(path.read_bytes())
     at = data.find(b"\x09\x00\x01\x10OB\x00\x00")
-    data[at + 8:at + 12] = (0xFFFFFFF0).to_bytes(4, "little")  # 4 GiB claimed in a small file
+    data[at + 8 : at + 12] = (0xFFFFFFF0).to_bytes(4, "little")  # 4 GiB claimed in a small file
     path.write_bytes(bytes(data))
     asked = []
     real_open = open
@@ -178,7 +197,9 @@ def test_a_damaged_length_never_makes_the_scanner_read_past_the_file(tmp_path, s
         def __exit__(self, *exc):
             self._fp.close()
 
-    monkeypatch.setattr(headers, "open", lambda p, mode="r", *a, **k: Watched(real_open(p, mode, *a, **k)), raising=False)
+    monkeypatch.setattr(
+        headers, "open", lambda p, mode="r", *a, **k: Watched(real_open(p, mode, *a, **k)), raising=False
+    )
     assert headers._read_frames_fast(str(path)) is None  # handed to pydicom
     assert max(asked) <= path.stat().st_size
     monkeypatch.undo()

@@ -94,9 +94,17 @@ def test_codec_failure_names_the_transfer_syntax(tmp_path):
 
 # pydicom's bundled single images that carry geometry; each must equal pydicom's own decoding
 CORPUS = [
-    "CT_small.dcm", "MR_small.dcm", "MR_small_RLE.dcm", "MR_small_bigendian.dcm", "MR_small_implicit.dcm",
-    "MR_small_expb.dcm", "MR_small_jp2klossless.dcm", "MR_small_jpeg_ls_lossless.dcm", "MR_small_padded.dcm",
-    "liver_1frame.dcm", "liver_expb_1frame.dcm",
+    "CT_small.dcm",
+    "MR_small.dcm",
+    "MR_small_RLE.dcm",
+    "MR_small_bigendian.dcm",
+    "MR_small_implicit.dcm",
+    "MR_small_expb.dcm",
+    "MR_small_jp2klossless.dcm",
+    "MR_small_jpeg_ls_lossless.dcm",
+    "MR_small_padded.dcm",
+    "liver_1frame.dcm",
+    "liver_expb_1frame.dcm",
 ]
 # compressed secondary captures: decodable, but never a volume
 NOT_VOLUMES = ["JPEG2000.dcm", "JPGExtended.dcm", "JPEG-lossy.dcm", "JPEGLSNearLossless_16.dcm"]
@@ -132,7 +140,8 @@ def test_pydicom_corpus_values_match_pydicom(name):
         np.testing.assert_array_equal(values, reference)
     expected_name = "HU" if ds.Modality == "CT" else "intensity"
     assert image.active_scalars_name == expected_name
-    position = ds.get("ImagePositionPatient") or ds.PerFrameFunctionalGroupsSequence[0].PlanePositionSequence[
-        0
-    ].ImagePositionPatient
+    position = (
+        ds.get("ImagePositionPatient")
+        or ds.PerFrameFunctionalGroupsSequence[0].PlanePositionSequence[0].ImagePositionPatient
+    )
     np.testing.assert_allclose(image.origin, [float(v) for v in position], atol=1e-4)

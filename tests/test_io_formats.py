@@ -30,16 +30,20 @@ def _rotation(ax, ay, az):
 
 DIRECTIONS = {
     "axial": np.eye(3),
-    "flipped": np.diag([-1.0, 1.0, -1.0]),        # x and slice order reversed: det +1 but not identity
-    "mirrored": np.diag([1.0, 1.0, -1.0]),        # left-handed (det -1): slices stacked head to feet
+    "flipped": np.diag([-1.0, 1.0, -1.0]),  # x and slice order reversed: det +1 but not identity
+    "mirrored": np.diag([1.0, 1.0, -1.0]),  # left-handed (det -1): slices stacked head to feet
     "oblique": _rotation(20.0, -15.0, 30.0),
 }
 
 
 def _image(direction, dtype=np.int16, name="HU", shape=(5, 6, 7), seed=0):
     nz, ny, nx = shape
-    image = pv.ImageData(dimensions=(nx, ny, nz), spacing=(0.781, 0.853, 2.5),
-                         origin=(-123.456, 87.65, -432.1), direction_matrix=direction)
+    image = pv.ImageData(
+        dimensions=(nx, ny, nz),
+        spacing=(0.781, 0.853, 2.5),
+        origin=(-123.456, 87.65, -432.1),
+        direction_matrix=direction,
+    )
     rng = np.random.default_rng(seed)
     if np.dtype(dtype) == np.uint8:
         values = rng.integers(0, 2, nx * ny * nz).astype(np.uint8)
@@ -85,8 +89,9 @@ def test_round_trip_keeps_values_and_geometry(tmp_path, extension, direction):
     reference = sitk.ReadImage(str(path))
     np.testing.assert_allclose(_sitk_world(reference, corners), _world(image, corners), atol=1e-4)
     nx, ny, nz = image.dimensions
-    np.testing.assert_array_equal(sitk.GetArrayFromImage(reference),
-                                  np.asarray(image.active_scalars).reshape(nz, ny, nx))
+    np.testing.assert_array_equal(
+        sitk.GetArrayFromImage(reference), np.asarray(image.active_scalars).reshape(nz, ny, nx)
+    )
     # the input is left alone and no temporary file is left behind
     assert image == before and np.array_equal(image.active_scalars, before.active_scalars)
     assert not list(tmp_path.glob(".*part"))
@@ -184,8 +189,9 @@ def test_an_aligned_sform_wins_over_a_scanner_qform_as_in_nibabel(tmp_path):
     _, sform, qform = _nibabel_file(path, 2, 1)
     image = sv.read_image(path)
     corners = _corners(image)
-    np.testing.assert_allclose(_world(image, corners), nib.affines.apply_affine(sform, corners) * [-1, -1, 1],
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        _world(image, corners), nib.affines.apply_affine(sform, corners) * [-1, -1, 1], atol=1e-4
+    )
     itk = _sitk_world(sitk.ReadImage(str(path)), corners)
     assert np.abs(itk - _world(image, corners)).max() > 1.0  # the documented difference is real
     assert sv.get_metadata(image)["affine_source"] == "sform"
@@ -202,8 +208,9 @@ def test_simpleitk_files_read_with_simpleitks_geometry(tmp_path):
         sitk.WriteImage(reference, str(path), useCompression=extension != ".mhd")
         image = sv.read_image(path)
         corners = _corners(image)
-        np.testing.assert_allclose(_world(image, corners), _sitk_world(reference, corners), atol=1e-4,
-                                   err_msg=extension)
+        np.testing.assert_allclose(
+            _world(image, corners), _sitk_world(reference, corners), atol=1e-4, err_msg=extension
+        )
         np.testing.assert_array_equal(np.asarray(image.active_scalars).reshape(values.shape), values)
         assert image.active_scalars.dtype == np.int16
 
@@ -211,8 +218,12 @@ def test_simpleitk_files_read_with_simpleitks_geometry(tmp_path):
 def test_nrrd_in_ras_space_is_turned_to_lps(tmp_path):
     data = np.arange(3 * 4 * 5, dtype=np.int16).reshape(3, 4, 5)  # (i, j, k)
     columns = _rotation(0, 0, 30) @ np.diag([1.0, 1.5, 2.0])
-    header = {"space": "right-anterior-superior", "space directions": columns.T,
-              "space origin": np.array([10.0, 20.0, 30.0]), "kinds": ["domain"] * 3}
+    header = {
+        "space": "right-anterior-superior",
+        "space directions": columns.T,
+        "space origin": np.array([10.0, 20.0, 30.0]),
+        "kinds": ["domain"] * 3,
+    }
     nrrd.write(str(tmp_path / "ras.nrrd"), data, header)
     image = sv.read_image(tmp_path / "ras.nrrd")
     corners = _corners(image)
@@ -235,8 +246,9 @@ def test_vtks_metaimage_reader_would_have_transposed_the_direction(tmp_path):
     matrix = reader.GetOutput().GetDirectionMatrix()
     vtk_direction = np.array([[matrix.GetElement(r, c) for c in range(3)] for r in range(3)])
     np.testing.assert_allclose(vtk_direction, np.asarray(image.direction_matrix).T, atol=1e-9)
-    np.testing.assert_allclose(sv.read_image(tmp_path / "o.mha").direction_matrix, image.direction_matrix,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        sv.read_image(tmp_path / "o.mha").direction_matrix, image.direction_matrix, atol=1e-12
+    )
 
 
 def _with_scaling(path, slope, intercept):
@@ -253,16 +265,20 @@ def test_nifti_scaling_is_applied_and_exact_integers_stay_integer(tmp_path):
     assert nib.load(tmp_path / "scaled.nii").dataobj.inter == -1024.0
     back = sv.read_image(tmp_path / "scaled.nii")
     assert back.active_scalars.dtype == np.int16
-    np.testing.assert_array_equal(np.asarray(back.active_scalars).reshape(5, 4, 3),
-                                  raw.transpose(2, 1, 0).astype(np.int32) - 1024)
+    np.testing.assert_array_equal(
+        np.asarray(back.active_scalars).reshape(5, 4, 3), raw.transpose(2, 1, 0).astype(np.int32) - 1024
+    )
     nib.save(nib.Nifti1Image(raw, np.eye(4)), tmp_path / "half.nii")
     _with_scaling(tmp_path / "half.nii", 0.5, -1024.0)
     half = sv.read_image(tmp_path / "half.nii")
     assert half.active_scalars.dtype == np.float32
-    np.testing.assert_allclose(np.asarray(half.active_scalars).reshape(5, 4, 3),
-                               raw.transpose(2, 1, 0) * 0.5 - 1024)
-    np.testing.assert_allclose(np.asarray(half.active_scalars), np.asarray(nib.load(tmp_path / "half.nii")
-                                                                           .get_fdata()).ravel(order="F"))
+    np.testing.assert_allclose(
+        np.asarray(half.active_scalars).reshape(5, 4, 3), raw.transpose(2, 1, 0) * 0.5 - 1024
+    )
+    np.testing.assert_allclose(
+        np.asarray(half.active_scalars),
+        np.asarray(nib.load(tmp_path / "half.nii").get_fdata()).ravel(order="F"),
+    )
 
 
 def test_a_dicom_folder_reads_through_read_dicom(tmp_path, small_phantom):
@@ -294,7 +310,9 @@ def _one_line_error(call, *needles):
 
 def test_bad_paths_and_extensions_are_one_line_errors(tmp_path):
     image = _image(np.eye(3))
-    _one_line_error(lambda: sv.write_image(image, tmp_path / "out.png"), "out.png", "unknown image file extension")
+    _one_line_error(
+        lambda: sv.write_image(image, tmp_path / "out.png"), "out.png", "unknown image file extension"
+    )
     _one_line_error(lambda: sv.read_image(tmp_path / "missing.nii"), "missing.nii", "no such file")
     (tmp_path / "notes.txt").write_text("hello")
     _one_line_error(lambda: sv.read_image(tmp_path / "notes.txt"), "notes.txt", "extension")
@@ -361,8 +379,10 @@ def test_truncated_files_raise_or_read_exactly(tmp_path, extension):
 
 
 def test_a_header_claiming_a_huge_volume_is_refused_before_allocating(tmp_path):
-    header = ("ObjectType = Image\nNDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_SHORT\n"
-              "ElementSpacing = 1 1 1\nElementDataFile = LOCAL\n")
+    header = (
+        "ObjectType = Image\nNDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_SHORT\n"
+        "ElementSpacing = 1 1 1\nElementDataFile = LOCAL\n"
+    )
     (tmp_path / "huge.mha").write_bytes(header.encode() + b"\0" * 64)
     _one_line_error(lambda: sv.read_image(tmp_path / "huge.mha"), "huge.mha", "memory budget")
     nib.save(nib.Nifti1Image(np.zeros((4, 4, 4), np.int16), np.eye(4)), tmp_path / "small.nii")
@@ -387,5 +407,7 @@ def test_write_mesh_keeps_the_surface_in_patient_mm(tmp_path, extension):
     # the surface is the block's in LPS mm: its centre is the block's centre in the image
     centre = _world(image, [[(3 + 6) / 2, (2 + 5) / 2, (1 + 4) / 2]])[0]
     np.testing.assert_allclose(np.asarray(back.points).mean(axis=0), centre, atol=0.5)
-    _one_line_error(lambda: sv.write_mesh(surface, tmp_path / "s.xyz"), "s.xyz", "unknown mesh file extension")
+    _one_line_error(
+        lambda: sv.write_mesh(surface, tmp_path / "s.xyz"), "s.xyz", "unknown mesh file extension"
+    )
     assert [p.name for p in tmp_path.iterdir()] == [f"s{extension}"]  # no temporary file left

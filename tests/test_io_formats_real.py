@@ -21,7 +21,10 @@ REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" /
 
 
 def _world(image, ijk):
-    return np.asarray(image.origin) + (np.asarray(ijk, float) * image.spacing) @ np.asarray(image.direction_matrix).T
+    return (
+        np.asarray(image.origin)
+        + (np.asarray(ijk, float) * image.spacing) @ np.asarray(image.direction_matrix).T
+    )
 
 
 def _corners(image):
@@ -44,7 +47,9 @@ def test_a_real_series_as_nifti_agrees_with_simpleitk_both_ways(tmp_path):
     itk = np.array([theirs.TransformContinuousIndexToPhysicalPoint(list(p)) for p in corners])
     np.testing.assert_allclose(itk, _world(image, corners), atol=1e-4)
     nx, ny, nz = image.dimensions
-    np.testing.assert_array_equal(sitk.GetArrayFromImage(theirs), np.asarray(image.active_scalars).reshape(nz, ny, nx))
+    np.testing.assert_array_equal(
+        sitk.GetArrayFromImage(theirs), np.asarray(image.active_scalars).reshape(nz, ny, nx)
+    )
     # SimpleITK's own conversion of the series reads back onto read_dicom's grid and values
     reader = sitk.ImageSeriesReader()
     reader.SetFileNames(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder)))
@@ -60,12 +65,18 @@ def test_the_real_abdomen_levels_as_dicom_seg(tmp_path):
     ct = _quiet(sv.read_dicom, REAL / "dicom", progress=False)
     reference = np.load(REAL / "reference_spine.npz", allow_pickle=True)
     labels = reference["labels"]
-    names = reference["names"].item() if reference["names"].shape == () else dict(enumerate(reference["names"]))
+    names = (
+        reference["names"].item() if reference["names"].shape == () else dict(enumerate(reference["names"]))
+    )
     levels = ct.copy(deep=False)
     levels.point_data["levels"] = labels.ravel()
     levels.set_active_scalars("levels")
-    path = write_dicom_seg(levels, tmp_path / "levels.dcm", source=REAL / "dicom",
-                           names={int(k): str(v) for k, v in names.items()})
+    path = write_dicom_seg(
+        levels,
+        tmp_path / "levels.dcm",
+        source=REAL / "dicom",
+        names={int(k): str(v) for k, v in names.items()},
+    )
     dcm = hd.seg.segread(path)
     present = [int(v) for v in np.unique(labels) if v > 0]
     assert [s.SegmentLabel for s in dcm.SegmentSequence] == [str(names[v]) for v in present]
@@ -79,7 +90,9 @@ def test_the_real_abdomen_levels_as_dicom_seg(tmp_path):
     first = int(round((uids[order[0]] - np.asarray(ct.origin)) @ normal / ct.spacing[2]))
     for number, value in enumerate(present, start=1):
         volume = dcm.get_pixels_by_source_instance(order, segment_numbers=[number])[..., 0]
-        np.testing.assert_array_equal(volume, labels[first:first + len(order)] == value, err_msg=str(names[value]))
+        np.testing.assert_array_equal(
+            volume, labels[first : first + len(order)] == value, err_msg=str(names[value])
+        )
 
 
 def test_the_spinevtk_segment_command_on_the_real_ct(tmp_path, capsys):
@@ -89,8 +102,19 @@ def test_the_spinevtk_segment_command_on_the_real_ct(tmp_path, capsys):
 
     from spinevtk.cli import main
 
-    assert main(["segment", str(REAL / "dicom"), "-o", str(tmp_path / "spine.nii.gz"),
-                 "--mesh", str(tmp_path / "spine.stl")]) == 0
+    assert (
+        main(
+            [
+                "segment",
+                str(REAL / "dicom"),
+                "-o",
+                str(tmp_path / "spine.nii.gz"),
+                "--mesh",
+                str(tmp_path / "spine.stl"),
+            ]
+        )
+        == 0
+    )
     mask = sv.read_image(tmp_path / "spine.nii.gz")
     truth = np.load(REAL / "reference_spine.npz")["labels"] > 0
     assert sv.dice(mask, truth.ravel()) > 0.8
@@ -117,7 +141,9 @@ def test_a_tilted_series_on_its_sheared_grid(tmp_path):
         sv.write_image(sheared, tmp_path / f"tilt{extension}")
         back = sv.read_image(tmp_path / f"tilt{extension}")
         corners = _corners(sheared)
-        np.testing.assert_allclose(_world(back, corners), _world(sheared, corners), atol=1e-4, err_msg=extension)
+        np.testing.assert_allclose(
+            _world(back, corners), _world(sheared, corners), atol=1e-4, err_msg=extension
+        )
         np.testing.assert_array_equal(back.active_scalars, sheared.active_scalars)
     # the sheared grid is the source slices' grid: a DICOM SEG can reference every slice
     bone = sheared.copy(deep=False)

@@ -44,10 +44,15 @@ def _field_error_mm(image, gradient, offset, min_covered=0.5):
 
 # --- anonymised exports -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     "uids",
-    [dict(series_uid="", sop_uids="empty", compression="jpeg2000"), dict(series_uid="missing", sop_uids="missing"),
-     dict(sop_uids="repeated"), dict(series_uid="", sop_uids="repeated", shuffle_names=True)],
+    [
+        dict(series_uid="", sop_uids="empty", compression="jpeg2000"),
+        dict(series_uid="missing", sop_uids="missing"),
+        dict(sop_uids="repeated"),
+        dict(series_uid="", sop_uids="repeated", shuffle_names=True),
+    ],
     ids=["empty-jpeg2000", "missing", "repeated", "empty-series-repeated-sop-shuffled"],
 )
 def test_anonymised_uids_do_not_merge_slices(tmp_path, small_phantom, uids):
@@ -103,15 +108,21 @@ def test_two_anonymised_series_are_kept_apart_by_series_number(tmp_path, small_p
 def test_one_repeated_series_uid_for_two_series_splits_by_series_number(tmp_path, small_phantom):
     image, _ = small_phantom
     write_dicom_series(image, tmp_path / "a", series_uid="1.2.3.4", sop_uids="repeated", series_number=3)
-    write_dicom_series(image, tmp_path / "b", seed=0, series_uid="1.2.3.4", sop_uids="repeated", series_number=4)
+    write_dicom_series(
+        image, tmp_path / "b", seed=0, series_uid="1.2.3.4", sop_uids="repeated", series_number=4
+    )
     series = sv.list_series(tmp_path, progress=False)
-    assert sorted((s.series_number, s.n_images, s.is_volume) for s in series) == [(3, 12, True), (4, 12, True)]
+    assert sorted((s.series_number, s.n_images, s.is_volume) for s in series) == [
+        (3, 12, True),
+        (4, 12, True),
+    ]
     assert all("split from series by series number" in " ".join(s.notes) for s in series)
     loaded, _ = _read(tmp_path, series=0)
     np.testing.assert_array_equal(hu(loaded), stored_range_hu(image))
 
 
 # --- a frame without geometry -------------------------------------------------------------------
+
 
 def test_a_slice_without_geometry_is_left_out_when_the_rest_agrees(tmp_path, small_phantom):
     image, _ = small_phantom
@@ -149,7 +160,9 @@ def test_spacing_change_mid_series_is_resampled_at_the_smaller_spacing(tmp_path)
     write_dicom_series(image, tmp_path, tilt_degrees=18.5, slice_positions_mm=np.add(GE_TABLE_MM, 20.0))
     loaded, messages = _read(tmp_path)
     change = next(m for m in messages if "slice spacing changes" in m)
-    assert "3.983 mm (14 slices), then 7.018 mm (14 slices)" in change and "1.043 mm where they meet" in change
+    assert (
+        "3.983 mm (14 slices), then 7.018 mm (14 slices)" in change and "1.043 mm where they meet" in change
+    )
     assert "resampled linearly to 38 slices 3.893 mm apart (the smallest regular spacing)" in change
     extent = GE_TABLE_MM[-1] * np.cos(np.radians(18.5))
     assert extent == pytest.approx(144.05, abs=0.01)
@@ -178,7 +191,9 @@ def test_spacing_change_untilted_matches_the_slices_it_keeps(tmp_path):
 def test_holes_are_still_refused_in_regular_and_changing_series(tmp_path):
     image, _, _ = linear_field(dimensions=(16, 16, 140))
     # a regular series with 5 slices missing in a row
-    write_dicom_series(image, tmp_path / "regular", slice_positions_mm=[3.0 * k for k in range(30) if not 10 <= k < 15])
+    write_dicom_series(
+        image, tmp_path / "regular", slice_positions_mm=[3.0 * k for k in range(30) if not 10 <= k < 15]
+    )
     with pytest.raises(sv.DicomError, match="a gap of 18 mm .* 6 times the usual 3 mm"):
         sv.read_dicom(tmp_path / "regular", progress=False)
     # two parts of different spacing with 40 mm between them
@@ -192,6 +207,7 @@ def test_holes_are_still_refused_in_regular_and_changing_series(tmp_path):
 
 # --- positions rounded to 0.1 mm in an oblique stack ---------------------------------------------
 
+
 @pytest.mark.parametrize("degrees", [17.0, 45.0])
 def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees):
     angle = np.radians(degrees)
@@ -199,7 +215,9 @@ def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees
     image, gradient, offset = linear_field(origin=(-20.03, -30.07, 100.02), direction=rotation)
     files = write_dicom_series(image, tmp_path, round_positions_mm=0.1)
     written = np.array([pydicom.dcmread(f).ImagePositionPatient for f in files], dtype=float)
-    assert np.allclose(written * 10, np.round(written * 10), atol=1e-6)  # (was refused: 0.063..0.079 mm off a line)
+    assert np.allclose(
+        written * 10, np.round(written * 10), atol=1e-6
+    )  # (was refused: 0.063..0.079 mm off a line)
     loaded, messages = _read(tmp_path)
     assert messages == []  # no tilt, no irregular spacing made up from the rounding
     assert loaded.dimensions == image.dimensions
@@ -214,6 +232,7 @@ def test_oblique_positions_rounded_to_a_tenth_of_a_mm_are_read(tmp_path, degrees
 
 # --- a CT without RescaleSlope/Intercept ---------------------------------------------------------
 
+
 def test_ct_without_rescale_is_said_when_its_values_do_not_look_like_hu(tmp_path, small_phantom):
     image, _ = small_phantom
     files = write_dicom_series(image, tmp_path / "raw", rescale=False)  # stored = HU + 1024
@@ -222,7 +241,10 @@ def test_ct_without_rescale_is_said_when_its_values_do_not_look_like_hu(tmp_path
     np.testing.assert_array_equal(hu(loaded), stored_range_hu(image) + 1024)  # taken as they are
     (warning,) = messages
     top = int(stored_range_hu(image).max()) + 1024
-    assert "no RescaleSlope/RescaleIntercept in a CT" in warning and f"span 0..{top} with nothing below 0" in warning
+    assert (
+        "no RescaleSlope/RescaleIntercept in a CT" in warning
+        and f"span 0..{top} with nothing below 0" in warning
+    )
     assert "look like raw stored values" in warning
     assert sv.get_metadata(loaded)["rescale"] == {"slope": 1.0, "intercept": 0.0, "missing": True}
     _, values = _sitk_read(tmp_path / "raw")  # SimpleITK takes the same values, silently

@@ -168,8 +168,14 @@ def test_exact_duplicates_are_dropped_others_refused_or_split(tmp_path, small_ph
 
 @pytest.mark.parametrize(
     "variant",
-    [dict(compression="rle"), dict(compression="jpeg2000"), dict(multiframe=True),
-     dict(multiframe=True, compression="rle"), dict(preamble=False), dict(storage="int16")],
+    [
+        dict(compression="rle"),
+        dict(compression="jpeg2000"),
+        dict(multiframe=True),
+        dict(multiframe=True, compression="rle"),
+        dict(preamble=False),
+        dict(storage="int16"),
+    ],
     ids=["rle", "jpeg2000", "multiframe", "multiframe-rle", "no-preamble", "signed"],
 )
 def test_encodings_give_the_same_volume(tmp_path, small_phantom, variant):
@@ -242,7 +248,9 @@ def test_rescale_beyond_int16_switches_to_float(tmp_path, small_phantom):
 def _small_ct(seed=0, dimensions=(20, 16, 6)):
     """A few slices of random HU: small, and every stored value different from its neighbours."""
     image = pv.ImageData(dimensions=dimensions, spacing=(0.8, 0.8, 2.0), origin=(-8.0, -6.0, 40.0))
-    image.point_data["HU"] = np.random.default_rng(seed).integers(-1000, 1600, image.n_points).astype(np.int16)
+    image.point_data["HU"] = (
+        np.random.default_rng(seed).integers(-1000, 1600, image.n_points).astype(np.int16)
+    )
     return image
 
 
@@ -257,7 +265,9 @@ def test_whole_number_slopes_give_stored_times_slope_plus_intercept(tmp_path, va
     int16 container (converted in place), signed, and unsigned 16-bit (a new int16 array)."""
     image = _small_ct()
     storage, write_intercept = ("int16", 0.0) if variant == "int16" else ("uint12", -1024.0)
-    files = write_dicom_series(image, tmp_path, storage=storage, rescale_slope=2.0, rescale_intercept=write_intercept)
+    files = write_dicom_series(
+        image, tmp_path, storage=storage, rescale_slope=2.0, rescale_intercept=write_intercept
+    )
     expected = []
     for path, (slope, intercept) in zip(files, WHOLE_SLOPES):
         ds = pydicom.dcmread(path)
@@ -395,7 +405,9 @@ def test_one_series_uid_with_two_orientations_or_sizes_is_split(tmp_path, small_
     ds.save_as(files[5])
     series = sv.list_series(tmp_path, progress=False)
     assert sorted((s.orientation, s.rows, s.n_images) for s in series) == [
-        ("axial", 48, 1), ("axial", 96, image.dimensions[2] - 4), ("coronal", 96, 3)
+        ("axial", 48, 1),
+        ("axial", 96, image.dimensions[2] - 4),
+        ("coronal", 96, 3),
     ]
     assert len({s.series_uid for s in series}) == 1
 
@@ -515,7 +527,9 @@ def test_two_fields_of_view_under_one_uid_are_two_volumes(tmp_path, small_phanto
         ds.save_as(path)
     series = sv.list_series(tmp_path, progress=False)
     assert sorted((s.pixel_spacing, s.n_images, s.is_volume) for s in series) == [
-        ((1.5, 1.5), 12, True), ((1.8, 1.8), 12, True)]
+        ((1.5, 1.5), 12, True),
+        ((1.8, 1.8), 12, True),
+    ]
     for info in series:
         loaded = sv.read_dicom(tmp_path, series=info, progress=False)
         assert loaded.spacing[0] == pytest.approx(info.pixel_spacing[1])

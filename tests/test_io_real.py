@@ -39,7 +39,9 @@ def test_regular_series_equal_simpleitk(series):
     np.testing.assert_array_equal(hu(image), values)
     np.testing.assert_allclose(image.origin, reference.GetOrigin(), atol=1e-6)
     np.testing.assert_allclose(image.spacing, reference.GetSpacing(), atol=1e-6)
-    np.testing.assert_allclose(image.direction_matrix, np.reshape(reference.GetDirection(), (3, 3)), atol=1e-6)
+    np.testing.assert_allclose(
+        image.direction_matrix, np.reshape(reference.GetDirection(), (3, 3)), atol=1e-6
+    )
 
 
 def test_whole_exam_picks_the_largest_axial_ct_and_says_so():
@@ -61,7 +63,9 @@ def test_tilted_series_sheared_equals_simpleitk_without_forced_orthogonality():
     np.testing.assert_array_equal(hu(image), values)
     np.testing.assert_allclose(image.origin, reference.GetOrigin(), atol=1e-6)
     np.testing.assert_allclose(image.spacing, reference.GetSpacing(), atol=1e-6)
-    np.testing.assert_allclose(image.direction_matrix, np.reshape(reference.GetDirection(), (3, 3)), atol=1e-6)
+    np.testing.assert_allclose(
+        image.direction_matrix, np.reshape(reference.GetDirection(), (3, 3)), atol=1e-6
+    )
     assert sv.get_metadata(image)["tilt_degrees"] == pytest.approx(-18.5, abs=0.01)
 
 
@@ -82,7 +86,10 @@ def test_tilted_series_resampled_keeps_every_slice_at_its_patient_position():
         (pydicom.dcmread(p) for p in folder.glob("I*")), key=lambda d: float(d.ImagePositionPatient[2])
     )
     assert len(datasets) == nz
-    row, column = np.array(datasets[0].ImageOrientationPatient[:3]), np.array(datasets[0].ImageOrientationPatient[3:])
+    row, column = (
+        np.array(datasets[0].ImageOrientationPatient[:3]),
+        np.array(datasets[0].ImageOrientationPatient[3:]),
+    )
     dy, dx = (float(v) for v in datasets[0].PixelSpacing)
     worst = 0.0
     for k, ds in enumerate(datasets):

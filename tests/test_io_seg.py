@@ -38,7 +38,9 @@ def test_dicom_seg_holds_the_mask_on_the_source_slices(tmp_path, source):
     mask = seg.array
     direction, spacing = np.asarray(ct.direction_matrix), np.asarray(ct.spacing)
     frames = dcm.pixel_array.reshape(-1, *mask.shape[1:])
-    assert len(frames) == int(np.count_nonzero(mask.reshape(len(mask), -1).any(axis=1)))  # empty frames omitted
+    assert len(frames) == int(
+        np.count_nonzero(mask.reshape(len(mask), -1).any(axis=1))
+    )  # empty frames omitted
     for index, item in enumerate(dcm.PerFrameFunctionalGroupsSequence):
         referenced = item.DerivationImageSequence[0].SourceImageSequence[0].ReferencedSOPInstanceUID
         slice_ds = sources[referenced]
@@ -47,8 +49,12 @@ def test_dicom_seg_holds_the_mask_on_the_source_slices(tmp_path, source):
         k = int(round((position - np.asarray(ct.origin)) @ direction[:, 2] / spacing[2]))
         np.testing.assert_array_equal(frames[index], mask[k])
     # the voxels, through highdicom's own reading by source instance
-    order = sorted(sources, key=lambda uid: np.asarray(sources[uid].ImagePositionPatient, float) @ direction[:, 2])
-    volume = dcm.get_pixels_by_source_instance(order, segment_numbers=[1], assert_missing_frames_are_empty=True)
+    order = sorted(
+        sources, key=lambda uid: np.asarray(sources[uid].ImagePositionPatient, float) @ direction[:, 2]
+    )
+    volume = dcm.get_pixels_by_source_instance(
+        order, segment_numbers=[1], assert_missing_frames_are_empty=True
+    )
     np.testing.assert_array_equal(volume[..., 0], mask)
     assert int(volume.sum()) == seg.voxels > 0
 
@@ -58,19 +64,24 @@ def test_a_level_map_becomes_one_named_segment_per_level(tmp_path, source):
     levels = seg.array.astype(np.uint8).copy()
     nz = len(levels)
     levels[: nz // 3] *= 3
-    levels[nz // 3: 2 * nz // 3] *= 7
+    levels[nz // 3 : 2 * nz // 3] *= 7
     label = ct.copy(deep=False)
     label.point_data["levels"] = levels.ravel()
     label.set_active_scalars("levels")
-    path = write_dicom_seg(label, tmp_path / "levels.dcm", source=folder,
-                                           names={1: "L3", 3: "L1", 7: "L2"})
+    path = write_dicom_seg(label, tmp_path / "levels.dcm", source=folder, names={1: "L3", 3: "L1", 7: "L2"})
     dcm = hd.seg.segread(path)
-    assert [s.SegmentLabel for s in dcm.SegmentSequence] == ["L3", "L1", "L2"]  # segments 1..3: values 1, 3, 7
+    assert [s.SegmentLabel for s in dcm.SegmentSequence] == [
+        "L3",
+        "L1",
+        "L2",
+    ]  # segments 1..3: values 1, 3, 7
     colours = {tuple(s.RecommendedDisplayCIELabValue) for s in dcm.SegmentSequence}
     assert len(colours) == 3
     sources = _source_by_sop(files)
     direction = np.asarray(ct.direction_matrix)
-    order = sorted(sources, key=lambda uid: np.asarray(sources[uid].ImagePositionPatient, float) @ direction[:, 2])
+    order = sorted(
+        sources, key=lambda uid: np.asarray(sources[uid].ImagePositionPatient, float) @ direction[:, 2]
+    )
     for number, value in enumerate([1, 3, 7], start=1):
         volume = dcm.get_pixels_by_source_instance(order, segment_numbers=[number])
         np.testing.assert_array_equal(volume[..., 0], (levels == value).astype(np.uint8))

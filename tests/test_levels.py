@@ -150,8 +150,9 @@ def agreement(levels, reference, names):
     return np.count_nonzero(same & both) / np.count_nonzero(both)
 
 
-@pytest.mark.parametrize("lumbar, warned", [(5, None), (6, "6 vertebrae without ribs"),
-                                            (4, "4 vertebrae without ribs")])
+@pytest.mark.parametrize(
+    "lumbar, warned", [(5, None), (6, "6 vertebrae without ribs"), (4, "4 vertebrae without ribs")]
+)
 def test_phantom_levels_names_and_transitional_anatomy(lumbar, warned):
     img, truth = spine_levels_phantom(lumbar=lumbar)
     with pytest.warns(SpinevtkWarning) if warned else _no_warning():

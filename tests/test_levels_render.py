@@ -56,8 +56,8 @@ def test_each_level_in_its_own_colour(phantom_levels):
     where = screen_positions(img, [levels.centroids[n] for n in names])
     seen = []
     for name, (row, col) in zip(names, where):
-        patch = coloured[row - 2:row + 3, col - 2:col + 3].reshape(-1, 3).mean(axis=0)
-        base = plain[row - 2:row + 3, col - 2:col + 3].reshape(-1, 3).mean(axis=0)
+        patch = coloured[row - 2 : row + 3, col - 2 : col + 3].reshape(-1, 3).mean(axis=0)
+        base = plain[row - 2 : row + 3, col - 2 : col + 3].reshape(-1, 3).mean(axis=0)
         assert patch.max() > 40, (name, patch)  # the body is drawn there
         want = direction(colours[levels.value(name)])
         assert direction(patch) @ want > 0.97, (name, patch, want)
@@ -71,16 +71,18 @@ def test_each_level_in_its_own_colour(phantom_levels):
 
 def test_names_are_written_beside_the_levels(phantom_levels):
     img, levels = phantom_levels
-    kwargs = dict(mode="spine_color", mask=levels, levels=1, view="anterior", size=SIZE, tf="ct-bone", zoom=1.6)
+    kwargs = dict(
+        mode="spine_color", mask=levels, levels=1, view="anterior", size=SIZE, tf="ct-bone", zoom=1.6
+    )
     with_names = sv.render_png(img, None, labels=levels, **kwargs).astype(int)
     without = sv.render_png(img, None, **kwargs).astype(int)
     changed = np.abs(with_names - without).sum(axis=2) > 60
-    (row, col), = screen_positions(img, [levels.centroids["L3"]])
+    ((row, col),) = screen_positions(img, [levels.centroids["L3"]])
     # the text is to the screen's right of L3's centre, on its row, not on the vertebra itself
-    band = changed[row - 6:row + 7]
+    band = changed[row - 6 : row + 7]
     columns = np.flatnonzero(band.any(axis=0))
     assert columns.size > 10 and columns.min() > col + 10, (col, columns[:5])
-    assert not changed[row - 2:row + 3, col - 2:col + 3].any()
+    assert not changed[row - 2 : row + 3, col - 2 : col + 3].any()
     # one label per level: as many text rows as levels
     rows = np.flatnonzero(changed.any(axis=1))
     groups = np.split(rows, np.flatnonzero(np.diff(rows) > 2) + 1)
@@ -145,7 +147,7 @@ def test_viewer_reads_out_the_level_under_the_mouse(phantom_levels):
         # the pixel over L4's body: the readout names L4 (the first visible sample is L4's front)
         viewer.set_view("anterior", zoom=1.6)
         viewer.pixels()
-        (row, col), = screen_positions(img, [levels.centroids["L4"]])
+        ((row, col),) = screen_positions(img, [levels.centroids["L4"]])
         read = viewer.readout_at(col, SIZE[1] - 1 - row)
         assert read is not None and read["level"] == "L4", read
         viewer.set(mode="phong")

@@ -234,8 +234,11 @@ def test_extra_bones_separate_from_spine(clean, regions):
     sx, sy, sz = img.spacing
     _, jj, ii = np.nonzero(truth)
     pad_j, pad_i = int(12 / sy), int(12 / sx)
-    box = (slice(None), slice(max(jj.min() - pad_j, 0), jj.max() + pad_j),
-           slice(max(ii.min() - pad_i, 0), ii.max() + pad_i))
+    box = (
+        slice(None),
+        slice(max(jj.min() - pad_j, 0), jj.max() + pad_j),
+        slice(max(ii.min() - pad_i, 0), ii.max() + pad_i),
+    )
     dist = ndimage.distance_transform_edt(~truth[box], sampling=(sz, sy, sx))
     assert extra[box].any()
     assert dist[extra[box]].min() >= 5.0
@@ -249,9 +252,11 @@ def test_extra_bones_separate_from_spine(clean, regions):
 # ------------------------------------------------------- scaling and sizes
 @pytest.mark.parametrize(
     "shape, spacing",
-    [((40, 256, 256), (1.5, 1.5, 3.0)),  # same field, coarser voxels
-     ((60, 512, 512), (0.75, 0.75, 2.0)),  # same 120 mm, thinner slices
-     ((40, 512, 512), (1.0, 1.0, 3.0))],  # larger field: same spine, bigger body
+    [
+        ((40, 256, 256), (1.5, 1.5, 3.0)),  # same field, coarser voxels
+        ((60, 512, 512), (0.75, 0.75, 2.0)),  # same 120 mm, thinner slices
+        ((40, 512, 512), (1.0, 1.0, 3.0)),
+    ],  # larger field: same spine, bigger body
 )
 def test_anatomy_is_in_mm(clean, shape, spacing):
     _, truth, img = clean
@@ -308,9 +313,7 @@ def test_invalid_arguments(kwargs, name):
 
 
 def test_numpy_scalars_accepted():
-    img, _ = spine_phantom(
-        np.array([2, 48, 40]), seed=np.int64(2), spacing=np.array([0.8, 0.7, 2.5])
-    )
+    img, _ = spine_phantom(np.array([2, 48, 40]), seed=np.int64(2), spacing=np.array([0.8, 0.7, 2.5]))
     assert img.dimensions == (40, 48, 2)
     assert img.spacing == pytest.approx((0.8, 0.7, 2.5))
 

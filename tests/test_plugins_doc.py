@@ -34,8 +34,9 @@ def test_the_documented_gooch_mode_runs_and_its_parameters_move_the_hue():
         return (pixels[..., 0] - pixels[..., 2])[drawn]
 
     phong = sv.render_png(image, None, mode="phong", tf="ct-bone", size=(160, 160)).astype(float)
-    cold = sv.render_png(image, None, mode=gooch, tf="ct-bone", size=(160, 160), warmth=0.0,
-                         coolness=1.0).astype(float)
+    cold = sv.render_png(
+        image, None, mode=gooch, tf="ct-bone", size=(160, 160), warmth=0.0, coolness=1.0
+    ).astype(float)
     # warmth=0.8 pulls the lit side toward orange: warmer than Phong's ivory; with no warmth and
     # full coolness every surface not squarely facing the light turns blue
     assert red_over_blue(warm).mean() > red_over_blue(phong).mean() + 5

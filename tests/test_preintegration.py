@@ -14,8 +14,16 @@ from spinevtk.render import set_view
 from spinevtk.render.preintegration import ENTRIES, integral_tables, segment_color_opacity
 
 # a cortex-like band: opaque only between 250 and 350 HU
-NARROW = sv.TransferFunction([(-1024, (0.2, 0.2, 0.2), 0.0), (250, (1.0, 0.9, 0.7), 0.0), (300, (1.0, 0.6, 0.3), 0.8),
-                              (350, (0.9, 0.9, 1.0), 0.0), (3071, (1, 1, 1), 0.0)], units="HU")
+NARROW = sv.TransferFunction(
+    [
+        (-1024, (0.2, 0.2, 0.2), 0.0),
+        (250, (1.0, 0.9, 0.7), 0.0),
+        (300, (1.0, 0.6, 0.3), 0.8),
+        (350, (0.9, 0.9, 1.0), 0.0),
+        (3071, (1, 1, 1), 0.0),
+    ],
+    units="HU",
+)
 RANGE = (-1024.0, 3071.0)
 
 
@@ -103,7 +111,9 @@ def _numpy(image, tf, step, preintegrated):
     inside = (np.abs(x) <= half) & (np.abs(z) <= half)
     colour, alpha, front = np.zeros(z.shape + (3,)), np.zeros(z.shape), None
     for y in np.arange(-half + step, half + 1e-9, step):  # VTK starts one step in
-        values = ndimage.map_coordinates(volume, np.stack([z + half, np.full_like(x, y + half), x + half]), order=1)
+        values = ndimage.map_coordinates(
+            volume, np.stack([z + half, np.full_like(x, y + half), x + half]), order=1
+        )
         s = (values - low) / (high - low)
         if preintegrated:
             c, a = segment_color_opacity(tables, s if front is None else front, s, step)
@@ -155,8 +165,15 @@ def test_skipping_stays_exact_with_preintegration(small_phantom, mode, step):
 
 def test_tables_follow_a_transfer_function_change_and_preintegration_turns_off():
     image = _sphere()
-    wide = sv.TransferFunction([(-1024, (0.2, 0.2, 0.2), 0.0), (0, (0.2, 0.8, 0.4), 0.0), (600, (0.2, 0.8, 0.4), 0.6),
-                                (3071, (1, 1, 1), 0.9)], units="HU")
+    wide = sv.TransferFunction(
+        [
+            (-1024, (0.2, 0.2, 0.2), 0.0),
+            (0, (0.2, 0.8, 0.4), 0.0),
+            (600, (0.2, 0.8, 0.4), 0.6),
+            (3071, (1, 1, 1), 0.9),
+        ],
+        units="HU",
+    )
     plotter = pv.Plotter(off_screen=True, window_size=SIZE)
     plotter.set_background("black")
     volume = sv.SpineVolume(image, tf=NARROW, mode="unshaded", step_size=2.0, preintegrate=True)

@@ -15,12 +15,15 @@ from spinevtk.render import set_view
 
 SHADED_MODES = ["phong", "toon", "cel", "edge", "pbr", "max_lighting", "red_blue"]
 ALL_MODES = SHADED_MODES + ["unshaded", "mip", "aip"]  # and spine_color, which needs a mask
-BONE = sv.TransferFunction([(100, (0.9, 0.8, 0.6), 0.0), (400, (1.0, 0.95, 0.85), 0.5), (1200, (1, 1, 1), 0.9)],
-                           units="HU")
+BONE = sv.TransferFunction(
+    [(100, (0.9, 0.8, 0.6), 0.0), (400, (1.0, 0.95, 0.85), 0.5), (1200, (1, 1, 1), 0.9)], units="HU"
+)
 
 
 def _blob(n=40, centre=(4.0, 0.0, 6.0), radius=11.0, dtype=np.float32, spacing=(1.0, 1.0, 1.0)):
-    image = pv.ImageData(dimensions=(n, n, n), spacing=spacing, origin=tuple(-(n - 1) / 2 * s for s in spacing))
+    image = pv.ImageData(
+        dimensions=(n, n, n), spacing=spacing, origin=tuple(-(n - 1) / 2 * s for s in spacing)
+    )
     r = np.linalg.norm(image.points - np.asarray(centre), axis=1)
     image.point_data["HU"] = (1000 * np.exp(-((r / radius) ** 2))).astype(dtype)
     return image
@@ -28,7 +31,9 @@ def _blob(n=40, centre=(4.0, 0.0, 6.0), radius=11.0, dtype=np.float32, spacing=(
 
 def _sphere(n=40, radius=12.0, inside=1000.0, dtype=np.int16, spacing=(1.0, 1.0, 1.0), direction=None):
     dims = n if isinstance(n, tuple) else (n, n, n)
-    image = pv.ImageData(dimensions=dims, spacing=spacing, origin=tuple(-(k - 1) / 2 * s for k, s in zip(dims, spacing)))
+    image = pv.ImageData(
+        dimensions=dims, spacing=spacing, origin=tuple(-(k - 1) / 2 * s for k, s in zip(dims, spacing))
+    )
     if direction is not None:
         image.direction_matrix = direction
     r = np.linalg.norm((image.points - np.asarray(image.center)), axis=1)
@@ -102,13 +107,22 @@ def reference_unshaded(image, tf, size, parallel_scale, step_size):
     zs = bounds[2].mean() + (height / 2 - (np.arange(height) + 0.5)) * pixel
     z, x = np.meshgrid(zs, xs, indexing="ij")
     inside = (x >= bounds[0, 0]) & (x <= bounds[0, 1]) & (z >= bounds[2, 0]) & (z <= bounds[2, 1])
-    compare = ((x > bounds[0, 0] + pixel) & (x < bounds[0, 1] - pixel) & (z > bounds[2, 0] + pixel)
-               & (z < bounds[2, 1] - pixel)) | ~inside
+    compare = (
+        (x > bounds[0, 0] + pixel)
+        & (x < bounds[0, 1] - pixel)
+        & (z > bounds[2, 0] + pixel)
+        & (z < bounds[2, 1] - pixel)
+    ) | ~inside
     step = step_size * spacing.min()
     colour, alpha = np.zeros((height, width, 3)), np.zeros((height, width))
     for y in np.arange(bounds[1, 0] + step, bounds[1, 1] + 1e-9, step):  # VTK starts one step in
-        coords = np.stack([(z - origin[2]) / spacing[2], np.full_like(x, (y - origin[1]) / spacing[1]),
-                           (x - origin[0]) / spacing[0]])
+        coords = np.stack(
+            [
+                (z - origin[2]) / spacing[2],
+                np.full_like(x, (y - origin[1]) / spacing[1]),
+                (x - origin[0]) / spacing[0],
+            ]
+        )
         values = ndimage.map_coordinates(volume, coords, order=1, mode="nearest")
         a = np.where(inside, 1 - (1 - tf.opacity_at(values)) ** step_size, 0.0)  # opacity correction
         colour += ((1 - alpha) * a)[..., None] * tf.color_at(values)
@@ -144,7 +158,9 @@ def test_unshaded_composite_matches_numpy_reference(volume, step_size):
         image = _blob()
         noise = ndimage.gaussian_filter(rng.normal(0, 400, (40, 40, 40)), 3.0) * 6
         image.point_data["HU"] = np.clip(noise.reshape(-1) + 200, -1000, 2000).astype(np.float32)
-    tf = sv.TransferFunction([(0, (0, 0, 1), 0.0), (300, (1, 0.5, 0), 0.05), (1000, (1, 1, 1), 0.3)], units="HU")
+    tf = sv.TransferFunction(
+        [(0, (0, 0, 1), 0.0), (300, (1, 0.5, 0), 0.05), (1000, (1, 1, 1), 0.3)], units="HU"
+    )
     got = render(image, tf=tf, mode="unshaded", skip="off", step_size=step_size, parallel_scale=25.0)
     expected, compared = reference_unshaded(image, tf, (96, 96), 25.0, step_size)
     assert expected.max() > 100 and compared.mean() > 0.9  # a picture, nearly all of it compared
@@ -197,10 +213,22 @@ def test_skipping_is_exact_for_an_average_over_two_visible_bands():
     r = np.linalg.norm(image.points, axis=1)
     values = np.where(r < 8, 150.0, np.where(r < 14, 1000.0, 0.0))  # the core lies in the gap
     values = np.where((r >= 14) & (image.points[:, 0] > 0), -500.0, values)
-    image.point_data["HU"] = ndimage.gaussian_filter(values.reshape(40, 40, 40), 0.7).reshape(-1).astype(np.float32)
+    image.point_data["HU"] = (
+        ndimage.gaussian_filter(values.reshape(40, 40, 40), 0.7).reshape(-1).astype(np.float32)
+    )
     white = (1, 1, 1)
-    two_bands = sv.TransferFunction([(-600, white, 0.0), (-400, white, 1.0), (-100, white, 1.0), (50, white, 0.0),
-                                     (600, white, 0.0), (900, white, 1.0), (3000, white, 1.0)], units="HU")
+    two_bands = sv.TransferFunction(
+        [
+            (-600, white, 0.0),
+            (-400, white, 1.0),
+            (-100, white, 1.0),
+            (50, white, 0.0),
+            (600, white, 0.0),
+            (900, white, 1.0),
+            (3000, white, 1.0),
+        ],
+        units="HU",
+    )
     off, auto = _skip_off_and_auto(image, tf=two_bands, mode="aip")
     assert off.max() > 50
     assert np.abs(off - auto).max() <= 2
@@ -226,8 +254,17 @@ def test_skipping_is_exact_at_sharp_steps_on_brick_boundaries_under_a_band_pass(
     values[:16, :16, :16] = 1000
     image.point_data["HU"] = values.reshape(-1)
     white = (1.0, 1.0, 1.0)
-    band = sv.TransferFunction([(-1000, white, 0.0), (-700, white, 0.0), (-300, white, 1.0), (300, white, 1.0),
-                                (700, white, 0.0), (1000, white, 0.0)], units="HU")
+    band = sv.TransferFunction(
+        [
+            (-1000, white, 0.0),
+            (-700, white, 0.0),
+            (-300, white, 1.0),
+            (300, white, 1.0),
+            (700, white, 0.0),
+            (1000, white, 0.0),
+        ],
+        units="HU",
+    )
     scenes = [Scene(image, size=(48, 48), tf=band, mode="unshaded", skip=skip) for skip in ("off", "auto")]
     try:
         for view in ("left", "anterior", "superior"):  # along x, y and z
@@ -248,7 +285,9 @@ def test_skipping_follows_transfer_function_changes(small_phantom):
     reference = Scene(image, tf="ct-bone", mode="phong", skip="off")
     try:
         scene.pixels()
-        band = sv.TransferFunction([(-200, (1, 0, 0), 0), (-100, (1, 0, 0), 0.4), (0, (1, 0, 0), 0)], units="HU")
+        band = sv.TransferFunction(
+            [(-200, (1, 0, 0), 0), (-100, (1, 0, 0), 0.4), (0, (1, 0, 0), 0)], units="HU"
+        )
         scene.volume.set(tf=band)  # soft tissue only: bricks that were empty are now shown
         reference.volume.set(tf=band)
         got, expected = scene.pixels(), reference.pixels()
@@ -331,7 +370,10 @@ def test_toon_quantises_light_into_bands():
 
 
 def test_cel_draws_dark_outlines_where_the_surface_turns_away():
-    toon, cel = _close_up("toon", levels=3), _close_up("cel", levels=3, outline_width=0.4, gradient_threshold=50.0)
+    toon, cel = (
+        _close_up("toon", levels=3),
+        _close_up("cel", levels=3, outline_width=0.4, gradient_threshold=50.0),
+    )
     disc, core = _disc(toon)
     rim = disc & ~ndimage.binary_erosion(disc, iterations=5)
     centre = ndimage.binary_erosion(disc, iterations=25)
@@ -355,7 +397,10 @@ def test_pbr_roughness_sharpens_the_highlight_and_metal_tints_it():
     assert (shiny[core] > 0.9 * shiny[core].max()).mean() < 0.5  # a highlight, not a flat disc
     # a metal reflects with its own colour (F0 = albedo) and has no diffuse light: a brighter
     # highlight, a darker body
-    metal, plastic = _close_up("pbr", roughness=0.5, metalness=1.0), _close_up("pbr", roughness=0.5, metalness=0.0)
+    metal, plastic = (
+        _close_up("pbr", roughness=0.5, metalness=1.0),
+        _close_up("pbr", roughness=0.5, metalness=0.0),
+    )
     assert metal[core].max() > plastic[core].max() + 10
     assert np.median(metal[core]) < np.median(plastic[core]) - 10
 
@@ -369,8 +414,15 @@ def test_max_lighting_is_brighter_than_phong_everywhere_on_the_surface():
 def test_spine_color_paints_the_segmentation_and_fades_the_rest(small_phantom):
     image, truth = small_phantom
     painted = render(image, tf="ct-bone", mode="spine_color", mask=truth, size=(128, 128))
-    plain = render(image, tf="ct-bone", mode="spine_color", mask=truth, highlight=0.0, context_opacity=1.0,
-                   size=(128, 128))
+    plain = render(
+        image,
+        tf="ct-bone",
+        mode="spine_color",
+        mask=truth,
+        highlight=0.0,
+        context_opacity=1.0,
+        size=(128, 128),
+    )
     warm = (painted[..., 0] - painted[..., 2] > 60) & (painted[..., 0] > 120)
     assert warm.sum() > 100  # the vertebrae in orange
     assert ((plain[..., 0] - plain[..., 2] > 60) & (plain[..., 0] > 120)).sum() < warm.sum() / 4
@@ -383,8 +435,12 @@ def test_spine_color_paints_the_segmentation_and_fades_the_rest(small_phantom):
 def test_red_blue_separates_low_and_high_densities():
     """A sphere that never exceeds 250 HU is all blue side of 400; one seen where it passes 800 HU, red."""
     dense = sv.TransferFunction([(700, (0.6, 0.55, 0.45), 0.0), (900, (0.6, 0.55, 0.45), 1.0)], units="HU")
-    low = render(_sphere(inside=250.0), tf=SURFACE, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0)
-    high = render(_sphere(inside=1000.0), tf=dense, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0)
+    low = render(
+        _sphere(inside=250.0), tf=SURFACE, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0
+    )
+    high = render(
+        _sphere(inside=1000.0), tf=dense, mode="red_blue", center=400.0, width=100.0, parallel_scale=14.0
+    )
     lit_low, lit_high = low.max(-1) > 20, high.max(-1) > 20
     assert low[lit_low][:, 2].mean() > 2 * low[lit_low][:, 0].mean()  # blue
     assert high[lit_high][:, 0].mean() > 2 * high[lit_high][:, 2].mean()  # red
@@ -402,16 +458,35 @@ def _ray_values(image, size, parallel_scale, step_size=0.5):
     z, x = np.meshgrid(zs, xs, indexing="ij")
     origin, spacing = np.asarray(image.origin), np.asarray(image.spacing)
     ys = np.arange(bounds[1, 0] + step_size, bounds[1, 1] + 1e-9, step_size * spacing.min())
-    values = [ndimage.map_coordinates(volume, np.stack([(z - origin[2]) / spacing[2],
-              np.full_like(x, (y - origin[1]) / spacing[1]), (x - origin[0]) / spacing[0]]), order=1, mode="nearest")
-              for y in ys]
-    inside = (x > bounds[0, 0] + pixel) & (x < bounds[0, 1] - pixel) & (z > bounds[2, 0] + pixel) & (z < bounds[2, 1] - pixel)
+    values = [
+        ndimage.map_coordinates(
+            volume,
+            np.stack(
+                [
+                    (z - origin[2]) / spacing[2],
+                    np.full_like(x, (y - origin[1]) / spacing[1]),
+                    (x - origin[0]) / spacing[0],
+                ]
+            ),
+            order=1,
+            mode="nearest",
+        )
+        for y in ys
+    ]
+    inside = (
+        (x > bounds[0, 0] + pixel)
+        & (x < bounds[0, 1] - pixel)
+        & (z > bounds[2, 0] + pixel)
+        & (z < bounds[2, 1] - pixel)
+    )
     return np.stack(values), inside
 
 
 def test_projections_follow_their_definitions():
     image = _blob()
-    ramp = sv.TransferFunction([(0, (0, 0, 0), 1.0), (1000, (1, 1, 1), 1.0)], units="HU")  # opaque: no blending
+    ramp = sv.TransferFunction(
+        [(0, (0, 0, 0), 1.0), (1000, (1, 1, 1), 1.0)], units="HU"
+    )  # opaque: no blending
     mip = _luminance(render(image, tf=ramp, mode="mip", skip="off", parallel_scale=25.0))
     values, inside = _ray_values(image, (96, 96), 25.0)
     expected = np.clip(values.max(axis=0), 0, 1000) / 1000 * 255
@@ -468,8 +543,16 @@ def test_no_nan_or_black_speckles(mode, case):
         lum = _luminance(sv.render_png(image, None, tf=tf, mode=mode, view="superior", size=(96, 96)))
     else:
         extent = np.ptp(np.array(image.bounds).reshape(3, 2), axis=1)
-        lum = _luminance(render(image, tf=tf, mode=mode, skip="auto", size=(96, 96),
-                                parallel_scale=0.6 * max(extent[0], extent[2], 1)))
+        lum = _luminance(
+            render(
+                image,
+                tf=tf,
+                mode=mode,
+                skip="auto",
+                size=(96, 96),
+                parallel_scale=0.6 * max(extent[0], extent[2], 1),
+            )
+        )
     covered = lum > 0  # a NaN colour reaches the screen as black: the speckle test below finds it
     assert covered.mean() > 0.05
     core = ndimage.binary_erosion(covered, iterations=3)
@@ -482,7 +565,9 @@ def test_no_nan_or_black_speckles(mode, case):
 def test_modes_compile_under_both_lighting_setups(lights):
     image = _sphere()
     for mode in ALL_MODES:
-        plotter = pv.Plotter(off_screen=True, window_size=(64, 64), lighting="light kit" if lights == "light kit" else "none")
+        plotter = pv.Plotter(
+            off_screen=True, window_size=(64, 64), lighting="light kit" if lights == "light kit" else "none"
+        )
         if lights == "headlight":
             plotter.add_light(pv.Light(light_type="headlight"))
         volume = sv.add_volume(plotter, image, tf=BONE, mode=mode)
@@ -509,8 +594,9 @@ def test_named_views_follow_the_patient_axes(small_phantom):
     """The CT table lies posterior (+y in LPS): from the patient's left it is on the screen's right,
     from the right on the left, and seen from the head (anterior up) at the bottom."""
     image, _ = small_phantom
-    table = sv.TransferFunction([(250, (1, 1, 1), 0), (320, (1, 1, 1), 1.0), (620, (1, 1, 1), 1.0),
-                                 (650, (1, 1, 1), 0.0)], units="HU")
+    table = sv.TransferFunction(
+        [(250, (1, 1, 1), 0), (320, (1, 1, 1), 1.0), (620, (1, 1, 1), 1.0), (650, (1, 1, 1), 0.0)], units="HU"
+    )
 
     def centroid(view):
         lum = _luminance(sv.render_png(image, None, mode="unshaded", tf=table, view=view, size=(120, 120)))
@@ -536,8 +622,9 @@ def test_an_image_longer_than_the_texture_limit_is_averaged_with_its_geometry():
     field along an oblique grid, each averaged voxel holds the value at its own patient position."""
     angle = np.radians(25)
     direction = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
-    image = pv.ImageData(dimensions=(40, 12, 9), spacing=(0.7, 1.1, 2.5), origin=(-10.0, 5.0, 30.0),
-                         direction_matrix=direction)
+    image = pv.ImageData(
+        dimensions=(40, 12, 9), spacing=(0.7, 1.1, 2.5), origin=(-10.0, 5.0, 30.0), direction_matrix=direction
+    )
 
     def field(points):
         return 3.0 * points[:, 0] - 2.0 * points[:, 1] + 5.0 * points[:, 2]
@@ -629,8 +716,9 @@ def test_shading_follows_the_direction_matrix(mode, lights):
 
     def picture(direction):
         image = _sphere(n=(40, 40, 30), direction=direction, spacing=(1.0, 1.0, 1.3))
-        plotter = pv.Plotter(off_screen=True, window_size=(96, 96),
-                             lighting="light kit" if lights == "light kit" else "none")
+        plotter = pv.Plotter(
+            off_screen=True, window_size=(96, 96), lighting="light kit" if lights == "light kit" else "none"
+        )
         if lights == "headlight":
             plotter.add_light(pv.Light(light_type="headlight"))
         volume = sv.SpineVolume(image, tf=SURFACE, mode=mode)
@@ -651,8 +739,10 @@ def test_shading_follows_the_direction_matrix(mode, lights):
         assert np.abs(turned - upright)[disc].mean() < 3, name
 
 
-@pytest.mark.parametrize("dtype, value", [(np.uint8, 255), (np.int16, 32767), (np.int16, -32768),
-                                          (np.float32, 1e8), (np.float32, -1024.0)])
+@pytest.mark.parametrize(
+    "dtype, value",
+    [(np.uint8, 255), (np.int16, 32767), (np.int16, -32768), (np.float32, 1e8), (np.float32, -1024.0)],
+)
 def test_a_constant_volume_at_its_type_limits_gets_a_real_range(dtype, value):
     image = pv.ImageData(dimensions=(8, 8, 8))
     image.point_data["v"] = np.full(512, value, dtype=dtype)
@@ -677,7 +767,9 @@ def test_infinite_and_all_nan_images_and_scrambled_masks_are_refused_by_name():
     image.point_data["HU"] = np.zeros(image.n_points, np.float32)
     mask = np.zeros((6, 12, 20), bool)
     assert sv.SpineVolume(image, mask=mask)._mask.shape == (6, 12, 20)
-    with pytest.raises(sv.ParameterError, match=r"mask must be flat .* \(6, 12, 20\), got shape \(20, 12, 6\)"):
+    with pytest.raises(
+        sv.ParameterError, match=r"mask must be flat .* \(6, 12, 20\), got shape \(20, 12, 6\)"
+    ):
         sv.SpineVolume(image, mask=np.zeros((20, 12, 6), bool))
 
 

@@ -187,12 +187,17 @@ LEVELS = st.sampled_from([-1000, -100, 0, 40, 250, 700, 1000])
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(arrays(np.int16, st.tuples(st.integers(1, 6), st.integers(3, 9), st.integers(3, 9)), elements=LEVELS),
-       st.sampled_from([1, 2, 3]), st.sampled_from(["box", "cross", "flat"]), st.sampled_from(["runs", "scipy"]))
+@given(
+    arrays(np.int16, st.tuples(st.integers(1, 6), st.integers(3, 9), st.integers(3, 9)), elements=LEVELS),
+    st.sampled_from([1, 2, 3]),
+    st.sampled_from(["box", "cross", "flat"]),
+    st.sampled_from(["runs", "scipy"]),
+)
 def test_paper_matches_reference_on_random_volumes(values, connectivity, element, way):
     assume(values.min() != values.max())
-    structure = {"box": BOX, "cross": ndi.generate_binary_structure(3, 1),
-                 "flat": np.ones((1, 3, 3), bool)}[element]
+    structure = {"box": BOX, "cross": ndi.generate_binary_structure(3, 1), "flat": np.ones((1, 3, 3), bool)}[
+        element
+    ]
     with warnings.catch_warnings(), labelling(way):
         warnings.simplefilter("ignore", SpinevtkWarning)
         seg = segment_spine(values, "paper", connectivity=connectivity, structure=structure)
@@ -213,8 +218,11 @@ def test_paper_fill_holes_matches_binary_fill_holes(values):
 
 
 @settings(max_examples=150, deadline=None)
-@given(arrays(bool, st.tuples(st.integers(1, 5), st.integers(1, 7), st.integers(1, 9)), elements=st.booleans()),
-       st.sampled_from([1, 2, 3]), st.sampled_from(["runs", "scipy"]))
+@given(
+    arrays(bool, st.tuples(st.integers(1, 5), st.integers(1, 7), st.integers(1, 9)), elements=st.booleans()),
+    st.sampled_from([1, 2, 3]),
+    st.sampled_from(["runs", "scipy"]),
+)
 def test_run_labels_are_scipy_labels(mask, connectivity, way):
     """The components found on runs of voxels are scipy's, numbered the same way."""
     from spinevtk.segment import _Runs
@@ -223,7 +231,7 @@ def test_run_labels_are_scipy_labels(mask, connectivity, way):
         runs = _Runs.of(mask).link(connectivity)
     labels = np.zeros(mask.size, int)
     for start, length, comp in zip(runs.starts, runs.length, runs.comp):
-        labels[start:start + length] = comp + 1
+        labels[start : start + length] = comp + 1
     expected, count = ndi.label(mask, ndi.generate_binary_structure(3, connectivity))
     assert runs.count == count
     np.testing.assert_array_equal(labels.reshape(mask.shape), expected)
@@ -253,10 +261,13 @@ TILTED = np.array([[np.cos(0.3), -np.sin(0.3), 0.0], [np.sin(0.3), np.cos(0.3), 
 
 
 @pytest.mark.parametrize("method", ["paper", "bone"])  # "spine": tests/test_segment_spine.py
-@pytest.mark.parametrize("geometry", [
-    {"spacing": (0.6, 0.9, 2.5), "origin": (-10.0, 5.0, 300.0), "direction": np.eye(3)},
-    {"spacing": (0.7, 0.7, 3.0), "origin": (1.0, 2.0, 3.0), "direction": TILTED},
-])
+@pytest.mark.parametrize(
+    "geometry",
+    [
+        {"spacing": (0.6, 0.9, 2.5), "origin": (-10.0, 5.0, 300.0), "direction": np.eye(3)},
+        {"spacing": (0.7, 0.7, 3.0), "origin": (1.0, 2.0, 3.0), "direction": TILTED},
+    ],
+)
 def test_mask_has_the_image_geometry(small, method, geometry):
     img = with_values(hu_of(small[0]), **geometry)
     seg = segment_spine(img, method)
@@ -300,7 +311,9 @@ def test_mask_to_surface_is_closed_and_in_world_coordinates():
     index = np.linalg.solve(TILTED, (np.asarray(surface.points) - img.origin).T).T / img.spacing
     np.testing.assert_allclose(index.min(0), [-0.5, 1.5, 0.5], atol=1e-5)
     np.testing.assert_allclose(index.max(0), [2.5, 6.5, 3.5], atol=1e-5)
-    assert surface.volume == pytest.approx(values.sum() * 0.5 * 1.0 * 2.0 * abs(np.linalg.det(TILTED)), rel=0.35)
+    assert surface.volume == pytest.approx(
+        values.sum() * 0.5 * 1.0 * 2.0 * abs(np.linalg.det(TILTED)), rel=0.35
+    )
 
 
 def test_mask_to_surface_of_a_segmentation_and_of_nothing(small):
@@ -308,7 +321,9 @@ def test_mask_to_surface_of_a_segmentation_and_of_nothing(small):
     surface = mask_to_surface(seg)
     assert surface.n_cells > 0
     lo, hi = np.array(surface.bounds[::2]), np.array(surface.bounds[1::2])
-    assert (lo >= np.array(small[0].bounds[::2]) - 4).all() and (hi <= np.array(small[0].bounds[1::2]) + 4).all()
+    assert (lo >= np.array(small[0].bounds[::2]) - 4).all() and (
+        hi <= np.array(small[0].bounds[1::2]) + 4
+    ).all()
     empty = with_values(np.zeros((3, 4, 5), np.uint8))
     with pytest.warns(SpinevtkWarning, match="empty"):
         assert mask_to_surface(empty).n_points == 0
@@ -359,14 +374,14 @@ def test_all_nan():
 @pytest.mark.parametrize("slices", [1, 2])
 def test_thin_volumes(realistic, slices):
     img, truth, _ = realistic
-    part = hu_of(img)[18:18 + slices]
+    part = hu_of(img)[18 : 18 + slices]
     thin = with_values(part, spacing=img.spacing)
     expect_empty(thin, "paper", "thinner than the structuring element")
     with pytest.warns(SpinevtkWarning, match="thick along z"):
         seg = segment_spine(part, "bone")  # array input: 1 mm spacing, so the element is 3x3x3
     assert seg.parameters["structure_shape"] == (1, 3, 3)
-    assert dice(seg.array, hu_of(truth)[18:18 + slices]) > 0.9
-    assert dice(segment_spine(thin, "bone").array, hu_of(truth)[18:18 + slices]) > 0.9
+    assert dice(seg.array, hu_of(truth)[18 : 18 + slices]) > 0.9
+    assert dice(segment_spine(thin, "bone").array, hu_of(truth)[18 : 18 + slices]) > 0.9
 
 
 def test_threshold_leaving_nothing(realistic):
@@ -385,8 +400,9 @@ def test_int16_extremes():
 def test_float64_gives_the_int16_result(small):
     hu = hu_of(small[0])
     for method in ("paper", "bone"):
-        np.testing.assert_array_equal(segment_spine(hu.astype(np.float64), method).array,
-                                      segment_spine(hu, method).array)
+        np.testing.assert_array_equal(
+            segment_spine(hu.astype(np.float64), method).array, segment_spine(hu, method).array
+        )
 
 
 def test_input_is_not_modified(small):
@@ -398,24 +414,27 @@ def test_input_is_not_modified(small):
     assert list(img.point_data.keys()) == ["HU"]
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"method": "otsu"}, "method"),
-    ({"connectivity": 4}, "connectivity"),
-    ({"connectivity": True}, "connectivity"),
-    ({"method": "bone", "structure": np.ones((2, 3, 3))}, "structure"),
-    ({"method": "bone", "structure": np.zeros((3, 3, 3))}, "structure"),
-    ({"method": "bone", "structure": np.ones((3, 3))}, "structure"),
-    ({"method": "bone", "threshold": (500, 100)}, "threshold"),
-    ({"method": "bone", "threshold": float("nan")}, "threshold"),
-    ({"method": "paper", "threshold": 200}, "threshold"),
-    ({"method": "bone", "fill_holes": "yes"}, "fill_holes"),
-    ({"threshold": 200}, "threshold"),  # the spine method sizes its own steps
-    ({"structure": np.ones((3, 3, 3))}, "structure"),
-    ({"fill_holes": False}, "fill_holes"),
-    ({"connectivity": 2}, "connectivity"),
-    ({"roi": np.ones((2, 2, 2), bool)}, "roi"),
-    ({"roi": (slice(0, 2), slice(None), slice(5, 5))}, "roi"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"method": "otsu"}, "method"),
+        ({"connectivity": 4}, "connectivity"),
+        ({"connectivity": True}, "connectivity"),
+        ({"method": "bone", "structure": np.ones((2, 3, 3))}, "structure"),
+        ({"method": "bone", "structure": np.zeros((3, 3, 3))}, "structure"),
+        ({"method": "bone", "structure": np.ones((3, 3))}, "structure"),
+        ({"method": "bone", "threshold": (500, 100)}, "threshold"),
+        ({"method": "bone", "threshold": float("nan")}, "threshold"),
+        ({"method": "paper", "threshold": 200}, "threshold"),
+        ({"method": "bone", "fill_holes": "yes"}, "fill_holes"),
+        ({"threshold": 200}, "threshold"),  # the spine method sizes its own steps
+        ({"structure": np.ones((3, 3, 3))}, "structure"),
+        ({"fill_holes": False}, "fill_holes"),
+        ({"connectivity": 2}, "connectivity"),
+        ({"roi": np.ones((2, 2, 2), bool)}, "roi"),
+        ({"roi": (slice(0, 2), slice(None), slice(5, 5))}, "roi"),
+    ],
+)
 def test_bad_parameters_name_themselves(kwargs, name):
     with pytest.raises(ParameterError, match=name):
         segment_spine(np.zeros((4, 8, 8), np.int16), **kwargs)

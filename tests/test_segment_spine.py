@@ -104,12 +104,15 @@ def test_oblique_direction_matrix(real_ct):
     assert dice(seg.array, ref) >= 0.68
 
 
-@pytest.mark.parametrize("name, crop, floor", [
-    ("lumbar and lower thoracic only", np.s_[45:], 0.85),
-    ("thoracolumbar junction only", np.s_[70:], 0.85),
-    ("six slices of L2", np.s_[70:76], 0.85),
-    ("sacrum and pelvis only", np.s_[5:45], 0.62),  # the sacral canal shows over 33 mm only
-])
+@pytest.mark.parametrize(
+    "name, crop, floor",
+    [
+        ("lumbar and lower thoracic only", np.s_[45:], 0.85),
+        ("thoracolumbar junction only", np.s_[70:], 0.85),
+        ("six slices of L2", np.s_[70:76], 0.85),
+        ("sacrum and pelvis only", np.s_[5:45], 0.62),  # the sacral canal shows over 33 mm only
+    ],
+)
 def test_partial_fields_of_view(real_ct, name, crop, floor):
     hu, truth, spacing = real_ct
     seg = segment_spine(image(hu[crop], spacing))
@@ -149,8 +152,8 @@ def test_noise_and_metal(real_ct):
     cy, cx = int(ys.mean()), int(xs.mean())
     for side in (-1, 1):  # two pedicle screws at 3071 HU, with streaks across the slice
         for k in range(8):
-            metal[z - 1:z + 2, cy - k, cx + side * (3 + k // 2)] = 3071
-    metal[z, cy - 6:cy + 2, :] += 400 * np.sin(np.arange(hu.shape[2]) / 1.3)
+            metal[z - 1 : z + 2, cy - k, cx + side * (3 + k // 2)] = 3071
+    metal[z, cy - 6 : cy + 2, :] += 400 * np.sin(np.arange(hu.shape[2]) / 1.3)
     metal = np.clip(metal, -1024, 3071).astype(np.int16)
     assert dice(segment_spine(image(metal, spacing)).array, truth) >= 0.83
 
@@ -172,7 +175,7 @@ def with_aorta(values, truth, level_hu=280.0, radius_mm=11.0, stent=True, seed=0
         if front is None:
             continue
         r2 = ((yy - (front - radius_mm / 3.0)) ** 2 + (xx - centre_x) ** 2) * 9.0
-        tube[z] = (r2 <= radius_mm ** 2) & ~truth[z]  # flush against the bone, never in it
+        tube[z] = (r2 <= radius_mm**2) & ~truth[z]  # flush against the bone, never in it
         out[z][tube[z]] = level_hu + rng.normal(0.0, 20.0, int(tube[z].sum()))
         if stent:
             wall = tube[z] & (r2 > (radius_mm - 3.0) ** 2) & (rng.random(tube[z].shape) < 0.4)
@@ -225,8 +228,9 @@ def test_no_column_gives_an_empty_mask_and_a_warning():
     assert seg.confidence["canal_length_mm"] == 0.0
 
 
-@pytest.mark.parametrize("series, index", [("philips_exam/S2010", None), ("philips_exam/S2020", None),
-                                           ("philips_tilt", 1)])
+@pytest.mark.parametrize(
+    "series, index", [("philips_exam/S2010", None), ("philips_exam/S2020", None), ("philips_tilt", 1)]
+)
 def test_head_ct_has_no_column(series, index):
     """The shared Philips head-phantom exams (5 mm, 1 mm, and tilted 18.5 degrees): no canal runs
     along them, so the mask is empty and said to be."""
@@ -253,5 +257,7 @@ def test_plane_filling_equals_scipy_slice_by_slice(axis):
     rng = np.random.default_rng(axis)
     for _ in range(10):
         mask = rng.random((5, 17, 23)) < rng.uniform(0.3, 0.7)
-        expected = np.moveaxis(np.stack([ndi.binary_fill_holes(p) for p in np.moveaxis(mask, axis, 0)]), 0, axis)
+        expected = np.moveaxis(
+            np.stack([ndi.binary_fill_holes(p) for p in np.moveaxis(mask, axis, 0)]), 0, axis
+        )
         np.testing.assert_array_equal(_fill_planes(mask, axis), expected)

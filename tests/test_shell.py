@@ -32,8 +32,10 @@ def direct_shell(mask, kind):
         if kind == "paper":  # eq. (6): S(x, y, z) = 1 and S(x, y, z - 1) = 0
             out[z, y, x] = not inside(mask, z - 1, y, x)
         else:
-            out[z, y, x] = any(not inside(mask, z + dz, y + dy, x + dx) for dz, dy, dx in
-                               ((-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1)))
+            out[z, y, x] = any(
+                not inside(mask, z + dz, y + dy, x + dx)
+                for dz, dy, dx in ((-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1))
+            )
     return out
 
 
@@ -124,7 +126,9 @@ def test_points_in_world_coordinates():
     mask = np.zeros((3, 3, 3), bool)
     mask[2, 1, 0] = True
     direction = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
-    img = pv.ImageData(dimensions=(3, 3, 3), spacing=(1, 2, 3), origin=(10, 20, 30), direction_matrix=direction)
+    img = pv.ImageData(
+        dimensions=(3, 3, 3), spacing=(1, 2, 3), origin=(10, 20, 30), direction_matrix=direction
+    )
     img.point_data["m"] = mask.reshape(-1).astype(np.uint8)
     shell = binary_shell(img)
     np.testing.assert_array_equal(shell.voxels(), [[0, 1, 2]])
@@ -135,8 +139,10 @@ def test_points_in_world_coordinates():
 # Projection (eq. 7)
 # --------------------------------------------------------------------------------------------
 @settings(max_examples=40, deadline=None)
-@given(arrays(bool, st.tuples(st.integers(1, 5), st.integers(1, 6), st.integers(1, 6)), elements=st.booleans()),
-       st.sampled_from(["paper", "surface"]))
+@given(
+    arrays(bool, st.tuples(st.integers(1, 5), st.integers(1, 6), st.integers(1, 6)), elements=st.booleans()),
+    st.sampled_from(["paper", "surface"]),
+)
 def test_axis_projections_are_sums_of_slices(mask, kind):
     shell = binary_shell(mask, kind)
     s = shell.to_mask()
@@ -170,12 +176,15 @@ def test_bad_projection_direction(direction):
 # --------------------------------------------------------------------------------------------
 # Errors and the data reduction on a segmentation
 # --------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("mask, kind", [
-    (np.ones((3, 3), bool), "paper"),
-    (np.ones((0, 3, 3), bool), "paper"),
-    (np.array([["a"]] * 3, dtype=object).reshape(3, 1, 1), "paper"),
-    (np.ones((3, 3, 3), bool), "outline"),
-])
+@pytest.mark.parametrize(
+    "mask, kind",
+    [
+        (np.ones((3, 3), bool), "paper"),
+        (np.ones((0, 3, 3), bool), "paper"),
+        (np.array([["a"]] * 3, dtype=object).reshape(3, 1, 1), "paper"),
+        (np.ones((3, 3, 3), bool), "outline"),
+    ],
+)
 def test_bad_input(mask, kind):
     with pytest.raises(ParameterError):
         binary_shell(mask, kind)

@@ -32,8 +32,10 @@ def _visible_cells(values, ranges):
     """Per trilinear cell (indexed by its lower corner): may it show, i.e. does the interval of its
     eight corner values meet a visible range."""
     nz, ny, nx = values.shape
-    corners = [values[dz:nz - 1 + dz, dy:ny - 1 + dy, dx:nx - 1 + dx]
-               for dz, dy, dx in itertools.product((0, 1), repeat=3)]
+    corners = [
+        values[dz : nz - 1 + dz, dy : ny - 1 + dy, dx : nx - 1 + dx]
+        for dz, dy, dx in itertools.product((0, 1), repeat=3)
+    ]
     low, high = np.minimum.reduce(corners), np.maximum.reduce(corners)
     visible = np.zeros(low.shape, bool)
     for a, b in ranges:
@@ -78,12 +80,26 @@ def _cases(brick):
     cases = {}
     for axis in range(3):
         n = SHAPE[axis]
-        for at in (4 * brick, 4 * brick + 1, 4 * brick - 1, 1, n - 1):  # on a brick boundary, beside it, at the ends
+        for at in (
+            4 * brick,
+            4 * brick + 1,
+            4 * brick - 1,
+            1,
+            n - 1,
+        ):  # on a brick boundary, beside it, at the ends
             cases[f"step-{'zyx'[axis]}-{at}"] = _step(SHAPE, axis, at)
             cases[f"step-{'zyx'[axis]}-{at}-rising"] = _step(SHAPE, axis, at, below=LOW, above=HIGH)
     b = brick
-    cases["points"] = _points(SHAPE, [(4 * b, 3 * b, 5 * b), (2 * b - 1, 7, 3 * b - 1), (0, 0, 0),
-                                      (SHAPE[0] - 1, SHAPE[1] - 1, SHAPE[2] - 1), (1, SHAPE[1] - 1, 2 * b)])
+    cases["points"] = _points(
+        SHAPE,
+        [
+            (4 * b, 3 * b, 5 * b),
+            (2 * b - 1, 7, 3 * b - 1),
+            (0, 0, 0),
+            (SHAPE[0] - 1, SHAPE[1] - 1, SHAPE[2] - 1),
+            (1, SHAPE[1] - 1, 2 * b),
+        ],
+    )
     cases["one-point"] = _points(SHAPE, [(3 * b, 2 * b, 3 * b)])
     return cases
 
@@ -91,8 +107,12 @@ def _cases(brick):
 @pytest.mark.parametrize("brick", [2, 3])
 def test_brick_ranges_cover_every_cell_whose_lower_corner_lies_in_the_brick(brick):
     rng = np.random.default_rng(brick)
-    volumes = [rng.integers(-1024, 3071, SHAPE).astype(np.int16), rng.normal(0, 1, SHAPE).astype(np.float32),
-               *_cases(brick).values(), rng.integers(0, 255, (1, 5, brick * 3)).astype(np.uint8)]
+    volumes = [
+        rng.integers(-1024, 3071, SHAPE).astype(np.int16),
+        rng.normal(0, 1, SHAPE).astype(np.float32),
+        *_cases(brick).values(),
+        rng.integers(0, 255, (1, 5, brick * 3)).astype(np.uint8),
+    ]
     for values in volumes:
         ranges = BrickRanges(values, brick)
         low, high = _brute_brick_ranges(values, brick)

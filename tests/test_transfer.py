@@ -22,8 +22,7 @@ CT_RANGE = (-1024.0, 3071.0)
 
 
 def vtk_eval(ctf, otf, xs):
-    return (np.array([ctf.GetColor(float(x)) for x in xs]),
-            np.array([otf.GetValue(float(x)) for x in xs]))
+    return (np.array([ctf.GetColor(float(x)) for x in xs]), np.array([otf.GetValue(float(x)) for x in xs]))
 
 
 # --------------------------------------------------------------------------- the paper's spine TF
@@ -34,14 +33,14 @@ def test_spine_preset_normalized_classes():
     assert tf.units == "normalized"
     op = tf.opacity_at([0.1, 0.3, 0.6, 0.9])
     col = tf.color_at([0.1, 0.3, 0.6, 0.9])
-    assert op[0] == 0.0                                   # background transparent
-    assert 0 < op[1] < 0.3                                # soft tissue: faint
-    assert col[1][2] > col[1][0] + 0.3 and col[1][2] > col[1][1] + 0.3   # blue dominates
-    assert op[2] > op[1]                                  # bone more opaque than soft tissue
-    np.testing.assert_allclose(col[2], (1, 1, 1))         # bone white
-    assert op[3] >= 0.9                                   # dense: nearly opaque
+    assert op[0] == 0.0  # background transparent
+    assert 0 < op[1] < 0.3  # soft tissue: faint
+    assert col[1][2] > col[1][0] + 0.3 and col[1][2] > col[1][1] + 0.3  # blue dominates
+    assert op[2] > op[1]  # bone more opaque than soft tissue
+    np.testing.assert_allclose(col[2], (1, 1, 1))  # bone white
+    assert op[3] >= 0.9  # dense: nearly opaque
     r, g, b = col[3]
-    assert r > 0.95 and g > 0.9 and b < g                 # white-yellow
+    assert r > 0.95 and g > 0.9 and b < g  # white-yellow
     # the paper's half-open intervals: at the threshold itself the upper class holds
     np.testing.assert_allclose(tf.color_at(0.5), (1, 1, 1))
     assert tf.opacity_at(0.2) == pytest.approx(0.08)
@@ -84,11 +83,11 @@ def test_numpy_matches_vtk(name, interpolation):
 def test_smooth_differs_from_linear_but_passes_points():
     lin = TransferFunction([(0, (0, 0, 0), 0.0), (1, (1, 1, 1), 1.0)])
     smo = TransferFunction(lin.points, interpolation="smooth")
-    assert smo.opacity_at(0.25) < lin.opacity_at(0.25) - 0.05      # ease-in
+    assert smo.opacity_at(0.25) < lin.opacity_at(0.25) - 0.05  # ease-in
     assert smo.opacity_at(0.5) == pytest.approx(0.5)
     assert smo.opacity_at([0.0, 1.0]).tolist() == [0.0, 1.0]
     ys = smo.opacity_at(np.linspace(0, 1, 201))
-    assert np.all(np.diff(ys) >= 0)                                # monotone, no overshoot
+    assert np.all(np.diff(ys) >= 0)  # monotone, no overshoot
 
 
 @settings(max_examples=40, deadline=None)
@@ -125,8 +124,7 @@ def test_scalar_range_from_image():
 
 
 def make_tf():
-    return TransferFunction([(0, (0, 0, 0), 0.0), (100, (1, 0, 0), 0.5), (200, (1, 1, 1), 1.0)],
-                            units="HU")
+    return TransferFunction([(0, (0, 0, 0), 0.0), (100, (1, 0, 0), 0.5), (200, (1, 1, 1), 1.0)], units="HU")
 
 
 def test_add_point_interpolates_and_returns_index():
@@ -204,9 +202,9 @@ def test_update_vtk_refills_same_objects():
     assert otf.GetSize() == 3 and otf.GetValue(150) == pytest.approx(0.75)
     tf.interpolation = "smooth"
     tf.update_vtk(ctf, otf)
-    assert otf.GetValue(150) == pytest.approx(0.75)           # segment centre: the mean
+    assert otf.GetValue(150) == pytest.approx(0.75)  # segment centre: the mean
     assert otf.GetValue(130) == pytest.approx(float(tf.opacity_at(130)), abs=1e-12)
-    assert otf.GetValue(130) < 0.5 + 0.5 * 30 / 100 - 0.05     # ease-in, not linear
+    assert otf.GetValue(130) < 0.5 + 0.5 * 30 / 100 - 0.05  # ease-in, not linear
 
 
 def test_copy_and_equality():
@@ -218,13 +216,16 @@ def test_copy_and_equality():
     assert TransferFunction(tf.points, "HU", "smooth") != tf
 
 
-@pytest.mark.parametrize("points, field", [
-    ([(0, (0, 0, 0), 0)], "at least 2"),
-    ([(0, (0, 0, 0), 0), (math.inf, (0, 0, 0), 0)], r"points\[1\]\.x"),
-    ([(0, (0, 0, 2), 0), (1, (0, 0, 0), 0)], r"points\[0\]\.color\[2\]"),
-    ([(0, (0, 0, 0), -0.1), (1, (0, 0, 0), 0)], r"points\[0\]\.opacity"),
-    ([(0, "red", 0), (1, (0, 0, 0), 0)], r"points\[0\]\.color"),
-])
+@pytest.mark.parametrize(
+    "points, field",
+    [
+        ([(0, (0, 0, 0), 0)], "at least 2"),
+        ([(0, (0, 0, 0), 0), (math.inf, (0, 0, 0), 0)], r"points\[1\]\.x"),
+        ([(0, (0, 0, 2), 0), (1, (0, 0, 0), 0)], r"points\[0\]\.color\[2\]"),
+        ([(0, (0, 0, 0), -0.1), (1, (0, 0, 0), 0)], r"points\[0\]\.opacity"),
+        ([(0, "red", 0), (1, (0, 0, 0), 0)], r"points\[0\]\.color"),
+    ],
+)
 def test_validation_names_field(points, field):
     with pytest.raises(ParameterError, match=field):
         TransferFunction(points)
@@ -244,8 +245,11 @@ def test_bad_units_and_interpolation():
 
 unit = st.floats(0, 1)
 point_lists = st.lists(
-    st.tuples(st.floats(-1e6, 1e6), st.tuples(unit, unit, unit), unit), min_size=2, max_size=12,
-    unique_by=lambda p: p[0])
+    st.tuples(st.floats(-1e6, 1e6), st.tuples(unit, unit, unit), unit),
+    min_size=2,
+    max_size=12,
+    unique_by=lambda p: p[0],
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -254,22 +258,25 @@ def test_json_round_trip_exact(points, units, interpolation):
     tf = TransferFunction(points, units=units, interpolation=interpolation)
     back = TransferFunction.from_json(tf.to_json())
     assert back == tf
-    assert back.points == tf.points                      # bit-exact floats
+    assert back.points == tf.points  # bit-exact floats
     assert TransferFunction.from_dict(tf.to_dict()) == tf
     assert sorted(x for x, _, _ in points) == [p.x for p in tf.points]
 
 
-@pytest.mark.parametrize("mutate, field", [
-    (lambda d: d["points"][1].update(opacity=2), r"points\[1\]\.opacity"),
-    (lambda d: d["points"][0].pop("color"), r"points\[0\].*color"),
-    (lambda d: d["points"][0].update(x="a"), r"points\[0\]\.x"),
-    (lambda d: d.update(units="inch"), "units"),
-    (lambda d: d.update(interpolation=3), "interpolation"),
-    (lambda d: d.update(version=99), "version"),
-    (lambda d: d.pop("points"), "points"),
-    (lambda d: d.update(colour=1), "colour"),
-    (lambda d: d.update(points=[d["points"][0]]), "points"),
-])
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda d: d["points"][1].update(opacity=2), r"points\[1\]\.opacity"),
+        (lambda d: d["points"][0].pop("color"), r"points\[0\].*color"),
+        (lambda d: d["points"][0].update(x="a"), r"points\[0\]\.x"),
+        (lambda d: d.update(units="inch"), "units"),
+        (lambda d: d.update(interpolation=3), "interpolation"),
+        (lambda d: d.update(version=99), "version"),
+        (lambda d: d.pop("points"), "points"),
+        (lambda d: d.update(colour=1), "colour"),
+        (lambda d: d.update(points=[d["points"][0]]), "points"),
+    ],
+)
 def test_bad_dict_names_field(mutate, field):
     d = json.loads(TransferFunction.preset("spine").to_json())
     mutate(d)
@@ -281,8 +288,10 @@ def test_bad_json_text():
     with pytest.raises(ParameterError, match="JSON"):
         TransferFunction.from_json("{not json")
     with pytest.raises(ParameterError, match="NaN|finite"):
-        TransferFunction.from_json('{"points": [{"x": NaN, "color": [0,0,0], "opacity": 0},'
-                                   ' {"x": 1, "color": [0,0,0], "opacity": 0}]}')
+        TransferFunction.from_json(
+            '{"points": [{"x": NaN, "color": [0,0,0], "opacity": 0},'
+            ' {"x": 1, "color": [0,0,0], "opacity": 0}]}'
+        )
     with pytest.raises(ParameterError, match="dict"):
         TransferFunction.from_json("[1, 2]")
 
@@ -314,7 +323,9 @@ def test_visible_ranges_never_miss_and_exact(data):
     tf = TransferFunction(pts, units="HU", interpolation=interpolation)
     ranges = tf.visible_ranges()
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
-    v = np.concatenate([rng.uniform(-1200, 1200, 2000), xs, np.nextafter(xs, np.inf), np.nextafter(xs, -np.inf)])
+    v = np.concatenate(
+        [rng.uniform(-1200, 1200, 2000), xs, np.nextafter(xs, np.inf), np.nextafter(xs, -np.inf)]
+    )
     o = tf.opacity_at(v)
     inside_closed = np.zeros(v.shape, bool)
     inside_open = np.zeros(v.shape, bool)
@@ -322,13 +333,16 @@ def test_visible_ranges_never_miss_and_exact(data):
         assert lo < hi
         inside_closed |= (v >= lo) & (v <= hi)
         inside_open |= (v > lo) & (v < hi)
-    assert not np.any((o > 0) & ~inside_open)      # never miss (not even at the ends)
-    assert np.all(o[~inside_closed] == 0)           # outside: exactly 0
+    assert not np.any((o > 0) & ~inside_open)  # never miss (not even at the ends)
+    assert np.all(o[~inside_closed] == 0)  # outside: exactly 0
     if interpolation == "linear":
         # exact: in the open intervals the opacity is > 0, except where rounding puts v on an end
         ends = np.array([e for r in ranges for e in r if math.isfinite(e)])
-        far = np.ones(v.shape, bool) if ends.size == 0 else (
-            np.min(np.abs(v[:, None] - ends[None, :]), axis=1) > 1e-9)
+        far = (
+            np.ones(v.shape, bool)
+            if ends.size == 0
+            else (np.min(np.abs(v[:, None] - ends[None, :]), axis=1) > 1e-9)
+        )
         assert np.all(o[inside_open & far] > 0)
     for (_, hi), (lo, _) in zip(ranges, ranges[1:]):
         assert hi <= lo
@@ -387,7 +401,7 @@ def test_presets_list_and_errors():
         TransferFunction.preset("grayscale", bone_opacity=0.3)
     soft = TransferFunction.preset("ct-soft-tissue")
     r, g, b = soft.color_at(0.0)
-    assert r > g and r > b                             # reddish soft tissue
+    assert r > g and r > b  # reddish soft tissue
     assert soft.opacity_at(1000) < soft.opacity_at(0)  # bone faint
     bone = TransferFunction.preset("ct-bone")
     assert bone.opacity_at(100) == 0 and bone.opacity_at(1200) == pytest.approx(0.9)

@@ -37,7 +37,10 @@ def test_clip_plane_removes_the_half_it_should(viewer):
     assert np.abs(clipped[:, middle + 3 :] - whole[:, middle + 3 :]).max() <= 2
     viewer.clear_clipping()
     assert np.abs(viewer.pixels().astype(int) - whole).max() <= 2
-    assert viewer.volume.mapper.GetClippingPlanes() is None or viewer.volume.mapper.GetClippingPlanes().GetNumberOfItems() == 0
+    assert (
+        viewer.volume.mapper.GetClippingPlanes() is None
+        or viewer.volume.mapper.GetClippingPlanes().GetNumberOfItems() == 0
+    )
 
 
 def test_crop_box_keeps_only_its_inside(viewer, small_phantom):
@@ -48,6 +51,7 @@ def test_crop_box_keeps_only_its_inside(viewer, small_phantom):
     assert 0 < _lit(cropped).sum() < 0.4 * _lit(whole).sum()
     width = np.nonzero(_lit(cropped).any(axis=0))[0]
     assert width.max() - width.min() < 0.4 * np.ptp(np.nonzero(_lit(whole).any(axis=0))[0])
+
     # off-centre boxes land where they should: left and right of the middle by the same amount
     def centre_column(pixels):
         return np.nonzero(_lit(pixels).any(axis=0))[0].mean()
@@ -155,9 +159,14 @@ def test_saved_session_rerenders_the_same_picture(viewer, small_phantom, tmp_pat
 
 def _camera(viewer) -> dict:
     camera = viewer.plotter.renderer.GetActiveCamera()
-    return {"position": camera.GetPosition(), "focal_point": camera.GetFocalPoint(), "view_up": camera.GetViewUp(),
-            "view_angle": camera.GetViewAngle(), "parallel": camera.GetParallelProjection(),
-            "parallel_scale": camera.GetParallelScale()}
+    return {
+        "position": camera.GetPosition(),
+        "focal_point": camera.GetFocalPoint(),
+        "view_up": camera.GetViewUp(),
+        "view_angle": camera.GetViewAngle(),
+        "parallel": camera.GetParallelProjection(),
+        "parallel_scale": camera.GetParallelScale(),
+    }
 
 
 def _clipping_planes(viewer) -> list:
@@ -181,8 +190,9 @@ def test_a_session_with_every_field_set_comes_back_field_by_field(small_phantom,
         v.set(levels=5, brightness=1.3, step_size=0.75)
         v.set_crop((-30.0, 25.0, -40.0, 30.0, -10.0, 12.0))
         v.set_clip_plane(origin=(4.0, -3.0, 1.0), normal=(1.0, 0.5, 0.2))
-        v.set_lens(center=(5.0, 10.0, -2.0), radius=18.0, mode="edge", context_opacity=0.4,
-                   context_saturation=0.3)
+        v.set_lens(
+            center=(5.0, 10.0, -2.0), radius=18.0, mode="edge", context_opacity=0.4, context_saturation=0.3
+        )
         v.set_light(azimuth=30.0, elevation=-15.0, intensity=0.8)
         v.move_slices((7.5, -4.5, 3.0))
         for name, visible in (("outline", False), ("slices", True), ("surface", True)):
@@ -205,12 +215,20 @@ def test_a_session_with_every_field_set_comes_back_field_by_field(small_phantom,
         assert len(_clipping_planes(v)) == 7  # the plane and the box's six
         np.testing.assert_allclose(np.ravel(_clipping_planes(fresh)), np.ravel(_clipping_planes(v)))
         lens, saved_lens = fresh.volume.lens, v.volume.lens
-        assert lens is not None and lens.keys() == saved_lens.keys() and lens["mode"] == saved_lens["mode"] == "edge"
+        assert (
+            lens is not None
+            and lens.keys() == saved_lens.keys()
+            and lens["mode"] == saved_lens["mode"] == "edge"
+        )
         for key in set(lens) - {"mode"}:
             assert np.ravel(lens[key]) == pytest.approx(np.ravel(saved_lens[key])), key
         assert fresh.light == v.light == {"azimuth": 30.0, "elevation": -15.0, "intensity": 0.8}
         assert {n: fresh.layer_visible(n) for n in ("volume", "surface", "slices", "outline")} == {
-            "volume": True, "surface": True, "slices": True, "outline": False}
+            "volume": True,
+            "surface": True,
+            "slices": True,
+            "outline": False,
+        }
         assert fresh.slice_point == pytest.approx(v.slice_point)
         for key, value in _camera(v).items():
             assert _camera(fresh)[key] == pytest.approx(value), key
@@ -226,8 +244,24 @@ def test_a_session_with_every_field_set_comes_back_field_by_field(small_phantom,
 
 def test_render_command_reproduces_a_session(tmp_path, capsys):
     first, second, session = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "s.json"
-    assert main(["render", "-o", str(first), "--mode", "toon", "--size", "120x90", "--view", "left",
-                 "--save-state", str(session)]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "-o",
+                str(first),
+                "--mode",
+                "toon",
+                "--size",
+                "120x90",
+                "--view",
+                "left",
+                "--save-state",
+                str(session),
+            ]
+        )
+        == 0
+    )
     assert main(["render", "-o", str(second), "--size", "120x90", "--state", str(session)]) == 0
     import pyvista as pv
 
@@ -243,7 +277,9 @@ def test_magic_lens_changes_pixels_inside_and_not_outside(small_phantom):
     v.show_layer("outline", False)
     try:
         plain = v.pixels().astype(int)
-        v.set_lens(center=(0.0, 30.0, 0.0), radius=25.0, mode="edge", context_opacity=1.0, context_saturation=1.0)
+        v.set_lens(
+            center=(0.0, 30.0, 0.0), radius=25.0, mode="edge", context_opacity=1.0, context_saturation=1.0
+        )
         lensed = v.pixels().astype(int)
         changed = np.abs(lensed - plain).max(axis=-1) > 8
         rows, columns = np.nonzero(changed)
@@ -333,8 +369,14 @@ def test_transfer_function_editor_edits_apply_live_and_stay_exact(small_phantom)
         assert opacity is v.volume._opacity_function  # the same VTK objects, refilled
         after = v.pixels().astype(int)
         assert np.abs(after - before).max() > 20  # soft tissue now shows
-        reference = Viewer(image, mask=truth, off_screen=True, window_size=(160, 160), skip="off",
-                           tf=transfer_function_from_vtk(v.volume._color_function, opacity))
+        reference = Viewer(
+            image,
+            mask=truth,
+            off_screen=True,
+            window_size=(160, 160),
+            skip="off",
+            tf=transfer_function_from_vtk(v.volume._color_function, opacity),
+        )
         reference.add_transfer_function_editor()
         try:
             assert np.abs(reference.pixels().astype(int) - after).max() <= 2  # skipping still exact
@@ -433,11 +475,18 @@ def test_sessions_keep_lens_slices_brightness_and_still_quality(small_phantom):
 
 def test_bad_arguments_leave_the_viewer_working(viewer):
     viewer.set(mode="toon")
-    for call in (lambda: viewer.set_clip_plane(origin=(1, 2)), lambda: viewer.set_clip_plane(normal="ab"),
-                 lambda: viewer.set_clip_plane(normal=(0, 0, 0)), lambda: viewer.set_lens(center=(1, 2)),
-                 lambda: viewer.set_lens(radius=float("nan")), lambda: viewer.set_lens(radius="x"),
-                 lambda: viewer.volume.set_light((0, 0, 0)), lambda: viewer.volume.set_light((1, 2)),
-                 lambda: viewer.set_light("a"), lambda: viewer.move_slices((1, 2))):
+    for call in (
+        lambda: viewer.set_clip_plane(origin=(1, 2)),
+        lambda: viewer.set_clip_plane(normal="ab"),
+        lambda: viewer.set_clip_plane(normal=(0, 0, 0)),
+        lambda: viewer.set_lens(center=(1, 2)),
+        lambda: viewer.set_lens(radius=float("nan")),
+        lambda: viewer.set_lens(radius="x"),
+        lambda: viewer.volume.set_light((0, 0, 0)),
+        lambda: viewer.volume.set_light((1, 2)),
+        lambda: viewer.set_light("a"),
+        lambda: viewer.move_slices((1, 2)),
+    ):
         with pytest.raises(sv.ParameterError):
             call()
     assert viewer.clip_plane is None and viewer.volume.lens is None
@@ -453,13 +502,16 @@ def test_bad_arguments_leave_the_viewer_working(viewer):
 def test_the_outline_follows_a_tilted_image_axes():
     angle = np.radians(20)
     direction = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])
-    image = pv.ImageData(dimensions=(5, 6, 7), spacing=(1.0, 2.0, 3.0), origin=(10.0, -4.0, 2.0),
-                         direction_matrix=direction)
+    image = pv.ImageData(
+        dimensions=(5, 6, 7), spacing=(1.0, 2.0, 3.0), origin=(10.0, -4.0, 2.0), direction_matrix=direction
+    )
     box = sv.viewer.oriented_outline(image)
     corners = {tuple(np.round(p, 6)) for p in np.asarray(box.points)}
     last = np.array(image.dimensions) - 1
-    expected = {tuple(np.round(image.origin + direction @ (np.array(corner) * last * image.spacing), 6))
-                for corner in np.ndindex(2, 2, 2)}
+    expected = {
+        tuple(np.round(image.origin + direction @ (np.array(corner) * last * image.spacing), 6))
+        for corner in np.ndindex(2, 2, 2)
+    }
     assert corners == expected and box.n_lines == 12
     # each edge runs along one image axis: its direction is a column of the direction matrix
     for start, end in np.asarray(box.lines).reshape(-1, 3)[:, 1:]:
@@ -474,7 +526,9 @@ def test_a_mode_switch_keeps_the_light_intensity(small_phantom):
     image, truth = small_phantom
     pictures = []
     for switched in (True, False):
-        v = Viewer(image, mask=truth, off_screen=True, window_size=(96, 72), mode="phong" if switched else "toon")
+        v = Viewer(
+            image, mask=truth, off_screen=True, window_size=(96, 72), mode="phong" if switched else "toon"
+        )
         v.show_layer("outline", False)
         v.plotter.hide_axes()
         try:
@@ -530,8 +584,14 @@ def test_key_3_shows_the_left_view_without_turning_on_stereo(viewer):
 def test_a_bad_session_is_refused_whole_and_leaves_the_viewer_as_it_was(viewer, tmp_path):
     viewer.set(mode="toon", levels=5)
     before = viewer.state()
-    for damage in ({"camera": {}}, {"clip_plane": [[0, 0, 0], [0, 0, 0]]}, {"crop": [10, 0, 0, 1, 0, 1]},
-                   {"light": {"azimuth": 1, "colour": 2}}, {"mode": "nope"}, {"parameters": {"levels": "x"}}):
+    for damage in (
+        {"camera": {}},
+        {"clip_plane": [[0, 0, 0], [0, 0, 0]]},
+        {"crop": [10, 0, 0, 1, 0, 1]},
+        {"light": {"azimuth": 1, "colour": 2}},
+        {"mode": "nope"},
+        {"parameters": {"levels": "x"}},
+    ):
         broken = {**before, "mode": "edge", **damage}
         with pytest.raises(sv.ParameterError, match="the session"):
             viewer.apply_state(broken)
@@ -587,8 +647,12 @@ def test_render_with_a_session_keeps_its_window_size(tmp_path, small_phantom):
 def test_probe_names_the_voxel_at_a_patient_position_on_an_oblique_grid():
     angle = np.radians(30)
     direction = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
-    image = pv.ImageData(dimensions=(20, 16, 12), spacing=(0.8, 1.1, 2.5), origin=(-5.0, 12.0, 40.0),
-                         direction_matrix=direction)
+    image = pv.ImageData(
+        dimensions=(20, 16, 12),
+        spacing=(0.8, 1.1, 2.5),
+        origin=(-5.0, 12.0, 40.0),
+        direction_matrix=direction,
+    )
     i, j, k = np.meshgrid(np.arange(20), np.arange(16), np.arange(12), indexing="ij")
     values = np.zeros((12, 16, 20), np.int16)
     values[k.T, j.T, i.T] = (7 * i + 3 * j + 11 * k - 200).T
@@ -636,12 +700,16 @@ def test_the_light_direction_turns_the_light_in_vtks_phong_too(mode):
     r = np.linalg.norm(image.points, axis=1)
     from scipy import ndimage
 
-    image.point_data["HU"] = ndimage.gaussian_filter(np.where(r < 14, 1000.0, -1000.0).reshape(40, 40, 40),
-                                                     1.0).reshape(-1).astype(np.int16)
+    image.point_data["HU"] = (
+        ndimage.gaussian_filter(np.where(r < 14, 1000.0, -1000.0).reshape(40, 40, 40), 1.0)
+        .reshape(-1)
+        .astype(np.int16)
+    )
     v = Viewer(image, off_screen=True, window_size=(96, 96), mode=mode, tf="ct-bone")
     v.show_layer("outline", False)
     v.plotter.hide_axes()
     try:
+
         def sides():  # mean brightness of the sphere's left and right halves on screen
             lum = v.pixels().astype(float) @ np.array([0.299, 0.587, 0.114])
             disc = lum > 5

@@ -70,8 +70,10 @@ def _region(pixels, rect):
     """The pixels of a normalized (xmin, ymin, xmax, ymax) rectangle (image rows run top down)."""
     height, width = pixels.shape[:2]
     x0, y0, x1, y1 = rect
-    return pixels[int(round((1 - y1) * height)):int(round((1 - y0) * height)),
-                  int(round(x0 * width)):int(round(x1 * width))]
+    return pixels[
+        int(round((1 - y1) * height)) : int(round((1 - y0) * height)),
+        int(round(x0 * width)) : int(round(x1 * width)),
+    ]
 
 
 def test_the_viewer_puts_each_part_in_its_own_place_and_keeps_it_on_resize(full_viewer):

@@ -90,9 +90,12 @@ def xvfb_display():
             pytest.fail("CI is set and Xvfb is not installed (.ci/run installs it with apt-get as root)")
         pytest.skip("Xvfb is not installed (apt-get install xvfb; .ci/run does it)")
     read, write = os.pipe()
-    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24",
-                               "-nolisten", "tcp"], pass_fds=(write,), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"],
+        pass_fds=(write,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     os.close(write)
     try:
         with os.fdopen(read) as pipe:
@@ -109,11 +112,12 @@ def test_the_viewer_window_under_x(xvfb_display, tmp_path):
     env = {**os.environ, "DISPLAY": xvfb_display}
     for name in ("PYVISTA_OFF_SCREEN", "VTK_DEFAULT_OPENGL_WINDOW"):  # this process's EGL choice: not for X
         env.pop(name, None)
-    done = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path)], env=env, capture_output=True, text=True,
-                          timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", CHILD, str(tmp_path)], env=env, capture_output=True, text=True, timeout=300
+    )
     lines = [line for line in done.stdout.splitlines() if line.startswith("REPORT ")]
     assert done.returncode == 0 and lines, done.stdout[-2000:] + done.stderr[-4000:]
-    report = json.loads(lines[-1][len("REPORT "):])
+    report = json.loads(lines[-1][len("REPORT ") :])
     assert not report["offscreen"] and "X" in report["class"]  # a real X window
     assert report["screen"] == list(SCREEN)
     assert report["window"] == [int(round(0.8 * SCREEN[0])), int(round(0.8 * SCREEN[1]))]  # 80% of the screen

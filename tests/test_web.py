@@ -156,7 +156,11 @@ def test_serve_refuses_a_taken_port_in_one_line():
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        run = subprocess.run([sys.executable, "-m", "spinevtk.cli", "serve", "--port", str(port)],
-                             capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            [sys.executable, "-m", "spinevtk.cli", "serve", "--port", str(port)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert run.returncode == 2
     assert f"127.0.0.1:{port}" in run.stderr and run.stderr.count("\n") == 1

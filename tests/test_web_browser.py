@@ -38,7 +38,7 @@ def _need_browser():
 def _outside_axes(size=VIEW) -> np.ndarray:
     """Pixels away from the orientation marker (the scene's lower left fifth)."""
     keep = np.ones(size[::-1], bool)
-    keep[int(0.75 * size[1]):, :int(0.25 * size[0])] = False
+    keep[int(0.75 * size[1]) :, : int(0.25 * size[0])] = False
     return keep
 
 
@@ -86,10 +86,19 @@ def _choose(driver, select_id: str, item: str) -> None:
     """Pick an item of a Vuetify select as a user does: open the field, click the entry."""
     from selenium.webdriver.common.by import By
 
-    field = driver.find_element(By.ID, select_id).find_element(By.XPATH, "./ancestor::div[contains(@class,'v-field')]")
+    field = driver.find_element(By.ID, select_id).find_element(
+        By.XPATH, "./ancestor::div[contains(@class,'v-field')]"
+    )
     field.click()
-    entry = web.wait_for(lambda: [e for e in driver.find_elements(By.CSS_SELECTOR, ".v-overlay .v-list-item")
-                                  if e.text.strip() == item], 10, f"the entry {item!r}")
+    entry = web.wait_for(
+        lambda: [
+            e
+            for e in driver.find_elements(By.CSS_SELECTOR, ".v-overlay .v-list-item")
+            if e.text.strip() == item
+        ],
+        10,
+        f"the entry {item!r}",
+    )
     entry[0].click()
 
 
@@ -123,7 +132,9 @@ def test_choosing_mip_gives_the_mip_picture(page, phantom):
         time.sleep(0.3)
     before = web.wait_for_still_frame(driver)
     _choose(driver, "mode", "mip")
-    web.wait_for(lambda: "mode mip" in driver.find_element("id", "status").text, 20, "the status line's mode mip")
+    web.wait_for(
+        lambda: "mode mip" in driver.find_element("id", "status").text, 20, "the status line's mode mip"
+    )
     time.sleep(0.3)
     shown = web.wait_for_still_frame(driver)
     keep = _outside_axes()
@@ -142,13 +153,18 @@ def test_a_drag_turns_the_camera_about_the_view_up(page):
     web.wait_for_still_frame(driver)
     camera = web.state_value(driver, "camera")
     before = web.view_pixels(driver)
-    driver.execute_script("""const img = arguments[0]; window.__sizes = []; window.__statuses = [];
+    driver.execute_script(
+        """const img = arguments[0]; window.__sizes = []; window.__statuses = [];
         img.addEventListener('load', () => window.__sizes.push(img.naturalWidth));
         const status = document.getElementById('status');
         new MutationObserver(() => window.__statuses.push(status.textContent))
-            .observe(status, {childList: true, characterData: true, subtree: true});""", image)
+            .observe(status, {childList: true, characterData: true, subtree: true});""",
+        image,
+    )
     web.drag(driver, image, 160, 0, steps=30, step_ms=33)
-    after_camera = web.wait_for(lambda: (c := web.state_value(driver, "camera")) != camera and c, 20, "a new camera")
+    after_camera = web.wait_for(
+        lambda: (c := web.state_value(driver, "camera")) != camera and c, 20, "a new camera"
+    )
     sizes = driver.execute_script("return window.__sizes")
     still = web.wait_for_still_frame(driver)
     statuses = driver.execute_script("return window.__statuses")
@@ -189,8 +205,13 @@ def test_the_modes_parameter_sliders_come_from_its_plugin(page, phantom):
 
     driver, _, _ = page
     _choose(driver, "mode", "toon")
-    labels = web.wait_for(lambda: [e.text for e in driver.find_elements(By.CSS_SELECTOR, ".v-slider .v-label")
-                                   if e.text == "levels"], 20, "the toon mode's levels slider")
+    labels = web.wait_for(
+        lambda: [
+            e.text for e in driver.find_elements(By.CSS_SELECTOR, ".v-slider .v-label") if e.text == "levels"
+        ],
+        20,
+        "the toon mode's levels slider",
+    )
     assert labels == ["levels"]
     levels = next(p for p in sv.get_mode("toon").parameters if p.name == "levels")
     assert web.state_value(driver, "param_levels") == levels.default
@@ -207,8 +228,9 @@ def test_the_modes_parameter_sliders_come_from_its_plugin(page, phantom):
 def test_the_server_warns_when_not_local_and_stops():
     _need_browser()
     with web.running_server(["--host", "0.0.0.0"]) as (url, process):
-        assert web.wait_for(lambda: "warning: listening on 0.0.0.0" in web.server_output(process), 10,
-                            "the warning")
+        assert web.wait_for(
+            lambda: "warning: listening on 0.0.0.0" in web.server_output(process), 10, "the warning"
+        )
     assert process.returncode is not None  # terminated, not left behind
     port = int(url.rsplit(":", 1)[1].strip("/"))
     with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port), timeout=2):
@@ -227,12 +249,19 @@ def test_the_notebook_runs_and_its_cell_shows_the_viewer():
     from nbclient import NotebookClient
 
     notebook = nbformat.read(NOTEBOOK, as_version=4)
-    client = NotebookClient(notebook, timeout=300, kernel_name="python3", resources={"metadata": {"path": "."}})
+    client = NotebookClient(
+        notebook, timeout=300, kernel_name="python3", resources={"metadata": {"path": "."}}
+    )
     with client.setup_kernel():
         for index, cell in enumerate(notebook.cells):
             client.execute_cell(cell, index)  # raises CellExecutionError on any failing cell
-        html = [output["data"]["text/html"] for cell in notebook.cells if cell.cell_type == "code"
-                for output in cell.outputs if "text/html" in output.get("data", {})]
+        html = [
+            output["data"]["text/html"]
+            for cell in notebook.cells
+            if cell.cell_type == "code"
+            for output in cell.outputs
+            if "text/html" in output.get("data", {})
+        ]
         assert len(html) == 1 and "<iframe" in html[0]
         url = re.search(r'src="([^"]+)"', html[0]).group(1)
         assert url.startswith("http://127.0.0.1:")
@@ -247,8 +276,9 @@ def test_the_notebook_runs_and_its_cell_shows_the_viewer():
     from spinevtk.viewer import Scene
 
     image, _ = sv.data.spine_phantom(shape=(24, 256, 256), seed=0)
-    scene = Scene(image, pv.Plotter(off_screen=True, window_size=VIEW), mask=sv.segment_spine(image).mask,
-                  mode="toon")
+    scene = Scene(
+        image, pv.Plotter(off_screen=True, window_size=VIEW), mask=sv.segment_spine(image).mask, mode="toon"
+    )
     here = scene.pixels()
     scene.show_layer("outline", False)
     lines = ndimage.binary_dilation((scene.pixels() != here).any(axis=2), iterations=2)

@@ -28,8 +28,21 @@ for value, name in sorted(levels.names.items()):
 
 # %%
 # ``spine_color`` with ``levels=1`` colours each vertebra; ``labels=`` writes the names.
-pictures = [sv.render_png(image, None, mode="spine_color", mask=levels, levels=1, labels=levels, view=view,
-                          size=(360, 480), tf="ct-bone", zoom=1.5) for view in ("anterior", "left")]
+pictures = [
+    sv.render_png(
+        image,
+        None,
+        mode="spine_color",
+        mask=levels,
+        levels=1,
+        labels=levels,
+        view=view,
+        size=(360, 480),
+        tf="ct-bone",
+        zoom=1.5,
+    )
+    for view in ("anterior", "left")
+]
 fig, axes = plt.subplots(1, 2, figsize=(7.2, 4.8))
 for ax, picture, title in zip(axes, pictures, ("from the front", "from the left")):
     ax.imshow(picture)

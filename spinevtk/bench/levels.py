@@ -57,15 +57,22 @@ def cases():
         names = {i: str(n) for i, n in enumerate(ref["names"]) if i > 0}
         out.append(("real CT, 3 mm", _image(hu, (3.0, 3.0, 3.0)), ref["labels"], names))
         fine = np.rint(ndi.zoom(hu.astype(np.float32), (1, 4, 4), order=1)).astype(np.int16)
-        out.append(("real CT at 0.75 mm in-plane", _image(fine, (0.75, 0.75, 3.0)),
-                    ndi.zoom(ref["labels"], (1, 4, 4), order=0), names))
+        out.append(
+            (
+                "real CT at 0.75 mm in-plane",
+                _image(fine, (0.75, 0.75, 3.0)),
+                ndi.zoom(ref["labels"], (1, 4, 4), order=0),
+                names,
+            )
+        )
     by_code = {v: k for k, v in CODES.items()}
     for lumbar in (5, 6, 4):
         img, truth = spine_levels_phantom(lumbar=lumbar)
         nx, ny, nz = truth.dimensions
         t = np.asarray(truth["level"]).reshape(nz, ny, nx)
-        out.append((f"levels phantom, {lumbar} lumbar", img, t,
-                    {v: by_code[v] for v in np.unique(t) if v > 0}))
+        out.append(
+            (f"levels phantom, {lumbar} lumbar", img, t, {v: by_code[v] for v in np.unique(t) if v > 0})
+        )
     return out
 
 
@@ -90,19 +97,33 @@ def measure(runs=5):
             for a, b in zip(mine, theirs):
                 label = names[b] if levels.names[a] == names[b] else f"{names[b]} (ours {levels.names[a]})"
                 scores[label] = sv.dice(levels.array == a, reference == b)
-        rows.append({"case": label, "segment_s": t_seg, "levels_s": t_lev, "ratio": t_lev / t_seg,
-                     "levels": levels.label_names(), "reference": list(names.values()), "dice": scores,
-                     "warnings": levels.warnings, "names_right": ours == sorted(names.values())})
+        rows.append(
+            {
+                "case": label,
+                "segment_s": t_seg,
+                "levels_s": t_lev,
+                "ratio": t_lev / t_seg,
+                "levels": levels.label_names(),
+                "reference": list(names.values()),
+                "dice": scores,
+                "warnings": levels.warnings,
+                "names_right": ours == sorted(names.values()),
+            }
+        )
     return rows
 
 
 def print_rows(rows):
-    print("| case | segment_spine s | label_vertebrae s | ratio (goal <= 1) | levels found (top down) | warnings |")
+    print(
+        "| case | segment_spine s | label_vertebrae s | ratio (goal <= 1) | levels found (top down) | warnings |"
+    )
     print("| --- | --- | --- | --- | --- | --- |")
     for r in rows:
         warned = "; ".join(w.split(":", 1)[1].split(";")[0].strip() for w in r["warnings"]) or "-"
-        print(f"| {r['case']} | {r['segment_s']:.3f} | {r['levels_s']:.3f} | {r['ratio']:.2f} | "
-              f"{', '.join(r['levels'])} | {warned} |")
+        print(
+            f"| {r['case']} | {r['segment_s']:.3f} | {r['levels_s']:.3f} | {r['ratio']:.2f} | "
+            f"{', '.join(r['levels'])} | {warned} |"
+        )
     print()
     print("Dice per level against the reference level of the same name (real CT: against TotalSegmentator):")
     print()

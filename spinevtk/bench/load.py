@@ -107,12 +107,15 @@ def read_bytes(files):
     offset = 0
     for path, size in zip(files, sizes):
         with open(path, "rb") as fp:
-            offset += fp.readinto(memoryview(buffer)[offset:offset + size])
+            offset += fp.readinto(memoryview(buffer)[offset : offset + size])
     return buffer
 
 
-READERS = {"spinevtk.read_dicom": read_spinevtk, "SimpleITK ImageSeriesReader": read_simpleitk,
-           "plain pydicom loop": read_pydicom_loop}
+READERS = {
+    "spinevtk.read_dicom": read_spinevtk,
+    "SimpleITK ImageSeriesReader": read_simpleitk,
+    "plain pydicom loop": read_pydicom_loop,
+}
 # not a reader (no volume to compare): the floor every reader's time is measured against
 FLOOR = "read the files' bytes"
 _TIMED = {**READERS, FLOOR: read_bytes}
@@ -155,26 +158,44 @@ def measure(folder, runs: int = 7, readers=None) -> dict:
             started = time.perf_counter()
             reader(files)
             times[name].append(time.perf_counter() - started)
-    peer = "SimpleITK ImageSeriesReader" if "SimpleITK ImageSeriesReader" in readers else "spinevtk.read_dicom"
+    peer = (
+        "SimpleITK ImageSeriesReader" if "SimpleITK ImageSeriesReader" in readers else "spinevtk.read_dicom"
+    )
     reference, peer_median = volumes[peer], statistics.median(times[peer])
-    figures = {"folder": str(folder), "files": len(files), "shape": list(reference.shape), "runs": runs,
-               "reference": peer, "readers": {}}
+    figures = {
+        "folder": str(folder),
+        "files": len(files),
+        "shape": list(reference.shape),
+        "runs": runs,
+        "reference": peer,
+        "readers": {},
+    }
     for name in readers:
         median = statistics.median(times[name])
         memory = peak_memory(name, files)
         figures["readers"][name] = {
-            "median_s": median, "ratio_to_reference": median / peer_median, **memory,
+            "median_s": median,
+            "ratio_to_reference": median / peer_median,
+            **memory,
             "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
             "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"],
             # None where the shapes differ (spinevtk resamples an irregular stack; the peers do not)
-            "max_hu_difference": (int(np.abs(volumes[name].astype(np.int64) - reference).max())
-                                  if volumes[name].shape == reference.shape else None),
+            "max_hu_difference": (
+                int(np.abs(volumes[name].astype(np.int64) - reference).max())
+                if volumes[name].shape == reference.shape
+                else None
+            ),
         }
     floor = statistics.median(times[FLOOR])
     memory = peak_memory(FLOOR, files)
-    figures["floor"] = {"name": FLOOR, "median_s": floor, "ratio_to_reference": floor / peer_median, **memory,
-                        "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
-                        "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"]}
+    figures["floor"] = {
+        "name": FLOOR,
+        "median_s": floor,
+        "ratio_to_reference": floor / peer_median,
+        **memory,
+        "rise_mb": memory["peak_mb"] - memory["baseline_mb"],
+        "rise_per_volume": (memory["peak_mb"] - memory["baseline_mb"]) / memory["volume_mb"],
+    }
     for f in figures["readers"].values():
         f["ratio_to_floor"] = f["median_s"] / floor
     return figures
@@ -200,15 +221,27 @@ def measure_workers(folder, counts, runs: int = 5) -> dict:
                 before, started = os.times(), time.perf_counter()
                 image = sv.read_dicom(files, progress=False, tilt="shear", workers=n)
                 wall, after = time.perf_counter() - started, os.times()
-                cpu = sum(getattr(after, k) - getattr(before, k) for k in ("user", "system", "children_user",
-                                                                            "children_system"))
+                cpu = sum(
+                    getattr(after, k) - getattr(before, k)
+                    for k in ("user", "system", "children_user", "children_system")
+                )
                 timings[n].append((wall, cpu))
                 if not np.array_equal(np.asarray(image.active_scalars), reference):
                     raise AssertionError(f"workers={n} changed the volume")
     control = parallel_control(max(counts)) if max(counts) > 1 else None
-    return {"folder": str(folder), "files": len(files), "runs": runs, "control_speed_up": control,
-            "workers": {n: {"median_s": statistics.median(w for w, _ in t), "median_cpu_s": statistics.median(c for _, c in t)}
-                        for n, t in timings.items()}}
+    return {
+        "folder": str(folder),
+        "files": len(files),
+        "runs": runs,
+        "control_speed_up": control,
+        "workers": {
+            n: {
+                "median_s": statistics.median(w for w, _ in t),
+                "median_cpu_s": statistics.median(c for _, c in t),
+            }
+            for n, t in timings.items()
+        },
+    }
 
 
 def _spin(n: int) -> int:
@@ -242,21 +275,27 @@ def workers_table(figures: dict) -> str:
     for n, f in figures["workers"].items():
         lines.append(f"{n:7d} {f['median_s']:9.3f} {one / f['median_s']:9.2f} {f['median_cpu_s']:7.3f}")
     if figures.get("control_speed_up"):
-        lines.append(f"control: {max(figures['workers'])} CPU-bound Python tasks in as many processes ran "
-                     f"{figures['control_speed_up']:.2f} times as fast as one after another (what the cores give now)")
+        lines.append(
+            f"control: {max(figures['workers'])} CPU-bound Python tasks in as many processes ran "
+            f"{figures['control_speed_up']:.2f} times as fast as one after another (what the cores give now)"
+        )
     return "\n".join(lines)
 
 
 def table(figures: dict) -> str:
-    lines = [f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'vs bytes':>9s} "
-             f"{'peak MB':>8s} {'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"]
+    lines = [
+        f"{'reader':30s} {'median s':>9s} {'vs ' + figures['reference'].split()[0]:>13s} {'vs bytes':>9s} "
+        f"{'peak MB':>8s} {'rise MB':>8s} {'rise/volume':>11s} {'max |HU diff|':>13s}"
+    ]
     rows = list(figures["readers"].items()) + ([(FLOOR, figures["floor"])] if "floor" in figures else [])
     floor = figures.get("floor", {}).get("median_s")
     for name, f in rows:
         against = f"{f['median_s'] / floor:9.2f}" if floor else f"{'-':>9s}"
         difference = f.get("max_hu_difference")
-        lines.append(f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {against} {f['peak_mb']:8.0f} "
-                     f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {'-' if difference is None else difference:>13}")
+        lines.append(
+            f"{name:30s} {f['median_s']:9.3f} {f['ratio_to_reference']:13.2f} {against} {f['peak_mb']:8.0f} "
+            f"{f['rise_mb']:8.0f} {f['rise_per_volume']:11.2f} {'-' if difference is None else difference:>13}"
+        )
     return "\n".join(lines)
 
 
@@ -274,8 +313,11 @@ def main(argv=None) -> int:
     parser.add_argument("folder", nargs="?", default=str(DEFAULT))
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--json", help="also write the figures to this file")
-    parser.add_argument("--workers", help="only time read_dicom with these worker counts, e.g. 1,2 "
-                        "(decoding of compressed series on several cores)")
+    parser.add_argument(
+        "--workers",
+        help="only time read_dicom with these worker counts, e.g. 1,2 "
+        "(decoding of compressed series on several cores)",
+    )
     args = parser.parse_args(argv)
     folder = Path(args.folder)
     if not folder.exists():
@@ -284,15 +326,19 @@ def main(argv=None) -> int:
     if args.workers:
         counts = [int(v) for v in args.workers.split(",")]
         figures = measure_workers(folder, counts, args.runs)
-        print(f"read_dicom by worker count: {folder} ({figures['files']} files), {args.runs} interleaved runs, "
-              f"{_cores()} cores")
+        print(
+            f"read_dicom by worker count: {folder} ({figures['files']} files), {args.runs} interleaved runs, "
+            f"{_cores()} cores"
+        )
         print(workers_table(figures))
         if args.json:
             Path(args.json).write_text(json.dumps(figures, indent=2))
         return 0
     figures = measure(folder, args.runs)
-    print(f"load benchmark: {folder} {tuple(figures['shape'])}, {args.runs} runs, "
-          f"{platform.processor() or platform.machine()}, {_cores()} cores, Python {platform.python_version()}")
+    print(
+        f"load benchmark: {folder} {tuple(figures['shape'])}, {args.runs} runs, "
+        f"{platform.processor() or platform.machine()}, {_cores()} cores, Python {platform.python_version()}"
+    )
     print(table(figures))
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2))

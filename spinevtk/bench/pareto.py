@@ -63,7 +63,9 @@ def scene(name: str):
     nx, ny, nz = img.dimensions
     hu = np.asarray(img.active_scalars).reshape(nz, ny, nx).astype(np.float32)
     fine_hu = np.rint(ndimage.zoom(hu, (1, 4, 4), order=1)).astype(np.int16)
-    fine = pv.ImageData(dimensions=fine_hu.shape[::-1], spacing=(0.75, 0.75, img.spacing[2]), origin=img.origin)
+    fine = pv.ImageData(
+        dimensions=fine_hu.shape[::-1], spacing=(0.75, 0.75, img.spacing[2]), origin=img.origin
+    )
     fine.point_data["HU"] = fine_hu.reshape(-1)
     return fine, f"real CT at 0.75 mm in-plane ({'x'.join(map(str, fine_hu.shape))})"
 
@@ -127,13 +129,18 @@ def ssim_drawn(a, b) -> float:
     if rows.size == 0:
         return 1.0
     window = 7  # scikit-image's default window: the box is widened to hold it where the picture allows
-    box = tuple(_widened(lo, hi + 1, n, window) for lo, hi, n in ((rows.min(), rows.max(), a.shape[0]),
-                                                                   (columns.min(), columns.max(), a.shape[1])))
+    box = tuple(
+        _widened(lo, hi + 1, n, window)
+        for lo, hi, n in ((rows.min(), rows.max(), a.shape[0]), (columns.min(), columns.max(), a.shape[1]))
+    )
     side = min(s.stop - s.start for s in box)
     if side < 3:
         return float("nan")
-    return float(structural_similarity(a[box], b[box], channel_axis=-1, data_range=255.0,
-                                       win_size=min(window, side - (1 - side % 2))))
+    return float(
+        structural_similarity(
+            a[box], b[box], channel_axis=-1, data_range=255.0, win_size=min(window, side - (1 - side % 2))
+        )
+    )
 
 
 def _widened(start: int, stop: int, size: int, least: int) -> slice:
@@ -146,19 +153,39 @@ def _settings(full):
     """Every setting, grouped by renderer. ``full``: True (the fine grid), False (the default) or
     "quick" (one setting each, for tests)."""
     if full == "quick":
-        return {"VTK GPU mapper (stock)": [{"step": 1.0}], "VTK fixed-point CPU mapper": [{"step": 1.0}],
-                "spinevtk": [{"step": s, "image_sample_distance": 1.0, "preintegrate": p, "skip": "auto"}
-                             for s, p in ((0.25, False), (2.0, False), (2.0, True))]}
+        return {
+            "VTK GPU mapper (stock)": [{"step": 1.0}],
+            "VTK fixed-point CPU mapper": [{"step": 1.0}],
+            "spinevtk": [
+                {"step": s, "image_sample_distance": 1.0, "preintegrate": p, "skip": "auto"}
+                for s, p in ((0.25, False), (2.0, False), (2.0, True))
+            ],
+        }
     steps, rays = (FULL_SPINEVTK_STEPS, FULL_SPINEVTK_RAYS) if full else (SPINEVTK_STEPS, SPINEVTK_RAYS)
     groups = {
         "VTK GPU mapper (stock)": [{"step": s} for s in STOCK_STEPS],
         "VTK fixed-point CPU mapper": [{"step": s} for s in FIXED_POINT_STEPS],
-        "spinevtk": [{"step": s, "image_sample_distance": d, "preintegrate": p, "skip": "auto"}
-                     for s in steps for d in rays for p in (False, True) if d == 1.0 or not p],
-        "spinevtk, skip off": [{"step": s, "image_sample_distance": 1.0, "preintegrate": False, "skip": "off"}
-                               for s in SPINEVTK_SKIP_OFF_STEPS],
-        "spinevtk, early stop": [{"step": s, "image_sample_distance": 1.0, "preintegrate": False, "skip": "auto",
-                                  "termination_opacity": EARLY_STOP} for s in EARLY_STOP_STEPS],
+        "spinevtk": [
+            {"step": s, "image_sample_distance": d, "preintegrate": p, "skip": "auto"}
+            for s in steps
+            for d in rays
+            for p in (False, True)
+            if d == 1.0 or not p
+        ],
+        "spinevtk, skip off": [
+            {"step": s, "image_sample_distance": 1.0, "preintegrate": False, "skip": "off"}
+            for s in SPINEVTK_SKIP_OFF_STEPS
+        ],
+        "spinevtk, early stop": [
+            {
+                "step": s,
+                "image_sample_distance": 1.0,
+                "preintegrate": False,
+                "skip": "auto",
+                "termination_opacity": EARLY_STOP,
+            }
+            for s in EARLY_STOP_STEPS
+        ],
     }
     return groups
 
@@ -173,10 +200,17 @@ def _actor(image, renderer: str, setting: dict):
         return peer_actor(image, "gpu", step_mm), None
     if renderer == "VTK fixed-point CPU mapper":
         return peer_actor(image, "cpu", step_mm), None
-    volume = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip=setting["skip"], step_size=setting["step"],
-                            image_sample_distance=setting["image_sample_distance"],
-                            preintegrate=setting["preintegrate"], max_steps=100000,
-                            termination_opacity=setting.get("termination_opacity", 1.0 - 1.0 / 255.0))
+    volume = sv.SpineVolume(
+        image,
+        tf="ct-bone",
+        mode="phong",
+        skip=setting["skip"],
+        step_size=setting["step"],
+        image_sample_distance=setting["image_sample_distance"],
+        preintegrate=setting["preintegrate"],
+        max_steps=100000,
+        termination_opacity=setting.get("termination_opacity", 1.0 - 1.0 / 255.0),
+    )
     return volume.actor, volume
 
 
@@ -199,12 +233,20 @@ def measure(image, name: str, window: int = 512, frames: int = 3, full=False, pr
     step_mm = REFERENCE_STEP * min(image.spacing)
     reference = timer.run(peer_actor(image, "gpu", step_mm), frames=0)
     check = timer.run(peer_actor(image, "gpu", 2 * step_mm), frames=0)
-    figures = {"data": name, "dimensions": list(image.dimensions), "spacing_mm": list(image.spacing),
-               "window": window, "frames": frames, "reference": {
-                   "renderer": "VTK GPU mapper (stock)", "step_voxels": REFERENCE_STEP,
-                   "frame_s": reference["first_frame_s"],
-                   "psnr_of_twice_the_step_db": psnr_drawn(check["pixels"], reference["pixels"]),
-                   "ssim_of_twice_the_step": ssim_drawn(check["pixels"], reference["pixels"])}}
+    figures = {
+        "data": name,
+        "dimensions": list(image.dimensions),
+        "spacing_mm": list(image.spacing),
+        "window": window,
+        "frames": frames,
+        "reference": {
+            "renderer": "VTK GPU mapper (stock)",
+            "step_voxels": REFERENCE_STEP,
+            "frame_s": reference["first_frame_s"],
+            "psnr_of_twice_the_step_db": psnr_drawn(check["pixels"], reference["pixels"]),
+            "ssim_of_twice_the_step": ssim_drawn(check["pixels"], reference["pixels"]),
+        },
+    }
     groups = _settings(full)
     order = _round_robin(groups)
     points = []
@@ -214,8 +256,15 @@ def measure(image, name: str, window: int = 512, frames: int = 3, full=False, pr
         if volume is not None:
             volume.check()
         pixels = result.pop("pixels")
-        points.append({"renderer": renderer, **setting, **result, "psnr_db": psnr_drawn(pixels, reference["pixels"]),
-                       "ssim": ssim_drawn(pixels, reference["pixels"])})
+        points.append(
+            {
+                "renderer": renderer,
+                **setting,
+                **result,
+                "psnr_db": psnr_drawn(pixels, reference["pixels"]),
+                "ssim": ssim_drawn(pixels, reference["pixels"]),
+            }
+        )
     figures["points"] = points
     figures["goal"] = goal(points)
     return figures
@@ -250,11 +299,18 @@ def goal(points: list[dict]) -> list[dict]:
     for peer in (p for p in points if not _is_spinevtk(p)):
         matching = [p for p in ours if p["psnr_db"] >= peer["psnr_db"]]
         best = max(matching, key=lambda p: p["fps"]) if matching else None
-        rows.append({"peer": peer["renderer"], "peer_step": peer["step"], "peer_fps": peer["fps"],
-                     "peer_psnr_db": peer["psnr_db"], "spinevtk": None if best is None else _label(best),
-                     "spinevtk_fps": None if best is None else best["fps"],
-                     "spinevtk_psnr_db": None if best is None else best["psnr_db"],
-                     "ratio": None if best is None else best["fps"] / peer["fps"]})
+        rows.append(
+            {
+                "peer": peer["renderer"],
+                "peer_step": peer["step"],
+                "peer_fps": peer["fps"],
+                "peer_psnr_db": peer["psnr_db"],
+                "spinevtk": None if best is None else _label(best),
+                "spinevtk_fps": None if best is None else best["fps"],
+                "spinevtk_psnr_db": None if best is None else best["psnr_db"],
+                "ratio": None if best is None else best["fps"] / peer["fps"],
+            }
+        )
     return rows
 
 
@@ -274,27 +330,43 @@ def _label(p) -> str:
 def tables(figures: dict) -> str:
     """Markdown: the reference, every point (fronts marked), and the goal table."""
     ref = figures["reference"]
-    lines = [f"Reference: {ref['renderer']} at step {ref['step_voxels']:g} voxel ({ref['frame_s']:.1f} s a frame); "
-             f"the same mapper at twice that step is {ref['psnr_of_twice_the_step_db']:.1f} dB and SSIM "
-             f"{ref['ssim_of_twice_the_step']:.4f} from it.", "",
-             "| renderer and setting | fps | first frame s | PSNR dB | SSIM | on its front |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        f"Reference: {ref['renderer']} at step {ref['step_voxels']:g} voxel ({ref['frame_s']:.1f} s a frame); "
+        f"the same mapper at twice that step is {ref['psnr_of_twice_the_step_db']:.1f} dB and SSIM "
+        f"{ref['ssim_of_twice_the_step']:.4f} from it.",
+        "",
+        "| renderer and setting | fps | first frame s | PSNR dB | SSIM | on its front |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     points = figures["points"]
-    fronts = {id(p) for renderer in {p["renderer"] for p in points}
-              for p in pareto_front([q for q in points if q["renderer"] == renderer])}
+    fronts = {
+        id(p)
+        for renderer in {p["renderer"] for p in points}
+        for p in pareto_front([q for q in points if q["renderer"] == renderer])
+    }
     for p in sorted(points, key=lambda p: (p["renderer"], -p["fps"])):
-        lines.append(f"| {_label(p)} | {p['fps']:.2f} | {p['first_frame_s']:.2f} | {p['psnr_db']:.1f} | "
-                     f"{p['ssim']:.4f} | {'yes' if id(p) in fronts else ''} |")
-    lines += ["", "| peer point | peer fps | peer PSNR dB | fastest spinevtk at least as close | its fps | "
-                  "its PSNR dB | fps ratio |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines.append(
+            f"| {_label(p)} | {p['fps']:.2f} | {p['first_frame_s']:.2f} | {p['psnr_db']:.1f} | "
+            f"{p['ssim']:.4f} | {'yes' if id(p) in fronts else ''} |"
+        )
+    lines += [
+        "",
+        "| peer point | peer fps | peer PSNR dB | fastest spinevtk at least as close | its fps | "
+        "its PSNR dB | fps ratio |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for g in figures["goal"]:
         if g["spinevtk"] is None:
-            lines.append(f"| {g['peer']}, step {g['peer_step']:g} | {g['peer_fps']:.2f} | {g['peer_psnr_db']:.1f} | "
-                         "none reaches it | - | - | - |")
+            lines.append(
+                f"| {g['peer']}, step {g['peer_step']:g} | {g['peer_fps']:.2f} | {g['peer_psnr_db']:.1f} | "
+                "none reaches it | - | - | - |"
+            )
         else:
-            lines.append(f"| {g['peer']}, step {g['peer_step']:g} | {g['peer_fps']:.2f} | {g['peer_psnr_db']:.1f} | "
-                         f"{g['spinevtk'].removeprefix('spinevtk, ')} | {g['spinevtk_fps']:.2f} | "
-                         f"{g['spinevtk_psnr_db']:.1f} | {g['ratio']:.2f} |")
+            lines.append(
+                f"| {g['peer']}, step {g['peer_step']:g} | {g['peer_fps']:.2f} | {g['peer_psnr_db']:.1f} | "
+                f"{g['spinevtk'].removeprefix('spinevtk, ')} | {g['spinevtk_fps']:.2f} | "
+                f"{g['spinevtk_psnr_db']:.1f} | {g['ratio']:.2f} |"
+            )
     return "\n".join(lines)
 
 
@@ -310,15 +382,24 @@ def plot(figures: dict, path) -> None:
     fig, ax = plt.subplots(figsize=(6, 4))
     groups = {}
     for p in figures["points"]:
-        key = p["renderer"] if not _is_spinevtk(p) else (
-            p["renderer"] + (", pre-integrated" if p["preintegrate"] else ""))
+        key = (
+            p["renderer"]
+            if not _is_spinevtk(p)
+            else (p["renderer"] + (", pre-integrated" if p["preintegrate"] else ""))
+        )
         groups.setdefault(key, []).append(p)
     for key, points in groups.items():
         finite = [p for p in points if np.isfinite(p["psnr_db"])]
         front = pareto_front(finite)
-        line, = ax.plot([p["fps"] for p in front], [p["psnr_db"] for p in front], "-", alpha=0.7)
-        ax.plot([p["fps"] for p in finite], [p["psnr_db"] for p in finite], "o", color=line.get_color(),
-                label=key, markersize=4)
+        (line,) = ax.plot([p["fps"] for p in front], [p["psnr_db"] for p in front], "-", alpha=0.7)
+        ax.plot(
+            [p["fps"] for p in finite],
+            [p["psnr_db"] for p in finite],
+            "o",
+            color=line.get_color(),
+            label=key,
+            markersize=4,
+        )
     ax.set_xscale("log")
     ax.set_xlabel("frames per second (log)")
     ax.set_ylabel(f"PSNR against the stock mapper at {REFERENCE_STEP:g} voxel (dB)")
@@ -335,7 +416,9 @@ def main(argv=None) -> int:
     parser.add_argument("--scene", choices=("phantom", "real", "both"), default="both")
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=3)
-    parser.add_argument("--full", action="store_true", help="a finer grid of spinevtk steps and ray densities")
+    parser.add_argument(
+        "--full", action="store_true", help="a finer grid of spinevtk steps and ray densities"
+    )
     parser.add_argument("--json", help="also write the figures here")
     parser.add_argument("--plots", help="a folder for pareto_<scene>.png")
     args = parser.parse_args(argv)
@@ -343,7 +426,7 @@ def main(argv=None) -> int:
 
     print(f"GL: {gl_renderer()}")
     results = {}
-    for name in (("phantom", "real") if args.scene == "both" else (args.scene,)):
+    for name in ("phantom", "real") if args.scene == "both" else (args.scene,):
         image, label = scene(name)
         if image is None:
             print(f"{label}: skipped")

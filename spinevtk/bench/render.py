@@ -49,7 +49,9 @@ def peer_actor(image, kind: str, step_mm: float):
     prop.ShadeOn()
     prop.SetAmbient(0.2), prop.SetDiffuse(0.8), prop.SetSpecular(0.3), prop.SetSpecularPower(20)
     prop.SetScalarOpacityUnitDistance(min(image.spacing))
-    mapper = vtk.vtkOpenGLGPUVolumeRayCastMapper() if kind == "gpu" else vtk.vtkFixedPointVolumeRayCastMapper()
+    mapper = (
+        vtk.vtkOpenGLGPUVolumeRayCastMapper() if kind == "gpu" else vtk.vtkFixedPointVolumeRayCastMapper()
+    )
     mapper.SetInputData(image)
     mapper.AutoAdjustSampleDistancesOff()
     mapper.SetSampleDistance(step_mm)
@@ -148,12 +150,18 @@ def peak_memory(args) -> dict:
     "peak_mb": the off-screen API (``render_png``, a bare VTK window); "viewer_peak_mb": the
     interactive viewer (a PyVista plotter with its layers).
     """
-    load = (f"sv.read_dicom({args.dicom!r}, progress=False)" if args.dicom else
-            f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]")
+    load = (
+        f"sv.read_dicom({args.dicom!r}, progress=False)"
+        if args.dicom
+        else f"sv.data.spine_phantom(shape={tuple(int(v) for v in args.size.split('x'))}, seed=0)[0]"
+    )
     figures = {}
     for renderer, key in (("render_png", "peak_mb"), ("viewer", "viewer_peak_mb")):
-        code = (_MEMORY_CHILD.replace("LOAD", load).replace("WINDOW", str(args.window))
-                .replace("RENDERER", repr(renderer)))
+        code = (
+            _MEMORY_CHILD.replace("LOAD", load)
+            .replace("WINDOW", str(args.window))
+            .replace("RENDERER", repr(renderer))
+        )
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
         result = json.loads(out.stdout.strip().splitlines()[-1])
         figures["baseline_mb"], figures[key] = result["baseline_mb"], result["peak_mb"]
@@ -172,18 +180,34 @@ def gl_renderer() -> str:
     return "unknown"
 
 
-def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = False, memory_args=None,
-            progress=None, rounds: int | None = None) -> dict:
+def measure(
+    image,
+    name: str,
+    window: int = 512,
+    frames: int = 5,
+    quick: bool = False,
+    memory_args=None,
+    progress=None,
+    rounds: int | None = None,
+) -> dict:
     """Every render figure: peers, modes (still and interactive), speed against error, memory."""
     from .._progress import progress_bar
 
     bench = Bench(image, window, frames)
-    figures: dict = {"data": name, "dimensions": list(image.dimensions), "window": window, "frames": frames,
-                     "step_mm": bench.step_mm, "gl_renderer": gl_renderer()}
-    peers = {"VTK GPU mapper (stock)": lambda: bench.stock("gpu"),
-             "VTK fixed-point CPU mapper": lambda: bench.stock("cpu"),
-             "spinevtk phong, skip=off": lambda: bench.spinevtk(skip="off"),
-             "spinevtk phong, skip=auto": lambda: bench.spinevtk(skip="auto")}
+    figures: dict = {
+        "data": name,
+        "dimensions": list(image.dimensions),
+        "window": window,
+        "frames": frames,
+        "step_mm": bench.step_mm,
+        "gl_renderer": gl_renderer(),
+    }
+    peers = {
+        "VTK GPU mapper (stock)": lambda: bench.stock("gpu"),
+        "VTK fixed-point CPU mapper": lambda: bench.stock("cpu"),
+        "spinevtk phong, skip=off": lambda: bench.spinevtk(skip="off"),
+        "spinevtk phong, skip=auto": lambda: bench.spinevtk(skip="auto"),
+    }
     rounds = rounds or (1 if quick else PEER_ROUNDS)
     timed: dict = {label: [] for label in peers}
     for _ in range(rounds):  # interleaved rounds: a slow spell of the machine hits every peer
@@ -198,9 +222,13 @@ def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = 
     fixed_s = results["VTK fixed-point CPU mapper"][0]
     figures["peers"] = {}
     for label, (seconds, pixels) in results.items():
-        figures["peers"][label] = {"frame_s": seconds, "fps": 1 / seconds, "speedup_vs_stock": stock_s / seconds,
-                                   "speedup_vs_fixed_point": fixed_s / seconds,
-                                   "psnr_vs_stock_db": psnr(pixels, stock_px)}
+        figures["peers"][label] = {
+            "frame_s": seconds,
+            "fps": 1 / seconds,
+            "speedup_vs_stock": stock_s / seconds,
+            "speedup_vs_fixed_point": fixed_s / seconds,
+            "psnr_vs_stock_db": psnr(pixels, stock_px),
+        }
     from ..viewer import INTERACTIVE_QUALITY
 
     figures["modes"] = {}
@@ -217,19 +245,31 @@ def measure(image, name: str, window: int = 512, frames: int = 5, quick: bool = 
 
 
 def tables(figures: dict) -> str:
-    lines = [f"{'renderer':32s} {'frame s':>8s} {'fps':>7s} {'vs stock':>9s} {'vs fixed':>9s} {'PSNR vs stock':>14s}"]
+    lines = [
+        f"{'renderer':32s} {'frame s':>8s} {'fps':>7s} {'vs stock':>9s} {'vs fixed':>9s} {'PSNR vs stock':>14s}"
+    ]
     for label, f in figures["peers"].items():
-        lines.append(f"{label:32s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['speedup_vs_stock']:9.2f} "
-                     f"{f['speedup_vs_fixed_point']:9.2f} {f['psnr_vs_stock_db']:14.1f}")
-    lines += ["", f"{'mode (skip=auto)':20s} {'frame s':>8s} {'fps':>7s} {'vs phong':>9s} {'interactive fps':>16s}"]
+        lines.append(
+            f"{label:32s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['speedup_vs_stock']:9.2f} "
+            f"{f['speedup_vs_fixed_point']:9.2f} {f['psnr_vs_stock_db']:14.1f}"
+        )
+    lines += [
+        "",
+        f"{'mode (skip=auto)':20s} {'frame s':>8s} {'fps':>7s} {'vs phong':>9s} {'interactive fps':>16s}",
+    ]
     for mode, f in figures["modes"].items():
-        lines.append(f"{mode:20s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['ratio_to_phong']:9.2f} "
-                     f"{f['interactive_fps']:16.2f}")
+        lines.append(
+            f"{mode:20s} {f['frame_s']:8.3f} {f['fps']:7.2f} {f['ratio_to_phong']:9.2f} "
+            f"{f['interactive_fps']:16.2f}"
+        )
     if "memory" in figures:
         m = figures["memory"]
-        lines += ["", f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB with render_png, "
-                      f"{m['viewer_peak_mb']:.0f} MB in the viewer (interpreter with spinevtk imported: "
-                      f"{m['baseline_mb']:.0f} MB)"]
+        lines += [
+            "",
+            f"peak RSS for load + segment + render one frame: {m['peak_mb']:.0f} MB with render_png, "
+            f"{m['viewer_peak_mb']:.0f} MB in the viewer (interpreter with spinevtk imported: "
+            f"{m['baseline_mb']:.0f} MB)",
+        ]
     return "\n".join(lines)
 
 
@@ -240,15 +280,26 @@ def main(argv=None) -> int:
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="one round of peers")
-    parser.add_argument("--rounds", type=int,
-                        help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)")
+    parser.add_argument(
+        "--rounds", type=int, help=f"interleaved rounds of the peers (default {PEER_ROUNDS}, 1 with --quick)"
+    )
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args(argv)
     image, name = _image(args)
-    figures = measure(image, name, args.window, args.frames, args.quick, memory_args=args, progress=False,
-                      rounds=args.rounds)
-    print(f"render benchmark: {name} {image.dimensions}, {args.window}x{args.window} window, "
-          f"step {figures['step_mm']:.3g} mm, median of {args.frames} frames; GL: {figures['gl_renderer']}")
+    figures = measure(
+        image,
+        name,
+        args.window,
+        args.frames,
+        args.quick,
+        memory_args=args,
+        progress=False,
+        rounds=args.rounds,
+    )
+    print(
+        f"render benchmark: {name} {image.dimensions}, {args.window}x{args.window} window, "
+        f"step {figures['step_mm']:.3g} mm, median of {args.frames} frames; GL: {figures['gl_renderer']}"
+    )
     print(tables(figures))
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2))

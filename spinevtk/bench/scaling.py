@@ -97,11 +97,19 @@ print(json.dumps({"slices": SLICES, "renderer": RENDERER, "first_frame_s": first
 
 
 def _child(slices: int, renderer: str, window: int, frames: int) -> dict:
-    code = (_CHILD.replace("SLICES_", str(slices)).replace("RENDERER_", repr(renderer))
-            .replace("WINDOW_", str(window)).replace("FRAMES_", str(frames)))
+    code = (
+        _CHILD.replace("SLICES_", str(slices))
+        .replace("RENDERER_", repr(renderer))
+        .replace("WINDOW_", str(window))
+        .replace("FRAMES_", str(frames))
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     if out.returncode != 0:
-        return {"slices": slices, "renderer": renderer, "error": (out.stderr.strip().splitlines() or ["?"])[-1]}
+        return {
+            "slices": slices,
+            "renderer": renderer,
+            "error": (out.stderr.strip().splitlines() or ["?"])[-1],
+        }
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -115,16 +123,21 @@ def measure(slices=(40, 160), window: int = 512, frames: int = 3, progress=None)
 
 
 def tables(rows: list[dict]) -> str:
-    lines = ["| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | peak MB | "
-             "rise over the volume MB |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | peak MB | "
+        "rise over the volume MB |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     ours = {r["slices"]: r for r in rows if r["renderer"] == "spinevtk" and "error" not in r}
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['slices']} | {r['renderer']} | failed: {r['error']} | | | | | |")
             continue
         ratio = r["frame_s"] / ours[r["slices"]]["frame_s"] if r["slices"] in ours else float("nan")
-        lines.append(f"| {r['slices']} | {r['renderer']} | {r['first_frame_s']:.2f} | {r['frame_s']:.3f} | "
-                     f"{ratio:.2f} | {r['tf_change_s']:.3f} | {r['peak_mb']:.0f} | {r['rise_mb']:.0f} |")
+        lines.append(
+            f"| {r['slices']} | {r['renderer']} | {r['first_frame_s']:.2f} | {r['frame_s']:.3f} | "
+            f"{ratio:.2f} | {r['tf_change_s']:.3f} | {r['peak_mb']:.0f} | {r['rise_mb']:.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -138,7 +151,9 @@ def plot(rows: list[dict], path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(10, 3.3))
     for renderer in RENDERERS:
-        good = sorted((r for r in rows if r["renderer"] == renderer and "error" not in r), key=lambda r: r["slices"])
+        good = sorted(
+            (r for r in rows if r["renderer"] == renderer and "error" not in r), key=lambda r: r["slices"]
+        )
         n = [r["slices"] for r in good]
         for ax, key in zip(axes, ("frame_s", "first_frame_s", "peak_mb")):
             ax.plot(n, [r[key] for r in good], "o-", label=renderer)

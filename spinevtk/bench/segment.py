@@ -42,8 +42,18 @@ REAL_CT = SHARED / "real" / "ts_abdomen"
 GOALS = {"paper": 0.15, "bone": 0.30}  # seconds, at 40 x 512 x 512 (issue 3)
 ABLATION = [("spine (every step)", Steps())] + [
     (f"spine without {name.replace('_', ' ')}", Steps(**{name: False}))
-    for name in ("symmetry", "body_prior", "follow_bone", "vessels", "split_joints", "fill_across", "sacral_fill",
-                 "trim_rim", "refine")]
+    for name in (
+        "symmetry",
+        "body_prior",
+        "follow_bone",
+        "vessels",
+        "split_joints",
+        "fill_across",
+        "sacral_fill",
+        "trim_rim",
+        "refine",
+    )
+]
 
 
 # --------------------------------------------------------------------------------------------
@@ -89,18 +99,30 @@ def plain_bone(img):
 
     def box_ranges(lo, hi):
         corners = world([np.where(np.array(b, bool), hi, lo) for b in np.ndindex(2, 2, 2)])
-        return np.ptp(corners[:, 0]), corners[:, 0].min(), corners[:, 0].max(), corners[:, 1].min(), corners[:, 1].max()
+        return (
+            np.ptp(corners[:, 0]),
+            corners[:, 0].min(),
+            corners[:, 0].max(),
+            corners[:, 1].min(),
+            corners[:, 1].max(),
+        )
 
-    width = box_ranges([bx.min() * step, by.min() * step, bz.min()], [bx.max() * step, by.max() * step, bz.max()])[0]
+    width = box_ranges(
+        [bx.min() * step, by.min() * step, bz.min()], [bx.max() * step, by.max() * step, bz.max()]
+    )[0]
     centres = np.array(ndi.center_of_mass(opened, labels, ids))[:, ::-1]  # (x, y, z)
-    boxes = [box_ranges([s.start for s in b][::-1], [s.stop - 1 for s in b][::-1]) for b in ndi.find_objects(labels)]
+    boxes = [
+        box_ranges([s.start for s in b][::-1], [s.stop - 1 for s in b][::-1])
+        for b in ndi.find_objects(labels)
+    ]
     cell = np.clip(np.rint(centres / (step, step, 1)).astype(int), 0, np.array(body.shape[::-1]) - 1)
     in_body = body[cell[:, 2], cell[:, 1], cell[:, 0]]
     flat = np.array([(w > 0.5 * width) and (y1 - y0 < w / 7) for w, _, _, y0, y1 in boxes])
     inside = in_body & ~flat
     wc = world(centres)
-    column = np.array([ok and x0 <= mid[0] <= x1 and c[1] >= mid[1]
-                       for ok, (_, x0, x1, _, _), c in zip(inside, boxes, wc)])
+    column = np.array(
+        [ok and x0 <= mid[0] <= x1 and c[1] >= mid[1] for ok, (_, x0, x1, _, _), c in zip(inside, boxes, wc)]
+    )
     if not column.any():  # no midline bone: the largest one in the body
         pool = inside if inside.any() else np.ones(n, bool)
         column[ids[pool][np.argmax(np.bincount(labels.ravel())[1:][pool])] - 1] = True
@@ -135,7 +157,11 @@ def measure(name, img, truth, runs, ref_runs):
     hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
     size = f"{nz}x{ny}x{nx}"
     paper_ref = None
-    for method, plain in (("paper", lambda: plain_paper(hu)), ("bone", lambda: plain_bone(img)), ("spine", None)):
+    for method, plain in (
+        ("paper", lambda: plain_paper(hu)),
+        ("bone", lambda: plain_bone(img)),
+        ("spine", None),
+    ):
         fast, seg = median_time(lambda: segment_spine(img, method), runs)
         if plain is None:
             ref, same = paper_ref, None
@@ -143,13 +169,22 @@ def measure(name, img, truth, runs, ref_runs):
             ref, expected = median_time(plain, ref_runs)
             same = bool(np.array_equal(seg.array.astype(bool), expected))
         paper_ref = ref if method == "paper" else paper_ref
-        rows.append({
-            "data": name, "method": method, "size": size, "time": fast, "ref": ref,
-            "peer": "plain paper pipeline" if plain is None else f"plain {method} pipeline",
-            "ratio": ref / fast, "same": same,
-            "dice": dice(seg.mask, truth) if truth is not None else None, "voxels": seg.voxels,
-            "goal": GOALS.get(method) if name == "phantom" else None, "warnings": len(seg.warnings),
-        })
+        rows.append(
+            {
+                "data": name,
+                "method": method,
+                "size": size,
+                "time": fast,
+                "ref": ref,
+                "peer": "plain paper pipeline" if plain is None else f"plain {method} pipeline",
+                "ratio": ref / fast,
+                "same": same,
+                "dice": dice(seg.mask, truth) if truth is not None else None,
+                "voxels": seg.voxels,
+                "goal": GOALS.get(method) if name == "phantom" else None,
+                "warnings": len(seg.warnings),
+            }
+        )
     return rows
 
 
@@ -167,11 +202,15 @@ def real_ct(runs, ref_runs):
     hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
     fine_hu = np.rint(ndimage.zoom(hu.astype(np.float32), (1, 4, 4), order=1)).astype(np.int16)
     fine_truth = ndimage.zoom(truth.astype(np.uint8), (1, 4, 4), order=0) > 0
-    fine = pv.ImageData(dimensions=fine_hu.shape[::-1], spacing=(0.75, 0.75, img.spacing[2]), origin=img.origin)
+    fine = pv.ImageData(
+        dimensions=fine_hu.shape[::-1], spacing=(0.75, 0.75, img.spacing[2]), origin=img.origin
+    )
     fine.point_data["HU"] = fine_hu.reshape(-1)
     cases = []
-    for label, image, values, reference in (("real CT, 3 mm", img, hu, truth),
-                                            ("real CT at 0.75 mm in-plane", fine, fine_hu, fine_truth)):
+    for label, image, values, reference in (
+        ("real CT, 3 mm", img, hu, truth),
+        ("real CT at 0.75 mm in-plane", fine, fine_hu, fine_truth),
+    ):
         plain_s, _ = median_time(lambda: plain_paper(values), ref_runs)
         rows = []
         for method in ("paper", "bone", "spine"):
@@ -180,16 +219,24 @@ def real_ct(runs, ref_runs):
         volume = _Volume(values, tuple(map(float, image.spacing)), tuple(map(float, image.origin)), np.eye(3))
         for variant, steps in ABLATION[1:]:
             t, (mask, _, _) = median_time(lambda: spine_mask(volume, steps=steps), runs)
-            rows.append(_scores(variant, t, np.zeros(values.shape, bool) if mask is None else mask, reference))
-        cases.append({"data": label, "size": "x".join(map(str, values.shape)), "plain_paper_s": plain_s,
-                      "rows": rows})
+            rows.append(
+                _scores(variant, t, np.zeros(values.shape, bool) if mask is None else mask, reference)
+            )
+        cases.append(
+            {"data": label, "size": "x".join(map(str, values.shape)), "plain_paper_s": plain_s, "rows": rows}
+        )
     return cases
 
 
 def _scores(label, seconds, mask, truth):
     both = int(np.count_nonzero(mask & truth))
-    return {"variant": label, "median_s": seconds, "dice": dice(mask, truth),
-            "precision": both / max(1, int(np.count_nonzero(mask))), "recall": both / int(np.count_nonzero(truth))}
+    return {
+        "variant": label,
+        "median_s": seconds,
+        "dice": dice(mask, truth),
+        "precision": both / max(1, int(np.count_nonzero(mask))),
+        "recall": both / int(np.count_nonzero(truth)),
+    }
 
 
 def tradeoffs(img, truth, runs):
@@ -214,37 +261,49 @@ def tradeoffs(img, truth, runs):
 
 
 def print_table(rows):
-    print(f"{'data':8} {'method':6} {'size':12} {'median s':>9} {'plain s':>8} {'ratio':>6} "
-          f"{'identical':>9} {'Dice':>6} {'mask voxels':>11} {'goal s':>7}  peer")
+    print(
+        f"{'data':8} {'method':6} {'size':12} {'median s':>9} {'plain s':>8} {'ratio':>6} "
+        f"{'identical':>9} {'Dice':>6} {'mask voxels':>11} {'goal s':>7}  peer"
+    )
     for r in rows:
         dice_text = f"{r['dice']:.4f}" if r["dice"] is not None else "-"
         goal = "-" if r["goal"] is None else f"{r['goal']:.2f} {'ok' if r['time'] <= r['goal'] else 'MISSED'}"
         same = "-" if r["same"] is None else "yes" if r["same"] else "NO"
-        print(f"{r['data']:8} {r['method']:6} {r['size']:12} {r['time']:9.3f} {r['ref']:8.3f} {r['ratio']:6.1f} "
-              f"{same:>9} {dice_text:>6} {r['voxels']:11d} {goal:>7}  {r['peer']}")
+        print(
+            f"{r['data']:8} {r['method']:6} {r['size']:12} {r['time']:9.3f} {r['ref']:8.3f} {r['ratio']:6.1f} "
+            f"{same:>9} {dice_text:>6} {r['voxels']:11d} {goal:>7}  {r['peer']}"
+        )
 
 
 def print_real_ct(cases):
     for case in cases:
-        print(f"\n{case['data']} ({case['size']}), against TotalSegmentator; the plain paper pipeline takes "
-              f"{case['plain_paper_s']:.3f} s here:")
+        print(
+            f"\n{case['data']} ({case['size']}), against TotalSegmentator; the plain paper pipeline takes "
+            f"{case['plain_paper_s']:.3f} s here:"
+        )
         print(f"{'variant':34} {'median s':>9} {'vs paper':>8} {'Dice':>6} {'precision':>9} {'recall':>6}")
         for r in case["rows"]:
-            print(f"{r['variant']:34} {r['median_s']:9.3f} {case['plain_paper_s'] / r['median_s']:8.2f} "
-                  f"{r['dice']:6.3f} {r['precision']:9.3f} {r['recall']:6.3f}")
+            print(
+                f"{r['variant']:34} {r['median_s']:9.3f} {case['plain_paper_s'] / r['median_s']:8.2f} "
+                f"{r['dice']:6.3f} {r['precision']:9.3f} {r['recall']:6.3f}"
+            )
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7, help="runs of segment_spine per median")
     parser.add_argument("--ref-runs", type=int, default=3, help="runs of the plain pipeline per median")
-    parser.add_argument("--no-s2020", action="store_true", help="skip the real CTs (S2020 and the abdomen CT)")
+    parser.add_argument(
+        "--no-s2020", action="store_true", help="skip the real CTs (S2020 and the abdomen CT)"
+    )
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", SpinevtkWarning)
 
-    print(f"spinevtk segmentation benchmark; {platform.processor() or platform.machine()}, "
-          f"{len(__import__('os').sched_getaffinity(0))} cores; median of {args.runs} runs "
-          f"(plain pipeline: {args.ref_runs})")
+    print(
+        f"spinevtk segmentation benchmark; {platform.processor() or platform.machine()}, "
+        f"{len(__import__('os').sched_getaffinity(0))} cores; median of {args.runs} runs "
+        f"(plain pipeline: {args.ref_runs})"
+    )
     img, truth = spine_phantom((40, 512, 512), seed=0)
     rows = measure("phantom", img, truth, args.runs, args.ref_runs)
     if args.no_s2020:

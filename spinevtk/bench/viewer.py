@@ -27,9 +27,13 @@ def measure(image, mask, window: int = 800, frames: int = 10) -> dict:
         moving = viewer.pixels().astype(float)
         style.InvokeEvent("EndInteractionEvent")
         still = viewer.pixels().astype(float)  # the same camera, full quality
-        return {"window": window, "still_fps": 1 / still_s, "interactive_fps": 1 / moving_s,
-                "interactive_quality": dict(viewer.interactive_quality),
-                "psnr_interactive_vs_still_db": psnr(moving, still)}
+        return {
+            "window": window,
+            "still_fps": 1 / still_s,
+            "interactive_fps": 1 / moving_s,
+            "interactive_quality": dict(viewer.interactive_quality),
+            "psnr_interactive_vs_still_db": psnr(moving, still),
+        }
     finally:
         viewer.plotter.close()
 
@@ -55,8 +59,19 @@ def measure_in_fresh_process(size, window: int, frames: int, path=None) -> dict:
 
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "viewer.json"
-        command = [sys.executable, "-m", "spinevtk.bench.viewer", "--size", "x".join(map(str, size)),
-                   "--window", str(window), "--frames", str(frames), "--json", str(out)]
+        command = [
+            sys.executable,
+            "-m",
+            "spinevtk.bench.viewer",
+            "--size",
+            "x".join(map(str, size)),
+            "--window",
+            str(window),
+            "--frames",
+            str(frames),
+            "--json",
+            str(out),
+        ]
         if path is not None:
             command += ["--dicom", str(path)]
         subprocess.run(command, check=True, capture_output=True, text=True)
@@ -77,7 +92,9 @@ def main(argv=None) -> int:
     if args.dicom:
         image = sv.read_dicom(args.dicom, progress=False)
     else:  # an adult's 384 mm field, as spinevtk bench uses
-        image, _ = sv.data.spine_phantom(shape=shape, seed=0, spacing=(384.0 / shape[2], 384.0 / shape[1], 3.0))
+        image, _ = sv.data.spine_phantom(
+            shape=shape, seed=0, spacing=(384.0 / shape[2], 384.0 / shape[1], 3.0)
+        )
     figures = measure(image, sv.segment_spine(image).mask, args.window, args.frames)
     if args.json:
         import json
@@ -85,10 +102,12 @@ def main(argv=None) -> int:
 
         Path(args.json).write_text(json.dumps(figures))
         return 0
-    print(f"viewer on the phantom {args.size}, {args.window}x{args.window}, phong, ct-bone: still "
-          f"{figures['still_fps']:.1f} fps, while moving {figures['interactive_fps']:.1f} fps "
-          f"({figures['interactive_quality']}), interactive frame against the still one: "
-          f"{figures['psnr_interactive_vs_still_db']:.1f} dB")
+    print(
+        f"viewer on the phantom {args.size}, {args.window}x{args.window}, phong, ct-bone: still "
+        f"{figures['still_fps']:.1f} fps, while moving {figures['interactive_fps']:.1f} fps "
+        f"({figures['interactive_quality']}), interactive frame against the still one: "
+        f"{figures['psnr_interactive_vs_still_db']:.1f} dB"
+    )
     return 0
 
 

@@ -30,9 +30,17 @@ import numpy as np
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 # known to work in this sandbox: no GPU, no network beyond localhost, root
-CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-dev-shm-usage")
+CHROMIUM_FLAGS = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+)
 # every new source of the remote view's <img> is a frame: its time, and the picture's size
 _WATCH_FRAMES = """
 window.__frames = window.__frames || [];
@@ -91,7 +99,9 @@ def running_server(arguments=(), port=None, timeout_s: float = 180.0):
         while True:
             if process.poll() is not None:
                 log.seek(0)
-                raise RuntimeError(f"spinevtk serve exited ({process.returncode}): {log.read().decode()[-2000:]}")
+                raise RuntimeError(
+                    f"spinevtk serve exited ({process.returncode}): {log.read().decode()[-2000:]}"
+                )
             with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=1):
                 break
             if time.monotonic() > deadline:
@@ -143,11 +153,16 @@ def open_viewer(driver, url: str, view_size=None, timeout_s: float = 120.0):
     if view_size is not None:
         want = tuple(int(v) for v in view_size)
         for _ in range(3):
-            rect = driver.execute_script("const r = arguments[0].getBoundingClientRect(); return [r.width, r.height]",
-                                         image)
+            rect = driver.execute_script(
+                "const r = arguments[0].getBoundingClientRect(); return [r.width, r.height]", image
+            )
             size = driver.get_window_size()
-            driver.set_window_size(size["width"] + want[0] - round(rect[0]), size["height"] + want[1] - round(rect[1]))
-            image = wait_for(lambda: _view_image(driver, require_size=want), 30, f"a {want[0]}x{want[1]} frame")
+            driver.set_window_size(
+                size["width"] + want[0] - round(rect[0]), size["height"] + want[1] - round(rect[1])
+            )
+            image = wait_for(
+                lambda: _view_image(driver, require_size=want), 30, f"a {want[0]}x{want[1]} frame"
+            )
             if image is not None:
                 break
     return image
@@ -248,7 +263,9 @@ def render_alone(view: int = 800, frames: int = 9) -> dict:
     from ..viewer.web import INTERACTIVE_RATIO
 
     image, _ = spine_phantom(seed=0)
-    scene = Scene(image, pv.Plotter(off_screen=True, window_size=(view, view)), mask=segment_spine(image).mask)
+    scene = Scene(
+        image, pv.Plotter(off_screen=True, window_size=(view, view)), mask=segment_spine(image).mask
+    )
     window, camera = scene.plotter.ren_win, scene.plotter.renderer.GetActiveCamera()
 
     def turn() -> float:
@@ -298,15 +315,23 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             fps.append(len(times) / (released - pressed))
             intervals += list(np.diff(times))
             wait_for_still_frame(driver)
-        return {"view": view, "first_frame_s": first_frame_s, "still_round_trip_s": statistics.median(still_s),
-                "drag_fps": statistics.median(fps), "drag_frame_interval_s": statistics.median(intervals),
-                "drag_fps_runs": fps, "server_peak_rss_mb": rss_peak_mb(process.pid)}
+        return {
+            "view": view,
+            "first_frame_s": first_frame_s,
+            "still_round_trip_s": statistics.median(still_s),
+            "drag_fps": statistics.median(fps),
+            "drag_frame_interval_s": statistics.median(intervals),
+            "drag_fps_runs": fps,
+            "server_peak_rss_mb": rss_peak_mb(process.pid),
+        }
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("path", nargs="*", help="a DICOM folder (default: the built-in phantom)")
-    parser.add_argument("--view", type=int, default=800, help="the remote view's side in pixels (default 800)")
+    parser.add_argument(
+        "--view", type=int, default=800, help="the remote view's side in pixels (default 800)"
+    )
     parser.add_argument("--drags", type=int, default=3)
     parser.add_argument("--clicks", type=int, default=9)
     args = parser.parse_args(argv)
@@ -321,19 +346,23 @@ def main(argv=None) -> int:
     alone = render_alone(args.view)
     figures = measure(args.path, args.view, args.drags, args.clicks)
     load_after = os.getloadavg()[0]
-    print(f"web viewer, {args.view}x{args.view} view, phong, ct-bone, {os.cpu_count()} cores, Chromium headless on "
-          f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load; a click to its frame "
-          f"{1000 * figures['still_round_trip_s']:.0f} ms (median of {args.clicks}); while dragging "
-          f"{figures['drag_fps']:.1f} frames per second (median of {args.drags} drags: "
-          f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
-          f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "
-          f"{INTERACTIVE_QUALITY}); server peak memory {figures['server_peak_rss_mb']:.0f} MB")
-    print(f"the same scene rendered alone in this run (no browser, no encoding): still {args.view}x{args.view} "
-          f"{alone['still_render_s']:.3f} s a frame, moving {alone['moving_size']}x{alone['moving_size']} "
-          f"{alone['moving_render_s']:.3f} s ({1 / alone['moving_render_s']:.1f} fps); the page gets "
-          f"{figures['drag_fps'] * alone['moving_render_s']:.2f} of that rate while dragging and a click's frame "
-          f"after {figures['still_round_trip_s'] / alone['still_render_s']:.1f} still renders' time; "
-          f"load average {load_before:.1f} before, {load_after:.1f} after (2 cores)")
+    print(
+        f"web viewer, {args.view}x{args.view} view, phong, ct-bone, {os.cpu_count()} cores, Chromium headless on "
+        f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load; a click to its frame "
+        f"{1000 * figures['still_round_trip_s']:.0f} ms (median of {args.clicks}); while dragging "
+        f"{figures['drag_fps']:.1f} frames per second (median of {args.drags} drags: "
+        f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
+        f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "
+        f"{INTERACTIVE_QUALITY}); server peak memory {figures['server_peak_rss_mb']:.0f} MB"
+    )
+    print(
+        f"the same scene rendered alone in this run (no browser, no encoding): still {args.view}x{args.view} "
+        f"{alone['still_render_s']:.3f} s a frame, moving {alone['moving_size']}x{alone['moving_size']} "
+        f"{alone['moving_render_s']:.3f} s ({1 / alone['moving_render_s']:.1f} fps); the page gets "
+        f"{figures['drag_fps'] * alone['moving_render_s']:.2f} of that rate while dragging and a click's frame "
+        f"after {figures['still_round_trip_s'] / alone['still_render_s']:.1f} still renders' time; "
+        f"load average {load_before:.1f} before, {load_after:.1f} after (2 cores)"
+    )
     return 0
 
 

@@ -131,17 +131,32 @@ def write_dicom_series(
     if sop_uids not in _SOP_UIDS:
         raise ParameterError(f"sop_uids must be one of {_SOP_UIDS}, got {sop_uids!r}")
     if multiframe and (sop_uids != "unique" or not rescale or len(no_geometry)):
-        raise ParameterError("sop_uids, rescale=False and no_geometry apply to single-frame files, not multiframe")
+        raise ParameterError(
+            "sop_uids, rescale=False and no_geometry apply to single-frame files, not multiframe"
+        )
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     uids = _Uids(seed)
     positions, row, column = slice_world_positions(image, tilt_degrees, slice_positions_mm)
     keep = [k for k in range(len(positions)) if k not in set(drop_slices)]
-    slices = [_sample_slice(image, positions[k], row, column, tilt_degrees, slice_positions_mm, k) for k in keep]
+    slices = [
+        _sample_slice(image, positions[k], row, column, tilt_degrees, slice_positions_mm, k) for k in keep
+    ]
     stored = [_encode(s, storage, rescale_slope, rescale_intercept, padding_value) for s in slices]
-    base = _base_dataset(image, uids, series_number, series_description, storage, rescale_slope,
-                         rescale_intercept, padding_value, row, column, tilt_degrees)
+    base = _base_dataset(
+        image,
+        uids,
+        series_number,
+        series_description,
+        storage,
+        rescale_slope,
+        rescale_intercept,
+        padding_value,
+        row,
+        column,
+        tilt_degrees,
+    )
     if series_uid == "missing":
         del base.SeriesInstanceUID
     elif series_uid is not None:
@@ -197,7 +212,9 @@ def slice_world_positions(image, tilt_degrees: float = 0.0, slice_positions_mm=N
     alpha = np.radians(tilt_degrees)
     row = i_axis
     column = np.cos(alpha) * j_axis + np.sin(alpha) * k_axis  # the sign Philips writes
-    distances = np.arange(nz) * spacing[2] if slice_positions_mm is None else np.asarray(slice_positions_mm, float)
+    distances = (
+        np.arange(nz) * spacing[2] if slice_positions_mm is None else np.asarray(slice_positions_mm, float)
+    )
     origin = np.asarray(image.origin, dtype=float)
     half_j = (ny - 1) / 2 * spacing[1]
     centres = origin[None, :] + half_j * j_axis + distances[:, None] * k_axis
@@ -215,7 +232,9 @@ def _sample_slice(image, position, row, column, tilt_degrees, slice_positions_mm
     world = position[None, None, :] + ii[..., None] * spacing[0] * row + jj[..., None] * spacing[1] * column
     index = (world - np.asarray(image.origin)) @ np.asarray(image.direction_matrix) / spacing
     coordinates = np.stack([index[..., 2], index[..., 1], index[..., 0]])
-    return ndimage.map_coordinates(volume.astype(np.float32), coordinates, order=1, mode="constant", cval=-1024.0)
+    return ndimage.map_coordinates(
+        volume.astype(np.float32), coordinates, order=1, mode="constant", cval=-1024.0
+    )
 
 
 def _encode(hu: np.ndarray, storage, slope, intercept, padding_value) -> np.ndarray:
@@ -242,7 +261,9 @@ class _Uids:
         return generate_uid(entropy_srcs=["spinevtk", str(self._seed), str(self._count)])
 
 
-def _base_dataset(image, uids, series_number, description, storage, slope, intercept, padding, row, column, tilt):
+def _base_dataset(
+    image, uids, series_number, description, storage, slope, intercept, padding, row, column, tilt
+):
     spacing = image.spacing
     ny, nx = image.dimensions[1], image.dimensions[0]
     ds = Dataset()
@@ -288,8 +309,16 @@ def _enhanced(base, uids, positions, stored) -> Dataset:
     ds.SOPInstanceUID = uids.next()
     ds.InstanceNumber = 1
     ds.NumberOfFrames = len(stored)
-    for keyword in ("ImageOrientationPatient", "PixelSpacing", "SliceThickness", "RescaleIntercept",
-                    "RescaleSlope", "RescaleType", "WindowCenter", "WindowWidth"):
+    for keyword in (
+        "ImageOrientationPatient",
+        "PixelSpacing",
+        "SliceThickness",
+        "RescaleIntercept",
+        "RescaleSlope",
+        "RescaleType",
+        "WindowCenter",
+        "WindowWidth",
+    ):
         delattr(ds, keyword)
     shared = Dataset()
     shared.PlaneOrientationSequence = Sequence([_item(ImageOrientationPatient=base.ImageOrientationPatient)])
@@ -299,7 +328,9 @@ def _enhanced(base, uids, positions, stored) -> Dataset:
     shared.PixelValueTransformationSequence = Sequence(
         [_item(RescaleIntercept=base.RescaleIntercept, RescaleSlope=base.RescaleSlope, RescaleType="HU")]
     )
-    shared.FrameVOILUTSequence = Sequence([_item(WindowCenter=base.WindowCenter, WindowWidth=base.WindowWidth)])
+    shared.FrameVOILUTSequence = Sequence(
+        [_item(WindowCenter=base.WindowCenter, WindowWidth=base.WindowWidth)]
+    )
     ds.SharedFunctionalGroupsSequence = Sequence([shared])
     frames = []
     for n, position in enumerate(positions):
@@ -334,7 +365,14 @@ def _localizer(base, uids, image) -> Dataset:
 
 def _secondary_capture(base, uids) -> Dataset:
     ds = Dataset()
-    for keyword in ("SpecificCharacterSet", "PatientName", "PatientID", "StudyInstanceUID", "Modality", "StudyDate"):
+    for keyword in (
+        "SpecificCharacterSet",
+        "PatientName",
+        "PatientID",
+        "StudyInstanceUID",
+        "Modality",
+        "StudyDate",
+    ):
         setattr(ds, keyword, base.get(keyword))
     ds.SOPClassUID = SecondaryCaptureImageStorage
     ds.SOPInstanceUID = uids.next()
@@ -363,8 +401,11 @@ def _save(ds: Dataset, path: Path, syntax, preamble: bool) -> Path:
     meta.ImplementationClassUID = PYDICOM_IMPLEMENTATION_UID
     ds.file_meta = meta
     if syntax != ExplicitVRLittleEndian:
-        ds.compress(syntax, encoding_plugin="pylibjpeg" if syntax == JPEG2000Lossless else None,
-                    generate_instance_uid=False)
+        ds.compress(
+            syntax,
+            encoding_plugin="pylibjpeg" if syntax == JPEG2000Lossless else None,
+            generate_instance_uid=False,
+        )
     with atomic_path(path) as tmp:
         # pydicom refuses an empty (0002,0003) in a checked file meta; anonymised files have one
         checked = bool(meta.MediaStorageSOPInstanceUID)

@@ -70,7 +70,9 @@ def spine_levels_phantom(spacing=(2.0, 2.0, 2.0), *, lumbar=5, noise=15.0, seed=
     try:
         sx, sy, sz = (float(s) for s in spacing)
     except (TypeError, ValueError):
-        raise ParameterError(f"spine_levels_phantom: spacing must be three numbers, got {spacing!r}") from None
+        raise ParameterError(
+            f"spine_levels_phantom: spacing must be three numbers, got {spacing!r}"
+        ) from None
     if min(sx, sy, sz) <= 0.3 or max(sx, sy, sz) > 6.0:
         raise ParameterError(f"spine_levels_phantom: spacing must be 0.3-6 mm, got {spacing!r}")
     levels = _levels(lumbar)
@@ -114,7 +116,9 @@ def spine_levels_phantom(spacing=(2.0, 2.0, 2.0), *, lumbar=5, noise=15.0, seed=
         for side in (-1.0, 1.0):
             posterior |= _ellipse(U, W, side * 14.5, 17.0, 4.5, 9.0) & (tau > 0.2) & (tau < 0.8)
             reach = 30.0 if name.startswith("L") else 20.0
-            posterior |= _ellipse(U, W, side * reach / 1.6, 22.0, reach / 2.0, 3.5) & (tau > 0.4) & (tau < 0.7)
+            posterior |= (
+                _ellipse(U, W, side * reach / 1.6, 22.0, reach / 2.0, 3.5) & (tau > 0.4) & (tau < 0.7)
+            )
         posterior |= ring & (tau > 0.1) & (tau < 0.95)
         posterior |= _ellipse(U, W, 0.0, 50.0, 4.0, 14.0) & (tau > 0.15) & (tau < 0.65)
         posterior &= ~canal & (tau > 0.0) & (tau < 1.05)
@@ -132,9 +136,12 @@ def spine_levels_phantom(spacing=(2.0, 2.0, 2.0), *, lumbar=5, noise=15.0, seed=
             for side in (-1.0, 1.0):
                 u0 = side * 30.0
                 along = np.clip(side * (U - u0), 0.0, 90.0)
-                centre_w = 22.0 - 0.012 * along ** 2
-                rib = ((side * (U - u0) >= -4.5) & (side * (U - u0) <= 90.0)
-                       & ((W - centre_w) ** 2 + (tau * height - 0.5 * height) ** 2 <= 4.5 ** 2))
+                centre_w = 22.0 - 0.012 * along**2
+                rib = (
+                    (side * (U - u0) >= -4.5)
+                    & (side * (U - u0) <= 90.0)
+                    & ((W - centre_w) ** 2 + (tau * height - 0.5 * height) ** 2 <= 4.5**2)
+                )
                 rib &= inside | (np.abs(tau - 0.5) < 0.5)
                 hu[rib & (truth == 0)] = _RIB
     # the sacrum below the L5-S1 disc, with alae and the iliac bones at the joints
@@ -144,7 +151,9 @@ def spine_levels_phantom(spacing=(2.0, 2.0, 2.0), *, lumbar=5, noise=15.0, seed=
     taper = np.clip(1.0 - depth / 130.0, 0.25, 1.0)
     sacrum = sacral & _ellipse(U / taper, W, 0.0, 0.0, 22.0, 15.0 * np.clip(taper + 0.2, 0.4, 1.0))
     alae = sacral & (depth <= 55.0) & (np.abs(U) <= 50.0) & (W >= -6.0) & (W <= 26.0) & ~canal
-    roof = sacral & _ellipse(U / taper, W, 0.0, 22.0, 15.0, 9.0) & ~_ellipse(U / taper, W, 0.0, 22.0, 8.0, 5.0)
+    roof = (
+        sacral & _ellipse(U / taper, W, 0.0, 22.0, 15.0, 9.0) & ~_ellipse(U / taper, W, 0.0, 22.0, 8.0, 5.0)
+    )
     bone = sacrum | alae | roof
     shell = bone & ~ndimage.binary_erosion(bone, iterations=1)
     hu[bone] = _SACRAL_MARROW
@@ -153,15 +162,29 @@ def spine_levels_phantom(spacing=(2.0, 2.0, 2.0), *, lumbar=5, noise=15.0, seed=
     truth[bone] = CODES["sacrum"]
     s1_top_z = mids[0] + levels[0][2] / 2.0
     for side in (-1.0, 1.0):  # iliac bones: the joint 2 mm from the alae, the wing further out
-        joint = (side * U >= 52.0) & (side * U <= 72.0) & (W >= -20.0) & (W <= 30.0) & (Z <= s1_top_z - 8.0) \
+        joint = (
+            (side * U >= 52.0)
+            & (side * U <= 72.0)
+            & (W >= -20.0)
+            & (W <= 30.0)
+            & (Z <= s1_top_z - 8.0)
             & (Z >= s1_top_z - 70.0)
-        wing = (side * U >= 72.0) & (side * U <= 120.0) & (W >= -14.0) & (W <= -4.0) & (Z <= s1_top_z + 25.0) \
+        )
+        wing = (
+            (side * U >= 72.0)
+            & (side * U <= 120.0)
+            & (W >= -14.0)
+            & (W <= -4.0)
+            & (Z <= s1_top_z + 25.0)
             & (Z >= s1_top_z - 70.0)
+        )
         hu[(joint | wing) & (truth == 0)] = _RIB
     hu[canal & (truth == 0) & (Z > s1_top_z)] = _CSF
     rng = np.random.default_rng(seed)
     # trabecular texture: cancellous bone and marrow are not homogeneous (unlike contrast blood)
-    texture = ndimage.gaussian_filter(rng.standard_normal(hu.shape).astype(np.float32), 1.5 / np.array([sz, sy, sx]))
+    texture = ndimage.gaussian_filter(
+        rng.standard_normal(hu.shape).astype(np.float32), 1.5 / np.array([sz, sy, sx])
+    )
     texture *= _TEXTURE_HU / max(float(texture.std()), 1e-6)
     spongy = (hu == _CANCELLOUS) | (hu == _SACRAL_MARROW)
     hu[spongy] += texture[spongy]

@@ -165,8 +165,7 @@ def _check_args(shape, spacing, seed):
             f"got {tuple(int(n) for n in dims)}"
         )
     elif len(steps) != 3 or not all(
-        isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-        for v in steps
+        isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in steps
     ):
         problem = f"spacing must be 3 positive finite numbers (x, y, z) in mm, got {spacing!r}"
     elif seed is not None and not (is_int(seed) and seed >= 0):

@@ -7,5 +7,14 @@ from .mesh import write_mesh
 from .reader import get_metadata, read_dicom
 from .series import SeriesInfo, SeriesList, list_series
 
-__all__ = ["read_dicom", "read_image", "write_image", "write_mesh", "write_dicom_seg", "list_series", "get_metadata",
-           "SeriesInfo", "SeriesList"]
+__all__ = [
+    "read_dicom",
+    "read_image",
+    "write_image",
+    "write_mesh",
+    "write_dicom_seg",
+    "list_series",
+    "get_metadata",
+    "SeriesInfo",
+    "SeriesList",
+]

@@ -24,11 +24,30 @@ from .formats import image_format, require, write_image
 __all__ = ["save_segmentation", "write_dicom_seg"]
 
 POSITION_TOLERANCE_MM = 0.01
-_TYPE2_COPIED = ("PatientName", "PatientID", "PatientBirthDate", "PatientSex", "StudyDate", "StudyTime",
-                 "ReferringPhysicianName", "StudyID", "AccessionNumber")
+_TYPE2_COPIED = (
+    "PatientName",
+    "PatientID",
+    "PatientBirthDate",
+    "PatientSex",
+    "StudyDate",
+    "StudyTime",
+    "ReferringPhysicianName",
+    "StudyID",
+    "AccessionNumber",
+)
 # CIELab display colours of the segments (bone orange first, then distinct hues), as RGB 0..255
-_COLOURS = [(230, 160, 60), (80, 170, 230), (120, 200, 90), (220, 90, 90), (170, 120, 220), (240, 220, 80),
-            (90, 200, 190), (230, 130, 190), (150, 150, 150), (200, 110, 40)]
+_COLOURS = [
+    (230, 160, 60),
+    (80, 170, 230),
+    (120, 200, 90),
+    (220, 90, 90),
+    (170, 120, 220),
+    (240, 220, 80),
+    (90, 200, 190),
+    (230, 130, 190),
+    (150, 150, 150),
+    (200, 110, 40),
+]
 
 
 def save_segmentation(segmentation, path, *, source=None, names=None):
@@ -38,8 +57,13 @@ def save_segmentation(segmentation, path, *, source=None, names=None):
     if image_format(path) != "dicom":
         return write_image(mask, path)
     method = getattr(segmentation, "method", None)
-    return write_dicom_seg(mask, path, source=source, names=names,
-                           algorithm=f"spinevtk segment_spine method={method}" if method else "spinevtk")
+    return write_dicom_seg(
+        mask,
+        path,
+        source=source,
+        names=names,
+        algorithm=f"spinevtk segment_spine method={method}" if method else "spinevtk",
+    )
 
 
 def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> Path:
@@ -74,9 +98,12 @@ def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> 
 
     path = Path(path)
     if source is None:
-        raise FormatError("a DICOM SEG references the images it was drawn on: pass source= the DICOM folder "
-                          "or files the image was read from (a mask from NIfTI/NRRD/MetaImage cannot be "
-                          "saved as DICOM SEG; save it as .nii.gz, .nrrd or .mha)", path)
+        raise FormatError(
+            "a DICOM SEG references the images it was drawn on: pass source= the DICOM folder "
+            "or files the image was read from (a mask from NIfTI/NRRD/MetaImage cannot be "
+            "saved as DICOM SEG; save it as .nii.gz, .nrrd or .mha)",
+            path,
+        )
     if not isinstance(mask, pv.ImageData) or mask.active_scalars is None:
         raise ParameterError("write_dicom_seg: mask must be a pyvista.ImageData with active scalars")
     nx, ny, nz = mask.dimensions
@@ -98,14 +125,19 @@ def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> 
         text = names.get(label) or ("Spine" if labels == [1] else f"label {label}")
         kind = Code("421060004", "SCT", "Spine") if labels == [1] else codes.SCT.Vertebra
         red, green, blue = _COLOURS[(number - 1) % len(_COLOURS)]
-        descriptions.append(hd.seg.SegmentDescription(
-            segment_number=number, segment_label=str(text)[:64],
-            segmented_property_category=codes.SCT.AnatomicalStructure, segmented_property_type=kind,
-            algorithm_type=hd.seg.SegmentAlgorithmTypeValues.AUTOMATIC,
-            algorithm_identification=hd.AlgorithmIdentificationSequence(
-                name=algorithm[:64], family=codes.cid7162.MorphologicalOperations, version="0.1.0"),
-            display_color=hd.color.CIELabColor.from_rgb(red, green, blue),
-        ))
+        descriptions.append(
+            hd.seg.SegmentDescription(
+                segment_number=number,
+                segment_label=str(text)[:64],
+                segmented_property_category=codes.SCT.AnatomicalStructure,
+                segmented_property_type=kind,
+                algorithm_type=hd.seg.SegmentAlgorithmTypeValues.AUTOMATIC,
+                algorithm_identification=hd.AlgorithmIdentificationSequence(
+                    name=algorithm[:64], family=codes.cid7162.MorphologicalOperations, version="0.1.0"
+                ),
+                display_color=hd.color.CIELabColor.from_rgb(red, green, blue),
+            )
+        )
     try:
         seg = _segmentation(hd, datasets, label_map, descriptions)
     except (ValueError, TypeError, AttributeError, KeyError) as exc:
@@ -158,8 +190,11 @@ def _source_slices(mask: pv.ImageData, source, path) -> list:
             reasons.append(f"{info.label}: multi-frame sources are not supported")
             continue
         row, column = np.asarray(frames[0].orientation[:3]), np.asarray(frames[0].orientation[3:])
-        if not (np.allclose(row, direction[:, 0], atol=1e-4) and np.allclose(column, direction[:, 1], atol=1e-4)
-                and np.allclose(frames[0].pixel_spacing, (spacing[1], spacing[0]), atol=1e-4)):
+        if not (
+            np.allclose(row, direction[:, 0], atol=1e-4)
+            and np.allclose(column, direction[:, 1], atol=1e-4)
+            and np.allclose(frames[0].pixel_spacing, (spacing[1], spacing[0]), atol=1e-4)
+        ):
             reasons.append(f"{info.label}: another orientation or pixel spacing")
             continue
         positions = np.array([f.position for f in frames], float)
@@ -177,8 +212,13 @@ def _source_slices(mask: pv.ImageData, source, path) -> list:
                     if keyword not in ds:
                         setattr(ds, keyword, "")
             return datasets
-        reasons.append(f"{info.label}: no source slice at the mask's slice {len(chosen)} "
-                       f"({np.round(wanted[len(chosen)], 3).tolist()} mm)")
+        reasons.append(
+            f"{info.label}: no source slice at the mask's slice {len(chosen)} "
+            f"({np.round(wanted[len(chosen)], 3).tolist()} mm)"
+        )
     detail = "; ".join(reasons) or "no series of the mask's size"
-    raise FormatError(f"no series in {source} lies on the mask's grid ({detail}); a DICOM SEG needs the mask on "
-                      "its source slices (a resampled or tilt-corrected volume has none)", path)
+    raise FormatError(
+        f"no series in {source} lies on the mask's grid ({detail}); a DICOM SEG needs the mask on "
+        "its source slices (a resampled or tilt-corrected volume has none)",
+        path,
+    )

@@ -47,8 +47,15 @@ from ..errors import FormatError, ParameterError
 __all__ = ["read_image", "write_image", "image_format", "READ_FORMATS", "WRITE_FORMATS"]
 
 # extension -> format name, longest first so that ".nii.gz" wins over ".gz"
-_EXTENSIONS = {".nii.gz": "nifti", ".nii": "nifti", ".nrrd": "nrrd", ".nhdr": "nrrd",
-               ".mha": "metaimage", ".mhd": "metaimage", ".dcm": "dicom"}
+_EXTENSIONS = {
+    ".nii.gz": "nifti",
+    ".nii": "nifti",
+    ".nrrd": "nrrd",
+    ".nhdr": "nrrd",
+    ".mha": "metaimage",
+    ".mhd": "metaimage",
+    ".dcm": "dicom",
+}
 READ_FORMATS = (".nii", ".nii.gz", ".nrrd", ".nhdr", ".mha", ".mhd", ".dcm", "a DICOM folder")
 WRITE_FORMATS = (".nii", ".nii.gz", ".nrrd", ".nhdr", ".mha", ".mhd")
 _PACKAGES = {"nibabel": "nibabel", "nrrd": "pynrrd", "highdicom": "highdicom"}
@@ -162,8 +169,11 @@ def write_image(image, path) -> Path:
     path = Path(path)
     kind = image_format(path)
     if kind == "dicom":
-        raise FormatError("write_image does not write DICOM images; a segmentation's "
-                          "Segmentation.save(path, source=...) writes a DICOM SEG", path)
+        raise FormatError(
+            "write_image does not write DICOM images; a segmentation's "
+            "Segmentation.save(path, source=...) writes a DICOM SEG",
+            path,
+        )
     volume = image_volume(image)
     if path.is_dir():
         raise FormatError("is a folder; give the file to write", path)
@@ -210,7 +220,9 @@ def image_volume(image) -> Volume:
     if hasattr(image, "mask") and isinstance(getattr(image, "mask"), pv.ImageData):
         image = image.mask
     if not isinstance(image, pv.ImageData):
-        raise ParameterError(f"write_image: need a pyvista.ImageData or a Segmentation, got {type(image).__name__}")
+        raise ParameterError(
+            f"write_image: need a pyvista.ImageData or a Segmentation, got {type(image).__name__}"
+        )
     scalars = image.active_scalars
     if scalars is None:
         raise ParameterError("write_image: the image has no active point scalars")
@@ -222,8 +234,13 @@ def image_volume(image) -> Volume:
     if not (np.issubdtype(scalars.dtype, np.integer) or np.issubdtype(scalars.dtype, np.floating)):
         raise ParameterError(f"write_image: cannot write values of type {scalars.dtype}")
     nx, ny, nz = image.dimensions
-    return Volume(scalars.reshape(nz, ny, nx), image.spacing, image.origin, image.direction_matrix,
-                  image.active_scalars_name or "values")
+    return Volume(
+        scalars.reshape(nz, ny, nx),
+        image.spacing,
+        image.origin,
+        image.direction_matrix,
+        image.active_scalars_name or "values",
+    )
 
 
 def make_image(xyz_values, affine_lps, name, metadata, path) -> pv.ImageData:
@@ -242,12 +259,18 @@ def make_image(xyz_values, affine_lps, name, metadata, path) -> pv.ImageData:
     linear = np.asarray(affine_lps, float)[:3, :3]
     spacing = np.linalg.norm(linear, axis=0)
     if not np.all(np.isfinite(linear)) or np.any(spacing <= 0):
-        raise FormatError(f"the voxel-to-world matrix {linear.round(6).tolist()} has a zero or invalid axis", path)
+        raise FormatError(
+            f"the voxel-to-world matrix {linear.round(6).tolist()} has a zero or invalid axis", path
+        )
     if abs(np.linalg.det(linear / spacing)) < 1e-6:
         raise FormatError("the voxel-to-world matrix is singular", path)
     nx, ny, nz = values.shape
-    image = pv.ImageData(dimensions=(nx, ny, nz), spacing=tuple(spacing),
-                         origin=tuple(np.asarray(affine_lps, float)[:3, 3]), direction_matrix=linear / spacing)
+    image = pv.ImageData(
+        dimensions=(nx, ny, nz),
+        spacing=tuple(spacing),
+        origin=tuple(np.asarray(affine_lps, float)[:3, 3]),
+        direction_matrix=linear / spacing,
+    )
     image.point_data[name] = values.reshape(-1, order="F")
     image.point_data.active_scalars_name = name
     image.field_data[METADATA_KEY] = np.array([json.dumps(metadata)])
@@ -259,7 +282,11 @@ def integer_if_exact(raw: np.ndarray, slope: float, intercept: float) -> np.ndar
     if slope == 1 and intercept == 0:
         return raw
     scaled = raw.astype(np.float64) * slope + intercept
-    if np.issubdtype(raw.dtype, np.integer) and np.all(np.isfinite(scaled)) and np.all(scaled == np.rint(scaled)):
+    if (
+        np.issubdtype(raw.dtype, np.integer)
+        and np.all(np.isfinite(scaled))
+        and np.all(scaled == np.rint(scaled))
+    ):
         low, high = (float(scaled.min()), float(scaled.max())) if scaled.size else (0.0, 0.0)
         for dtype in (np.int16, np.int32):
             if np.iinfo(dtype).min <= low and high <= np.iinfo(dtype).max:
@@ -274,13 +301,18 @@ def check_size(shape, itemsize, path, compressed: bool) -> None:
 
     nbytes = int(np.prod([int(n) for n in shape], dtype=object)) * int(itemsize)
     if not compressed and nbytes > file_size(path):
-        raise FormatError(f"the header describes {nbytes} bytes of voxels ({' x '.join(map(str, shape))}), "
-                          f"more than the file's {file_size(path)} bytes: truncated or damaged", path)
+        raise FormatError(
+            f"the header describes {nbytes} bytes of voxels ({' x '.join(map(str, shape))}), "
+            f"more than the file's {file_size(path)} bytes: truncated or damaged",
+            path,
+        )
     budget = default_memory_budget()
     if nbytes > budget:
-        raise FormatError(f"the header describes a volume of {nbytes / 2**30:.3g} GiB "
-                          f"({' x '.join(map(str, shape))}), more than the memory budget of {budget / 2**30:.3g} GiB",
-                          path)
+        raise FormatError(
+            f"the header describes a volume of {nbytes / 2**30:.3g} GiB "
+            f"({' x '.join(map(str, shape))}), more than the memory budget of {budget / 2**30:.3g} GiB",
+            path,
+        )
 
 
 def require(module: str, what: str):
@@ -289,8 +321,9 @@ def require(module: str, what: str):
         return importlib.import_module(module)
     except ImportError:
         package = _PACKAGES.get(module, module)
-        raise FormatError(f"{what} needs the {package} package: pip install {package} "
-                          "(or pip install 'spinevtk[io]')") from None
+        raise FormatError(
+            f"{what} needs the {package} package: pip install {package} (or pip install 'spinevtk[io]')"
+        ) from None
 
 
 def companion(path: Path, suffix: str) -> Path:

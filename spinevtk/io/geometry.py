@@ -133,8 +133,11 @@ class Stack:
             if k == len(gaps) or abs(gaps[k] - np.mean(gaps[start:k])) > tolerance:
                 runs.append((start, k - start))
                 start = k
-        parts = [(first, count, float(np.mean(gaps[first:first + count]))) for first, count in runs
-                 if count >= MIN_RUN_GAPS]
+        parts = [
+            (first, count, float(np.mean(gaps[first : first + count])))
+            for first, count in runs
+            if count >= MIN_RUN_GAPS
+        ]
         if len(parts) < 2 or runs[0][1] < MIN_RUN_GAPS or runs[-1][1] < MIN_RUN_GAPS:
             return None
         if any(a[1] < MIN_RUN_GAPS and b[1] < MIN_RUN_GAPS for a, b in zip(runs, runs[1:])):
@@ -232,8 +235,9 @@ def stack_geometry(positions, orientation, pixel_spacing, where=None) -> Stack:
     offsets = positions - positions[0] - np.outer(distances, normal)
     shear = np.zeros(3)
     spacing_row, spacing_column = (float(v) for v in pixel_spacing)
-    tolerance = RELATIVE_TOLERANCE * min(spacing_row, spacing_column,
-                                         float(np.median(np.diff(distances))) if len(order) > 1 else np.inf)
+    tolerance = RELATIVE_TOLERANCE * min(
+        spacing_row, spacing_column, float(np.median(np.diff(distances))) if len(order) > 1 else np.inf
+    )
     if len(order) > 1 and distances[-1] > DUPLICATE_TOLERANCE_MM:
         shear = (distances @ offsets) / (distances @ distances)
         residual = np.linalg.norm(offsets - np.outer(distances, shear), axis=1).max()

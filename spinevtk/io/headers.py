@@ -30,23 +30,75 @@ _PIXEL_ELEMENTS = {0x0010: 0, 0x0008: 32, 0x0009: 64}  # (7FE0,xxxx): pixel data
 # Top-level attributes read from every file. Functional-group sequences are read whole: enhanced
 # (multi-frame) images keep their per-frame geometry there.
 _KEYWORDS = (
-        "SpecificCharacterSet", "ImageType", "SOPClassUID", "SOPInstanceUID", "Modality",
-        "Manufacturer", "SeriesDescription", "PatientID", "PatientName", "StudyInstanceUID",
-        "SeriesInstanceUID", "SeriesNumber", "AcquisitionNumber", "InstanceNumber",
-        "ImagePositionPatient", "ImageOrientationPatient", "TemporalPositionIdentifier",
-        "EchoNumbers", "SliceThickness", "SpacingBetweenSlices", "GantryDetectorTilt",
-        "KVP", "BodyPartExamined", "SamplesPerPixel", "PhotometricInterpretation",
-        "NumberOfFrames", "Rows", "Columns", "PixelSpacing", "BitsAllocated", "BitsStored",
-        "HighBit", "PixelRepresentation", "PixelPaddingValue", "PixelPaddingRangeLimit",
-        "WindowCenter", "WindowWidth", "RescaleIntercept", "RescaleSlope", "RescaleType",
-        "SharedFunctionalGroupsSequence", "PerFrameFunctionalGroupsSequence",
-        "DirectoryRecordSequence", "FloatPixelData", "DoubleFloatPixelData",
+    "SpecificCharacterSet",
+    "ImageType",
+    "SOPClassUID",
+    "SOPInstanceUID",
+    "Modality",
+    "Manufacturer",
+    "SeriesDescription",
+    "PatientID",
+    "PatientName",
+    "StudyInstanceUID",
+    "SeriesInstanceUID",
+    "SeriesNumber",
+    "AcquisitionNumber",
+    "InstanceNumber",
+    "ImagePositionPatient",
+    "ImageOrientationPatient",
+    "TemporalPositionIdentifier",
+    "EchoNumbers",
+    "SliceThickness",
+    "SpacingBetweenSlices",
+    "GantryDetectorTilt",
+    "KVP",
+    "BodyPartExamined",
+    "SamplesPerPixel",
+    "PhotometricInterpretation",
+    "NumberOfFrames",
+    "Rows",
+    "Columns",
+    "PixelSpacing",
+    "BitsAllocated",
+    "BitsStored",
+    "HighBit",
+    "PixelRepresentation",
+    "PixelPaddingValue",
+    "PixelPaddingRangeLimit",
+    "WindowCenter",
+    "WindowWidth",
+    "RescaleIntercept",
+    "RescaleSlope",
+    "RescaleType",
+    "SharedFunctionalGroupsSequence",
+    "PerFrameFunctionalGroupsSequence",
+    "DirectoryRecordSequence",
+    "FloatPixelData",
+    "DoubleFloatPixelData",
 )
 _KEYWORD_TAGS = {keyword: int(Tag(keyword)) for keyword in _KEYWORDS}
 _WANTED = {tag: keyword for keyword, tag in _KEYWORD_TAGS.items()}
 _WANTED_VRS: dict[int, str] = {}
 _TAGS = list(_KEYWORD_TAGS.values())
-_TEXT_VRS = {"AE", "AS", "CS", "DA", "DS", "DT", "IS", "LO", "LT", "PN", "SH", "ST", "TM", "UC", "UI", "UR", "UT"}
+_TEXT_VRS = {
+    "AE",
+    "AS",
+    "CS",
+    "DA",
+    "DS",
+    "DT",
+    "IS",
+    "LO",
+    "LT",
+    "PN",
+    "SH",
+    "ST",
+    "TM",
+    "UC",
+    "UI",
+    "UR",
+    "UT",
+}
 _BINARY_VRS = {"US": "H", "SS": "h", "UL": "I", "SL": "i", "FL": "f", "FD": "d"}
 
 
@@ -207,8 +259,9 @@ def _read_frames_fast(path: str) -> list[Frame] | SkippedFile | None:
     if header is None or header.media_sop_class == DICOMDIR_SOP_CLASS:
         return None
     try:
-        return _frames_from_values(path, header.transfer_syntax, header, None, None, header.pixel_offset, 0,
-                                   header.size)
+        return _frames_from_values(
+            path, header.transfer_syntax, header, None, None, header.pixel_offset, 0, header.size
+        )
     except Exception:  # whatever surprised the scan: pydicom's path says it properly
         return None
 
@@ -242,7 +295,9 @@ def _classify(path: str, ds, force: bool, pixel_offset, float_bits) -> list[Fram
         return SkippedFile(path, "not a DICOM file", is_dicom=False)
     if float_bits is None:
         if "Rows" in ds or "SOPClassUID" not in ds:
-            return SkippedFile(path, f"no pixel data: the file ends at byte {os.path.getsize(path)} (truncated?)")
+            return SkippedFile(
+                path, f"no pixel data: the file ends at byte {os.path.getsize(path)} (truncated?)"
+            )
         return SkippedFile(path, f"no image (SOP class {_sop_class_name(ds)})")
     return _frames_from_dataset(path, ds, pixel_offset, float_bits)
 
@@ -303,15 +358,31 @@ def _syntax(ds) -> str:
     return "1.2.840.10008.1.2" if implicit else "1.2.840.10008.1.2.1"
 
 
-def _frames_from_dataset(path: str, ds, pixel_offset: int | None, float_bits: int) -> list[Frame] | SkippedFile:
+def _frames_from_dataset(
+    path: str, ds, pixel_offset: int | None, float_bits: int
+) -> list[Frame] | SkippedFile:
     return _frames_from_values(
-        path, _syntax(ds), _HeaderValues(ds), ds.get("SharedFunctionalGroupsSequence"),
-        ds.get("PerFrameFunctionalGroupsSequence"), pixel_offset, float_bits, os.path.getsize(path),
+        path,
+        _syntax(ds),
+        _HeaderValues(ds),
+        ds.get("SharedFunctionalGroupsSequence"),
+        ds.get("PerFrameFunctionalGroupsSequence"),
+        pixel_offset,
+        float_bits,
+        os.path.getsize(path),
     )
 
 
-def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, pixel_offset: int | None,
-                        float_bits: int, size: int) -> list[Frame] | SkippedFile:
+def _frames_from_values(
+    path: str,
+    syntax: str,
+    h,
+    shared_sequence,
+    per_frame,
+    pixel_offset: int | None,
+    float_bits: int,
+    size: int,
+) -> list[Frame] | SkippedFile:
     """Frame records from header values ``h`` (``.get(keyword)``, ``.text(keyword)``) and the
     functional-group sequences (None for classic files)."""
     n_frames = _int(h.get("NumberOfFrames")) or 1
@@ -355,7 +426,9 @@ def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, p
     )
     shared = _seq_item(shared_sequence, 0)
     frames = []
-    frame_bytes = common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
+    frame_bytes = (
+        common["rows"] * common["columns"] * common["samples_per_pixel"] * common["bits_allocated"] // 8
+    )
     for index in range(n_frames):
         groups = (_seq_item(per_frame, index), shared) if shared is not None or per_frame is not None else ()
         position = _group_attr(groups, "PlanePositionSequence", "ImagePositionPatient")
@@ -383,16 +456,29 @@ def _frames_from_values(path: str, syntax: str, h, shared_sequence, per_frame, p
                 position=tuple(position) if position and len(position) == 3 else None,
                 orientation=tuple(orientation) if orientation and len(orientation) == 6 else None,
                 pixel_spacing=tuple(spacing) if spacing and len(spacing) == 2 else None,
-                geometry_error=None if (position and len(position) == 3 and orientation and len(orientation) == 6
-                                        and spacing and len(spacing) == 2) else _geometry_error(raw),
+                geometry_error=None
+                if (
+                    position
+                    and len(position) == 3
+                    and orientation
+                    and len(orientation) == 6
+                    and spacing
+                    and len(spacing) == 2
+                )
+                else _geometry_error(raw),
                 has_rescale=has_rescale,
                 slope=slope if slope is not None else (top_slope or 1.0),
                 intercept=intercept if intercept is not None else (top_intercept or 0.0),
                 pixel_offset=None if pixel_offset is None else pixel_offset + index * frame_bytes,
                 slice_thickness=thickness if thickness is not None else _float(h.get("SliceThickness")),
-                spacing_between_slices=between if between is not None else _float(h.get("SpacingBetweenSlices")),
+                spacing_between_slices=between
+                if between is not None
+                else _float(h.get("SpacingBetweenSlices")),
                 window=_window(centre, width, h),
-                **{**common, "temporal_index": temporal if temporal is not None else common["temporal_index"]},
+                **{
+                    **common,
+                    "temporal_index": temporal if temporal is not None else common["temporal_index"],
+                },
             )
         )
     return frames
@@ -456,7 +542,9 @@ class _HeaderValues:
         vr = elem.VR or _dictionary_vr(tag)
         if vr in _BINARY_VRS and len(raw) % struct.calcsize(_BINARY_VRS[vr]) == 0:
             code = _BINARY_VRS[vr]
-            values = struct.unpack(("<" if self._little else ">") + code * (len(raw) // struct.calcsize(code)), raw)
+            values = struct.unpack(
+                ("<" if self._little else ">") + code * (len(raw) // struct.calcsize(code)), raw
+            )
             return values[0] if len(values) == 1 else list(values)
         if vr in _TEXT_VRS and raw.isascii():
             parts = [p.strip(" \x00") for p in raw.decode("ascii").split("\\")]

@@ -18,9 +18,16 @@ from ..errors import FormatError
 from .formats import Volume, check_size, clean_name, companion, make_image
 
 _TYPES = {
-    "MET_UCHAR": np.uint8, "MET_CHAR": np.int8, "MET_USHORT": np.uint16, "MET_SHORT": np.int16,
-    "MET_UINT": np.uint32, "MET_INT": np.int32, "MET_ULONG_LONG": np.uint64, "MET_LONG_LONG": np.int64,
-    "MET_FLOAT": np.float32, "MET_DOUBLE": np.float64,
+    "MET_UCHAR": np.uint8,
+    "MET_CHAR": np.int8,
+    "MET_USHORT": np.uint16,
+    "MET_SHORT": np.int16,
+    "MET_UINT": np.uint32,
+    "MET_INT": np.int32,
+    "MET_ULONG_LONG": np.uint64,
+    "MET_LONG_LONG": np.int64,
+    "MET_FLOAT": np.float32,
+    "MET_DOUBLE": np.float64,
 }
 _NAMES = {np.dtype(v): k for k, v in _TYPES.items()}
 _NAME_KEY = "SpinevtkArrayName"  # ITK keeps unknown keys as metadata and ignores them otherwise
@@ -42,13 +49,25 @@ def read(path: Path):
         raise FormatError(f"ElementType {kind!r} is not one of {', '.join(_TYPES)}", path)
     msb = _flag(header.get("BinaryDataByteOrderMSB", header.get("ElementByteOrderMSB", "False")))
     dtype = np.dtype(_TYPES[kind]).newbyteorder(">" if msb else "<")
-    spacing = _numbers(header, "ElementSpacing", path, float, ndims,
-                       default=header.get("ElementSize", "1 " * ndims))
-    offset = _numbers(header, next((k for k in ("Offset", "Position", "Origin") if k in header), "Offset"),
-                      path, float, ndims, default="0 " * ndims)
-    matrix = _numbers(header, next((k for k in ("TransformMatrix", "Rotation", "Orientation") if k in header),
-                                   "TransformMatrix"), path, float, ndims * ndims,
-                      default=" ".join(map(str, np.eye(ndims).ravel())))
+    spacing = _numbers(
+        header, "ElementSpacing", path, float, ndims, default=header.get("ElementSize", "1 " * ndims)
+    )
+    offset = _numbers(
+        header,
+        next((k for k in ("Offset", "Position", "Origin") if k in header), "Offset"),
+        path,
+        float,
+        ndims,
+        default="0 " * ndims,
+    )
+    matrix = _numbers(
+        header,
+        next((k for k in ("TransformMatrix", "Rotation", "Orientation") if k in header), "TransformMatrix"),
+        path,
+        float,
+        ndims * ndims,
+        default=" ".join(map(str, np.eye(ndims).ravel())),
+    )
     direction = np.asarray(matrix).reshape(ndims, ndims).T  # written column by column
     if ndims == 2:
         sizes, spacing, offset = sizes + [1], spacing + [1.0], offset + [0.0]
@@ -60,9 +79,14 @@ def read(path: Path):
     affine = np.eye(4)
     affine[:3, :3] = direction * np.asarray(spacing)
     affine[:3, 3] = offset
-    metadata = {"format": "metaimage", "path": str(path), "ElementType": kind,
-                "AnatomicalOrientation": header.get("AnatomicalOrientation"),
-                "CompressedData": _flag(header.get("CompressedData", "False")), "warnings": []}
+    metadata = {
+        "format": "metaimage",
+        "path": str(path),
+        "ElementType": kind,
+        "AnatomicalOrientation": header.get("AnatomicalOrientation"),
+        "CompressedData": _flag(header.get("CompressedData", "False")),
+        "warnings": [],
+    }
     name = clean_name(header[_NAME_KEY]) if header.get(_NAME_KEY) else "values"
     return make_image(values.reshape(sizes, order="F"), affine, name, metadata, path)
 
@@ -76,10 +100,15 @@ def write(volume: Volume, path: Path) -> None:
     detached = path.suffix.lower() == ".mhd"
     data_path = companion(path, ".zraw")
     fields = [
-        ("ObjectType", "Image"), ("NDims", "3"), ("BinaryData", "True"), ("BinaryDataByteOrderMSB", "False"),
-        ("CompressedData", "True"), ("CompressedDataSize", str(len(payload))),
+        ("ObjectType", "Image"),
+        ("NDims", "3"),
+        ("BinaryData", "True"),
+        ("BinaryDataByteOrderMSB", "False"),
+        ("CompressedData", "True"),
+        ("CompressedDataSize", str(len(payload))),
         ("TransformMatrix", _join(volume.direction.T.ravel())),  # column by column, as ITK
-        ("Offset", _join(volume.origin)), ("CenterOfRotation", "0 0 0"),
+        ("Offset", _join(volume.origin)),
+        ("CenterOfRotation", "0 0 0"),
         ("AnatomicalOrientation", _orientation(volume.direction)),
         ("ElementSpacing", _join(volume.spacing)),
         ("DimSize", " ".join(str(n) for n in volume.values.shape[::-1])),
@@ -154,7 +183,9 @@ def _read_data(path: Path, header: dict, data_offset: int, nbytes: int) -> bytes
         raw = inflater.decompress(raw, nbytes)
         inflater.decompress(inflater.unconsumed_tail, 1)  # on to the checksum
         if len(raw) == nbytes and not inflater.eof:
-            raise FormatError(f"the compressed data of {data_path.name} end early or fail their checksum", path)
+            raise FormatError(
+                f"the compressed data of {data_path.name} end early or fail their checksum", path
+            )
     if len(raw) < nbytes:
         raise FormatError(f"the data hold {len(raw)} bytes, the header needs {nbytes}: truncated", path)
     return raw[:nbytes]

@@ -30,11 +30,16 @@ def read(path: Path):
     while len(shape) > 3 and shape[-1] == 1:
         shape = shape[:-1]
     if len(shape) > 3:
-        raise FormatError(f"a {len(shape)}-D image of shape {image.shape}; spinevtk reads 3-D scalar volumes", path)
-    check_size(image.shape, header.get_data_dtype().itemsize, path, compressed=path.name.lower().endswith(".gz"))
+        raise FormatError(
+            f"a {len(shape)}-D image of shape {image.shape}; spinevtk reads 3-D scalar volumes", path
+        )
+    check_size(
+        image.shape, header.get_data_dtype().itemsize, path, compressed=path.name.lower().endswith(".gz")
+    )
     raw = np.asanyarray(image.dataobj.get_unscaled()).reshape(shape + (1,) * (3 - len(shape)), order="F")
-    if raw.dtype.fields is not None or not (np.issubdtype(raw.dtype, np.integer)
-                                            or np.issubdtype(raw.dtype, np.floating)):
+    if raw.dtype.fields is not None or not (
+        np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
+    ):
         raise FormatError(f"values of type {raw.dtype} (RGB or complex); spinevtk reads scalar volumes", path)
     # nibabel moves scl_slope/scl_inter from the loaded header into the array proxy (1 and 0 when unset)
     slope, intercept = float(image.dataobj.slope), float(image.dataobj.inter)
@@ -54,11 +59,20 @@ def read(path: Path):
         messages.append("no sform or qform: the voxel sizes alone place the image (origin 0, axes RAS)")
     lps = RAS_TO_LPS @ affine
     descrip = header["descrip"].item().decode("latin-1", "replace").strip("\x00 ")
-    name = clean_name(descrip[len(_DESCRIP_PREFIX):]) if descrip.startswith(_DESCRIP_PREFIX) else "values"
-    metadata = {"format": "nifti", "path": str(path), "affine_source": source, "sform_code": sform_code,
-                "qform_code": qform_code, "scl_slope": slope, "scl_inter": intercept,
-                "stored_dtype": str(raw.dtype), "dtype": str(values.dtype), "description": descrip,
-                "warnings": messages}
+    name = clean_name(descrip[len(_DESCRIP_PREFIX) :]) if descrip.startswith(_DESCRIP_PREFIX) else "values"
+    metadata = {
+        "format": "nifti",
+        "path": str(path),
+        "affine_source": source,
+        "sform_code": sform_code,
+        "qform_code": qform_code,
+        "scl_slope": slope,
+        "scl_inter": intercept,
+        "stored_dtype": str(raw.dtype),
+        "dtype": str(values.dtype),
+        "description": descrip,
+        "warnings": messages,
+    }
     for message in messages:
         warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=4)
     return make_image(values, lps, name, metadata, path)

@@ -19,9 +19,12 @@ from .formats import Volume, check_size, clean_name, companion, make_image, requ
 
 # world frame of the file -> the signs that take it to LPS
 _SPACES = {
-    "left-posterior-superior": (1.0, 1.0, 1.0), "lps": (1.0, 1.0, 1.0),
-    "right-anterior-superior": (-1.0, -1.0, 1.0), "ras": (-1.0, -1.0, 1.0),
-    "left-anterior-superior": (1.0, -1.0, 1.0), "las": (1.0, -1.0, 1.0),
+    "left-posterior-superior": (1.0, 1.0, 1.0),
+    "lps": (1.0, 1.0, 1.0),
+    "right-anterior-superior": (-1.0, -1.0, 1.0),
+    "ras": (-1.0, -1.0, 1.0),
+    "left-anterior-superior": (1.0, -1.0, 1.0),
+    "las": (1.0, -1.0, 1.0),
 }
 
 
@@ -31,12 +34,18 @@ def read(path: Path):
     datatype = getattr(nrrd.reader, "_determine_datatype", None)  # pynrrd's type table, if it keeps the name
     if datatype is not None and "sizes" in header and "type" in header:
         detached = "data file" in header or "datafile" in header
-        check_size(header["sizes"], np.dtype(datatype(header)).itemsize, path,
-                   compressed=detached or header.get("encoding", "raw") not in ("raw",))
+        check_size(
+            header["sizes"],
+            np.dtype(datatype(header)).itemsize,
+            path,
+            compressed=detached or header.get("encoding", "raw") not in ("raw",),
+        )
     data, header = nrrd.read(str(path), index_order="F")  # data[i, j, k], i fastest in the file
     if data.ndim not in (2, 3):
-        raise FormatError(f"a {data.ndim}-D NRRD of sizes {list(data.shape)}; spinevtk reads 2-D and 3-D "
-                          "scalar volumes", path)
+        raise FormatError(
+            f"a {data.ndim}-D NRRD of sizes {list(data.shape)}; spinevtk reads 2-D and 3-D scalar volumes",
+            path,
+        )
     if data.dtype.kind not in "iuf":
         raise FormatError(f"values of type {data.dtype}; spinevtk reads scalar volumes", path)
     messages = []
@@ -50,7 +59,9 @@ def read(path: Path):
     if "space directions" in header:
         directions = np.asarray(header["space directions"], dtype=float)  # rows: axes
         if directions.shape[0] != n or np.isnan(directions).any():
-            raise FormatError(f"space directions {directions.tolist()} do not give every axis a direction", path)
+            raise FormatError(
+                f"space directions {directions.tolist()} do not give every axis a direction", path
+            )
         if not space:
             messages.append("no space field: the space directions are taken as LPS")
         columns = directions.T  # (space dimension, axes)
@@ -63,17 +74,28 @@ def read(path: Path):
     if columns.shape[0] == 2:  # a 2-D world: embed it in z = 0
         columns, origin = np.vstack([columns, np.zeros(columns.shape[1])]), np.append(origin, 0.0)
     if columns.shape[1] == 2:
-        columns = np.column_stack([columns, np.cross(columns[:, 0], columns[:, 1]) /
-                                   max(np.linalg.norm(np.cross(columns[:, 0], columns[:, 1])), 1e-12)])
+        columns = np.column_stack(
+            [
+                columns,
+                np.cross(columns[:, 0], columns[:, 1])
+                / max(np.linalg.norm(np.cross(columns[:, 0], columns[:, 1])), 1e-12),
+            ]
+        )
     if columns.shape != (3, 3) or origin.shape != (3,):
         raise FormatError(f"a {columns.shape[0]}-D world space; spinevtk reads 3-D patient space", path)
     affine = np.eye(4)
     affine[:3, :3] = signs[:, None] * columns
     affine[:3, 3] = signs * origin
     content = str(header.get("content", "")).strip()
-    metadata = {"format": "nrrd", "path": str(path), "space": space or None,
-                "encoding": header.get("encoding"), "content": content or None,
-                "dtype": str(data.dtype), "warnings": messages}
+    metadata = {
+        "format": "nrrd",
+        "path": str(path),
+        "space": space or None,
+        "encoding": header.get("encoding"),
+        "content": content or None,
+        "dtype": str(data.dtype),
+        "warnings": messages,
+    }
     for message in messages:
         warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=4)
     return make_image(data, affine, clean_name(content) if content else "values", metadata, path)

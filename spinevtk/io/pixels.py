@@ -23,8 +23,14 @@ from .._progress import show_progress
 from ..errors import DicomError, ParameterError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
 
-__all__ = ["read_stored_values", "read_values_in_one_pass", "to_modality_values", "frame_digest", "worker_count",
-           "CT_AIR_HU"]
+__all__ = [
+    "read_stored_values",
+    "read_values_in_one_pass",
+    "to_modality_values",
+    "frame_digest",
+    "worker_count",
+    "CT_AIR_HU",
+]
 
 CT_AIR_HU = -1024  # what scanners write for air; padding and regions outside the scan become this
 _CHUNK_SLICES = 16  # slices converted at a time, to keep temporaries small
@@ -50,7 +56,9 @@ def read_stored_values(frames: list[Frame], progress=None, workers: int | None =
     first = frames[0]
     formats = {(f.bits_allocated, f.pixel_representation, f.float_bits, f.rows, f.columns) for f in frames}
     if len(formats) > 1:
-        raise DicomError(f"frames disagree on the pixel format (bits, sign, float, size): {sorted(formats)}", first.path)
+        raise DicomError(
+            f"frames disagree on the pixel format (bits, sign, float, size): {sorted(formats)}", first.path
+        )
     dtype = _container_dtype(frames)
     native = [_is_native(f) and dtype.itemsize * 8 == f.bits_allocated for f in frames]
     parallel = [k for k, f in enumerate(frames) if not native[k] and f.n_frames_in_file == 1]
@@ -108,11 +116,15 @@ def read_values_in_one_pass(frames: list[Frame], progress=None):
     formats = {(f.bits_allocated, f.pixel_representation, f.float_bits, f.rows, f.columns) for f in frames}
     if len(formats) > 1 or _container_dtype(frames) != np.int16 or first.bits_allocated != 16:
         return None
-    if not all(_is_native(f) for f in frames) or (first.modality == "CT" and not any(f.has_rescale for f in frames)):
+    if not all(_is_native(f) for f in frames) or (
+        first.modality == "CT" and not any(f.has_rescale for f in frames)
+    ):
         return None
     slopes = np.array([f.slope for f in frames], dtype=np.float64)
     intercepts = np.array([f.intercept for f in frames], dtype=np.float64)
-    if not (np.all(slopes == 1) and np.all(np.isfinite(intercepts)) and np.all(intercepts == np.round(intercepts))):
+    if not (
+        np.all(slopes == 1) and np.all(np.isfinite(intercepts)) and np.all(intercepts == np.round(intercepts))
+    ):
         return None
     low_stored, high_stored = _stored_bounds(None, frames)
     if intercepts.min() + low_stored < -32768 or intercepts.max() + high_stored > 32767:
@@ -136,7 +148,10 @@ def read_values_in_one_pass(frames: list[Frame], progress=None):
     finally:
         bar.close()
     uniform = np.all(intercepts == intercepts[0])
-    info = {"warnings": [], "rescale": {"slope": 1.0, "intercept": float(intercepts[0])} if uniform else "per frame"}
+    info = {
+        "warnings": [],
+        "rescale": {"slope": 1.0, "intercept": float(intercepts[0])} if uniform else "per frame",
+    }
     return values, info, (float(lows.min()), float(highs.max()))
 
 
@@ -177,11 +192,13 @@ def _decode_in_processes(frames, indices, stored, bar, workers: int) -> None:
     raised is the first bad frame's, as when decoding here.
     """
     size = max(1, min(16, -(-len(indices) // (workers * 4))))
-    chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
+    chunks = [indices[i : i + size] for i in range(0, len(indices), size)]
     _SHARED.update(frames=frames, stored=stored)
     done = 0
     try:
-        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=multiprocessing.get_context("fork")) as pool:
+        with ProcessPoolExecutor(
+            min(workers, len(chunks)), mp_context=multiprocessing.get_context("fork")
+        ) as pool:
             for part, error in zip(chunks, pool.map(_decode_chunk, chunks)):
                 if error is not None:
                     raise DicomError(error)
@@ -447,7 +464,9 @@ def _padding_range(frame: Frame):
         return None
     values = [frame.padding_value] + ([frame.padding_limit] if frame.padding_limit is not None else [])
     if frame.pixel_representation == 1:  # (0028,0120) may have been read as US for signed data
-        values = [v - (1 << frame.bits_allocated) if v >= 1 << (frame.bits_allocated - 1) else v for v in values]
+        values = [
+            v - (1 << frame.bits_allocated) if v >= 1 << (frame.bits_allocated - 1) else v for v in values
+        ]
     return min(values), max(values)
 
 

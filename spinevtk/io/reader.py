@@ -22,8 +22,16 @@ METADATA_KEY = "spinevtk_metadata"
 _TILT_CHOICES = ("resample", "shear", "error")
 
 
-def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=None,
-               max_memory=None, workers=None, study=None) -> pv.ImageData:
+def read_dicom(
+    path,
+    series=None,
+    tilt="resample",
+    spacing="resample",
+    progress=None,
+    max_memory=None,
+    workers=None,
+    study=None,
+) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
     Parameters
@@ -117,7 +125,11 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
             messages.append(
                 f"{stack.spacing_problem()}: resampled linearly to {len(targets)} slices "
                 f"{_slice_step(stack, targets, first, messages):.4g} mm apart"
-                + (" (the smallest regular spacing)" if target_spacing is None and stack.regular_parts() else "")
+                + (
+                    " (the smallest regular spacing)"
+                    if target_spacing is None and stack.regular_parts()
+                    else ""
+                )
             )
         values = resample_along_normal(values, distances, targets)
         distances = targets
@@ -137,8 +149,11 @@ def read_dicom(path, series=None, tilt="resample", spacing="resample", progress=
             value_range = None
     image = pv.ImageData(
         dimensions=(values.shape[2], values.shape[1], values.shape[0]),
-        spacing=(stack.pixel_spacing[0], stack.pixel_spacing[1],
-                 stack.stacking_step(slice_step) if sheared else slice_step),
+        spacing=(
+            stack.pixel_spacing[0],
+            stack.pixel_spacing[1],
+            stack.stacking_step(slice_step) if sheared else slice_step,
+        ),
         origin=tuple(origin),
         direction_matrix=stack.direction_matrix(sheared),
     )
@@ -182,7 +197,9 @@ def _check_spacing(spacing):
     try:
         value = float(spacing)
     except (TypeError, ValueError):
-        raise ParameterError(f"spacing must be 'resample', 'error' or a number of mm, got {spacing!r}") from None
+        raise ParameterError(
+            f"spacing must be 'resample', 'error' or a number of mm, got {spacing!r}"
+        ) from None
     if not (np.isfinite(value) and value > 0):
         raise ParameterError(f"spacing must be a positive number of mm, got {spacing!r}")
     return value
@@ -193,6 +210,7 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
         reasons = "; ".join(sorted({f.reason for f in found.skipped})) or "no files"
         raise DicomError(f"no DICOM image series found ({reasons})", path)
     if isinstance(series, SeriesInfo):
+
         def key(s: SeriesInfo):
             return s.series_uid, s.split, s.n_images, s.rows, s.columns, s.orientation, s.pixel_spacing
 
@@ -221,7 +239,9 @@ def _choose(found: SeriesList, series, path) -> tuple[SeriesInfo, str]:
             SpinevtkWarning,
             stacklevel=3,
         )
-    choice = "the largest axial CT volume" if preference(best)[:3] == (True, True, True) else "the largest volume"
+    choice = (
+        "the largest axial CT volume" if preference(best)[:3] == (True, True, True) else "the largest volume"
+    )
     if len(volumes) > 1:
         warnings.warn(
             f"{len(volumes)} volumes found; reading {best.label}, {choice}; pass series= to choose",
@@ -298,7 +318,9 @@ def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
                     f"a gap of {gap:.4g} mm between slices, {gap / spacing_mm:.0f} times the "
                     f"{spacing_mm:.4g} mm spacing beside it: filling it would make up "
                     f"{round(gap / spacing_mm) - 1} slices in a row. Pass spacing=<mm> to resample "
-                    "across it anyway, or read the slices on each side as separate lists of files", path)
+                    "across it anyway, or read the slices on each side as separate lists of files",
+                    path,
+                )
     elif spacing == "resample" and not stack.is_regular:
         gaps = stack.gaps
         median, widest = float(np.median(gaps)), float(gaps.max())
@@ -307,7 +329,9 @@ def _check_policies(stack: Stack, tilt: str, spacing, path) -> None:
                 f"a gap of {widest:.4g} mm between slices, {widest / median:.0f} times the usual "
                 f"{median:.4g} mm: filling it would make up {round(widest / median) - 1} slices in a row. "
                 "Pass spacing=<mm> to resample across it anyway, or read the slices on each side as "
-                "separate lists of files", path)
+                "separate lists of files",
+                path,
+            )
 
 
 def _slice_step(stack: Stack, distances: np.ndarray, first, messages: list[str]) -> float:

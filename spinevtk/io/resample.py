@@ -18,8 +18,9 @@ __all__ = ["uniform_positions", "resample_along_normal", "remove_shear"]
 MAX_GROWTH = 4  # refuse to resample a stack into more than this many times its slices
 
 
-def uniform_positions(distances: np.ndarray, spacing_mm: float | None, where=None,
-                      default_step: float | None = None) -> np.ndarray:
+def uniform_positions(
+    distances: np.ndarray, spacing_mm: float | None, where=None, default_step: float | None = None
+) -> np.ndarray:
     """Regular positions along the normal covering ``distances`` (sorted, first one 0), mm.
 
     With ``spacing_mm=None`` the step is ``default_step`` (the smallest gap when None), shrunk
@@ -93,8 +94,15 @@ def remove_shear(volume: np.ndarray, shifts_ij: np.ndarray, fill: float):
     for k in range(n):
         offset = (low[1] - shifts_ij[k, 1], low[0] - shifts_ij[k, 0])
         shifted = ndimage.affine_transform(
-            volume[k].astype(np.float32, copy=False), np.ones(2), offset=offset, output_shape=shape,
-            output=np.float32, order=1, mode="grid-constant", cval=fill, prefilter=False,
+            volume[k].astype(np.float32, copy=False),
+            np.ones(2),
+            offset=offset,
+            output_shape=shape,
+            output=np.float32,
+            order=1,
+            mode="grid-constant",
+            cval=fill,
+            prefilter=False,
         )
         _store(out[k], shifted)
     return out, (int(low[0]), int(low[1]))

@@ -19,15 +19,43 @@ __all__ = ["scan_header", "ScannedHeader"]
 
 _CHUNK = 16384
 _MAX_DEPTH = 16  # nested sequences skipped; deeper is left to pydicom
-_LONG_VRS = frozenset((b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"SQ", b"SV", b"UC", b"UN", b"UR", b"UT", b"UV"))
-_SHORT_VRS = frozenset((b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FD", b"FL", b"IS", b"LO", b"LT", b"PN",
-                        b"SH", b"SL", b"SS", b"ST", b"TM", b"UI", b"UL", b"US"))
+_LONG_VRS = frozenset(
+    (b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"SQ", b"SV", b"UC", b"UN", b"UR", b"UT", b"UV")
+)
+_SHORT_VRS = frozenset(
+    (
+        b"AE",
+        b"AS",
+        b"AT",
+        b"CS",
+        b"DA",
+        b"DS",
+        b"DT",
+        b"FD",
+        b"FL",
+        b"IS",
+        b"LO",
+        b"LT",
+        b"PN",
+        b"SH",
+        b"SL",
+        b"SS",
+        b"ST",
+        b"TM",
+        b"UI",
+        b"UL",
+        b"US",
+    )
+)
 _VR_NAMES = {code: code.decode("ascii") for code in _LONG_VRS | _SHORT_VRS}
 _IMPLICIT_LE, _EXPLICIT_LE = "1.2.840.10008.1.2", "1.2.840.10008.1.2.1"
 _ITEM, _ITEM_END, _SEQUENCE_END = 0xFFFEE000, 0xFFFEE00D, 0xFFFEE0DD
 _UNDEFINED = 0xFFFFFFFF
 _U16, _U32, _TAG = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<HH")
-_EXPLICIT_HEAD, _IMPLICIT_HEAD = struct.Struct("<I2sH"), struct.Struct("<II")  # (tag, VR, length), (tag, length)
+_EXPLICIT_HEAD, _IMPLICIT_HEAD = (
+    struct.Struct("<I2sH"),
+    struct.Struct("<II"),
+)  # (tag, VR, length), (tag, length)
 _PIXEL_DATA_SWAPPED = 0x00107FE0
 _FLOAT_PIXELS_SWAPPED = (0x00087FE0, 0x00097FE0)
 _SIZES = {code: struct.calcsize(code) for code in "HhIifd"}
@@ -127,7 +155,11 @@ class _Scanner:
         syntax = meta.get(0x00020010, "")
         if syntax == _IMPLICIT_LE:
             implicit = True
-        elif syntax == _EXPLICIT_LE or syntax.startswith("1.2.840.10008.1.2.4.") or syntax == "1.2.840.10008.1.2.5":
+        elif (
+            syntax == _EXPLICIT_LE
+            or syntax.startswith("1.2.840.10008.1.2.4.")
+            or syntax == "1.2.840.10008.1.2.5"
+        ):
             implicit = False
         else:
             raise _Fallback  # big endian, deflate, unknown: pydicom knows what to do
@@ -188,7 +220,7 @@ class _Scanner:
                 if 0x00020010 not in meta:
                     raise _Fallback
                 return meta, pos
-            vr = self.data[pos + 4:pos + 6]
+            vr = self.data[pos + 4 : pos + 6]
             if vr in _LONG_VRS:
                 self.need(pos + 12)
                 length, header = _U32.unpack_from(self.data, pos + 8)[0], 12
@@ -198,7 +230,7 @@ class _Scanner:
                 raise _Fallback
             self.need(pos + header + length)
             if element in (0x0002, 0x0010):
-                raw = self.data[pos + header:pos + header + length]
+                raw = self.data[pos + header : pos + header + length]
                 if not raw.isascii():
                     raise _Fallback
                 meta[0x00020000 | element] = raw.decode("ascii").strip(" \x00")
@@ -208,7 +240,7 @@ class _Scanner:
         data = self.data
         if implicit:
             return self.vrs.get(tag), _U32.unpack_from(data, pos + 4)[0], 8
-        code = data[pos + 4:pos + 6]
+        code = data[pos + 4 : pos + 6]
         if code in _LONG_VRS:
             self.need(pos + 12)
             return _VR_NAMES[code], _U32.unpack_from(self.data, pos + 8)[0], 12
@@ -251,7 +283,7 @@ class _Scanner:
     def pixel(self, pos: int, implicit: bool, syntax: str):
         """Where native pixel values start (None: encapsulated), as ``_pixel_element`` says."""
         self.need(pos + 12)
-        head = self.data[pos:pos + 12]
+        head = self.data[pos : pos + 12]
         if implicit:
             length, header = _U32.unpack_from(head, 4)[0], 8
         else:

@@ -134,9 +134,15 @@ class SeriesList(list):
             )
             name = f"{s.series_number if s.series_number is not None else '?'} {s.description}".strip()
             row = (
-                str(s.index), name[:28] + s.split, s.modality, str(s.n_images),
-                f"{s.columns}x{s.rows}", s.orientation, spacing,
-                f"{s.tilt_degrees:.1f}" if s.tilt_degrees else "0", "yes" if s.is_volume else f"no: {s.reason}",
+                str(s.index),
+                name[:28] + s.split,
+                s.modality,
+                str(s.n_images),
+                f"{s.columns}x{s.rows}",
+                s.orientation,
+                spacing,
+                f"{s.tilt_degrees:.1f}" if s.tilt_degrees else "0",
+                "yes" if s.is_volume else f"no: {s.reason}",
             )
             rows.append(((s.patient_id[:20] or "?",) if several_patients else ()) + row)
         widths = [max(len(r[i]) for r in rows) for i in range(len(header) - 1)]
@@ -209,8 +215,15 @@ def list_series(path, progress=None, study=None) -> SeriesList:
         infos = [info for info in infos if info.study_uid == study]
         if not infos:
             raise DicomError(f"no series of study {study!r}", path)
-    infos.sort(key=lambda s: (s.study_uid, s.series_number if s.series_number is not None else 1 << 30,
-                              s.series_uid, not s.is_volume, -s.n_voxels))
+    infos.sort(
+        key=lambda s: (
+            s.study_uid,
+            s.series_number if s.series_number is not None else 1 << 30,
+            s.series_uid,
+            not s.is_volume,
+            -s.n_voxels,
+        )
+    )
     for index, info in enumerate(infos):
         info.index = index
     return SeriesList(infos, skipped)
@@ -280,8 +293,12 @@ def _describe(frames: list[Frame]) -> list[SeriesInfo]:
             if parts is not None:
                 key, subsets = parts
                 return [
-                    _info(subset, notes + [f"split from series by {key.replace('_', ' ')}"], None,
-                          f", {key.split('_')[0]} {value}")
+                    _info(
+                        subset,
+                        notes + [f"split from series by {key.replace('_', ' ')}"],
+                        None,
+                        f", {key.split('_')[0]} {value}",
+                    )
                     for value, subset in subsets
                 ]
             reason = clash
@@ -377,7 +394,15 @@ def _lacks_geometry(frame: Frame) -> bool:
 
 
 # Identifiers that must agree for two images at one position with the same pixels to be one image
-_SAME_IMAGE_KEYS = ("frame_index", "series_number", "acquisition_number", "temporal_index", "echo_number", "slope", "intercept")
+_SAME_IMAGE_KEYS = (
+    "frame_index",
+    "series_number",
+    "acquisition_number",
+    "temporal_index",
+    "echo_number",
+    "slope",
+    "intercept",
+)
 
 
 def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]:
@@ -402,13 +427,19 @@ def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]
             if id(members[a]) in dropped or digests[a] is None:
                 continue
             for b in range(a + 1, len(members)):
-                if id(members[b]) not in dropped and digests[b] == digests[a] and _same_image(members[a], members[b]):
+                if (
+                    id(members[b]) not in dropped
+                    and digests[b] == digests[a]
+                    and _same_image(members[a], members[b])
+                ):
                     dropped.add(id(members[b]))
     kept = [f for f in frames if id(f) not in dropped]
     notes = []
     if dropped:
         example = next(f.path for f in frames if id(f) in dropped)
-        notes.append(f"dropped {len(dropped)} exact duplicate(s) (same position, pixels and identifiers), e.g. {example}")
+        notes.append(
+            f"dropped {len(dropped)} exact duplicate(s) (same position, pixels and identifiers), e.g. {example}"
+        )
     return kept, notes
 
 

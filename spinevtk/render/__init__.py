@@ -8,5 +8,17 @@ from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode, modes
 from .offscreen import VIEWS, render_png, set_view
 from .volume import SpineVolume, add_volume
 
-__all__ = ["SpineVolume", "add_volume", "render_png", "set_view", "VIEWS", "Mode", "Parameter", "modes",
-           "get_mode", "COMMON_PARAMETERS", "choose_offscreen_window", "route_vtk_messages"]
+__all__ = [
+    "SpineVolume",
+    "add_volume",
+    "render_png",
+    "set_view",
+    "VIEWS",
+    "Mode",
+    "Parameter",
+    "modes",
+    "get_mode",
+    "COMMON_PARAMETERS",
+    "choose_offscreen_window",
+    "route_vtk_messages",
+]

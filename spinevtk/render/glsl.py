@@ -111,24 +111,37 @@ GRADIENT_GLSL = "u_gradient_to_data * (0.5 * l_span * computeGradient(g_dataPos,
 # gradient with light vectors in the data frame; the light-kit code then maps it to the eye with
 # the texture-to-eye matrix, which would apply the direction matrix (and the extents) again.
 VTK_LIGHTING_GRADIENT = (
-    ("vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);",
-     "vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);\n"
-     "  shading_gradient.xyz = u_gradient_to_data * shading_gradient.xyz;"),
-    ("normalize((in_textureToEye[0] * vec4(shading_gradient.xyz, 0.0)).xyz)",
-     "normalize((in_modelViewMatrix * in_volumeMatrix[0] * vec4(shading_gradient.xyz, 0.0)).xyz)"),
+    (
+        "vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);",
+        "vec4 shading_gradient = computeGradient(g_dataPos, component, in_volume[0], 0);\n"
+        "  shading_gradient.xyz = u_gradient_to_data * shading_gradient.xyz;",
+    ),
+    (
+        "normalize((in_textureToEye[0] * vec4(shading_gradient.xyz, 0.0)).xyz)",
+        "normalize((in_modelViewMatrix * in_volumeMatrix[0] * vec4(shading_gradient.xyz, 0.0)).xyz)",
+    ),
 )
 # Pre-integration (preintegration.py): the segment's opacity and colour replace the sample's,
 # in spinevtk's compositor and, after VTK's own pass, in VTK's (phong); VTK's lighting still applies.
 PREINTEGRATED_COMPOSITE = (
-    ("float l_alpha = computeOpacity(l_scalar);",
-     "vec4 l_preint = spinevtk_preintegrated(l_scalar.w);\n      float l_alpha = l_preint.a;"),
-    ("vec3 l_color = texture2D(in_colorTransferFunc_0[0], vec2(l_scalar.w, 0.0)).xyz;", "vec3 l_color = l_preint.rgb;"),
+    (
+        "float l_alpha = computeOpacity(l_scalar);",
+        "vec4 l_preint = spinevtk_preintegrated(l_scalar.w);\n      float l_alpha = l_preint.a;",
+    ),
+    (
+        "vec3 l_color = texture2D(in_colorTransferFunc_0[0], vec2(l_scalar.w, 0.0)).xyz;",
+        "vec3 l_color = l_preint.rgb;",
+    ),
 )
 PREINTEGRATED_VTK = (
-    ("g_srcColor.a = computeOpacity(scalar);",
-     "vec4 l_preint = spinevtk_preintegrated(scalar.w);\n      g_srcColor.a = l_preint.a;"),
-    ("g_srcColor = computeColor(scalar, g_srcColor.a);",
-     "g_srcColor = clamp(computeLighting(vec4(l_preint.rgb, g_srcColor.a), 0, 0.0), 0.0, 1.0);"),
+    (
+        "g_srcColor.a = computeOpacity(scalar);",
+        "vec4 l_preint = spinevtk_preintegrated(scalar.w);\n      g_srcColor.a = l_preint.a;",
+    ),
+    (
+        "g_srcColor = computeColor(scalar, g_srcColor.a);",
+        "g_srcColor = clamp(computeLighting(vec4(l_preint.rgb, g_srcColor.a), 0, 0.0), 0.0, 1.0);",
+    ),
 )
 # Every sample position from the step count: leaping then visits exactly the positions a plain
 # march does, not ones shifted by accumulated rounding (quantised modes would flip bands).
@@ -157,8 +170,9 @@ vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toE
 """
 
 
-def replacements(mode: Mode, leaping: bool, lens: Mode | None = None,
-                 preintegrate: bool = False) -> list[tuple[str, bool, str, bool]]:
+def replacements(
+    mode: Mode, leaping: bool, lens: Mode | None = None, preintegrate: bool = False
+) -> list[tuple[str, bool, str, bool]]:
     """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``.
 
     ``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask).
@@ -197,5 +211,7 @@ def replacements(mode: Mode, leaping: bool, lens: Mode | None = None,
     else:
         result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
     if leaping:
-        result.append(("//VTK::BinaryMask::Impl", True, LEAP_PREINTEGRATED_GLSL if preintegrate else LEAP_GLSL, False))
+        result.append(
+            ("//VTK::BinaryMask::Impl", True, LEAP_PREINTEGRATED_GLSL if preintegrate else LEAP_GLSL, False)
+        )
     return result

@@ -48,7 +48,9 @@ class Parameter:
         except (TypeError, ValueError):
             raise ParameterError(f"{self.name} must be a number, got {value!r}") from None
         if not (self.minimum <= number <= self.maximum):
-            raise ParameterError(f"{self.name} must lie in [{self.minimum:g}, {self.maximum:g}], got {value!r}")
+            raise ParameterError(
+                f"{self.name} must lie in [{self.minimum:g}, {self.maximum:g}], got {value!r}"
+            )
         return number
 
     @property
@@ -110,11 +112,24 @@ COMMON_PARAMETERS = (
     Parameter("step_size", 0.5, 0.05, 4.0, "ray step in voxels of the finest spacing", "python"),
     Parameter("image_sample_distance", 1.0, 0.5, 8.0, "pixels per ray along each screen axis", "python"),
     Parameter("max_steps", 4096, 1, 100000, "largest number of samples per ray"),
-    Parameter("termination_opacity", 1.0 - 1.0 / 255.0, 0.5, 1.0,
-              "accumulated opacity at which a ray stops (early ray termination; VTK's own is 1 - 1/255)"),
-    Parameter("density_threshold", 0.0, 0.0, 1.0,
-              "normalized intensity (0..1 of the image's range) below which samples are transparent", "python"),
-    Parameter("ambient", 0.2, 0.0, 1.0, "ambient light coefficient (every mode that lights samples)", "python"),
+    Parameter(
+        "termination_opacity",
+        1.0 - 1.0 / 255.0,
+        0.5,
+        1.0,
+        "accumulated opacity at which a ray stops (early ray termination; VTK's own is 1 - 1/255)",
+    ),
+    Parameter(
+        "density_threshold",
+        0.0,
+        0.0,
+        1.0,
+        "normalized intensity (0..1 of the image's range) below which samples are transparent",
+        "python",
+    ),
+    Parameter(
+        "ambient", 0.2, 0.0, 1.0, "ambient light coefficient (every mode that lights samples)", "python"
+    ),
     Parameter("diffuse", 0.8, 0.0, 2.0, "diffuse light coefficient (phong, max_lighting)", "python"),
     Parameter("specular", 0.3, 0.0, 2.0, "specular light coefficient (phong, max_lighting)", "python"),
     Parameter("shininess", 20.0, 1.0, 128.0, "specular exponent (phong, max_lighting)", "python"),
@@ -124,7 +139,9 @@ COMMON_PARAMETERS = (
     Parameter("color_shift", 0.0, -0.5, 0.5, "hue rotation in turns"),
     Parameter("translucency", 0.0, 0.0, 0.95, "fraction of every sample's opacity taken away"),
     # the paper's edge enhancement, on top of any mode with a gradient (not unshaded, mip, aip)
-    Parameter("edge_weight", 0.0, 0.0, 1.0, "how far edge samples move toward white (0: no edge enhancement)"),
+    Parameter(
+        "edge_weight", 0.0, 0.0, 1.0, "how far edge samples move toward white (0: no edge enhancement)"
+    ),
     Parameter("gradient_threshold", 100.0, 0.0, 5000.0, "gradient magnitude (HU/mm) where edges start"),
     Parameter("edge_enhancement", 2.0, 0.0, 10.0, "opacity gain on edges (1 + enhancement at a full edge)"),
 )
@@ -167,7 +184,9 @@ def _registry() -> dict[str, Mode]:
             if not isinstance(mode, Mode):
                 _warn_plugin(point, f"is a {type(mode).__name__}, not a spinevtk Mode")
             elif mode.name != point.name:
-                _warn_plugin(point, f"holds the mode {mode.name!r}; the entry point's name must be the mode's")
+                _warn_plugin(
+                    point, f"holds the mode {mode.name!r}; the entry point's name must be the mode's"
+                )
             else:
                 found[point.name] = mode
         _CACHE = found
@@ -175,5 +194,9 @@ def _registry() -> dict[str, Mode]:
 
 
 def _warn_plugin(point, problem: str) -> None:
-    warnings.warn(f"rendering mode {point.name!r} ({point.value}, entry point group {ENTRY_POINT_GROUP}) "
-                  f"{problem}; it is left out", SpinevtkWarning, stacklevel=3)
+    warnings.warn(
+        f"rendering mode {point.name!r} ({point.value}, entry point group {ENTRY_POINT_GROUP}) "
+        f"{problem}; it is left out",
+        SpinevtkWarning,
+        stacklevel=3,
+    )

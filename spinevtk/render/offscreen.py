@@ -46,8 +46,17 @@ def set_view(renderer, bounds, view: str = "anterior", zoom: float = 1.0) -> Non
     renderer.ResetCameraClippingRange()
 
 
-def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "anterior", zoom: float = 1.0,
-               background=(0.0, 0.0, 0.0), labels=None, **kwargs) -> np.ndarray:
+def render_png(
+    image,
+    path,
+    mode: str = "phong",
+    size=(800, 800),
+    view: str = "anterior",
+    zoom: float = 1.0,
+    background=(0.0, 0.0, 0.0),
+    labels=None,
+    **kwargs,
+) -> np.ndarray:
     """Render ``image`` off-screen and write a PNG (atomically); returns the RGB pixels.
 
     Parameters
@@ -99,7 +108,9 @@ def render_png(image, path, mode: str = "phong", size=(800, 800), view: str = "a
         grab.SetInputBufferTypeToRGB()
         grab.ReadFrontBufferOff()
         grab.Update()
-        pixels = vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars()).reshape(height, width, 3)[::-1].copy()
+        pixels = (
+            vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars()).reshape(height, width, 3)[::-1].copy()
+        )
         if path is not None:
             with atomic_path(path) as tmp:
                 _write_png(tmp, pixels)

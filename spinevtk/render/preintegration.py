@@ -57,7 +57,9 @@ def integral_tables(tf, scalar_range, entries: int = ENTRIES) -> np.ndarray:
     tau = -np.log1p(-opacity)
     weighted = np.concatenate([tau[:, None], tau[:, None] * tf.color_at(values)], axis=1)
     step = fine[1] - fine[0]
-    cumulative = np.concatenate([np.zeros((1, 4)), np.cumsum(0.5 * (weighted[1:] + weighted[:-1]) * step, axis=0)])
+    cumulative = np.concatenate(
+        [np.zeros((1, 4)), np.cumsum(0.5 * (weighted[1:] + weighted[:-1]) * step, axis=0)]
+    )
     return cumulative[::_OVERSAMPLE].astype(np.float32)
 
 

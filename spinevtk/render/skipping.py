@@ -17,8 +17,15 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["BrickRanges", "LEAP_GLSL", "LEAP_PREINTEGRATED_GLSL", "MASK_SKIP_VALUE", "IN_MASK_VALUE", "LEVEL_CODES",
-           "level_codes"]
+__all__ = [
+    "BrickRanges",
+    "LEAP_GLSL",
+    "LEAP_PREINTEGRATED_GLSL",
+    "MASK_SKIP_VALUE",
+    "IN_MASK_VALUE",
+    "LEVEL_CODES",
+    "level_codes",
+]
 
 BRICK = 2  # measured: 2 renders 20% faster than 4 (phantom and S2020); a TF change then costs ~60 ms
 MASK_SKIP_VALUE = 1  # "skip this sample, do not leap": voxels outside a segmentation mask
@@ -93,13 +100,17 @@ class BrickRanges:
     def occupied(self, visible_ranges, skip_rule: str = "opacity") -> np.ndarray:
         """Bricks that may hold a contributing sample, as a bool array over the brick grid."""
         if skip_rule == "none" or not visible_ranges:
-            return np.ones(self.minimum.shape, dtype=bool) if skip_rule == "none" else np.zeros(
-                self.minimum.shape, dtype=bool
+            return (
+                np.ones(self.minimum.shape, dtype=bool)
+                if skip_rule == "none"
+                else np.zeros(self.minimum.shape, dtype=bool)
             )
         if skip_rule == "above_visible":  # maximum projections: any value above the lowest visible one
             visible_ranges = [(min(low for low, _ in visible_ranges), np.inf)]
         elif skip_rule == "visible_span":  # averages: every value from the lowest to the highest visible one
-            visible_ranges = [(min(low for low, _ in visible_ranges), max(high for _, high in visible_ranges))]
+            visible_ranges = [
+                (min(low for low, _ in visible_ranges), max(high for _, high in visible_ranges))
+            ]
         occupied = np.zeros(self.minimum.shape, dtype=bool)
         for low, high in visible_ranges:
             occupied |= (self.maximum >= low) & (self.minimum <= high)
@@ -187,7 +198,7 @@ def _brick_min_max(values: np.ndarray, brick: int):
     minimum = np.empty(grid, dtype=values.dtype)
     maximum = np.empty(grid, dtype=values.dtype)
     for k in range(grid[0]):
-        slab = values[k * brick: min(k * brick + brick + 1, nz)]  # with the next layer (clipped)
+        slab = values[k * brick : min(k * brick + brick + 1, nz)]  # with the next layer (clipped)
         low, high = slab.min(axis=0), slab.max(axis=0)
         for axis, n in ((0, ny), (1, nx)):
             low = _reduce_axis(low, axis, n, grid[axis + 1], brick, np.minimum)

@@ -70,8 +70,12 @@ def fit_texture_limit(image: pv.ImageData, mask: np.ndarray | None, limit: int |
     shift = (np.asarray(factors) - 1) / 2.0 * spacing
     direction = np.asarray(image.direction_matrix, dtype=float)
     origin = np.asarray(image.origin, dtype=float) + direction @ shift
-    result = pv.ImageData(dimensions=reduced.shape[::-1], spacing=tuple(spacing * factors), origin=tuple(origin),
-                          direction_matrix=direction)
+    result = pv.ImageData(
+        dimensions=reduced.shape[::-1],
+        spacing=tuple(spacing * factors),
+        origin=tuple(origin),
+        direction_matrix=direction,
+    )
     result.point_data[image.active_scalars_name or "values"] = reduced.reshape(-1)
     too_long = ", ".join(f"{n} along {axis}" for n, axis, f in zip(dims, "xyz", factors) if f > 1)
     warnings.warn(
@@ -95,8 +99,9 @@ def _block_mean(values: np.ndarray, factors) -> np.ndarray:
             continue
         n = reduced.shape[axis]
         starts = np.arange(0, n, f)
-        sums = np.add.reduceat(reduced, starts, axis=axis, dtype=np.float64 if reduced.dtype.itemsize > 4
-                               else np.float32)
+        sums = np.add.reduceat(
+            reduced, starts, axis=axis, dtype=np.float64 if reduced.dtype.itemsize > 4 else np.float32
+        )
         missing = f - (n - starts[-1])
         if missing:
             last = np.take(reduced, [n - 1], axis=axis).astype(sums.dtype)

@@ -25,8 +25,11 @@ __all__ = ["SpineVolume", "add_volume"]
 
 _SKIP_CHOICES = ("auto", "mask", "off")
 _EDGE_WEIGHT = next(p for p in COMMON_PARAMETERS if p.name == "edge_weight")
-_BLEND = {"composite": "SetBlendModeToComposite", "maximum": "SetBlendModeToMaximumIntensity",
-          "average": "SetBlendModeToAverageIntensity"}
+_BLEND = {
+    "composite": "SetBlendModeToComposite",
+    "maximum": "SetBlendModeToMaximumIntensity",
+    "average": "SetBlendModeToAverageIntensity",
+}
 
 
 class SpineVolume:
@@ -72,15 +75,25 @@ class SpineVolume:
     >>> vol.set(mode="pbr", roughness=0.3)                            # doctest: +SKIP
     """
 
-    def __init__(self, image: pv.ImageData, tf="spine", mode: str = "phong", mask=None, skip: str = "auto",
-                 max_texture_size: int | None = None, preintegrate: bool = False, **params):
+    def __init__(
+        self,
+        image: pv.ImageData,
+        tf="spine",
+        mode: str = "phong",
+        mask=None,
+        skip: str = "auto",
+        max_texture_size: int | None = None,
+        preintegrate: bool = False,
+        **params,
+    ):
         if not isinstance(image, vtkImageData) or image.GetPointData().GetScalars() is None:
             raise ParameterError("image must be a pyvista.ImageData with active point scalars")
         self.image = image if isinstance(image, pv.ImageData) else pv.wrap(image)
         if np.asarray(self.image.active_scalars).ndim != 1:
             raise ParameterError("image: the renderer needs one scalar component")
-        if max_texture_size is not None and (not isinstance(max_texture_size, (int, np.integer))
-                                             or max_texture_size < 2):
+        if max_texture_size is not None and (
+            not isinstance(max_texture_size, (int, np.integer)) or max_texture_size < 2
+        ):
             raise ParameterError(f"max_texture_size must be an integer >= 2, got {max_texture_size!r}")
         mask, levels = (None, None) if mask is None else _mask_and_levels(mask, self.image.dimensions)
         self.image, self._mask = fit_texture_limit(self.image, mask, max_texture_size)
@@ -88,7 +101,9 @@ class SpineVolume:
         if levels is not None:
             if self._mask.shape != levels.shape:  # reduced to fit the texture limit: nearest level
                 steps = [-(-n // m) for n, m in zip(levels.shape, self._mask.shape)]
-                levels = levels[::steps[0], ::steps[1], ::steps[2]][tuple(slice(0, m) for m in self._mask.shape)]
+                levels = levels[:: steps[0], :: steps[1], :: steps[2]][
+                    tuple(slice(0, m) for m in self._mask.shape)
+                ]
             self._level_codes = level_codes(levels)
         values = np.asarray(self.image.active_scalars)
         with warnings.catch_warnings():
@@ -97,8 +112,10 @@ class SpineVolume:
         if np.isnan(low):
             raise ParameterError("image: every value is NaN; there is nothing to render")
         if not (np.isfinite(low) and np.isfinite(high)):
-            raise ParameterError(f"image: holds infinite values ({low:g} .. {high:g}); replace them first, "
-                                 "e.g. with numpy.nan_to_num")
+            raise ParameterError(
+                f"image: holds infinite values ({low:g} .. {high:g}); replace them first, "
+                "e.g. with numpy.nan_to_num"
+            )
         if high <= low:
             # VTK normalises the texture by the data range: a constant volume would divide by
             # zero and render black. One corner voxel of a copy is moved instead.
@@ -213,8 +230,15 @@ class SpineVolume:
         names = ", ".join(p.name for p in self.parameters)
         raise ParameterError(f"mode {self._mode.name!r} has no parameter {name!r}; it has: {names}")
 
-    def set_lens(self, center=None, radius=None, mode=None, context_opacity=None, context_saturation=None,
-                 edge_weight=None) -> None:
+    def set_lens(
+        self,
+        center=None,
+        radius=None,
+        mode=None,
+        context_opacity=None,
+        context_saturation=None,
+        edge_weight=None,
+    ) -> None:
         """A magic lens: inside a sphere (patient mm) ``mode`` draws, outside the main mode, faded.
 
         ``edge_weight`` is the edge enhancement inside the lens (by default the lens mode's: 0.6
@@ -222,9 +246,16 @@ class SpineVolume:
         lens only sets uniforms; turning it on, or changing its mode, rebuilds the shader once.
         The main mode must shade samples itself (every mode but the VTK-native phong, mip and aip).
         """
-        lens = dict(self._lens or {"mode": self._mode, "center": tuple(self.image.center),
-                                   "radius": 0.25 * min(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
-                                   "context_opacity": 0.25, "context_saturation": 0.0})
+        lens = dict(
+            self._lens
+            or {
+                "mode": self._mode,
+                "center": tuple(self.image.center),
+                "radius": 0.25 * min(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
+                "context_opacity": 0.25,
+                "context_saturation": 0.0,
+            }
+        )
         rebuild = self._lens is None
         if mode is not None:
             lens["mode"], rebuild = (get_mode(mode) if isinstance(mode, str) else mode), True
@@ -232,8 +263,12 @@ class SpineVolume:
             lens["edge_weight"] = lens["mode"].default(_EDGE_WEIGHT)
         if center is not None:
             lens["center"] = vec3(center, "center")
-        for key, value in (("radius", radius), ("context_opacity", context_opacity),
-                           ("context_saturation", context_saturation), ("edge_weight", edge_weight)):
+        for key, value in (
+            ("radius", radius),
+            ("context_opacity", context_opacity),
+            ("context_saturation", context_saturation),
+            ("edge_weight", edge_weight),
+        ):
             if value is not None:
                 try:
                     lens[key] = float(value)
@@ -244,10 +279,16 @@ class SpineVolume:
                 f"the magic lens needs modes that shade samples themselves; {self._mode.name!r} or "
                 f"{lens['mode'].name!r} is drawn by VTK's own code (phong, mip, aip)"
             )
-        if not (np.isfinite(lens["radius"]) and lens["radius"] > 0) or not 0 <= lens["context_opacity"] <= 1 \
-                or not 0 <= lens["context_saturation"] <= 1 or not 0 <= lens["edge_weight"] <= 1:
-            raise ParameterError("the lens radius must be a positive number of mm, context_opacity, "
-                                 "context_saturation and edge_weight in [0, 1]")
+        if (
+            not (np.isfinite(lens["radius"]) and lens["radius"] > 0)
+            or not 0 <= lens["context_opacity"] <= 1
+            or not 0 <= lens["context_saturation"] <= 1
+            or not 0 <= lens["edge_weight"] <= 1
+        ):
+            raise ParameterError(
+                "the lens radius must be a positive number of mm, context_opacity, "
+                "context_saturation and edge_weight in [0, 1]"
+            )
         self._lens = lens
         if rebuild:
             self._apply_mode(self._mode)
@@ -340,7 +381,9 @@ class SpineVolume:
         if self._mode.blend == "average":  # average what the transfer function shows, every band
             visible = tf.visible_ranges(self.scalar_range) or [(0.0, 0.0)]
             low, high = min(r[0] for r in visible), max(r[1] for r in visible)
-            self.mapper.SetAverageIPScalarRange(max(low, self.scalar_range[0]), min(high, self.scalar_range[1]))
+            self.mapper.SetAverageIPScalarRange(
+                max(low, self.scalar_range[0]), min(high, self.scalar_range[1])
+            )
         if self._preintegrate:
             tables = integral_tables(tf, self.scalar_range)
             uniforms.SetUniform1fv("u_preint", tables.size, [float(v) for v in tables.reshape(-1)])
@@ -374,7 +417,9 @@ class SpineVolume:
             return
         if self._skip in ("auto", "mask") and mode.skip_rule != "none":
             extra = margin_entries(self.scalar_range, _TABLE_ENTRIES) if self._preintegrate else 0.0
-            occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule)
+            occupied = self._ranges().occupied(
+                _gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule
+            )
         else:
             occupied = np.ones(self._ranges().minimum.shape, dtype=bool)
         keep = self._mask if self._skip == "mask" else None
@@ -382,7 +427,9 @@ class SpineVolume:
         if self._leap_image is None:
             codes = self._ranges().leap_map(occupied, keep=keep, mark=mark)
             self._leap_image = pv.ImageData(
-                dimensions=self.image.dimensions, spacing=self.image.spacing, origin=self.image.origin,
+                dimensions=self.image.dimensions,
+                spacing=self.image.spacing,
+                origin=self.image.origin,
                 direction_matrix=self.image.direction_matrix,
             )
             self._leap_image.point_data["leap"] = codes.reshape(-1)
@@ -391,7 +438,9 @@ class SpineVolume:
         else:  # refill the texture's own buffer: no second volume-sized array
             buffer = self._leap_image.point_data["leap"]
             nx, ny, nz = self.image.dimensions
-            self._ranges().leap_map(occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx))
+            self._ranges().leap_map(
+                occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx)
+            )
             buffer.Modified()
             self._leap_image.Modified()
 
@@ -404,7 +453,9 @@ _TABLE_ENTRIES = 1024
 _TABLE_MARGIN_ENTRIES = 2.0
 
 
-def _gpu_visible_ranges(tf: TransferFunction, scalar_range, extra_entries: float = 0.0) -> list[tuple[float, float]]:
+def _gpu_visible_ranges(
+    tf: TransferFunction, scalar_range, extra_entries: float = 0.0
+) -> list[tuple[float, float]]:
     """The value ranges the GPU may show: the transfer function's, widened by its table's step
     (and by ``extra_entries`` more, for lookups that reach further: pre-integration)."""
     low, high = scalar_range
@@ -484,8 +535,10 @@ def _mask_and_levels(mask, dimensions):
     if values.size != nx * ny * nz:
         raise ParameterError(f"mask has {values.size} voxels, the image {nx * ny * nz}")
     if values.ndim != 1 and values.shape != (nz, ny, nx):
-        raise ParameterError(f"mask must be flat (VTK's point order) or shaped (slices, rows, columns) = "
-                             f"{(nz, ny, nx)}, got shape {values.shape}")
+        raise ParameterError(
+            f"mask must be flat (VTK's point order) or shaped (slices, rows, columns) = "
+            f"{(nz, ny, nx)}, got shape {values.shape}"
+        )
     values = values.reshape(nz, ny, nx)
     if values.dtype == bool:  # a boolean mask is used as it is
         return values, None

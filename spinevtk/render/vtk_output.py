@@ -70,8 +70,12 @@ def route_vtk_messages(debug: bool = False) -> None:
         window = vtkStringOutputWindow()
         vtkOutputWindow.SetInstance(window)
         _installed.append(window)
-        for event, level in (("ErrorEvent", logging.ERROR), ("WarningEvent", logging.WARNING),
-                             ("TextEvent", logging.DEBUG), ("MessageEvent", logging.DEBUG)):
+        for event, level in (
+            ("ErrorEvent", logging.ERROR),
+            ("WarningEvent", logging.WARNING),
+            ("TextEvent", logging.DEBUG),
+            ("MessageEvent", logging.DEBUG),
+        ):
             observer = _Observer(level)
             window.AddObserver(event, observer)
             _installed.append(observer)

@@ -56,12 +56,17 @@ class _Volume:
             if scalars.ndim != 1:
                 raise ParameterError(f"{name}: the active scalars have {scalars.shape[1]} components, need 1")
             nx, ny, nz = img.dimensions
-            return cls(_check_dtype(scalars, name).reshape(nz, ny, nx), tuple(map(float, img.spacing)),
-                       tuple(map(float, img.origin)), np.asarray(img.direction_matrix, dtype=float))
+            return cls(
+                _check_dtype(scalars, name).reshape(nz, ny, nx),
+                tuple(map(float, img.spacing)),
+                tuple(map(float, img.origin)),
+                np.asarray(img.direction_matrix, dtype=float),
+            )
         values = np.asarray(img)
         if values.ndim != 3 or 0 in values.shape:
-            raise ParameterError(f"{name}: need a 3-D array (nz, ny, nx) or a pyvista.ImageData, "
-                                 f"got shape {values.shape}")
+            raise ParameterError(
+                f"{name}: need a 3-D array (nz, ny, nx) or a pyvista.ImageData, got shape {values.shape}"
+            )
         return cls(_check_dtype(values, name), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), np.eye(3))
 
     @property
@@ -92,18 +97,30 @@ class _Options:
     @classmethod
     def check(cls, method, vol, shape, connectivity, structure, threshold, fill_holes):
         """(options, notes to warn about)."""
-        if not (isinstance(connectivity, Integral) and not isinstance(connectivity, bool)
-                and 1 <= connectivity <= 3):
+        if not (
+            isinstance(connectivity, Integral)
+            and not isinstance(connectivity, bool)
+            and 1 <= connectivity <= 3
+        ):
             raise ParameterError(f"segment_spine: connectivity must be 1, 2 or 3, got {connectivity!r}")
         if method == "spine":
-            given = [name for name, value in (("structure", structure), ("threshold", threshold),
-                                              ("fill_holes", fill_holes)) if value is not None]
+            given = [
+                name
+                for name, value in (
+                    ("structure", structure),
+                    ("threshold", threshold),
+                    ("fill_holes", fill_holes),
+                )
+                if value is not None
+            ]
             if connectivity != 1:
                 given.append("connectivity")
             if given:
-                raise ParameterError(f"segment_spine: {', '.join(given)} {'is' if len(given) == 1 else 'are'} "
-                                     "for method='bone' or 'paper'; method='spine' scales its own steps "
-                                     "to the anatomy")
+                raise ParameterError(
+                    f"segment_spine: {', '.join(given)} {'is' if len(given) == 1 else 'are'} "
+                    "for method='bone' or 'paper'; method='spine' scales its own steps "
+                    "to the anatomy"
+                )
         if fill_holes is None:
             fill_holes = method in ("bone", "spine")
         elif not isinstance(fill_holes, (bool, np.bool_)):
@@ -119,15 +136,22 @@ class _Options:
             element = bone
         if structure is None and method == "bone":
             fine = _bone_element(vol.spacing, (3, 3, 3))
-            notes = [f"the volume is {n} voxel{'s' if n > 1 else ''} thick along {axis}; the structuring "
-                     f"element is 1 voxel along it" for axis, n, k, j in
-                     zip("zyx", shape, element.shape, fine.shape) if k < j]
+            notes = [
+                f"the volume is {n} voxel{'s' if n > 1 else ''} thick along {axis}; the structuring "
+                f"element is 1 voxel along it"
+                for axis, n, k, j in zip("zyx", shape, element.shape, fine.shape)
+                if k < j
+            ]
         return cls(int(connectivity), element, levels, bool(fill_holes), (1,) + bone.shape[1:]), notes
 
     def as_dict(self):
-        return {"connectivity": self.connectivity, "structure_shape": self.structure.shape,
-                "structure_is_box": bool(self.structure.all()), "threshold": self.threshold,
-                "fill_holes": self.fill_holes}
+        return {
+            "connectivity": self.connectivity,
+            "structure_shape": self.structure.shape,
+            "structure_is_box": bool(self.structure.all()),
+            "threshold": self.threshold,
+            "fill_holes": self.fill_holes,
+        }
 
 
 def _bone_element(spacing, shape):
@@ -139,11 +163,15 @@ def _bone_element(spacing, shape):
 def _check_structure(structure):
     element = np.asarray(structure)
     if element.ndim != 3 or 0 in element.shape or not element.any():
-        raise ParameterError("segment_spine: structure must be a 3-D array (z, y, x) with at least one "
-                             f"True voxel, got shape {element.shape}")
+        raise ParameterError(
+            "segment_spine: structure must be a 3-D array (z, y, x) with at least one "
+            f"True voxel, got shape {element.shape}"
+        )
     if any(n % 2 == 0 for n in element.shape):
-        raise ParameterError(f"segment_spine: structure needs an odd size along each axis (a centre voxel), "
-                             f"got shape {element.shape}")
+        raise ParameterError(
+            f"segment_spine: structure needs an odd size along each axis (a centre voxel), "
+            f"got shape {element.shape}"
+        )
     return element.astype(bool)
 
 
@@ -151,11 +179,15 @@ def _check_threshold(method, threshold):
     if threshold is None:
         return None
     if method == "paper":
-        raise ParameterError("segment_spine: threshold is for method='bone'; method='paper' uses Otsu (eq. 3)")
+        raise ParameterError(
+            "segment_spine: threshold is for method='bone'; method='paper' uses Otsu (eq. 3)"
+        )
     pair = (threshold, threshold) if isinstance(threshold, Real) else tuple(np.ravel(threshold))
     if len(pair) != 2 or not all(isinstance(v, Real) and np.isfinite(v) for v in pair) or pair[0] > pair[1]:
-        raise ParameterError("segment_spine: threshold must be a finite number of HU or a pair "
-                             f"(floor, dense) with floor <= dense, got {threshold!r}")
+        raise ParameterError(
+            "segment_spine: threshold must be a finite number of HU or a pair "
+            f"(floor, dense) with floor <= dense, got {threshold!r}"
+        )
     return float(pair[0]), float(pair[1])
 
 
@@ -169,7 +201,9 @@ def _apply_roi(vol, roi):
         for s, n in zip(roi, shape):
             start, stop, step = s.indices(n)
             if step != 1 or stop <= start:
-                raise ParameterError(f"segment_spine: roi slices need step 1 and at least one voxel, got {roi!r}")
+                raise ParameterError(
+                    f"segment_spine: roi slices need step 1 and at least one voxel, got {roi!r}"
+                )
             box.append(slice(start, stop))
         return vol.values[tuple(box)], None, tuple(s.start for s in box)
     inside = _Volume.from_input(roi, name="roi").values if isinstance(roi, pv.ImageData) else np.asarray(roi)
@@ -201,8 +235,9 @@ def _output(vol, box_mask, offset):
         box, piece = box_mask
         box = tuple(slice(s.start + o, s.stop + o) for s, o in zip(box, offset))
         out[box] = piece
-    image = pv.ImageData(dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin,
-                         direction_matrix=vol.direction)
+    image = pv.ImageData(
+        dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin, direction_matrix=vol.direction
+    )
     image.point_data["mask"] = out.reshape(-1)
     image.set_active_scalars("mask")
     return image
@@ -214,8 +249,11 @@ def _empty(log, why, thr):
 
 
 def _thin_note(shape, element):
-    thin = [f"{n} voxel{'s' if n > 1 else ''} along {axis}" for axis, n, k in zip("zyx", shape, element.shape)
-            if n < k]
+    thin = [
+        f"{n} voxel{'s' if n > 1 else ''} along {axis}"
+        for axis, n, k in zip("zyx", shape, element.shape)
+        if n < k
+    ]
     return f" (the volume is {', '.join(thin)}, thinner than the structuring element)" if thin else ""
 
 
@@ -224,4 +262,4 @@ def _slabs(values, inside):
     nz, ny, nx = values.shape
     step = max(1, (1 << 22) // (ny * nx))
     for z0 in range(0, nz, step):
-        yield z0, values[z0:z0 + step], None if inside is None else inside[z0:z0 + step]
+        yield z0, values[z0 : z0 + step], None if inside is None else inside[z0 : z0 + step]

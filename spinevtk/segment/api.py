@@ -21,8 +21,9 @@ _METHODS = {"spine": _spine, "bone": _bone, "paper": _paper}
 METHODS = tuple(_METHODS)
 
 
-def segment_spine(img, method="spine", *, connectivity=1, structure=None, roi=None, threshold=None,
-                  fill_holes=None) -> Segmentation:
+def segment_spine(
+    img, method="spine", *, connectivity=1, structure=None, roi=None, threshold=None, fill_holes=None
+) -> Segmentation:
     """Segment the spine of a CT volume.
 
     Parameters
@@ -124,8 +125,9 @@ def segment_spine(img, method="spine", *, connectivity=1, structure=None, roi=No
         method = _check_method(method)
         vol = _Volume.from_input(img)
         values, inside, offset = _apply_roi(vol, roi)
-        opts, notes = _Options.check(method, vol, values.shape, connectivity, structure, threshold,
-                                     fill_holes)
+        opts, notes = _Options.check(
+            method, vol, values.shape, connectivity, structure, threshold, fill_holes
+        )
     for note in notes:
         _warn(log, note)
     mask_box, thr, ncomp, kept, *extra = _METHODS[method](values, inside, vol, offset, opts, timer, log)
@@ -133,9 +135,17 @@ def segment_spine(img, method="spine", *, connectivity=1, structure=None, roi=No
         mask = _output(vol, mask_box, offset)
     timer.times["total"] = sum(timer.times.values())
     parameters = spine_parameters() if method == "spine" else opts.as_dict()
-    return Segmentation(mask=mask, method=method, threshold=thr, components=ncomp, kept=kept,
-                        timings=timer.times, warnings=log, parameters=parameters,
-                        confidence=extra[0] if extra else None)
+    return Segmentation(
+        mask=mask,
+        method=method,
+        threshold=thr,
+        components=ncomp,
+        kept=kept,
+        timings=timer.times,
+        warnings=log,
+        parameters=parameters,
+        confidence=extra[0] if extra else None,
+    )
 
 
 def _check_method(method):

@@ -37,16 +37,24 @@ def _bone(values, inside, vol, offset, opts, timer, log):
     with timer.step("core"):
         core = _Runs.from_slabs(values, inside, partial(_bone_core, levels[0], levels[1], opts.halo))
     if core.size == 0:
-        return _empty(log, f"no bone left at {levels[0]:g}/{levels[1]:g} HU once the rim of dense bone "
-                      "is removed; the mask is empty", thr)
+        return _empty(
+            log,
+            f"no bone left at {levels[0]:g}/{levels[1]:g} HU once the rim of dense bone "
+            "is removed; the mask is empty",
+            thr,
+        )
     with timer.step("opening"):
         box, work = core.paint(None, pad)
         opened = _dilate(_erode(work, opts.structure), opts.structure)
     with timer.step("label"):
         runs = _Runs.of(opened).link(opts.connectivity)
     if runs.count == 0:
-        return _empty(log, "the opening removed every bone voxel"
-                      f"{_thin_note(values.shape, opts.structure)}; the mask is empty", thr)
+        return _empty(
+            log,
+            "the opening removed every bone voxel"
+            f"{_thin_note(values.shape, opts.structure)}; the mask is empty",
+            thr,
+        )
     corner = tuple(b.start - p for b, p in zip(box, pad))  # of the opened array, in the sub-volume
     with timer.step("select"):
         keep = _select_column(runs, vol, tuple(o + c for o, c in zip(offset, corner)), log)
@@ -89,8 +97,12 @@ def _bone_levels(values, inside, opts, log):
     if empty:
         return None, empty
     if high < floor:
-        return (floor, max(floor, opts.threshold[1] if opts.threshold else floor), low, high), \
-            f"no voxel reaches the bone floor of {floor:g} HU; the mask is empty"
+        return (
+            floor,
+            max(floor, opts.threshold[1] if opts.threshold else floor),
+            low,
+            high,
+        ), f"no voxel reaches the bone floor of {floor:g} HU; the mask is empty"
     if opts.threshold is not None:
         dense = opts.threshold[1]
     else:
@@ -132,11 +144,16 @@ def _select_column(runs, vol, base, log):
     if not column.any():
         pool = inside if inside.any() else np.ones(runs.count, bool)
         column[np.flatnonzero(pool)[np.argmax(size[pool])]] = True
-        _warn(log, "no bone straddles the body's midline in its posterior half; kept the largest "
-                   "bone component in the body and the pieces inside its box")
+        _warn(
+            log,
+            "no bone straddles the body's midline in its posterior half; kept the largest "
+            "bone component in the body and the pieces inside its box",
+        )
     x_lo, x_hi = xr[column, 0].min(), xr[column, 1].max()
     y_lo, y_hi = yr[column, 0].min(), yr[column, 1].max()
-    near = inside & (world[:, 0] >= x_lo) & (world[:, 0] <= x_hi) & (world[:, 1] >= y_lo) & (world[:, 1] <= y_hi)
+    near = (
+        inside & (world[:, 0] >= x_lo) & (world[:, 0] <= x_hi) & (world[:, 1] >= y_lo) & (world[:, 1] <= y_hi)
+    )
     return column | near
 
 
@@ -151,8 +168,10 @@ def _world_ranges(vol, lo, hi):
     """World x and y ranges (n, 2) of index boxes [lo, hi] (x, y, z), over their 8 corners."""
     corners = np.stack([np.where(np.array(bits, bool), hi, lo) for bits in np.ndindex(2, 2, 2)], axis=1)
     world = vol.world(corners.reshape(-1, 3)).reshape(-1, 8, 3)
-    return (np.stack([world[..., 0].min(1), world[..., 0].max(1)], 1),
-            np.stack([world[..., 1].min(1), world[..., 1].max(1)], 1))
+    return (
+        np.stack([world[..., 0].min(1), world[..., 0].max(1)], 1),
+        np.stack([world[..., 1].min(1), world[..., 1].max(1)], 1),
+    )
 
 
 @dataclass(frozen=True)
@@ -179,8 +198,11 @@ class _Body:
         body[box] = _unpad(_fill_planes(work, 0), (1, 1, 1))  # bowel gas and lungs count as body
         z, y, x = np.nonzero(body)
         centre = vol.world(np.array([[x.mean() * step, y.mean() * step, z.mean()]]))[0]
-        xr, _ = _world_ranges(vol, np.array([[x.min() * step, y.min() * step, z.min()]]),
-                              np.array([[x.max() * step, y.max() * step, z.max()]]))
+        xr, _ = _world_ranges(
+            vol,
+            np.array([[x.min() * step, y.min() * step, z.min()]]),
+            np.array([[x.max() * step, y.max() * step, z.max()]]),
+        )
         return cls(body, step, centre, float(xr[0, 1] - xr[0, 0]))
 
     def contains(self, centre_xyz):

@@ -32,7 +32,7 @@ class _Histogram:
         used = np.flatnonzero(self.counts)
         if used.size < 2:
             return None
-        levels, counts = self.levels[used[0]:used[-1] + 1], self.counts[used[0]:used[-1] + 1]
+        levels, counts = self.levels[used[0] : used[-1] + 1], self.counts[used[0] : used[-1] + 1]
         top = threshold_otsu(hist=(counts, levels))
         return levels[np.searchsorted(levels, top) + 1]
 

@@ -42,10 +42,10 @@ def _morph(work, element, op, scipy_op):
 
 
 def _pass3(src, dst, s, op):
-    op(src[:-2 * s], src[2 * s:], out=dst[s:-s])
+    op(src[: -2 * s], src[2 * s :], out=dst[s:-s])
     op(dst[s:-s], src[s:-s], out=dst[s:-s])
-    op(src[:s], src[s:2 * s], out=dst[:s])
-    op(src[-s:], src[-2 * s:-s], out=dst[-s:])
+    op(src[:s], src[s : 2 * s], out=dst[:s])
+    op(src[-s:], src[-2 * s : -s], out=dst[-s:])
 
 
 def _unpad(work, pad):
@@ -60,7 +60,7 @@ def _fill_cavities(work, pad):
     """
     for axis, p in enumerate(pad):
         index = [slice(None)] * 3
-        index[axis] = np.r_[0:p, work.shape[axis] - p:work.shape[axis]]
+        index[axis] = np.r_[0:p, work.shape[axis] - p : work.shape[axis]]
         work[tuple(index)] = False
     flat = work.reshape(-1)
     starts, ends = _complement(*_run_bounds(work), flat.size, work.shape[-1])

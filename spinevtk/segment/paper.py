@@ -51,8 +51,12 @@ def _paper(values, inside, vol, offset, opts, timer, log):
             work = _fill_cavities(work, pad)
     piece = _unpad(work, pad)
     if not piece.any():
-        return _empty(log, "the opening removed every voxel of the largest component"
-                      f"{_thin_note(values.shape, opts.structure)}; the mask is empty", thr)
+        return _empty(
+            log,
+            "the opening removed every voxel of the largest component"
+            f"{_thin_note(values.shape, opts.structure)}; the mask is empty",
+            thr,
+        )
     return (box, piece), thr, runs.count, 1
 
 
@@ -73,5 +77,8 @@ def _paper_threshold(values, inside, log):
         norm += np.bincount(normalize(chunk, vmin=low, vmax=high)[finite], minlength=256)
     tau = _Histogram(np.arange(256), norm).upper_class()
     level = low + (float(tau) - 0.5) * (high - low) / 255.0  # where rounding reaches tau
-    return ((lambda chunk: (normalize(chunk, vmin=low, vmax=high) >= tau) & _finite(chunk)),
-            Threshold(level, float(tau)), None)
+    return (
+        (lambda chunk: (normalize(chunk, vmin=low, vmax=high) >= tau) & _finite(chunk)),
+        Threshold(level, float(tau)),
+        None,
+    )

@@ -109,9 +109,11 @@ class Segmentation:
         return save_segmentation(self, path, source=source, names=names)
 
     def __repr__(self):
-        return (f"Segmentation(method={self.method!r}, voxels={self.voxels}, threshold={self.threshold}, "
-                f"components={self.components}, kept={self.kept}, "
-                f"total={self.timings.get('total', float('nan')):.3f} s, warnings={len(self.warnings)})")
+        return (
+            f"Segmentation(method={self.method!r}, voxels={self.voxels}, threshold={self.threshold}, "
+            f"components={self.components}, kept={self.kept}, "
+            f"total={self.timings.get('total', float('nan')):.3f} s, warnings={len(self.warnings)})"
+        )
 
 
 def dice(a, b) -> float:

@@ -72,8 +72,9 @@ class _Runs:
         """The same runs with their connected components."""
         if self.size > _MAX_RUN_FRACTION * np.prod(self.shape):
             mask = _fill_spans(self.starts, self.starts + self.length, int(np.prod(self.shape)))
-            labels, count = ndimage.label(mask.reshape(self.shape),
-                                          ndimage.generate_binary_structure(3, connectivity))
+            labels, count = ndimage.label(
+                mask.reshape(self.shape), ndimage.generate_binary_structure(3, connectivity)
+            )
             return replace(self, comp=labels.reshape(-1)[self.starts] - 1, count=int(count))
         count, comp = _link_runs(self.row, self.x0, self.x1, self.shape, connectivity)
         return replace(self, comp=comp, count=count)
@@ -86,8 +87,12 @@ class _Runs:
         z, y = np.divmod(self.row, self.shape[1])
         n = self.length.astype(float)
         size = np.bincount(self.comp, weights=n, minlength=self.count)
-        centre = np.column_stack([np.bincount(self.comp, weights=n * c, minlength=self.count) / size
-                                  for c in ((self.x0 + self.x1 - 1) / 2, y, z)])
+        centre = np.column_stack(
+            [
+                np.bincount(self.comp, weights=n * c, minlength=self.count) / size
+                for c in ((self.x0 + self.x1 - 1) / 2, y, z)
+            ]
+        )
         lo = np.full((self.count, 3), np.iinfo(np.int64).max)
         hi = np.full((self.count, 3), -1)
         for k, (first, last) in enumerate(((self.x0, self.x1 - 1), (y, y), (z, z))):

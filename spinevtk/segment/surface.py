@@ -50,12 +50,18 @@ def mask_to_surface(mask, *, value=1) -> pv.PolyData:
     vol = _Volume.from_input(mask, name="mask")
     labels = np.asarray(vol.values) == value
     if not labels.any():
-        warnings.warn(f"mask_to_surface: no voxel has the label {value}; the surface is empty",
-                      SpinevtkWarning, stacklevel=2)
+        warnings.warn(
+            f"mask_to_surface: no voxel has the label {value}; the surface is empty",
+            SpinevtkWarning,
+            stacklevel=2,
+        )
         return pv.PolyData()
-    padded = pv.ImageData(dimensions=tuple(n + 2 for n in mask.dimensions), spacing=mask.spacing,
-                          origin=vol.world(np.array([[-1.0, -1.0, -1.0]]))[0],
-                          direction_matrix=mask.direction_matrix)
+    padded = pv.ImageData(
+        dimensions=tuple(n + 2 for n in mask.dimensions),
+        spacing=mask.spacing,
+        origin=vol.world(np.array([[-1.0, -1.0, -1.0]]))[0],
+        direction_matrix=mask.direction_matrix,
+    )
     padded.point_data["labels"] = np.pad(labels.view(np.uint8), 1).ravel()
     flying = vtkDiscreteFlyingEdges3D()
     flying.SetInputData(padded)

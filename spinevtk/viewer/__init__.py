@@ -9,6 +9,20 @@ from .editor import TransferFunctionEditor, transfer_function_from_vtk
 from .scene import INTERACTIVE_QUALITY, LAYERS, VIEWS, Scene, describe_voxel, oriented_outline
 from .sources import load_image, load_session
 
-__all__ = ["Viewer", "view", "KEYS", "TransferFunctionEditor", "transfer_function_from_vtk", "Scene", "LAYERS",
-           "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "load_image", "load_session", "oriented_outline",
-           "help_text", "window_title"]
+__all__ = [
+    "Viewer",
+    "view",
+    "KEYS",
+    "TransferFunctionEditor",
+    "transfer_function_from_vtk",
+    "Scene",
+    "LAYERS",
+    "VIEWS",
+    "INTERACTIVE_QUALITY",
+    "describe_voxel",
+    "load_image",
+    "load_session",
+    "oriented_outline",
+    "help_text",
+    "window_title",
+]

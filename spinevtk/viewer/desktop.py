@@ -35,8 +35,12 @@ KEYS = {
     "t": "next transfer-function preset",
     "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
-    "1": "anterior view", "2": "posterior view", "3": "left view", "4": "right view",
-    "5": "superior view", "6": "inferior view",
+    "1": "anterior view",
+    "2": "posterior view",
+    "3": "left view",
+    "4": "right view",
+    "5": "superior view",
+    "6": "inferior view",
 }
 _VIEW_KEYS = dict(zip("123456", VIEWS))
 
@@ -64,8 +68,21 @@ class Viewer(Scene):
         1024 x 768. The window's title names the series.
     """
 
-    def __init__(self, image, plotter=None, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
-                 view="anterior", interactive_quality=None, window_size=None, off_screen=None, **params):
+    def __init__(
+        self,
+        image,
+        plotter=None,
+        *,
+        mask=None,
+        tf="ct-bone",
+        mode="phong",
+        skip="auto",
+        view="anterior",
+        interactive_quality=None,
+        window_size=None,
+        off_screen=None,
+        **params,
+    ):
         if plotter is None:
             size = tuple(window_size) if window_size is not None else _default_window_size(off_screen)
             plotter = pv.Plotter(window_size=size, off_screen=off_screen, title=window_title(image))
@@ -78,27 +95,48 @@ class Viewer(Scene):
         self._editor_in_layout = False
         self.layout = viewer_layout(*plotter.ren_win.GetSize())
         self._layout_size = None
-        super().__init__(image, plotter, mask=mask, tf=tf, mode=mode, skip=skip, view=view,
-                         interactive_quality=interactive_quality, **params)
+        super().__init__(
+            image,
+            plotter,
+            mask=mask,
+            tf=tf,
+            mode=mode,
+            skip=skip,
+            view=view,
+            interactive_quality=interactive_quality,
+            **params,
+        )
         self._bind()
         self.plotter.ren_win.AddObserver("StartEvent", self._before_window_render)
 
     def add_slice_widget(self):
         """A point widget that moves the three slices."""
-        return self.plotter.add_sphere_widget(self.move_slices, center=self.image.center,
-                                              radius=0.02 * max(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
-                                              color="white")
+        return self.plotter.add_sphere_widget(
+            self.move_slices,
+            center=self.image.center,
+            radius=0.02 * max(np.ptp(np.reshape(self.image.bounds, (3, 2)), axis=1)),
+            color="white",
+        )
 
     def add_clip_plane_widget(self):
         """An interactive plane widget that drives :meth:`set_clip_plane`."""
         origin, normal = self.clip_plane or (self.image.center, (1.0, 0.0, 0.0))
-        return self.plotter.add_plane_widget(lambda n, o: self.set_clip_plane(o, n), normal=normal, origin=origin,
-                                             bounds=self.image.bounds, color="yellow")
+        return self.plotter.add_plane_widget(
+            lambda n, o: self.set_clip_plane(o, n),
+            normal=normal,
+            origin=origin,
+            bounds=self.image.bounds,
+            color="yellow",
+        )
 
     def add_crop_widget(self):
         """An interactive box widget that drives :meth:`set_crop`."""
-        return self.plotter.add_box_widget(lambda box: self.set_crop(box.bounds), bounds=self.image.bounds,
-                                           rotation_enabled=False, color="yellow")
+        return self.plotter.add_box_widget(
+            lambda box: self.set_crop(box.bounds),
+            bounds=self.image.bounds,
+            rotation_enabled=False,
+            color="yellow",
+        )
 
     def add_parameter_sliders(self) -> list:
         """One slider per parameter of the current mode (its own, then the common ones it is about,
@@ -107,9 +145,14 @@ class Viewer(Scene):
         controlled = tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
         sliders = []
         for parameter in mode.parameters + controlled:
-            sliders.append(self._add_slider(
-                lambda value, name=parameter.name: self.set(**{name: value}),
-                (parameter.minimum, parameter.maximum), self.volume.get(parameter.name), parameter.name))
+            sliders.append(
+                self._add_slider(
+                    lambda value, name=parameter.name: self.set(**{name: value}),
+                    (parameter.minimum, parameter.maximum),
+                    self.volume.get(parameter.name),
+                    parameter.name,
+                )
+            )
         return sliders
 
     def _add_slider(self, callback, span, value, title):
@@ -144,8 +187,13 @@ class Viewer(Scene):
         :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
         render after a resize). Returns the layout."""
         width, height = self.plotter.ren_win.GetSize()
-        layout = viewer_layout(width, height, sliders=len(self._sliders), editor=self._editor_in_layout,
-                               status=self._status is not None)
+        layout = viewer_layout(
+            width,
+            height,
+            sliders=len(self._sliders),
+            editor=self._editor_in_layout,
+            status=self._status is not None,
+        )
         self.layout, self._layout_size = layout, (width, height)
         scene = layout["scene"]
         self.plotter.renderer.SetViewport(*scene)
@@ -177,7 +225,8 @@ class Viewer(Scene):
 
     def _before_window_render(self, *_) -> None:
         if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
-                self._sliders or self._editor_in_layout or self._status is not None):
+            self._sliders or self._editor_in_layout or self._status is not None
+        ):
             self.apply_layout()  # the window was resized: the same layout at the new size
         if self._status is not None:
             self._status[1].SetInput(self.status_text())
@@ -231,16 +280,22 @@ class Viewer(Scene):
         if self.volume.lens is None:
             self.set_lens()
         lens = self.volume.lens
-        return self.plotter.add_sphere_widget(lambda centre: self.set_lens(center=centre, mode=None),
-                                              center=lens["center"], radius=lens["radius"], color="cyan")
+        return self.plotter.add_sphere_widget(
+            lambda centre: self.set_lens(center=centre, mode=None),
+            center=lens["center"],
+            radius=lens["radius"],
+            color="cyan",
+        )
 
     def add_light_sliders(self) -> list:
         """Sliders for the light's azimuth, elevation (degrees from the viewer) and intensity."""
         specs = (("azimuth", (-90.0, 90.0)), ("elevation", (-90.0, 90.0)), ("intensity", (0.0, 2.0)))
         sliders = []
         for n, (name, span) in enumerate(specs):
+
             def apply(value, name=name):
                 self.set_light(**{**self.light, name: value})
+
             sliders.append(self._add_slider(apply, span, self.light[name], f"light {name}"))
         return sliders
 
@@ -281,13 +336,21 @@ class Viewer(Scene):
 
     # ------------------------------------------------------------- wiring
     def _bind(self) -> None:
-        toggles = {"k": self._toggle_clip, "x": self._toggle_crop, "n": lambda: self._toggle("slices"),
-                   "o": lambda: self._toggle("outline"), "g": lambda: self._toggle("surface"),
-                   "u": lambda: self._toggle("volume"), "i": self.toggle_readout, "m": self.next_mode,
-                   "h": self.toggle_help, "question": self.toggle_help,
-                   "t": self.next_preset,
-                   "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
-                   "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png")}
+        toggles = {
+            "k": self._toggle_clip,
+            "x": self._toggle_crop,
+            "n": lambda: self._toggle("slices"),
+            "o": lambda: self._toggle("outline"),
+            "g": lambda: self._toggle("surface"),
+            "u": lambda: self._toggle("volume"),
+            "i": self.toggle_readout,
+            "m": self.next_mode,
+            "h": self.toggle_help,
+            "question": self.toggle_help,
+            "t": self.next_preset,
+            "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
+            "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
+        }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
         for key, action in toggles.items():
             self.plotter.add_key_event(key, _rendering(self.plotter, action))
@@ -402,4 +465,3 @@ def _rss_mb() -> float:
     except OSError:
         pass
     return float("nan")
-

@@ -70,8 +70,9 @@ class TransferFunctionEditor:
         from vtkmodules.vtkCommonDataModel import vtkTable
 
         values = np.asarray(self.viewer.image.active_scalars)
-        counts, edges = np.histogram(values[:: max(1, values.size // 2_000_000)], bins=128,
-                                     range=self.viewer.volume.scalar_range)
+        counts, edges = np.histogram(
+            values[:: max(1, values.size // 2_000_000)], bins=128, range=self.viewer.volume.scalar_range
+        )
         heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)  # log counts, scaled to the 0..1 axis
         table = vtkTable()
         for name, column in (("value", (edges[:-1] + edges[1:]) / 2), ("log count", heights)):
@@ -109,8 +110,10 @@ def transfer_function_from_vtk(color_function, opacity_function) -> TransferFunc
     for index in range(color_function.GetSize()):
         color_function.GetNodeValue(index, colour_node)
         xs.add(colour_node[0])
-    points = [(x, tuple(color_function.GetColor(x)), float(np.clip(opacity_function.GetValue(x), 0, 1)))
-              for x in sorted(xs)]
+    points = [
+        (x, tuple(color_function.GetColor(x)), float(np.clip(opacity_function.GetValue(x), 0, 1)))
+        for x in sorted(xs)
+    ]
     if len(points) < 2:
         raise ParameterError("the transfer function needs at least two control points")
     return TransferFunction(points, units="HU")

@@ -51,8 +51,19 @@ class Scene:
         others. Default: step 3 voxels, image sample distance 4.
     """
 
-    def __init__(self, image, plotter, *, mask=None, tf="ct-bone", mode="phong", skip="auto",
-                 view="anterior", interactive_quality=None, **params):
+    def __init__(
+        self,
+        image,
+        plotter,
+        *,
+        mask=None,
+        tf="ct-bone",
+        mode="phong",
+        skip="auto",
+        view="anterior",
+        interactive_quality=None,
+        **params,
+    ):
         self.image = image
         self.plotter = plotter
         self.plotter.set_background("black")
@@ -77,8 +88,9 @@ class Scene:
         self._preset = tf if isinstance(tf, str) else None
         self._brightness = self.volume.get("brightness")
         self._light_intensities = [light.GetIntensity() for light in self._lights()]
-        self._light_setups = [(light.GetLightType(), light.GetPosition(), light.GetFocalPoint())
-                              for light in self._lights()]
+        self._light_setups = [
+            (light.GetLightType(), light.GetPosition(), light.GetFocalPoint()) for light in self._lights()
+        ]
         self.light = dict(_HEADLIGHT)
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
@@ -100,15 +112,17 @@ class Scene:
         self._slices = self.image.slice_orthogonal()
         self.slice_point = tuple(self.image.center)
         window = _window(self.image)
-        slice_actors = self.plotter.add_mesh(self._slices, cmap="gray", clim=window, show_scalar_bar=False,
-                                             lighting=False)  # grey levels as the window gives them, unlit
+        slice_actors = self.plotter.add_mesh(
+            self._slices, cmap="gray", clim=window, show_scalar_bar=False, lighting=False
+        )  # grey levels as the window gives them, unlit
         self.actors["outline"], self.actors["slices"] = outline, slice_actors
         if self.mask is not None:
             from ..segment import mask_to_surface
 
             mask = self.mask if self.levels is None else _binary(self.mask)
-            self.actors["surface"] = self.plotter.add_mesh(mask_to_surface(mask), color=(1.0, 0.75, 0.45),
-                                                           opacity=0.6, smooth_shading=True)
+            self.actors["surface"] = self.plotter.add_mesh(
+                mask_to_surface(mask), color=(1.0, 0.75, 0.45), opacity=0.6, smooth_shading=True
+            )
         for name in ("outline", "slices", "surface"):
             if name in self.actors:
                 self.actors[name].SetVisibility(name == "outline")
@@ -221,8 +235,15 @@ class Scene:
         return following
 
     # ------------------------------------------------------------- lens, light, transfer function
-    def set_lens(self, center=None, radius=None, mode="edge", context_opacity=None, context_saturation=None,
-                 edge_weight=None):
+    def set_lens(
+        self,
+        center=None,
+        radius=None,
+        mode="edge",
+        context_opacity=None,
+        context_saturation=None,
+        edge_weight=None,
+    ):
         """The magic lens: ``mode`` inside a sphere (patient mm), the main mode faded outside."""
         self.volume.set_lens(center, radius, mode, context_opacity, context_saturation, edge_weight)
 
@@ -255,7 +276,9 @@ class Scene:
         brightest of the viewer's lights; the fill, back and head lights stay) is put at that
         direction from the viewer, in camera space (x right, y up, z toward the viewer)."""
         lights = self._lights()
-        movable = [n for n, (kind, _, _) in enumerate(self._light_setups) if kind != VTK_LIGHT_TYPE_SCENE_LIGHT]
+        movable = [
+            n for n, (kind, _, _) in enumerate(self._light_setups) if kind != VTK_LIGHT_TYPE_SCENE_LIGHT
+        ]
         if not movable or len(lights) != len(self._light_setups):
             return
         key = max(movable, key=lambda n: self._light_intensities[n])
@@ -315,23 +338,32 @@ class Scene:
                 opacity = np.asarray(opacity, dtype=float).reshape(-1)
             except (TypeError, ValueError):
                 opacity = np.array([np.nan])
-            if opacity.size < 2 or not (np.isfinite(opacity).all() and (opacity >= 0).all() and (opacity <= 1).all()):
+            if opacity.size < 2 or not (
+                np.isfinite(opacity).all() and (opacity >= 0).all() and (opacity <= 1).all()
+            ):
                 raise ParameterError("opacity must be a sequence of at least two opacities in [0, 1]")
         current = self.volume.transfer_function.in_units(self.volume.scalar_range)
         low, high = self.volume.scalar_range
         colours = TransferFunction.from_colormap(name, units="HU", scalar_range=(low, high), n=16)
         xs = sorted({p.x for p in current.points} | {p.x for p in colours.points})
-        alphas = current.opacity_at(np.asarray(xs)) if opacity is None else np.interp(
-            xs, np.linspace(low, high, len(opacity)), opacity)
-        tf = TransferFunction([(x, tuple(float(c) for c in colours.color_at(x)), float(a)) for x, a in zip(xs, alphas)],
-                              units="HU")
+        alphas = (
+            current.opacity_at(np.asarray(xs))
+            if opacity is None
+            else np.interp(xs, np.linspace(low, high, len(opacity)), opacity)
+        )
+        tf = TransferFunction(
+            [(x, tuple(float(c) for c in colours.color_at(x)), float(a)) for x, a in zip(xs, alphas)],
+            units="HU",
+        )
         self.set(tf=tf)
 
     def next_preset(self) -> str:
         from ..transfer import transfer_presets
 
         names = transfer_presets()
-        self._preset = names[(names.index(self._preset) + 1) % len(names)] if self._preset in names else names[0]
+        self._preset = (
+            names[(names.index(self._preset) + 1) % len(names)] if self._preset in names else names[0]
+        )
         self.set_preset(self._preset)
         return self._preset
 
@@ -373,8 +405,13 @@ class Scene:
         label = None
         if self.mask is not None and tuple(self.mask.dimensions) == tuple(self.image.dimensions):
             label = int(_values_at(self.mask, index[None])[0])
-        voxel = {"index": tuple(int(v) for v in index), "position_mm": tuple(float(v) for v in centre),
-                 "value": float(value), "units": self.image.active_scalars_name or "value", "label": label}
+        voxel = {
+            "index": tuple(int(v) for v in index),
+            "position_mm": tuple(float(v) for v in centre),
+            "value": float(value),
+            "units": self.image.active_scalars_name or "value",
+            "label": label,
+        }
         if self.levels is not None:
             name = self.levels.names.get(label) if label else None
             voxel["level"] = name if name is not None else (label or None)
@@ -410,8 +447,11 @@ class Scene:
 
     def status_text(self) -> str:
         """What the status line says now."""
-        parts = [f"mode {self.volume.mode.name}", f"preset {self._preset or 'custom'}",
-                 f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}"]
+        parts = [
+            f"mode {self.volume.mode.name}",
+            f"preset {self._preset or 'custom'}",
+            f"step {self.volume.get('step_size'):g}  sampling {self.volume.get('image_sample_distance'):g}",
+        ]
         if self._still_quality is not None and self._frame_times:
             parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
         if self._hovered is not None:
@@ -440,13 +480,21 @@ class Scene:
         camera = self.plotter.renderer.GetActiveCamera()
         return {
             "version": 1,
-            "camera": {"position": list(camera.GetPosition()), "focal_point": list(camera.GetFocalPoint()),
-                       "view_up": list(camera.GetViewUp()), "view_angle": camera.GetViewAngle(),
-                       "parallel": bool(camera.GetParallelProjection()), "parallel_scale": camera.GetParallelScale()},
+            "camera": {
+                "position": list(camera.GetPosition()),
+                "focal_point": list(camera.GetFocalPoint()),
+                "view_up": list(camera.GetViewUp()),
+                "view_angle": camera.GetViewAngle(),
+                "parallel": bool(camera.GetParallelProjection()),
+                "parallel_scale": camera.GetParallelScale(),
+            },
             "mode": self.volume.mode.name,
             "transfer_function": self.volume.transfer_function.to_dict(),
-            "parameters": {**{p.name: self.volume.get(p.name) for p in self.volume.parameters},
-                           **(self._still_quality or {}), "brightness": self._brightness},
+            "parameters": {
+                **{p.name: self.volume.get(p.name) for p in self.volume.parameters},
+                **(self._still_quality or {}),
+                "brightness": self._brightness,
+            },
             "slices": list(self.slice_point),
             "skip": self.volume._skip,
             "clip_plane": None if self.clip_plane is None else [list(v) for v in self.clip_plane],
@@ -482,12 +530,21 @@ class Scene:
         saved = state["camera"]
         camera_values = [_numbers(saved[key], 3, key) for key in ("position", "focal_point", "view_up")]
         view_angle, parallel_scale = float(saved["view_angle"]), float(saved["parallel_scale"])
-        self.volume.set(mode=state["mode"], tf=TransferFunction.from_dict(state["transfer_function"]),
-                        skip=state.get("skip", "auto"))
+        self.volume.set(
+            mode=state["mode"],
+            tf=TransferFunction.from_dict(state["transfer_function"]),
+            skip=state.get("skip", "auto"),
+        )
         lens = state.get("lens")  # before the parameters: they include the lens mode's own
         if lens:
-            self.set_lens(lens["center"], lens["radius"], lens["mode"], lens["context_opacity"],
-                          lens["context_saturation"], lens.get("edge_weight"))
+            self.set_lens(
+                lens["center"],
+                lens["radius"],
+                lens["mode"],
+                lens["context_opacity"],
+                lens["context_saturation"],
+                lens.get("edge_weight"),
+            )
         else:
             self.clear_lens()
         parameters = dict(state["parameters"])
@@ -577,8 +634,12 @@ def _is_levels(mask) -> bool:
 
 def _binary(labels: pv.ImageData) -> pv.ImageData:
     """A 0/1 mask on a label image's grid (the surface of the whole spine, not of label 1)."""
-    out = pv.ImageData(dimensions=labels.dimensions, spacing=labels.spacing, origin=labels.origin,
-                       direction_matrix=labels.direction_matrix)
+    out = pv.ImageData(
+        dimensions=labels.dimensions,
+        spacing=labels.spacing,
+        origin=labels.origin,
+        direction_matrix=labels.direction_matrix,
+    )
     out.point_data["mask"] = (np.asarray(labels.active_scalars) > 0).astype(np.uint8)
     out.set_active_scalars("mask")
     return out

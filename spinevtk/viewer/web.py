@@ -39,7 +39,9 @@ def _trame():
         from trame.widgets import html, vuetify3
         from trame.widgets import vtk as vtk_widgets
     except ImportError as exc:
-        raise SpinevtkError(f"the web viewer needs the web extra (pip install 'spinevtk[web]'): {exc}") from None
+        raise SpinevtkError(
+            f"the web viewer needs the web extra (pip install 'spinevtk[web]'): {exc}"
+        ) from None
     return get_server, SinglePageWithDrawerLayout, html, vuetify3, vtk_widgets
 
 
@@ -125,8 +127,9 @@ class WebViewer:
             s[f"slice_{name}"] = float(scene.slice_point[axis])
         for layer in ("slices", "outline", "surface", "volume"):
             s[f"layer_{layer}"] = scene.layer_visible(layer)
-        s.light_azimuth, s.light_elevation, s.light_intensity = (scene.light[k] for k in
-                                                                 ("azimuth", "elevation", "intensity"))
+        s.light_azimuth, s.light_elevation, s.light_intensity = (
+            scene.light[k] for k in ("azimuth", "elevation", "intensity")
+        )
         s.value_range = [float(v) for v in volume.scalar_range]
         self._tf_to_state()
         s.camera = self._camera()
@@ -225,8 +228,11 @@ class WebViewer:
 
     def _camera(self) -> dict:
         camera = self.scene.plotter.renderer.GetActiveCamera()
-        return {"position": list(camera.GetPosition()), "focal_point": list(camera.GetFocalPoint()),
-                "view_up": list(camera.GetViewUp())}
+        return {
+            "position": list(camera.GetPosition()),
+            "focal_point": list(camera.GetFocalPoint()),
+            "view_up": list(camera.GetViewUp()),
+        }
 
     # ------------------------------------------------------------- transfer function
     def _tf_to_state(self) -> None:
@@ -275,77 +281,205 @@ class WebViewer:
             layout.title.set_text("spinevtk")
             with layout.toolbar:
                 v.VSpacer()
-                html.Div("{{ status }}", id="status",
-                         style="font-family: monospace; font-size: 12px; white-space: pre;")
+                html.Div(
+                    "{{ status }}",
+                    id="status",
+                    style="font-family: monospace; font-size: 12px; white-space: pre;",
+                )
             with layout.drawer as drawer:
                 drawer.width = 340
                 with v.VContainer(classes="pa-2", fluid=True):
-                    v.VSelect(v_model=("mode",), items=("modes",), label="mode", density="compact", id="mode",
-                              hide_details=True, classes="mb-2")
-                    v.VSelect(v_model=("preset",), items=("presets",), label="preset", density="compact",
-                              id="preset", hide_details=True, classes="mb-2")
+                    v.VSelect(
+                        v_model=("mode",),
+                        items=("modes",),
+                        label="mode",
+                        density="compact",
+                        id="mode",
+                        hide_details=True,
+                        classes="mb-2",
+                    )
+                    v.VSelect(
+                        v_model=("preset",),
+                        items=("presets",),
+                        label="preset",
+                        density="compact",
+                        id="preset",
+                        hide_details=True,
+                        classes="mb-2",
+                    )
                     for mode_name in modes():
                         for p in _mode_parameters(mode_name):
-                            v.VSlider(v_model=(_param_key(p.name),), v_if=f"mode === '{mode_name}'", label=p.name,
-                                      min=p.minimum, max=p.maximum, step=_step(p), density="compact",
-                                      hide_details=True, thumb_label=True, classes="mb-1")
+                            v.VSlider(
+                                v_model=(_param_key(p.name),),
+                                v_if=f"mode === '{mode_name}'",
+                                label=p.name,
+                                min=p.minimum,
+                                max=p.maximum,
+                                step=_step(p),
+                                density="compact",
+                                hide_details=True,
+                                thumb_label=True,
+                                classes="mb-1",
+                            )
                     html.Div("views", classes="text-caption mt-2")
                     with html.Div(classes="d-flex flex-wrap"):
                         for name in VIEWS:
-                            v.VBtn(name, click=(self.set_view, f"['{name}']"), size="x-small", classes="ma-1",
-                                   id=f"view-{name}")
+                            v.VBtn(
+                                name,
+                                click=(self.set_view, f"['{name}']"),
+                                size="x-small",
+                                classes="ma-1",
+                                id=f"view-{name}",
+                            )
                     html.Div("layers", classes="text-caption mt-2")
                     with html.Div(classes="d-flex flex-wrap"):
-                        v.VCheckbox(v_model=("layer_volume",), label="volume", density="compact", hide_details=True)
-                        v.VCheckbox(v_model=("layer_surface",), label="segmentation", density="compact",
-                                    hide_details=True, v_if=("has_mask",), id="layer-surface")
-                        v.VCheckbox(v_model=("layer_slices",), label="slices", density="compact", hide_details=True)
-                        v.VCheckbox(v_model=("layer_outline",), label="outline", density="compact",
-                                    hide_details=True)
+                        v.VCheckbox(
+                            v_model=("layer_volume",), label="volume", density="compact", hide_details=True
+                        )
+                        v.VCheckbox(
+                            v_model=("layer_surface",),
+                            label="segmentation",
+                            density="compact",
+                            hide_details=True,
+                            v_if=("has_mask",),
+                            id="layer-surface",
+                        )
+                        v.VCheckbox(
+                            v_model=("layer_slices",), label="slices", density="compact", hide_details=True
+                        )
+                        v.VCheckbox(
+                            v_model=("layer_outline",), label="outline", density="compact", hide_details=True
+                        )
                     for name in "xyz":
-                        v.VSlider(v_model=(f"slice_{name}",), min=(f"bounds_{name}[0]",), max=(f"bounds_{name}[1]",),
-                                  label=f"slice {name} mm", density="compact", hide_details=True,
-                                  v_if=("layer_slices",))
-                    v.VSwitch(v_model=("clip_on",), label="clip plane", density="compact", hide_details=True,
-                              id="clip-on")
+                        v.VSlider(
+                            v_model=(f"slice_{name}",),
+                            min=(f"bounds_{name}[0]",),
+                            max=(f"bounds_{name}[1]",),
+                            label=f"slice {name} mm",
+                            density="compact",
+                            hide_details=True,
+                            v_if=("layer_slices",),
+                        )
+                    v.VSwitch(
+                        v_model=("clip_on",),
+                        label="clip plane",
+                        density="compact",
+                        hide_details=True,
+                        id="clip-on",
+                    )
                     with html.Div(v_if=("clip_on",)):
-                        v.VSelect(v_model=("clip_axis",), items=("clip_axes",), label="normal", density="compact",
-                                  hide_details=True)
-                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
-                                  min=("bounds_x[0]",), max=("bounds_x[1]",), v_if="clip_axis[0] === 'L'")
-                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
-                                  min=("bounds_y[0]",), max=("bounds_y[1]",), v_if="clip_axis[0] === 'P'")
-                        v.VSlider(v_model=("clip_position",), label="at mm", density="compact", hide_details=True,
-                                  min=("bounds_z[0]",), max=("bounds_z[1]",), v_if="clip_axis[0] === 'I'")
-                        v.VCheckbox(v_model=("clip_flip",), label="keep the other half", density="compact",
-                                    hide_details=True)
+                        v.VSelect(
+                            v_model=("clip_axis",),
+                            items=("clip_axes",),
+                            label="normal",
+                            density="compact",
+                            hide_details=True,
+                        )
+                        v.VSlider(
+                            v_model=("clip_position",),
+                            label="at mm",
+                            density="compact",
+                            hide_details=True,
+                            min=("bounds_x[0]",),
+                            max=("bounds_x[1]",),
+                            v_if="clip_axis[0] === 'L'",
+                        )
+                        v.VSlider(
+                            v_model=("clip_position",),
+                            label="at mm",
+                            density="compact",
+                            hide_details=True,
+                            min=("bounds_y[0]",),
+                            max=("bounds_y[1]",),
+                            v_if="clip_axis[0] === 'P'",
+                        )
+                        v.VSlider(
+                            v_model=("clip_position",),
+                            label="at mm",
+                            density="compact",
+                            hide_details=True,
+                            min=("bounds_z[0]",),
+                            max=("bounds_z[1]",),
+                            v_if="clip_axis[0] === 'I'",
+                        )
+                        v.VCheckbox(
+                            v_model=("clip_flip",),
+                            label="keep the other half",
+                            density="compact",
+                            hide_details=True,
+                        )
                     v.VSwitch(v_model=("crop_on",), label="crop box", density="compact", hide_details=True)
                     for name in "xyz":
-                        v.VRangeSlider(v_model=(f"crop_{name}",), min=(f"bounds_{name}[0]",),
-                                       max=(f"bounds_{name}[1]",), label=f"crop {name} mm", density="compact",
-                                       hide_details=True, v_if=("crop_on",))
+                        v.VRangeSlider(
+                            v_model=(f"crop_{name}",),
+                            min=(f"bounds_{name}[0]",),
+                            max=(f"bounds_{name}[1]",),
+                            label=f"crop {name} mm",
+                            density="compact",
+                            hide_details=True,
+                            v_if=("crop_on",),
+                        )
                     html.Div("light", classes="text-caption mt-2")
-                    v.VSlider(v_model=("light_azimuth",), min=-90, max=90, label="azimuth", density="compact",
-                              hide_details=True)
-                    v.VSlider(v_model=("light_elevation",), min=-90, max=90, label="elevation", density="compact",
-                              hide_details=True)
-                    v.VSlider(v_model=("light_intensity",), min=0, max=2, step=0.05, label="intensity",
-                              density="compact", hide_details=True)
-                    html.Div("transfer function: opacity points over the histogram (log counts)",
-                             classes="text-caption mt-2")
+                    v.VSlider(
+                        v_model=("light_azimuth",),
+                        min=-90,
+                        max=90,
+                        label="azimuth",
+                        density="compact",
+                        hide_details=True,
+                    )
+                    v.VSlider(
+                        v_model=("light_elevation",),
+                        min=-90,
+                        max=90,
+                        label="elevation",
+                        density="compact",
+                        hide_details=True,
+                    )
+                    v.VSlider(
+                        v_model=("light_intensity",),
+                        min=0,
+                        max=2,
+                        step=0.05,
+                        label="intensity",
+                        density="compact",
+                        hide_details=True,
+                    )
+                    html.Div(
+                        "transfer function: opacity points over the histogram (log counts)",
+                        classes="text-caption mt-2",
+                    )
                     html.Img(src=("tf_plot",), style="width: 100%;", id="tf-plot")
                     with html.Div(v_for="(point, i) in tf_points", key="i", classes="d-flex align-center"):
                         html.Span("{{ i }}", classes="text-caption mr-1")
-                        v.VSlider(v_model=("point.hu",), min=("value_range[0]",), max=("value_range[1]",),
-                                  density="compact", hide_details=True, end=(self._on_tf_point, "[i, 'hu', $event]"))
-                        v.VSlider(v_model=("point.opacity",), min=0, max=1, step=0.01, density="compact",
-                                  hide_details=True, end=(self._on_tf_point, "[i, 'opacity', $event]"))
+                        v.VSlider(
+                            v_model=("point.hu",),
+                            min=("value_range[0]",),
+                            max=("value_range[1]",),
+                            density="compact",
+                            hide_details=True,
+                            end=(self._on_tf_point, "[i, 'hu', $event]"),
+                        )
+                        v.VSlider(
+                            v_model=("point.opacity",),
+                            min=0,
+                            max=1,
+                            step=0.01,
+                            density="compact",
+                            hide_details=True,
+                            end=(self._on_tf_point, "[i, 'opacity', $event]"),
+                        )
                         v.VBtn("x", size="x-small", variant="text", click=(self.remove_opacity_point, "[i]"))
                     v.VBtn("add point", size="x-small", click=self.add_opacity_point)
             with layout.content:
                 with v.VContainer(fluid=True, classes="pa-0 fill-height"):
-                    view = vtk_widgets.VtkRemoteView(self.scene.plotter.ren_win, ref="view", still_quality=95,
-                                                     interactive_ratio=self.interactive_ratio, interactive_quality=60)
+                    view = vtk_widgets.VtkRemoteView(
+                        self.scene.plotter.ren_win,
+                        ref="view",
+                        still_quality=95,
+                        interactive_ratio=self.interactive_ratio,
+                        interactive_quality=60,
+                    )
                     self.ctrl.view_update = view.update
                     self.view = view
         return layout
@@ -356,10 +490,12 @@ class WebViewer:
         interface is said in a warning: the page has no login."""
         _warn_if_exposed(host)
         self.server.controller.on_server_ready.add(
-            lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/", flush=True))
+            lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/", flush=True)
+        )
         with _argv_of_our_own():
-            return self.server.start(port=port, host=host, open_browser=False, show_connection_info=False,
-                                     timeout=0, **kwargs)
+            return self.server.start(
+                port=port, host=host, open_browser=False, show_connection_info=False, timeout=0, **kwargs
+            )
 
     def show_in_notebook(self, height: int = 700):
         """The page in the output cell, served from the kernel on 127.0.0.1 (a free port).
@@ -371,8 +507,15 @@ class WebViewer:
 
         port = free_port()
         with _argv_of_our_own():
-            self.server.start(exec_mode="task", port=port, host=LOCAL_HOST, open_browser=False,
-                              show_connection_info=False, disable_logging=True, timeout=0)
+            self.server.start(
+                exec_mode="task",
+                port=port,
+                host=LOCAL_HOST,
+                open_browser=False,
+                show_connection_info=False,
+                disable_logging=True,
+                timeout=0,
+            )
         self._port = port
         display(IFrame(self.url, width="100%", height=int(height)))
         return self
@@ -386,8 +529,16 @@ class WebViewer:
         await self.server.stop()
 
 
-def serve(path_or_image=None, *, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, series=None, state=None,
-          window_size=(800, 800), **options) -> None:
+def serve(
+    path_or_image=None,
+    *,
+    port: int = DEFAULT_PORT,
+    host: str = LOCAL_HOST,
+    series=None,
+    state=None,
+    window_size=(800, 800),
+    **options,
+) -> None:
     """Serve the web viewer of a DICOM path, an ImageData or (None) the built-in phantom.
 
     Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise (anything else is
@@ -413,7 +564,9 @@ class _Histogram:
     """The image's histogram (log counts) as a picture with the opacity curve over it."""
 
     def __init__(self, values, value_range):
-        counts, self.edges = np.histogram(values[:: max(1, values.size // 2_000_000)], bins=128, range=value_range)
+        counts, self.edges = np.histogram(
+            values[:: max(1, values.size // 2_000_000)], bins=128, range=value_range
+        )
         self.heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)
         self.range = value_range
 
@@ -426,13 +579,21 @@ class _Histogram:
 
         figure = Figure(figsize=(3.2, 1.3), dpi=100)
         axes = figure.add_axes((0.1, 0.22, 0.88, 0.74))
-        axes.bar(self.edges[:-1], self.heights, width=np.diff(self.edges), align="edge", color=(0.16, 0.35, 0.78, 0.6))
+        axes.bar(
+            self.edges[:-1],
+            self.heights,
+            width=np.diff(self.edges),
+            align="edge",
+            color=(0.16, 0.35, 0.78, 0.6),
+        )
         xs = np.linspace(*self.range, 256)
         axes.plot(xs, tf.opacity_at(xs), color="white", lw=1)
         points = [(p.x, p.opacity) for p in tf.points]
         axes.scatter(*zip(*points), c=[tuple(p.color) for p in tf.points], edgecolors="white", s=18, zorder=3)
         for n, (x, y) in enumerate(points):
-            axes.annotate(str(n), (x, y), textcoords="offset points", xytext=(2, 3), color="white", fontsize=6)
+            axes.annotate(
+                str(n), (x, y), textcoords="offset points", xytext=(2, 3), color="white", fontsize=6
+            )
         axes.set_xlim(*self.range)
         axes.set_ylim(0, 1.05)
         axes.set_facecolor("black")
@@ -484,8 +645,12 @@ def free_port(host: str = LOCAL_HOST) -> int:
 def _warn_if_exposed(host: str) -> None:
     """Said on stderr at once (not a deferred warning): the server runs until interrupted."""
     if host not in (LOCAL_HOST, "localhost", "::1"):
-        print(f"spinevtk serve: warning: listening on {host}, not only on this machine: anyone who can reach "
-              "it sees the images and can drive the viewer (the page has no login)", file=sys.stderr, flush=True)
+        print(
+            f"spinevtk serve: warning: listening on {host}, not only on this machine: anyone who can reach "
+            "it sees the images and can drive the viewer (the page has no login)",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _check_port(host: str, port: int) -> None:

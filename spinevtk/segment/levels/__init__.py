@@ -115,8 +115,9 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     for message in info["warnings"]:
         warnings.warn(message, SpinevtkWarning, stacklevel=2)
     timings["total"] = time.perf_counter() - start + timings.get("segment", 0.0)
-    return VertebraLevels.from_labels(out, vol, names_by_value, anchors=info["anchors"],
-                                      warnings=info["warnings"], timings=timings)
+    return VertebraLevels.from_labels(
+        out, vol, names_by_value, anchors=info["anchors"], warnings=info["warnings"], timings=timings
+    )
 
 
 def _region(mask, vol):
@@ -147,8 +148,9 @@ def _mask_array(seg, shape):
     else:
         array = np.asarray(seg)
     if array.shape != shape:
-        raise ParameterError(f"label_vertebrae: seg has shape {array.shape} (slices, rows, columns); the "
-                             f"image has {shape}")
+        raise ParameterError(
+            f"label_vertebrae: seg has shape {array.shape} (slices, rows, columns); the image has {shape}"
+        )
     return array != 0
 
 
@@ -160,10 +162,16 @@ def _levels(hu, mask, spacing):
     """Ordinal labels (1 = the lowest level) on the working grid, names by ordinal, and what was
     seen (``anchors``, ``warnings``, ``discs``)."""
     if not mask.any():
-        info = {"warnings": ["label_vertebrae: the spine's mask is empty; no levels"], "anchors": {}, "discs": []}
+        info = {
+            "warnings": ["label_vertebrae: the spine's mask is empty; no levels"],
+            "anchors": {},
+            "discs": [],
+        }
         return np.zeros(mask.shape, np.int16), {}, info
-    box = tuple(slice(max(0, s.start - int(np.ceil(pad / step))), s.stop + int(np.ceil(pad / step)))
-                for s, pad, step in zip(ndimage.find_objects(mask.astype(np.uint8))[0], CROP_MM, spacing))
+    box = tuple(
+        slice(max(0, s.start - int(np.ceil(pad / step))), s.stop + int(np.ceil(pad / step)))
+        for s, pad, step in zip(ndimage.find_objects(mask.astype(np.uint8))[0], CROP_MM, spacing)
+    )
     labels, names, info = _levels_in_box(hu[box], mask[box], spacing)
     out = np.zeros(mask.shape, np.int16)
     out[box] = labels
@@ -225,7 +233,8 @@ def _levels_in_box(hu, mask, spacing):
                     f"label_vertebrae: transitional anatomy: {free} vertebrae without ribs between the sacrum "
                     f"and the lowest rib-bearing vertebra (5 expected: a lumbarised S1 or a sixth lumbar "
                     f"vertebra, a sacralised L5, or ribs missing at T12 / present at L1); names count up from "
-                    f"the sacrum, so the lowest rib-bearing vertebra is called {names[lowest_ribs]}")
+                    f"the sacrum, so the lowest rib-bearing vertebra is called {names[lowest_ribs]}"
+                )
     elif lowest_ribs is not None:
         info["anchors"]["lowest_ribs"] = "T12"
         t12 = SUCCESSION.index("T12")
@@ -236,7 +245,8 @@ def _levels_in_box(hu, mask, spacing):
         info["warnings"].append(
             f"label_vertebrae: no anchor in the field of view (no sacrum touching both iliac bones, no "
             f"rib-bearing vertebra above one without ribs): the {len(present)} levels are numbered 1 to "
-            f"{len(present)} from the top and their names are None")
+            f"{len(present)} from the top and their names are None"
+        )
     return labels, names, info
 
 
@@ -251,6 +261,7 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
     times openness) is dropped; a level much taller than the others (the lowest excepted: the sacrum
     is long) gets the darkest plane in its middle as a disc when that plane passes the disc tests."""
+
     def median_gap(ds):
         gaps = np.diff([d.z for d in ds])
         return float(np.median(gaps)) if gaps.size >= 2 else None

@@ -19,19 +19,26 @@ JOINT_MM = 9.0
 RIB_REACH_MM = 60.0
 """A rib reaches at least this far to the side of the column's axis."""
 
-SUCCESSION = (["L5", "L4", "L3", "L2", "L1"] + [f"T{k}" for k in range(12, 0, -1)]
-              + [f"C{k}" for k in range(7, 0, -1)])
+SUCCESSION = (
+    ["L5", "L4", "L3", "L2", "L1"] + [f"T{k}" for k in range(12, 0, -1)] + [f"C{k}" for k in range(7, 0, -1)]
+)
 """Level names from the sacrum upwards."""
 
-CODES = {**{f"C{k}": k for k in range(1, 8)}, **{f"T{k}": 7 + k for k in range(1, 13)},
-         **{f"L{k}": 19 + k for k in range(1, 6)}, "L6": 25, "sacrum": 26, "T13": 28}
+CODES = {
+    **{f"C{k}": k for k in range(1, 8)},
+    **{f"T{k}": 7 + k for k in range(1, 13)},
+    **{f"L{k}": 19 + k for k in range(1, 6)},
+    "L6": 25,
+    "sacrum": 26,
+    "T13": 28,
+}
 """Label value of each name, as in the VerSe benchmark's label maps (C1 = 1 ... L5 = 24, sacrum = 26)."""
 
 
 def _disk(radius):
     r = max(1, int(round(radius)))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return yy ** 2 + xx ** 2 <= r * r
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return yy**2 + xx**2 <= r * r
 
 
 def sacroiliac_contact(mask, other, axis, spacing):
@@ -79,7 +86,7 @@ def _longest_run(contact, sz):
     runs = np.split(slices, breaks + 1)
     run = max(runs, key=lambda r: r[-1] - r[0])
     if (run[-1] - run[0] + 1) * sz >= JOINT_SPAN_MM:
-        out[run[0]:run[-1] + 1] = contact[run[0]:run[-1] + 1]
+        out[run[0] : run[-1] + 1] = contact[run[0] : run[-1] + 1]
     return out
 
 

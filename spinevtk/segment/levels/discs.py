@@ -59,7 +59,7 @@ def body_axis(mask, spacing):
     nz = mask.shape[0]
     centre = np.full((nz, 2), np.nan)
     depth = np.zeros(nz)
-    yy, xx = np.mgrid[:mask.shape[1], :mask.shape[2]]
+    yy, xx = np.mgrid[: mask.shape[1], : mask.shape[2]]
     for z in range(nz):
         if not mask[z].any():
             continue
@@ -67,7 +67,7 @@ def body_axis(mask, spacing):
         depth[z] = d.max()
         if depth[z] < 3.0:
             continue
-        w = d ** 4
+        w = d**4
         centre[z] = (w * yy).sum() / w.sum(), (w * xx).sum() / w.sum()
     good = np.flatnonzero(~np.isnan(centre[:, 0]))
     if good.size == 0:
@@ -79,7 +79,7 @@ def body_axis(mask, spacing):
     present = mask.any(axis=(1, 2))
     first, last = np.flatnonzero(present)[[0, -1]]
     axis[:first] = np.nan
-    axis[last + 1:] = np.nan
+    axis[last + 1 :] = np.nan
     radius = float(np.clip(0.7 * np.median(depth[good]), 4.0, 12.0))
     return axis, radius
 
@@ -127,7 +127,9 @@ def _tilt_coefficients():
     """Each candidate normal as (a, b, c) in the frame (tangent, left, front): the tangent tilted
     by each sagittal angle about the left axis and each coronal angle about the front one."""
     e = np.eye(3)  # tangent, left, front as the frame's own axes
-    out = [_rotation(e[1], s) @ _rotation(e[2], c) @ e[0] for s in SAGITTAL_TILTS_DEG for c in CORONAL_TILTS_DEG]
+    out = [
+        _rotation(e[1], s) @ _rotation(e[2], c) @ e[0] for s in SAGITTAL_TILTS_DEG for c in CORONAL_TILTS_DEG
+    ]
     return np.array(out)
 
 
@@ -197,8 +199,9 @@ def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
     radii = np.arange(step, reach_mm + 1e-6, step)
     angles = np.arange(rays) * 2 * np.pi / rays
     offsets = np.array([(r * np.cos(a), r * np.sin(a)) for a in angles for r in radii])
-    values = ndimage.map_coordinates(hu, _plane_points(centre_mm, normal, offsets, scale), order=1,
-                                     cval=-1000.0).reshape(rays, radii.size)
+    values = ndimage.map_coordinates(
+        hu, _plane_points(centre_mm, normal, offsets, scale), order=1, cval=-1000.0
+    ).reshape(rays, radii.size)
     return float(np.mean((values >= bone_hu).any(axis=1)))
 
 
@@ -217,8 +220,8 @@ def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
     values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
     means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
     k = len(offsets_mm)
-    above = means[1:1 + k].max(axis=0)
-    below = means[1 + k:].max(axis=0)
+    above = means[1 : 1 + k].max(axis=0)
+    below = means[1 + k :].max(axis=0)
     out = np.minimum(above, below) - means[0]
     return float(out[0]) if np.ndim(normal) == 1 else out
 
@@ -236,7 +239,7 @@ def _end_candidates(p, w, body):
     out = []
     for ends, inner in (((valid[-1], -1), valid[-1] - w), ((valid[0], 1), valid[0] + w)):
         (end, step) = ends
-        if p[inner] < body and p[max(0, inner - w):inner + w].max() < body:
+        if p[inner] < body and p[max(0, inner - w) : inner + w].max() < body:
             continue
         z = inner
         while z != end and p[z] > END_DIP:
@@ -258,8 +261,8 @@ def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0,
     for z in range(nz):
         if p[z] < 0:
             continue
-        below = p[max(0, z - w):z]
-        above = p[z + 1:z + w + 1]
+        below = p[max(0, z - w) : z]
+        above = p[z + 1 : z + w + 1]
         if below.size == 0 or above.size == 0:
             continue
         lo, hi = below.max(), above.max()
@@ -268,7 +271,7 @@ def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0,
         ref = min(lo, hi)
         if p[z] > dip * ref:
             continue
-        window = p[max(0, z - 1):z + 2]
+        window = p[max(0, z - 1) : z + 2]
         if p[z] > window[window >= 0].min():
             continue
         candidates.append((p[z] / ref, z, False))

@@ -52,8 +52,9 @@ class VertebraLevels:
     def from_labels(cls, labels, vol, names, **kwargs):
         """Wrap a (nz, ny, nx) label array on ``vol``'s grid (a ``_Volume``) with its statistics."""
         nz, ny, nx = labels.shape
-        image = pv.ImageData(dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin,
-                             direction_matrix=vol.direction)
+        image = pv.ImageData(
+            dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin, direction_matrix=vol.direction
+        )
         image.point_data["level"] = labels.reshape(-1)
         image.set_active_scalars("level")
         voxel_ml = float(np.prod(vol.spacing)) / 1000.0
@@ -62,7 +63,10 @@ class VertebraLevels:
         values_at = labels.reshape(-1)[flat]
         length = max(names, default=0) + 1
         counts = np.bincount(values_at, minlength=length)
-        sums = [np.bincount(values_at, weights=index, minlength=length) for index in np.unravel_index(flat, labels.shape)]
+        sums = [
+            np.bincount(values_at, weights=index, minlength=length)
+            for index in np.unravel_index(flat, labels.shape)
+        ]
         for value in sorted(names):
             if counts[value] == 0:
                 continue
@@ -125,14 +129,17 @@ class VertebraLevels:
         path = Path(path)
         labels = {v: (n if n is not None else f"level {v}") for v, n in self.names.items()}
         if image_format(path) == "dicom":
-            return write_dicom_seg(self.image, path, source=source, names=labels,
-                                   algorithm="spinevtk label_vertebrae")
+            return write_dicom_seg(
+                self.image, path, source=source, names=labels, algorithm="spinevtk label_vertebrae"
+            )
         written = write_image(self.image, path)
         table = _colour_table_path(path)
         colours = level_colours(self.names)
         lines = ["# spinevtk label_vertebrae: value name R G B A"]
-        lines += [f"{v} {labels[v]} {' '.join(str(int(round(255 * c))) for c in colours[v])} 255"
-                  for v in sorted(labels)]
+        lines += [
+            f"{v} {labels[v]} {' '.join(str(int(round(255 * c))) for c in colours[v])} 255"
+            for v in sorted(labels)
+        ]
         tmp = table.with_name(table.name + ".part")
         tmp.write_text("\n".join(lines) + "\n")
         tmp.replace(table)
@@ -150,9 +157,18 @@ def _colour_table_path(path):
     return path.with_name(name + ".ctbl")
 
 
-PALETTE = ((0.894, 0.102, 0.110), (0.216, 0.494, 0.722), (0.302, 0.686, 0.290), (0.596, 0.306, 0.639),
-           (1.000, 0.498, 0.000), (1.000, 1.000, 0.200), (0.400, 0.761, 0.647), (0.969, 0.506, 0.749),
-           (0.651, 0.337, 0.157), (0.553, 0.627, 0.796))
+PALETTE = (
+    (0.894, 0.102, 0.110),
+    (0.216, 0.494, 0.722),
+    (0.302, 0.686, 0.290),
+    (0.596, 0.306, 0.639),
+    (1.000, 0.498, 0.000),
+    (1.000, 1.000, 0.200),
+    (0.400, 0.761, 0.647),
+    (0.969, 0.506, 0.749),
+    (0.651, 0.337, 0.157),
+    (0.553, 0.627, 0.796),
+)
 """A qualitative palette (ColorBrewer Set1 and Set2 colours), indexed by label value modulo 10: the
 sacrum (26) is teal beside L5's orange (24), and no two levels within two of each other share a hue."""
 

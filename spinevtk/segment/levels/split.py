@@ -17,7 +17,7 @@ SEED_CLEARANCE_MM = 3.0
 def signed_distance(shape, disc, spacing):
     """Signed distance (mm) of every working voxel to a disc's plane (positive above it)."""
     sz, sy, sx = spacing
-    z, y, x = np.ogrid[:shape[0], :shape[1], :shape[2]]
+    z, y, x = np.ogrid[: shape[0], : shape[1], : shape[2]]
     p, n = disc.point, disc.normal
     return ((z - p[0]) * sz * n[0]) + ((y - p[1]) * sy * n[1]) + ((x - p[2]) * sx * n[2])
 
@@ -33,7 +33,7 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing):
         d = signed_distance(shape, disc, spacing)
         below += d > 0
         clear &= np.abs(d) >= SEED_CLEARANCE_MM
-    zz, yy, xx = np.ogrid[:shape[0], :shape[1], :shape[2]]
+    zz, yy, xx = np.ogrid[: shape[0], : shape[1], : shape[2]]
     ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
     ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
     core = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (1.6 * radius_mm) ** 2

@@ -58,8 +58,22 @@ from .canal import (
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
 from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _refine, _working_frame
 
-__all__ = ["Steps", "spine_mask", "spine_parameters", "WORK_MM", "RAY_BONE_HU", "SOFT_HU", "BONE_HU", "RIM_HU",
-           "DISC_HU", "VESSEL_HU", "METAL_HU", "FINE_BONE_HU", "SOFT_BONE_HU", "_fill_planes"]
+__all__ = [
+    "Steps",
+    "spine_mask",
+    "spine_parameters",
+    "WORK_MM",
+    "RAY_BONE_HU",
+    "SOFT_HU",
+    "BONE_HU",
+    "RIM_HU",
+    "DISC_HU",
+    "VESSEL_HU",
+    "METAL_HU",
+    "FINE_BONE_HU",
+    "SOFT_BONE_HU",
+    "_fill_planes",
+]
 
 
 @dataclass(frozen=True)
@@ -123,8 +137,14 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         along = score[on_path]
     if run is None:
         confidence = {"found": False, "canal_length_mm": 0.0, "slices_fraction": 0.0, "canal_score": 0.0}
-        return None, confidence, ["no spinal canal was found along the scan (no vertebral column in the "
-                                  "field of view?); the mask is empty"]
+        return (
+            None,
+            confidence,
+            [
+                "no spinal canal was found along the scan (no vertebral column in the "
+                "field of view?); the mask is empty"
+            ],
+        )
     z0, z1 = run
     with timer.step("column"):
         centres = {z: (int(path[z, 0]), int(path[z, 1])) for z in range(z0, z1 + 1)}
@@ -133,9 +153,12 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         centres = _without_gaps(centres)
         beside_ilia = _beside_ilia(work >= BONE_HU, centres, spacing)
         mask, outside, marrow = _column_bone(work, centres, (z0, z1), spacing, steps, beside_ilia)
-    confidence = {"found": True, "canal_length_mm": float((z1 - z0 + 1) * sz),
-                  "slices_fraction": float(np.count_nonzero(mask.any(axis=(1, 2))) / work.shape[0]),
-                  "canal_score": float(along[z0:z1 + 1].mean())}
+    confidence = {
+        "found": True,
+        "canal_length_mm": float((z1 - z0 + 1) * sz),
+        "slices_fraction": float(np.count_nonzero(mask.any(axis=(1, 2))) / work.shape[0]),
+        "canal_score": float(along[z0 : z1 + 1].mean()),
+    }
     with timer.step("refine"):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
@@ -163,9 +186,16 @@ def _spine(values, inside, vol, offset, opts, timer, log):
 
 def spine_parameters():
     """The levels and sizes the method uses, for the result's ``parameters``."""
-    return {"working_mm": WORK_MM, "ray_bone_hu": RAY_BONE_HU, "canal_hu": SOFT_HU, "bone_hu": BONE_HU,
-            "rim_hu": RIM_HU, "disc_hu": DISC_HU, "fine_bone_hu": FINE_BONE_HU,
-            "soft_bone_hu": SOFT_BONE_HU}
+    return {
+        "working_mm": WORK_MM,
+        "ray_bone_hu": RAY_BONE_HU,
+        "canal_hu": SOFT_HU,
+        "bone_hu": BONE_HU,
+        "rim_hu": RIM_HU,
+        "disc_hu": DISC_HU,
+        "fine_bone_hu": FINE_BONE_HU,
+        "soft_bone_hu": SOFT_BONE_HU,
+    }
 
 
 class _NoTimer:

@@ -74,7 +74,7 @@ def _canal_score(work, step_mm, symmetry=True):
     in_front = ndimage.uniform_filter(bone.astype(np.float32), (1, 2 * half_y + 1, 2 * half_x + 1))
     body = np.clip(_shift(in_front, -int(round(25 / step_mm)), 0) / 0.25, 0, 1)
     soft = (work > SOFT_HU[0]) & (work < SOFT_HU[1])
-    score = (soft * enclosed ** 2 * body).astype(np.float32)
+    score = (soft * enclosed**2 * body).astype(np.float32)
     if symmetry:  # only where the rest of the score is not already nil
         where = np.nonzero(score)
         lengths = rays[(slice(None),) + where]  # (16, candidates)
@@ -142,8 +142,9 @@ def _track(score, spacing):
     reach_y = int(np.floor((1.0 * sz + 1.5) / sy))  # the sacrum's curve: up to 45 degrees and more
     reach_x = int(np.floor((0.6 * sz + 1.5) / sx))  # scoliosis: up to about 30 degrees
     offsets = [(oy, ox) for oy in range(-reach_y, reach_y + 1) for ox in range(-reach_x, reach_x + 1)]
-    cost = np.array([0.03 * (oy * sy / sz) ** 2 + 0.3 * (ox * sx / sz) ** 2 for oy, ox in offsets],
-                    np.float32)
+    cost = np.array(
+        [0.03 * (oy * sy / sz) ** 2 + 0.3 * (ox * sx / sz) ** 2 for oy, ox in offsets], np.float32
+    )
     value = score[0].copy()
     choice = np.zeros((nz, ny, nx), np.int16)
     for z in range(1, nz):
@@ -190,9 +191,9 @@ def _column_run(along, enclosed, sz):
     runs.append((start, last))
     z0, z1 = max(runs, key=lambda r: r[1] - r[0])
     length = (z1 - z0 + 1) * sz
-    if length < min(_MIN_RUN_MM, 0.6 * along.size * sz) or along[z0:z1 + 1].mean() < _MIN_MEAN_SCORE:
+    if length < min(_MIN_RUN_MM, 0.6 * along.size * sz) or along[z0 : z1 + 1].mean() < _MIN_MEAN_SCORE:
         return None
-    closed = np.count_nonzero(enclosed[z0:z1 + 1] >= _CLOSED_RING)
+    closed = np.count_nonzero(enclosed[z0 : z1 + 1] >= _CLOSED_RING)
     if closed < max(1, 0.1 * (z1 - z0 + 1)):
         return None
     return int(z0), int(z1)
@@ -210,7 +211,7 @@ def _follow_midline_bone(work, path, z0, z1, spacing):
         cy, cx, missed = int(cy), int(cx), 0
         for z in zs:
             lo = max(0, cy - reach)
-            column = bone[z, lo:cy + reach + 1, max(0, cx - half):cx + half + 1].any(axis=1)
+            column = bone[z, lo : cy + reach + 1, max(0, cx - half) : cx + half + 1].any(axis=1)
             rows = np.flatnonzero(column) + lo
             if rows.size == 0:
                 missed += 1
@@ -229,7 +230,7 @@ def _without_gaps(centres):
     rows = np.array([centres[z][0] for z in zs], float)
     cols = np.array([centres[z][1] for z in zs], float)
     every = np.arange(zs[0], zs[-1] + 1)
-    return {int(z): (int(round(y)), int(round(x)))
-            for z, y, x in zip(every, np.interp(every, zs, rows), np.interp(every, zs, cols))}
-
-
+    return {
+        int(z): (int(round(y)), int(round(x)))
+        for z, y, x in zip(every, np.interp(every, zs, rows), np.interp(every, zs, cols))
+    }

@@ -33,7 +33,7 @@ def _boxes(shape, centres, spacing, half_width_mm, front_mm, back_mm):
     out = np.zeros(shape, bool)
     w, a, p = int(half_width_mm / sx), int(front_mm / sy), int(back_mm / sy)
     for z, (cy, cx) in centres.items():
-        out[z, max(0, cy - a):cy + p + 1, max(0, cx - w):cx + w + 1] = True
+        out[z, max(0, cy - a) : cy + p + 1, max(0, cx - w) : cx + w + 1] = True
     return out
 
 
@@ -49,13 +49,13 @@ def _lumen(work, centres, run, spacing):
     for z, (cy, cx) in centres.items():
         if not run[0] <= z <= run[1]:
             continue
-        near = ((yy - cy) * sy) ** 2 + ((xx - cx) * sx) ** 2 <= 14.0 ** 2
+        near = ((yy - cy) * sy) ** 2 + ((xx - cx) * sx) ** 2 <= 14.0**2
         soft = (work[z] < RIM_HU) & near
         core = ndimage.binary_erosion(soft, cross)
         labels, count = ndimage.label(core)
         if count == 0:
             continue
-        window = labels[max(0, cy - 1):cy + 2, max(0, cx - 1):cx + 2]
+        window = labels[max(0, cy - 1) : cy + 2, max(0, cx - 1) : cx + 2]
         hit = window[window > 0]
         if hit.size == 0:
             continue
@@ -71,8 +71,11 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia):
     box = _bbox_of(corridor, pad=2)
     sub = tuple(box)
     w, s, c = work[sub], smooth[sub], corridor[sub]
-    local = {z - box[0].start: (y - box[1].start, x - box[2].start) for z, (y, x) in centres.items()
-             if box[0].start <= z < box[0].stop}
+    local = {
+        z - box[0].start: (y - box[1].start, x - box[2].start)
+        for z, (y, x) in centres.items()
+        if box[0].start <= z < box[0].stop
+    }
     lrun = (run[0] - box[0].start, run[1] - box[0].start)
     lumen = _lumen(w, local, lrun, spacing)
     vessels = _vessels(w, spacing) if steps.vessels else np.zeros(w.shape, bool)
@@ -91,7 +94,7 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia):
         column = np.isin(labels, seeds[seeds > 0])
     disk = np.zeros((1, 5, 5), bool)
     yy, xx = np.mgrid[-2:3, -2:3]
-    disk[0] = yy ** 2 + xx ** 2 <= 4
+    disk[0] = yy**2 + xx**2 <= 4
     closed = ndimage.binary_closing(np.pad(column, ((0, 0), (3, 3), (3, 3))), disk)[:, 3:-3, 3:-3]
     across = _fill_planes(column, 1) | _fill_planes(column, 2) if steps.fill_across else column
     disc_like = (s > DISC_HU[0]) & (s < DISC_HU[1])  # enclosed between two endplates: a disc
@@ -121,9 +124,9 @@ def _beside_ilia(bone, centres, spacing):
     out = np.zeros(bone.shape[0], bool)
     near, far, half = int(55.0 / sx), int(110.0 / sx), int(50.0 / sy)
     for z, (cy, cx) in centres.items():
-        rows = bone[z, max(0, cy - half):cy + half + 1]
-        left = np.count_nonzero(rows[:, cx + near:cx + far + 1]) * sx * sy
-        right = np.count_nonzero(rows[:, max(0, cx - far):max(0, cx - near + 1)]) * sx * sy
+        rows = bone[z, max(0, cy - half) : cy + half + 1]
+        left = np.count_nonzero(rows[:, cx + near : cx + far + 1]) * sx * sy
+        right = np.count_nonzero(rows[:, max(0, cx - far) : max(0, cx - near + 1)]) * sx * sy
         out[z] = min(left, right) > 600.0
     return out
 
@@ -212,7 +215,7 @@ def _vessels(work, spacing):
         return vessel
     # out to the vessel's wall: up to 6 mm into voxels within 60 HU of its level (or metal),
     # then the partial-volume ring; a cortex (brighter) stops it
-    similar = (np.abs(work - level[ndimage.grey_dilation(labels * keep[labels], footprint=far)]) < 60.0)
+    similar = np.abs(work - level[ndimage.grey_dilation(labels * keep[labels], footprint=far)]) < 60.0
     similar = (similar & (work < 400.0)) | ~plain
     grown = ndimage.binary_dilation(vessel, cross, iterations=max(1, int(round(6.0 / sx))), mask=similar)
     return grown | (ndimage.binary_dilation(grown, cross) & ((work < VESSEL_HU[0]) | ~plain))
@@ -221,11 +224,10 @@ def _vessels(work, spacing):
 def _disk(radius):
     """In-plane disk (1, n, n) of ``radius`` voxels (at least 1)."""
     r = max(1, int(round(radius)))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return (yy ** 2 + xx ** 2 <= r * r)[None]
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return (yy**2 + xx**2 <= r * r)[None]
 
 
 def _bbox_of(mask, pad=0):
     """The bounding box of a non-empty mask (as :func:`.._input._bbox`), widened by ``pad``."""
     return [slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(_bbox(mask), mask.shape)]
-

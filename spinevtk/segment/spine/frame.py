@@ -107,14 +107,21 @@ def _resampled_frame(values, spacing, direction):
     swap = np.array([[0, 0, 1], [0, 1, 0], [1, 0, 0]], float)  # (a, b, c) <-> (c, b, a)
     matrix = swap @ inv @ (step * swap)  # working (S, P, L) -> array (z, y, x)
     offset = swap @ inv @ lo
-    work = ndimage.affine_transform(values, matrix, offset=offset,
-                                    output_shape=tuple(shape_xyz[::-1]), order=1, cval=-1024.0,
-                                    output=np.float32)
+    work = ndimage.affine_transform(
+        values,
+        matrix,
+        offset=offset,
+        output_shape=tuple(shape_xyz[::-1]),
+        order=1,
+        cval=-1024.0,
+        output=np.float32,
+    )
     back = np.linalg.inv(matrix)
 
     def to_image(mask):  # linear, then half-way: the mask's surface moves by less than a voxel
-        moved = ndimage.affine_transform(mask.astype(np.float32), back, offset=-back @ offset,
-                                         output_shape=values.shape, order=1, cval=0.0)
+        moved = ndimage.affine_transform(
+            mask.astype(np.float32), back, offset=-back @ offset, output_shape=values.shape, order=1, cval=0.0
+        )
         return moved >= 0.5
 
     return _Frame(work, (step, step, step), to_image, None)
