@@ -95,8 +95,8 @@ def measure(runs=5):
             mine = sorted(levels.names, key=lambda v: levels.centroids[levels._key(v)][2])
             theirs = sorted(names, key=lambda v: np.nonzero(reference == v)[0].mean())
             for a, b in zip(mine, theirs):
-                label = names[b] if levels.names[a] == names[b] else f"{names[b]} (ours {levels.names[a]})"
-                scores[label] = sv.dice(levels.array == a, reference == b)
+                key = names[b] if levels.names[a] == names[b] else f"{names[b]} (ours {levels.names[a]})"
+                scores[key] = sv.dice(levels.array == a, reference == b)
         rows.append(
             {
                 "case": label,
