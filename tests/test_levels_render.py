@@ -142,6 +142,8 @@ def test_viewer_reads_out_the_level_under_the_mouse(phantom_levels):
         voxel = viewer.probe(levels.centroids["L3"])
         assert voxel["level"] == "L3" and voxel["label"] == levels.value("L3")
         assert "L3" in describe_voxel(voxel)
+        assert levels.name_at(levels.centroids["L3"]) == "L3"
+        assert levels.name_at(np.asarray(levels.centroids["L3"]) + (0.0, -60.0, 0.0)) is None
         outside = viewer.probe(np.asarray(levels.centroids["L3"]) + (0.0, -60.0, 0.0))  # in front of the body
         assert outside["level"] is None and "label" not in describe_voxel(outside)
         # the pixel over L4's body: the readout names L4 (the first visible sample is L4's front)
