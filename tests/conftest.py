@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import pyvista as pv
 
 import spinevtk as sv
 
@@ -19,6 +20,35 @@ def shared_dicom(relative: str) -> Path:
     if not path.exists():
         pytest.skip(f"{path} is absent (the real CT exams live in ../shared, beside the project)")
     return path
+
+
+REAL_CT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "ts_abdomen"
+
+
+@pytest.fixture(scope="session")
+def real_abdomen_ct():
+    """The shared real abdomen CT, read once: (HU (slices, rows, columns), TotalSegmentator's level
+    labels on the same grid, names by label value, spacing (x, y, z) mm); skipped when absent."""
+    if not REAL_CT.exists():
+        pytest.skip(f"{REAL_CT} is absent (the real CT with its reference lives in ../shared)")
+    img = sv.read_dicom(REAL_CT / "dicom")
+    reference = np.load(REAL_CT / "reference_spine.npz")
+    nx, ny, nz = img.dimensions
+    values = np.asarray(img.active_scalars).reshape(nz, ny, nx)
+    labels = reference["labels"]
+    assert labels.shape == values.shape
+    np.testing.assert_allclose(img.origin, reference["origin_lps_mm"], atol=1e-3)
+    names = {i: str(n) for i, n in enumerate(reference["names"]) if i > 0}
+    return values, labels, names, tuple(float(s) for s in img.spacing)
+
+
+def hu_image(values, spacing=(3.0, 3.0, 3.0), direction=np.eye(3), origin=(0.0, 0.0, 0.0)):
+    """An ImageData of (slices, rows, columns) HU values, active scalars "HU"."""
+    nz, ny, nx = values.shape
+    img = pv.ImageData(dimensions=(nx, ny, nz), spacing=spacing, direction_matrix=direction, origin=origin)
+    img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
+    img.set_active_scalars("HU")
+    return img
 
 
 @pytest.fixture(scope="session")

@@ -4,11 +4,9 @@ and name, the transitional kinds warned about), and without any anchor (names No
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-import pyvista as pv
+from conftest import hu_image
 from scipy import ndimage as ndi
 
 import spinevtk as sv
@@ -16,29 +14,17 @@ from spinevtk.data import spine_levels_phantom
 from spinevtk.errors import ParameterError, SpinevtkWarning
 from spinevtk.segment import dice
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "ts_abdomen"
 LUMBAR = ["L1", "L2", "L3", "L4", "L5"]
 
 
 @pytest.fixture(scope="module")
-def real_ct():
+def real_ct(real_abdomen_ct):
     """(HU (slices, rows, columns), reference labels, names by reference value) of the shared CT."""
-    if not REAL.exists():
-        pytest.skip(f"{REAL} is absent (the real CT with its reference lives in ../shared)")
-    img = sv.read_dicom(REAL / "dicom")
-    reference = np.load(REAL / "reference_spine.npz")
-    nx, ny, nz = img.dimensions
-    hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
-    names = {i: str(n) for i, n in enumerate(reference["names"]) if i > 0}
-    return hu, reference["labels"], names
+    hu, labels, names, _ = real_abdomen_ct
+    return hu, labels, names
 
 
-def image(values, spacing=(3.0, 3.0, 3.0), direction=np.eye(3), origin=(0.0, 0.0, 0.0)):
-    nz, ny, nx = values.shape
-    img = pv.ImageData(dimensions=(nx, ny, nz), spacing=spacing, direction_matrix=direction, origin=origin)
-    img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
-    img.set_active_scalars("HU")
-    return img
+image = hu_image
 
 
 def level_dice(levels, reference, names):

@@ -4,12 +4,9 @@ way; the no-column cases give an empty mask with a warning."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-import pyvista as pv
-from conftest import shared_dicom
+from conftest import hu_image, shared_dicom
 from scipy import ndimage as ndi
 
 import spinevtk as sv
@@ -17,30 +14,15 @@ from spinevtk.data import spine_phantom
 from spinevtk.errors import SpinevtkWarning
 from spinevtk.segment import dice, segment_spine
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real" / "ts_abdomen"
-
 
 @pytest.fixture(scope="module")
-def real_ct():
+def real_ct(real_abdomen_ct):
     """(HU array (slices, rows, columns), reference spine mask, spacing) of the shared abdomen CT."""
-    if not REAL.exists():
-        pytest.skip(f"{REAL} is absent (the real CT with its reference lives in ../shared)")
-    img = sv.read_dicom(REAL / "dicom")
-    reference = np.load(REAL / "reference_spine.npz")
-    nx, ny, nz = img.dimensions
-    hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
-    labels = reference["labels"]
-    assert labels.shape == hu.shape
-    np.testing.assert_allclose(img.origin, reference["origin_lps_mm"], atol=1e-3)
-    return hu, labels > 0, tuple(float(s) for s in img.spacing)
+    hu, labels, _, spacing = real_abdomen_ct
+    return hu, labels > 0, spacing
 
 
-def image(values, spacing=(3.0, 3.0, 3.0), direction=np.eye(3)):
-    nz, ny, nx = values.shape
-    img = pv.ImageData(dimensions=(nx, ny, nz), spacing=spacing, direction_matrix=direction)
-    img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
-    img.set_active_scalars("HU")
-    return img
+image = hu_image
 
 
 def scores(seg, truth):
@@ -194,14 +176,14 @@ def test_contrast_aorta_and_stent_flush_against_the_spine_are_left_out(real_ct):
     assert dice(mask, truth) >= 0.82
 
 
-def test_without_the_sacral_marrow_step_the_alae_are_missed(real_ct):
+def test_without_the_sacral_marrow_step_the_alae_are_missed(real_ct, real_abdomen_ct):
     """The sacrum's fatty marrow is what the sacral step adds: a third of the sacrum's voxels."""
     from spinevtk.segment._input import _Volume
     from spinevtk.segment.spine import Steps, spine_mask
 
     hu, truth, spacing = real_ct
     volume = _Volume(hu, spacing, (0.0, 0.0, 0.0), np.eye(3))
-    sacrum = np.load(REAL / "reference_spine.npz")["labels"] == 1
+    sacrum = real_abdomen_ct[1] == 1
     found = {}
     for fill in (True, False):
         mask, _, _ = spine_mask(volume, steps=Steps(sacral_fill=fill))

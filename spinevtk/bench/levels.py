@@ -13,14 +13,14 @@ vertebrae. Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pyvista as pv
 from scipy import ndimage as ndi
+
+from .segment import median_time
 
 REAL_CT = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real" / "ts_abdomen"
 
@@ -31,15 +31,6 @@ def _image(values, spacing):
     img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
     img.set_active_scalars("HU")
     return img
-
-
-def _median_time(fn, runs):
-    times, result = [], None
-    for _ in range(runs):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
 
 
 def cases():
@@ -84,8 +75,8 @@ def measure(runs=5):
     for label, img, reference, names in cases():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            t_seg, seg = _median_time(lambda: sv.segment_spine(img), runs)
-            t_lev, levels = _median_time(lambda: sv.label_vertebrae(img, seg), runs)
+            t_seg, seg = median_time(lambda: sv.segment_spine(img), runs)
+            t_lev, levels = median_time(lambda: sv.label_vertebrae(img, seg), runs)
         ours = sorted(levels.names.values(), key=lambda n: n or "")
         scores = {}
         if ours == sorted(names.values()):

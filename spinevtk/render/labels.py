@@ -33,17 +33,21 @@ def add_level_labels(renderer, levels, font_size=18, gap_mm=12.0):
     right = np.cross(forward, up)
     right /= max(np.linalg.norm(right), 1e-9)
     colours = level_colours(levels.names)
-    array = levels.array
-    nx, ny, nz = levels.image.dimensions
-    points = np.asarray(levels.image.points) if array.any() else None
+    # the spine's voxels only (not the whole grid's points), projected on the screen's right
+    image = levels.image
+    flat = np.flatnonzero(levels.array)
+    values_at = levels.array.reshape(-1)[flat]
+    k, j, i = np.unravel_index(flat, levels.array.shape)
+    axes = np.asarray(image.direction_matrix, float) * np.asarray(image.spacing, float)  # index -> mm
+    along = (np.column_stack([i, j, k]) @ axes.T + np.asarray(image.origin, float)) @ right
     actors = []
     for value, name in sorted(levels.names.items()):
         key = name if name is not None else value
         if key not in levels.centroids:
             continue
         centre = np.asarray(levels.centroids[key])
-        inside = points[np.flatnonzero(array.reshape(-1) == value)]
-        reach = float(((inside - centre) @ right).max()) if inside.size else 0.0
+        inside = along[values_at == value]
+        reach = float(inside.max() - centre @ right) if inside.size else 0.0
         actor = vtkBillboardTextActor3D()
         actor.SetInput(str(key))
         actor.SetPosition(*(centre + right * (reach + gap_mm)))

@@ -375,33 +375,16 @@ class WebViewer:
                             density="compact",
                             hide_details=True,
                         )
-                        v.VSlider(
-                            v_model=("clip_position",),
-                            label="at mm",
-                            density="compact",
-                            hide_details=True,
-                            min=("bounds_x[0]",),
-                            max=("bounds_x[1]",),
-                            v_if="clip_axis[0] === 'L'",
-                        )
-                        v.VSlider(
-                            v_model=("clip_position",),
-                            label="at mm",
-                            density="compact",
-                            hide_details=True,
-                            min=("bounds_y[0]",),
-                            max=("bounds_y[1]",),
-                            v_if="clip_axis[0] === 'P'",
-                        )
-                        v.VSlider(
-                            v_model=("clip_position",),
-                            label="at mm",
-                            density="compact",
-                            hide_details=True,
-                            min=("bounds_z[0]",),
-                            max=("bounds_z[1]",),
-                            v_if="clip_axis[0] === 'I'",
-                        )
+                        for bounds, letter in (("bounds_x", "L"), ("bounds_y", "P"), ("bounds_z", "I")):
+                            v.VSlider(  # one slider per normal axis, over that axis' bounds
+                                v_model=("clip_position",),
+                                label="at mm",
+                                density="compact",
+                                hide_details=True,
+                                min=(f"{bounds}[0]",),
+                                max=(f"{bounds}[1]",),
+                                v_if=f"clip_axis[0] === '{letter}'",
+                            )
                         v.VCheckbox(
                             v_model=("clip_flip",),
                             label="keep the other half",

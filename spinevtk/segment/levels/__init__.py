@@ -114,7 +114,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
     for message in info["warnings"]:
         warnings.warn(message, SpinevtkWarning, stacklevel=2)
-    timings["total"] = time.perf_counter() - start + timings.get("segment", 0.0)
+    timings["total"] = time.perf_counter() - start  # the segmentation included, when it ran here
     return VertebraLevels.from_labels(
         out, vol, names_by_value, anchors=info["anchors"], warnings=info["warnings"], timings=timings
     )

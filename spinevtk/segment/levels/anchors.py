@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ..spine.column import _disk
+
 ILIUM_MM2 = 300.0
 """A piece of other bone in one slice at least this large is an iliac bone, not a rib's section."""
 
@@ -35,18 +37,12 @@ CODES = {
 """Label value of each name, as in the VerSe benchmark's label maps (C1 = 1 ... L5 = 24, sacrum = 26)."""
 
 
-def _disk(radius):
-    r = max(1, int(round(radius)))
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    return yy**2 + xx**2 <= r * r
-
-
 def sacroiliac_contact(mask, other, axis, spacing):
     """The column's voxels that touch both iliac bones: in each working slice, the mask within
     JOINT_MM of a piece of ``other`` bone of at least ILIUM_MM2 and ILIUM_HALF_MM thick, where there are 3 such voxels or
     more on each side of the axis (the sacroiliac joints); empty elsewhere."""
     sz, sy, sx = spacing
-    reach = _disk(JOINT_MM / sx)
+    reach = _disk(JOINT_MM / sx)[0]  # in-plane, (n, n)
     out = np.zeros(mask.shape, bool)
     for z in range(mask.shape[0]):
         if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():

@@ -39,7 +39,6 @@ class Disc:
     normal: np.ndarray
     depth: float
     z: int  # the axis slice it was found at
-    edge: bool = False  # found within a window of the column's end (its far side cut by the scan)
 
 
 def body_axis(mask, spacing):
@@ -113,16 +112,6 @@ def _disk_offsets(radius_mm, step_mm):
     return np.array(points)
 
 
-def _plane_points(centre_mm, n, offsets, scale):
-    """The disk ``offsets`` (m, 2) mm in the plane through ``centre_mm`` with normal ``n``, as
-    working-voxel coordinates (3, m)."""
-    left = np.array([0.0, 0.0, 1.0]) - n[2] * n
-    left /= np.linalg.norm(left)
-    u = np.cross(n, left)
-    pts = centre_mm + offsets[:, :1] * left + offsets[:, 1:] * u
-    return (pts / scale).T
-
-
 def _tilt_coefficients():
     """Each candidate normal as (a, b, c) in the frame (tangent, left, front): the tangent tilted
     by each sagittal angle about the left axis and each coronal angle about the front one."""
@@ -148,8 +137,8 @@ def _normals(t):
 
 
 def _planes_points(centre_mm, normals, offsets, scale):
-    """:func:`_plane_points` for every normal (k, 3) at once (``centre_mm`` (3,) or one per
-    normal, (k, 1, 3)): coordinates (3, k * m)."""
+    """The disk ``offsets`` (m, 2) mm in the plane through ``centre_mm`` with each normal (k, 3)
+    (``centre_mm`` (3,), or one per normal, (k, 1, 3)), as working-voxel coordinates (3, k * m)."""
     left = np.array([0.0, 0.0, 1.0])[None] - normals[:, 2:3] * normals
     left /= np.linalg.norm(left, axis=1, keepdims=True)
     u = np.cross(normals, left)
@@ -200,7 +189,7 @@ def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
     angles = np.arange(rays) * 2 * np.pi / rays
     offsets = np.array([(r * np.cos(a), r * np.sin(a)) for a in angles for r in radii])
     values = ndimage.map_coordinates(
-        hu, _plane_points(centre_mm, normal, offsets, scale), order=1, cval=-1000.0
+        hu, _planes_points(centre_mm, np.asarray(normal, float)[None], offsets, scale), order=1, cval=-1000.0
     ).reshape(rays, radii.size)
     return float(np.mean((values >= bone_hu).any(axis=1)))
 
@@ -245,7 +234,7 @@ def _end_candidates(p, w, body):
         while z != end and p[z] > END_DIP:
             z -= step
         if z != end and p[z] <= END_DIP:
-            out.append((p[z] / max(body, 1e-6), int(z), True))
+            out.append((p[z] / max(body, 1e-6), int(z)))
     return out
 
 
@@ -274,15 +263,15 @@ def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0,
         window = p[max(0, z - 1) : z + 2]
         if p[z] > window[window >= 0].min():
             continue
-        candidates.append((p[z] / ref, z, False))
+        candidates.append((p[z] / ref, z))
     candidates += _end_candidates(p, w, body)
     chosen = []
     gap = min_gap_mm / sz
-    for depth, z, edge in sorted(candidates):
-        if all(abs(z - c) >= gap for _, c, _ in chosen):
-            chosen.append((depth, z, edge))
+    for depth, z in sorted(candidates):
+        if all(abs(z - c) >= gap for _, c in chosen):
+            chosen.append((depth, z))
     discs = []
-    for depth, z, edge in sorted(chosen, key=lambda c: c[1]):
+    for depth, z in sorted(chosen, key=lambda c: c[1]):
         point = np.array([z, axis[z, 0], axis[z, 1]])
-        discs.append(Disc(point=point, normal=normals[z], depth=float(1.0 - depth), z=int(z), edge=edge))
+        discs.append(Disc(point=point, normal=normals[z], depth=float(1.0 - depth), z=int(z)))
     return discs
