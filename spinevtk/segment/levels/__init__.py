@@ -35,20 +35,29 @@ from scipy import ndimage
 
 from ...errors import ParameterError, SpinevtkWarning
 from .._input import _Volume
+from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
-from .anchors import CODES, SUCCESSION, rib_sides, sacroiliac_contact
-from .discs import body_axis, disc_profile, enclosed, find_discs, valley
+from .anchors import CODES, rib_sides, sacroiliac_contact
+from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
+from .naming import doubtful_levels, level_heights, name_levels
 from .result import VertebraLevels
 from .split import best_valley, split_levels
 
 __all__ = ["label_vertebrae", "VertebraLevels", "CODES"]
+
+LEVELS_MM = 1.5
+"""Spacing (mm) of the grid the levels are found on: a cervical disc is 4-6 mm tall."""
 
 ENCLOSED_MAX = 0.7
 """A disc candidate whose plane meets bone on this fraction of its rays or more is a hole in a body."""
 
 VALLEY_MIN_HU = 20.0
 """A disc is at least this much darker (HU, disk means) than the endplates on both sides."""
+
+STRONG_VALLEY_HU = 80.0
+"""A plane this much darker than both endplates is a disc even where bone rings it (the uncinate
+processes and facets beside a cervical disc, rib heads beside a thoracic one)."""
 
 SACRUM_REACH_MM = 15.0
 """A sacral level reaching more than this above its highest sacroiliac contact holds L5 as well."""
@@ -100,8 +109,10 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     t0 = time.perf_counter()
     box = _region(mask, vol)  # the column and the ribs and iliac bones beside it
     values = np.asarray(vol.values[box], dtype=np.float32)
-    frame = _working_frame(values, vol.spacing, vol.direction)
-    work_mask = _working_frame(mask[box].astype(np.float32), vol.spacing, vol.direction).values >= 0.5
+    frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM)
+    work_mask = (
+        _working_frame(mask[box].astype(np.float32), vol.spacing, vol.direction, LEVELS_MM).values >= 0.5
+    )
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
     labels = np.zeros(mask.shape, np.int16)
     labels[box] = _to_image(ordinal, len(names), frame, mask[box])
@@ -112,11 +123,18 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         lookup[k] = value
     out = lookup[labels]
     names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
+    naming = {values_by_ordinal[k]: how for k, how in info.get("naming", {}).items()}
     for message in info["warnings"]:
         warnings.warn(message, SpinevtkWarning, stacklevel=2)
     timings["total"] = time.perf_counter() - start  # the segmentation included, when it ran here
     return VertebraLevels.from_labels(
-        out, vol, names_by_value, anchors=info["anchors"], warnings=info["warnings"], timings=timings
+        out,
+        vol,
+        names_by_value,
+        anchors=info["anchors"],
+        warnings=info["warnings"],
+        timings=timings,
+        naming=naming,
     )
 
 
@@ -154,8 +172,9 @@ def _mask_array(seg, shape):
     return array != 0
 
 
-CROP_MM = (6.0, 15.0, 75.0)
-"""Around the mask's bounding box (superior, posterior, left): ribs are followed 60 mm to each side."""
+CROP_MM = (48.0, 15.0, 75.0)
+"""Around the mask's bounding box (superior, posterior, left): the skull is looked for 45 mm above
+the column, ribs are followed 60 mm to each side."""
 
 
 def _levels(hu, mask, spacing):
@@ -181,12 +200,12 @@ def _levels(hu, mask, spacing):
 def _levels_in_box(hu, mask, spacing):
     info = {"warnings": [], "anchors": {}, "discs": []}
     axis, radius = body_axis(mask, spacing)
-    profile, normals = disc_profile(mask, axis, radius, spacing)
+    score, normals = disc_scores(hu, mask, axis, radius, spacing)
     discs, strength = [], {}
-    for disc in find_discs(profile, normals, axis, spacing):
+    for disc in disc_chain(score, normals, axis, spacing):
         ring = enclosed(hu, disc.point, disc.normal, spacing)
         dark = valley(hu, disc.point, disc.normal, radius, spacing)
-        if ring < ENCLOSED_MAX and dark >= VALLEY_MIN_HU:
+        if (ring < ENCLOSED_MAX or dark >= STRONG_VALLEY_HU) and dark >= VALLEY_MIN_HU:
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring)
     discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
@@ -209,45 +228,119 @@ def _levels_in_box(hu, mask, spacing):
                 sacrum = _sacral_levels(labels, count, contact)
     info["discs"] = discs
     present = [k for k in range(1, count + 1) if np.any(labels == k)]
-    names = {k: None for k in present}
     exclude = np.zeros(mask.shape, bool)  # the iliac bones: other bone in the sacrum's joint slices
     exclude[np.flatnonzero((contact & np.isin(labels, sacrum)).any(axis=(1, 2)))] = True
     sides = rib_sides(labels, count, other, axis, spacing, exclude & other)
-    ribbed = [k for k in present if sides[k] == {"left", "right"}]
-    lowest_ribs = next((k for k in ribbed if any(j < k and j not in ribbed for j in present)), None)
+    ribbed = {k for k in present if sides[k] == {"left", "right"}}
+    heights = level_heights(discs, count, spacing)
+    anchors = []
     if sacrum:
         base = max(sacrum)
         for k in present:
             if k <= base:
                 labels[labels == k] = base
-        names = {base: "sacrum"}
-        for k in present:
-            if k > base:
-                names[k] = SUCCESSION[k - base - 1] if k - base - 1 < len(SUCCESSION) else None
+        present = [k for k in present if k >= base]
+        heights[base] = None
+        anchors.append(("sacrum", base))
         info["anchors"]["sacrum"] = True
-        if lowest_ribs is not None:
-            info["anchors"]["lowest_ribs"] = names[lowest_ribs]
-            free = lowest_ribs - base - 1
-            if free != 5:
-                info["warnings"].append(
-                    f"label_vertebrae: transitional anatomy: {free} vertebrae without ribs between the sacrum "
-                    f"and the lowest rib-bearing vertebra (5 expected: a lumbarised S1 or a sixth lumbar "
-                    f"vertebra, a sacralised L5, or ribs missing at T12 / present at L1); names count up from "
-                    f"the sacrum, so the lowest rib-bearing vertebra is called {names[lowest_ribs]}"
-                )
-    elif lowest_ribs is not None:
+    lowest = _rib_border(present, ribbed, upward=False)
+    if lowest is not None:
+        anchors.append(("T12", lowest))
+    highest = _rib_border(present, ribbed, upward=True)
+    if highest is not None and highest != lowest:
+        anchors.append(("T1", highest))
+    top = max(present) if present else None
+    if top is not None and skull_above(
+        hu,
+        axis[np.flatnonzero(~np.isnan(axis[:, 0]))[-1]].round().astype(int),
+        int(np.nonzero(labels == top)[0].max()),
+        spacing,
+    ):
+        info["anchors"]["skull"] = True
+        top_height = (int(np.nonzero(labels == top)[0].max()) - (discs[-1].z if discs else 0)) * spacing[0]
+        if top_height <= C1_MAX_MM:
+            anchors.append(("C1", top))
+            if top - 1 in present and (heights.get(top - 1) or 0.0) <= C2_MAX_MM:
+                heights[top - 1] = None  # C2 (its dens rising into C1's ring) is taller than C3
+        elif top_height <= C1_C2_MAX_MM:  # C1 and C2 as one level (no disc between them)
+            anchors.append(("C2", top))
+            heights[top] = None
+            info["merged_top"] = top
+    doubtful = doubtful_levels(heights, _end_heights(labels, present, discs, spacing))
+    anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C2")]
+    if "merged_top" in info:
+        doubtful.add(info["merged_top"])
+    names, naming, warned = name_levels(present, anchors, doubtful)
+    info["naming"] = naming
+    info["warnings"] += warned
+    if sacrum and lowest is not None:
+        info["anchors"]["lowest_ribs"] = names.get(lowest)
+        free = lowest - max(sacrum) - 1
+        if free != 5:
+            info["warnings"].append(
+                f"label_vertebrae: {free} vertebrae without ribs between the sacrum and the lowest "
+                f"rib-bearing vertebra (5 expected)"
+            )
+    elif lowest is not None:
         info["anchors"]["lowest_ribs"] = "T12"
-        t12 = SUCCESSION.index("T12")
-        for k in present:
-            i = t12 + (k - lowest_ribs)
-            names[k] = SUCCESSION[i] if 0 <= i < len(SUCCESSION) else None
-    else:
+    if highest is not None and highest != lowest:
+        info["anchors"]["highest_ribs"] = names.get(highest)
+    if not anchors:
         info["warnings"].append(
             f"label_vertebrae: no anchor in the field of view (no sacrum touching both iliac bones, no "
-            f"rib-bearing vertebra above one without ribs): the {len(present)} levels are numbered 1 to "
-            f"{len(present)} from the top and their names are None"
+            f"rib-bearing vertebra beside a rib-free one, no skull above the column): the {len(present)} "
+            f"levels are numbered 1 to {len(present)} from the top and their names are None"
+        )
+    elif all(n is None for n in names.values()):
+        info["warnings"].append(
+            "label_vertebrae: no level could be named with confidence (the levels between the anchors "
+            "do not fit their neighbours' heights); they are numbered from the top"
         )
     return labels, names, info
+
+
+C1_MAX_MM = 25.0
+"""The top level under a skull is C1 alone when no taller than this (the atlas is 10-20 mm)."""
+
+C1_C2_MAX_MM = 65.0
+"""...and C1 with C2 (no disc between them) when no taller than this."""
+
+C2_MAX_MM = 45.0
+"""Below C1, a level up to this tall is C2 (the dens rises into C1's ring): not doubtful for it."""
+
+
+def _end_heights(labels, present, discs, spacing):
+    """The lowest and highest levels' heights so far as they are in view (mm, from the disc to
+    the end of their voxels along the superior axis): at least what they are."""
+    if not present or not discs:
+        return {}
+    low, high = min(present), max(present)
+    out = {}
+    zs = np.nonzero(labels == low)[0]
+    if zs.size:
+        out[low] = (discs[0].z - zs.min()) * spacing[0]
+    zs = np.nonzero(labels == high)[0]
+    if zs.size:
+        out[high] = (zs.max() - discs[-1].z) * spacing[0]
+    return out
+
+
+def _rib_border(present, ribbed, upward):
+    """The ordinal of T12 (``upward`` False: the lowest rib-bearing level with a rib-free one
+    directly below) or T1 (True: the highest with a rib-free one directly above), or None. The
+    next level on the ribbed side must bear ribs too, and the two next on the free side be free,
+    where they are in view: a single rib missed or a stray contact does not make a border."""
+    step = 1 if upward else -1
+    found = []
+    for k in present:
+        if k not in ribbed or (k + step) not in present or (k + step) in ribbed:
+            continue
+        if (k + 2 * step) in ribbed or ((k - step) in present and (k - step) not in ribbed):
+            continue
+        found.append(k)
+    if not found:
+        return None
+    return max(found) if upward else min(found)
 
 
 TOO_CLOSE = 0.65
@@ -309,11 +402,19 @@ def _sacral_levels(labels, count, contact):
 
 
 def _label_values(names):
-    """Label value per ordinal: the VerSe code of its name, or 1, 2, ... from the top when unnamed."""
-    if names and all(name is not None for name in names.values()):
-        return {k: CODES[name] for k, name in names.items()}
+    """Label value per ordinal: the VerSe code of its name; unnamed levels are numbered from the
+    top, 1, 2, ... when none is named and 101, 102, ... beside named ones (clear of the codes)."""
     ordered = sorted(names, reverse=True)
-    return {k: i + 1 for i, k in enumerate(ordered)}
+    if names and all(name is None for name in names.values()):
+        return {k: i + 1 for i, k in enumerate(ordered)}
+    unnamed = [k for k in ordered if names[k] is None]
+    values = {k: CODES[name] for k, name in names.items() if name is not None}
+    values.update({k: UNNAMED_BASE + i + 1 for i, k in enumerate(unnamed)})
+    return values
+
+
+UNNAMED_BASE = 100
+"""Unnamed levels beside named ones are labelled from UNNAMED_BASE + 1 down the column."""
 
 
 def _to_image(ordinal, count, frame, mask):

@@ -18,6 +18,10 @@ ILIUM_HALF_MM = 6.0
 JOINT_MM = 9.0
 """Other bone this close to the column in the same slice touches it (a joint)."""
 
+RIB_TOUCH_MM = 4.5
+"""A rib this close to a level touches it (the costovertebral joint, and the mask's surface at
+the bone's half maximum, a voxel inside the blur)."""
+
 RIB_REACH_MM = 60.0
 """A rib reaches at least this far to the side of the column's axis."""
 
@@ -89,7 +93,7 @@ def _longest_run(contact, sz):
 def rib_sides(levels, count, other, axis, spacing, exclude):
     """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it.
 
-    A rib is a connected piece of ``other`` bone (3-D) that touches the level (within one voxel)
+    A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
     and reaches RIB_REACH_MM to that side of the axis; pieces in ``exclude`` (the iliac bones) are
     not ribs."""
     sz, sy, sx = spacing
@@ -113,8 +117,9 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     for k, box in enumerate(boxes, start=1):
         if box is None:
             continue
-        box = tuple(slice(max(0, b.start - 1), b.stop + 1) for b in box)
-        near = ndimage.binary_dilation(levels[box] == k, cross) & (pieces[box] > 0)
+        grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
+        box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
+        near = ndimage.binary_dilation(levels[box] == k, cross, iterations=grow) & (pieces[box] > 0)
         if not near.any():
             continue
         z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))

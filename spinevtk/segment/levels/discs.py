@@ -275,3 +275,121 @@ def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0,
         point = np.array([z, axis[z, 0], axis[z, 1]])
         discs.append(Disc(point=point, normal=normals[z], depth=float(1.0 - depth), z=int(z)))
     return discs
+
+
+VALLEY_SCALE_HU = 150.0
+"""A disc plane's HU valley (endplates minus disc) counts as much as an empty disk at this depth."""
+
+DISC_SCORE_MIN = 0.6
+"""A plane scoring below this (disc score, see :func:`disc_scores`) is no disc candidate."""
+
+PITCH_MM = (11.0, 55.0)
+"""Disc to disc along the axis: from the cervical spine's 13-17 mm to the lumbar spine's 35-45 mm."""
+
+PITCH_CHANGE = 0.35
+"""Penalty per unit of |log| change of the pitch from one vertebra to the next (in disc-score units
+times 1/PITCH_CHANGE: a vertebra 30% taller than the one below costs 0.75)."""
+
+END_CLEAR_MM = 6.0
+"""A disc lies at least this far inside the column's ends (a vertebra above it and one below)."""
+
+DISC_COST = 0.5
+"""What a disc must score beyond to be worth adding to the chain."""
+
+
+def disc_scores(hu, mask, axis, radius_mm, spacing):
+    """How much each plane across the axis looks like a disc, at its best tilt, per slice.
+
+    Two cues, added: the part of a body-core disk that is not in the mask (lumbar and thoracic
+    discs, 60-120 HU, are left out of the spine's mask), and how much darker the disk is than
+    the endplates 3-6 mm above and below it, in units of VALLEY_SCALE_HU (cervical discs at
+    1.5 mm read 200-360 HU, inside the mask, but the endplates beside them are brighter still).
+    Within a body neither cue is strong: the mask is full and cancellous bone is as bright as
+    the bone 3-6 mm away.
+
+    Returns
+    -------
+    score : float ndarray (nz,)
+        NaN where the axis is undefined.
+    normals : float ndarray (nz, 3)
+        The tilt of the best plane (mm, (z, y, x) components, pointing superior).
+    """
+    sz, sy, sx = spacing
+    scale = np.array([sz, sy, sx])
+    offsets = _disk_offsets(radius_mm, min(sy, sx, 3.0))
+    fraction = mask.astype(np.float32)
+    nz = mask.shape[0]
+    score = np.full(nz, np.nan)
+    normals = np.zeros((nz, 3))
+    tangents = _tangents(axis, spacing)
+    for z in range(nz):
+        if np.isnan(axis[z, 0]):
+            continue
+        point = np.array([z, axis[z, 0], axis[z, 1]])
+        planes = _normals(tangents[z])
+        coords = _planes_points(point * scale, planes, offsets, scale)
+        f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
+        s = (1.0 - f) + np.clip(valley(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
+        k = int(np.argmax(s))
+        score[z] = s[k]
+        normals[z] = planes[k]
+    return score, normals
+
+
+def disc_chain(score, normals, axis, spacing):
+    """The discs: the chain of disc candidates (local maxima of ``score`` at DISC_SCORE_MIN or
+    more) that scores best, where a chain's score is the sum of its discs' scores less
+    DISC_COST each, less PITCH_CHANGE-weighted changes of the pitch between neighbours (the
+    vertebrae's heights change slowly along the column), with every pitch within PITCH_MM. A
+    dip inside a body (a vascular channel, a Schmorl node) is passed over when it would break
+    the column's rhythm; a weak disc is taken when the rhythm asks for it."""
+    sz = spacing[0]
+    s = np.where(np.isnan(score), -np.inf, score)
+    zs = [z for z in range(s.size) if s[z] >= DISC_SCORE_MIN and s[z] >= s[max(0, z - 1) : z + 2].max()]
+    # plateaus: keep the first slice of equal neighbours; a disc has a vertebra on both sides
+    zs = [z for i, z in enumerate(zs) if i == 0 or z - zs[i - 1] > 1]
+    defined = np.flatnonzero(np.isfinite(s))
+    end = int(round(END_CLEAR_MM / sz))
+    zs = [z for z in zs if defined[0] + end <= z <= defined[-1] - end]
+    n = len(zs)
+    if n == 0:
+        return []
+    lo, hi = PITCH_MM[0] / sz, PITCH_MM[1] / sz
+    gain = np.array([s[z] - DISC_COST for z in zs])
+    # best[j, i]: the best chain whose last two discs are j < i; start[i]: i alone
+    best = np.full((n, n), -np.inf)
+    back = np.full((n, n), -1, int)
+    for i in range(n):
+        for j in range(i):
+            gap = zs[i] - zs[j]
+            if not lo <= gap <= hi:
+                continue
+            value = gain[j] + gain[i]  # j starts the chain
+            prev = -1
+            for k in range(j):
+                if best[k, j] == -np.inf:
+                    continue
+                change = abs(np.log(gap / (zs[j] - zs[k])))
+                candidate = best[k, j] + gain[i] - change / PITCH_CHANGE * 0.25
+                if candidate > value:
+                    value, prev = candidate, k
+            best[j, i], back[j, i] = value, prev
+    single = int(np.argmax(gain))
+    if not np.isfinite(best).any() or best.max() <= gain[single]:
+        chain = [single] if gain[single] > 0 else []
+    else:
+        j, i = np.unravel_index(int(np.argmax(best)), best.shape)
+        chain = [i, j]
+        while back[j, i] >= 0:
+            j, i = back[j, i], j
+            chain.append(j)
+        chain = sorted(chain)
+    return [
+        Disc(
+            point=np.array([zs[c], axis[zs[c], 0], axis[zs[c], 1]]),
+            normal=normals[zs[c]],
+            depth=float(s[zs[c]]),
+            z=int(zs[c]),
+        )
+        for c in chain
+    ]

@@ -37,6 +37,10 @@ class VertebraLevels:
         No anchor, transitional anatomy, an empty mask (also issued as SpinevtkWarning).
     timings : dict of str to float
         Seconds: ``"segment"`` (when the spine was segmented here), ``"levels"``, ``"total"``.
+    naming : dict
+        Label value -> how that level was named: ``{"anchor": "sacrum", "levels_away": 2,
+        "confidence": 0.82}`` (the anchor seen, how many levels were counted from it, and the
+        confidence, 0..1); only named levels are in it.
     """
 
     image: pv.ImageData
@@ -47,6 +51,7 @@ class VertebraLevels:
     anchors: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    naming: dict = field(default_factory=dict)
 
     @classmethod
     def from_labels(cls, labels, vol, names, **kwargs):

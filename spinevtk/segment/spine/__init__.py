@@ -46,6 +46,7 @@ from .._input import _Volume, _warn
 from ..result import Threshold
 from .canal import (
     RAY_BONE_HU,
+    SKULL_MARGIN_MM,
     SOFT_HU,
     _body_prior,
     _canal_score,
@@ -54,6 +55,8 @@ from .canal import (
     _track,
     _unpaired,
     _without_gaps,
+    canal_contrast,
+    skull_above,
 )
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
 from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _refine, _working_frame
@@ -125,16 +128,14 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         spacing = frame.spacing
         sz, sy, sx = spacing
     with timer.step("canal"):
-        score, enclosed = _canal_score(work, sx, symmetry=steps.symmetry)
-        if steps.body_prior:
-            prior, mid = _body_prior(work, sx)
-            prior = prior * _unpaired(score, mid, sx)
-        else:
-            prior = 1.0
-        path = _track(score * prior, spacing)
-        on_path = (np.arange(work.shape[0]), path[:, 0], path[:, 1])
-        run = _column_run(score[on_path], enclosed[on_path], sz)
-        along = score[on_path]
+        path, run, along = _find_canal(work, spacing, steps)
+        contrast = canal_contrast(work, path, run, spacing) if run is not None else None
+        if contrast is not None:
+            # a myelogram: the sac's contrast is the canal's content, not bone; track again
+            work = np.where(contrast, np.float32(0.0), work)
+            path2, run2, along2 = _find_canal(work, spacing, steps)
+            if run2 is not None:
+                path, run, along = path2, run2, along2
     if run is None:
         confidence = {"found": False, "canal_length_mm": 0.0, "slices_fraction": 0.0, "canal_score": 0.0}
         return (
@@ -148,11 +149,18 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
     z0, z1 = run
     with timer.step("column"):
         centres = {z: (int(path[z, 0]), int(path[z, 1])) for z in range(z0, z1 + 1)}
+        skull = skull_above(work, path[z1], z1, spacing)
         if steps.follow_bone:
-            centres.update(_follow_midline_bone(work, path, z0, z1, spacing))
+            followed = _follow_midline_bone(work, path, z0, z1, spacing)
+            centres.update({z: c for z, c in followed.items() if z < z0 or not skull})
         centres = _without_gaps(centres)
         beside_ilia = _beside_ilia(work >= BONE_HU, centres, spacing)
-        mask, outside, marrow = _column_bone(work, centres, (z0, z1), spacing, steps, beside_ilia)
+        # under a skull the canal's top reaches into the foramen magnum: the column's flood
+        # starts below it, the skull's above, and they meet in the atlanto-occipital joints
+        seed_top = z1 - int(round(SKULL_MARGIN_MM / sz)) if skull else None
+        mask, outside, marrow = _column_bone(
+            work, centres, (z0, z1), spacing, steps, beside_ilia, seed_top=seed_top
+        )
     confidence = {
         "found": True,
         "canal_length_mm": float((z1 - z0 + 1) * sz),
@@ -167,6 +175,21 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if inside is not None:
             full &= inside
     return full, confidence, []
+
+
+def _find_canal(work, spacing, steps):
+    """The canal's path (nz, 2), its run (first, last slice) or None, and the score along it."""
+    sx = spacing[2]
+    score, enclosed = _canal_score(work, sx, symmetry=steps.symmetry)
+    if steps.body_prior:
+        prior, mid = _body_prior(work, sx)
+        prior = prior * _unpaired(score, mid, sx)
+    else:
+        prior = 1.0
+    path = _track(score * prior, spacing)
+    on_path = (np.arange(work.shape[0]), path[:, 0], path[:, 1])
+    run = _column_run(score[on_path], enclosed[on_path], spacing[0])
+    return path, run, score[on_path]
 
 
 def _spine(values, inside, vol, offset, opts, timer, log):

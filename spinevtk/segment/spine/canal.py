@@ -24,6 +24,14 @@ _MIN_MEAN_SCORE = 0.15  # nor one whose mean canal score is below this
 
 _CLOSED_RING = 0.85  # fraction of the rays meeting bone where the canal is closed all round
 
+CONTRAST_HU = 250.0
+"""Contrast in the canal (CT myelography): the thecal sac at or above this, brighter than bone."""
+
+_CONTRAST_RUN_MM = 30.0  # ...continuous along the canal over this length (bone is broken by discs and gaps)
+
+_CONTRAST_SHARE = 0.4  # ...in this share of the canal's slices at least: the scan is a myelogram
+
+
 _NRAYS = 16
 _ANGLES = 2 * np.pi * np.arange(_NRAYS) / _NRAYS  # 0 = towards the left (+x), pi / 2 = posterior (+y)
 # ray i mirrored about a plane turned by k * 11.25 degrees from the sagittal one: the patient may
@@ -234,3 +242,71 @@ def _without_gaps(centres):
         int(z): (int(round(y)), int(round(x)))
         for z, y, x in zip(every, np.interp(every, zs, rows), np.interp(every, zs, cols))
     }
+
+
+def canal_contrast(work, path, run, spacing):
+    """Contrast filling the spinal canal (a CT myelogram), on the working grid, or None.
+
+    In a window of 14 mm around the tracked canal, straightened along it (each slice shifted so
+    that the canal's centre is the window's), a voxel is contrast when it is at or above
+    CONTRAST_HU and stays so over _CONTRAST_RUN_MM along the canal (a grey opening along the
+    straightened axis): the thecal sac is one continuous tube, while the bone beside the canal
+    (the bodies' back walls, the pedicles and laminae) is broken by discs, foramina and the gaps
+    between the laminae. Only the parts within 6 mm of the canal's centre count, and only when
+    they are there in _CONTRAST_SHARE of the canal's slices: the scan is then a myelogram and the
+    returned voxels are the sac's contrast.
+    """
+    sz, sy, sx = spacing
+    nz, ny, nx = work.shape
+    z0, z1 = run
+    ry, rx = int(np.ceil(14.0 / sy)), int(np.ceil(14.0 / sx))
+    window = np.full((z1 - z0 + 1, 2 * ry + 1, 2 * rx + 1), -1024.0, np.float32)
+    for i, z in enumerate(range(z0, z1 + 1)):
+        cy, cx = path[z]
+        ys, xs = slice(max(0, cy - ry), min(ny, cy + ry + 1)), slice(max(0, cx - rx), min(nx, cx + rx + 1))
+        window[i, ys.start - (cy - ry) : ys.stop - (cy - ry), xs.start - (cx - rx) : xs.stop - (cx - rx)] = (
+            work[z, ys, xs]
+        )
+    length = max(3, int(round(_CONTRAST_RUN_MM / sz)) | 1)
+    steady = ndimage.grey_opening(window, size=(length, 1, 1))
+    bright = (window >= CONTRAST_HU) & (steady >= CONTRAST_HU)
+    yy, xx = np.mgrid[-ry : ry + 1, -rx : rx + 1]
+    centre = (yy * sy) ** 2 + (xx * sx) ** 2 <= 6.0**2
+    labels, count = ndimage.label(bright, ndimage.generate_binary_structure(3, 1))
+    if count == 0:
+        return None
+    central = np.unique(labels[bright & centre[None]])
+    sac = np.isin(labels, central[central > 0])
+    if np.count_nonzero((sac & centre[None]).any(axis=(1, 2))) < _CONTRAST_SHARE * sac.shape[0]:
+        return None
+    out = np.zeros(work.shape, bool)
+    for i, z in enumerate(range(z0, z1 + 1)):
+        ys, xs = np.nonzero(sac[i])
+        ys, xs = ys + path[z][0] - ry, xs + path[z][1] - rx
+        keep = (ys >= 0) & (ys < ny) & (xs >= 0) & (xs < nx)
+        out[z, ys[keep], xs[keep]] = True
+    return out
+
+
+SKULL_ML = 25.0
+"""Bone volume 30-60 mm from the canal's axis in the 45 mm above the canal's top beyond which
+the skull sits there (the occipital bone and the mastoids); a vertebra's processes hold a few mL."""
+
+SKULL_MARGIN_MM = 12.0
+"""Under a skull, the column's flood starts this far below the canal's top (the foramen magnum)."""
+
+
+def skull_above(work, top_centre, z_top, spacing):
+    """Whether the skull lies above the canal's top slice ``z_top``: at least SKULL_ML of bone
+    (BONE_HU) 30-60 mm from the canal's axis within the 45 mm above."""
+    sz, sy, sx = spacing
+    nz, ny, nx = work.shape
+    z1 = min(nz, z_top + 1 + int(round(45.0 / sz)))
+    if z1 <= z_top + 1:
+        return False
+    cy, cx = top_centre
+    yy, xx = np.mgrid[:ny, :nx]
+    distance = np.hypot((yy - cy) * sy, (xx - cx) * sx)
+    annulus = (distance >= 30.0) & (distance <= 60.0)
+    bone = work[z_top + 1 : z1] >= BONE_HU
+    return bool(np.count_nonzero(bone & annulus[None]) * sz * sy * sx >= SKULL_ML * 1000.0)

@@ -64,12 +64,42 @@ def _lumen(work, centres, run, spacing):
     return lumen
 
 
-def _column_bone(work, centres, run, spacing, steps, beside_ilia):
+RING_MM = 14.0
+"""The column's flood starts in the bone this close (in-plane) to the canal's centre: the canal's own
+ring (the bodies' back walls, pedicles, laminae). From there it fills each vertebra through its
+bone and stops at the joint lines, where the other bones' floods meet it; bone that does not touch
+the column (the mandible, hyoid, clavicles, sternum, scapulae) is reached by neither."""
+
+
+DETACHED_ML = 0.5
+"""Bone in the corridor that is not one piece with the canal's ring is kept only when smaller
+than this (a process cut off by partial volume); larger pieces (the mandible, hyoid, clavicles,
+sternum) touch no vertebra."""
+
+
+def _ring(shape, centres, spacing, radius_mm, top=None):
+    """In-plane disks of ``radius_mm`` around the centres (slices up to ``top`` only, when given)."""
+    sz, sy, sx = spacing
+    out = np.zeros(shape, bool)
+    ry, rx = int(radius_mm / sy), int(radius_mm / sx)
+    yy, xx = np.mgrid[-ry : ry + 1, -rx : rx + 1]
+    disk = (yy * sy) ** 2 + (xx * sx) ** 2 <= radius_mm**2
+    for z, (cy, cx) in centres.items():
+        if top is not None and z > top:
+            continue
+        y0, x0 = cy - ry, cx - rx
+        ys, xs = slice(max(0, y0), min(shape[1], cy + ry + 1)), slice(max(0, x0), min(shape[2], cx + rx + 1))
+        out[z, ys, xs] |= disk[ys.start - y0 : ys.stop - y0, xs.start - x0 : xs.stop - x0]
+    return out
+
+
+def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None):
     """The column's voxels on the working grid (see the module doc, steps 4 and 5)."""
     smooth = ndimage.gaussian_filter(work, 0.6)
     corridor = _boxes(work.shape, centres, spacing, 65.0, 70.0, 55.0)
     box = _bbox_of(corridor, pad=2)
     sub = tuple(box)
+    sz, sy, sx = spacing
     w, s, c = work[sub], smooth[sub], corridor[sub]
     local = {
         z - box[0].start: (y - box[1].start, x - box[2].start)
@@ -77,13 +107,23 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia):
         if box[0].start <= z < box[0].stop
     }
     lrun = (run[0] - box[0].start, run[1] - box[0].start)
+    if seed_top is not None:
+        seed_top -= box[0].start
     lumen = _lumen(w, local, lrun, spacing)
     vessels = _vessels(w, spacing) if steps.vessels else np.zeros(w.shape, bool)
     bone = (w >= BONE_HU) & ~vessels  # not closed: a one-voxel joint line keeps the ilium and ribs apart
     bone = _fill_planes(bone, 0) & ~lumen & ~vessels
     near = _boxes(w.shape, local, spacing, 35.0, 50.0, 40.0)
+    if seed_top is not None:
+        near[seed_top + 1 :] = False
+    # only the bone in the box that is one piece with the canal's ring: the mandible, hyoid or
+    # clavicles in the box touch no vertebra
+    pieces, count = ndimage.label(bone & c)
+    keep = np.bincount(pieces.ravel(), minlength=count + 1) * (sz * sy * sx) < DETACHED_ML * 1000.0
+    keep[np.unique(pieces[_ring(w.shape, local, spacing, RING_MM, seed_top)])] = True
+    keep[0] = False
     markers = np.zeros(w.shape, np.int32)
-    markers[bone & near] = 1
+    markers[near & keep[pieces]] = 1
     markers[bone & ~c] = 2
     if steps.split_joints:
         split = watershed(_landscape(s), markers, mask=bone)

@@ -34,20 +34,20 @@ class _Frame:
     factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
 
 
-def _working_frame(values, spacing, direction):
-    """Values on an (S, P, L) grid of about WORK_MM, and the way back to the image's grid."""
+def _working_frame(values, spacing, direction, work_mm=WORK_MM):
+    """Values on an (S, P, L) grid of about ``work_mm``, and the way back to the image's grid."""
     direction = np.asarray(direction, float)
     world_axis = np.argmax(np.abs(direction), axis=0)  # for array axes (x, y, z): world axis 0/1/2
     cosines = np.abs(direction[world_axis, np.arange(3)])
     if sorted(world_axis.tolist()) == [0, 1, 2] and cosines.min() >= _ALIGNED_COS:
-        return _aligned_frame(values, spacing, direction, world_axis)
-    return _resampled_frame(values, spacing, direction)
+        return _aligned_frame(values, spacing, direction, world_axis, work_mm)
+    return _resampled_frame(values, spacing, direction, work_mm)
 
 
-def _aligned_frame(values, spacing, direction, world_axis):
+def _aligned_frame(values, spacing, direction, world_axis, work_mm):
     sx, sy, sz = spacing
     array_spacing = (sz, sy, sx)  # of the array axes (z, y, x)
-    factors = tuple(max(1, int(round(WORK_MM / s))) if s < WORK_MM / 1.5 else 1 for s in array_spacing)
+    factors = tuple(max(1, int(round(work_mm / s))) if s < work_mm / 1.5 else 1 for s in array_spacing)
     small = _block_mean(values, factors)
     # array axis a (0 = z, 1 = y, 2 = x) is image axis (x, y, z)[2 - a]
     target = {2: 0, 1: 1, 0: 2}  # world axis (x=L, y=P, z=S) -> working axis (S=0, P=1, L=2)
@@ -91,7 +91,7 @@ def _block_mean(values, factors):
     return padded.reshape(shape).mean(axis=(1, 3, 5), dtype=np.float32)
 
 
-def _resampled_frame(values, spacing, direction):
+def _resampled_frame(values, spacing, direction, work_mm):
     """An oblique image resampled (linearly) onto an LPS-aligned grid covering it."""
     nz, ny, nx = values.shape
     scale = np.diag(spacing)  # image index (x, y, z) -> mm along the image's axes
@@ -99,7 +99,7 @@ def _resampled_frame(values, spacing, direction):
     corners = np.array(list(np.ndindex(2, 2, 2)), float) * (np.array([nx, ny, nz]) - 1)
     world = corners @ to_world.T
     lo, hi = world.min(0), world.max(0)
-    step = max(WORK_MM, min(spacing))
+    step = max(work_mm, min(spacing))
     shape_xyz = np.maximum(1, np.floor((hi - lo) / step).astype(int) + 1)
     # working voxel (S, P, L) index -> world (x, y, z) = lo + step * (L, P, S)
     # image index (x, y, z) = inv(to_world) @ (world - 0); array index (z, y, x)
@@ -147,9 +147,34 @@ def _refine(values, frame, mask, outside, marrow):
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
         fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
     fine |= frame.to_image(marrow)[box] & ~canal  # fat, not bone, at any resolution
+    # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
+    # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
+    # at full resolution); only the boundary is redone
+    fine |= (
+        frame.to_image(ndimage.binary_erosion(mask, ndimage.generate_binary_structure(3, 1)))[box] & ~canal
+    )
+    fine = _half_maximum(v, fine)
     out = np.zeros(values.shape, bool)
     out[box] = fine
     return out
+
+
+SOFT_LEVEL_HU = 40.0
+"""Soft tissue beside the bone (muscle, fat and fluid mixed), for the half-maximum boundary."""
+
+
+def _half_maximum(v, mask, layers=1):
+    """The mask's surface moved to the bone's half maximum: a voxel on its boundary stays only
+    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within 2 voxels (the
+    cortex nearby); peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values
+    over a voxel or two of soft tissue, which any fixed floor takes for bone."""
+    cross = ndimage.generate_binary_structure(3, 1)
+    peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=(3, 3, 3))
+    level = SOFT_LEVEL_HU + 0.35 * (peak - SOFT_LEVEL_HU)
+    for _ in range(layers):
+        boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
+        mask = mask & ~(boundary & (v < level))
+    return mask
 
 
 def _fine_bone(v, region, floor):
