@@ -1,27 +1,37 @@
 """Vertebra levels: the spine's mask split into vertebrae at the intervertebral discs and named
-from the anatomy's own landmarks (the sacrum, the lowest rib-bearing vertebra).
+only from the anatomy's own landmarks that are in view.
 
-:func:`label_vertebrae` works on the spine method's working grid (about 3 mm, patient axes; see
-:mod:`spinevtk.segment.spine.frame`):
+:func:`label_vertebrae` works on a grid of about 1.5 mm in the patient's axes (LEVELS_MM; a
+cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
 
 1. *Axis* (:mod:`.discs`): per slice, the centroid of the column's mask weighted by the fourth
    power of the in-plane distance to its edge (the body, the thickest part), smoothed over 12 mm.
 2. *Discs* (:mod:`.discs`): a disk of the body's core radius across the axis, tilted over
    -40..40 degrees sagittally and -15..15 coronally about the axis' tangent (lordosis, kyphosis,
-   scoliosis), holds little of the mask at a disc (the mask leaves discs out). The deep local
-   minima of that profile between two body-like stretches are disc candidates; a candidate whose
-   plane is ringed by bone (a hole in the mask inside a body: cortex all round) or that is not
-   darker than both endplates beside it is dropped.
+   scoliosis), scores as a disc where it holds little of the mask (lumbar and thoracic discs are
+   left out of it) or is darker than the endplates 3-6 mm above and below (cervical discs, bright
+   with partial volume, are in it). The discs are the chain of candidates that scores best while
+   keeping the column's rhythm (the height changes little from one vertebra to the next); a
+   candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
+   Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
    vertebra's posterior elements stay with its body (they reach it through the pedicles).
-4. *Anchors and names* (:mod:`.anchors`): the sacrum is the lowest level both iliac bones touch
-   (the sacroiliac joints); a level that reaches well above the joints holds L5 too (a bridged,
-   tilted L5-S1 disc) and is split at its darkest plane. The lowest rib-bearing vertebra is T12
-   when a level without ribs lies below it. Names count up from the sacrum (L5, L4, ... T12, ...),
-   else from T12; with no anchor in view the levels are numbered from the top and their names are
-   None, with a warning. Disagreeing anchors (six vertebrae without ribs above the sacrum, or
-   four) are warned about, naming what was seen.
+4. *Anchors* (:mod:`.anchors`): the sacrum, the lowest level both iliac bones touch (the
+   sacroiliac joints, within 130 mm of the column's bottom and never under a skull); a sacrum
+   still reaching well above the joints after a search for the hidden L5-S1 disc holds L5 too,
+   and names only itself. T12: the lowest rib-bearing level (a thin piece of other bone touching
+   it reaching 60 mm to both sides) with rib-free levels below; T1: the highest with rib-free
+   levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
+   the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
+   such joint is seen, C1 and C2 stay one level that anchors "C2" and gets no name of its own. A
+   C1 or C2 far larger than the levels below holds the skull's base and anchors nothing.
+5. *Names* (:mod:`.naming`): each level is named by counting from an anchor, the confidence
+   falling with every level counted; a count stops at a level whose height does not fit its
+   neighbours' or its name's (two vertebrae over a missed disc), and names below the confidence
+   threshold are not given. Anchors that disagree (a transitional vertebra, eleven or thirteen rib
+   pairs) are warned about and each level is named from the nearer one. With no anchor in view
+   the levels are numbered from the top and their names are None, with a warning.
 """
 
 from __future__ import annotations
@@ -209,8 +219,19 @@ def _levels_in_box(hu, mask, spacing):
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring)
     discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
+    column_top = int(np.flatnonzero(mask.any(axis=(1, 2)))[-1])
+    defined = np.flatnonzero(~np.isnan(axis[:, 0]))
+    skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
+    if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
+        discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     other = (hu >= BONE_HU) & ~mask
     contact = sacroiliac_contact(mask, other, axis, spacing)
+    # the sacroiliac joints are at the column's bottom, and never in a column under a skull
+    # (a whole spine is longer than WHOLE_SPINE_MM)
+    column_bottom = int(np.flatnonzero(mask.any(axis=(1, 2)))[0])
+    contact[column_bottom + int(round(SACRUM_SPAN_MM / spacing[0])) + 1 :] = False
+    if skull and (column_top - column_bottom) * spacing[0] < WHOLE_SPINE_MM:
+        contact[:] = False
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
     sacrum = _sacral_levels(labels, count, contact)
     if sacrum:
@@ -226,6 +247,13 @@ def _levels_in_box(hu, mask, spacing):
                 discs = sorted(discs + [hidden[1]], key=lambda d: d.z)
                 labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
                 sacrum = _sacral_levels(labels, count, contact)
+    sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
+    if sacrum:
+        top = max(sacrum)
+        contact_top = int(np.nonzero(contact & (labels == top))[0].max())
+        level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+        # still reaching well above the joints: L5 (or more) is in it, so the sacrum names only itself
+        sacrum_counts = (level_top - contact_top) * spacing[0] <= SACRUM_REACH_MM
     info["discs"] = discs
     present = [k for k in range(1, count + 1) if np.any(labels == k)]
     exclude = np.zeros(mask.shape, bool)  # the iliac bones: other bone in the sacrum's joint slices
@@ -241,7 +269,8 @@ def _levels_in_box(hu, mask, spacing):
                 labels[labels == k] = base
         present = [k for k in present if k >= base]
         heights[base] = None
-        anchors.append(("sacrum", base))
+        if sacrum_counts:
+            anchors.append(("sacrum", base))
         info["anchors"]["sacrum"] = True
     lowest = _rib_border(present, ribbed, upward=False)
     if lowest is not None:
@@ -250,27 +279,30 @@ def _levels_in_box(hu, mask, spacing):
     if highest is not None and highest != lowest:
         anchors.append(("T1", highest))
     top = max(present) if present else None
-    if top is not None and skull_above(
-        hu,
-        axis[np.flatnonzero(~np.isnan(axis[:, 0]))[-1]].round().astype(int),
-        int(np.nonzero(labels == top)[0].max()),
-        spacing,
-    ):
+    if top is not None and skull:
         info["anchors"]["skull"] = True
-        top_height = (int(np.nonzero(labels == top)[0].max()) - (discs[-1].z if discs else 0)) * spacing[0]
-        if top_height <= C1_MAX_MM:
-            anchors.append(("C1", top))
-            if top - 1 in present and (heights.get(top - 1) or 0.0) <= C2_MAX_MM:
-                heights[top - 1] = None  # C2 (its dens rising into C1's ring) is taller than C3
-        elif top_height <= C1_C2_MAX_MM:  # C1 and C2 as one level (no disc between them)
-            anchors.append(("C2", top))
+        heights[top] = None
+        plane = _atlas_plane(hu, mask, axis, column_top, spacing)
+        if plane is not None:  # C1 above the lateral atlanto-axial joints, the dens with C2
+            labels, count, top = _split_atlas(labels, count, top, plane, axis, spacing)
+            present.append(top)
             heights[top] = None
+            if _sized_like_atlas(labels, present, (top, top - 1), (C1_VOLUME, C2_VOLUME)):
+                anchors.append(("C1", top))
+        elif _sized_like_atlas(labels, present, (top,), (C1_C2_VOLUME,)):  # C1 and C2 as one
+            anchors.append(("C2", top))
             info["merged_top"] = top
     doubtful = doubtful_levels(heights, _end_heights(labels, present, discs, spacing))
-    anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C2")]
+    anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C1", "C2")]
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
-    names, naming, warned = name_levels(present, anchors, doubtful)
+    names, naming, warned = name_levels(present, anchors, doubtful, heights)
+    if sacrum and not sacrum_counts and "sacrum" not in names.values():
+        names[max(sacrum)] = "sacrum"
+        naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
+    if sacrum and not sacrum_counts and "sacrum" not in names.values():
+        names[max(sacrum)] = "sacrum"
+        naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
     info["naming"] = naming
     info["warnings"] += warned
     if sacrum and lowest is not None:
@@ -297,6 +329,88 @@ def _levels_in_box(hu, mask, spacing):
             "do not fit their neighbours' heights); they are numbered from the top"
         )
     return labels, names, info
+
+
+SACRUM_ALONE = 0.7
+"""The confidence of a sacrum that holds more than itself (L5 not split from it): it is named, but
+nothing is counted from it."""
+
+SACRUM_SPAN_MM = 130.0
+"""The sacroiliac joints lie within this of the column's lowest voxel (sacrum and coccyx are
+100-130 mm long)."""
+
+WHOLE_SPINE_MM = 450.0
+"""A column under a skull that is shorter than this has no sacrum in view."""
+
+C1_C2_ZONE_MM = 34.0
+"""Under a skull, a dip this close below the column's top is no disc: C1 and C2 (the atlas and,
+rising into its ring, the dens) fill the 40-55 mm above the C2-C3 disc."""
+
+ATLAS_MM = (8.0, 28.0)
+"""The lateral atlanto-axial joints lie this far below the column's top (under the skull)."""
+
+LATERAL_MASS_MM = 16.0
+"""...and this far to each side of the axis (C1's lateral masses on C2's superior facets)."""
+
+DENS_RADIUS_MM = 6.0
+"""Above the atlanto-axial joints, the voxels this close to the axis are the dens (C2)."""
+
+ATLAS_VALLEY_HU = 40.0
+"""Each joint at least this much darker than the bone above and below it."""
+
+
+def _atlas_plane(hu, mask, axis, column_top, spacing):
+    """The slice (working z) of the lateral atlanto-axial joints, or None: between ATLAS_MM below
+    the column's top, the axial plane where two disks on the lateral masses (LATERAL_MASS_MM to
+    each side) are darkest against the bone 3-6 mm above and below, both by ATLAS_VALLEY_HU."""
+    sz, sy, sx = spacing
+    best = None
+    normal = np.array([1.0, 0.0, 0.0])
+    for z in range(column_top - int(round(ATLAS_MM[1] / sz)), column_top - int(round(ATLAS_MM[0] / sz)) + 1):
+        if z < 0 or np.isnan(axis[z, 0]):
+            continue
+        sides = []
+        for side in (-1.0, 1.0):
+            point = np.array([z, axis[z, 0], axis[z, 1] + side * LATERAL_MASS_MM / sx])
+            sides.append(valley(hu, point, normal, 5.0, spacing))
+        dark = min(sides)
+        if dark >= ATLAS_VALLEY_HU and (best is None or dark > best[0]):
+            best = (dark, z)
+    return None if best is None else best[1]
+
+
+def _split_atlas(labels, count, top, plane, axis, spacing):
+    """The top level split at ``plane``: above it and away from the dens, a new level (C1)."""
+    sz, sy, sx = spacing
+    zz, yy, xx = np.ogrid[: labels.shape[0], : labels.shape[1], : labels.shape[2]]
+    ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
+    ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
+    dens = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= DENS_RADIUS_MM**2
+    atlas = (labels == top) & (zz > plane) & ~dens
+    labels = labels.copy()
+    labels[atlas] = count + 1
+    return labels, count + 1, count + 1
+
+
+C1_VOLUME = 1.7
+"""C1 holds at most this many times the median volume of the four levels below C2 (C3-C6 hold
+8-12 mL each, C1 10-12): more, and the skull's base is in it, so it names nothing."""
+
+C2_VOLUME = 1.9
+"""...and C2 at most this many times."""
+
+C1_C2_VOLUME = 3.0
+"""...and C1 with C2 as one level at most this many times."""
+
+
+def _sized_like_atlas(labels, present, levels, ratios):
+    """Whether each of ``levels`` (C1, C2 or the two as one) holds at most its ratio times the
+    median volume of the four levels below them."""
+    below = [k for k in sorted(present, reverse=True) if k < min(levels)][:4]
+    if len(below) < 2:
+        return False
+    typical = float(np.median([np.count_nonzero(labels == k) for k in below]))
+    return all(np.count_nonzero(labels == k) <= r * typical for k, r in zip(levels, ratios))
 
 
 C1_MAX_MM = 25.0

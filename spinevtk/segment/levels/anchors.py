@@ -22,6 +22,10 @@ RIB_TOUCH_MM = 4.5
 """A rib this close to a level touches it (the costovertebral joint, and the mask's surface at
 the bone's half maximum, a voxel inside the blur)."""
 
+RIB_HALF_MM = 9.0
+"""No part of a rib is farther than this from its surface (a rib is 5-15 mm thick; the iliac bones
+and femoral heads are thicker): thicker pieces are not ribs."""
+
 RIB_REACH_MM = 60.0
 """A rib reaches at least this far to the side of the column's axis."""
 
@@ -94,14 +98,19 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it.
 
     A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
-    and reaches RIB_REACH_MM to that side of the axis; pieces in ``exclude`` (the iliac bones) are
-    not ribs."""
+    and reaches RIB_REACH_MM to that side of the axis; pieces in ``exclude`` (the iliac bones) and
+    pieces thicker than RIB_HALF_MM are not ribs."""
     sz, sy, sx = spacing
     pieces, n = ndimage.label(other)
     sides = {k: set() for k in range(1, count + 1)}
     if n == 0:
         return sides
     banned = set(np.unique(pieces[exclude & (pieces > 0)]).tolist())
+    # a rib is thin all along; an iliac wing or a femoral head is not
+    half = ndimage.maximum(
+        ndimage.distance_transform_edt(other, sampling=spacing), pieces, np.arange(1, n + 1)
+    )
+    banned |= {i + 1 for i, h in enumerate(np.atleast_1d(half)) if h > RIB_HALF_MM}
     zz, yy, xx = np.nonzero(pieces)
     ids = pieces[zz, yy, xx]
     ax = axis[:, 1]

@@ -1,14 +1,13 @@
-"""The column's axis and its intervertebral discs, on the spine method's working grid (about 3 mm,
-axes superior, posterior, left).
+"""The column's axis and its intervertebral discs, on the levels' grid (about 1.5 mm, axes
+superior, posterior, left).
 
 The axis runs through the vertebral bodies: per slice, the centroid of the column's mask weighted
 by the fourth power of its in-plane distance to the mask's edge (the body is the thickest part of
 a vertebra, so the weight lands there, not in the posterior elements), smoothed along the column.
-A disc is a plane across the axis where a disk the size of the body's core holds little bone:
-the mask's fraction there, times how far the HU stand above a disc's (discs are 60-120 HU, bodies
-above 150 HU). The plane is searched over tilts about the axis' own tangent (lordosis puts the
-L5-S1 disc 30-40 degrees off the axial plane) and the profile's deep local minima between two
-bodies are the discs."""
+A disc is a plane across the axis where a disk the size of the body's core holds little of the
+mask, or is darker than the endplates on both sides (:func:`disc_scores`). The plane is searched
+over tilts about the axis' own tangent (lordosis puts the L5-S1 disc 30-40 degrees off the axial
+plane); the discs are the chain of candidates that keeps the column's rhythm (:func:`disc_chain`)."""
 
 from __future__ import annotations
 
@@ -19,12 +18,6 @@ from scipy import ndimage
 
 AXIS_SMOOTH_MM = 12.0
 """Gaussian sigma (mm) of the axis along the column."""
-
-DISC_TOP_HU = 130.0
-"""A disk whose mean HU is at or below this is disc-like (discs are 60-120 HU)."""
-
-BODY_HU = 180.0
-"""A disk whose mean HU is at or above this is body-like: its HU term is 1."""
 
 SAGITTAL_TILTS_DEG = np.arange(-40.0, 40.1, 5.0)
 CORONAL_TILTS_DEG = np.array([-15.0, 0.0, 15.0])
@@ -146,38 +139,6 @@ def _planes_points(centre_mm, normals, offsets, scale):
     return (pts.reshape(-1, 3) / scale).T
 
 
-def disc_profile(mask, axis, radius_mm, spacing):
-    """How much of a disk of the body's core across the axis is in the mask (0..1), at the tilt
-    where the least is, and that tilt's unit normal, per slice.
-
-    Returns
-    -------
-    profile : float ndarray (nz,)
-        NaN where the axis is not defined.
-    normals : float ndarray (nz, 3)
-        The plane's normal (mm, (z, y, x) components) where the profile was taken.
-    """
-    sz, sy, sx = spacing
-    scale = np.array([sz, sy, sx])
-    offsets = _disk_offsets(radius_mm, min(sy, sx, 3.0))
-    fraction = mask.astype(np.float32)
-    nz = mask.shape[0]
-    profile = np.full(nz, np.nan)
-    normals = np.zeros((nz, 3))
-    tangents = _tangents(axis, spacing)
-    for z in range(nz):
-        if np.isnan(axis[z, 0]):
-            continue
-        centre_mm = np.array([z, axis[z, 0], axis[z, 1]]) * scale
-        planes = _normals(tangents[z])
-        coords = _planes_points(centre_mm, planes, offsets, scale)
-        f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
-        k = int(np.argmin(f))
-        profile[z] = f[k]
-        normals[z] = planes[k]
-    return profile, normals
-
-
 def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
     """The fraction of ``rays`` rays in the plane (through ``point``, working voxels, with
     ``normal``) that meet bone within ``reach_mm``: near 1 in a hole inside a vertebral body
@@ -213,68 +174,6 @@ def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
     below = means[1 + k :].max(axis=0)
     out = np.minimum(above, below) - means[0]
     return float(out[0]) if np.ndim(normal) == 1 else out
-
-
-END_DIP = 0.3
-"""At an end of the column, a drop of the profile to this after a body is a disc at the scan's edge."""
-
-
-def _end_candidates(p, w, body):
-    """Discs cut by the scan's edge: within ``w`` slices of an end of the profile, the first slice
-    (coming from a body at least ``body``) where the profile falls to END_DIP."""
-    valid = np.flatnonzero(p >= 0)
-    if valid.size < 2 * w:
-        return []
-    out = []
-    for ends, inner in (((valid[-1], -1), valid[-1] - w), ((valid[0], 1), valid[0] + w)):
-        (end, step) = ends
-        if p[inner] < body and p[max(0, inner - w) : inner + w].max() < body:
-            continue
-        z = inner
-        while z != end and p[z] > END_DIP:
-            z -= step
-        if z != end and p[z] <= END_DIP:
-            out.append((p[z] / max(body, 1e-6), int(z)))
-    return out
-
-
-def find_discs(profile, normals, axis, spacing, min_gap_mm=14.0, window_mm=24.0, body=0.6, dip=0.6):
-    """The discs: slices where the profile has a local minimum at most ``dip`` times the body-like
-    level on both sides (the maximum within ``window_mm`` above and below, each at least ``body``),
-    at least ``min_gap_mm`` apart (deepest first)."""
-    sz = spacing[0]
-    nz = profile.size
-    w = max(2, int(round(window_mm / sz)))
-    p = np.where(np.isnan(profile), -1.0, profile)
-    candidates = []
-    for z in range(nz):
-        if p[z] < 0:
-            continue
-        below = p[max(0, z - w) : z]
-        above = p[z + 1 : z + w + 1]
-        if below.size == 0 or above.size == 0:
-            continue
-        lo, hi = below.max(), above.max()
-        if min(lo, hi) < body:
-            continue
-        ref = min(lo, hi)
-        if p[z] > dip * ref:
-            continue
-        window = p[max(0, z - 1) : z + 2]
-        if p[z] > window[window >= 0].min():
-            continue
-        candidates.append((p[z] / ref, z))
-    candidates += _end_candidates(p, w, body)
-    chosen = []
-    gap = min_gap_mm / sz
-    for depth, z in sorted(candidates):
-        if all(abs(z - c) >= gap for _, c in chosen):
-            chosen.append((depth, z))
-    discs = []
-    for depth, z in sorted(chosen, key=lambda c: c[1]):
-        point = np.array([z, axis[z, 0], axis[z, 1]])
-        discs.append(Disc(point=point, normal=normals[z], depth=float(1.0 - depth), z=int(z)))
-    return discs
 
 
 VALLEY_SCALE_HU = 150.0

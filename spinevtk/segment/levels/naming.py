@@ -74,7 +74,21 @@ def doubtful_levels(heights, at_least=None):
     return out
 
 
-def name_levels(present, anchors, doubtful):
+def tallest(name):
+    """The tallest a level of this name is from disc to disc (mm): C3-C7 about 15-18 mm, T1-T4
+    20-23, T5-T9 24-28, T10-T12 28-34, lumbar 33-45; C2 with its dens, the sacrum and C1 have
+    no bound here."""
+    if name in ("sacrum", "C1", "C2"):
+        return np.inf
+    region, number = name[0], int(name[1:])
+    if region == "C":
+        return 24.0
+    if region == "T":
+        return 28.0 if number <= 4 else 34.0 if number <= 9 else 40.0
+    return TALLEST_MM
+
+
+def name_levels(present, anchors, doubtful, heights=None):
     """Names by ordinal (1 = the lowest level) and how each was named.
 
     Parameters
@@ -85,6 +99,9 @@ def name_levels(present, anchors, doubtful):
         Anchor name and the ordinal it names.
     doubtful : set of int
         Levels that are not counted through and get no name (see :func:`doubtful_levels`).
+    heights : dict, optional
+        Ordinal -> height (mm) or None: a count stops at a level taller than :func:`tallest`
+        allows for the name it would give.
 
     Returns
     -------
@@ -95,19 +112,22 @@ def name_levels(present, anchors, doubtful):
     warnings : list of str
     """
     options = {k: [] for k in present}
+    heights = heights or {}
     for anchor, k0 in anchors:
         i0 = ORDER.index(anchor)
-        for k in present:
-            if k in doubtful and k != k0:
-                continue
-            between = range(min(k, k0) + 1, max(k, k0))
-            if any(j in doubtful for j in between):
-                continue
-            i = i0 + (k - k0)
-            if not 0 <= i < len(ORDER):
-                continue
-            confidence = ANCHOR_CONFIDENCE[anchor] * STEP_CONFIDENCE ** abs(k - k0)
-            options[k].append((confidence, ORDER[i], anchor, abs(k - k0)))
+        if (heights.get(k0) or 0.0) > tallest(anchor):
+            continue  # the anchor's own level holds more than one vertebra
+        for step in (1, -1):  # up the column, then down, from the anchor; a count stops at a doubt
+            k = k0 if step == 1 else k0 - 1
+            while k in options:
+                i = i0 + (k - k0)
+                if not 0 <= i < len(ORDER) or (k != k0 and k in doubtful):
+                    break
+                if (heights.get(k) or 0.0) > tallest(ORDER[i]):
+                    break
+                confidence = ANCHOR_CONFIDENCE[anchor] * STEP_CONFIDENCE ** abs(k - k0)
+                options[k].append((confidence, ORDER[i], anchor, abs(k - k0)))
+                k += step
     names = {k: None for k in present}
     naming = {}
     for k, found in options.items():

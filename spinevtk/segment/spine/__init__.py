@@ -157,7 +157,11 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         beside_ilia = _beside_ilia(work >= BONE_HU, centres, spacing)
         # under a skull the canal's top reaches into the foramen magnum: the column's flood
         # starts below it, the skull's above, and they meet in the atlanto-occipital joints
-        seed_top = z1 - int(round(SKULL_MARGIN_MM / sz)) if skull else None
+        seed_top = None
+        if skull:  # from the last slice where the canal is still clearly there (the run's end wavers)
+            strong = np.flatnonzero(along[z0 : z1 + 1] >= STRONG_CANAL) + z0
+            last = int(strong[-1]) if strong.size else z1
+            seed_top = last - int(round(SKULL_MARGIN_MM / sz))
         mask, outside, marrow = _column_bone(
             work, centres, (z0, z1), spacing, steps, beside_ilia, seed_top=seed_top
         )
@@ -175,6 +179,10 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if inside is not None:
             full &= inside
     return full, confidence, []
+
+
+STRONG_CANAL = 0.25
+"""A canal score this high along the path: the canal is clearly there (a closed ring, soft inside)."""
 
 
 def _find_canal(work, spacing, steps):

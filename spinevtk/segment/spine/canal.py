@@ -292,8 +292,9 @@ SKULL_ML = 25.0
 """Bone volume 30-60 mm from the canal's axis in the 45 mm above the canal's top beyond which
 the skull sits there (the occipital bone and the mastoids); a vertebra's processes hold a few mL."""
 
-SKULL_MARGIN_MM = 12.0
-"""Under a skull, the column's flood starts this far below the canal's top (the foramen magnum)."""
+SKULL_MARGIN_MM = 9.0
+"""Under a skull, the column's flood starts this far below the canal's last clear slice (the
+foramen magnum)."""
 
 
 def skull_above(work, top_centre, z_top, spacing):
