@@ -281,6 +281,7 @@ def _levels_in_box(hu, mask, spacing):
     top = max(present) if present else None
     if top is not None and skull:
         info["anchors"]["skull"] = True
+    if top is not None and skull and spacing[0] <= ATLAS_SLICE_MM:
         heights[top] = None
         plane = _atlas_plane(hu, mask, axis, column_top, spacing)
         if plane is not None:  # C1 above the lateral atlanto-axial joints, the dens with C2
@@ -345,6 +346,10 @@ WHOLE_SPINE_MM = 450.0
 C1_C2_ZONE_MM = 34.0
 """Under a skull, a dip this close below the column's top is no disc: C1 and C2 (the atlas and,
 rising into its ring, the dens) fill the 40-55 mm above the C2-C3 disc."""
+
+ATLAS_SLICE_MM = 2.0
+"""C1 and C2 are named only from slices this thin or thinner: their joints are 2-3 mm gaps, and a
+cervical disc is 4-6 mm tall."""
 
 ATLAS_MM = (8.0, 28.0)
 """The lateral atlanto-axial joints lie this far below the column's top (under the skull)."""

@@ -171,10 +171,15 @@ def _beside_ilia(bone, centres, spacing):
     return out
 
 
+ILIUM_HALF_MM = 6.0
+"""Beside the sacroiliac joint the ilium is at least this far from its edge inwards."""
+
+
 def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     """The fatty marrow of the sacrum: in slices where both iliac bones lie beside the column
-    and touch it (a piece of other bone of at least 300 mm2 within 9 mm of the column on each
-    side: the sacroiliac joints; ribs are smaller, scapulae do not touch), the holes of the
+    (or, where they leave the field of view, bone at least ILIUM_HALF_MM thick) and touch it (a
+    piece of other bone of at least 300 mm2 within 9 mm of the column on each side: the
+    sacroiliac joints; ribs are smaller and thinner, scapulae do not touch), the holes of the
     column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
     behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
     nor a plain hole filling keeps them."""
@@ -182,12 +187,19 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     nz, ny, nx = column.shape
     reach = _disk(9.0 / sx)
     slices = []
-    for z in np.flatnonzero(beside_ilia):
-        if z not in centres or not column[z].any():
+    for z in sorted(centres):
+        if not 0 <= z < nz or not column[z].any() or not other[z].any():
             continue
         pieces, count = ndimage.label(other[z])
         areas = np.bincount(pieces.ravel(), minlength=count + 1) * sy * sx
         large = (areas >= 300.0)[pieces] & (pieces > 0)  # an iliac bone, not a rib's cross-section
+        if not beside_ilia[z]:
+            # the iliac wings may lie outside a narrow field of view: then the joint's own side,
+            # thick bone (a rib's section is 5-8 mm thick, the ilium beside the joint 12 mm and more)
+            depth = ndimage.distance_transform_edt(large, sampling=(sy, sx))
+            thick = np.zeros(count + 1, bool)
+            thick[np.unique(pieces[depth >= ILIUM_HALF_MM])] = True
+            large &= thick[pieces]
         touching = column[z] & ndimage.binary_dilation(large, reach[0])
         xs = np.nonzero(touching)[1]
         cx = centres[z][1]

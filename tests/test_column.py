@@ -1,0 +1,153 @@
+"""The whole column on real CT: the spine mask and its levels on the shared neck, lumbar myelogram
+and abdomen scans, on the shared head-phantom exams (no spine) and on variants built from the real
+scans (crops to each part of the column, prone and flipped storage, other spacings, noise, a
+pedicle screw with streaks, a stented contrast aorta against the bodies), each against its
+reference transformed the same way: Dice against the TotalSegmentator reference, and names.
+
+The cases and their figures are those of ``benchmarks/bench_column.py``
+(:mod:`spinevtk.bench.column`); they are computed once for the module. The thresholds are what the
+method reaches today, a little below, so that a change that makes any case worse fails; the issue's
+goals (Dice 0.85 everywhere, 90% of the levels named) are printed by the benchmark, not asserted.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from spinevtk.bench import column, variants
+from spinevtk.segment.levels.naming import doubtful_levels, name_levels
+
+
+@pytest.fixture(scope="module")
+def rows():
+    if not (variants.REAL / "ts_neck").exists():
+        message = f"{variants.REAL} is absent (the real CTs with their references live in ../shared)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+    return {r["case"]: r for r in column.measure(runs=1)}
+
+
+def test_no_wrong_name_on_any_case(rows):
+    """A named level is mostly the vertebra of its name, and no name is given without an anchor."""
+    wrong = {label: r["wrong"] for label, r in rows.items() if r.get("wrong_names")}
+    assert not wrong, wrong
+
+
+def test_no_name_where_no_anchor_is_in_view(rows):
+    for label in [
+        "neck: T2-T3 (upper thoracic)",
+        "lumbar: L1-L5 (no sacrum, no ribs)",
+        "lumbar: 20 slices",
+        "philips S2020 (head phantom)",
+        "philips tilt (head phantom)",
+    ]:
+        assert all(name.isdigit() for name in rows[label]["names"]), (label, rows[label]["names"])
+
+
+def test_head_phantoms_have_no_spine(rows):
+    for label in ["philips S2020 (head phantom)", "philips tilt (head phantom)"]:
+        assert rows[label]["mask_ml"] == 0.0, rows[label]
+
+
+def named_right(row):
+    return set(row["named_right"])
+
+
+def test_neck_is_the_cervical_spine_from_c1(rows):
+    """Skull, mandible and hyoid out of the mask; C1 under the skull base, C2 with its dens, C3-C7."""
+    neck = rows["ts_neck"]
+    assert neck["dice"] >= 0.79 and neck["precision"] >= 0.72, neck
+    assert {"C1", "C2", "C3", "C4", "C5", "C6", "C7"} <= named_right(neck), neck["named_right"]
+    assert "sacrum" not in neck["names"]
+    assert np.median([neck["level_dice"][f"C{k}"] for k in range(3, 8)]) >= 0.80, neck["level_dice"]
+
+
+def test_upper_cervical_crop_keeps_its_names(rows):
+    crop = rows["neck: C1-C3 (upper cervical)"]
+    assert {"C1", "C2", "C3", "C4", "C5"} <= named_right(crop), crop["named_right"]
+
+
+def test_neck_prone_and_thick_slices(rows):
+    """The same neck stored prone (rows and columns reversed) and with 3 mm slices: the mask
+    changes with the working grid's phase (a limit of the 3 mm grid, said in the README) but no
+    level is misnamed."""
+    for label in ["neck: prone (rows, columns reversed)", "neck: 3 mm slices"]:
+        assert rows[label]["dice"] >= 0.74, rows[label]
+        assert rows[label]["recall"] >= 0.85, rows[label]
+
+
+def test_lumbar_myelogram_mask(rows):
+    """Contrast in the canal (brighter than bone) is the canal's content, not spine."""
+    lumbar = rows["ts_lumbar"]
+    assert lumbar["dice"] >= 0.78 and lumbar["precision"] >= 0.82, lumbar
+    # reversed storage changes no voxel's position, only where the 3 mm working grid's blocks
+    # start (half a block along an axis of odd length): a convention error would cost far more
+    flipped = rows["lumbar: flipped (slices, columns reversed)"]
+    assert abs(flipped["dice"] - lumbar["dice"]) <= 0.03, (flipped["dice"], lumbar["dice"])
+
+
+def test_thoracolumbar_crop_named_from_the_ribs(rows):
+    crop = rows["lumbar: T10-L3 (no sacrum)"]
+    assert {"T11", "T12", "L1"} <= named_right(crop), crop["named_right"]
+    assert crop["dice"] >= 0.85, crop
+
+
+def test_abdomen_keeps_every_level(rows):
+    abdomen = rows["ts_abdomen"]
+    assert abdomen["dice"] >= 0.85, abdomen
+    assert named_right(abdomen) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
+    crop = rows["abdomen: T12-L2 (no sacrum)"]
+    assert {"T12", "L1", "L2"} <= named_right(crop), crop["named_right"]
+
+
+def test_abdomen_with_metal_and_finer_grid(rows):
+    metal = rows["abdomen: pedicle screw in L3, streaks"]
+    assert metal["dice"] >= 0.83, metal
+    assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
+    fine = rows["abdomen: 0.75 mm in-plane"]
+    assert fine["dice"] >= 0.80 and len(fine["named_right"]) >= 6, fine
+
+
+def test_stented_contrast_aorta_stays_out(rows):
+    stent = rows["abdomen: stented contrast aorta against the bodies"]
+    assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]
+    assert stent["dice"] >= 0.84, stent
+
+
+def test_noise_and_thick_slices_keep_the_mask(rows):
+    assert rows["lumbar: noise sigma 40 HU"]["dice"] >= 0.76
+    assert rows["lumbar: 5 mm slices"]["dice"] >= 0.71
+
+
+# --- naming, on its own ------------------------------------------------------------------------
+
+
+def test_names_count_from_the_nearer_anchor_and_never_repeat():
+    """Sacrum at 1, T12 at 8: seven levels where five are expected between them (a sixth lumbar
+    vertebra): each level is named from the nearer anchor, one name is not given twice, a warning."""
+    names, naming, warnings = name_levels(list(range(1, 11)), [("sacrum", 1), ("T12", 8)], set())
+    assert names[1] == "sacrum" and names[2] == "L5" and names[8] == "T12" and names[9] == "T11"
+    given = [n for n in names.values() if n is not None]
+    assert len(given) == len(set(given))
+    assert any("more than their names allow" in w for w in warnings), warnings
+    assert naming[9] == {"anchor": "T12", "levels_away": 1, "confidence": pytest.approx(0.9 * 0.93, abs=1e-3)}
+
+
+def test_a_count_stops_at_a_doubtful_level():
+    """A level twice its neighbours' height (a missed disc) is not named and not counted through."""
+    heights = {1: None, 2: 36.0, 3: 35.0, 4: 72.0, 5: 34.0, 6: 33.0, 7: None}
+    doubtful = doubtful_levels(heights)
+    assert doubtful == {4}
+    names, _, _ = name_levels(list(range(1, 8)), [("sacrum", 1)], doubtful, heights)
+    assert [names[k] for k in range(1, 8)] == ["sacrum", "L5", "L4", None, None, None, None]
+
+
+def test_confidence_limits_how_far_a_count_goes():
+    names, naming, _ = name_levels(list(range(1, 16)), [("sacrum", 1)], set())
+    assert names[7] == "T12"  # six levels up: 0.95 * 0.93**6 = 0.61
+    assert names[8] is None  # seven: 0.57, below the threshold
+    assert all(v["confidence"] >= 0.6 for v in naming.values())
