@@ -50,7 +50,7 @@ from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
 from .anchors import CODES, rib_sides, sacroiliac_contact
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
-from .naming import doubtful_levels, level_heights, name_levels
+from .naming import doubtful_levels, level_heights, name_levels, tallest
 from .result import VertebraLevels
 from .split import best_valley, split_levels
 
@@ -273,10 +273,10 @@ def _levels_in_box(hu, mask, spacing):
             anchors.append(("sacrum", base))
         info["anchors"]["sacrum"] = True
     lowest = _rib_border(present, ribbed, upward=False)
-    if lowest is not None:
+    if lowest is not None and _fits(heights, {lowest: "T12", lowest - 1: "L1"}):
         anchors.append(("T12", lowest))
     highest = _rib_border(present, ribbed, upward=True)
-    if highest is not None and highest != lowest:
+    if highest is not None and highest != lowest and _fits(heights, {highest: "T1", highest + 1: "C7"}):
         anchors.append(("T1", highest))
     top = max(present) if present else None
     if top is not None and skull:
@@ -442,6 +442,11 @@ def _end_heights(labels, present, discs, spacing):
     if zs.size:
         out[high] = (zs.max() - discs[-1].z) * spacing[0]
     return out
+
+
+def _fits(heights, names):
+    """Whether each level's measured height (ordinal -> name) is within what its name allows."""
+    return all((heights.get(k) or 0.0) <= tallest(name) for k, name in names.items())
 
 
 def _rib_border(present, ribbed, upward):

@@ -26,6 +26,10 @@ RIB_HALF_MM = 9.0
 """No part of a rib is farther than this from its surface (a rib is 5-15 mm thick; the iliac bones
 and femoral heads are thicker): thicker pieces are not ribs."""
 
+RIB_EDGE_MM = 4.5
+"""Contacts this close to the first or last slice do not count: a sliver of the next vertebra at
+the scan's edge, with its ribs, rides on the level below it."""
+
 RIB_REACH_MM = 60.0
 """A rib reaches at least this far to the side of the column's axis."""
 
@@ -98,8 +102,9 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it.
 
     A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
-    and reaches RIB_REACH_MM to that side of the axis; pieces in ``exclude`` (the iliac bones) and
-    pieces thicker than RIB_HALF_MM are not ribs."""
+    and reaches RIB_REACH_MM to that side of the axis, away from the scan's first and last slices
+    (RIB_EDGE_MM); pieces in ``exclude`` (the iliac bones) and pieces thicker than RIB_HALF_MM are
+    not ribs."""
     sz, sy, sx = spacing
     pieces, n = ndimage.label(other)
     sides = {k: set() for k in range(1, count + 1)}
@@ -132,8 +137,9 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         if not near.any():
             continue
         z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
+        edge = int(round(RIB_EDGE_MM / sz))
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
-            if piece in banned or np.isnan(ax[zi]):
+            if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
                 continue
             if xi > ax[zi] and reach_left[piece] >= RIB_REACH_MM:
                 sides[k].add("left")
