@@ -9,7 +9,8 @@ aorta's share in the mask (stent case); the reference levels in view, how many a
 (our level of that name has Dice >= 0.70 with it), the wrong names (a named level whose voxels are
 mostly another level or not spine, or a name given where no anchor is in view); the median Dice
 of each reference level with the level that holds most of it (named or not); the seconds of
-``segment_spine`` plus ``label_vertebrae``, beside the plain paper pipeline on the same volume.
+``segment_spine`` plus ``label_vertebrae``, beside the plain paper pipeline on the same volume
+(eqs. 2-5 with whole-volume scipy/scikit-image calls, the segmentation benchmark's time goal).
 A change that helps one case and hurts another is not progress: read the whole table.
 
 Run from the repository root::
@@ -26,6 +27,7 @@ import warnings
 
 import numpy as np
 
+from .segment import plain_paper
 from .variants import dicom_cases, shared_cases, variant_cases
 
 NAMED_RIGHT_DICE = 0.70
@@ -120,7 +122,7 @@ def measure(runs=1, only=None, progress=None):
             paper = []
             for _ in range(runs):
                 start = time.perf_counter()
-                sv.segment_spine(case.image, method="paper")
+                plain_paper(case.hu)
                 paper.append(time.perf_counter() - start)
         row = score(case, seg, levels)
         row["seconds"] = statistics.median(times)
