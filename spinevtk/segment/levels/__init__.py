@@ -48,9 +48,19 @@ from .._input import _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
-from .anchors import CODES, rib_sides, sacroiliac_contact
+from .anchors import CODES, rib_border, rib_sides, sacroiliac_contact
+from .atlas import (
+    ATLAS_SLICE_MM,
+    C1_C2_VOLUME,
+    C1_C2_ZONE_MM,
+    C1_VOLUME,
+    C2_VOLUME,
+    atlas_plane,
+    sized_like_atlas,
+    split_atlas,
+)
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
-from .naming import doubtful_levels, level_heights, name_levels, tallest
+from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
 from .split import best_valley, split_levels
 
@@ -272,28 +282,28 @@ def _levels_in_box(hu, mask, spacing):
         if sacrum_counts:
             anchors.append(("sacrum", base))
         info["anchors"]["sacrum"] = True
-    lowest = _rib_border(present, ribbed, upward=False)
-    if lowest is not None and _fits(heights, {lowest: "T12", lowest - 1: "L1"}):
+    lowest = rib_border(present, ribbed, upward=False)
+    if lowest is not None and fits(heights, {lowest: "T12", lowest - 1: "L1"}):
         anchors.append(("T12", lowest))
-    highest = _rib_border(present, ribbed, upward=True)
-    if highest is not None and highest != lowest and _fits(heights, {highest: "T1", highest + 1: "C7"}):
+    highest = rib_border(present, ribbed, upward=True)
+    if highest is not None and highest != lowest and fits(heights, {highest: "T1", highest + 1: "C7"}):
         anchors.append(("T1", highest))
     top = max(present) if present else None
     if top is not None and skull:
         info["anchors"]["skull"] = True
     if top is not None and skull and spacing[0] <= ATLAS_SLICE_MM:
         heights[top] = None
-        plane = _atlas_plane(hu, mask, axis, column_top, spacing)
+        plane = atlas_plane(hu, mask, axis, column_top, spacing)
         if plane is not None:  # C1 above the lateral atlanto-axial joints, the dens with C2
-            labels, count, top = _split_atlas(labels, count, top, plane, axis, spacing)
+            labels, count, top = split_atlas(labels, count, top, plane, axis, spacing)
             present.append(top)
             heights[top] = None
-            if _sized_like_atlas(labels, present, (top, top - 1), (C1_VOLUME, C2_VOLUME)):
+            if sized_like_atlas(labels, present, (top, top - 1), (C1_VOLUME, C2_VOLUME)):
                 anchors.append(("C1", top))
-        elif _sized_like_atlas(labels, present, (top,), (C1_C2_VOLUME,)):  # C1 and C2 as one
+        elif sized_like_atlas(labels, present, (top,), (C1_C2_VOLUME,)):  # C1 and C2 as one
             anchors.append(("C2", top))
             info["merged_top"] = top
-    doubtful = doubtful_levels(heights, _end_heights(labels, present, discs, spacing))
+    doubtful = doubtful_levels(heights, end_heights(labels, present, discs, spacing))
     anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C1", "C2")]
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
@@ -342,130 +352,6 @@ SACRUM_SPAN_MM = 130.0
 
 WHOLE_SPINE_MM = 450.0
 """A column under a skull that is shorter than this has no sacrum in view."""
-
-C1_C2_ZONE_MM = 34.0
-"""Under a skull, a dip this close below the column's top is no disc: C1 and C2 (the atlas and,
-rising into its ring, the dens) fill the 40-55 mm above the C2-C3 disc."""
-
-ATLAS_SLICE_MM = 2.0
-"""C1 and C2 are named only from slices this thin or thinner: their joints are 2-3 mm gaps, and a
-cervical disc is 4-6 mm tall."""
-
-ATLAS_MM = (8.0, 28.0)
-"""The lateral atlanto-axial joints lie this far below the column's top (under the skull)."""
-
-LATERAL_MASS_MM = 16.0
-"""...and this far to each side of the axis (C1's lateral masses on C2's superior facets)."""
-
-DENS_RADIUS_MM = 6.0
-"""Above the atlanto-axial joints, the voxels this close to the axis are the dens (C2)."""
-
-ATLAS_VALLEY_HU = 40.0
-"""Each joint at least this much darker than the bone above and below it."""
-
-
-def _atlas_plane(hu, mask, axis, column_top, spacing):
-    """The slice (working z) of the lateral atlanto-axial joints, or None: between ATLAS_MM below
-    the column's top, the axial plane where two disks on the lateral masses (LATERAL_MASS_MM to
-    each side) are darkest against the bone 3-6 mm above and below, both by ATLAS_VALLEY_HU."""
-    sz, sy, sx = spacing
-    best = None
-    normal = np.array([1.0, 0.0, 0.0])
-    for z in range(column_top - int(round(ATLAS_MM[1] / sz)), column_top - int(round(ATLAS_MM[0] / sz)) + 1):
-        if z < 0 or np.isnan(axis[z, 0]):
-            continue
-        sides = []
-        for side in (-1.0, 1.0):
-            point = np.array([z, axis[z, 0], axis[z, 1] + side * LATERAL_MASS_MM / sx])
-            sides.append(valley(hu, point, normal, 5.0, spacing))
-        dark = min(sides)
-        if dark >= ATLAS_VALLEY_HU and (best is None or dark > best[0]):
-            best = (dark, z)
-    return None if best is None else best[1]
-
-
-def _split_atlas(labels, count, top, plane, axis, spacing):
-    """The top level split at ``plane``: above it and away from the dens, a new level (C1)."""
-    sz, sy, sx = spacing
-    zz, yy, xx = np.ogrid[: labels.shape[0], : labels.shape[1], : labels.shape[2]]
-    ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
-    ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
-    dens = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= DENS_RADIUS_MM**2
-    atlas = (labels == top) & (zz > plane) & ~dens
-    labels = labels.copy()
-    labels[atlas] = count + 1
-    return labels, count + 1, count + 1
-
-
-C1_VOLUME = 1.7
-"""C1 holds at most this many times the median volume of the four levels below C2 (C3-C6 hold
-8-12 mL each, C1 10-12): more, and the skull's base is in it, so it names nothing."""
-
-C2_VOLUME = 1.9
-"""...and C2 at most this many times."""
-
-C1_C2_VOLUME = 3.0
-"""...and C1 with C2 as one level at most this many times."""
-
-
-def _sized_like_atlas(labels, present, levels, ratios):
-    """Whether each of ``levels`` (C1, C2 or the two as one) holds at most its ratio times the
-    median volume of the four levels below them."""
-    below = [k for k in sorted(present, reverse=True) if k < min(levels)][:4]
-    if len(below) < 2:
-        return False
-    typical = float(np.median([np.count_nonzero(labels == k) for k in below]))
-    return all(np.count_nonzero(labels == k) <= r * typical for k, r in zip(levels, ratios))
-
-
-C1_MAX_MM = 25.0
-"""The top level under a skull is C1 alone when no taller than this (the atlas is 10-20 mm)."""
-
-C1_C2_MAX_MM = 65.0
-"""...and C1 with C2 (no disc between them) when no taller than this."""
-
-C2_MAX_MM = 45.0
-"""Below C1, a level up to this tall is C2 (the dens rises into C1's ring): not doubtful for it."""
-
-
-def _end_heights(labels, present, discs, spacing):
-    """The lowest and highest levels' heights so far as they are in view (mm, from the disc to
-    the end of their voxels along the superior axis): at least what they are."""
-    if not present or not discs:
-        return {}
-    low, high = min(present), max(present)
-    out = {}
-    zs = np.nonzero(labels == low)[0]
-    if zs.size:
-        out[low] = (discs[0].z - zs.min()) * spacing[0]
-    zs = np.nonzero(labels == high)[0]
-    if zs.size:
-        out[high] = (zs.max() - discs[-1].z) * spacing[0]
-    return out
-
-
-def _fits(heights, names):
-    """Whether each level's measured height (ordinal -> name) is within what its name allows."""
-    return all((heights.get(k) or 0.0) <= tallest(name) for k, name in names.items())
-
-
-def _rib_border(present, ribbed, upward):
-    """The ordinal of T12 (``upward`` False: the lowest rib-bearing level with a rib-free one
-    directly below) or T1 (True: the highest with a rib-free one directly above), or None. The
-    next level on the ribbed side must bear ribs too, and the two next on the free side be free,
-    where they are in view: a single rib missed or a stray contact does not make a border."""
-    step = 1 if upward else -1
-    found = []
-    for k in present:
-        if k not in ribbed or (k + step) not in present or (k + step) in ribbed:
-            continue
-        if (k + 2 * step) in ribbed or ((k - step) in present and (k - step) not in ribbed):
-            continue
-        found.append(k)
-    if not found:
-        return None
-    return max(found) if upward else min(found)
-
 
 TOO_CLOSE = 0.65
 """Two discs closer than this times the median level height: the weaker is a hole in a body."""

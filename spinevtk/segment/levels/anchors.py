@@ -146,3 +146,21 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
             elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
                 sides[k].add("right")
     return sides
+
+
+def rib_border(present, ribbed, upward):
+    """The ordinal of T12 (``upward`` False: the lowest rib-bearing level with a rib-free one
+    directly below) or T1 (True: the highest with a rib-free one directly above), or None. The
+    next level on the ribbed side must bear ribs too, and the two next on the free side be free,
+    where they are in view: a single rib missed or a stray contact does not make a border."""
+    step = 1 if upward else -1
+    found = []
+    for k in present:
+        if k not in ribbed or (k + step) not in present or (k + step) in ribbed:
+            continue
+        if (k + 2 * step) in ribbed or ((k - step) in present and (k - step) not in ribbed):
+            continue
+        found.append(k)
+    if not found:
+        return None
+    return max(found) if upward else min(found)

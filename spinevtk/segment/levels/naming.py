@@ -159,3 +159,24 @@ def name_levels(present, anchors, doubtful, heights=None):
                 "each level is named from the nearer anchor"
             )
     return names, naming, warnings
+
+
+def end_heights(labels, present, discs, spacing):
+    """The lowest and highest levels' heights so far as they are in view (mm, from the disc to
+    the end of their voxels along the superior axis): at least what they are."""
+    if not present or not discs:
+        return {}
+    low, high = min(present), max(present)
+    out = {}
+    zs = np.nonzero(labels == low)[0]
+    if zs.size:
+        out[low] = (discs[0].z - zs.min()) * spacing[0]
+    zs = np.nonzero(labels == high)[0]
+    if zs.size:
+        out[high] = (zs.max() - discs[-1].z) * spacing[0]
+    return out
+
+
+def fits(heights, names):
+    """Whether each level's measured height (ordinal -> name) is within what its name allows."""
+    return all((heights.get(k) or 0.0) <= tallest(name) for k, name in names.items())
