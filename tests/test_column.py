@@ -151,3 +151,34 @@ def test_confidence_limits_how_far_a_count_goes():
     assert names[7] == "T12"  # six levels up: 0.95 * 0.93**6 = 0.61
     assert names[8] is None  # seven: 0.57, below the threshold
     assert all(v["confidence"] >= 0.6 for v in naming.values())
+
+
+def test_a_plate_of_bone_is_no_rib():
+    """A thin bar touching a level and reaching 70 mm to each side is a rib; a plate of the same
+    thickness but 40 mm tall in every slice (an iliac wing, cut by a narrow field of view, so no
+    part of it is thick) is not."""
+    from spinevtk.segment.levels.anchors import rib_sides
+
+    spacing = (2.0, 2.0, 2.0)
+    shape = (60, 40, 100)
+    levels = np.zeros(shape, np.int16)
+    levels[20:40, 15:25, 45:55] = 1
+    axis = np.tile([20.0, 50.0], (shape[0], 1))
+    rib = np.zeros(shape, bool)
+    rib[28:31, 18:21, 10:45] = True  # 3 slices x 6 mm x 70 mm on the right
+    rib[28:31, 18:21, 56:91] = True  # and on the left
+    sides = rib_sides(levels, 1, rib, axis, spacing, np.zeros(shape, bool))
+    assert sides[1] == {"left", "right"}
+    plate = np.zeros(shape, bool)
+    plate[20:40, 5:35, 10:45] = True  # 40 mm tall, 60 mm deep, 70 mm wide: 1,500 mm2 a slice
+    plate[20:40, 5:35, 56:91] = True
+    plate &= ~ndimage_thin_cut(plate)
+    sides = rib_sides(levels, 1, plate, axis, spacing, np.zeros(shape, bool))
+    assert sides[1] == set(), sides
+
+
+def ndimage_thin_cut(plate):
+    """Hollow the plate to a 4 mm shell, so that it is as thin as a rib everywhere."""
+    from scipy import ndimage
+
+    return ndimage.binary_erosion(plate, iterations=2)

@@ -30,6 +30,13 @@ RIB_EDGE_MM = 4.5
 """Contacts this close to the first or last slice do not count: a sliver of the next vertebra at
 the scan's edge, with its ribs, rides on the level below it."""
 
+RIB_ML = 60.0
+"""A rib holds at most this (a whole rib 10-30 mL); an iliac bone holds 50-100 mL or more."""
+
+RIB_SECTION_MM2 = 900.0
+"""...and crosses any axial slice in at most this (a rib near the spine runs almost in the slice: up
+to 600 mm2 in a 2 mm slice; an iliac wing 1,000-1,500)."""
+
 RIB_REACH_MM = 60.0
 """A rib reaches at least this far to the side of the column's axis."""
 
@@ -103,19 +110,29 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
 
     A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
     and reaches RIB_REACH_MM to that side of the axis, away from the scan's first and last slices
-    (RIB_EDGE_MM); pieces in ``exclude`` (the iliac bones) and pieces thicker than RIB_HALF_MM are
-    not ribs."""
+    (RIB_EDGE_MM); pieces in ``exclude`` (the iliac bones) and pieces thicker than RIB_HALF_MM,
+    larger than RIB_ML or with an axial section above RIB_SECTION_MM2 are not ribs."""
     sz, sy, sx = spacing
     pieces, n = ndimage.label(other)
     sides = {k: set() for k in range(1, count + 1)}
     if n == 0:
         return sides
     banned = set(np.unique(pieces[exclude & (pieces > 0)]).tolist())
-    # a rib is thin all along; an iliac wing or a femoral head is not
+    # a rib is thin all along and crosses an axial slice as a small section; an iliac wing (a
+    # plate 100 mm long in a slice) or a femoral head is not
     half = ndimage.maximum(
         ndimage.distance_transform_edt(other, sampling=spacing), pieces, np.arange(1, n + 1)
     )
     banned |= {i + 1 for i, h in enumerate(np.atleast_1d(half)) if h > RIB_HALF_MM}
+    voxels = np.bincount(pieces.ravel(), minlength=n + 1)
+    banned |= set(np.flatnonzero(voxels * (sz * sy * sx) > RIB_ML * 1000.0).tolist()) - {0}
+    in_slice = pieces.reshape(pieces.shape[0], -1)
+    slice_of, piece_of = np.nonzero(in_slice)
+    per_slice = np.bincount(
+        in_slice[slice_of, piece_of] * pieces.shape[0] + slice_of, minlength=(n + 1) * pieces.shape[0]
+    )
+    section = per_slice.reshape(n + 1, pieces.shape[0]).max(axis=1) * (sy * sx)
+    banned |= set(np.flatnonzero(section > RIB_SECTION_MM2).tolist()) - {0}
     zz, yy, xx = np.nonzero(pieces)
     ids = pieces[zz, yy, xx]
     ax = axis[:, 1]
