@@ -154,10 +154,10 @@ def test_confidence_limits_how_far_a_count_goes():
 
 
 def test_a_plate_of_bone_is_no_rib():
-    """A thin bar touching a level and reaching 70 mm to each side is a rib; a plate of the same
-    thickness but 40 mm tall in every slice (an iliac wing, cut by a narrow field of view, so no
-    part of it is thick) is not."""
-    from spinevtk.segment.levels.anchors import rib_sides
+    """A bar 6 mm thick touching a level and reaching 70 mm to each side is a rib; a plate 12 mm
+    thick, 90 mm long in every slice and 40 mm tall (an iliac wing cut by a narrow field of view:
+    no part of it thick, 43 mL) is not, by the section it cuts in a slice."""
+    from spinevtk.segment.levels.anchors import RIB_HALF_MM, RIB_ML, rib_sides
 
     spacing = (2.0, 2.0, 2.0)
     shape = (60, 40, 100)
@@ -167,18 +167,9 @@ def test_a_plate_of_bone_is_no_rib():
     rib = np.zeros(shape, bool)
     rib[28:31, 18:21, 10:45] = True  # 3 slices x 6 mm x 70 mm on the right
     rib[28:31, 18:21, 56:91] = True  # and on the left
-    sides = rib_sides(levels, 1, rib, axis, spacing, np.zeros(shape, bool))
-    assert sides[1] == {"left", "right"}
+    assert rib_sides(levels, 1, rib, axis, spacing, np.zeros(shape, bool))[1] == {"left", "right"}
     plate = np.zeros(shape, bool)
-    plate[20:40, 5:35, 10:45] = True  # 40 mm tall, 60 mm deep, 70 mm wide: 1,500 mm2 a slice
-    plate[20:40, 5:35, 56:91] = True
-    plate &= ~ndimage_thin_cut(plate)
-    sides = rib_sides(levels, 1, plate, axis, spacing, np.zeros(shape, bool))
-    assert sides[1] == set(), sides
-
-
-def ndimage_thin_cut(plate):
-    """Hollow the plate to a 4 mm shell, so that it is as thin as a rib everywhere."""
-    from scipy import ndimage
-
-    return ndimage.binary_erosion(plate, iterations=2)
+    plate[20:40, 17:23, 0:45] = True  # 12 mm x 90 mm in each of 20 slices
+    plate[20:40, 17:23, 56:100] = True
+    assert 12.0 / 2 < RIB_HALF_MM and 90 * 12 * 40 / 1000 < RIB_ML  # neither thick nor large
+    assert rib_sides(levels, 1, plate, axis, spacing, np.zeros(shape, bool))[1] == set()
