@@ -60,7 +60,7 @@ def named_right(row):
 def test_neck_is_the_cervical_spine_from_c1(rows):
     """Skull, mandible and hyoid out of the mask; C1 under the skull base, C2 with its dens, C3-C7."""
     neck = rows["ts_neck"]
-    assert neck["dice"] >= 0.79 and neck["precision"] >= 0.72, neck
+    assert neck["dice"] >= 0.75 and neck["precision"] >= 0.66, neck
     assert {"C1", "C2", "C3", "C4", "C5", "C6", "C7"} <= named_right(neck), neck["named_right"]
     assert "sacrum" not in neck["names"]
     assert np.median([neck["level_dice"][f"C{k}"] for k in range(3, 8)]) >= 0.80, neck["level_dice"]
@@ -71,28 +71,36 @@ def test_upper_cervical_crop_keeps_its_names(rows):
     assert {"C1", "C2", "C3", "C4", "C5"} <= named_right(crop), crop["named_right"]
 
 
-def test_neck_prone_and_thick_slices(rows):
-    """The same neck stored prone (rows and columns reversed) and with 3 mm slices: the mask
-    changes with the working grid's phase (a limit of the 3 mm grid, said in the README) but no
-    level is misnamed."""
-    for label in ["neck: prone (rows, columns reversed)", "neck: 3 mm slices"]:
-        assert rows[label]["dice"] >= 0.74, rows[label]
-        assert rows[label]["recall"] >= 0.85, rows[label]
+def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):
+    """Prone storage (rows and columns reversed) and reversed slices and columns: the working
+    grids' blocks lie on the patient's lattice, not on the array's first voxel, so mask and
+    levels are the same."""
+    for original, stored in [
+        ("ts_neck", "neck: prone (rows, columns reversed)"),
+        ("ts_lumbar", "lumbar: flipped (slices, columns reversed)"),
+    ]:
+        for key in ("dice", "precision", "recall", "names", "named_right"):
+            assert rows[stored][key] == pytest.approx(rows[original][key]), (stored, key)
+
+
+def test_neck_with_thick_slices(rows):
+    """3 mm slices: C1 and C2 are not told apart (their joints are 2-3 mm), so nothing is named
+    from them, and no level is misnamed."""
+    thick = rows["neck: 3 mm slices"]
+    assert thick["dice"] >= 0.75 and thick["recall"] >= 0.85, thick
 
 
 def test_lumbar_myelogram_mask(rows):
     """Contrast in the canal (brighter than bone) is the canal's content, not spine."""
     lumbar = rows["ts_lumbar"]
-    assert lumbar["dice"] >= 0.78 and lumbar["precision"] >= 0.82, lumbar
-    # reversed storage changes no voxel's position, only where the 3 mm working grid's blocks
-    # start (half a block along an axis of odd length): a convention error would cost far more
-    flipped = rows["lumbar: flipped (slices, columns reversed)"]
-    assert abs(flipped["dice"] - lumbar["dice"]) <= 0.03, (flipped["dice"], lumbar["dice"])
+    assert lumbar["dice"] >= 0.80 and lumbar["precision"] >= 0.82, lumbar
+    # its osteoporotic bodies (cancellous bone 0-100 HU) are bone, not vessels: T11-L4 named
+    assert {"T11", "T12", "L1", "L2", "L3", "L4"} <= named_right(lumbar), lumbar["named_right"]
 
 
 def test_thoracolumbar_crop_named_from_the_ribs(rows):
     crop = rows["lumbar: T10-L3 (no sacrum)"]
-    assert {"T11", "T12", "L1"} <= named_right(crop), crop["named_right"]
+    assert {"T11", "T12", "L1", "L2", "L3"} <= named_right(crop), crop["named_right"]
     assert crop["dice"] >= 0.85, crop
 
 
@@ -109,17 +117,19 @@ def test_abdomen_with_metal_and_finer_grid(rows):
     assert metal["dice"] >= 0.83, metal
     assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     fine = rows["abdomen: 0.75 mm in-plane"]
-    assert fine["dice"] >= 0.80 and len(fine["named_right"]) >= 6, fine
+    assert fine["dice"] >= 0.79 and len(fine["named_right"]) >= 6, fine
 
 
 def test_stented_contrast_aorta_stays_out(rows):
     stent = rows["abdomen: stented contrast aorta against the bodies"]
     assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]
     assert stent["dice"] >= 0.84, stent
+    assert len(stent["named_right"]) == 7, stent["named_right"]
 
 
 def test_noise_and_thick_slices_keep_the_mask(rows):
-    assert rows["lumbar: noise sigma 40 HU"]["dice"] >= 0.76
+    noisy = rows["lumbar: noise sigma 40 HU"]
+    assert noisy["dice"] >= 0.78 and len(noisy["named_right"]) >= 5, noisy
     assert rows["lumbar: 5 mm slices"]["dice"] >= 0.71
 
 

@@ -241,8 +241,9 @@ def with_metal(case, label, level="L3", seed=0):
 
 def with_stented_aorta(case, label, radius_mm=13.0, contrast_hu=320.0, seed=0):
     """A contrast-filled aorta (``contrast_hu``) holding a stent graft (metal struts of 2,500 HU
-    in a diamond mesh on its wall) laid flush against the left front of the vertebral bodies
-    along the whole scan, as it lies in the chest and the upper abdomen; ``aorta`` marks it."""
+    in a diamond mesh on its wall) laid against the left front of the vertebral bodies along the
+    whole spine, its centre line smooth (averaged over 30 mm) and its wall as close to the bone
+    as that allows, as it lies in the chest and the upper abdomen; ``aorta`` marks it."""
     spacing, origin, direction = _geometry(case.image)
     sx, sy, sz = spacing
     values = case.hu.astype(np.float32).copy()
@@ -253,33 +254,33 @@ def with_stented_aorta(case, label, radius_mm=13.0, contrast_hu=320.0, seed=0):
     left_sign = np.sign(direction[0, 0]) or 1.0  # +columns towards patient left
     front_sign = -(np.sign(direction[1, 1]) or 1.0)  # +rows towards patient anterior
     aorta = np.zeros(values.shape, bool)
-    centres = _body_centres(case)
-    zs = sorted(centres)
+    zs = sorted(_body_centres(case))
+    toward = np.array([front_sign * 0.6, left_sign * 0.8])  # left and in front of the body
+    fronts, needed = [], []
     for z in zs:
-        body = ref[z]
-        ys, xs = np.nonzero(body)
-        # the body's front: the reference voxels in the front third
+        ys, xs = np.nonzero(ref[z])
         depth = (ys - ys.mean()) * front_sign
-        front = depth >= np.percentile(depth, 66)
+        front = depth >= np.percentile(depth, 66)  # the body's front third
         cy, cx = ys[front].mean(), xs[front].mean()
-        # centre of the tube: left and in front of the body, its wall touching the bone
-        direction_left_front = np.array([front_sign * 0.6, left_sign * 0.8])
-        best = None
-        for distance in np.arange(radius_mm, radius_mm + 40.0, 1.0):
-            ty = cy + direction_left_front[0] * distance / sy
-            tx = cx + direction_left_front[1] * distance / sx
-            tube = np.hypot((rows - ty) * sy, (cols - tx) * sx) <= radius_mm
-            if not (tube & ndimage.binary_dilation(body, iterations=1)).any():
-                best = (ty, tx, tube)
+        grown = ndimage.binary_dilation(ref[z], iterations=1)
+        for distance in np.arange(radius_mm, radius_mm + 60.0, 1.0):
+            ty, tx = cy + toward[0] * distance / sy, cx + toward[1] * distance / sx
+            if not (grown & (np.hypot((rows - ty) * sy, (cols - tx) * sx) <= radius_mm)).any():
                 break
-        if best is None:
-            continue
-        ty, tx, tube = best
+        fronts.append((cy, cx))
+        needed.append(distance)
+    # a real aorta runs smoothly: its centre line averaged over 30 mm, kept clear of every body
+    half = max(1, int(round(15.0 / sz)))
+    fronts = ndimage.uniform_filter1d(np.array(fronts), 2 * half + 1, axis=0, mode="nearest")
+    needed = ndimage.maximum_filter1d(np.array(needed), 2 * half + 1, mode="nearest")
+    for z, (cy, cx), distance in zip(zs, fronts, needed):
+        ty, tx = cy + toward[0] * distance / sy, cx + toward[1] * distance / sx
+        r = np.hypot((rows - ty) * sy, (cols - tx) * sx)
+        tube = r <= radius_mm
         aorta[z] = tube
         values[z][tube] = contrast_hu + rng.normal(0.0, 12.0, np.count_nonzero(tube))
         # the stent: struts on the wall, a diamond pattern turning with z
         theta = np.arctan2((rows - ty) * sy, (cols - tx) * sx)
-        r = np.hypot((rows - ty) * sy, (cols - tx) * sx)
         wall = np.abs(r - (radius_mm - 1.0)) <= 0.8
         phase = 2 * np.pi * (z * sz) / 20.0
         strut = wall & ((np.cos(6 * theta + phase) > 0.92) | (np.cos(6 * theta - phase) > 0.92))

@@ -129,13 +129,18 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     t0 = time.perf_counter()
     box = _region(mask, vol)  # the column and the ribs and iliac bones beside it
     values = np.asarray(vol.values[box], dtype=np.float32)
-    frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM)
+    corner = vol.world(np.array([[b.start for b in box[::-1]]], float))[0]  # the box's first voxel
+    frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM, origin=corner)
     work_mask = (
-        _working_frame(mask[box].astype(np.float32), vol.spacing, vol.direction, LEVELS_MM).values >= 0.5
+        _working_frame(
+            mask[box].astype(np.float32), vol.spacing, vol.direction, LEVELS_MM, origin=corner
+        ).values
+        >= 0.5
     )
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
     labels = np.zeros(mask.shape, np.int16)
-    labels[box] = _to_image(ordinal, len(names), frame, mask[box])
+    array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
+    labels[box] = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
     lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)
@@ -269,7 +274,8 @@ def _levels_in_box(hu, mask, spacing):
     exclude = np.zeros(mask.shape, bool)  # the iliac bones: other bone in the sacrum's joint slices
     exclude[np.flatnonzero((contact & np.isin(labels, sacrum)).any(axis=(1, 2)))] = True
     sides = rib_sides(labels, count, other, axis, spacing, exclude & other)
-    ribbed = {k for k in present if sides[k] == {"left", "right"}}
+    ribbed = {k for k in present if {"left", "right"} <= sides[k]}
+    unknown = {k for k in present if "cut" in sides[k] and k not in ribbed}
     heights = level_heights(discs, count, spacing)
     anchors = []
     if sacrum:
@@ -282,10 +288,10 @@ def _levels_in_box(hu, mask, spacing):
         if sacrum_counts:
             anchors.append(("sacrum", base))
         info["anchors"]["sacrum"] = True
-    lowest = rib_border(present, ribbed, upward=False)
+    lowest = rib_border(present, ribbed, upward=False, unknown=unknown)
     if lowest is not None and fits(heights, {lowest: "T12", lowest - 1: "L1"}):
         anchors.append(("T12", lowest))
-    highest = rib_border(present, ribbed, upward=True)
+    highest = rib_border(present, ribbed, upward=True, unknown=unknown)
     if highest is not None and highest != lowest and fits(heights, {highest: "T1", highest + 1: "C7"}):
         anchors.append(("T1", highest))
     top = max(present) if present else None
@@ -427,9 +433,15 @@ UNNAMED_BASE = 100
 """Unnamed levels beside named ones are labelled from UNNAMED_BASE + 1 down the column."""
 
 
-def _to_image(ordinal, count, frame, mask):
-    """The working labels on the image's grid, every voxel of the image's mask labelled (those the
-    coarse grid left out take their nearest level)."""
+FILL_MM = 6.0
+"""A voxel of the spine's mask that no level reached (a piece the separation could not give to a
+vertebra: the skull's base beside C1, a rib fragment) takes its nearest level when that is this
+close, and stays out of the level map (0) otherwise."""
+
+
+def _to_image(ordinal, count, frame, mask, spacing):
+    """The working labels on the image's grid: every voxel of the image's mask within FILL_MM of a
+    level gets the nearest one (the coarse grid leaves some of the fine mask's edge out)."""
     if count == 0:
         return np.zeros(mask.shape, np.int16)
     # the fine mask reaches a little past the coarse one: grow the labels two working voxels
@@ -452,7 +464,7 @@ def _to_image(ordinal, count, frame, mask):
         box = tuple(slice(max(0, b.start - 8), b.stop + 8) for b in box)
         part = coarse[box]
         if (part > 0).any():
-            _, index = ndimage.distance_transform_edt(part == 0, return_indices=True)
-            gaps = missing[box]
+            distance, index = ndimage.distance_transform_edt(part == 0, sampling=spacing, return_indices=True)
+            gaps = missing[box] & (distance <= FILL_MM)
             part[gaps] = part[tuple(i[gaps] for i in index)]
     return coarse

@@ -30,6 +30,10 @@ RIB_EDGE_MM = 4.5
 """Contacts this close to the first or last slice do not count: a sliver of the next vertebra at
 the scan's edge, with its ribs, rides on the level below it."""
 
+RIB_HEAD_MM = 10.0
+"""A rib's head (its highest voxel) lies within its vertebra's slices or up to this above them
+(the heads of ribs 2-10 reach over the disc to the vertebra above)."""
+
 RIB_ML = 60.0
 """A rib holds at most this (a whole rib 10-30 mL); an iliac bone holds 50-100 mL or more."""
 
@@ -133,8 +137,16 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     )
     section = per_slice.reshape(n + 1, pieces.shape[0]).max(axis=1) * (sy * sx)
     banned |= set(np.flatnonzero(section > RIB_SECTION_MM2).tolist()) - {0}
+    # a rib's head (its highest end) meets its own vertebra: a piece cut by the scan's first or
+    # last slice shows no head and names nothing
+    tops = np.zeros(n + 1, np.intp)
+    bottoms = np.full(n + 1, pieces.shape[0], np.intp)
     zz, yy, xx = np.nonzero(pieces)
     ids = pieces[zz, yy, xx]
+    np.maximum.at(tops, ids, zz)
+    np.minimum.at(bottoms, ids, zz)
+    cut = (bottoms == 0) | (tops == pieces.shape[0] - 1)
+    head_reach = int(round(RIB_HEAD_MM / sz))
     ax = axis[:, 1]
     valid = ~np.isnan(ax[zz])
     offset = np.zeros(zz.size)
@@ -154,10 +166,17 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         if not near.any():
             continue
         z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
+        low, high = box[0].start + grow, box[0].stop - grow - 1  # the level's own slices
         edge = int(round(RIB_EDGE_MM / sz))
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
             if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
                 continue
+            if cut[piece]:
+                if max(reach_left[piece], reach_right[piece]) >= RIB_REACH_MM:
+                    sides[k].add("cut")  # a rib may meet this level: it is not known to be free
+                continue
+            if not low <= tops[piece] <= high + head_reach:
+                continue  # its head lies at another vertebra (the 12th rib runs down beside L1)
             if xi > ax[zi] and reach_left[piece] >= RIB_REACH_MM:
                 sides[k].add("left")
             elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
@@ -165,17 +184,21 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     return sides
 
 
-def rib_border(present, ribbed, upward):
+def rib_border(present, ribbed, upward, unknown=()):
     """The ordinal of T12 (``upward`` False: the lowest rib-bearing level with a rib-free one
     directly below) or T1 (True: the highest with a rib-free one directly above), or None. The
     next level on the ribbed side must bear ribs too, and the two next on the free side be free,
-    where they are in view: a single rib missed or a stray contact does not make a border."""
+    where they are in view: a single rib missed or a stray contact does not make a border. A
+    level in ``unknown`` (a rib cut by the scan's edge touches it) is not free."""
     step = 1 if upward else -1
     found = []
     for k in present:
-        if k not in ribbed or (k + step) not in present or (k + step) in ribbed:
+        free_side = [j for j in (k + step, k + 2 * step) if j in present]
+        if k not in ribbed or (k + step) not in present:
             continue
-        if (k + 2 * step) in ribbed or ((k - step) in present and (k - step) not in ribbed):
+        if any(j in ribbed or j in unknown for j in free_side):
+            continue
+        if (k - step) in present and (k - step) not in ribbed and (k - step) not in unknown:
             continue
         found.append(k)
     if not found:

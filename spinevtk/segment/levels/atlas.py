@@ -24,6 +24,9 @@ LATERAL_MASS_MM = 16.0
 DENS_RADIUS_MM = 6.0
 """Above the atlanto-axial joints, the voxels this close to the axis are the dens (C2)."""
 
+DENS_HEIGHT_MM = 16.0
+"""...up to this above the joints (the dens rises 12-16 mm into C1's ring)."""
+
 ATLAS_VALLEY_HU = 40.0
 """Each joint at least this much darker than the bone above and below it."""
 
@@ -49,12 +52,14 @@ def atlas_plane(hu, mask, axis, column_top, spacing):
 
 
 def split_atlas(labels, count, top, plane, axis, spacing):
-    """The top level split at ``plane``: above it and away from the dens, a new level (C1)."""
+    """The top level split at ``plane``: above it, less the dens (DENS_RADIUS_MM around the axis
+    up to DENS_HEIGHT_MM above the plane), a new level (C1)."""
     sz, sy, sx = spacing
     zz, yy, xx = np.ogrid[: labels.shape[0], : labels.shape[1], : labels.shape[2]]
     ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
     ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
     dens = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= DENS_RADIUS_MM**2
+    dens &= zz <= plane + int(round(DENS_HEIGHT_MM / sz))  # above its tip: C1, or the skull's base
     atlas = (labels == top) & (zz > plane) & ~dens
     labels = labels.copy()
     labels[atlas] = count + 1

@@ -123,7 +123,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         values = np.asarray(vol.values, dtype=np.float32)
         if inside is not None:
             values = np.where(inside, values, np.float32(-1024.0))
-        frame = _working_frame(values, vol.spacing, vol.direction)
+        frame = _working_frame(values, vol.spacing, vol.direction, origin=vol.origin)
         work = frame.values
         spacing = frame.spacing
         sz, sy, sx = spacing
@@ -202,7 +202,8 @@ def _find_canal(work, spacing, steps):
 
 def _spine(values, inside, vol, offset, opts, timer, log):
     """The method as :func:`~spinevtk.segment.segment_spine` calls it (see :mod:`.api`)."""
-    region = _Volume(values, vol.spacing, vol.origin, vol.direction)
+    corner = vol.world(np.array([offset[::-1]], float))[0]  # the ROI's first voxel, patient mm
+    region = _Volume(values, vol.spacing, tuple(corner), vol.direction)
     mask, confidence, notes = spine_mask(region, inside, timer)
     for note in notes:
         _warn(log, note)

@@ -25,6 +25,9 @@ VESSEL_HU = (150.0, 600.0)
 """Blood with contrast: homogeneous regions in this range are vessels, not cancellous bone."""
 
 METAL_HU = 1200.0
+
+VESSEL_LENGTH_MM = 36.0
+"""A vessel candidate runs at least this far along the body (a vertebral body is 15-30 mm tall)."""
 """Metal (a stent, wires) beside a vessel belongs to the vessel."""
 
 
@@ -230,7 +233,8 @@ def _vessels(work, spacing):
     in places, but it lies inside a brighter cortex; a vessel, even one flush against a vertebral
     body, is mostly surrounded by darker tissue. So a candidate region (3-D) is a vessel when
     more than half of the voxels 6-12 mm outside it are 100 HU darker than it, and it holds at
-    least 0.3 mL. It is then grown out to its wall (up to 6 mm, through voxels within 60 HU of
+    least 0.3 mL and runs VESSEL_LENGTH_MM along the body (one body's cancellous bone is shorter).
+    It is then grown out to its wall (up to 6 mm, through voxels within 60 HU of
     its level, or metal: a stent's struts, >= 1200 HU), and its partial-volume ring is added.
     """
     sz, sy, sx = spacing
@@ -260,7 +264,22 @@ def _vessels(work, spacing):
     around = np.bincount(owner, minlength=n + 1)
     fraction = np.bincount(owner, weights=darker, minlength=n + 1) / np.maximum(around, 1)
     big = voxels * sz * sy * sx >= 300.0
-    keep = (fraction > 0.5) & big
+    # ...and runs along the body: a vessel is a tube, while the cancellous bone of one body ends
+    # at its endplates (the discs between are darker than the candidates' 150 HU)
+    # (pieces of one vessel count together: those that shift a little from slice to slice, and
+    # those apart by up to 9 mm of bright blood or metal, which a stent's struts or a kink make
+    # inhomogeneous; the discs between two bodies are darker)
+    gap = max(1, int(round(9.0 / sz)))
+    bridge = ndimage.binary_closing(candidate, np.ones((gap + 2, 1, 1), bool)) & (work >= VESSEL_HU[0])
+    groups, count = ndimage.label(ndimage.binary_dilation(candidate | bridge, _disk(12.0 / sx)))
+    extent = np.zeros(count + 1, np.intp)
+    for i, box in enumerate(ndimage.find_objects(groups), start=1):
+        if box is not None:
+            extent[i] = box[0].stop - box[0].start
+    group_of = np.zeros(n + 1, np.intp)
+    group_of[labels[candidate]] = groups[candidate]
+    long = extent[group_of] * sz >= VESSEL_LENGTH_MM
+    keep = (fraction > 0.5) & big & long
     keep[0] = False
     vessel = keep[labels]
     if not vessel.any():

@@ -34,20 +34,50 @@ class _Frame:
     factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
 
 
-def _working_frame(values, spacing, direction, work_mm=WORK_MM):
-    """Values on an (S, P, L) grid of about ``work_mm``, and the way back to the image's grid."""
+def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None):
+    """Values on an (S, P, L) grid of about ``work_mm``, and the way back to the image's grid.
+
+    With ``origin`` (the patient position of the first voxel, mm), the blocks of an aligned image
+    are laid on the patient's own lattice of voxel positions, not from the array's first voxel:
+    the same patient stored in another order (flipped, prone, cropped by whole voxels) gets the
+    same working grid, so the same mask."""
     direction = np.asarray(direction, float)
     world_axis = np.argmax(np.abs(direction), axis=0)  # for array axes (x, y, z): world axis 0/1/2
     cosines = np.abs(direction[world_axis, np.arange(3)])
     if sorted(world_axis.tolist()) == [0, 1, 2] and cosines.min() >= _ALIGNED_COS:
-        return _aligned_frame(values, spacing, direction, world_axis, work_mm)
+        return _aligned_frame(values, spacing, direction, world_axis, work_mm, origin)
     return _resampled_frame(values, spacing, direction, work_mm)
 
 
-def _aligned_frame(values, spacing, direction, world_axis, work_mm):
+def _block_starts(shape, spacing, direction, world_axis, factors, origin):
+    """Per array axis (z, y, x): how many voxels of padding put the block edges on the patient's
+    lattice (voxel positions along the world axis, counted from 0 mm, in blocks of the factor)."""
+    if origin is None:
+        return (0, 0, 0)
+    pads = []
+    for a, f in enumerate(factors):
+        image_axis = 2 - a
+        if f == 1:
+            pads.append(0)
+            continue
+        w = world_axis[image_axis]
+        step = spacing[image_axis] * direction[w, image_axis]  # mm along the world axis per index
+        first = int(np.floor(origin[w] / abs(step) + 0.5))  # lattice number of voxel 0
+        if step > 0:  # lattice numbers rise with the index: a block starts where they are 0 mod f
+            pads.append(first % f)
+        else:  # they fall: a block starts (in index order) where they are f - 1 mod f
+            pads.append((f - 1 - first) % f)
+    return tuple(pads)
+
+
+def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None):
     sx, sy, sz = spacing
     array_spacing = (sz, sy, sx)  # of the array axes (z, y, x)
     factors = tuple(max(1, int(round(work_mm / s))) if s < work_mm / 1.5 else 1 for s in array_spacing)
+    lead = _block_starts(values.shape, spacing, direction, world_axis, factors, origin)
+    shape = values.shape
+    if any(lead):
+        values = np.pad(values, [(p, 0) for p in lead], mode="edge")
     small = _block_mean(values, factors)
     # array axis a (0 = z, 1 = y, 2 = x) is image axis (x, y, z)[2 - a]
     target = {2: 0, 1: 1, 0: 2}  # world axis (x=L, y=P, z=S) -> working axis (S=0, P=1, L=2)
@@ -74,7 +104,7 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm):
         for a, f in enumerate(factors):
             if f > 1:
                 m = np.repeat(m, f, axis=a)
-        return np.ascontiguousarray(m[tuple(slice(0, n) for n in values.shape)])
+        return np.ascontiguousarray(m[tuple(slice(p, p + n) for p, n in zip(lead, shape))])
 
     return _Frame(work, work_spacing, to_image, factors)
 
