@@ -28,6 +28,9 @@ __all__ = [
     "read_values_in_one_pass",
     "to_modality_values",
     "frame_digest",
+    "decoded_file_bytes",
+    "claimed_bytes_problem",
+    "default_memory_budget",
     "worker_count",
     "CT_AIR_HU",
 ]
@@ -244,24 +247,127 @@ class _Bar:
             self._bar.close()
 
 
-def frame_digest(frame: Frame) -> bytes | None:
+def frame_digest(
+    frame: Frame, budget_bytes: int, decoded: dict | None = None, unreadable: set | None = None
+) -> bytes | None:
     """A hash of one frame's stored pixel values, to tell identical images from different ones.
 
-    Native frames are hashed from their bytes; others are decoded first. None when the pixels
-    cannot be read (such frames are never taken for copies of another).
+    Nothing is read or allocated at the size a header claims before that size is checked: native
+    frames are hashed in chunks of :data:`DIGEST_CHUNK_BYTES`, and only when the file holds every
+    byte the header claims; compressed frames are decoded only when the whole file's decoded pixels
+    (pydicom decodes every frame of a file at once) fit ``budget_bytes``.
+
+    Parameters
+    ----------
+    frame : Frame
+        The frame.
+    budget_bytes : int
+        Most bytes a decoded file may take.
+    decoded : dict, optional
+        Decoded multi-frame files, by path, shared between calls (one decode per file).
+    unreadable : set, optional
+        Paths whose pixels failed to decode, shared between calls (one try per file, not one per
+        frame: 5000 frames of a damaged file would each decode it again).
+
+    Returns
+    -------
+    bytes or None
+        None when the pixels cannot or may not be read (such frames are never taken for copies of
+        another).
     """
+    unreadable = set() if unreadable is None else unreadable
+    if frame.path in unreadable:
+        return None
     try:
         if _is_native(frame):
-            with open(frame.path, "rb") as fp:
-                fp.seek(frame.pixel_offset)
-                data = fp.read(frame.frame_bytes)
-            if len(data) != frame.frame_bytes:
-                return None
-        else:
-            data = np.ascontiguousarray(_decode_with_pydicom(frame, {})).tobytes()
+            return _native_digest(frame)
+        if decoded_file_bytes(frame) > budget_bytes:
+            return None
+        data = np.ascontiguousarray(_decode_with_pydicom(frame, {} if decoded is None else decoded)).tobytes()
     except (OSError, DicomError):
+        unreadable.add(frame.path)
         return None
     return hashlib.blake2b(data, digest_size=16).digest()
+
+
+DIGEST_CHUNK_BYTES = 1 << 20  # native frames are hashed this much at a time
+
+
+def _native_digest(frame: Frame) -> bytes | None:
+    digest = hashlib.blake2b(digest_size=16)
+    with open(frame.path, "rb") as fp:
+        if frame.pixel_offset + frame.frame_bytes > os.fstat(fp.fileno()).st_size:
+            return None  # truncated: said when the series is read
+        fp.seek(frame.pixel_offset)
+        left = frame.frame_bytes
+        while left:
+            chunk = fp.read(min(left, DIGEST_CHUNK_BYTES))
+            if not chunk:
+                return None
+            digest.update(chunk)
+            left -= len(chunk)
+    return digest.digest()
+
+
+def decoded_file_bytes(frame: Frame) -> int:
+    """Bytes pydicom allocates to decode the whole file holding ``frame``, from its header."""
+    sample_bytes = max(frame.float_bits, frame.bits_allocated, 8) // 8 + (frame.bits_allocated % 8 > 0)
+    return frame.rows * frame.columns * frame.samples_per_pixel * sample_bytes * frame.n_frames_in_file
+
+
+def claimed_bytes_problem(frames: list[Frame]) -> DicomError | None:
+    """The first frame whose file is too short for the native pixel bytes its header claims.
+
+    Checked from the file sizes alone, before any pixel is read or any array allocated (a
+    1 MiB file may claim 65535 x 65535 pixels).
+    """
+    sizes: dict[str, int] = {}
+    for frame in frames:
+        if frame.pixel_offset is None:
+            continue
+        size = sizes.get(frame.path)
+        if size is None:
+            try:
+                size = sizes[frame.path] = os.path.getsize(frame.path)
+            except OSError as exc:
+                return DicomError(f"cannot read pixel data ({exc.strerror or exc})", frame.path)
+        if frame.pixel_offset + frame.frame_bytes > size:
+            found = max(0, size - frame.pixel_offset)
+            return DicomError(
+                f"truncated pixel data: frame {frame.frame_index} needs {frame.frame_bytes} bytes, "
+                f"found {found}",
+                frame.path,
+            )
+    return None
+
+
+def default_memory_budget() -> int:
+    """Bytes the reader may allocate by default: half of the physical memory (8 GiB where it
+    cannot be read), and at most half of the address space this process has left under its
+    ``RLIMIT_AS`` (``ulimit -v``)."""
+    try:
+        budget = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    except (ValueError, OSError, AttributeError):
+        budget = 8 << 30
+    left = _address_space_left()
+    return budget if left is None else max(1, min(budget, left // 2))
+
+
+def _address_space_left() -> int | None:
+    try:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (ImportError, OSError, ValueError):
+        return None
+    if limit == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/status") as fp:
+            used = next(int(line.split()[1]) * 1024 for line in fp if line.startswith("VmSize:"))
+    except (OSError, StopIteration, ValueError):
+        used = 0
+    return max(0, limit - used)
 
 
 def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
@@ -422,7 +528,7 @@ def _decode_with_pydicom(frame: Frame, cache: dict) -> np.ndarray:
 
 def _decode_failure(syntax: UID, exc: Exception) -> str:
     name = syntax.name if syntax.is_valid else repr(str(syntax))
-    text = str(exc)
+    text = " ".join(str(exc).split())  # one line: pydicom lists each decoder's failure on its own
     try:
         compressed = syntax.is_compressed
     except ValueError:  # not a transfer syntax pydicom knows

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import warnings
 
 import numpy as np
@@ -12,7 +11,15 @@ import pyvista as pv
 from ..errors import DicomError, ParameterError, SpinevtkWarning
 from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
-from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
+from .pixels import (
+    CT_AIR_HU,
+    claimed_bytes_problem,
+    default_memory_budget,
+    read_stored_values,
+    read_values_in_one_pass,
+    to_modality_values,
+    worker_count,
+)
 from .resample import remove_shear, resample_along_normal, uniform_positions
 from .series import SeriesInfo, SeriesList, list_series
 
@@ -59,7 +66,8 @@ def read_dicom(
         Progress bars; None shows them only on a terminal.
     max_memory : int or None
         Largest volume, in bytes, the reader may allocate; checked against the sizes in the
-        headers before any pixel is read. None: half of the machine's physical memory.
+        headers before any pixel is read. None: half of the machine's physical memory, and at most
+        half of the address space left under ``RLIMIT_AS`` (``ulimit -v``).
     workers : int or None
         Processes that decode compressed slices (None: every core this process may use; 1
         decodes everything here). The volume does not depend on it.
@@ -107,14 +115,22 @@ def read_dicom(
     _check_policies(stack, tilt, spacing, path)
     _check_memory(frames, stack, target_spacing, max_memory, path)
 
-    one_pass = read_values_in_one_pass(frames, progress=progress)
-    if one_pass is not None:  # the common CT case: the same values, one pass over the volume
-        values, pixel_info, value_range = one_pass
-    else:
-        stored = read_stored_values(frames, progress=progress, workers=workers)
-        values, pixel_info = to_modality_values(stored, frames, first.modality)
-        del stored
-        value_range = None
+    try:
+        one_pass = read_values_in_one_pass(frames, progress=progress)
+        if one_pass is not None:  # the common CT case: the same values, one pass over the volume
+            values, pixel_info, value_range = one_pass
+        else:
+            stored = read_stored_values(frames, progress=progress, workers=workers)
+            values, pixel_info = to_modality_values(stored, frames, first.modality)
+            del stored
+            value_range = None
+    except MemoryError:  # a max_memory= beyond what the machine (or ulimit -v) can give
+        raise DicomError(
+            f"not enough memory for the volume ({len(frames)} x {first.rows} x {first.columns}) within "
+            f"max_memory={max_memory}; the default budget ({default_memory_budget() / 2**30:.3g} GiB "
+            "here) checks it before reading",
+            path,
+        ) from None
     messages += pixel_info.pop("warnings")
     fill = CT_AIR_HU if first.modality == "CT" else float(values.min(initial=0))
 
@@ -273,14 +289,6 @@ def _by_uid_or_index(found: SeriesList, key, path) -> SeriesInfo:
     raise ParameterError(f"series must be an index, a SeriesInstanceUID or a SeriesInfo, got {key!r}")
 
 
-def default_memory_budget() -> int:
-    """Half of the physical memory, in bytes (8 GiB where it cannot be read)."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-    except (ValueError, OSError, AttributeError):
-        return 8 << 30
-
-
 def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> None:
     if max_memory is not None and (not isinstance(max_memory, (int, np.integer)) or max_memory <= 0):
         raise ParameterError(f"max_memory must be a positive number of bytes, got {max_memory!r}")
@@ -299,6 +307,9 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
             f"more than the memory budget of {budget / 2**30:.3g} GiB; pass max_memory= to allow more",
             path,
         )
+    problem = claimed_bytes_problem(frames)
+    if problem is not None:
+        raise problem
 
 
 # More slices missing in a row than this are not made up by the default spacing="resample"

@@ -12,7 +12,7 @@ from ..errors import DicomError
 from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
-from .pixels import frame_digest
+from .pixels import default_memory_budget, frame_digest
 
 __all__ = ["SeriesInfo", "SeriesList", "list_series"]
 
@@ -412,17 +412,21 @@ def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]
     one image when their positions and pixel values are identical, their SOPInstanceUIDs equal or
     at least one of them empty, and their series, acquisition, temporal and echo numbers and
     rescale agree.
-    Pixels are compared only between frames that share a position.
+    Pixels are compared only between frames that share a position, and only where the sizes their
+    headers claim fit the file and the memory budget (:func:`~spinevtk.io.pixels.frame_digest`).
     """
     by_place: dict[tuple, list[Frame]] = defaultdict(list)
     for frame in frames:
         if frame.position is not None and frame.orientation is not None:
             by_place[(frame.position, frame.orientation)].append(frame)
     dropped: set[int] = set()
+    budget_bytes = default_memory_budget()
+    decoded: dict = {}  # one decode per multi-frame file, and one try per damaged file
+    unreadable: set[str] = set()
     for members in by_place.values():
         if len(members) < 2:
             continue
-        digests = [frame_digest(f) for f in members]
+        digests = [frame_digest(f, budget_bytes, decoded, unreadable) for f in members]
         for a in range(len(members)):
             if id(members[a]) in dropped or digests[a] is None:
                 continue
