@@ -4,8 +4,10 @@ Each study becomes one task: read the volume (a folder's files or a DICOMweb stu
 spine, render the views off-screen in the worker process, write the mask and a metrics JSON, and
 optionally store the views back into the study as Secondary Capture (STOW-RS). A study's results
 are written into a temporary folder renamed to ``OUT/<StudyInstanceUID>`` at the end, so that
-folder exists only when the study is complete; a rerun skips those. ``OUT/manifest.jsonl``
-records every study's outcome (rewritten atomically after each one).
+folder exists only when the study is complete; a rerun skips those and retries the failed ones.
+``OUT/manifest.jsonl`` records every study's outcome (rewritten atomically after each one), and
+every source given that yields no study (a folder of unreadable files, a server that is down) as
+failed with the reason: no source asked for vanishes without a trace.
 """
 
 from __future__ import annotations
@@ -24,7 +26,15 @@ from pathlib import Path
 from ._files import atomic_path
 from .errors import ParameterError, SpinevtkError
 
-__all__ = ["run_batch", "find_studies", "process_study", "BatchResult", "StudyJob", "MANIFEST"]
+__all__ = [
+    "run_batch",
+    "find_studies",
+    "source_failure",
+    "process_study",
+    "BatchResult",
+    "StudyJob",
+    "MANIFEST",
+]
 
 MANIFEST = "manifest.jsonl"
 METRICS = "metrics.json"
@@ -52,6 +62,7 @@ class BatchResult:
     seconds: float
     scheduler: str = ""  # the Dask scheduler's address
     worker_addresses: list[str] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)  # as given, each in the summary
 
     @property
     def done(self) -> list[dict]:
@@ -87,39 +98,120 @@ class BatchResult:
             f"{len(self.done)} done, {len(self.errors)} failed, {len(self.skipped)} skipped (done before); "
             f"{self.workers} workers, {self.seconds:.1f} s, {self.studies_per_minute:.1f} studies per minute"
         )
+        for source in self.sources:
+            lines.append(f"source {source}: {self._source_summary(source)}")
         return "\n".join(line.rstrip() for line in lines)
 
+    def _source_summary(self, source: str) -> str:
+        mine = [r for r in self.records if r.get("source") == source]
+        failure = next((r for r in mine if r.get("kind") == "source"), None)
+        if failure is not None:
+            return f"failed: {failure['error']}"
+        counts = {status: sum(r["status"] == status for r in mine) for status in ("ok", "error", "skipped")}
+        return (
+            f"{len(mine)} stud{'y' if len(mine) == 1 else 'ies'}: {counts['ok']} done, "
+            f"{counts['error']} failed, {counts['skipped']} skipped"
+        )
 
-def find_studies(sources, cache_dir=None, progress=None) -> list[StudyJob]:
+
+def find_studies(sources, cache_dir=None, progress=None, failures=None, **connection) -> list[StudyJob]:
     """Every study of ``sources``: folders (grouped by StudyInstanceUID) or DICOMweb roots (QIDO-RS).
 
     A study found in several folders is one job with the files of all of them.
-    """
-    from .io.series import list_series
-    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
 
-    if isinstance(sources, (str, os.PathLike)):
+    Parameters
+    ----------
+    sources : str, os.PathLike, DicomwebServer or a sequence of them
+        Folders and DICOMweb roots.
+    cache_dir : str or os.PathLike, optional
+        Cache of DICOMweb instances.
+    progress : bool or None
+        A progress bar while reading headers.
+    failures : list, optional
+        Where a source that holds no study (or cannot be read) is appended as an error record
+        (``status`` "error", ``kind`` "source", the reason). Without it the first such source raises.
+    **connection
+        ``auth``, ``token``, ``headers``, ``verify`` for DICOMweb roots
+        (:class:`spinevtk.pacs.DicomwebServer`).
+
+    Raises
+    ------
+    SpinevtkError
+        Without ``failures``: a source that holds no study or cannot be read.
+    """
+    if isinstance(sources, (str, os.PathLike)) or hasattr(sources, "url"):
         sources = [sources]
     jobs: dict[str, StudyJob] = {}
     for source in sources:
-        if is_dicomweb_url(source):
-            server = (
-                source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
-            )
-            for study in server.studies():
-                uid = study["StudyInstanceUID"]
-                jobs.setdefault(
-                    uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", "")))
-                )
+        try:
+            found = _studies_of(source, cache_dir, progress, connection)
+        except SpinevtkError as exc:
+            if failures is None:
+                raise
+            failures.append(source_failure(source, str(exc)))
             continue
-        for info in list_series(source, progress=progress):
-            uid = info.study_uid or ""
-            key = uid or "nostudy-" + hashlib.sha1(str(Path(source).resolve()).encode()).hexdigest()[:12]
-            job = jobs.setdefault(key, StudyJob(key, str(source), uid, patient_id=info.patient_id or ""))
-            job.files.extend(info.files)
+        for job in found:
+            known = jobs.setdefault(job.key, job)
+            if known is not job:
+                known.files.extend(job.files)
     for job in jobs.values():
         job.files = list(dict.fromkeys(job.files))  # a file listed under two sources once
     return [jobs[k] for k in sorted(jobs)]
+
+
+def source_failure(source, reason: str) -> dict:
+    """The record of a source given to the batch that yields no study: kept in the summary and the
+    manifest, so that no source the user asked for vanishes without a trace."""
+    name = str(getattr(source, "url", source))
+    return {
+        "study": name,
+        "kind": "source",
+        "source": name,
+        "status": "error",
+        "error": reason.splitlines()[0],
+    }
+
+
+def _studies_of(source, cache_dir, progress, connection) -> list[StudyJob]:
+    from .errors import DicomError
+    from .io.series import list_series
+    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
+
+    jobs: dict[str, StudyJob] = {}
+    if is_dicomweb_url(source):
+        server = (
+            source
+            if isinstance(source, DicomwebServer)
+            else DicomwebServer(source, cache_dir=cache_dir, **connection)
+        )
+        for study in server.studies():
+            uid = study["StudyInstanceUID"]
+            jobs.setdefault(uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", ""))))
+        if not jobs:
+            raise DicomError("no DICOM study found: the server lists none", server.url)
+        return list(jobs.values())
+    series = list_series(source, progress=progress)
+    for info in series:
+        uid = info.study_uid or ""
+        key = uid or "nostudy-" + hashlib.sha1(str(Path(source).resolve()).encode()).hexdigest()[:12]
+        job = jobs.setdefault(key, StudyJob(key, str(source), uid, patient_id=info.patient_id or ""))
+        job.files.extend(info.files)
+    if not jobs:
+        raise DicomError(_no_study_reason(series.skipped), source)
+    return list(jobs.values())
+
+
+def _no_study_reason(skipped) -> str:
+    """'no DICOM study found: 3 files unreadable (first: x0.dcm: ...)', and the files not DICOM."""
+    unreadable = [f for f in skipped if f.is_dicom]
+    other = len(skipped) - len(unreadable)
+    parts = []
+    if unreadable:
+        first = unreadable[0]
+        parts.append(f"{len(unreadable)} file(s) unreadable (first: {Path(first.path).name}: {first.reason})")
+    if other:
+        parts.append(f"{other} file(s) not DICOM")
+    return "no DICOM study found: " + ", ".join(parts)
 
 
 def _settings(views, size, mode, method, store, cache_dir) -> dict:
@@ -344,7 +436,9 @@ def run_batch(
     Returns
     -------
     BatchResult
-        A record per study, failed ones with their error; ``.table()`` is the summary.
+        A record per study, failed ones with their error, and one per source that yields no study
+        (``kind`` "source", status "error", the reason); ``.table()`` is the summary, with a line
+        per source given.
     """
     try:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -358,9 +452,19 @@ def run_batch(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _remove_partial(out)
-    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress)
+    sources = (
+        [sources] if isinstance(sources, (str, os.PathLike)) or hasattr(sources, "url") else list(sources)
+    )
+    source_names = [str(getattr(source, "url", source)) for source in sources]
+    failures: list[dict] = []
+    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress, failures=failures)
     manifest = read_manifest(out)
-    records: list[dict] = []
+    for key in [k for k, r in manifest.items() if r.get("kind") == "source" and r["source"] in source_names]:
+        del manifest[key]  # looked at again just now: failed again (below) or found
+    for failure in failures:
+        manifest[failure["study"]] = failure
+    _write_manifest(out, manifest)
+    records: list[dict] = list(failures)
     todo = []
     for job in jobs:
         if (out / job.key / METRICS).exists():
@@ -402,6 +506,7 @@ def run_batch(
                     record = {
                         "study": job.key,
                         "StudyInstanceUID": job.study_uid,
+                        "source": job.source,
                         "status": "error",
                         "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
                     }
@@ -418,4 +523,6 @@ def run_batch(
     _remove_partial(out)
     order = {job.key: i for i, job in enumerate(jobs)}
     records.sort(key=lambda r: order.get(r["study"], len(order)))
-    return BatchResult(out, records, n_workers, time.perf_counter() - started, address, worker_addresses)
+    return BatchResult(
+        out, records, n_workers, time.perf_counter() - started, address, worker_addresses, source_names
+    )

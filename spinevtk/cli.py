@@ -173,7 +173,11 @@ def _parser() -> argparse.ArgumentParser:
     bench.set_defaults(run=_bench)
 
     batch = commands.add_parser(
-        "batch", help="read, segment and render every study of SOURCE on a Dask cluster"
+        "batch",
+        help="read, segment and render every study of SOURCE on a Dask cluster",
+        description="Read, segment and render every study of each SOURCE on a Dask cluster. Exit status: 0 "
+        "when every source gave studies and each was done (or skipped: done before), 1 when any source or "
+        "study failed (the summary and OUT/manifest.jsonl say why; a rerun retries them), 2 on bad input.",
     )
     batch.add_argument(
         "source", nargs="+", help="DICOM folders (every study in them) or DICOMweb roots (every study)"

@@ -291,3 +291,48 @@ def test_bad_views_fail_before_any_work(tmp_path):
     with pytest.raises(sv.ParameterError, match="views"):
         sv.batch.run_batch([tmp_path], tmp_path / "out", views=("front",))
     assert not (tmp_path / "out").exists()
+
+
+def _batch_cli(sources, out: Path, scheduler: str) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "spinevtk.cli", "batch", *map(str, sources), "--out", str(out)]
+    command += ["--scheduler", scheduler, "--views", "anterior", "--size", "32x32"]
+    return subprocess.run(command, capture_output=True, text=True, timeout=300)
+
+
+def test_every_source_is_done_failed_or_skipped_and_a_rerun_retries_the_failed(tmp_path, cluster, phantom):
+    image, _ = phantom
+    good = [_write_study(image, tmp_path / f"good{n}", seed=50000 + n) for n in range(2)]
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for n in range(3):  # DICOM by their preamble, nothing readable after it
+        (broken / f"x{n}.dcm").write_bytes(b"\0" * 128 + b"DICM" + b"\xff" * 40)
+    missing = tmp_path / "nothing-here"
+    out = tmp_path / "out"
+    run = _batch_cli([*good, broken, missing], out, cluster.scheduler_address)
+    assert run.returncode == 1, run.stderr
+    assert "2 done, 2 failed, 0 skipped" in run.stdout
+    lines = {line.split(": ", 1)[0]: line for line in run.stdout.splitlines() if line.startswith("source ")}
+    assert lines[f"source {broken}"].startswith(
+        f"source {broken}: failed: {broken}: no DICOM study found: 3 file(s) unreadable (first: x0.dcm: "
+    )
+    assert lines[f"source {missing}"] == f"source {missing}: failed: {missing}: no such file or folder"
+    for folder in good:
+        assert lines[f"source {folder}"] == f"source {folder}: 1 study: 1 done, 0 failed, 0 skipped"
+    manifest = {r["source"]: r for r in _manifest_lines(out)}
+    assert manifest[str(broken)]["status"] == "error" and manifest[str(broken)]["kind"] == "source"
+    assert "3 file(s) unreadable" in manifest[str(broken)]["error"]
+    assert manifest[str(missing)]["status"] == "error"
+    assert {manifest[str(folder)]["status"] for folder in good} == {"ok"}
+
+    # the broken folder mended: the rerun does it, skips the two done, and still says the missing one
+    for path in broken.iterdir():
+        path.unlink()
+    _write_study(image, broken, seed=50009)
+    again = _batch_cli([*good, broken, missing], out, cluster.scheduler_address)
+    assert again.returncode == 1 and "1 done, 1 failed, 2 skipped" in again.stdout, again.stdout
+    assert f"source {broken}: 1 study: 1 done, 0 failed, 0 skipped" in again.stdout
+    manifest = _manifest_lines(out)
+    assert len(manifest) == 4 and sum(r.get("kind") == "source" for r in manifest) == 1
+    assert {r["status"] for r in manifest if r["source"] == str(broken)} == {"ok"}
+    last = _batch_cli([*good, broken], out, cluster.scheduler_address)
+    assert last.returncode == 0 and "0 done, 0 failed, 3 skipped" in last.stdout, last.stdout
