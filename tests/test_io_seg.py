@@ -97,8 +97,12 @@ def test_other_extensions_go_to_write_image(tmp_path, source):
 
 def test_dicom_seg_errors_say_what_is_missing(tmp_path, source, small_phantom):
     folder, _, ct, seg = source
-    with pytest.raises(sv.FormatError, match="pass source= the DICOM folder"):
-        seg.save(tmp_path / "a.dcm")
+    unknown = sv.segment_spine(
+        ct.translate((0.0, 0.0, 0.25), inplace=False), method="bone"
+    )  # a grid never read
+    with pytest.raises(sv.FormatError, match="pass source= the DICOM folder") as caught:
+        unknown.save(tmp_path / "a.dcm")
+    assert "sv.read_dicom" in str(caught.value) and "no volume read by read_dicom" in str(caught.value)
     moved = ct.copy(deep=True)
     moved.origin = tuple(np.asarray(ct.origin) + [0.0, 0.0, 1.5])  # half a slice off the source grid
     moved.point_data["mask"] = seg.mask.active_scalars
@@ -111,3 +115,54 @@ def test_dicom_seg_errors_say_what_is_missing(tmp_path, source, small_phantom):
     with pytest.raises(sv.FormatError, match="the mask is empty"):
         write_dicom_seg(empty, tmp_path / "c.dcm", source=folder)
     assert not list(tmp_path.iterdir())
+
+
+def _referenced(path) -> tuple[str, list[str]]:
+    dcm = hd.seg.segread(path)
+    sops = [
+        item.DerivationImageSequence[0].SourceImageSequence[0].ReferencedSOPInstanceUID
+        for item in dcm.PerFrameFunctionalGroupsSequence
+    ]
+    return dcm.ReferencedSeriesSequence[0].SeriesInstanceUID, sops
+
+
+def test_save_without_source_uses_the_files_read_dicom_recorded(tmp_path):
+    from spinevtk.segment.levels.result import VertebraLevels
+
+    image, _ = sv.data.spine_phantom(shape=(9, 40, 44), seed=11)  # a grid no other test reads
+    folder = tmp_path / "exam"
+    files = sv.data.write_dicom_series(image, folder, localizer=True)
+    ct = sv.read_dicom(folder, progress=False)
+    recorded = sv.get_metadata(ct)["source_paths"]
+    assert sorted(recorded) == sorted(str(f.resolve()) for f in files) and len(recorded) == 9
+    seg = sv.segment_spine(ct, method="bone")
+    assert not seg.mask.field_data.keys()  # the mask itself carries nothing: found by its grid
+    assert _referenced(seg.save(tmp_path / "found.dcm")) == _referenced(
+        seg.save(tmp_path / "given.dcm", source=folder)
+    )
+    series_uid, sops = _referenced(tmp_path / "found.dcm")
+    assert series_uid == sv.get_metadata(ct)["SeriesInstanceUID"] and len(sops) > 0
+
+    labels = np.zeros(seg.array.shape, np.uint8)
+    labels[3:5] = 1
+    labels[5:7] = 2
+    label_image = seg.mask.copy(deep=True)
+    label_image.point_data["levels"] = labels.ravel()
+    label_image.set_active_scalars("levels")
+    levels = VertebraLevels(image=label_image, names={1: "L2", 2: "L1"})
+    path = levels.save(tmp_path / "levels.dcm")
+    dcm = hd.seg.segread(path)
+    assert [s.SegmentLabel for s in dcm.SegmentSequence] == ["L2", "L1"]
+    assert _referenced(path)[0] == series_uid and len(_referenced(path)[1]) == 4
+
+    # a second series on the same grid, read too: never guessed between, both ways named
+    other = tmp_path / "again"
+    sv.data.write_dicom_series(image, other, seed=12)
+    sv.read_dicom(other, progress=False)
+    with pytest.raises(
+        sv.FormatError, match="2 series read in this process lie on the image's grid"
+    ) as caught:
+        seg.save(tmp_path / "ambiguous.dcm")
+    assert "pass source=" in str(caught.value) and "sv.get_metadata(img)['source_paths']" in str(caught.value)
+    assert not (tmp_path / "ambiguous.dcm").exists()
+    assert _referenced(seg.save(tmp_path / "given2.dcm", source=folder))[0] == series_uid

@@ -4,9 +4,10 @@ format of :func:`~spinevtk.write_image`.
 A DICOM SEG is only meaningful beside the images it was drawn on: each of its frames references
 one source slice (SOPInstanceUID), and the whole references the source series and its frame of
 reference. So the mask must lie on the source series' own grid (the grid :func:`read_dicom`
-returns for an untilted, regularly spaced series), and the source files must be given: masks do
-not carry file paths. The frames are matched to the source slices by position, orientation and
-pixel spacing, never by file order.
+returns for an untilted, regularly spaced series), and the source files must be known: given as
+``source=``, or recorded by :func:`read_dicom` for the volume the mask was drawn on
+(:func:`spinevtk.io.provenance.source_files`). The frames are matched to the source slices by
+position, orientation and pixel spacing, never by file order.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import pyvista as pv
 from .._files import atomic_path
 from ..errors import FormatError, ParameterError, SpinevtkWarning
 from .formats import image_format, require, write_image
+from .provenance import SOURCE_PATHS_KEY, source_files
 
 __all__ = ["save_segmentation", "write_dicom_seg"]
 
@@ -66,7 +68,7 @@ def save_segmentation(segmentation, path, *, source=None, names=None):
     )
 
 
-def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> Path:
+def write_dicom_seg(mask, path, *, source=None, names=None, algorithm="spinevtk") -> Path:
     """Write a label mask as a DICOM Segmentation (binary, one segment per label).
 
     Parameters
@@ -76,8 +78,10 @@ def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> 
         "Spine"; a level map one segment per level). Its grid must be the source series' grid.
     path : str or os.PathLike
         The ``.dcm`` file to write (atomically).
-    source : str, os.PathLike or sequence of them
-        The DICOM folder or files of the series the mask was segmented from.
+    source : str, os.PathLike, sequence of them, or None
+        The DICOM folder or files of the series the mask was segmented from. None: the files
+        :func:`spinevtk.read_dicom` recorded for the volume (its metadata, or the one volume read
+        in this process on the mask's grid).
     names : dict of int to str, optional
         Segment labels by mask value (default "Spine" for 1, "label N" otherwise).
     algorithm : str
@@ -90,22 +94,27 @@ def write_dicom_seg(mask, path, *, source, names=None, algorithm="spinevtk") -> 
     Raises
     ------
     FormatError
-        No ``source``, no source series on the mask's grid, an empty mask, highdicom missing.
+        No ``source`` given or known, no source series on the mask's grid, an empty mask,
+        highdicom missing.
     """
     hd = require("highdicom", "writing a DICOM SEG")
     from pydicom.sr.codedict import codes
     from pydicom.sr.coding import Code
 
     path = Path(path)
-    if source is None:
-        raise FormatError(
-            "a DICOM SEG references the images it was drawn on: pass source= the DICOM folder "
-            "or files the image was read from (a mask from NIfTI/NRRD/MetaImage cannot be "
-            "saved as DICOM SEG; save it as .nii.gz, .nrrd or .mha)",
-            path,
-        )
     if not isinstance(mask, pv.ImageData) or mask.active_scalars is None:
         raise ParameterError("write_dicom_seg: mask must be a pyvista.ImageData with active scalars")
+    if source is None:
+        source, why = source_files(mask)
+        if source is None:
+            raise FormatError(
+                "a DICOM SEG references the images it was drawn on, and they are not known "
+                f"({why}): pass source= the DICOM folder or files the image was read from, or segment "
+                "the volume sv.read_dicom returned (it records its files: sv.get_metadata(img)"
+                f"['{SOURCE_PATHS_KEY}']); a mask from NIfTI/NRRD/MetaImage cannot be saved as "
+                "DICOM SEG: save it as .nii.gz, .nrrd or .mha",
+                path,
+            )
     nx, ny, nz = mask.dimensions
     values = np.asarray(mask.active_scalars).reshape(nz, ny, nx)
     if np.issubdtype(values.dtype, np.floating) and not np.all(values == np.rint(values)):
@@ -218,7 +227,16 @@ def _source_slices(mask: pv.ImageData, source, path) -> list:
         )
     detail = "; ".join(reasons) or "no series of the mask's size"
     raise FormatError(
-        f"no series in {source} lies on the mask's grid ({detail}); a DICOM SEG needs the mask on "
+        f"no series in {_describe_source(source)} lies on the mask's grid ({detail}); a DICOM SEG "
+        "needs the mask on "
         "its source slices (a resampled or tilt-corrected volume has none)",
         path,
     )
+
+
+def _describe_source(source) -> str:
+    """``source`` as it was given, or a list of files by its count and first file."""
+    if isinstance(source, (str, Path)) or not source:
+        return str(source)
+    files = list(source)
+    return str(files[0]) if len(files) == 1 else f"the {len(files)} source files ({files[0]}, ...)"

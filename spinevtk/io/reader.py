@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 
 import numpy as np
@@ -20,6 +21,7 @@ from .pixels import (
     to_modality_values,
     worker_count,
 )
+from .provenance import SOURCE_PATHS_KEY, remember_source
 from .resample import remove_shear, resample_along_normal, uniform_positions
 from .series import SeriesInfo, SeriesList, list_series
 
@@ -181,7 +183,9 @@ def read_dicom(
     image.point_data[name] = values.reshape(-1)
     image.point_data.active_scalars_name = name
     metadata = _metadata(info, choice, stack, tilt, sheared, pixel_info, messages, values.dtype)
+    metadata[SOURCE_PATHS_KEY] = [os.path.abspath(name) for name in info.files]
     image.field_data[METADATA_KEY] = np.array([json.dumps(metadata)])
+    remember_source(image, metadata[SOURCE_PATHS_KEY])
     for message in messages:
         warnings.warn(f"{info.label}: {message}", SpinevtkWarning, stacklevel=2)
     return image
