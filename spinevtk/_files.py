@@ -15,10 +15,11 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path, mode=None):
     """Yield a temporary path next to ``path``; on success it is renamed to ``path``.
 
-    On an exception the temporary file is removed and ``path`` is left as it was.
+    On an exception the temporary file is removed and ``path`` is left as it was. The file gets
+    the usual permissions (0666 less the umask), or ``mode`` (0o600: the user's only).
 
     Examples
     --------
@@ -31,7 +32,7 @@ def atomic_path(path):
     os.close(handle)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
+        os.chmod(tmp, 0o666 & ~_umask() if mode is None else mode)  # mkstemp makes 0600 files
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):

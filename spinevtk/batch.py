@@ -298,7 +298,7 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     else:
         from .pacs.dicomweb import DicomwebServer
 
-        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"])
+        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"], **_connection(settings))
         image = read_dicom(server, study=job.study_uid, progress=False, workers=1)
     metadata = get_metadata(image)
     seconds["read"] = time.perf_counter() - tick
@@ -342,7 +342,7 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
     from .pacs.capture import views_to_secondary_capture
     from .pacs.dicomweb import DicomwebServer
 
-    server = DicomwebServer(settings["store"], cache_dir=settings["cache_dir"])
+    server = DicomwebServer(settings["store"], cache_dir=settings["cache_dir"], **_connection(settings))
     files = job.files or server.fetch(job.study_uid, metadata.get("SeriesInstanceUID")).copy()
     reference = None
     for name in files:  # the first image of the series that was read gives the patient and study
@@ -361,6 +361,20 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
         "SeriesInstanceUID": str(images[0].SeriesInstanceUID),
         "SOPInstanceUIDs": [str(i.SOPInstanceUID) for i in images],
     }
+
+
+def _connection(settings: dict) -> dict:
+    """The DicomwebServer keywords of the batch's credentials (none: the defaults)."""
+    credentials = settings.get("credentials")
+    if credentials is None:
+        return {}
+    given = {
+        "auth": credentials.auth,
+        "token": credentials.token,
+        "headers": credentials.headers,
+        "verify": credentials.verify,
+    }
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def read_manifest(out) -> dict[str, dict]:
@@ -405,6 +419,10 @@ def run_batch(
     method="spine",
     cache_dir=None,
     progress=None,
+    auth=None,
+    token=None,
+    headers=None,
+    verify=None,
 ) -> BatchResult:
     """Process every study of ``sources`` on a Dask cluster; skip those done before.
 
@@ -432,6 +450,10 @@ def run_batch(
         Cache of DICOMweb instances (default :func:`spinevtk.pacs.default_cache_dir`).
     progress : bool or None
         A progress bar; None shows it only on a terminal.
+    auth, token, headers, verify
+        Credentials and certificate checking for the DICOMweb roots (sources and ``store``), as
+        :class:`spinevtk.pacs.DicomwebServer`; they travel to the workers in an object whose
+        ``repr`` hides them, and never into the manifest or the metrics.
 
     Returns
     -------
@@ -445,8 +467,12 @@ def run_batch(
     except ImportError:
         raise SpinevtkError("spinevtk batch needs dask.distributed: pip install 'spinevtk[batch]'") from None
     from ._progress import show_progress
+    from .pacs.credentials import Credentials
+    from .pacs.dicomweb import connection_arguments
 
+    connection = connection_arguments(auth, token, headers, verify)
     settings = _settings(views, size, mode, method, store, cache_dir)
+    settings["credentials"] = Credentials(**connection) if connection else None
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
     out = Path(out)
@@ -457,7 +483,7 @@ def run_batch(
     )
     source_names = [str(getattr(source, "url", source)) for source in sources]
     failures: list[dict] = []
-    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress, failures=failures)
+    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress, failures=failures, **connection)
     manifest = read_manifest(out)
     for key in [k for k, r in manifest.items() if r.get("kind") == "source" and r["source"] in source_names]:
         del manifest[key]  # looked at again just now: failed again (below) or found

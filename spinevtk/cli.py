@@ -72,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     info.add_argument("--series", type=_series_argument, help=SERIES_HELP)
     info.add_argument("--study", help="StudyInstanceUID: only this study (a DICOMweb URL: list its series)")
+    _connection_arguments(info)
     info.set_defaults(run=_info)
 
     render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
@@ -198,6 +199,7 @@ def _parser() -> argparse.ArgumentParser:
     batch.add_argument(
         "--method", default="spine", help="segmentation method: spine (default), bone or paper"
     )
+    _connection_arguments(batch)
     batch.set_defaults(run=_batch)
 
     demo = commands.add_parser(
@@ -214,16 +216,48 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _connection_arguments(command) -> None:
+    """--auth-file, --ca-bundle, --insecure: how to log in to a DICOMweb server (never a password here)."""
+    command.add_argument(
+        "--auth-file",
+        help="DICOMweb credentials: a file whose first line is user:password (HTTP basic) or 'Bearer "
+        "TOKEN' (default: $SPINEVTK_DICOMWEB_TOKEN, if set); passwords are never taken on the command line",
+    )
+    command.add_argument("--ca-bundle", help="PEM file of the authorities that sign the server's certificate")
+    command.add_argument(
+        "--insecure", action="store_true", help="do not check the server's HTTPS certificate (warns)"
+    )
+
+
+def _connection(args) -> dict:
+    """The DICOMweb keywords of --auth-file, --ca-bundle and --insecure."""
+    from .pacs.credentials import read_auth_file
+
+    connection = read_auth_file(args.auth_file) if args.auth_file else {}
+    if args.ca_bundle and args.insecure:
+        raise ParameterError("--ca-bundle and --insecure: pass one")
+    if args.ca_bundle:
+        connection["verify"] = args.ca_bundle
+    elif args.insecure:
+        connection["verify"] = False
+    return connection
+
+
 def _info(args) -> int:
     from .io import list_series, read_dicom
-    from .pacs.dicomweb import is_dicomweb_url
+    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
 
     paths = args.path[0] if len(args.path) == 1 else args.path
+    connection = _connection(args)
     if is_dicomweb_url(paths) and args.study is None:
         from .pacs.cli_tables import studies_table
 
-        print(studies_table(paths))
+        print(studies_table(DicomwebServer(paths, **connection)))
         return 0
+    if connection and not is_dicomweb_url(paths):
+        raise ParameterError("--auth-file, --ca-bundle and --insecure are for a DICOMweb URL")
+    if is_dicomweb_url(paths):
+        paths = DicomwebServer(paths, **connection)
     series = list_series(paths, study=args.study)
     if not series:
         reasons = "; ".join(sorted({f.reason for f in series.skipped}))
@@ -251,6 +285,7 @@ def _batch(args) -> int:
         size=_batch_size(args.size),
         mode=args.mode,
         method=args.method,
+        **_connection(args),
     )
     print(result.table())
     return 1 if result.errors else 0

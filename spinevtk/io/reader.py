@@ -10,7 +10,7 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
+from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
 from .pixels import (
     CT_AIR_HU,
@@ -40,6 +40,11 @@ def read_dicom(
     max_memory=None,
     workers=None,
     study=None,
+    *,
+    auth=None,
+    token=None,
+    headers=None,
+    verify=None,
 ) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
@@ -77,6 +82,11 @@ def read_dicom(
         StudyInstanceUID: read from that study only (needed for a DICOMweb root that holds
         more than one study). With a DICOMweb root and a SeriesInstanceUID only that series is
         fetched.
+    auth, token, headers, verify
+        For a DICOMweb URL: HTTP basic ``(user, password)``, a bearer token (default
+        ``$SPINEVTK_DICOMWEB_TOKEN``), extra request headers, and HTTPS certificate checking
+        (True by default, a CA bundle's path, or False, which warns); see
+        :class:`spinevtk.pacs.DicomwebServer`. Never shown in errors, logs or the cache.
 
     Returns
     -------
@@ -104,8 +114,11 @@ def read_dicom(
         raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
     target_spacing = _check_spacing(spacing)
     workers = worker_count(workers)
+    connection = connection_arguments(auth, token, headers, verify)
     if is_dicomweb_url(path):
-        path = fetch_for_reading(path, study, series, progress=progress)
+        path = fetch_for_reading(path, study, series, progress=progress, **connection)
+    elif connection:
+        raise ParameterError(f"{', '.join(sorted(connection))}: only for a DICOMweb URL, not {path}")
     found = list_series(path, progress=progress, study=study)
     info, choice = _choose(found, series, path)
     if not info.is_volume:

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._progress import progress_bar
-from ..errors import DicomError
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
+from ..errors import DicomError, ParameterError
+from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
 from .pixels import default_memory_budget, frame_digest
@@ -159,7 +159,9 @@ class SeriesList(list):
         return self.table()
 
 
-def list_series(path, progress=None, study=None) -> SeriesList:
+def list_series(
+    path, progress=None, study=None, *, auth=None, token=None, headers=None, verify=None
+) -> SeriesList:
     """Find every DICOM series under ``path`` and say which ones are volumes.
 
     Parameters
@@ -173,6 +175,8 @@ def list_series(path, progress=None, study=None) -> SeriesList:
     study : str, optional
         StudyInstanceUID: only that study's series. Needed for a DICOMweb root that holds more
         than one study.
+    auth, token, headers, verify
+        For a DICOMweb root: credentials and certificate checking, as :func:`spinevtk.read_dicom`.
 
     Returns
     -------
@@ -191,8 +195,11 @@ def list_series(path, progress=None, study=None) -> SeriesList:
     >>> series = sv.list_series("exam/")             # doctest: +SKIP
     >>> print(series.table())                         # doctest: +SKIP
     """
+    connection = connection_arguments(auth, token, headers, verify)
     if is_dicomweb_url(path):
-        path = fetch_for_reading(path, study, None, progress=progress)
+        path = fetch_for_reading(path, study, None, progress=progress, **connection)
+    elif connection:
+        raise ParameterError(f"{', '.join(sorted(connection))}: only for a DICOMweb URL, not {path}")
     files = find_files(path)
     if not files:
         raise DicomError("the folder holds no files", path)

@@ -18,10 +18,13 @@ from pathlib import Path
 from .._files import atomic_path
 from .._progress import progress_bar
 from ..errors import DicomError, ParameterError
+from .credentials import TOKEN_ENV, Credentials
 
-__all__ = ["DicomwebServer", "is_dicomweb_url", "default_cache_dir", "CACHE_ENV"]
+__all__ = ["DicomwebServer", "is_dicomweb_url", "default_cache_dir", "CACHE_ENV", "DEFAULT_CACHE_MAX_BYTES"]
 
 CACHE_ENV = "SPINEVTK_DICOMWEB_CACHE"
+DEFAULT_CACHE_MAX_BYTES = 20 << 30  # 20 GiB: some fifty 500-slice CT series
+CACHE_FILE_MODE, CACHE_DIR_MODE = 0o600, 0o700  # patient data: the user's only
 _UID = re.compile(r"^[0-9]+(\.[0-9]+)*$")
 
 
@@ -69,14 +72,32 @@ class DicomwebServer:
     Parameters
     ----------
     url : str
-        The DICOMweb root, such as ``http://127.0.0.1:8042/dicom-web``.
+        The DICOMweb root, such as ``https://pacs.example.org/dicom-web``. A ``user:password@``
+        in it is taken out of the URL and used as ``auth``.
     cache_dir : str or os.PathLike, optional
         Folder of the cached instances, one ``<SOPInstanceUID>.dcm`` each (default
-        :func:`default_cache_dir`).
+        :func:`default_cache_dir`). Files are made readable by the user only (0600, the folder
+        0700).
     timeout_s : float
         Seconds to wait for the server to connect or answer, per request.
     workers : int
         Instances fetched at once.
+    auth : (str, str), optional
+        User and password for HTTP basic authentication.
+    token : str, optional
+        A bearer token; without ``auth`` and ``token``, ``$SPINEVTK_DICOMWEB_TOKEN`` if set.
+    headers : dict, optional
+        Extra request headers (an API key).
+    verify : bool or str
+        HTTPS certificate verification: True (default), a CA bundle's path, or False (warns).
+    cache_max_bytes : int, optional
+        Size limit of the cache (default :data:`DEFAULT_CACHE_MAX_BYTES`); after each fetch the
+        least recently used instances go first, never those of the fetch itself.
+    max_reply_bytes : int, optional
+        Largest reply accepted (default: the reader's memory budget); a longer one is cut off
+        and refused, whatever its Content-Length claims.
+
+    Passwords and tokens never appear in an error, a log, the cache or the ``repr``.
 
     Examples
     --------
@@ -84,13 +105,32 @@ class DicomwebServer:
     >>> [s["StudyInstanceUID"] for s in server.studies()]             # doctest: +SKIP
     """
 
-    def __init__(self, url: str, cache_dir=None, timeout_s: float = 30.0, workers: int = 8):
+    def __init__(
+        self,
+        url: str,
+        cache_dir=None,
+        timeout_s: float = 30.0,
+        workers: int = 8,
+        *,
+        auth=None,
+        token=None,
+        headers=None,
+        verify=True,
+        cache_max_bytes=None,
+        max_reply_bytes=None,
+    ):
         if not (isinstance(url, str) and url.lower().startswith(("http://", "https://"))):
-            raise ParameterError(f"a DICOMweb root must be an http:// or https:// address, got {url!r}")
+            raise ParameterError("a DICOMweb root must be an http:// or https:// address")
+        url, auth = _split_user_info(url, auth)
         if not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
             raise ParameterError(f"timeout_s must be a positive number of seconds, got {timeout_s!r}")
         if not (isinstance(workers, int) and workers >= 1):
             raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+        for name, value in (("cache_max_bytes", cache_max_bytes), ("max_reply_bytes", max_reply_bytes)):
+            if value is not None and not (
+                isinstance(value, int) and not isinstance(value, bool) and value > 0
+            ):
+                raise ParameterError(f"{name} must be a positive number of bytes, got {value!r}")
         try:
             import dicomweb_client  # noqa: F401
         except ImportError:
@@ -98,10 +138,14 @@ class DicomwebServer:
                 "reading from DICOMweb needs dicomweb-client: pip install 'spinevtk[pacs]'", url
             ) from None
         self.url = url.rstrip("/")
+        self.credentials = Credentials(auth=auth, token=token, headers=headers, verify=verify)
         self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        self.cache_max_bytes = DEFAULT_CACHE_MAX_BYTES if cache_max_bytes is None else cache_max_bytes
+        self.max_reply_bytes = max_reply_bytes
         self.timeout_s = float(timeout_s)
         self.workers = workers
         self._local = threading.local()
+        self._origin = _origin(self.url)
 
     def __repr__(self) -> str:
         return f"DicomwebServer({self.url!r})"
@@ -114,37 +158,85 @@ class DicomwebServer:
         if getattr(self._local, "client", None) is None:
             from dicomweb_client import DICOMwebClient
 
-            client = DICOMwebClient(self.url, timeout=self.timeout_s)
+            session = self.credentials.session()
+            session.hooks["response"].append(self._check_reply)
+            client = DICOMwebClient(self.url, session=session, timeout=self.timeout_s)
             client.set_http_retry_params(retry=False)  # a down server is said at once, not after back-offs
             self._local.client = client
         return self._local.client
 
+    def _check_reply(self, response, *args, **kwargs):
+        """Every reply (redirects too): no redirect off the server, and no body beyond the limit."""
+        if response.is_redirect:
+            target = response.headers.get("Location", "")
+            from urllib.parse import urljoin
+
+            if _origin(urljoin(response.url, target)) != self._origin:
+                response.close()
+                raise DicomError(
+                    f"the server redirects to another host ({_origin(urljoin(response.url, target))}): "
+                    "refused, credentials are sent to this server only",
+                    self.url,
+                )
+        limit = self.max_reply_bytes or _default_reply_limit()
+        claimed = response.headers.get("Content-Length", "")
+        if claimed.isdigit() and int(claimed) > limit:
+            response.close()
+            raise DicomError(
+                f"the server's reply claims {int(claimed)} bytes, more than the {limit} accepted "
+                "(max_reply_bytes=)",
+                self.url,
+            )
+        _bound_body(response, limit, self.url)
+        return response
+
     @contextmanager
     def _calls(self, what: str):
-        """Turn the HTTP and DICOM errors of a request into one-line DicomErrors naming the URL."""
+        """Turn the HTTP and DICOM errors of a request into one-line DicomErrors naming the URL,
+        with every secret taken out."""
+        try:
+            yield
+        except DicomError as exc:
+            raise type(exc)(self.credentials.scrub(_one_line(str(exc)))) from None
+        except Exception as exc:  # noqa: BLE001 - each kind below, anything else said by its name
+            raise DicomError(self.credentials.scrub(_one_line(self._explain(what, exc))), self.url) from None
+
+    def _explain(self, what: str, exc: Exception) -> str:
         import requests
         from pydicom.errors import InvalidDicomError
 
-        try:
-            yield
-        except requests.exceptions.Timeout:
-            raise DicomError(f"{what}: no answer within {self.timeout_s:g} s (timeout)", self.url) from None
-        except requests.exceptions.ConnectionError:
-            raise DicomError(
-                f"{what}: cannot connect to the DICOMweb server (is it running?)", self.url
-            ) from None
-        except requests.exceptions.HTTPError as exc:
+        if isinstance(exc, requests.exceptions.HTTPError):
             status = exc.response.status_code if exc.response is not None else "?"
             reason = exc.response.reason if exc.response is not None else str(exc)
-            raise _HttpStatusError(f"{what}: HTTP {status} {reason}", self.url) from None
-        except requests.exceptions.JSONDecodeError as exc:
-            raise DicomError(
-                f"{what}: the server's reply cannot be read (not JSON: {exc})", self.url
-            ) from None
-        except requests.exceptions.RequestException as exc:
-            raise DicomError(f"{what}: {type(exc).__name__}: {exc}", self.url) from None
-        except (InvalidDicomError, ValueError, KeyError) as exc:  # a reply that is not what DICOMweb promises
-            raise DicomError(f"{what}: the server's reply cannot be read ({exc})", self.url) from None
+            if status in (401, 403) and self.credentials.given:
+                message = (
+                    f"{what}: the server refused the credentials (HTTP {status} {reason}); check the "
+                    "user, password or token"
+                )
+            elif status == 401:
+                message = (
+                    f"{what}: the server asks for credentials (HTTP {status} {reason}): pass auth=(user, "
+                    f"password) or token= (or set ${TOKEN_ENV}; spinevtk --auth-file FILE)"
+                )
+            else:
+                message = f"{what}: HTTP {status} {reason}"
+            raise _HttpStatusError(self.credentials.scrub(message), self.url) from None
+        if isinstance(exc, requests.exceptions.SSLError):
+            return (
+                f"{what}: the server's HTTPS certificate cannot be verified ({_ssl_reason(exc)}); pass "
+                "verify= the CA bundle that signed it"
+            )
+        if isinstance(exc, requests.exceptions.Timeout):
+            return f"{what}: no answer within {self.timeout_s:g} s (timeout)"
+        if isinstance(exc, requests.exceptions.ConnectionError):
+            return f"{what}: cannot connect to the DICOMweb server (is it running?)"
+        if isinstance(exc, requests.exceptions.JSONDecodeError):
+            return f"{what}: the server's reply cannot be read (not JSON: {exc})"
+        if isinstance(exc, requests.exceptions.RequestException):
+            return f"{what}: {type(exc).__name__}: {exc}"
+        if isinstance(exc, (InvalidDicomError, ValueError, KeyError, EOFError, TypeError, AttributeError)):
+            return f"{what}: the server's reply cannot be read ({type(exc).__name__}: {exc})"
+        return f"{what}: {type(exc).__name__}: {exc}"
 
     def studies(self) -> list[dict]:
         """Every study on the server (QIDO-RS): UIDs, patient, date, description, counts."""
@@ -225,10 +317,13 @@ class DicomwebServer:
             wanted.extend((uid, sop) for sop in sops)
         for _, sop in wanted:
             _check_uid(sop, "SOP instance")
-        self.cache_dir.mkdir(parents=True, exist_ok=True)
+        self._prepare_cache()
         missing: dict[str, list[str]] = {}
         for uid, sop in wanted:
-            if not self._cached(sop).exists():
+            cached = self._cached(sop)
+            try:
+                os.utime(cached)  # used now: the last to go when the cache is trimmed
+            except FileNotFoundError:
                 missing.setdefault(uid, []).append(sop)
         counts = {uid: sum(1 for u, _ in wanted if u == uid) for uid in missing}
         failures: list[str] = []
@@ -265,6 +360,7 @@ class DicomwebServer:
                 label,
             )
         n_missing = sum(map(len, missing.values()))
+        self.trim_cache(keep={sop for _, sop in wanted})
         return FetchedFiles(
             [str(self._cached(sop)) for _, sop in wanted],
             label,
@@ -275,6 +371,45 @@ class DicomwebServer:
     def _cached(self, sop: str) -> Path:
         return self.cache_dir / f"{sop}.dcm"
 
+    def _prepare_cache(self) -> None:
+        """The cache folder, made if need be, and readable by the user only."""
+        self.cache_dir.mkdir(parents=True, exist_ok=True, mode=CACHE_DIR_MODE)
+        with contextlib.suppress(OSError):
+            if self.cache_dir.stat().st_mode & 0o077:
+                os.chmod(self.cache_dir, CACHE_DIR_MODE)
+
+    def trim_cache(self, keep=()) -> int:
+        """Remove the least recently used instances until the cache is within ``cache_max_bytes``.
+
+        Parameters
+        ----------
+        keep : iterable of str
+            SOPInstanceUIDs never removed (those just fetched, about to be read).
+
+        Returns
+        -------
+        int
+            Bytes removed.
+        """
+        keep = {f"{sop}.dcm" for sop in keep}
+        entries = []
+        with contextlib.suppress(FileNotFoundError):
+            for entry in os.scandir(self.cache_dir):
+                if entry.name.endswith(".dcm") and entry.is_file(follow_symlinks=False):
+                    info = entry.stat(follow_symlinks=False)
+                    entries.append((info.st_mtime_ns, info.st_size, entry.name))
+        total = sum(size for _, size, _ in entries)
+        removed = 0
+        for _, size, name in sorted(entries):
+            if total - removed <= self.cache_max_bytes:
+                break
+            if name in keep:
+                continue
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.cache_dir / name)
+                removed += size
+        return removed
+
     def _download(self, study: str, series: str, sop: str) -> None:
         import pydicom
 
@@ -284,7 +419,7 @@ class DicomwebServer:
             raise DicomError(
                 f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url
             )
-        with atomic_path(self._cached(sop)) as tmp:
+        with atomic_path(self._cached(sop), mode=CACHE_FILE_MODE) as tmp:
             pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
 
     def _download_series(self, study: str, series: str, wanted: set[str]):
@@ -295,7 +430,7 @@ class DicomwebServer:
             for ds in self.client.iter_series(study, series, media_types=(("application/dicom", "*"),)):
                 sop = str(ds.get("SOPInstanceUID", ""))
                 if sop in wanted:
-                    with atomic_path(self._cached(sop)) as tmp:
+                    with atomic_path(self._cached(sop), mode=CACHE_FILE_MODE) as tmp:
                         pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
                     yield sop
 
@@ -313,14 +448,22 @@ class DicomwebServer:
             )
 
 
-def as_server(source, cache_dir=None) -> DicomwebServer:
-    """``source`` itself when it is a :class:`DicomwebServer`, else a server for the URL."""
-    return source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
+def as_server(source, cache_dir=None, **connection) -> DicomwebServer:
+    """``source`` itself when it is a :class:`DicomwebServer`, else a server for the URL
+    (``connection``: ``auth``, ``token``, ``headers``, ``verify`` and the other keywords of
+    :class:`DicomwebServer`)."""
+    if isinstance(source, DicomwebServer):
+        if connection:
+            raise ParameterError(
+                f"{sorted(connection)} go to DicomwebServer(...), not beside a DicomwebServer already made"
+            )
+        return source
+    return DicomwebServer(source, cache_dir=cache_dir, **connection)
 
 
-def fetch_for_reading(source, study, series, progress=None) -> FetchedFiles:
+def fetch_for_reading(source, study, series, progress=None, **connection) -> FetchedFiles:
     """The files :func:`spinevtk.read_dicom` reads for a DICOMweb source: one series when its UID is given."""
-    server = as_server(source)
+    server = as_server(source, **connection)
     if study is None:
         study = server.only_study()
     uid = series if isinstance(series, str) else getattr(series, "series_uid", None)
@@ -346,3 +489,69 @@ def _attributes(item: dict) -> dict:
             value = value.get("Alphabetic", "")
         out[keyword_for_tag(int(tag, 16)) or tag] = value
     return out
+
+
+def connection_arguments(auth=None, token=None, headers=None, verify=None) -> dict:
+    """The connection keywords actually given (``verify=None``: the default, True)."""
+    given = {"auth": auth, "token": token, "headers": headers, "verify": verify}
+    return {k: v for k, v in given.items() if v is not None}
+
+
+def _split_user_info(url: str, auth):
+    """``http://user:password@host/...`` -> the URL without them, and (user, password) as auth."""
+    from urllib.parse import unquote, urlsplit, urlunsplit
+
+    parts = urlsplit(url)
+    if parts.username is None and parts.password is None:
+        return url, auth
+    if auth is not None:
+        raise ParameterError("the URL holds a user and password and auth= is given too: pass one")
+    host = parts.hostname or ""
+    netloc = f"[{host}]" if ":" in host else host
+    if parts.port:
+        netloc += f":{parts.port}"
+    clean = urlunsplit((parts.scheme, netloc, parts.path, parts.query, parts.fragment))
+    return clean, (unquote(parts.username or ""), unquote(parts.password or ""))
+
+
+def _origin(url: str) -> tuple:
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    default = {"http": 80, "https": 443}.get(parts.scheme.lower())
+    return parts.scheme.lower(), (parts.hostname or "").lower(), parts.port or default
+
+
+def _default_reply_limit() -> int:
+    from ..io.pixels import default_memory_budget
+
+    return default_memory_budget()
+
+
+def _bound_body(response, limit: int, url: str) -> None:
+    """Make reading ``response``'s body stop, and raise, past ``limit`` bytes."""
+    raw = getattr(response, "raw", None)
+    original = getattr(raw, "stream", None)
+    if original is None:
+        return
+
+    def stream(*args, **kwargs):
+        total = 0
+        for chunk in original(*args, **kwargs):
+            total += len(chunk)
+            if total > limit:
+                response.close()
+                raise DicomError(f"the server's reply runs past {limit} bytes: cut off and refused", url)
+            yield chunk
+
+    raw.stream = stream
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _ssl_reason(exc) -> str:
+    text = str(exc)
+    match = re.search(r"certificate verify failed: ([^(')\]]+)", text)
+    return match.group(1).strip() if match else "SSL error"
