@@ -21,6 +21,7 @@ MISBEHAVIOURS = (
     "wrong content type",  # QIDO answers HTML, WADO answers JSON
     "truncated multipart",  # the series' multipart stops half-way through its last part, no closing boundary
     "claims 10 GB",  # Content-Length of 10 GB, then zeros for as long as the client reads
+    "streams 10 GB",  # no Content-Length: zeros until the client hangs up
     "hangs",  # headers of a series reply, then nothing
     "redirects",  # every request redirected to 127.0.0.2 (another host), same port
     "server error",  # HTTP 500 on fetches
@@ -167,10 +168,14 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(200, b'{"not": "dicom"}', "application/json")
             return
         content_type = f'multipart/related; type="application/dicom"; boundary={BOUNDARY}'
-        if fake.misbehaviour == "claims 10 GB":
+        if fake.misbehaviour in ("claims 10 GB", "streams 10 GB"):
             self.send_response(200)
             self.send_header("Content-Type", content_type)
-            self.send_header("Content-Length", str(10 * 10**9))
+            if fake.misbehaviour == "claims 10 GB":
+                self.send_header("Content-Length", str(10 * 10**9))
+            else:
+                self.send_header("Connection", "close")
+                self.close_connection = True
             self.end_headers()
             head = f"--{BOUNDARY}\r\nContent-Type: application/dicom\r\n\r\n".encode()
             try:

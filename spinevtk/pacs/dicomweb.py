@@ -226,7 +226,8 @@ class DicomwebServer:
                 f"{what}: the server's HTTPS certificate cannot be verified ({_ssl_reason(exc)}); pass "
                 "verify= the CA bundle that signed it"
             )
-        if isinstance(exc, requests.exceptions.Timeout):
+        if isinstance(exc, requests.exceptions.Timeout) or "timed out" in str(exc).lower():
+            # a body that stops mid-way reaches requests as a ConnectionError around a read timeout
             return f"{what}: no answer within {self.timeout_s:g} s (timeout)"
         if isinstance(exc, requests.exceptions.ConnectionError):
             return f"{what}: cannot connect to the DICOMweb server (is it running?)"
@@ -419,6 +420,7 @@ class DicomwebServer:
             raise DicomError(
                 f"asked for instance {sop}, the server sent {ds.get('SOPInstanceUID', 'none')!r}", self.url
             )
+        _check_complete(ds, sop, self.url)
         with atomic_path(self._cached(sop), mode=CACHE_FILE_MODE) as tmp:
             pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
 
@@ -430,6 +432,7 @@ class DicomwebServer:
             for ds in self.client.iter_series(study, series, media_types=(("application/dicom", "*"),)):
                 sop = str(ds.get("SOPInstanceUID", ""))
                 if sop in wanted:
+                    _check_complete(ds, sop, self.url)
                     with atomic_path(self._cached(sop), mode=CACHE_FILE_MODE) as tmp:
                         pydicom.dcmwrite(tmp, ds, enforce_file_format=False)
                     yield sop
@@ -529,22 +532,50 @@ def _default_reply_limit() -> int:
 
 
 def _bound_body(response, limit: int, url: str) -> None:
-    """Make reading ``response``'s body stop, and raise, past ``limit`` bytes."""
+    """Make reading ``response``'s body stop, and raise, past ``limit`` bytes; and a multipart
+    body that ends before its closing boundary (a cut connection) raise instead of handing on
+    its last, partial part."""
     raw = getattr(response, "raw", None)
     original = getattr(raw, "stream", None)
     if original is None:
         return
+    match = re.search(r'boundary="?([^";]+)"?', response.headers.get("Content-Type", ""))
+    closing = f"--{match.group(1)}--".encode() if match else None
 
     def stream(*args, **kwargs):
-        total = 0
+        total, tail = 0, b""
         for chunk in original(*args, **kwargs):
             total += len(chunk)
             if total > limit:
                 response.close()
                 raise DicomError(f"the server's reply runs past {limit} bytes: cut off and refused", url)
+            if closing is not None:
+                tail = (tail + chunk)[-(len(closing) + 8) :]
             yield chunk
+        if closing is not None and closing not in tail:
+            raise DicomError(
+                f"the server's multipart reply ends after {total} bytes without its closing boundary "
+                "(truncated): its last part is not kept",
+                url,
+            )
 
     raw.stream = stream
+
+
+def _check_complete(ds, sop: str, url: str) -> None:
+    """Refuse an instance whose native pixel data is shorter than its header says (a cut reply)."""
+    if "PixelData" not in ds or ds["PixelData"].is_undefined_length:
+        return
+    syntax = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    if syntax is not None and syntax.is_compressed:
+        return
+    rows, columns = int(ds.get("Rows", 0) or 0), int(ds.get("Columns", 0) or 0)
+    samples, bits = int(ds.get("SamplesPerPixel", 1) or 1), int(ds.get("BitsAllocated", 0) or 0)
+    frames = int(ds.get("NumberOfFrames", 1) or 1)
+    expected = (rows * columns * samples * bits * frames + 7) // 8
+    found = len(ds.PixelData)
+    if found < expected:
+        raise DicomError(f"instance {sop} arrived truncated ({found} of {expected} pixel bytes)", url)
 
 
 def _one_line(text: str) -> str:
