@@ -108,6 +108,12 @@ class Credentials:
 
             urllib3.disable_warnings(urllib3.exceptions.InsecureRequestWarning)  # said once, above
         session.verify = self.verify
+        if self.verify is not True:
+            # requests lets $REQUESTS_CA_BUNDLE / $CURL_CA_BUNDLE override a session's verify (its
+            # issue 3829): the adapters below send every request with the verify asked for here
+            adapter = _VerifyingAdapter(self.verify)
+            session.mount("https://", adapter)
+            session.mount("http://", adapter)
         return session
 
     def __repr__(self) -> str:
@@ -118,6 +124,27 @@ class Credentials:
 
     def __reduce__(self):  # picklable for Dask workers, with the values themselves
         return (_rebuild, (self.auth, self.token, self.headers, self.verify))
+
+
+def _verifying_adapter_class():
+    from requests.adapters import HTTPAdapter
+
+    class VerifyingAdapter(HTTPAdapter):
+        """An adapter that checks certificates as it was told, whatever the environment says."""
+
+        def __init__(self, verify):
+            super().__init__()
+            self._verify = verify
+
+        def send(self, request, **kwargs):
+            kwargs["verify"] = self._verify
+            return super().send(request, **kwargs)
+
+    return VerifyingAdapter
+
+
+def _VerifyingAdapter(verify):  # noqa: N802 - made on first use: requests is imported lazily
+    return _verifying_adapter_class()(verify)
 
 
 def _rebuild(auth, token, headers, verify) -> Credentials:

@@ -68,6 +68,9 @@ class OrthancServer:
         Seconds to wait for the REST API to answer.
     lua_script : str, optional
         Lua code Orthanc runs (for instance an ``IncomingHttpRequestFilter`` refusing requests).
+    users : dict of str to str, optional
+        Registered users (name -> password): authentication is then required of every request
+        (``AuthenticationEnabled``); this object's own calls log in as the first of them.
 
     Examples
     --------
@@ -76,7 +79,13 @@ class OrthancServer:
     ...     sv.list_series(pacs.dicomweb_url, study=...)
     """
 
-    def __init__(self, storage=None, start_timeout_s: float = 60.0, lua_script: str | None = None):
+    def __init__(
+        self,
+        storage=None,
+        start_timeout_s: float = 60.0,
+        lua_script: str | None = None,
+        users: dict | None = None,
+    ):
         reason = orthanc_missing()
         if reason:
             raise SpinevtkError(f"cannot start Orthanc: {reason}")
@@ -84,6 +93,10 @@ class OrthancServer:
         self.folder = Path(tempfile.mkdtemp(prefix="spinevtk-orthanc-") if storage is None else storage)
         self.http_port, self.dicom_port = free_port(), free_port()
         self.url = f"http://127.0.0.1:{self.http_port}"
+        # this object's own requests (readiness, upload, REST) log in as the first user. (No HTTPS
+        # here: Debian's Orthanc 1.10.1 exits on SIGSEGV at its first TLS request under OpenSSL 3;
+        # tests put a TLS proxy in front of it instead.)
+        self._requests = {"auth": next(iter(users.items())) if users else None}
         self.dicomweb_url = f"{self.url}/dicom-web"
         self.storage = self.folder / "storage"
         config = {
@@ -97,7 +110,8 @@ class OrthancServer:
             # Orthanc 1.10 has no bind address: its HTTP server listens on every interface and
             # this makes it refuse every client that is not on 127.0.0.1
             "RemoteAccessAllowed": False,
-            "AuthenticationEnabled": False,
+            "AuthenticationEnabled": bool(users),
+            "RegisteredUsers": dict(users or {}),
             "HttpServerEnabled": True,
             "Plugins": [_dicomweb_plugin()],
             "DicomWeb": {
@@ -133,7 +147,7 @@ class OrthancServer:
                     f"Orthanc exited with status {self.process.returncode}; see {self.log_path}"
                 )
             try:
-                if requests.get(f"{self.url}/system", timeout=2).ok:
+                if requests.get(f"{self.url}/system", timeout=2, **self._requests).ok:
                     return
             except requests.RequestException:
                 time.sleep(0.1)
@@ -147,7 +161,9 @@ class OrthancServer:
         ids = []
         with requests.Session() as session:
             for name in files:
-                reply = session.post(f"{self.url}/instances", data=Path(name).read_bytes(), timeout=60)
+                reply = session.post(
+                    f"{self.url}/instances", data=Path(name).read_bytes(), timeout=60, **self._requests
+                )
                 if not reply.ok:
                     raise SpinevtkError(
                         f"Orthanc refused {name}: HTTP {reply.status_code} {reply.text[:200]}"
@@ -159,7 +175,7 @@ class OrthancServer:
         """One call of Orthanc's REST API (``path`` such as ``/studies``); returns the JSON reply."""
         import requests
 
-        reply = requests.request(method, f"{self.url}{path}", timeout=60, **kwargs)
+        reply = requests.request(method, f"{self.url}{path}", timeout=60, **{**self._requests, **kwargs})
         reply.raise_for_status()
         return reply.json() if reply.content else None
 
