@@ -114,7 +114,12 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument(
         "--host",
         default="127.0.0.1",
-        help="interface to listen on (default 127.0.0.1, this machine only; others are warned about)",
+        help="interface to listen on (default 127.0.0.1, this machine only); any other makes the page "
+        "ask for a random token, which the printed URL carries (?token=...)",
+    )
+    serve.add_argument(
+        "--token-file",
+        help="the page's token: the first line of this file, instead of a random one (also on 127.0.0.1)",
     )
     serve.add_argument("--mode", default="phong", help=MODE_HELP)
     serve.add_argument("--preset", default="ct-bone", help="transfer-function preset")
@@ -454,12 +459,14 @@ def _view(args) -> int:
 
 
 def _serve(args) -> int:
+    from .viewer.access import read_token_file
     from .viewer.web import serve
 
     serve(
         _path_argument(args.path),
         port=args.port,
         host=args.host,
+        token=read_token_file(args.token_file) if args.token_file else None,
         series=args.series,
         state=args.state,
         tf=args.preset,

@@ -227,14 +227,79 @@ def test_the_modes_parameter_sliders_come_from_its_plugin(page, phantom):
 
 def test_the_server_warns_when_not_local_and_stops():
     _need_browser()
-    with web.running_server(["--host", "0.0.0.0"]) as (url, process):
+    # 127.0.0.2: beyond 127.0.0.1 for spinevtk (the non-loopback path), yet still this machine only
+    with web.running_server(["--host", "127.0.0.2"], host="127.0.0.2") as (url, process):
         assert web.wait_for(
-            lambda: "warning: listening on 0.0.0.0" in web.server_output(process), 10, "the warning"
+            lambda: "warning: listening on 127.0.0.2" in web.server_output(process), 10, "the warning"
         )
     assert process.returncode is not None  # terminated, not left behind
     port = int(url.rsplit(":", 1)[1].strip("/"))
-    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port), timeout=2):
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.2", port), timeout=2):
         pass
+
+
+def _printed_url(process) -> str:
+    pattern = r"spinevtk serve: (http://\S+\?token=\S+)"
+    web.wait_for(lambda: re.search(pattern, web.server_output(process)), 60, "the printed URL")
+    return re.search(pattern, web.server_output(process)).group(1)
+
+
+def _status(url: str, **headers) -> int:
+    import requests
+
+    return requests.get(url, headers=headers, timeout=10, allow_redirects=False).status_code
+
+
+WEBSOCKET_UPGRADE = {
+    "Upgrade": "websocket",
+    "Connection": "Upgrade",
+    "Sec-WebSocket-Version": "13",
+    "Sec-WebSocket-Key": "dGhlIHNhbXBsZSBub25jZQ==",
+}
+
+
+def test_beyond_loopback_every_request_needs_the_printed_token():
+    _need_browser()
+    with web.running_server(["--host", "127.0.0.2"], host="127.0.0.2") as (bare, process):
+        printed = _printed_url(process)
+        token = printed.split("?token=", 1)[1]
+        assert printed == f"{bare}?token={token}" and len(token) >= 40
+        # every HTTP request and the websocket, without the token: refused, a wrong one 403
+        for path in ("", "index.html", "ws"):
+            assert _status(bare + path) == 401, path
+            assert _status(f"{bare}{path}?token={token[:-1]}x") == 403, path
+        assert _status(bare + "ws", **WEBSOCKET_UPGRADE) == 401
+        assert _status(bare + "ws", Cookie=f"spinevtk_token={token}x", **WEBSOCKET_UPGRADE) == 403
+        assert _status(bare + "ws", Cookie=f"spinevtk_token={token}", **WEBSOCKET_UPGRADE) == 101
+        with web.chromium() as driver:
+            driver.get(bare)  # the bare URL: a refusal, no scan
+            assert "needs its token" in driver.page_source
+            assert not driver.find_elements("id", "status") and not driver.find_elements("tag name", "img")
+            web.open_viewer(driver, printed, view_size=VIEW)  # the printed URL: the volume
+            frame = web.wait_for_still_frame(driver)
+            assert (frame.max(axis=2) > 20).mean() > 0.05  # the phantom, not a blank view
+            assert "mode phong" in driver.find_element("id", "status").text
+        assert token not in web.server_output(process).replace(printed, "")  # printed once, logged nowhere
+
+
+def test_a_token_file_guards_the_page_on_127_0_0_1_too(tmp_path):
+    _need_browser()
+    token_file = tmp_path / "token"
+    token_file.write_text("a-token-of-our-own-0123456789\n")
+    token_file.chmod(0o600)
+    with web.running_server(["--token-file", token_file]) as (bare, process):
+        assert _printed_url(process) == f"{bare}?token=a-token-of-our-own-0123456789"
+        assert (
+            _status(bare) == 401 and _status(bare + "index.html?token=a-token-of-our-own-0123456789") == 200
+        )
+    token_file.write_text("short\n")
+    assert main_status(["serve", "--token-file", str(token_file), "--port", "0"]) == 2
+
+
+def main_status(argv) -> int:
+    from spinevtk.cli import main
+
+    return main(argv)
 
 
 def test_the_notebook_runs_and_its_cell_shows_the_viewer():

@@ -86,14 +86,15 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def running_server(arguments=(), port=None, timeout_s: float = 180.0):
-    """``spinevtk serve`` in its own process on 127.0.0.1; yields (url, process); stops it after."""
+def running_server(arguments=(), port=None, timeout_s: float = 180.0, host: str = "127.0.0.1"):
+    """``spinevtk serve`` in its own process on 127.0.0.1 (or ``host``, which ``arguments`` must
+    name as ``--host``); yields (url, process); stops it after."""
     port = port or free_port()
     command = [sys.executable, "-m", "spinevtk.cli", "serve", *map(str, arguments), "--port", str(port)]
     log = tempfile.TemporaryFile()
     process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
     process.log = log
-    url = f"http://127.0.0.1:{port}/"
+    url = f"http://{host}:{port}/"
     try:
         deadline = time.monotonic() + timeout_s
         while True:
@@ -102,7 +103,7 @@ def running_server(arguments=(), port=None, timeout_s: float = 180.0):
                 raise RuntimeError(
                     f"spinevtk serve exited ({process.returncode}): {log.read().decode()[-2000:]}"
                 )
-            with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=1):
+            with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=1):
                 break
             if time.monotonic() > deadline:
                 raise TimeoutError(f"spinevtk serve did not listen on {port} within {timeout_s:.0f} s")

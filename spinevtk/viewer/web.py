@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import ParameterError, SpinevtkError
 from ..render import COMMON_PARAMETERS, modes
 from ..transfer import TransferFunction, transfer_presets
+from .access import TOKEN_PARAM, guard, make_token, needs_token
 from .scene import VIEWS, Scene, describe_voxel
 from .sources import load_image
 
@@ -468,12 +469,21 @@ class WebViewer:
         return layout
 
     # ------------------------------------------------------------- running
-    def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, **kwargs):
-        """Serve the page (blocking); ``port=0`` takes a free one. Anywhere but the loopback
-        interface is said in a warning: the page has no login."""
-        _warn_if_exposed(host)
+    def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, token: str | None = None, **kwargs):
+        """Serve the page (blocking); ``port=0`` takes a free one.
+
+        On 127.0.0.1 the page is open to this machine's users. Anywhere else, or with ``token``
+        given, every HTTP request and websocket must carry the token (a random one by default):
+        the printed URL holds it (``?token=...``), requests without it get 401 (403 for a wrong
+        one). See :mod:`spinevtk.viewer.access`."""
+        if token is None and needs_token(host):
+            token = make_token()
+        if token is not None:
+            self.ctrl.on_server_bind.add(lambda wslink_server, **_: guard(wslink_server, token))
+        _warn_if_exposed(host, token is not None)
+        query = f"?{TOKEN_PARAM}={token}" if token is not None else ""
         self.server.controller.on_server_ready.add(
-            lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/", flush=True)
+            lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/{query}", flush=True)
         )
         with _argv_of_our_own():
             return self.server.start(
@@ -520,13 +530,15 @@ def serve(
     series=None,
     state=None,
     window_size=(800, 800),
+    token=None,
     **options,
 ) -> None:
     """Serve the web viewer of a DICOM path, an ImageData or (None) the built-in phantom.
 
-    Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise (anything else is
-    said in a warning); ``state`` is a saved session; ``options`` go to the scene (``mode``,
-    ``tf``, ...; a segmentation of the image is the default ``mask``).
+    Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise; anywhere else (or
+    with ``token`` given) the page needs a token, made at random unless given, which the printed
+    URL carries (:meth:`WebViewer.start`). ``state`` is a saved session; ``options`` go to the
+    scene (``mode``, ``tf``, ...; a segmentation of the image is the default ``mask``).
     """
     import pyvista as pv
 
@@ -540,7 +552,7 @@ def serve(
     scene = Scene(image, plotter, **options)
     if state is not None:
         scene.apply_state(state)
-    WebViewer(scene).start(port=port, host=host)
+    WebViewer(scene).start(port=port, host=host, token=token)
 
 
 class _Histogram:
@@ -625,15 +637,18 @@ def free_port(host: str = LOCAL_HOST) -> int:
         return probe.getsockname()[1]
 
 
-def _warn_if_exposed(host: str) -> None:
+def _warn_if_exposed(host: str, with_token: bool) -> None:
     """Said on stderr at once (not a deferred warning): the server runs until interrupted."""
-    if host not in (LOCAL_HOST, "localhost", "::1"):
+    if needs_token(host):
         print(
-            f"spinevtk serve: warning: listening on {host}, not only on this machine: anyone who can reach "
-            "it sees the images and can drive the viewer (the page has no login)",
+            f"spinevtk serve: warning: listening on {host}, not only on this machine: whoever has the "
+            "printed URL (its token) sees the images and can drive the viewer; the token travels unencrypted "
+            "(plain HTTP): use it on a network you trust, or behind an HTTPS proxy",
             file=sys.stderr,
             flush=True,
         )
+    elif with_token:
+        print("spinevtk serve: the page asks for the token of the printed URL", file=sys.stderr, flush=True)
 
 
 def _check_port(host: str, port: int) -> None:
