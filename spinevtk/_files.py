@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -34,7 +35,33 @@ def atomic_path(path, mode=None):
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask() if mode is None else mode)  # mkstemp makes 0600 files
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        full = _no_room(exc)
+        if full is not None:
+            from .errors import FormatError
+
+            raise FormatError(
+                f"cannot write: {full} (a full disk, a quota or a file size limit; nothing was written)", path
+            ) from None
         raise
+
+
+_NO_ROOM = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}  # full, too large, quota
+
+
+def _no_room(exc: BaseException) -> str | None:
+    """What a full disk (or a file size limit, a quota) looks like in ``exc`` or its causes, else
+    None. Libraries re-raise the OSError with a message of their own (pydicom: "With tag ... got
+    exception: [Errno 27] ..."), so its text is read too."""
+    seen = 0
+    while exc is not None and seen < 8:
+        if isinstance(exc, OSError):
+            if exc.errno in _NO_ROOM:
+                return os.strerror(exc.errno)
+            for number in _NO_ROOM:
+                if f"[Errno {number}]" in str(exc):
+                    return os.strerror(number)
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return None

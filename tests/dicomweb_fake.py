@@ -25,6 +25,7 @@ MISBEHAVIOURS = (
     "hangs",  # headers of a series reply, then nothing
     "redirects",  # every request redirected to 127.0.0.2 (another host), same port
     "server error",  # HTTP 500 on fetches
+    "dies mid-series",  # a whole series refused (500); then 2 instances served and the connection cut on the rest
 )
 
 
@@ -52,6 +53,7 @@ class FakeDicomweb:
         self.requests: list[dict] = []  # method, path, headers of every request seen
         self.stored: list[bytes] = []
         self.release = threading.Event()  # set to end the replies that hang
+        self.lock, self.served = threading.Lock(), 0  # instances served ("dies mid-series")
         handler = type("Handler", (_Handler,), {"fake": self})
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
         self.httpd.daemon_threads = True
@@ -161,6 +163,17 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _instances(self, keys):
         fake = self.fake
+        if fake.misbehaviour == "dies mid-series":
+            if len(keys) > 1:
+                self._send(500, b"busy", "text/plain")
+                return
+            with fake.lock:
+                fake.served += 1
+                dead = fake.served > 2
+            if dead:  # gone: no reply at all, the connection dropped
+                self.close_connection = True
+                self.connection.shutdown(2)
+                return
         if fake.misbehaviour == "server error":
             self._send(500, b"oops", "text/plain")
             return

@@ -26,6 +26,7 @@ EXPECTED = {  # misbehaviour -> what the error must say
     "hangs": f"no answer within {TIMEOUT_S:g} s",
     "redirects": "redirects to another host (('http', '127.0.0.2'",
     "server error": "HTTP 500",
+    "dies mid-series": "partial series: 4 of 6 instances could not be fetched",
 }
 
 
@@ -81,6 +82,8 @@ def test_a_misbehaving_server_gives_one_line_bounded_memory_and_a_clean_cache(
         whole = _whole_instances(tmp_path / "cache", originals)
         if misbehaviour == "truncated multipart":
             assert whole == 5  # the parts before the cut are whole and kept; the cut one is not written
+        if misbehaviour == "dies mid-series":
+            assert whole == 2  # what came before the server went down is kept, whole
         if misbehaviour == "redirects":
             assert len(fake.requests) == 1  # nothing followed the redirect
         # the same server behaving again: the read completes from what is cached plus the rest

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .._files import atomic_path
 from .._progress import progress_bar
-from ..errors import DicomError, ParameterError
+from ..errors import DicomError, ParameterError, SpinevtkError
 from .credentials import TOKEN_ENV, Credentials
 
 __all__ = ["DicomwebServer", "is_dicomweb_url", "default_cache_dir", "CACHE_ENV", "DEFAULT_CACHE_MAX_BYTES"]
@@ -196,7 +196,7 @@ class DicomwebServer:
         with every secret taken out."""
         try:
             yield
-        except DicomError as exc:
+        except SpinevtkError as exc:  # ours already (a cut reply, a full disk): scrubbed, one line
             raise type(exc)(self.credentials.scrub(_one_line(str(exc)))) from None
         except Exception as exc:  # noqa: BLE001 - each kind below, anything else said by its name
             raise DicomError(self.credentials.scrub(_one_line(self._explain(what, exc))), self.url) from None
