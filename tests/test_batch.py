@@ -95,7 +95,7 @@ def _manifest_lines(out: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def test_200_studies_10_broken_and_a_worker_killed_mid_run(tmp_path, cluster, phantom):
+def test_200_studies_10_broken_and_a_worker_killed_mid_run(tmp_path, cluster, phantom, robustness):
     from dask.distributed import Client
 
     image, _ = phantom
@@ -151,6 +151,8 @@ def test_200_studies_10_broken_and_a_worker_killed_mid_run(tmp_path, cluster, ph
     assert (len(again.skipped), len(again.errors), len(again.done)) == (190, 10, 0)
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/*")} == before
     assert "0 done, 10 failed, 190 skipped" in again.table()
+    robustness["batch workers killed mid-run"] += 1
+    robustness["broken batch studies"] += 10
 
 
 def test_an_interrupted_batch_resumes_where_it_stopped(tmp_path, cluster, phantom):
@@ -299,7 +301,9 @@ def _batch_cli(sources, out: Path, scheduler: str) -> subprocess.CompletedProces
     return subprocess.run(command, capture_output=True, text=True, timeout=300)
 
 
-def test_every_source_is_done_failed_or_skipped_and_a_rerun_retries_the_failed(tmp_path, cluster, phantom):
+def test_every_source_is_done_failed_or_skipped_and_a_rerun_retries_the_failed(
+    tmp_path, cluster, phantom, robustness
+):
     image, _ = phantom
     good = [_write_study(image, tmp_path / f"good{n}", seed=50000 + n) for n in range(2)]
     broken = tmp_path / "broken"
@@ -336,3 +340,4 @@ def test_every_source_is_done_failed_or_skipped_and_a_rerun_retries_the_failed(t
     assert {r["status"] for r in manifest if r["source"] == str(broken)} == {"ok"}
     last = _batch_cli([*good, broken], out, cluster.scheduler_address)
     assert last.returncode == 0 and "0 done, 0 failed, 3 skipped" in last.stdout, last.stdout
+    robustness["batch sources without a study"] += 2

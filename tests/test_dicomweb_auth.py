@@ -91,7 +91,9 @@ def test_basic_auth_token_and_headers_read_the_same_volume(server, exams, tmp_pa
     assert modes == {0o600} and len(list(cache.iterdir())) == 12  # both studies
 
 
-def test_refused_and_missing_credentials_are_one_line_naming_the_url(server, exams, tmp_path, caplog):
+def test_refused_and_missing_credentials_are_one_line_naming_the_url(
+    server, exams, tmp_path, caplog, robustness
+):
     caplog.set_level(logging.DEBUG)
     study = _study(exams[0])
     cases = {
@@ -111,6 +113,7 @@ def test_refused_and_missing_credentials_are_one_line_naming_the_url(server, exa
         sv.list_series(server.url, study=study, progress=False)
     _assert_no_secret(*messages, str(caught.value), caplog.text)
     assert not list(tmp_path.glob("**/*.dcm"))
+    robustness["refused or missing logins"] += len(cases) + 1
 
 
 def test_credentials_in_the_url_are_taken_out_of_it(server, tmp_path):

@@ -79,7 +79,7 @@ def test_https_and_a_registered_user_read_the_same_volume(secure_pacs, tmp_path,
     assert PASSWORD not in caplog.text
 
 
-def test_the_self_signed_certificate_is_refused_unless_trusted(secure_pacs, tmp_path):
+def test_the_self_signed_certificate_is_refused_unless_trusted(secure_pacs, tmp_path, robustness):
     pacs, ca_bundle, _, study = secure_pacs
     with pytest.raises(sv.DicomError) as caught:
         sv.list_series(pacs.dicomweb_url, study=study, auth=(USER, PASSWORD), progress=False)
@@ -90,9 +90,10 @@ def test_the_self_signed_certificate_is_refused_unless_trusted(secure_pacs, tmp_
     with pytest.warns(sv.SpinevtkWarning, match="certificate verification is off"):
         insecure = DicomwebServer(pacs.dicomweb_url, cache_dir=tmp_path, auth=(USER, PASSWORD), verify=False)
         assert [s["StudyInstanceUID"] for s in insecure.studies()] == [study]
+    robustness["untrusted certificates"] += 1
 
 
-def test_refused_and_missing_logins_say_so(secure_pacs, tmp_path, caplog):
+def test_refused_and_missing_logins_say_so(secure_pacs, tmp_path, caplog, robustness):
     pacs, ca_bundle, _, study = secure_pacs
     caplog.set_level(logging.DEBUG)
     wrong = DicomwebServer(
@@ -105,6 +106,7 @@ def test_refused_and_missing_logins_say_so(secure_pacs, tmp_path, caplog):
     with pytest.raises(sv.DicomError, match=r"the server asks for credentials \(HTTP 401"):
         anonymous.studies()
     assert not list(tmp_path.iterdir()) and PASSWORD[::-1] not in caplog.text
+    robustness["refused or missing logins"] += 2
 
 
 def test_batch_with_an_auth_file_reads_and_stores_back_over_https(secure_pacs, tmp_path):
