@@ -97,11 +97,22 @@ def robustness():
     return _ROBUSTNESS
 
 
+_MEASURED: dict[str, str] = {}
+
+
+@pytest.fixture(scope="session")
+def measured():
+    """Figures the fault tests measure (name -> text); printed at the end of the run."""
+    return _MEASURED
+
+
 def pytest_terminal_summary(terminalreporter):
     if _ROBUSTNESS:
         total = sum(_ROBUSTNESS.values())
         parts = ", ".join(f"{name} {count}" for name, count in sorted(_ROBUSTNESS.items()))
         terminalreporter.write_line(f"robustness: {total} bad inputs tried: {parts}")
+    for name, text in sorted(_MEASURED.items()):
+        terminalreporter.write_line(f"measured: {name}: {text}")
 
 
 # --- a private Orthanc PACS and the Dask extras (issue 16) ------------------------------------

@@ -51,7 +51,7 @@ def _whole_instances(cache, originals) -> int:
 
 @pytest.mark.parametrize("misbehaviour", MISBEHAVIOURS)
 def test_a_misbehaving_server_gives_one_line_bounded_memory_and_a_clean_cache(
-    misbehaviour, exam, tmp_path, robustness
+    misbehaviour, exam, tmp_path, robustness, measured
 ):
     originals = sorted(exam.iterdir())
     study = str(pydicom.dcmread(originals[0]).StudyInstanceUID)
@@ -91,3 +91,7 @@ def test_a_misbehaving_server_gives_one_line_bounded_memory_and_a_clean_cache(
         volume = sv.read_dicom(remote, study=study, progress=False)
         assert volume.dimensions == (32, 32, 6)
     robustness["DICOMweb server faults"] += 1
+    measured[f"DICOMweb fault '{misbehaviour}'"] = (
+        f"{seconds:.2f} s to the error, peak Python memory {peak_bytes / 2**20:.1f} MiB, "
+        f"{whole} whole instances kept"
+    )

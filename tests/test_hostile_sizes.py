@@ -127,7 +127,7 @@ def _read_each(folder: Path) -> None:
             print(json.dumps(line), flush=True)
 
 
-def test_absurd_size_combinations_under_a_2_gib_address_space(tmp_path, robustness):
+def test_absurd_size_combinations_under_a_2_gib_address_space(tmp_path, robustness, measured):
     cases = write_cases(tmp_path)
     child = subprocess.run(
         [sys.executable, __file__, str(tmp_path)], capture_output=True, text=True, timeout=900
@@ -157,6 +157,11 @@ def test_absurd_size_combinations_under_a_2_gib_address_space(tmp_path, robustne
     lying = by_case[("lying_lengths_native_4294967280", None)]["message"]
     assert "truncated pixel data" in lying or "no DICOM image series" in lying, lying
     robustness["absurd header sizes under RLIMIT_AS"] += len(lines)
+    refused = sum(line["outcome"] == "refused" for line in lines)
+    measured["absurd header sizes"] = (
+        f"{len(cases)} files and folders, {len(lines)} reads under RLIMIT_AS 2 GiB: {refused} refused with "
+        f"a spinevtk error, {len(lines) - refused} loaded, 0 MemoryError or other"
+    )
 
 
 if __name__ == "__main__":
