@@ -50,6 +50,7 @@ class StudyJob:
     study_uid: str
     files: list[str] = field(default_factory=list)  # empty for DICOMweb studies
     patient_id: str = ""
+    credentials: object = None  # a DICOMweb source's Credentials (their repr hides the secrets)
 
 
 @dataclass
@@ -186,7 +187,10 @@ def _studies_of(source, cache_dir, progress, connection) -> list[StudyJob]:
         )
         for study in server.studies():
             uid = study["StudyInstanceUID"]
-            jobs.setdefault(uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", ""))))
+            patient = str(study.get("PatientID", ""))
+            jobs.setdefault(
+                uid, StudyJob(uid, server.url, uid, patient_id=patient, credentials=server.credentials)
+            )
         if not jobs:
             raise DicomError("no DICOM study found: the server lists none", server.url)
         return list(jobs.values())
@@ -298,7 +302,8 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     else:
         from .pacs.dicomweb import DicomwebServer
 
-        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"], **_connection(settings))
+        connection = _connection(job.credentials or settings.get("credentials"))
+        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"], **connection)
         image = read_dicom(server, study=job.study_uid, progress=False, workers=1)
     metadata = get_metadata(image)
     seconds["read"] = time.perf_counter() - tick
@@ -342,7 +347,9 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
     from .pacs.capture import views_to_secondary_capture
     from .pacs.dicomweb import DicomwebServer
 
-    server = DicomwebServer(settings["store"], cache_dir=settings["cache_dir"], **_connection(settings))
+    server = DicomwebServer(
+        settings["store"], cache_dir=settings["cache_dir"], **_connection(settings.get("credentials"))
+    )
     files = job.files or server.fetch(job.study_uid, metadata.get("SeriesInstanceUID")).copy()
     reference = None
     for name in files:  # the first image of the series that was read gives the patient and study
@@ -363,9 +370,8 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
     }
 
 
-def _connection(settings: dict) -> dict:
-    """The DicomwebServer keywords of the batch's credentials (none: the defaults)."""
-    credentials = settings.get("credentials")
+def _connection(credentials) -> dict:
+    """The DicomwebServer keywords of ``credentials`` (None: the defaults)."""
     if credentials is None:
         return {}
     given = {

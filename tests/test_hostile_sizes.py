@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pydicom
 import pytest
 
 ADDRESS_SPACE_LIMIT_BYTES = 2 << 30
@@ -162,6 +163,27 @@ def test_absurd_size_combinations_under_a_2_gib_address_space(tmp_path, robustne
         f"{len(cases)} files and folders, {len(lines)} reads under RLIMIT_AS 2 GiB: {refused} refused with "
         f"a spinevtk error, {len(lines) - refused} loaded, 0 MemoryError or other"
     )
+
+
+def test_bits_stored_beyond_bits_allocated_is_refused_before_reading(tmp_path, robustness):
+    """One byte of CT_small changed (hypothesis found it): BitsStored 1040 in a 16-bit file made
+    bounds of 2**1039 and an OverflowError."""
+    import spinevtk as sv
+
+    for stored in (1040, 17, 0):
+        path = tmp_path / f"bits{stored}.dcm"
+        _write(path, "native", 64, 64, 1, 16, 1)
+        ds = pydicom.dcmread(path)
+        ds.BitsStored = stored
+        ds.save_as(path)
+        expected = f"BitsStored {stored} is not within" if stored else "loaded"  # 0: BitsAllocated is used
+        try:
+            sv.read_dicom(path, progress=False)
+            outcome = "loaded"
+        except sv.SpinevtkError as exc:
+            outcome = str(exc)
+        assert expected in outcome and (stored == 0 or str(path) in outcome), outcome
+    robustness["bad values"] += 3
 
 
 if __name__ == "__main__":

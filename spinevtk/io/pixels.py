@@ -29,7 +29,7 @@ __all__ = [
     "to_modality_values",
     "frame_digest",
     "decoded_file_bytes",
-    "claimed_bytes_problem",
+    "claimed_size_problem",
     "default_memory_budget",
     "worker_count",
     "CT_AIR_HU",
@@ -315,12 +315,22 @@ def decoded_file_bytes(frame: Frame) -> int:
     return frame.rows * frame.columns * frame.samples_per_pixel * sample_bytes * frame.n_frames_in_file
 
 
-def claimed_bytes_problem(frames: list[Frame]) -> DicomError | None:
-    """The first frame whose file is too short for the native pixel bytes its header claims.
+def claimed_size_problem(frames: list[Frame]) -> DicomError | None:
+    """The first frame whose header claims bits it cannot have, or native pixel bytes its file
+    does not hold.
 
-    Checked from the file sizes alone, before any pixel is read or any array allocated (a
-    1 MiB file may claim 65535 x 65535 pixels).
+    Checked from the headers and the file sizes alone, before any pixel is read or any array
+    allocated (a 1 MiB file may claim 65535 x 65535 pixels; a damaged BitsStored of 1040 would
+    make bounds of 2**1039).
     """
+    for frame in frames:
+        if frame.float_bits:
+            continue
+        if not 1 <= frame.bits_stored <= max(frame.bits_allocated, 1) or frame.bits_allocated > 64:
+            return DicomError(
+                f"BitsStored {frame.bits_stored} is not within 1..BitsAllocated ({frame.bits_allocated})",
+                frame.path,
+            )
     sizes: dict[str, int] = {}
     for frame in frames:
         if frame.pixel_offset is None:

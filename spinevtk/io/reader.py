@@ -14,7 +14,7 @@ from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb
 from .geometry import Stack, stack_geometry
 from .pixels import (
     CT_AIR_HU,
-    claimed_bytes_problem,
+    claimed_size_problem,
     default_memory_budget,
     read_stored_values,
     read_values_in_one_pass,
@@ -324,7 +324,7 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
             f"more than the memory budget of {budget / 2**30:.3g} GiB; pass max_memory= to allow more",
             path,
         )
-    problem = claimed_bytes_problem(frames)
+    problem = claimed_size_problem(frames)
     if problem is not None:
         raise problem
 
