@@ -163,7 +163,9 @@ def find_studies(sources, cache_dir=None, progress=None, failures=None, **connec
 def source_failure(source, reason: str) -> dict:
     """The record of a source given to the batch that yields no study: kept in the summary and the
     manifest, so that no source the user asked for vanishes without a trace."""
-    name = str(getattr(source, "url", source))
+    from .pacs.dicomweb import public_name
+
+    name = public_name(source)
     return {
         "study": name,
         "kind": "source",
@@ -474,7 +476,7 @@ def run_batch(
         raise SpinevtkError("spinevtk batch needs dask.distributed: pip install 'spinevtk[batch]'") from None
     from ._progress import show_progress
     from .pacs.credentials import Credentials
-    from .pacs.dicomweb import connection_arguments
+    from .pacs.dicomweb import connection_arguments, public_name
 
     connection = connection_arguments(auth, token, headers, verify)
     settings = _settings(views, size, mode, method, store, cache_dir)
@@ -487,7 +489,7 @@ def run_batch(
     sources = (
         [sources] if isinstance(sources, (str, os.PathLike)) or hasattr(sources, "url") else list(sources)
     )
-    source_names = [str(getattr(source, "url", source)) for source in sources]
+    source_names = [public_name(source) for source in sources]
     failures: list[dict] = []
     jobs = find_studies(sources, cache_dir=cache_dir, progress=progress, failures=failures, **connection)
     manifest = read_manifest(out)

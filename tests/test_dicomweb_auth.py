@@ -190,3 +190,17 @@ def test_cli_reads_credentials_from_a_file_only(server, exams, tmp_path, capsys)
         warnings.simplefilter("error")
         with pytest.raises(SystemExit):  # no --password: argparse refuses it
             main(["info", server.url, "--password", PASSWORD])
+
+
+def test_a_batch_source_with_a_password_in_its_url_is_recorded_without_it(server, exams, tmp_path):
+    from spinevtk.batch import find_studies
+
+    host = server.url.split("//")[1]
+    failures = []
+    wrong = f"http://alice:{PASSWORD}x@{host}"
+    jobs = find_studies([wrong, f"http://alice:{PASSWORD}@{host}"], cache_dir=tmp_path, failures=failures)
+    assert sorted(job.study_uid for job in jobs) == sorted(_study(folder) for folder in exams)
+    assert all(job.source == server.url for job in jobs)
+    (failure,) = failures
+    assert failure["source"] == server.url and "refused the credentials (HTTP 401" in failure["error"]
+    _assert_no_secret(repr(failures), repr(jobs), str(failures))

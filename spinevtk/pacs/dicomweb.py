@@ -494,6 +494,19 @@ def _attributes(item: dict) -> dict:
     return out
 
 
+def public_name(source) -> str:
+    """``source`` as it may be shown and written down: a server's URL without any
+    ``user:password@`` (a folder's path as it is)."""
+    if isinstance(source, DicomwebServer):
+        return source.url
+    if is_dicomweb_url(source):
+        try:
+            return _split_user_info(source, None)[0]
+        except ParameterError:
+            return "(a DICOMweb URL)"
+    return str(source)
+
+
 def connection_arguments(auth=None, token=None, headers=None, verify=None) -> dict:
     """The connection keywords actually given (``verify=None``: the default, True)."""
     given = {"auth": auth, "token": token, "headers": headers, "verify": verify}
