@@ -22,15 +22,13 @@ from pydicom.uid import UID
 from .._progress import show_progress
 from ..errors import DicomError, ParameterError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
+from .limits import decoded_file_bytes
 
 __all__ = [
     "read_stored_values",
     "read_values_in_one_pass",
     "to_modality_values",
     "frame_digest",
-    "decoded_file_bytes",
-    "claimed_size_problem",
-    "default_memory_budget",
     "worker_count",
     "CT_AIR_HU",
 ]
@@ -307,77 +305,6 @@ def _native_digest(frame: Frame) -> bytes | None:
             digest.update(chunk)
             left -= len(chunk)
     return digest.digest()
-
-
-def decoded_file_bytes(frame: Frame) -> int:
-    """Bytes pydicom allocates to decode the whole file holding ``frame``, from its header."""
-    sample_bytes = max(frame.float_bits, frame.bits_allocated, 8) // 8 + (frame.bits_allocated % 8 > 0)
-    return frame.rows * frame.columns * frame.samples_per_pixel * sample_bytes * frame.n_frames_in_file
-
-
-def claimed_size_problem(frames: list[Frame]) -> DicomError | None:
-    """The first frame whose header claims bits it cannot have, or native pixel bytes its file
-    does not hold.
-
-    Checked from the headers and the file sizes alone, before any pixel is read or any array
-    allocated (a 1 MiB file may claim 65535 x 65535 pixels; a damaged BitsStored of 1040 would
-    make bounds of 2**1039).
-    """
-    for frame in frames:
-        if frame.float_bits:
-            continue
-        if not 1 <= frame.bits_stored <= max(frame.bits_allocated, 1) or frame.bits_allocated > 64:
-            return DicomError(
-                f"BitsStored {frame.bits_stored} is not within 1..BitsAllocated ({frame.bits_allocated})",
-                frame.path,
-            )
-    sizes: dict[str, int] = {}
-    for frame in frames:
-        if frame.pixel_offset is None:
-            continue
-        size = sizes.get(frame.path)
-        if size is None:
-            try:
-                size = sizes[frame.path] = os.path.getsize(frame.path)
-            except OSError as exc:
-                return DicomError(f"cannot read pixel data ({exc.strerror or exc})", frame.path)
-        if frame.pixel_offset + frame.frame_bytes > size:
-            found = max(0, size - frame.pixel_offset)
-            return DicomError(
-                f"truncated pixel data: frame {frame.frame_index} needs {frame.frame_bytes} bytes, "
-                f"found {found}",
-                frame.path,
-            )
-    return None
-
-
-def default_memory_budget() -> int:
-    """Bytes the reader may allocate by default: half of the physical memory (8 GiB where it
-    cannot be read), and at most half of the address space this process has left under its
-    ``RLIMIT_AS`` (``ulimit -v``)."""
-    try:
-        budget = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-    except (ValueError, OSError, AttributeError):
-        budget = 8 << 30
-    left = _address_space_left()
-    return budget if left is None else max(1, min(budget, left // 2))
-
-
-def _address_space_left() -> int | None:
-    try:
-        import resource
-
-        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
-    except (ImportError, OSError, ValueError):
-        return None
-    if limit == resource.RLIM_INFINITY:
-        return None
-    try:
-        with open("/proc/self/status") as fp:
-            used = next(int(line.split()[1]) * 1024 for line in fp if line.startswith("VmSize:"))
-    except (OSError, StopIteration, ValueError):
-        used = 0
-    return max(0, limit - used)
 
 
 def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):

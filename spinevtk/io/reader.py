@@ -12,10 +12,9 @@ import pyvista as pv
 from ..errors import DicomError, ParameterError, SpinevtkWarning
 from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
+from .limits import claimed_size_problem, default_memory_budget
 from .pixels import (
     CT_AIR_HU,
-    claimed_size_problem,
-    default_memory_budget,
     read_stored_values,
     read_values_in_one_pass,
     to_modality_values,

@@ -12,7 +12,8 @@ from ..errors import DicomError, ParameterError
 from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
-from .pixels import default_memory_budget, frame_digest
+from .limits import default_memory_budget
+from .pixels import frame_digest
 
 __all__ = ["SeriesInfo", "SeriesList", "list_series"]
 

@@ -539,7 +539,7 @@ def _origin(url: str) -> tuple:
 
 
 def _default_reply_limit() -> int:
-    from ..io.pixels import default_memory_budget
+    from ..io.limits import default_memory_budget
 
     return default_memory_budget()
 
