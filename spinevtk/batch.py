@@ -4,8 +4,10 @@ Each study becomes one task: read the volume (a folder's files or a DICOMweb stu
 spine, render the views off-screen in the worker process, write the mask and a metrics JSON, and
 optionally store the views back into the study as Secondary Capture (STOW-RS). A study's results
 are written into a temporary folder renamed to ``OUT/<StudyInstanceUID>`` at the end, so that
-folder exists only when the study is complete; a rerun skips those. ``OUT/manifest.jsonl``
-records every study's outcome (rewritten atomically after each one).
+folder exists only when the study is complete; a rerun skips those and retries the failed ones.
+``OUT/manifest.jsonl`` records every study's outcome (rewritten atomically after each one), and
+every source given that yields no study (a folder of unreadable files, a server that is down) as
+failed with the reason: no source asked for vanishes without a trace.
 """
 
 from __future__ import annotations
@@ -24,7 +26,15 @@ from pathlib import Path
 from ._files import atomic_path
 from .errors import ParameterError, SpinevtkError
 
-__all__ = ["run_batch", "find_studies", "process_study", "BatchResult", "StudyJob", "MANIFEST"]
+__all__ = [
+    "run_batch",
+    "find_studies",
+    "source_failure",
+    "process_study",
+    "BatchResult",
+    "StudyJob",
+    "MANIFEST",
+]
 
 MANIFEST = "manifest.jsonl"
 METRICS = "metrics.json"
@@ -40,6 +50,7 @@ class StudyJob:
     study_uid: str
     files: list[str] = field(default_factory=list)  # empty for DICOMweb studies
     patient_id: str = ""
+    credentials: object = None  # a DICOMweb source's Credentials (their repr hides the secrets)
 
 
 @dataclass
@@ -52,6 +63,7 @@ class BatchResult:
     seconds: float
     scheduler: str = ""  # the Dask scheduler's address
     worker_addresses: list[str] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)  # as given, each in the summary
 
     @property
     def done(self) -> list[dict]:
@@ -87,39 +99,125 @@ class BatchResult:
             f"{len(self.done)} done, {len(self.errors)} failed, {len(self.skipped)} skipped (done before); "
             f"{self.workers} workers, {self.seconds:.1f} s, {self.studies_per_minute:.1f} studies per minute"
         )
+        for source in self.sources:
+            lines.append(f"source {source}: {self._source_summary(source)}")
         return "\n".join(line.rstrip() for line in lines)
 
+    def _source_summary(self, source: str) -> str:
+        mine = [r for r in self.records if r.get("source") == source]
+        failure = next((r for r in mine if r.get("kind") == "source"), None)
+        if failure is not None:
+            return f"failed: {failure['error']}"
+        counts = {status: sum(r["status"] == status for r in mine) for status in ("ok", "error", "skipped")}
+        return (
+            f"{len(mine)} stud{'y' if len(mine) == 1 else 'ies'}: {counts['ok']} done, "
+            f"{counts['error']} failed, {counts['skipped']} skipped"
+        )
 
-def find_studies(sources, cache_dir=None, progress=None) -> list[StudyJob]:
+
+def find_studies(sources, cache_dir=None, progress=None, failures=None, **connection) -> list[StudyJob]:
     """Every study of ``sources``: folders (grouped by StudyInstanceUID) or DICOMweb roots (QIDO-RS).
 
     A study found in several folders is one job with the files of all of them.
-    """
-    from .io.series import list_series
-    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
 
-    if isinstance(sources, (str, os.PathLike)):
+    Parameters
+    ----------
+    sources : str, os.PathLike, DicomwebServer or a sequence of them
+        Folders and DICOMweb roots.
+    cache_dir : str or os.PathLike, optional
+        Cache of DICOMweb instances.
+    progress : bool or None
+        A progress bar while reading headers.
+    failures : list, optional
+        Where a source that holds no study (or cannot be read) is appended as an error record
+        (``status`` "error", ``kind`` "source", the reason). Without it the first such source raises.
+    **connection
+        ``auth``, ``token``, ``headers``, ``verify`` for DICOMweb roots
+        (:class:`spinevtk.pacs.DicomwebServer`).
+
+    Raises
+    ------
+    SpinevtkError
+        Without ``failures``: a source that holds no study or cannot be read.
+    """
+    if isinstance(sources, (str, os.PathLike)) or hasattr(sources, "url"):
         sources = [sources]
     jobs: dict[str, StudyJob] = {}
     for source in sources:
-        if is_dicomweb_url(source):
-            server = (
-                source if isinstance(source, DicomwebServer) else DicomwebServer(source, cache_dir=cache_dir)
-            )
-            for study in server.studies():
-                uid = study["StudyInstanceUID"]
-                jobs.setdefault(
-                    uid, StudyJob(uid, server.url, uid, patient_id=str(study.get("PatientID", "")))
-                )
+        try:
+            found = _studies_of(source, cache_dir, progress, connection)
+        except SpinevtkError as exc:
+            if failures is None:
+                raise
+            failures.append(source_failure(source, str(exc)))
             continue
-        for info in list_series(source, progress=progress):
-            uid = info.study_uid or ""
-            key = uid or "nostudy-" + hashlib.sha1(str(Path(source).resolve()).encode()).hexdigest()[:12]
-            job = jobs.setdefault(key, StudyJob(key, str(source), uid, patient_id=info.patient_id or ""))
-            job.files.extend(info.files)
+        for job in found:
+            known = jobs.setdefault(job.key, job)
+            if known is not job:
+                known.files.extend(job.files)
     for job in jobs.values():
         job.files = list(dict.fromkeys(job.files))  # a file listed under two sources once
     return [jobs[k] for k in sorted(jobs)]
+
+
+def source_failure(source, reason: str) -> dict:
+    """The record of a source given to the batch that yields no study: kept in the summary and the
+    manifest, so that no source the user asked for vanishes without a trace."""
+    from .pacs.dicomweb import public_name
+
+    name = public_name(source)
+    return {
+        "study": name,
+        "kind": "source",
+        "source": name,
+        "status": "error",
+        "error": reason.splitlines()[0],
+    }
+
+
+def _studies_of(source, cache_dir, progress, connection) -> list[StudyJob]:
+    from .errors import DicomError
+    from .io.series import list_series
+    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
+
+    jobs: dict[str, StudyJob] = {}
+    if is_dicomweb_url(source):
+        server = (
+            source
+            if isinstance(source, DicomwebServer)
+            else DicomwebServer(source, cache_dir=cache_dir, **connection)
+        )
+        for study in server.studies():
+            uid = study["StudyInstanceUID"]
+            patient = str(study.get("PatientID", ""))
+            jobs.setdefault(
+                uid, StudyJob(uid, server.url, uid, patient_id=patient, credentials=server.credentials)
+            )
+        if not jobs:
+            raise DicomError("no DICOM study found: the server lists none", server.url)
+        return list(jobs.values())
+    series = list_series(source, progress=progress)
+    for info in series:
+        uid = info.study_uid or ""
+        key = uid or "nostudy-" + hashlib.sha1(str(Path(source).resolve()).encode()).hexdigest()[:12]
+        job = jobs.setdefault(key, StudyJob(key, str(source), uid, patient_id=info.patient_id or ""))
+        job.files.extend(info.files)
+    if not jobs:
+        raise DicomError(_no_study_reason(series.skipped), source)
+    return list(jobs.values())
+
+
+def _no_study_reason(skipped) -> str:
+    """'no DICOM study found: 3 files unreadable (first: x0.dcm: ...)', and the files not DICOM."""
+    unreadable = [f for f in skipped if f.is_dicom]
+    other = len(skipped) - len(unreadable)
+    parts = []
+    if unreadable:
+        first = unreadable[0]
+        parts.append(f"{len(unreadable)} file(s) unreadable (first: {Path(first.path).name}: {first.reason})")
+    if other:
+        parts.append(f"{other} file(s) not DICOM")
+    return "no DICOM study found: " + ", ".join(parts)
 
 
 def _settings(views, size, mode, method, store, cache_dir) -> dict:
@@ -206,7 +304,8 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     else:
         from .pacs.dicomweb import DicomwebServer
 
-        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"])
+        connection = _connection(job.credentials or settings.get("credentials"))
+        server = DicomwebServer(job.source, cache_dir=settings["cache_dir"], **connection)
         image = read_dicom(server, study=job.study_uid, progress=False, workers=1)
     metadata = get_metadata(image)
     seconds["read"] = time.perf_counter() - tick
@@ -250,7 +349,9 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
     from .pacs.capture import views_to_secondary_capture
     from .pacs.dicomweb import DicomwebServer
 
-    server = DicomwebServer(settings["store"], cache_dir=settings["cache_dir"])
+    server = DicomwebServer(
+        settings["store"], cache_dir=settings["cache_dir"], **_connection(settings.get("credentials"))
+    )
     files = job.files or server.fetch(job.study_uid, metadata.get("SeriesInstanceUID")).copy()
     reference = None
     for name in files:  # the first image of the series that was read gives the patient and study
@@ -269,6 +370,19 @@ def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
         "SeriesInstanceUID": str(images[0].SeriesInstanceUID),
         "SOPInstanceUIDs": [str(i.SOPInstanceUID) for i in images],
     }
+
+
+def _connection(credentials) -> dict:
+    """The DicomwebServer keywords of ``credentials`` (None: the defaults)."""
+    if credentials is None:
+        return {}
+    given = {
+        "auth": credentials.auth,
+        "token": credentials.token,
+        "headers": credentials.headers,
+        "verify": credentials.verify,
+    }
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def read_manifest(out) -> dict[str, dict]:
@@ -313,6 +427,10 @@ def run_batch(
     method="spine",
     cache_dir=None,
     progress=None,
+    auth=None,
+    token=None,
+    headers=None,
+    verify=None,
 ) -> BatchResult:
     """Process every study of ``sources`` on a Dask cluster; skip those done before.
 
@@ -340,27 +458,47 @@ def run_batch(
         Cache of DICOMweb instances (default :func:`spinevtk.pacs.default_cache_dir`).
     progress : bool or None
         A progress bar; None shows it only on a terminal.
+    auth, token, headers, verify
+        Credentials and certificate checking for the DICOMweb roots (sources and ``store``), as
+        :class:`spinevtk.pacs.DicomwebServer`; they travel to the workers in an object whose
+        ``repr`` hides them, and never into the manifest or the metrics.
 
     Returns
     -------
     BatchResult
-        A record per study, failed ones with their error; ``.table()`` is the summary.
+        A record per study, failed ones with their error, and one per source that yields no study
+        (``kind`` "source", status "error", the reason); ``.table()`` is the summary, with a line
+        per source given.
     """
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise SpinevtkError("spinevtk batch needs dask.distributed: pip install 'spinevtk[batch]'") from None
     from ._progress import show_progress
+    from .pacs.credentials import Credentials
+    from .pacs.dicomweb import connection_arguments, public_name
 
+    connection = connection_arguments(auth, token, headers, verify)
     settings = _settings(views, size, mode, method, store, cache_dir)
+    settings["credentials"] = Credentials(**connection) if connection else None
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _remove_partial(out)
-    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress)
+    sources = (
+        [sources] if isinstance(sources, (str, os.PathLike)) or hasattr(sources, "url") else list(sources)
+    )
+    source_names = [public_name(source) for source in sources]
+    failures: list[dict] = []
+    jobs = find_studies(sources, cache_dir=cache_dir, progress=progress, failures=failures, **connection)
     manifest = read_manifest(out)
-    records: list[dict] = []
+    for key in [k for k, r in manifest.items() if r.get("kind") == "source" and r["source"] in source_names]:
+        del manifest[key]  # looked at again just now: failed again (below) or found
+    for failure in failures:
+        manifest[failure["study"]] = failure
+    _write_manifest(out, manifest)
+    records: list[dict] = list(failures)
     todo = []
     for job in jobs:
         if (out / job.key / METRICS).exists():
@@ -402,6 +540,7 @@ def run_batch(
                     record = {
                         "study": job.key,
                         "StudyInstanceUID": job.study_uid,
+                        "source": job.source,
                         "status": "error",
                         "error": f"{type(exc).__name__}: {exc}".splitlines()[0],
                     }
@@ -418,4 +557,6 @@ def run_batch(
     _remove_partial(out)
     order = {job.key: i for i, job in enumerate(jobs)}
     records.sort(key=lambda r: order.get(r["study"], len(order)))
-    return BatchResult(out, records, n_workers, time.perf_counter() - started, address, worker_addresses)
+    return BatchResult(
+        out, records, n_workers, time.perf_counter() - started, address, worker_addresses, source_names
+    )

@@ -22,6 +22,7 @@ from pydicom.uid import UID
 from .._progress import show_progress
 from ..errors import DicomError, ParameterError
 from .headers import NATIVE_LITTLE_ENDIAN, Frame
+from .limits import decoded_file_bytes
 
 __all__ = [
     "read_stored_values",
@@ -244,24 +245,66 @@ class _Bar:
             self._bar.close()
 
 
-def frame_digest(frame: Frame) -> bytes | None:
+def frame_digest(
+    frame: Frame, budget_bytes: int, decoded: dict | None = None, unreadable: set | None = None
+) -> bytes | None:
     """A hash of one frame's stored pixel values, to tell identical images from different ones.
 
-    Native frames are hashed from their bytes; others are decoded first. None when the pixels
-    cannot be read (such frames are never taken for copies of another).
+    Nothing is read or allocated at the size a header claims before that size is checked: native
+    frames are hashed in chunks of :data:`DIGEST_CHUNK_BYTES`, and only when the file holds every
+    byte the header claims; compressed frames are decoded only when the whole file's decoded pixels
+    (pydicom decodes every frame of a file at once) fit ``budget_bytes``.
+
+    Parameters
+    ----------
+    frame : Frame
+        The frame.
+    budget_bytes : int
+        Most bytes a decoded file may take.
+    decoded : dict, optional
+        Decoded multi-frame files, by path, shared between calls (one decode per file).
+    unreadable : set, optional
+        Paths whose pixels failed to decode, shared between calls (one try per file, not one per
+        frame: 5000 frames of a damaged file would each decode it again).
+
+    Returns
+    -------
+    bytes or None
+        None when the pixels cannot or may not be read (such frames are never taken for copies of
+        another).
     """
+    unreadable = set() if unreadable is None else unreadable
+    if frame.path in unreadable:
+        return None
     try:
         if _is_native(frame):
-            with open(frame.path, "rb") as fp:
-                fp.seek(frame.pixel_offset)
-                data = fp.read(frame.frame_bytes)
-            if len(data) != frame.frame_bytes:
-                return None
-        else:
-            data = np.ascontiguousarray(_decode_with_pydicom(frame, {})).tobytes()
+            return _native_digest(frame)
+        if decoded_file_bytes(frame) > budget_bytes:
+            return None
+        data = np.ascontiguousarray(_decode_with_pydicom(frame, {} if decoded is None else decoded)).tobytes()
     except (OSError, DicomError):
+        unreadable.add(frame.path)
         return None
     return hashlib.blake2b(data, digest_size=16).digest()
+
+
+DIGEST_CHUNK_BYTES = 1 << 20  # native frames are hashed this much at a time
+
+
+def _native_digest(frame: Frame) -> bytes | None:
+    digest = hashlib.blake2b(digest_size=16)
+    with open(frame.path, "rb") as fp:
+        if frame.pixel_offset + frame.frame_bytes > os.fstat(fp.fileno()).st_size:
+            return None  # truncated: said when the series is read
+        fp.seek(frame.pixel_offset)
+        left = frame.frame_bytes
+        while left:
+            chunk = fp.read(min(left, DIGEST_CHUNK_BYTES))
+            if not chunk:
+                return None
+            digest.update(chunk)
+            left -= len(chunk)
+    return digest.digest()
 
 
 def to_modality_values(stored: np.ndarray, frames: list[Frame], modality: str):
@@ -422,7 +465,7 @@ def _decode_with_pydicom(frame: Frame, cache: dict) -> np.ndarray:
 
 def _decode_failure(syntax: UID, exc: Exception) -> str:
     name = syntax.name if syntax.is_valid else repr(str(syntax))
-    text = str(exc)
+    text = " ".join(str(exc).split())  # one line: pydicom lists each decoder's failure on its own
     try:
         compressed = syntax.is_compressed
     except ValueError:  # not a transfer syntax pydicom knows

@@ -10,9 +10,17 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
+from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
-from .pixels import CT_AIR_HU, read_stored_values, read_values_in_one_pass, to_modality_values, worker_count
+from .limits import claimed_size_problem, default_memory_budget
+from .pixels import (
+    CT_AIR_HU,
+    read_stored_values,
+    read_values_in_one_pass,
+    to_modality_values,
+    worker_count,
+)
+from .provenance import SOURCE_PATHS_KEY, remember_source
 from .resample import remove_shear, resample_along_normal, uniform_positions
 from .series import SeriesInfo, SeriesList, list_series
 
@@ -31,6 +39,11 @@ def read_dicom(
     max_memory=None,
     workers=None,
     study=None,
+    *,
+    auth=None,
+    token=None,
+    headers=None,
+    verify=None,
 ) -> pv.ImageData:
     """Read one DICOM series as a volume with its true geometry and values.
 
@@ -59,7 +72,8 @@ def read_dicom(
         Progress bars; None shows them only on a terminal.
     max_memory : int or None
         Largest volume, in bytes, the reader may allocate; checked against the sizes in the
-        headers before any pixel is read. None: half of the machine's physical memory.
+        headers before any pixel is read. None: half of the machine's physical memory, and at most
+        half of the address space left under ``RLIMIT_AS`` (``ulimit -v``).
     workers : int or None
         Processes that decode compressed slices (None: every core this process may use; 1
         decodes everything here). The volume does not depend on it.
@@ -67,6 +81,11 @@ def read_dicom(
         StudyInstanceUID: read from that study only (needed for a DICOMweb root that holds
         more than one study). With a DICOMweb root and a SeriesInstanceUID only that series is
         fetched.
+    auth, token, headers, verify
+        For a DICOMweb URL: HTTP basic ``(user, password)``, a bearer token (default
+        ``$SPINEVTK_DICOMWEB_TOKEN``), extra request headers, and HTTPS certificate checking
+        (True by default, a CA bundle's path, or False, which warns); see
+        :class:`spinevtk.pacs.DicomwebServer`. Never shown in errors, logs or the cache.
 
     Returns
     -------
@@ -94,8 +113,11 @@ def read_dicom(
         raise ParameterError(f"tilt must be one of {_TILT_CHOICES}, got {tilt!r}")
     target_spacing = _check_spacing(spacing)
     workers = worker_count(workers)
+    connection = connection_arguments(auth, token, headers, verify)
     if is_dicomweb_url(path):
-        path = fetch_for_reading(path, study, series, progress=progress)
+        path = fetch_for_reading(path, study, series, progress=progress, **connection)
+    elif connection:
+        raise ParameterError(f"{', '.join(sorted(connection))}: only for a DICOMweb URL, not {path}")
     found = list_series(path, progress=progress, study=study)
     info, choice = _choose(found, series, path)
     if not info.is_volume:
@@ -107,14 +129,22 @@ def read_dicom(
     _check_policies(stack, tilt, spacing, path)
     _check_memory(frames, stack, target_spacing, max_memory, path)
 
-    one_pass = read_values_in_one_pass(frames, progress=progress)
-    if one_pass is not None:  # the common CT case: the same values, one pass over the volume
-        values, pixel_info, value_range = one_pass
-    else:
-        stored = read_stored_values(frames, progress=progress, workers=workers)
-        values, pixel_info = to_modality_values(stored, frames, first.modality)
-        del stored
-        value_range = None
+    try:
+        one_pass = read_values_in_one_pass(frames, progress=progress)
+        if one_pass is not None:  # the common CT case: the same values, one pass over the volume
+            values, pixel_info, value_range = one_pass
+        else:
+            stored = read_stored_values(frames, progress=progress, workers=workers)
+            values, pixel_info = to_modality_values(stored, frames, first.modality)
+            del stored
+            value_range = None
+    except MemoryError:  # a max_memory= beyond what the machine (or ulimit -v) can give
+        raise DicomError(
+            f"not enough memory for the volume ({len(frames)} x {first.rows} x {first.columns}) within "
+            f"max_memory={max_memory}; the default budget ({default_memory_budget() / 2**30:.3g} GiB "
+            "here) checks it before reading",
+            path,
+        ) from None
     messages += pixel_info.pop("warnings")
     fill = CT_AIR_HU if first.modality == "CT" else float(values.min(initial=0))
 
@@ -165,7 +195,9 @@ def read_dicom(
     image.point_data[name] = values.reshape(-1)
     image.point_data.active_scalars_name = name
     metadata = _metadata(info, choice, stack, tilt, sheared, pixel_info, messages, values.dtype)
+    metadata[SOURCE_PATHS_KEY] = [os.path.abspath(name) for name in info.files]
     image.field_data[METADATA_KEY] = np.array([json.dumps(metadata)])
+    remember_source(image, metadata[SOURCE_PATHS_KEY])
     for message in messages:
         warnings.warn(f"{info.label}: {message}", SpinevtkWarning, stacklevel=2)
     return image
@@ -273,14 +305,6 @@ def _by_uid_or_index(found: SeriesList, key, path) -> SeriesInfo:
     raise ParameterError(f"series must be an index, a SeriesInstanceUID or a SeriesInfo, got {key!r}")
 
 
-def default_memory_budget() -> int:
-    """Half of the physical memory, in bytes (8 GiB where it cannot be read)."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
-    except (ValueError, OSError, AttributeError):
-        return 8 << 30
-
-
 def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> None:
     if max_memory is not None and (not isinstance(max_memory, (int, np.integer)) or max_memory <= 0):
         raise ParameterError(f"max_memory must be a positive number of bytes, got {max_memory!r}")
@@ -299,6 +323,9 @@ def _check_memory(frames, stack: Stack, target_spacing, max_memory, path) -> Non
             f"more than the memory budget of {budget / 2**30:.3g} GiB; pass max_memory= to allow more",
             path,
         )
+    problem = claimed_size_problem(frames)
+    if problem is not None:
+        raise problem
 
 
 # More slices missing in a row than this are not made up by the default spacing="resample"

@@ -8,10 +8,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._progress import progress_bar
-from ..errors import DicomError
-from ..pacs.dicomweb import fetch_for_reading, is_dicomweb_url
+from ..errors import DicomError, ParameterError
+from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
+from .limits import default_memory_budget
 from .pixels import frame_digest
 
 __all__ = ["SeriesInfo", "SeriesList", "list_series"]
@@ -159,7 +160,9 @@ class SeriesList(list):
         return self.table()
 
 
-def list_series(path, progress=None, study=None) -> SeriesList:
+def list_series(
+    path, progress=None, study=None, *, auth=None, token=None, headers=None, verify=None
+) -> SeriesList:
     """Find every DICOM series under ``path`` and say which ones are volumes.
 
     Parameters
@@ -173,6 +176,8 @@ def list_series(path, progress=None, study=None) -> SeriesList:
     study : str, optional
         StudyInstanceUID: only that study's series. Needed for a DICOMweb root that holds more
         than one study.
+    auth, token, headers, verify
+        For a DICOMweb root: credentials and certificate checking, as :func:`spinevtk.read_dicom`.
 
     Returns
     -------
@@ -191,8 +196,11 @@ def list_series(path, progress=None, study=None) -> SeriesList:
     >>> series = sv.list_series("exam/")             # doctest: +SKIP
     >>> print(series.table())                         # doctest: +SKIP
     """
+    connection = connection_arguments(auth, token, headers, verify)
     if is_dicomweb_url(path):
-        path = fetch_for_reading(path, study, None, progress=progress)
+        path = fetch_for_reading(path, study, None, progress=progress, **connection)
+    elif connection:
+        raise ParameterError(f"{', '.join(sorted(connection))}: only for a DICOMweb URL, not {path}")
     files = find_files(path)
     if not files:
         raise DicomError("the folder holds no files", path)
@@ -412,17 +420,21 @@ def _drop_exact_duplicates(frames: list[Frame]) -> tuple[list[Frame], list[str]]
     one image when their positions and pixel values are identical, their SOPInstanceUIDs equal or
     at least one of them empty, and their series, acquisition, temporal and echo numbers and
     rescale agree.
-    Pixels are compared only between frames that share a position.
+    Pixels are compared only between frames that share a position, and only where the sizes their
+    headers claim fit the file and the memory budget (:func:`~spinevtk.io.pixels.frame_digest`).
     """
     by_place: dict[tuple, list[Frame]] = defaultdict(list)
     for frame in frames:
         if frame.position is not None and frame.orientation is not None:
             by_place[(frame.position, frame.orientation)].append(frame)
     dropped: set[int] = set()
+    budget_bytes = default_memory_budget()
+    decoded: dict = {}  # one decode per multi-frame file, and one try per damaged file
+    unreadable: set[str] = set()
     for members in by_place.values():
         if len(members) < 2:
             continue
-        digests = [frame_digest(f) for f in members]
+        digests = [frame_digest(f, budget_bytes, decoded, unreadable) for f in members]
         for a in range(len(members)):
             if id(members[a]) in dropped or digests[a] is None:
                 continue
