@@ -810,4 +810,7 @@ def test_brick_ranges_are_computed_only_for_a_scene_that_skips():
     plain.set(tf="ct-soft-tissue")
     assert plain._brick_ranges is None
     plain.set(skip="auto")
-    assert plain._brick_ranges is not None and plain.mapper.GetMaskInput() is not None
+    assert plain._brick_ranges is not None and plain._bricks.codes is not None
+    # the skipping data is per brick: no mask input (a byte a voxel) unless a mask is needed
+    assert plain.mapper.GetMaskInput() is None
+    assert plain._bricks.nbytes * 8**3 >= image.n_points > (plain._bricks.nbytes - 1) * 4**3

@@ -1,5 +1,5 @@
 """Empty-space skipping stated directly, by brute force over small volumes: the brick ranges and
-the leap map's promise (a ray that leaps passes no cell the transfer function can show).
+the brick codes' promise (a ray that leaps passes no cell the transfer function can show).
 
 Sharp steps and single voxels under a band-pass transfer function: no voxel value is visible, only
 the trilinear cells between them, so every voxel of every cell counts (smoothed volumes always
@@ -12,7 +12,8 @@ import itertools
 import numpy as np
 import pytest
 
-from spinevtk.render.skipping import LEAP_MAX_CODE, BrickRanges
+from spinevtk.render.brick_leaping import brick_codes
+from spinevtk.render.skipping import IN_MASK_VALUE, MASK_SKIP_VALUE, BrickRanges, level_codes, mask_codes
 
 HIGH, LOW = 1000, -1000
 BAND = [(-700.0, 700.0)]  # neither HIGH nor LOW is visible; every cell between them is
@@ -43,18 +44,22 @@ def _visible_cells(values, ranges):
     return visible
 
 
-def _leap_violations(codes, visible):
-    """Voxels whose code c >= 2 promises more than the volume keeps.
+def _leap_violations(codes, visible, brick):
+    """Bricks whose code D >= 1 promises more than the volume keeps.
 
-    The shader looks the code up at the nearest voxel v (the ray is within half a voxel of it) and
-    moves less than c - 1 voxels along every axis: every sample it passes lies in a cell whose
-    lower corner is within [v - c, v + c - 1] on each axis, and none of those cells may show."""
+    The shader leaps a ray within the cube of bricks at most D - 1 from the sample's brick (open
+    at the volume's edges, where the last brick holds every cell up to the edge): every sample it
+    passes lies in a cell whose lower corner is in that cube, and none of those cells may show."""
     bad = []
-    for v in zip(*np.nonzero((codes >= 2) & (codes <= LEAP_MAX_CODE))):
-        c = int(codes[v])
-        box = tuple(slice(max(i - c, 0), max(i + c, 0)) for i in v)  # lower corners i-c .. i+c-1
-        if visible[box].any():
-            bad.append((v, c))
+    grid = codes.shape
+    for b in zip(*np.nonzero(codes >= 1)):
+        d = int(codes[b])
+        box = []
+        for i, g, n in zip(b, grid, visible.shape):
+            first, last = max(i - (d - 1), 0), min(i + (d - 1), g - 1)
+            box.append(slice(first * brick, n if last == g - 1 else (last + 1) * brick))
+        if visible[tuple(box)].any():
+            bad.append((b, d))
     return bad
 
 
@@ -77,9 +82,10 @@ SHAPE = (21, 18, 23)  # partial bricks, a different length per axis
 
 
 def _cases(brick):
+    shape = SHAPE if brick <= 3 else tuple(n + 5 * (brick - 2) for n in SHAPE)  # room for 5 bricks
     cases = {}
     for axis in range(3):
-        n = SHAPE[axis]
+        n = shape[axis]
         for at in (
             4 * brick,
             4 * brick + 1,
@@ -87,20 +93,20 @@ def _cases(brick):
             1,
             n - 1,
         ):  # on a brick boundary, beside it, at the ends
-            cases[f"step-{'zyx'[axis]}-{at}"] = _step(SHAPE, axis, at)
-            cases[f"step-{'zyx'[axis]}-{at}-rising"] = _step(SHAPE, axis, at, below=LOW, above=HIGH)
+            cases[f"step-{'zyx'[axis]}-{at}"] = _step(shape, axis, at)
+            cases[f"step-{'zyx'[axis]}-{at}-rising"] = _step(shape, axis, at, below=LOW, above=HIGH)
     b = brick
     cases["points"] = _points(
-        SHAPE,
+        shape,
         [
             (4 * b, 3 * b, 5 * b),
             (2 * b - 1, 7, 3 * b - 1),
             (0, 0, 0),
-            (SHAPE[0] - 1, SHAPE[1] - 1, SHAPE[2] - 1),
-            (1, SHAPE[1] - 1, 2 * b),
+            (shape[0] - 1, shape[1] - 1, shape[2] - 1),
+            (1, shape[1] - 1, 2 * b),
         ],
     )
-    cases["one-point"] = _points(SHAPE, [(3 * b, 2 * b, 3 * b)])
+    cases["one-point"] = _points(shape, [(3 * b, 2 * b, 3 * b)])
     return cases
 
 
@@ -121,34 +127,49 @@ def test_brick_ranges_cover_every_cell_whose_lower_corner_lies_in_the_brick(bric
         np.testing.assert_array_equal(ranges.maximum, high)
 
 
-@pytest.mark.parametrize("brick", [2, 3])
+@pytest.mark.parametrize("brick", [2, 3, 8])
 def test_no_leap_passes_a_cell_that_can_show(brick):
     for name, values in _cases(brick).items():
         ranges = BrickRanges(values, brick)
-        occupied = ranges.occupied(BAND)
-        codes = ranges.leap_map(occupied)
-        refilled = np.full(values.shape, 77, np.uint8)  # the texture's own buffer, after a TF change
-        assert ranges.leap_map(occupied, out=refilled) is refilled
-        np.testing.assert_array_equal(refilled, codes, err_msg=name)
+        codes = brick_codes(ranges.occupied(BAND))
         visible = _visible_cells(values, BAND)
         assert visible.any(), name
-        assert _leap_violations(codes, visible) == [], name
-        assert (codes >= 2).mean() > 0.3, name  # and it does leap: most of the volume is far from the band
+        assert _leap_violations(codes, visible, brick) == [], name
+        assert (codes >= 1).mean() > 0.3, name  # and it does leap: most of the volume is far from the band
 
 
-def test_leap_codes_are_as_long_as_the_bricks_allow():
-    """A voxel in a brick at chessboard distance D >= 2 (in bricks) from the nearest occupied
-    brick leaps (D - 1) * brick - 1 voxels (code one more); next to an occupied brick it samples."""
-    values = _points((24, 24, 24), [(12, 12, 12)])
-    ranges = BrickRanges(values, 2)
+def test_brick_codes_are_the_chessboard_distance_to_the_nearest_occupied_brick():
+    """A brick at chessboard distance D (in bricks) from the nearest occupied brick gets D: the
+    largest cube around it that holds no occupied brick; occupied bricks get 0."""
+    values = _points((48, 48, 48), [(24, 24, 24)])
+    ranges = BrickRanges(values, 4)
     occupied = ranges.occupied(BAND)
     assert occupied.sum() == 8  # the voxel is a corner of the cells of 2 x 2 x 2 bricks
-    codes = ranges.leap_map(occupied)
     zz, yy, xx = np.indices(occupied.shape)
     distance = np.full(occupied.shape, 10**6)
     for b in zip(*np.nonzero(occupied)):
         distance = np.minimum(distance, np.maximum.reduce([abs(zz - b[0]), abs(yy - b[1]), abs(xx - b[2])]))
-    expected = np.where(distance >= 2, (distance - 1) * 2, 0)
-    np.testing.assert_array_equal(codes, np.repeat(np.repeat(np.repeat(expected, 2, 0), 2, 1), 2, 2))
+    np.testing.assert_array_equal(brick_codes(occupied), distance)
     empty = BrickRanges(np.full((6, 6, 6), LOW, np.int16), 2)
-    assert (empty.leap_map(empty.occupied(BAND)) == LEAP_MAX_CODE).all()  # nothing to show: the longest leap
+    assert (brick_codes(empty.occupied(BAND)) == 255).all()  # nothing to show: the longest leap
+
+
+def test_mask_bricks_hold_every_sample_nearest_to_a_masked_voxel():
+    """skip="mask" leaps over a brick with no masked voxel: a sample at v in brick k (floor(v)
+    in [k B, k B + B - 1]) has its nearest voxel in [k B, k B + B], the next layer included."""
+    mask = np.zeros((20, 20, 20), bool)
+    mask[8, 3, 15] = True  # on brick boundaries along z (8 = 2 * 4)
+    bricks = BrickRanges(np.zeros(mask.shape, np.int16), 4).has_mask(mask)
+    assert sorted(zip(*np.nonzero(bricks))) == [(1, 0, 3), (2, 0, 3)]
+
+
+def test_mask_codes_skip_outside_and_mark_inside():
+    keep = np.zeros((4, 4, 4), bool)
+    keep[1:3, 1:3, 1:3] = True
+    codes = mask_codes(keep=keep)
+    assert set(np.unique(codes[keep])) == {0} and set(np.unique(codes[~keep])) == {MASK_SKIP_VALUE}
+    marked = mask_codes(mark=keep)
+    assert set(np.unique(marked[keep])) == {IN_MASK_VALUE} and set(np.unique(marked[~keep])) == {0}
+    levels = np.where(keep, 3, 0).astype(np.uint8)
+    both = mask_codes(keep=keep, mark=level_codes(levels))
+    assert set(np.unique(both[keep])) == {IN_MASK_VALUE - 1 - 3}

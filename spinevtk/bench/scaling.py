@@ -11,9 +11,10 @@ the volume alone. The largest size is also drawn through the texture-limit path
 (``max_texture_size=1024``: a block-averaged copy), the way a GPU with a smaller 3D texture
 limit would draw it.
 
-The transfer-function change is the time from setting another preset ("ct-soft-tissue") to the
-end of the next frame: for spinevtk that includes the leap map, for the peers VTK's own table
-rebuild.
+The transfer-function change is the time from setting another preset (ct-bone to "spine") to the
+end of the next frame: for spinevtk that includes the brick codes, for the peers VTK's own table
+rebuild. "Beyond the frame" subtracts the faster of two frames drawn after it with the new
+preset at the same view: what the change itself costs.
 """
 
 from __future__ import annotations
@@ -63,11 +64,11 @@ if RENDERER.startswith("spinevtk"):
     vol = sv.SpineVolume(image, tf="ct-bone", mode="phong", step_size=step, max_texture_size=limit, max_steps=100000)
     actor = vol.actor
     def change():
-        vol.set(tf="ct-soft-tissue")
+        vol.set(tf=CHANGED_TF)
 else:
     actor = peer_actor(image, "gpu" if "GPU" in RENDERER else "cpu", step * 0.75)
     def change():
-        colour, opacity = sv.TransferFunction.preset("ct-soft-tissue").to_vtk()
+        colour, opacity = sv.TransferFunction.preset(CHANGED_TF).to_vtk(image)
         actor.GetProperty().SetColor(colour)
         actor.GetProperty().SetScalarOpacity(opacity)
 plotter.renderer.AddVolume(actor)
@@ -88,17 +89,27 @@ t = time.perf_counter()
 change()
 plotter.ren_win.Render()
 tf_change = time.perf_counter() - t
+after = []  # the new transfer function's own frame, at the same view
+for _ in range(2):
+    t = time.perf_counter()
+    plotter.ren_win.Render()
+    after.append(time.perf_counter() - t)
 frame = statistics.median(times)
 peak = status("VmHWM")
 print(json.dumps({"slices": SLICES, "renderer": RENDERER, "first_frame_s": first, "frame_s": frame,
                   "tf_change_s": tf_change, "tf_change_over_frame": tf_change / frame,
+                  "tf_change_beyond_frame_s": tf_change - min(after),
                   "volume_rss_mb": volume_mb, "peak_mb": peak, "rise_mb": peak - volume_mb}))
 """
 
 
+CHANGED_TF = "spine"  # the change timed: ct-bone (the frames) to spinevtk's default preset
+
+
 def _child(slices: int, renderer: str, window: int, frames: int) -> dict:
     code = (
-        _CHILD.replace("SLICES_", str(slices))
+        _CHILD.replace("CHANGED_TF", repr(CHANGED_TF))
+        .replace("SLICES_", str(slices))
         .replace("RENDERER_", repr(renderer))
         .replace("WINDOW_", str(window))
         .replace("FRAMES_", str(frames))
@@ -124,19 +135,24 @@ def measure(slices=(40, 160), window: int = 512, frames: int = 3, progress=None)
 
 def tables(rows: list[dict]) -> str:
     lines = [
-        "| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | peak MB | "
-        "rise over the volume MB |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | "
+        "TF change beyond the frame s | peak MB | rise over the volume MB | rise / stock GPU's |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    ours = {r["slices"]: r for r in rows if r["renderer"] == "spinevtk" and "error" not in r}
+    good = [r for r in rows if "error" not in r]
+    ours = {r["slices"]: r for r in good if r["renderer"] == "spinevtk"}
+    stock = {r["slices"]: r for r in good if r["renderer"] == RENDERERS[1]}
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['slices']} | {r['renderer']} | failed: {r['error']} | | | | | |")
+            lines.append(f"| {r['slices']} | {r['renderer']} | failed: {r['error']} | | | | | | | |")
             continue
         ratio = r["frame_s"] / ours[r["slices"]]["frame_s"] if r["slices"] in ours else float("nan")
+        rise = r["rise_mb"] / stock[r["slices"]]["rise_mb"] if r["slices"] in stock else float("nan")
+        beyond = r.get("tf_change_beyond_frame_s", float("nan"))
         lines.append(
             f"| {r['slices']} | {r['renderer']} | {r['first_frame_s']:.2f} | {r['frame_s']:.3f} | "
-            f"{ratio:.2f} | {r['tf_change_s']:.3f} | {r['peak_mb']:.0f} | {r['rise_mb']:.0f} |"
+            f"{ratio:.2f} | {r['tf_change_s']:.3f} | {beyond:.3f} | {r['peak_mb']:.0f} | "
+            f"{r['rise_mb']:.0f} | {rise:.2f} |"
         )
     return "\n".join(lines)
 

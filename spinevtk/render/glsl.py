@@ -8,9 +8,15 @@ compositor that calls them, so every custom mode composites, leaps and terminate
 
 from __future__ import annotations
 
+from .brick_leaping import (
+    BRICK_LEAP_GLSL,
+    BRICK_SKIP_GLSL,
+    BRICK_SKIP_PREINTEGRATED_GLSL,
+    SAMPLER_DECLARATION,
+)
 from .modes import Mode
 from .preintegration import PREINTEGRATION_GLSL
-from .skipping import LEAP_GLSL, LEAP_PREINTEGRATED_GLSL
+from .skipping import MASK_CODES_GLSL
 
 DECLARATIONS_TAG = "//VTK::ComputeDensityGradient::Dec"
 
@@ -171,11 +177,16 @@ vec4 spinevtk_lens(vec3 color, float alpha, vec3 gradient, float value, vec3 toE
 
 
 def replacements(
-    mode: Mode, leaping: bool, lens: Mode | None = None, preintegrate: bool = False
+    mode: Mode,
+    leaping: bool,
+    lens: Mode | None = None,
+    preintegrate: bool = False,
+    mask_codes: bool = False,
 ) -> list[tuple[str, bool, str, bool]]:
     """(tag, replace_first, code, replace_all) for ``AddFragmentShaderReplacement``.
 
-    ``leaping``: the mask texture holds leap codes (skipping on, or a mode that reads the mask).
+    ``leaping``: rays leap over empty bricks (spinevtk's brick texture, brick_leaping.py).
+    ``mask_codes``: the mapper's mask input holds per-voxel codes (skipping.MASK_CODES_GLSL).
     ``lens``: the mode drawn inside the magic lens (needs a main mode with its own ``shade``).
     ``preintegrate``: pre-integrated segments instead of point samples (composite modes only).
     """
@@ -210,8 +221,12 @@ def replacements(
             result += [(original, False, code, False) for original, code in PREINTEGRATED_VTK]
     else:
         result.append(("//VTK::Shading::Exit", True, "//VTK::Shading::Exit\n" + PROJECTION_EXIT_GLSL, False))
+    skipping = ""
     if leaping:
-        result.append(
-            ("//VTK::BinaryMask::Impl", True, LEAP_PREINTEGRATED_GLSL if preintegrate else LEAP_GLSL, False)
-        )
+        skipping += BRICK_LEAP_GLSL + (BRICK_SKIP_PREINTEGRATED_GLSL if preintegrate else BRICK_SKIP_GLSL)
+        result.append((SAMPLER_DECLARATION[0], False, SAMPLER_DECLARATION[1], False))
+    if mask_codes:
+        skipping += MASK_CODES_GLSL
+    if skipping:
+        result.append(("//VTK::BinaryMask::Impl", True, skipping, False))
     return result

@@ -16,9 +16,10 @@ from vtkmodules.vtkRenderingVolumeOpenGL2 import vtkOpenGLGPUVolumeRayCastMapper
 from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
 from . import glsl
+from .brick_leaping import SAMPLER_UNIFORM, BrickLeapTexture, brick_codes
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
 from .preintegration import integral_tables, margin_entries
-from .skipping import BrickRanges, level_codes
+from .skipping import BrickRanges, level_codes, mask_codes
 from .texture_limit import fit_texture_limit
 
 __all__ = ["SpineVolume", "add_volume"]
@@ -125,6 +126,7 @@ class SpineVolume:
             low, high = float(np.min(values)), float(np.max(values))
         self.scalar_range = (low, high)
         self._brick_ranges: BrickRanges | None = None  # made when skipping first needs them
+        self._mask_bricks = None  # bricks holding a voxel of the mask (skip="mask")
 
         self.mapper = vtkOpenGLGPUVolumeRayCastMapper()
         self.mapper.SetInputData(self.image)
@@ -140,7 +142,11 @@ class SpineVolume:
         self.actor.SetProperty(self.property)
         self.errors: list[str] = []  # what VTK reported while rendering (shader compile errors)
         self.mapper.AddObserver(vtkCommand.ErrorEvent, _error_recorder(self.errors))
-        self._leap_image = None
+        self._mask_image = None  # per-voxel mask codes, only for scenes that need them
+        self._mask_image_key = None
+        self._bricks = BrickLeapTexture(
+            self.mapper, self.actor, self.actor.GetShaderProperty().GetFragmentCustomUniforms()
+        )
         self._writing_functions = False
         self._values: dict[str, float] = {p.name: p.default for p in COMMON_PARAMETERS}
         self._explicit: set[str] = set()  # parameters the user set: they survive mode switches
@@ -344,11 +350,19 @@ class SpineVolume:
         shader.ClearAllFragmentShaderReplacements()
         if mode.uses_mask and self._mask is None:
             raise ParameterError(f"mode {mode.name!r} colours the segmentation: pass mask=")
-        for replacement in glsl.replacements(mode, self._uses_code_texture(mode), lens, self._preintegrate):
+        leaping = self._leaps(mode)
+        for replacement in glsl.replacements(
+            mode, leaping, lens, self._preintegrate, mask_codes=self._uses_mask_codes(mode)
+        ):
             shader.AddFragmentShaderReplacement(*replacement)
         uniforms = shader.GetFragmentCustomUniforms()
         uniforms.RemoveAllUniforms()
         uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
+        if leaping:
+            uniforms.SetUniformi(SAMPLER_UNIFORM, 0)  # the unit, set around each draw
+            uniforms.SetUniformf("u_brick_size", float(self._ranges().brick))
+            uniforms.SetUniform3f("u_brick_grid", [float(n) for n in self._ranges().minimum.shape[::-1]])
+        self._update_mask_input(mode)
         # a gradient along the image axes to the data frame: the inverse transpose of the direction
         # (GLSL reads the 9 numbers column by column, i.e. this matrix's inverse, row by row)
         to_data = np.linalg.inv(np.asarray(self.image.direction_matrix, dtype=float))
@@ -399,8 +413,11 @@ class SpineVolume:
             tf = tf.with_opacity_below(low + threshold * (high - low))
         return tf
 
-    def _uses_code_texture(self, mode: Mode) -> bool:
-        return (self._skip in ("auto", "mask") and mode.skip_rule != "none") or mode.uses_mask
+    def _leaps(self, mode: Mode) -> bool:
+        return self._skip in ("auto", "mask") and mode.skip_rule != "none"
+
+    def _uses_mask_codes(self, mode: Mode) -> bool:
+        return self._skip == "mask" or mode.uses_mask
 
     def _ranges(self) -> BrickRanges:
         """Per-brick value ranges, computed once per image and only for a scene that skips."""
@@ -410,39 +427,42 @@ class SpineVolume:
         return self._brick_ranges
 
     def _update_leap_map(self, tf: TransferFunction) -> None:
+        """The brick codes for this transfer function: per brick, not per voxel."""
         mode = self._mode
-        if not self._uses_code_texture(mode):
-            self.mapper.SetMaskInput(None)
-            self._leap_image = None
+        if not self._leaps(mode):
+            self._bricks.set_codes(None)
             return
-        if self._skip in ("auto", "mask") and mode.skip_rule != "none":
-            extra = margin_entries(self.scalar_range, _TABLE_ENTRIES) if self._preintegrate else 0.0
-            occupied = self._ranges().occupied(
-                _gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule
-            )
-        else:
-            occupied = np.ones(self._ranges().minimum.shape, dtype=bool)
-        keep = self._mask if self._skip == "mask" else None
-        mark = (self._mask if self._level_codes is None else self._level_codes) if mode.uses_mask else None
-        if self._leap_image is None:
-            codes = self._ranges().leap_map(occupied, keep=keep, mark=mark)
-            self._leap_image = pv.ImageData(
-                dimensions=self.image.dimensions,
-                spacing=self.image.spacing,
-                origin=self.image.origin,
-                direction_matrix=self.image.direction_matrix,
-            )
-            self._leap_image.point_data["leap"] = codes.reshape(-1)
-            self.mapper.SetMaskTypeToBinary()
-            self.mapper.SetMaskInput(self._leap_image)
-        else:  # refill the texture's own buffer: no second volume-sized array
-            buffer = self._leap_image.point_data["leap"]
-            nx, ny, nz = self.image.dimensions
-            self._ranges().leap_map(
-                occupied, keep=keep, mark=mark, out=np.asarray(buffer).reshape(nz, ny, nx)
-            )
-            buffer.Modified()
-            self._leap_image.Modified()
+        extra = margin_entries(self.scalar_range, _TABLE_ENTRIES) if self._preintegrate else 0.0
+        occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule)
+        if self._skip == "mask":
+            if self._mask_bricks is None:
+                self._mask_bricks = self._ranges().has_mask(self._mask)
+            occupied &= self._mask_bricks
+        self._bricks.set_codes(brick_codes(occupied))
+
+    def _update_mask_input(self, mode: Mode) -> None:
+        """The mapper's mask input: per-voxel codes (skipping.mask_codes), only where the scene
+        needs them; they do not depend on the transfer function, so they are built once."""
+        keep = self._skip == "mask"
+        mark = mode.uses_mask
+        if not (keep or mark):
+            self.mapper.SetMaskInput(None)
+            self._mask_image = self._mask_image_key = None
+            return
+        if self._mask_image_key == (keep, mark):
+            return
+        mark_codes = (self._mask if self._level_codes is None else self._level_codes) if mark else None
+        codes = mask_codes(keep=self._mask if keep else None, mark=mark_codes)
+        self._mask_image = pv.ImageData(
+            dimensions=self.image.dimensions,
+            spacing=self.image.spacing,
+            origin=self.image.origin,
+            direction_matrix=self.image.direction_matrix,
+        )
+        self._mask_image.point_data["codes"] = codes.reshape(-1)
+        self._mask_image_key = (keep, mark)
+        self.mapper.SetMaskTypeToBinary()
+        self.mapper.SetMaskInput(self._mask_image)
 
 
 # VTK samples the opacity function into a table of at least 1024 entries over the scalar range
