@@ -77,13 +77,19 @@ def test_leaping_is_exact_with_pre_integration_along_oblique_rays():
     assert np.abs(off - auto).max() <= 2
 
 
-def test_the_mask_focus_leaps_only_over_bricks_with_no_masked_voxel(small_phantom):
-    """skip="mask" leaps over bricks that hold no voxel of the mask: the same picture as the
-    focus sampled in every brick (the mask's per-voxel codes alone deciding)."""
+def test_the_mask_focus_leaps_only_where_no_masked_voxel_lies(small_phantom):
+    """skip="mask" leaps over bricks that hold no voxel of the mask, and near the mask by its
+    per-voxel distance codes: the same picture as the focus sampled at every step of every brick
+    (a plain per-voxel skip outside the mask)."""
     image, truth = small_phantom
     leaping = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="mask", mask=truth)
     every_brick = sv.SpineVolume(image, tf="ct-bone", mode="phong", skip="mask", mask=truth)
     every_brick._bricks.set_codes(np.zeros_like(leaping._bricks.codes))
+    codes = every_brick._mask_image.point_data["codes"]
+    assert codes.max() >= 2  # the mask codes leap too; the reference only skips, voxel by voxel
+    np.minimum(codes, 1, out=codes)
+    codes.Modified()
+    every_brick._mask_image.Modified()
     assert (leaping._bricks.codes >= 1).mean() > 0.5
     focus, sampled = _pictures([leaping, every_brick], image, (20.0, 10.0))
     assert focus.max() > 30

@@ -168,6 +168,37 @@ def test_mask_codes_skip_outside_and_mark_inside():
     keep[1:3, 1:3, 1:3] = True
     codes = mask_codes(keep=keep)
     assert set(np.unique(codes[keep])) == {0} and set(np.unique(codes[~keep])) == {MASK_SKIP_VALUE}
+
+
+def _nearest_masked_voxel_stays_outside(codes, keep):
+    """A voxel of code c in 2..244 promises: every voxel within c - 1 of it (chessboard) is
+    outside the mask (the shader leaps at most c - 1 voxels, so a sample's nearest voxel stays
+    within c of the start and, rounding aside, c - 1 of it)."""
+    bad = []
+    for v in zip(*np.nonzero((codes >= 2) & (codes <= 244))):
+        c = int(codes[v])
+        box = tuple(slice(max(i - c, 0), i + c + 1) for i in v)
+        if keep[box].any():
+            bad.append((v, c))
+    return bad
+
+
+@pytest.mark.parametrize("reach", [2, 5, 12])
+def test_mask_codes_leap_only_where_the_mask_is_out_of_reach(reach):
+    rng = np.random.default_rng(reach)
+    keep = np.zeros((23, 30, 27), bool)
+    for point in rng.integers(0, (23, 30, 27), (4, 3)):
+        keep[tuple(point)] = True
+    keep[3:6, 20:25, 2:4] = True
+    codes = mask_codes(keep=keep, reach=reach)
+    assert (codes[keep] == 0).all() and (codes[~keep] >= MASK_SKIP_VALUE).all()
+    assert _nearest_masked_voxel_stays_outside(codes, keep) == []
+    zz, yy, xx = np.indices(keep.shape)
+    distance = np.full(keep.shape, 10**6)
+    for p in zip(*np.nonzero(keep)):
+        distance = np.minimum(distance, np.maximum.reduce([abs(zz - p[0]), abs(yy - p[1]), abs(xx - p[2])]))
+    expected = np.where(keep, 0, np.clip(distance - 1, MASK_SKIP_VALUE, max(MASK_SKIP_VALUE, reach - 1)))
+    np.testing.assert_array_equal(codes, expected)  # and as long as the mask allows, within reach
     marked = mask_codes(mark=keep)
     assert set(np.unique(marked[keep])) == {IN_MASK_VALUE} and set(np.unique(marked[~keep])) == {0}
     levels = np.where(keep, 3, 0).astype(np.uint8)

@@ -1,9 +1,10 @@
 """Speed against error on one converged reference per scene, and the Pareto fronts.
 
-    python benchmarks/bench_render_pareto.py [--scene phantom|real|both] [--frames 3] [--full]
+    python benchmarks/bench_render_pareto.py [--scene phantom|real|head|both] [--tf ct-bone|spine|...|all]
+        [--grid default|full|goal] [--frames 3]
 
-The reference of a scene is VTK's stock GPU mapper at a step of 0.05 voxel (Phong, the ct-bone
-transfer function, one headlight, the anterior view). Every renderer and setting draws the same
+The reference of a scene is VTK's stock GPU mapper at a step of 0.05 voxel (Phong, the chosen
+transfer-function preset, ct-bone by default, one headlight, the anterior view). Every renderer and setting draws the same
 view and is measured against it: PSNR over the pixels either picture draws, SSIM (scikit-image)
 over the box around them, the median frame time while the camera turns 2 degrees a frame, and
 the first frame (upload, shader build and one frame). The settings are run round-robin across
@@ -38,22 +39,32 @@ EARLY_STOP = 0.95  # a lower early-ray-termination opacity than VTK's 1 - 1/255,
 EARLY_STOP_STEPS = (0.5, 1.0, 2.0)
 FULL_SPINEVTK_STEPS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
 FULL_SPINEVTK_RAYS = (1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
+GOAL_STEPS = (0.5, 1.0)  # grid "goal": the peers' default-quality points, spinevtk's matches and
+GOAL_COARSE = ((2.0, 1.0), (4.0, 1.0), (4.0, 2.0))  # spinevtk's cheap end (step, image sample distance)
 
 
 def scene(name: str):
-    """(image, label) of a named scene: "phantom" (40 x 512 x 512, 0.75 mm in-plane, 3 mm slices)
-    or "real" (the shared real abdomen CT resampled to 0.75 mm in-plane, like a clinical scan;
-    None where ../shared is absent)."""
+    """(image, label) of a named scene: "phantom" (40 x 512 x 512, 0.75 mm in-plane, 3 mm slices),
+    "real" (the shared real abdomen CT resampled to 0.75 mm in-plane, like a clinical scan) or
+    "head" (the shared 140-slice head-phantom CT S2020); None where ../shared is absent."""
     import spinevtk as sv
 
     if name == "phantom":
         return sv.data.spine_phantom(shape=(40, 512, 512), seed=0)[0], "phantom 40x512x512"
-    if name != "real":
+    if name not in ("real", "head"):
         raise ValueError(f"unknown scene {name!r}")
     import pyvista as pv
     from scipy import ndimage
 
-    from .segment import REAL_CT
+    from .segment import REAL_CT, S2020
+
+    if name == "head":
+        if not S2020.is_dir():
+            return None, "head CT S2020 (absent)"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            img = sv.read_dicom(S2020, progress=False)
+        return img, f"head CT S2020 ({'x'.join(map(str, img.dimensions[::-1]))})"
 
     if not REAL_CT.is_dir():
         return None, "real CT (absent)"
@@ -150,8 +161,10 @@ def _widened(start: int, stop: int, size: int, least: int) -> slice:
 
 
 def _settings(full):
-    """Every setting, grouped by renderer. ``full``: True (the fine grid), False (the default) or
-    "quick" (one setting each, for tests)."""
+    """Every setting, grouped by renderer. ``full``: True (the fine grid), False (the default),
+    "goal" (steps 0.5 and 1 voxel for each renderer and spinevtk's cheap end: a short run for the
+    goal table) or "quick"
+    (one setting each, for tests)."""
     if full == "quick":
         return {
             "VTK GPU mapper (stock)": [{"step": 1.0}],
@@ -159,6 +172,15 @@ def _settings(full):
             "spinevtk": [
                 {"step": s, "image_sample_distance": 1.0, "preintegrate": p, "skip": "auto"}
                 for s, p in ((0.25, False), (2.0, False), (2.0, True))
+            ],
+        }
+    if full == "goal":
+        return {
+            "VTK GPU mapper (stock)": [{"step": s} for s in GOAL_STEPS],
+            "VTK fixed-point CPU mapper": [{"step": s} for s in GOAL_STEPS],
+            "spinevtk": [
+                {"step": s, "image_sample_distance": d, "preintegrate": False, "skip": "auto"}
+                for s, d in [(s, 1.0) for s in GOAL_STEPS] + list(GOAL_COARSE)
             ],
         }
     steps, rays = (FULL_SPINEVTK_STEPS, FULL_SPINEVTK_RAYS) if full else (SPINEVTK_STEPS, SPINEVTK_RAYS)
@@ -190,19 +212,19 @@ def _settings(full):
     return groups
 
 
-def _actor(image, renderer: str, setting: dict):
+def _actor(image, renderer: str, setting: dict, tf: str = "ct-bone"):
     import spinevtk as sv
 
     from .render import peer_actor
 
     step_mm = setting["step"] * min(image.spacing)
     if renderer == "VTK GPU mapper (stock)":
-        return peer_actor(image, "gpu", step_mm), None
+        return peer_actor(image, "gpu", step_mm, tf), None
     if renderer == "VTK fixed-point CPU mapper":
-        return peer_actor(image, "cpu", step_mm), None
+        return peer_actor(image, "cpu", step_mm, tf), None
     volume = sv.SpineVolume(
         image,
-        tf="ct-bone",
+        tf=tf,
         mode="phong",
         skip=setting["skip"],
         step_size=setting["step"],
@@ -214,10 +236,13 @@ def _actor(image, renderer: str, setting: dict):
     return volume.actor, volume
 
 
-def measure(image, name: str, window: int = 512, frames: int = 3, full=False, progress=None) -> dict:
+def measure(
+    image, name: str, window: int = 512, frames: int = 3, full=False, progress=None, tf: str = "ct-bone"
+) -> dict:
     """Every setting of every renderer against the scene's converged reference.
 
-    ``full``: the finer grid of spinevtk settings; "quick": one setting per renderer.
+    ``full``: the finer grid of spinevtk settings; "goal": steps 0.5 and 1 of each renderer;
+    "quick": one setting per renderer. ``tf``: the transfer-function preset of every renderer.
 
     Returns
     -------
@@ -231,10 +256,11 @@ def measure(image, name: str, window: int = 512, frames: int = 3, full=False, pr
 
     timer = _Timer(image, window, frames)
     step_mm = REFERENCE_STEP * min(image.spacing)
-    reference = timer.run(peer_actor(image, "gpu", step_mm), frames=0)
-    check = timer.run(peer_actor(image, "gpu", 2 * step_mm), frames=0)
+    reference = timer.run(peer_actor(image, "gpu", step_mm, tf), frames=0)
+    check = timer.run(peer_actor(image, "gpu", 2 * step_mm, tf), frames=0)
     figures = {
         "data": name,
+        "tf": tf,
         "dimensions": list(image.dimensions),
         "spacing_mm": list(image.spacing),
         "window": window,
@@ -251,7 +277,7 @@ def measure(image, name: str, window: int = 512, frames: int = 3, full=False, pr
     order = _round_robin(groups)
     points = []
     for renderer, setting in progress_bar(order, f"speed against error: {name}", progress):
-        actor, volume = _actor(image, renderer, setting)
+        actor, volume = _actor(image, renderer, setting, tf)
         result = timer.run(actor)
         if volume is not None:
             volume.check()
@@ -413,11 +439,15 @@ def plot(figures: dict, path) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scene", choices=("phantom", "real", "both"), default="both")
+    parser.add_argument("--scene", choices=("phantom", "real", "head", "both"), default="both")
+    parser.add_argument("--tf", default="ct-bone", help="a preset of every renderer, or 'all' (each in turn)")
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=3)
     parser.add_argument(
         "--full", action="store_true", help="a finer grid of spinevtk steps and ray densities"
+    )
+    parser.add_argument(
+        "--grid", choices=("default", "full", "goal"), help="the settings (--full is --grid full)"
     )
     parser.add_argument("--json", help="also write the figures here")
     parser.add_argument("--plots", help="a folder for pareto_<scene>.png")
@@ -425,19 +455,27 @@ def main(argv=None) -> int:
     from .render import gl_renderer
 
     print(f"GL: {gl_renderer()}")
+    import spinevtk as sv
+
+    grid = {"full": True, "goal": "goal", "default": False}[args.grid] if args.grid else args.full
+    presets = sv.transfer_presets() if args.tf == "all" else [args.tf]
     results = {}
     for name in ("phantom", "real") if args.scene == "both" else (args.scene,):
         image, label = scene(name)
         if image is None:
             print(f"{label}: skipped")
             continue
-        figures = measure(image, label, args.window, args.frames, args.full, progress=False)
-        results[name] = figures
-        print(f"\n{label}, {args.window}x{args.window} window, median of {args.frames} frames\n")
-        print(tables(figures))
-        if args.plots:
-            Path(args.plots).mkdir(parents=True, exist_ok=True)
-            plot(figures, Path(args.plots) / f"pareto_{name}.png")
+        for tf in presets:
+            figures = measure(image, label, args.window, args.frames, grid, progress=False, tf=tf)
+            key = name if len(presets) == 1 and tf == "ct-bone" else f"{name}_{tf}"
+            results[key] = figures
+            print(
+                f"\n{label}, preset {tf}, {args.window}x{args.window} window, median of {args.frames} frames\n"
+            )
+            print(tables(figures))
+            if args.plots:
+                Path(args.plots).mkdir(parents=True, exist_ok=True)
+                plot(figures, Path(args.plots) / f"pareto_{key}.png")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, default=float))
     return 0

@@ -38,10 +38,11 @@ def _image(args):
     return sv.data.spine_phantom(shape=shape, seed=0)[0], f"phantom {args.size}"
 
 
-def peer_actor(image, kind: str, step_mm: float):
+def peer_actor(image, kind: str, step_mm: float, tf: str = "ct-bone"):
     """VTK's own renderer of ``image`` ("gpu": the stock GPU mapper, "cpu": the fixed-point CPU
-    mapper) with spinevtk's ct-bone transfer function, Phong light and sample distance."""
-    colour, opacity = sv.TransferFunction.preset("ct-bone").to_vtk()
+    mapper) with a spinevtk transfer-function preset (ct-bone by default), Phong light and
+    sample distance."""
+    colour, opacity = sv.TransferFunction.preset(tf).to_vtk(image)
     prop = vtk.vtkVolumeProperty()
     prop.SetColor(colour)
     prop.SetScalarOpacity(opacity)

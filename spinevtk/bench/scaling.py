@@ -14,7 +14,8 @@ limit would draw it.
 The transfer-function change is the time from setting another preset (ct-bone to "spine") to the
 end of the next frame: for spinevtk that includes the brick codes, for the peers VTK's own table
 rebuild. "Beyond the frame" subtracts the faster of two frames drawn after it with the new
-preset at the same view: what the change itself costs.
+preset at the same view: what the change itself costs (``tf_set_s`` is the set call alone, in
+the JSON rows).
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ for _ in range(FRAMES):
     times.append(time.perf_counter() - t)
 t = time.perf_counter()
 change()
+tf_set = time.perf_counter() - t
 plotter.ren_win.Render()
 tf_change = time.perf_counter() - t
 after = []  # the new transfer function's own frame, at the same view
@@ -98,7 +100,7 @@ frame = statistics.median(times)
 peak = status("VmHWM")
 print(json.dumps({"slices": SLICES, "renderer": RENDERER, "first_frame_s": first, "frame_s": frame,
                   "tf_change_s": tf_change, "tf_change_over_frame": tf_change / frame,
-                  "tf_change_beyond_frame_s": tf_change - min(after),
+                  "tf_change_beyond_frame_s": tf_change - min(after), "tf_set_s": tf_set,
                   "volume_rss_mb": volume_mb, "peak_mb": peak, "rise_mb": peak - volume_mb}))
 """
 

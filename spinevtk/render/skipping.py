@@ -15,6 +15,7 @@ depend on the transfer function, so it is built once.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 __all__ = [
     "BrickRanges",
@@ -30,18 +31,30 @@ BRICK = 8  # voxels a side; see brick_leaping.LEAP_BRICK
 MASK_SKIP_VALUE = 1  # "skip this sample": voxels outside a segmentation mask (skip="mask")
 IN_MASK_VALUE = 255  # "render, and the sample lies in the segmentation" (for modes that colour it)
 LEVEL_CODES = 10  # 254 - i: "render, inside the segmentation, in level colour i" (a vertebra level map)
+MASK_REACH = 12  # voxels: nearer the mask the mask codes leap, farther the bricks without it do
 # Mask texture values (one byte a voxel, only for skip="mask" and the modes that colour the
-# segmentation; it does not depend on the transfer function): 0 render; 1 skip;
+# segmentation; it does not depend on the transfer function): 0 render; 1 skip; 2..244 skip and
+# leap up to value - 1 voxels (the nearest voxel stays outside the mask all the way);
 # 245..254 render, inside the mask, level colour 254 - value; 255 render, inside the mask.
+# A skipped sample is never drawn, with or without pre-integration, so its leap is exact.
 MASK_CODES_GLSL = """
     if (!g_skip)
     {
       float l_code = texture3D(in_mask, g_dataPos).r * 255.0;
       g_spinevtkInMask = l_code > 244.5 ? 1.0 : 0.0;
       g_spinevtkLevel = (l_code > 244.5 && l_code < 254.5) ? int(254.5 - l_code) : -1;
-      if (l_code >= 0.5 && l_code < 1.5)
+      if (l_code >= 0.5 && l_code < 244.5)
       {
         g_skip = true;
+        vec3 l_voxelsPerStep = abs(g_dirStep * u_volumeDimensions);
+        float l_largest = max(l_voxelsPerStep.x, max(l_voxelsPerStep.y, l_voxelsPerStep.z));
+        float l_mask_leap = floor((l_code - 1.0 - 1e-3) / max(l_largest, 1e-6));
+        l_mask_leap = min(l_mask_leap, g_terminatePointMax - g_currentT - 1.0);
+        if (l_mask_leap >= 1.0)
+        {
+          g_dataPos += l_mask_leap * g_dirStep;
+          g_currentT += l_mask_leap;
+        }
       }
     }
 """
@@ -84,21 +97,33 @@ class BrickRanges:
         return _brick_min_max(mask.view(np.uint8), self.brick)[1] > 0
 
 
-def mask_codes(keep=None, mark=None) -> np.ndarray:
+def mask_codes(keep=None, mark=None, reach: int = MASK_REACH) -> np.ndarray:
     """uint8 mask texture codes per voxel (see MASK_CODES_GLSL).
 
     Parameters
     ----------
     keep : bool array of the volume's shape, optional
-        A segmentation: voxels outside it are skipped (MASK_SKIP_VALUE).
+        A segmentation: voxels outside it are skipped; one at chessboard distance ``d`` from it
+        gets code ``max(1, d - 1)`` (the shader then leaps up to ``d - 2`` voxels), distances
+        counted up to ``reach`` (beyond it the brick texture leaps) around the mask's bounding box.
     mark : bool or uint8 array of the volume's shape, optional
         A segmentation to tell the shader about: voxels inside it get IN_MASK_VALUE (bool), or
         their own code (uint8 from :func:`level_codes`, 0 outside).
+    reach : int
     """
     shape = (keep if keep is not None else mark).shape
     codes = np.zeros(shape, dtype=np.uint8)
-    if keep is not None:  # MASK_SKIP_VALUE is 1: "outside" as uint8, without an int64 temporary
-        np.logical_not(keep, out=codes.view(bool))
+    if keep is not None:
+        keep = np.asarray(keep, dtype=bool)
+        codes[...] = max(MASK_SKIP_VALUE, reach - 1)  # at least ``reach`` from the mask
+        where = np.nonzero(keep.any(axis=(1, 2)))[0], np.nonzero(keep.any(axis=(0, 2)))[0]
+        where += (np.nonzero(keep.any(axis=(0, 1)))[0],)
+        if all(w.size for w in where):  # the distance within reach of the mask's bounding box only
+            box = tuple(slice(max(w[0] - reach, 0), min(w[-1] + reach + 1, n)) for w, n in zip(where, shape))
+            distance = ndimage.distance_transform_cdt(~keep[box], metric="chessboard")
+            np.clip(distance - 1, MASK_SKIP_VALUE, max(MASK_SKIP_VALUE, reach - 1), out=distance)
+            distance[keep[box]] = 0
+            codes[box] = distance
     if mark is not None:
         inside = codes == 0
         inside &= mark if mark.dtype == bool else mark > 0
