@@ -92,7 +92,7 @@ def test_tables_mark_the_fronts(quick_scene):
 def test_a_scaling_child_reports_rendering_memory_beyond_the_volume():
     row = scaling._child(40, "spinevtk", window=32, frames=1)
     assert "error" not in row, row
-    # the int16 texture (20 MB) and the uint8 leap map (10 MB) at least, above the volume itself
+    # the int16 texture (20 MB) and the GL context's buffers at least, above the volume itself
     assert row["rise_mb"] >= 30
     assert row["first_frame_s"] >= row["frame_s"] > 0 and row["tf_change_s"] > 0
 

@@ -116,3 +116,17 @@ def test_a_transfer_function_change_recomputes_bricks_not_voxels():
     got, expected = _pictures([volume, reference], image, (-30.0, 25.0))
     assert expected.max() > 40
     assert np.abs(got - expected).max() <= 2
+
+
+def test_a_change_that_leaves_every_brick_as_it_was_derives_nothing():
+    image = _blobs(seed=5)
+    volume = sv.SpineVolume(image, tf=BAND, mode="unshaded")
+    codes = volume._bricks.codes
+    brighter = sv.TransferFunction(
+        [(-1000, WHITE, 0.0), (-700, WHITE, 0.0), (-300, WHITE, 0.3), (300, WHITE, 0.9), (700, WHITE, 0.0)],
+        units="HU",
+    )
+    volume.set(tf=brighter)  # the same visible range, other opacities
+    assert volume._bricks.codes is codes
+    volume.set(tf="ct-bone")
+    assert volume._bricks.codes is not codes

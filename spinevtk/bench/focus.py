@@ -86,7 +86,8 @@ def tables(label: str, tf: str, rows: list[dict], mask_share: float) -> str:
     lines = [
         f"{label}, preset {tf}: the mask holds {100 * mask_share:.1f}% of the voxels",
         "",
-        "| renderer | frame s | fps | vs stock GPU (fps ratio) | PSNR vs stock dB | PSNR vs spinevtk full dB |",
+        "| renderer | frame s | fps | vs stock GPU (fps ratio) | PSNR vs stock dB | "
+        "PSNR vs spinevtk full dB |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:

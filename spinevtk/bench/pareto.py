@@ -4,11 +4,11 @@
         [--grid default|full|goal] [--frames 3]
 
 The reference of a scene is VTK's stock GPU mapper at a step of 0.05 voxel (Phong, the chosen
-transfer-function preset, ct-bone by default, one headlight, the anterior view). Every renderer and setting draws the same
-view and is measured against it: PSNR over the pixels either picture draws, SSIM (scikit-image)
-over the box around them, the median frame time while the camera turns 2 degrees a frame, and
-the first frame (upload, shader build and one frame). The settings are run round-robin across
-renderers, so that a slow spell of the machine falls on all of them.
+transfer-function preset, ct-bone by default, one headlight, the anterior view). Every renderer
+and setting draws the same view and is measured against it: PSNR over the pixels either picture
+draws, SSIM (scikit-image) over the box around them, the median frame time while the camera
+turns 2 degrees a frame, and the first frame (upload, shader build and one frame). The settings
+are run round-robin across renderers, so that a slow spell of the machine falls on all of them.
 
 The goal is read off the fronts: for every point of a peer, the fastest spinevtk setting that is
 at least as close to the reference, and its frame rate over the peer's.
@@ -470,7 +470,8 @@ def main(argv=None) -> int:
             key = name if len(presets) == 1 and tf == "ct-bone" else f"{name}_{tf}"
             results[key] = figures
             print(
-                f"\n{label}, preset {tf}, {args.window}x{args.window} window, median of {args.frames} frames\n"
+                f"\n{label}, preset {tf}, {args.window}x{args.window} window, "
+                f"median of {args.frames} frames\n"
             )
             print(tables(figures))
             if args.plots:

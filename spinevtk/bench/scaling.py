@@ -1,6 +1,7 @@
 """Cost as volumes grow: frame time, first frame, transfer-function change and peak memory.
 
     python benchmarks/bench_render_scaling.py [--slices 40,160,640,1500] [--window 512] [--frames 3]
+        [--baseline DIR] [--no-texture-limit]
 
 Volumes of 512 x 512 pixels (0.75 mm) and N slices of 1 mm, made by stacking the 40-slice
 phantom, are rendered by spinevtk (phong, skip="auto"), VTK's stock GPU mapper and its
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -108,7 +110,9 @@ print(json.dumps({"slices": SLICES, "renderer": RENDERER, "first_frame_s": first
 CHANGED_TF = "spine"  # the change timed: ct-bone (the frames) to spinevtk's default preset
 
 
-def _child(slices: int, renderer: str, window: int, frames: int) -> dict:
+def _child(slices: int, renderer: str, window: int, frames: int, baseline: str | None = None) -> dict:
+    """One renderer and size in a fresh process; ``baseline``: a folder holding another checkout's
+    ``spinevtk`` package, imported instead of this one (a before/after row in the same run)."""
     code = (
         _CHILD.replace("CHANGED_TF", repr(CHANGED_TF))
         .replace("SLICES_", str(slices))
@@ -116,23 +120,37 @@ def _child(slices: int, renderer: str, window: int, frames: int) -> dict:
         .replace("WINDOW_", str(window))
         .replace("FRAMES_", str(frames))
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(baseline), env.get("PYTHONPATH")) if p)
+    # run from the baseline's folder: ``-c`` puts the working directory first on sys.path
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=baseline)
+    label = renderer if baseline is None else f"{renderer} (baseline {Path(baseline).name})"
     if out.returncode != 0:
         return {
             "slices": slices,
-            "renderer": renderer,
+            "renderer": label,
             "error": (out.stderr.strip().splitlines() or ["?"])[-1],
         }
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "renderer": label}
 
 
-def measure(slices=(40, 160), window: int = 512, frames: int = 3, progress=None) -> list[dict]:
-    """One row per size and renderer (a failed child gives a row with ``error``)."""
+def measure(
+    slices=(40, 160), window: int = 512, frames: int = 3, progress=None, baseline=None, texture_limit=True
+) -> list[dict]:
+    """One row per size and renderer (a failed child gives a row with ``error``); ``baseline``: a
+    folder with another checkout's ``spinevtk`` whose spinevtk row comes first at every size."""
     from .._progress import progress_bar
 
-    jobs = [(n, r) for n in slices for r in RENDERERS]
-    jobs.append((max(slices), TEXTURE_LIMIT_RENDERER))
-    return [_child(n, r, window, frames) for n, r in progress_bar(jobs, "cost as volumes grow", progress)]
+    jobs = [(n, r, None) for n in slices for r in RENDERERS]
+    if baseline is not None:
+        jobs = [job for n in slices for job in [(n, RENDERERS[0], baseline)] + [j for j in jobs if j[0] == n]]
+    if texture_limit:
+        jobs.append((max(slices), TEXTURE_LIMIT_RENDERER, None))
+    return [
+        _child(n, r, window, frames, base)
+        for n, r, base in progress_bar(jobs, "cost as volumes grow", progress)
+    ]
 
 
 def tables(rows: list[dict]) -> str:
@@ -194,8 +212,21 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=3)
     parser.add_argument("--json", help="also write the rows here")
     parser.add_argument("--plot", help="a PNG of frame time, first frame and peak memory against size")
+    parser.add_argument(
+        "--baseline",
+        help="a folder holding another revision's spinevtk package (e.g. `git archive main | tar -x -C DIR`): "
+        "its spinevtk row is measured beside this one's",
+    )
+    parser.add_argument("--no-texture-limit", action="store_true", help="leave out the texture-limit row")
     args = parser.parse_args(argv)
-    rows = measure(tuple(int(v) for v in args.slices.split(",")), args.window, args.frames, progress=False)
+    rows = measure(
+        tuple(int(v) for v in args.slices.split(",")),
+        args.window,
+        args.frames,
+        progress=False,
+        baseline=args.baseline,
+        texture_limit=not args.no_texture_limit,
+    )
     print(f"cost as volumes grow: {args.window}x{args.window} window, median of {args.frames} frames\n")
     print(tables(rows))
     if args.json:

@@ -1,7 +1,8 @@
 """Exact empty-space skipping from a brick-resolution texture of spinevtk's own.
 
-The volume is cut into bricks of ``LEAP_BRICK`` voxels (:class:`~spinevtk.render.skipping.BrickRanges`
-keeps each brick's value range, next voxel layer included). A transfer-function change derives,
+The volume is cut into bricks of ``skipping.BRICK`` (8) voxels
+(:class:`~spinevtk.render.skipping.BrickRanges` keeps each brick's value range, next voxel layer
+included). A transfer-function change derives,
 per brick, whether it may show anything and the chessboard distance ``D`` (in bricks) to the
 nearest brick that may: one byte a brick, 1/512 of a byte a voxel at 8-voxel bricks, uploaded as a
 small 3-D texture. The shader finds the brick of each sample; if it is empty, the cube of
@@ -24,9 +25,8 @@ from scipy import ndimage
 from vtkmodules.vtkCommonCore import VTK_UNSIGNED_CHAR, vtkCommand
 from vtkmodules.vtkRenderingOpenGL2 import vtkTextureObject
 
-__all__ = ["LEAP_BRICK", "BrickLeapTexture", "brick_codes", "SAMPLER_UNIFORM", "SAMPLER_DECLARATION"]
+__all__ = ["BrickLeapTexture", "brick_codes", "SAMPLER_UNIFORM", "SAMPLER_DECLARATION"]
 
-LEAP_BRICK = 8  # 8: a TF change recomputes ~330 k bricks at 640 x 512 x 512 in ~10 ms
 SAMPLER_UNIFORM = "u_spinevtk_bricks"
 # VTK declares every custom uniform itself; an int one is retyped to the sampler it holds
 SAMPLER_DECLARATION = (f"uniform int {SAMPLER_UNIFORM};", f"uniform sampler3D {SAMPLER_UNIFORM};")

@@ -127,6 +127,7 @@ class SpineVolume:
         self.scalar_range = (low, high)
         self._brick_ranges: BrickRanges | None = None  # made when skipping first needs them
         self._mask_bricks = None  # bricks holding a voxel of the mask (skip="mask")
+        self._occupied = None  # the bricks that may show, for the codes uploaded last
 
         self.mapper = vtkOpenGLGPUVolumeRayCastMapper()
         self.mapper.SetInputData(self.image)
@@ -431,6 +432,7 @@ class SpineVolume:
         mode = self._mode
         if not self._leaps(mode):
             self._bricks.set_codes(None)
+            self._occupied = None
             return
         extra = margin_entries(self.scalar_range, _TABLE_ENTRIES) if self._preintegrate else 0.0
         occupied = self._ranges().occupied(_gpu_visible_ranges(tf, self.scalar_range, extra), mode.skip_rule)
@@ -438,7 +440,9 @@ class SpineVolume:
             if self._mask_bricks is None:
                 self._mask_bricks = self._ranges().has_mask(self._mask)
             occupied &= self._mask_bricks
-        self._bricks.set_codes(brick_codes(occupied))
+        if self._occupied is None or not np.array_equal(occupied, self._occupied):
+            self._bricks.set_codes(brick_codes(occupied))  # not when a drag leaves every brick as it was
+        self._occupied = occupied
 
     def _update_mask_input(self, mode: Mode) -> None:
         """The mapper's mask input: per-voxel codes (skipping.mask_codes), only where the scene
