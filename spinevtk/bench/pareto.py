@@ -440,7 +440,7 @@ def plot(figures: dict, path) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", choices=("phantom", "real", "head", "both"), default="both")
-    parser.add_argument("--tf", default="ct-bone", help="a preset of every renderer, or 'all' (each in turn)")
+    parser.add_argument("--tf", default="ct-bone", help="presets of every renderer (comma-separated), or all")
     parser.add_argument("--window", type=int, default=512)
     parser.add_argument("--frames", type=int, default=3)
     parser.add_argument(
@@ -458,7 +458,7 @@ def main(argv=None) -> int:
     import spinevtk as sv
 
     grid = {"full": True, "goal": "goal", "default": False}[args.grid] if args.grid else args.full
-    presets = sv.transfer_presets() if args.tf == "all" else [args.tf]
+    presets = sv.transfer_presets() if args.tf == "all" else args.tf.split(",")
     results = {}
     for name in ("phantom", "real") if args.scene == "both" else (args.scene,):
         image, label = scene(name)
