@@ -39,8 +39,9 @@ EARLY_STOP = 0.95  # a lower early-ray-termination opacity than VTK's 1 - 1/255,
 EARLY_STOP_STEPS = (0.5, 1.0, 2.0)
 FULL_SPINEVTK_STEPS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
 FULL_SPINEVTK_RAYS = (1.0, 1.25, 1.5, 2.0, 3.0, 4.0)
-GOAL_STEPS = (0.5, 1.0)  # grid "goal": the peers' default-quality points, spinevtk's matches and
-GOAL_COARSE = ((2.0, 1.0), (4.0, 1.0), (4.0, 2.0))  # spinevtk's cheap end (step, image sample distance)
+GOAL_STEPS = (0.5, 1.0)  # grid "goal": the peers' default-quality points and spinevtk's matches
+# spinevtk's cheap end (step, image sample distance), for the fixed-point mapper's error level
+GOAL_COARSE = ((2.0, 1.0), (4.0, 1.0), (4.0, 2.0), (4.0, 4.0))
 
 
 def scene(name: str):

@@ -25,24 +25,42 @@ from scipy import ndimage
 from vtkmodules.vtkCommonCore import VTK_UNSIGNED_CHAR, vtkCommand
 from vtkmodules.vtkRenderingOpenGL2 import vtkTextureObject
 
-__all__ = ["BrickLeapTexture", "brick_codes", "SAMPLER_UNIFORM", "SAMPLER_DECLARATION"]
+__all__ = [
+    "BrickLeapTexture",
+    "brick_codes",
+    "SAMPLER_UNIFORM",
+    "SAMPLER_DECLARATION",
+    "BRICK_LEAP_DECLARATIONS",
+]
 
 SAMPLER_UNIFORM = "u_spinevtk_bricks"
 # VTK declares every custom uniform itself; an int one is retyped to the sampler it holds
 SAMPLER_DECLARATION = (f"uniform int {SAMPLER_UNIFORM};", f"uniform sampler3D {SAMPLER_UNIFORM};")
 _LARGEST_CODE = 255
 
+# Declared once before the ray loop's function: the first step at which the ray may have left
+# the occupied brick it was last found in (until then no lookup: its samples are drawn anyway).
+BRICK_LEAP_DECLARATIONS = """
+float g_spinevtkBrickCheckT = -1.0;
+"""
+
 # The brick of a sample and, where it is empty, the leap to where the ray leaves the empty cube
 # around it. A margin of 1/64 voxel keeps a sample that the texture unit would place in the next
 # cell (fixed-point coordinates) from being taken for one in this brick. Sides at the volume's
-# edge are open: beyond them the ray leaves the volume. Sets l_leap (-1: the brick may show).
+# edge are open: beyond them the ray leaves the volume. In an occupied brick the lookups stop
+# until the step where the ray leaves it (a sample wrongly taken as inside is only drawn, never
+# skipped). Sets l_leap (-1: the sample may show).
 BRICK_LEAP_GLSL = """
     float l_leap = -1.0;
+    if (g_currentT >= g_spinevtkBrickCheckT)
     {
       vec3 l_voxel = (g_rayOrigin + g_currentT * g_dirStep) * u_volumeDimensions - 0.5;
+      vec3 l_step = g_dirStep * u_volumeDimensions;
+      vec3 l_far = max(abs(l_step), vec3(1.0e-9));
       ivec3 l_grid = ivec3(u_brick_grid + 0.5);
       ivec3 l_brick = clamp(ivec3(floor(l_voxel / u_brick_size)), ivec3(0), l_grid - 1);
       float l_distance = floor(texelFetch(u_spinevtk_bricks, l_brick, 0).r * 255.0 + 0.5);
+      bvec3 l_ahead = greaterThanEqual(l_step, vec3(0.0));
       if (l_distance >= 1.0)
       {
         vec3 l_first = vec3(l_brick) - (l_distance - 1.0);
@@ -53,12 +71,16 @@ BRICK_LEAP_GLSL = """
         l_high = mix(l_high, vec3(1.0e9), greaterThanEqual(l_last, vec3(l_grid - 1)));
         if (all(greaterThanEqual(l_voxel, l_low)) && all(lessThanEqual(l_voxel, l_high)))
         {
-          vec3 l_step = g_dirStep * u_volumeDimensions;
-          vec3 l_room = mix(l_voxel - l_low, l_high - l_voxel, greaterThanEqual(l_step, vec3(0.0)));
-          vec3 l_exit = l_room / max(abs(l_step), vec3(1.0e-9));
+          vec3 l_exit = mix(l_voxel - l_low, l_high - l_voxel, l_ahead) / l_far;
           l_leap = floor(min(l_exit.x, min(l_exit.y, l_exit.z)));
           l_leap = max(min(l_leap, g_terminatePointMax - g_currentT - 1.0), 0.0);
         }
+      }
+      else
+      {
+        vec3 l_low = vec3(l_brick) * u_brick_size;
+        vec3 l_exit = mix(l_voxel - l_low, l_low + u_brick_size - l_voxel, l_ahead) / l_far;
+        g_spinevtkBrickCheckT = g_currentT + max(floor(min(l_exit.x, min(l_exit.y, l_exit.z))), 0.0) + 1.0;
       }
     }
 """

@@ -9,6 +9,7 @@ compositor that calls them, so every custom mode composites, leaps and terminate
 from __future__ import annotations
 
 from .brick_leaping import (
+    BRICK_LEAP_DECLARATIONS,
     BRICK_LEAP_GLSL,
     BRICK_SKIP_GLSL,
     BRICK_SKIP_PREINTEGRATED_GLSL,
@@ -192,6 +193,7 @@ def replacements(
     """
     preintegrate = preintegrate and mode.blend == "composite"
     declarations = STYLE_GLSL + (PREINTEGRATION_GLSL if preintegrate else "")
+    declarations += BRICK_LEAP_DECLARATIONS if leaping else ""
     if mode.shade is not None:
         declarations += mode.declarations + f"\n{SHADE_SIGNATURE}\n{{\n{mode.shade}\n}}\n"
     if lens is not None:
