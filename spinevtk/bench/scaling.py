@@ -1,6 +1,7 @@
 """Cost as volumes grow: frame time, first frame, transfer-function change and peak memory.
 
     python benchmarks/bench_render_scaling.py [--slices 40,160,640,1500] [--window 512] [--frames 3]
+        [--baseline DIR] [--no-texture-limit]
 
 Volumes of 512 x 512 pixels (0.75 mm) and N slices of 1 mm, made by stacking the 40-slice
 phantom, are rendered by spinevtk (phong, skip="auto"), VTK's stock GPU mapper and its
@@ -11,15 +12,18 @@ the volume alone. The largest size is also drawn through the texture-limit path
 (``max_texture_size=1024``: a block-averaged copy), the way a GPU with a smaller 3D texture
 limit would draw it.
 
-The transfer-function change is the time from setting another preset ("ct-soft-tissue") to the
-end of the next frame: for spinevtk that includes the leap map, for the peers VTK's own table
-rebuild.
+The transfer-function change is the time from setting another preset (ct-bone to "spine") to the
+end of the next frame: for spinevtk that includes the brick codes, for the peers VTK's own table
+rebuild. "Beyond the frame" subtracts the faster of two frames drawn after it with the new
+preset at the same view: what the change itself costs (``tf_set_s`` is the set call alone, in
+the JSON rows).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -63,11 +67,11 @@ if RENDERER.startswith("spinevtk"):
     vol = sv.SpineVolume(image, tf="ct-bone", mode="phong", step_size=step, max_texture_size=limit, max_steps=100000)
     actor = vol.actor
     def change():
-        vol.set(tf="ct-soft-tissue")
+        vol.set(tf=CHANGED_TF)
 else:
     actor = peer_actor(image, "gpu" if "GPU" in RENDERER else "cpu", step * 0.75)
     def change():
-        colour, opacity = sv.TransferFunction.preset("ct-soft-tissue").to_vtk()
+        colour, opacity = sv.TransferFunction.preset(CHANGED_TF).to_vtk(image)
         actor.GetProperty().SetColor(colour)
         actor.GetProperty().SetScalarOpacity(opacity)
 plotter.renderer.AddVolume(actor)
@@ -86,57 +90,89 @@ for _ in range(FRAMES):
     times.append(time.perf_counter() - t)
 t = time.perf_counter()
 change()
+tf_set = time.perf_counter() - t
 plotter.ren_win.Render()
 tf_change = time.perf_counter() - t
+after = []  # the new transfer function's own frame, at the same view
+for _ in range(2):
+    t = time.perf_counter()
+    plotter.ren_win.Render()
+    after.append(time.perf_counter() - t)
 frame = statistics.median(times)
 peak = status("VmHWM")
 print(json.dumps({"slices": SLICES, "renderer": RENDERER, "first_frame_s": first, "frame_s": frame,
                   "tf_change_s": tf_change, "tf_change_over_frame": tf_change / frame,
+                  "tf_change_beyond_frame_s": tf_change - min(after), "tf_set_s": tf_set,
                   "volume_rss_mb": volume_mb, "peak_mb": peak, "rise_mb": peak - volume_mb}))
 """
 
 
-def _child(slices: int, renderer: str, window: int, frames: int) -> dict:
+CHANGED_TF = "spine"  # the change timed: ct-bone (the frames) to spinevtk's default preset
+
+
+def _child(slices: int, renderer: str, window: int, frames: int, baseline: str | None = None) -> dict:
+    """One renderer and size in a fresh process; ``baseline``: a folder holding another checkout's
+    ``spinevtk`` package, imported instead of this one (a before/after row in the same run)."""
     code = (
-        _CHILD.replace("SLICES_", str(slices))
+        _CHILD.replace("CHANGED_TF", repr(CHANGED_TF))
+        .replace("SLICES_", str(slices))
         .replace("RENDERER_", repr(renderer))
         .replace("WINDOW_", str(window))
         .replace("FRAMES_", str(frames))
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(baseline), env.get("PYTHONPATH")) if p)
+    # run from the baseline's folder: ``-c`` puts the working directory first on sys.path
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=baseline)
+    label = renderer if baseline is None else f"{renderer} (baseline {Path(baseline).name})"
     if out.returncode != 0:
         return {
             "slices": slices,
-            "renderer": renderer,
+            "renderer": label,
             "error": (out.stderr.strip().splitlines() or ["?"])[-1],
         }
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "renderer": label}
 
 
-def measure(slices=(40, 160), window: int = 512, frames: int = 3, progress=None) -> list[dict]:
-    """One row per size and renderer (a failed child gives a row with ``error``)."""
+def measure(
+    slices=(40, 160), window: int = 512, frames: int = 3, progress=None, baseline=None, texture_limit=True
+) -> list[dict]:
+    """One row per size and renderer (a failed child gives a row with ``error``); ``baseline``: a
+    folder with another checkout's ``spinevtk`` whose spinevtk row comes first at every size."""
     from .._progress import progress_bar
 
-    jobs = [(n, r) for n in slices for r in RENDERERS]
-    jobs.append((max(slices), TEXTURE_LIMIT_RENDERER))
-    return [_child(n, r, window, frames) for n, r in progress_bar(jobs, "cost as volumes grow", progress)]
+    jobs = [(n, r, None) for n in slices for r in RENDERERS]
+    if baseline is not None:
+        jobs = [job for n in slices for job in [(n, RENDERERS[0], baseline)] + [j for j in jobs if j[0] == n]]
+    if texture_limit:
+        jobs.append((max(slices), TEXTURE_LIMIT_RENDERER, None))
+    return [
+        _child(n, r, window, frames, base)
+        for n, r, base in progress_bar(jobs, "cost as volumes grow", progress)
+    ]
 
 
 def tables(rows: list[dict]) -> str:
     lines = [
-        "| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | peak MB | "
-        "rise over the volume MB |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| slices | renderer | first frame s | frame s | vs spinevtk frame | TF change s | "
+        "TF change beyond the frame s | peak MB | rise over the volume MB | rise / stock GPU's |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    ours = {r["slices"]: r for r in rows if r["renderer"] == "spinevtk" and "error" not in r}
+    good = [r for r in rows if "error" not in r]
+    ours = {r["slices"]: r for r in good if r["renderer"] == "spinevtk"}
+    stock = {r["slices"]: r for r in good if r["renderer"] == RENDERERS[1]}
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['slices']} | {r['renderer']} | failed: {r['error']} | | | | | |")
+            lines.append(f"| {r['slices']} | {r['renderer']} | failed: {r['error']} | | | | | | | |")
             continue
         ratio = r["frame_s"] / ours[r["slices"]]["frame_s"] if r["slices"] in ours else float("nan")
+        rise = r["rise_mb"] / stock[r["slices"]]["rise_mb"] if r["slices"] in stock else float("nan")
+        beyond = r.get("tf_change_beyond_frame_s", float("nan"))
         lines.append(
             f"| {r['slices']} | {r['renderer']} | {r['first_frame_s']:.2f} | {r['frame_s']:.3f} | "
-            f"{ratio:.2f} | {r['tf_change_s']:.3f} | {r['peak_mb']:.0f} | {r['rise_mb']:.0f} |"
+            f"{ratio:.2f} | {r['tf_change_s']:.3f} | {beyond:.3f} | {r['peak_mb']:.0f} | "
+            f"{r['rise_mb']:.0f} | {rise:.2f} |"
         )
     return "\n".join(lines)
 
@@ -176,8 +212,21 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=3)
     parser.add_argument("--json", help="also write the rows here")
     parser.add_argument("--plot", help="a PNG of frame time, first frame and peak memory against size")
+    parser.add_argument(
+        "--baseline",
+        help="a folder holding another revision's spinevtk package (e.g. `git archive main | tar -x -C DIR`): "
+        "its spinevtk row is measured beside this one's",
+    )
+    parser.add_argument("--no-texture-limit", action="store_true", help="leave out the texture-limit row")
     args = parser.parse_args(argv)
-    rows = measure(tuple(int(v) for v in args.slices.split(",")), args.window, args.frames, progress=False)
+    rows = measure(
+        tuple(int(v) for v in args.slices.split(",")),
+        args.window,
+        args.frames,
+        progress=False,
+        baseline=args.baseline,
+        texture_limit=not args.no_texture_limit,
+    )
     print(f"cost as volumes grow: {args.window}x{args.window} window, median of {args.frames} frames\n")
     print(tables(rows))
     if args.json:
