@@ -1,12 +1,16 @@
-"""Writing files so that an interrupted run never leaves a half-written one behind."""
+"""Writing files so that an interrupted run never leaves a half-written one behind, and reading the
+files that hold secrets."""
 
 from __future__ import annotations
 
 import contextlib
 import errno
 import os
+import stat
 import tempfile
 from pathlib import Path
+
+from .errors import ParameterError
 
 
 def _umask() -> int:
@@ -65,3 +69,21 @@ def _no_room(exc: BaseException) -> str | None:
                     return os.strerror(number)
         exc, seen = exc.__cause__ or exc.__context__, seen + 1
     return None
+
+
+def read_private_lines(path, option):
+    """The lines of a file that holds a secret (a password, a token), and whether other users may
+    read it (its group or others bits set), for ``option`` (the command-line option that named it).
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read; the message names the option and the path, never the content.
+    """
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise ParameterError(f"{option} {path}: cannot be read ({exc.strerror or exc})") from None
+    return lines, bool(mode & (stat.S_IRGRP | stat.S_IROTH))

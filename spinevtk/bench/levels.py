@@ -17,20 +17,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pyvista as pv
 from scipy import ndimage as ndi
 
 from .segment import median_time
+from .variants import image
 
 REAL_CT = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real" / "ts_abdomen"
-
-
-def _image(values, spacing):
-    nz, ny, nx = values.shape
-    img = pv.ImageData(dimensions=(nx, ny, nz), spacing=spacing)
-    img.point_data["HU"] = np.ascontiguousarray(values).reshape(-1)
-    img.set_active_scalars("HU")
-    return img
 
 
 def cases():
@@ -46,12 +38,12 @@ def cases():
         nx, ny, nz = img.dimensions
         hu = np.asarray(img.active_scalars).reshape(nz, ny, nx)
         names = {i: str(n) for i, n in enumerate(ref["names"]) if i > 0}
-        out.append(("real CT, 3 mm", _image(hu, (3.0, 3.0, 3.0)), ref["labels"], names))
+        out.append(("real CT, 3 mm", image(hu, (3.0, 3.0, 3.0)), ref["labels"], names))
         fine = np.rint(ndi.zoom(hu.astype(np.float32), (1, 4, 4), order=1)).astype(np.int16)
         out.append(
             (
                 "real CT at 0.75 mm in-plane",
-                _image(fine, (0.75, 0.75, 3.0)),
+                image(fine, (0.75, 0.75, 3.0)),
                 ndi.zoom(ref["labels"], (1, 4, 4), order=0),
                 names,
             )

@@ -194,17 +194,6 @@ def noisier(case, sigma_hu, label, seed=0):
     return replace(case, label=label, image=img)
 
 
-def _body_centres(case, values=None):
-    """Per slice (array z): the reference spine's voxels' (row, column) centre, or None."""
-    ref = case.reference > 0
-    out = {}
-    for z in range(ref.shape[0]):
-        ys, xs = np.nonzero(ref[z])
-        if ys.size:
-            out[z] = (float(ys.mean()), float(xs.mean()))
-    return out
-
-
 def with_metal(case, label, level="L3", seed=0):
     """A pedicle screw (3,000 HU, 6 mm across, 45 mm long) driven from behind into a body, and the
     streaks its beam hardening throws across every slice it is in (+-500 HU, a few directions,
@@ -254,7 +243,7 @@ def with_stented_aorta(case, label, radius_mm=13.0, contrast_hu=320.0, seed=0):
     left_sign = np.sign(direction[0, 0]) or 1.0  # +columns towards patient left
     front_sign = -(np.sign(direction[1, 1]) or 1.0)  # +rows towards patient anterior
     aorta = np.zeros(values.shape, bool)
-    zs = sorted(_body_centres(case))
+    zs = np.flatnonzero(ref.any(axis=(1, 2)))  # the slices holding the spine
     toward = np.array([front_sign * 0.6, left_sign * 0.8])  # left and in front of the body
     fronts, needed = [], []
     for z in zs:

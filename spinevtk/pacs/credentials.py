@@ -8,10 +8,10 @@ before it becomes an error message.
 from __future__ import annotations
 
 import os
-import stat
 import warnings
 from pathlib import Path
 
+from .._files import read_private_lines
 from ..errors import ParameterError, SpinevtkWarning
 
 __all__ = ["Credentials", "TOKEN_ENV", "read_auth_file"]
@@ -170,13 +170,8 @@ def read_auth_file(path) -> dict:
     ParameterError
         The file is missing, empty or neither form (the message never quotes its content).
     """
-    path = Path(path)
-    try:
-        mode = path.stat().st_mode
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ParameterError(f"--auth-file {path}: cannot be read ({exc.strerror or exc})") from None
-    if mode & (stat.S_IRGRP | stat.S_IROTH):
+    lines, shared = read_private_lines(path, "--auth-file")
+    if shared:
         warnings.warn(
             f"--auth-file {path} is readable by other users (chmod 600 it)", SpinevtkWarning, stacklevel=2
         )

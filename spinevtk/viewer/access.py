@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import hmac
 import secrets
-import stat
 import sys
-from pathlib import Path
 
+from .._files import read_private_lines
 from ..errors import ParameterError
 
 __all__ = ["TOKEN_PARAM", "TOKEN_COOKIE", "LOOPBACK_HOSTS", "needs_token", "make_token", "read_token_file"]
@@ -44,18 +43,13 @@ def read_token_file(path) -> str:
     ParameterError
         The file cannot be read, or its first line is not a token (its content never quoted).
     """
-    path = Path(path)
-    try:
-        mode = path.stat().st_mode
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ParameterError(f"--token-file {path}: cannot be read ({exc.strerror or exc})") from None
+    lines, shared = read_private_lines(path, "--token-file")
     token = lines[0].strip() if lines else ""
     if len(token) < 16 or any(c.isspace() for c in token) or not token.isascii():
         raise ParameterError(
             f"--token-file {path}: the first line must be a token of 16 or more ASCII characters"
         )
-    if mode & (stat.S_IRGRP | stat.S_IROTH):
+    if shared:
         print(f"spinevtk serve: warning: --token-file {path} is readable by other users", file=sys.stderr)
     return token
 

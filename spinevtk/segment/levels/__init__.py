@@ -49,16 +49,7 @@ from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
 from .anchors import CODES, rib_border, rib_sides, sacroiliac_contact
-from .atlas import (
-    ATLAS_SLICE_MM,
-    C1_C2_VOLUME,
-    C1_C2_ZONE_MM,
-    C1_VOLUME,
-    C2_VOLUME,
-    atlas_plane,
-    sized_like_atlas,
-    split_atlas,
-)
+from .atlas import ATLAS_SLICE_MM, C1_C2_ZONE_MM, atlas_anchor
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
 from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
@@ -234,7 +225,7 @@ def _levels_in_box(hu, mask, spacing):
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring)
     discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
-    column_top = int(np.flatnonzero(mask.any(axis=(1, 2)))[-1])
+    column_bottom, column_top = (int(z) for z in np.flatnonzero(mask.any(axis=(1, 2)))[[0, -1]])
     defined = np.flatnonzero(~np.isnan(axis[:, 0]))
     skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
@@ -243,16 +234,13 @@ def _levels_in_box(hu, mask, spacing):
     contact = sacroiliac_contact(mask, other, axis, spacing)
     # the sacroiliac joints are at the column's bottom, and never in a column under a skull
     # (a whole spine is longer than WHOLE_SPINE_MM)
-    column_bottom = int(np.flatnonzero(mask.any(axis=(1, 2)))[0])
     contact[column_bottom + int(round(SACRUM_SPAN_MM / spacing[0])) + 1 :] = False
     if skull and (column_top - column_bottom) * spacing[0] < WHOLE_SPINE_MM:
         contact[:] = False
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
     sacrum = _sacral_levels(labels, count, contact)
     if sacrum:
-        top = max(sacrum)
-        contact_top = int(np.nonzero(contact & (labels == top))[0].max())
-        level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+        contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
         if (level_top - contact_top) * spacing[0] > SACRUM_REACH_MM:
             # the promontory (S1's top) may lie a little above the joints' top
             low = contact_top - int(round(SACRUM_REACH_MM / 2 / spacing[0]))
@@ -264,10 +252,8 @@ def _levels_in_box(hu, mask, spacing):
                 sacrum = _sacral_levels(labels, count, contact)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
     if sacrum:
-        top = max(sacrum)
-        contact_top = int(np.nonzero(contact & (labels == top))[0].max())
-        level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
         # still reaching well above the joints: L5 (or more) is in it, so the sacrum names only itself
+        contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
         sacrum_counts = (level_top - contact_top) * spacing[0] <= SACRUM_REACH_MM
     info["discs"] = discs
     present = [k for k in range(1, count + 1) if np.any(labels == k)]
@@ -297,26 +283,22 @@ def _levels_in_box(hu, mask, spacing):
     top = max(present) if present else None
     if top is not None and skull:
         info["anchors"]["skull"] = True
-    if top is not None and skull and spacing[0] <= ATLAS_SLICE_MM:
-        heights[top] = None
-        plane = atlas_plane(hu, mask, axis, column_top, spacing)
-        if plane is not None:  # C1 above the lateral atlanto-axial joints, the dens with C2
-            labels, count, top = split_atlas(labels, count, top, plane, axis, spacing)
-            present.append(top)
+        if spacing[0] <= ATLAS_SLICE_MM:
             heights[top] = None
-            if sized_like_atlas(labels, present, (top, top - 1), (C1_VOLUME, C2_VOLUME)):
-                anchors.append(("C1", top))
-        elif sized_like_atlas(labels, present, (top,), (C1_C2_VOLUME,)):  # C1 and C2 as one
-            anchors.append(("C2", top))
-            info["merged_top"] = top
+            before = count
+            labels, count, atlas = atlas_anchor(hu, labels, count, present, axis, column_top, spacing)
+            if count > before:  # C1 split off the top
+                present.append(count)
+                heights[count] = None
+            if atlas is not None:
+                anchors.append(atlas)
+                if atlas[0] == "C2":  # C1 and C2 as one level: it anchors the count, no name
+                    info["merged_top"] = atlas[1]
     doubtful = doubtful_levels(heights, end_heights(labels, present, discs, spacing))
     anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C1", "C2")]
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights)
-    if sacrum and not sacrum_counts and "sacrum" not in names.values():
-        names[max(sacrum)] = "sacrum"
-        naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
     if sacrum and not sacrum_counts and "sacrum" not in names.values():
         names[max(sacrum)] = "sacrum"
         naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
@@ -399,6 +381,15 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
         if enclosed(hu, disc.point, disc.normal, spacing) < ENCLOSED_MAX:
             added.append(disc)
     return sorted(discs + added, key=lambda d: d.z)
+
+
+def _sacral_reach(labels, count, sacrum, contact, discs):
+    """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
+    (its voxels' highest slice, or the disc above it)."""
+    top = max(sacrum)
+    contact_top = int(np.nonzero(contact & (labels == top))[0].max())
+    level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+    return contact_top, level_top
 
 
 def _sacral_levels(labels, count, contact):

@@ -7,13 +7,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..spine.column import _disk
+from ..spine.column import ILIUM_HALF_MM, _disk
 
 ILIUM_MM2 = 300.0
 """A piece of other bone in one slice at least this large is an iliac bone, not a rib's section."""
-
-ILIUM_HALF_MM = 6.0
-"""...and at least this thick from its edge inwards (12 mm across): a rib's section is thinner."""
 
 JOINT_MM = 9.0
 """Other bone this close to the column in the same slice touches it (a joint)."""
@@ -147,6 +144,8 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     np.minimum.at(bottoms, ids, zz)
     cut = (bottoms == 0) | (tops == pieces.shape[0] - 1)
     head_reach = int(round(RIB_HEAD_MM / sz))
+    grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
+    edge = int(round(RIB_EDGE_MM / sz))
     ax = axis[:, 1]
     valid = ~np.isnan(ax[zz])
     offset = np.zeros(zz.size)
@@ -160,14 +159,12 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     for k, box in enumerate(boxes, start=1):
         if box is None:
             continue
-        grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
         box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
         near = ndimage.binary_dilation(levels[box] == k, cross, iterations=grow) & (pieces[box] > 0)
         if not near.any():
             continue
         z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
         low, high = box[0].start + grow, box[0].stop - grow - 1  # the level's own slices
-        edge = int(round(RIB_EDGE_MM / sz))
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
             if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
                 continue

@@ -31,7 +31,7 @@ ATLAS_VALLEY_HU = 40.0
 """Each joint at least this much darker than the bone above and below it."""
 
 
-def atlas_plane(hu, mask, axis, column_top, spacing):
+def atlas_plane(hu, axis, column_top, spacing):
     """The slice (working z) of the lateral atlanto-axial joints, or None: between ATLAS_MM below
     the column's top, the axial plane where two disks on the lateral masses (LATERAL_MASS_MM to
     each side) are darkest against the bone 3-6 mm above and below, both by ATLAS_VALLEY_HU."""
@@ -85,3 +85,26 @@ def sized_like_atlas(labels, present, levels, ratios):
         return False
     typical = float(np.median([np.count_nonzero(labels == k) for k in below]))
     return all(np.count_nonzero(labels == k) <= r * typical for k, r in zip(levels, ratios))
+
+
+def atlas_anchor(hu, labels, count, present, axis, column_top, spacing):
+    """Under a skull: the top level split into C1 and C2 at the lateral atlanto-axial joints, and
+    the anchor that gives, ("C1", its level), or ("C2", the top level) where no joint is seen and
+    the two stay one; None where the levels are too large for them (the skull's base is in them).
+
+    Returns
+    -------
+    labels, count : the levels, with C1 as the new level ``count`` when it was split off
+    anchor : (str, int) or None
+    """
+    top = max(present)
+    plane = atlas_plane(hu, axis, column_top, spacing)
+    if plane is not None:
+        labels, count, atlas = split_atlas(labels, count, top, plane, axis, spacing)
+        levels = [*present, atlas]
+        if sized_like_atlas(labels, levels, (atlas, top), (C1_VOLUME, C2_VOLUME)):
+            return labels, count, ("C1", atlas)
+        return labels, count, None
+    if sized_like_atlas(labels, present, (top,), (C1_C2_VOLUME,)):
+        return labels, count, ("C2", top)
+    return labels, count, None

@@ -25,10 +25,10 @@ VESSEL_HU = (150.0, 600.0)
 """Blood with contrast: homogeneous regions in this range are vessels, not cancellous bone."""
 
 METAL_HU = 1200.0
+"""Metal (a stent, wires) beside a vessel belongs to the vessel."""
 
 VESSEL_LENGTH_MM = 36.0
 """A vessel candidate runs at least this far along the body (a vertebral body is 15-30 mm tall)."""
-"""Metal (a stent, wires) beside a vessel belongs to the vessel."""
 
 
 def _boxes(shape, centres, spacing, half_width_mm, front_mm, back_mm):
@@ -175,7 +175,8 @@ def _beside_ilia(bone, centres, spacing):
 
 
 ILIUM_HALF_MM = 6.0
-"""Beside the sacroiliac joint the ilium is at least this far from its edge inwards."""
+"""Beside the sacroiliac joint the ilium is at least this far from its edge inwards (12 mm across;
+a rib's section is thinner)."""
 
 
 def _sacral_marrow(column, other, beside_ilia, centres, spacing):

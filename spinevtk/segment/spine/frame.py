@@ -49,7 +49,7 @@ def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None):
     return _resampled_frame(values, spacing, direction, work_mm)
 
 
-def _block_starts(shape, spacing, direction, world_axis, factors, origin):
+def _block_starts(spacing, direction, world_axis, factors, origin):
     """Per array axis (z, y, x): how many voxels of padding put the block edges on the patient's
     lattice (voxel positions along the world axis, counted from 0 mm, in blocks of the factor)."""
     if origin is None:
@@ -74,7 +74,7 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None)
     sx, sy, sz = spacing
     array_spacing = (sz, sy, sx)  # of the array axes (z, y, x)
     factors = tuple(max(1, int(round(work_mm / s))) if s < work_mm / 1.5 else 1 for s in array_spacing)
-    lead = _block_starts(values.shape, spacing, direction, world_axis, factors, origin)
+    lead = _block_starts(spacing, direction, world_axis, factors, origin)
     shape = values.shape
     if any(lead):
         values = np.pad(values, [(p, 0) for p in lead], mode="edge")
