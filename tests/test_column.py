@@ -42,6 +42,7 @@ def test_no_name_where_no_anchor_is_in_view(rows):
         "neck: T2-T3 (upper thoracic)",
         "lumbar: L1-L5 (no sacrum, no ribs)",
         "lumbar: 20 slices",
+        "philips S2010 (head phantom, 5 mm)",
         "philips S2020 (head phantom)",
         "philips tilt (head phantom)",
     ]:
@@ -49,7 +50,11 @@ def test_no_name_where_no_anchor_is_in_view(rows):
 
 
 def test_head_phantoms_have_no_spine(rows):
-    for label in ["philips S2020 (head phantom)", "philips tilt (head phantom)"]:
+    for label in [
+        "philips S2010 (head phantom, 5 mm)",
+        "philips S2020 (head phantom)",
+        "philips tilt (head phantom)",
+    ]:
         assert rows[label]["mask_ml"] == 0.0, rows[label]
 
 

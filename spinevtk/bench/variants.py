@@ -97,6 +97,7 @@ def dicom_cases():
 
     out = []
     for label, folder, kwargs in (
+        ("philips S2010 (head phantom, 5 mm)", DICOM / "philips_exam" / "S2010", {}),
         ("philips S2020 (head phantom)", DICOM / "philips_exam" / "S2020", {}),
         ("philips tilt (head phantom)", DICOM / "philips_tilt", {"series": 1}),
     ):
