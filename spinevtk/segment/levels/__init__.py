@@ -48,7 +48,7 @@ from .._input import _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
-from .anchors import CODES, rib_border, rib_sides, sacroiliac_contact
+from .anchors import CODES, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import ATLAS_SLICE_MM, C1_C2_ZONE_MM, atlas_anchor
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
 from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
@@ -260,8 +260,7 @@ def _levels_in_box(hu, mask, spacing):
     exclude = np.zeros(mask.shape, bool)  # the iliac bones: other bone in the sacrum's joint slices
     exclude[np.flatnonzero((contact & np.isin(labels, sacrum)).any(axis=(1, 2)))] = True
     sides = rib_sides(labels, count, other, axis, spacing, exclude & other)
-    ribbed = {k for k in present if {"left", "right"} <= sides[k]}
-    unknown = {k for k in present if "cut" in sides[k] and k not in ribbed}
+    ribbed, unknown = ribbed_levels({k: sides[k] for k in present})
     heights = level_heights(discs, count, spacing)
     anchors = []
     if sacrum:
@@ -373,13 +372,11 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     for lower, upper in zip(bounds[:-1], bounds[1:]):
         if upper - lower <= TOO_TALL * gap:
             continue
-        margin = int(round(0.6 * gap))
+        margin = int(np.ceil(TOO_CLOSE * gap))  # not too close to either disc beside it
         found = best_valley(hu, axis, radius, spacing, (lower + margin, upper - margin))
         if found is None or found[0] < VALLEY_MIN_HU:
             continue
-        disc = found[1]
-        if enclosed(hu, disc.point, disc.normal, spacing) < ENCLOSED_MAX:
-            added.append(disc)
+        added.append(found[1])  # the rhythm asks for a disc here: bone around it (rib heads) is no hole
     return sorted(discs + added, key=lambda d: d.z)
 
 

@@ -107,7 +107,10 @@ def _longest_run(contact, sz):
 
 
 def rib_sides(levels, count, other, axis, spacing, exclude):
-    """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it.
+    """Per level (1..count): the sides (a set of "left", "right") on which a rib touches it;
+    "left cut" or "right cut" where a rib's head touches it on that side but the scan's bottom cuts
+    the rib before it reaches RIB_REACH_MM, and "cut" where a piece cut by the scan's top (its head
+    not in view) reaching RIB_REACH_MM touches it.
 
     A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
     and reaches RIB_REACH_MM to that side of the axis, away from the scan's first and last slices
@@ -134,15 +137,17 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     )
     section = per_slice.reshape(n + 1, pieces.shape[0]).max(axis=1) * (sy * sx)
     banned |= set(np.flatnonzero(section > RIB_SECTION_MM2).tolist()) - {0}
-    # a rib's head (its highest end) meets its own vertebra: a piece cut by the scan's first or
-    # last slice shows no head and names nothing
+    # a rib's head (its highest end) meets its own vertebra: a piece cut by the scan's top shows
+    # no head and names nothing; one cut by the scan's bottom shows its head, but not how far it
+    # reaches (the first ribs run down to the sternum, below a neck CT's last slice)
     tops = np.zeros(n + 1, np.intp)
     bottoms = np.full(n + 1, pieces.shape[0], np.intp)
     zz, yy, xx = np.nonzero(pieces)
     ids = pieces[zz, yy, xx]
     np.maximum.at(tops, ids, zz)
     np.minimum.at(bottoms, ids, zz)
-    cut = (bottoms == 0) | (tops == pieces.shape[0] - 1)
+    headless = tops == pieces.shape[0] - 1
+    cut_below = (bottoms == 0) & ~headless
     head_reach = int(round(RIB_HEAD_MM / sz))
     grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
     edge = int(round(RIB_EDGE_MM / sz))
@@ -168,7 +173,7 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
             if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
                 continue
-            if cut[piece]:
+            if headless[piece]:
                 if max(reach_left[piece], reach_right[piece]) >= RIB_REACH_MM:
                     sides[k].add("cut")  # a rib may meet this level: it is not known to be free
                 continue
@@ -178,6 +183,8 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
                 sides[k].add("left")
             elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
                 sides[k].add("right")
+            elif cut_below[piece]:  # its head is here; the rest of it may be below the scan
+                sides[k].add("left cut" if xi > ax[zi] else "right cut")
     return sides
 
 
@@ -201,3 +208,21 @@ def rib_border(present, ribbed, upward, unknown=()):
     if not found:
         return None
     return max(found) if upward else min(found)
+
+
+def ribbed_levels(sides):
+    """The levels bearing ribs on both sides, and those not known to be free of them.
+
+    A level is rib-bearing with a whole rib on one side and a rib on the other, whole or with
+    its head here and the rest of it cut by the scan's bottom (the first ribs below a neck CT); a
+    level touched by a rib on one side only (the other rib missed, or taken into the spine's mask)
+    or only by cut ribs is not known to be free."""
+    ribbed, unknown = set(), set()
+    for k, seen in sides.items():
+        left = "left" in seen or "left cut" in seen
+        right = "right" in seen or "right cut" in seen
+        if left and right and ("left" in seen or "right" in seen):
+            ribbed.add(k)
+        elif seen:
+            unknown.add(k)
+    return ribbed, unknown

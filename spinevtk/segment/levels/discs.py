@@ -179,8 +179,9 @@ def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
 VALLEY_SCALE_HU = 150.0
 """A disc plane's HU valley (endplates minus disc) counts as much as an empty disk at this depth."""
 
-DISC_SCORE_MIN = 0.6
-"""A plane scoring below this (disc score, see :func:`disc_scores`) is no disc candidate."""
+DISC_SCORE_MIN = 0.3
+"""A plane scoring below this (disc score, see :func:`disc_scores`) is no disc candidate (the
+chain takes one under DISC_COST only where the column's rhythm asks for it)."""
 
 PITCH_MM = (11.0, 55.0)
 """Disc to disc along the axis: from the cervical spine's 13-17 mm to the lumbar spine's 35-45 mm."""
@@ -228,11 +229,31 @@ def disc_scores(hu, mask, axis, radius_mm, spacing):
         planes = _normals(tangents[z])
         coords = _planes_points(point * scale, planes, offsets, scale)
         f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
-        s = (1.0 - f) + np.clip(valley(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
+        dark = np.clip(valley(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
+        s = (1.0 - f) + dark
         k = int(np.argmax(s))
-        score[z] = s[k]
+        # a disc lies between two bodies: the mask's gap counts only as far as the mask fills the
+        # disk on both sides of it (a stretch of column the mask missed is no disc at every slice)
+        between = _bodies_beside(fraction, point * scale, planes[k], offsets, scale)
+        score[z] = (1.0 - f[k]) * between + dark[k]
         normals[z] = planes[k]
     return score, normals
+
+
+BODY_OFFSETS_MM = (3.0, 6.0, 9.0)
+"""A disc's bodies are looked for this far above and below its plane (a disc is 4-12 mm tall)."""
+
+
+def _bodies_beside(fraction, centre_mm, normal, offsets, scale):
+    """The smaller, of above and below the plane, of the fullest disk of the mask within
+    BODY_OFFSETS_MM of it (0..1)."""
+    shifts = np.array([*BODY_OFFSETS_MM, *(-d for d in BODY_OFFSETS_MM)])
+    centres = centre_mm[None, None, :] + shifts[:, None, None] * normal[None, None, :]
+    normals = np.repeat(normal[None], shifts.size, axis=0)
+    coords = _planes_points(centres, normals, offsets, scale)
+    f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(shifts.size, -1).mean(axis=1)
+    k = len(BODY_OFFSETS_MM)
+    return float(min(f[:k].max(), f[k:].max()))
 
 
 def disc_chain(score, normals, axis, spacing):

@@ -113,6 +113,7 @@ def name_levels(present, anchors, doubtful, heights=None):
     """
     options = {k: [] for k in present}
     heights = heights or {}
+    anchors, warnings = consistent_anchors(anchors)
     for anchor, k0 in anchors:
         i0 = ORDER.index(anchor)
         if (heights.get(k0) or 0.0) > tallest(anchor):
@@ -148,7 +149,6 @@ def name_levels(present, anchors, doubtful, heights=None):
             if k != keep:
                 names[k] = None
                 naming.pop(k)
-    warnings = []
     for (a, ka), (b, kb) in zip(anchors, anchors[1:]):
         offset = (ORDER.index(b) - ORDER.index(a)) - (kb - ka)  # levels the anatomy has and the scan not
         if offset:
@@ -159,6 +159,36 @@ def name_levels(present, anchors, doubtful, heights=None):
                 "each level is named from the nearer anchor"
             )
     return names, naming, warnings
+
+
+TRANSITIONAL_LEVELS = 1
+"""Two anchors may disagree by this many levels (a transitional vertebra, eleven or thirteen rib
+pairs); a larger disagreement means one of them is wrong."""
+
+
+def consistent_anchors(anchors):
+    """The anchors that agree with the most others, within TRANSITIONAL_LEVELS, and a warning for
+    each one left out; where no anchor has more support than another it disagrees with, none is
+    kept (a name counted from a wrong anchor is worse than none)."""
+    if len(anchors) < 2:
+        return list(anchors), []
+    start = {i: ORDER.index(name) - k for i, (name, k) in enumerate(anchors)}  # the name index of ordinal 0
+
+    def support(i):
+        return sum(abs(start[i] - start[j]) <= TRANSITIONAL_LEVELS for j in start)
+
+    best = max(support(i) for i in start)
+    kept = [i for i in start if support(i) == best]
+    if any(abs(start[i] - start[j]) > TRANSITIONAL_LEVELS for i in kept for j in kept):
+        kept = []  # a tie between anchors that disagree
+    warnings = [
+        f"label_vertebrae: the {anchors[i][0]} anchor (level {anchors[i][1]}) disagrees with "
+        f"{'the other anchors' if kept else 'another anchor'} by more than a transitional vertebra "
+        "explains; it names nothing"
+        for i in start
+        if i not in kept
+    ]
+    return [anchors[i] for i in kept], warnings
 
 
 def end_heights(labels, present, discs, spacing):
