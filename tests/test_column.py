@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from spinevtk.bench import column, variants
-from spinevtk.segment.levels.naming import doubtful_levels, name_levels
+from spinevtk.segment.levels.anchors import ribbed_levels
+from spinevtk.segment.levels.naming import consistent_anchors, doubtful_levels, name_levels
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +69,10 @@ def test_neck_is_the_cervical_spine_from_c1(rows):
     assert neck["dice"] >= 0.75 and neck["precision"] >= 0.66, neck
     assert {"C1", "C2", "C3", "C4", "C5", "C6", "C7"} <= named_right(neck), neck["named_right"]
     assert "sacrum" not in neck["names"]
+    # below the neck T1-T3 are split (their rib heads hide the discs' gap in the mask) and named
+    # from C1 and from the first ribs, which the scan's bottom cuts
+    assert {"T1", "T2", "T3"} <= set(neck["names"]), neck["names"]  # and none wrong (above)
+    assert "T2" in named_right(neck) and neck["level_dice"]["T3"] >= 0.65, neck["level_dice"]
     assert np.median([neck["level_dice"][f"C{k}"] for k in range(3, 8)]) >= 0.80, neck["level_dice"]
 
 
@@ -150,6 +155,33 @@ def test_names_count_from_the_nearer_anchor_and_never_repeat():
     assert len(given) == len(set(given))
     assert any("more than their names allow" in w for w in warnings), warnings
     assert naming[9] == {"anchor": "T12", "levels_away": 1, "confidence": pytest.approx(0.9 * 0.93, abs=1e-3)}
+
+
+def test_anchors_far_apart_name_nothing_wrong():
+    """C1 at 10 and T1 at 3 agree (C7 at 4); a T12 at 2 (a one-sided rib taken for the lowest)
+    would name T3 "L1": it disagrees with both by ten levels and names nothing. Two anchors that
+    disagree with no third to tell which is right both name nothing; one level apart both stay."""
+    kept, warnings = consistent_anchors([("T12", 2), ("T1", 3), ("C1", 10)])
+    assert kept == [("T1", 3), ("C1", 10)] and len(warnings) == 1 and "T12" in warnings[0]
+    names, _, _ = name_levels(list(range(1, 11)), [("T12", 2), ("T1", 3), ("C1", 10)], set())
+    assert [names[k] for k in (1, 2, 3, 4, 10)] == ["T3", "T2", "T1", "C7", "C1"]
+    assert consistent_anchors([("sacrum", 1), ("T12", 3)])[0] == []
+    assert consistent_anchors([("sacrum", 1), ("T12", 8)])[0] == [("sacrum", 1), ("T12", 8)]  # six lumbar
+
+
+def test_rib_sides_decide_which_levels_are_free():
+    """Ribs on both sides bear; a whole rib on one side and a rib's head cut by the scan's bottom on
+    the other bear; one side only, or cut ribs only, is not known to be free; nothing is free."""
+    sides = {
+        1: {"left", "right cut"},
+        2: {"left", "right"},
+        3: {"left"},
+        4: {"cut"},
+        5: {"left cut", "right cut"},
+        6: set(),
+    }
+    ribbed, unknown = ribbed_levels(sides)
+    assert ribbed == {1, 2} and unknown == {3, 4, 5}
 
 
 def test_a_count_stops_at_a_doubtful_level():
