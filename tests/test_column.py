@@ -66,7 +66,7 @@ def named_right(row):
 def test_neck_is_the_cervical_spine_from_c1(rows):
     """Skull, mandible and hyoid out of the mask; C1 under the skull base, C2 with its dens, C3-C7."""
     neck = rows["ts_neck"]
-    assert neck["dice"] >= 0.75 and neck["precision"] >= 0.66, neck
+    assert neck["dice"] >= 0.80 and neck["precision"] >= 0.74, neck
     assert {"C1", "C2", "C3", "C4", "C5", "C6", "C7"} <= named_right(neck), neck["named_right"]
     assert "sacrum" not in neck["names"]
     # below the neck T1-T3 are split (their rib heads hide the discs' gap in the mask) and named
@@ -77,7 +77,9 @@ def test_neck_is_the_cervical_spine_from_c1(rows):
 
 
 def test_upper_cervical_crop_keeps_its_names(rows):
+    """...and the mandible, one piece with the skull and the skull with C1, stays out."""
     crop = rows["neck: C1-C3 (upper cervical)"]
+    assert crop["dice"] >= 0.85 and crop["precision"] >= 0.83, crop
     assert {"C1", "C2", "C3", "C4", "C5"} <= named_right(crop), crop["named_right"]
 
 
@@ -94,10 +96,12 @@ def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):
 
 
 def test_neck_with_thick_slices(rows):
-    """3 mm slices: C1 and C2 are not told apart (their joints are 2-3 mm), so nothing is named
-    from them, and no level is misnamed."""
+    """3 mm slices: C1 and C2 are not told apart (their joints are 2-3 mm), so they stay one level
+    with no name, which anchors the count from C2: C3-C6 are named (none wrongly, above)."""
     thick = rows["neck: 3 mm slices"]
-    assert thick["dice"] >= 0.75 and thick["recall"] >= 0.85, thick
+    assert thick["dice"] >= 0.80 and thick["recall"] >= 0.85, thick
+    assert {"C3", "C4", "C5", "C6"} <= set(thick["names"]) and "C1" not in thick["names"], thick["names"]
+    assert {"C3", "C6"} <= named_right(thick), thick["level_dice"]
 
 
 def test_lumbar_myelogram_mask(rows):

@@ -49,7 +49,7 @@ from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
 from .anchors import CODES, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
-from .atlas import ATLAS_SLICE_MM, C1_C2_ZONE_MM, atlas_anchor
+from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
 from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
@@ -282,17 +282,16 @@ def _levels_in_box(hu, mask, spacing):
     top = max(present) if present else None
     if top is not None and skull:
         info["anchors"]["skull"] = True
-        if spacing[0] <= ATLAS_SLICE_MM:
-            heights[top] = None
-            before = count
-            labels, count, atlas = atlas_anchor(hu, labels, count, present, axis, column_top, spacing)
-            if count > before:  # C1 split off the top
-                present.append(count)
-                heights[count] = None
-            if atlas is not None:
-                anchors.append(atlas)
-                if atlas[0] == "C2":  # C1 and C2 as one level: it anchors the count, no name
-                    info["merged_top"] = atlas[1]
+        heights[top] = None
+        before = count
+        labels, count, atlas = atlas_anchor(hu, labels, count, present, axis, column_top, spacing)
+        if count > before:  # C1 split off the top
+            present.append(count)
+            heights[count] = None
+        if atlas is not None:
+            anchors.append(atlas)
+            if atlas[0] == "C2":  # C1 and C2 as one level: it anchors the count, no name
+                info["merged_top"] = atlas[1]
     doubtful = doubtful_levels(heights, end_heights(labels, present, discs, spacing))
     anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C1", "C2")]
     if "merged_top" in info:

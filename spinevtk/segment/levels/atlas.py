@@ -12,8 +12,9 @@ C1_C2_ZONE_MM = 34.0
 rising into its ring, the dens) fill the 40-55 mm above the C2-C3 disc."""
 
 ATLAS_SLICE_MM = 2.0
-"""C1 and C2 are named only from slices this thin or thinner: their joints are 2-3 mm gaps, and a
-cervical disc is 4-6 mm tall."""
+"""C1 and C2 are split only on slices this thin or thinner: their joints are 2-3 mm gaps, and a
+cervical disc is 4-6 mm tall. On thicker slices the two stay one level, which anchors the count
+from C2 and gets no name."""
 
 ATLAS_MM = (8.0, 28.0)
 """The lateral atlanto-axial joints lie this far below the column's top (under the skull)."""
@@ -98,7 +99,8 @@ def atlas_anchor(hu, labels, count, present, axis, column_top, spacing):
     anchor : (str, int) or None
     """
     top = max(present)
-    plane = atlas_plane(hu, axis, column_top, spacing)
+    # thicker slices do not show the 2-3 mm joints: C1 and C2 stay one level
+    plane = atlas_plane(hu, axis, column_top, spacing) if spacing[0] <= ATLAS_SLICE_MM else None
     if plane is not None:
         labels, count, atlas = split_atlas(labels, count, top, plane, axis, spacing)
         levels = [*present, atlas]

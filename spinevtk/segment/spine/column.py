@@ -121,7 +121,10 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
         near[seed_top + 1 :] = False
     # only the bone in the box that is one piece with the canal's ring: the mandible, hyoid or
     # clavicles in the box touch no vertebra
-    pieces, count = ndimage.label(bone & c)
+    below = bone & c
+    if seed_top is not None:  # the mandible is one piece with the skull, the skull with C1: cut there
+        below[seed_top + 1 :] = False
+    pieces, count = ndimage.label(below)
     keep = np.bincount(pieces.ravel(), minlength=count + 1) * (sz * sy * sx) < DETACHED_ML * 1000.0
     keep[np.unique(pieces[_ring(w.shape, local, spacing, RING_MM, seed_top)])] = True
     keep[0] = False
