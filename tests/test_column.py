@@ -107,9 +107,11 @@ def test_neck_with_thick_slices(rows):
 def test_lumbar_myelogram_mask(rows):
     """Contrast in the canal (brighter than bone) is the canal's content, not spine."""
     lumbar = rows["ts_lumbar"]
-    assert lumbar["dice"] >= 0.80 and lumbar["precision"] >= 0.82, lumbar
-    # its osteoporotic bodies (cancellous bone 0-100 HU) are bone, not vessels: T11-L4 named
-    assert {"T11", "T12", "L1", "L2", "L3", "L4"} <= named_right(lumbar), lumbar["named_right"]
+    assert lumbar["dice"] >= 0.83 and lumbar["precision"] >= 0.82, lumbar
+    # its osteoporotic bodies (cancellous bone 0-100 HU) are bone, not vessels: T11-L5 named; the
+    # sacrum's fatty marrow below its joints is filled too, so L5 holds no sacrum
+    assert {"T11", "T12", "L1", "L2", "L3", "L4", "L5"} <= named_right(lumbar), lumbar["named_right"]
+    assert lumbar["level_dice"]["sacrum"] >= 0.75, lumbar["level_dice"]
 
 
 def test_thoracolumbar_crop_named_from_the_ribs(rows):

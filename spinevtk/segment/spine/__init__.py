@@ -25,7 +25,8 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    lines (a black top-hat of the HU).
 5. *Cancellous bone* (:mod:`.column`). Holes are filled in axial, coronal and sagittal planes (the
    canal's lumen and disc values spared), the partial-volume rim below 60 HU is trimmed, and
-   between the sacroiliac joints the sacrum's fatty marrow is filled after a 15 mm closing.
+   between the sacroiliac joints and below them (S3 to the coccyx) the sacrum's fatty marrow is
+   filled after a 15 mm closing; never under a skull (the occipital condyles touch C1 like joints).
 6. *Full resolution* (:mod:`.frame`). When the working grid is coarser than the image, the mask
    is carried back to the image's grid and its boundary redone there.
 
@@ -90,7 +91,7 @@ class Steps:
     vessels: bool = True  # contrast-filled vessels (and stents in them) kept out of the bone
     split_joints: bool = True  # the watershed between the column and the other bones
     fill_across: bool = True  # cancellous bone filled in coronal and sagittal planes too
-    sacral_fill: bool = True  # the sacrum's fatty marrow between the sacroiliac joints
+    sacral_fill: bool = True  # the sacrum's fatty marrow between and below the sacroiliac joints
     trim_rim: bool = True  # the partial-volume rim below RIM_HU dropped
     refine: bool = True  # the boundary redone at full resolution
 

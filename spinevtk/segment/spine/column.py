@@ -150,7 +150,7 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
         rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
         filled &= ~(rim & (s < RIM_HU))
     marrow = np.zeros(w.shape, bool)
-    if steps.sacral_fill and steps.split_joints:
+    if steps.sacral_fill and steps.split_joints and seed_top is None:  # under a skull: no sacrum
         marrow = _sacral_marrow(column, split == 2, beside_ilia[box[0]], local, spacing) & ~(lumen | vessels)
         filled |= marrow
     out = np.zeros(work.shape, bool)
@@ -187,7 +187,8 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     (or, where they leave the field of view, bone at least ILIUM_HALF_MM thick) and touch it (a
     piece of other bone of at least 300 mm2 within 9 mm of the column on each side: the
     sacroiliac joints; ribs are smaller and thinner, scapulae do not touch), the holes of the
-    column closed over 15 mm. The sacral alae hold marrow near fat (under 60 HU)
+    column closed over 15 mm, and so in the column's slices below them (S3 to the coccyx) where
+    it ends within SACRUM_BELOW_JOINTS_MM of them. The sacral alae hold marrow near fat (under 60 HU)
     behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
     nor a plain hole filling keeps them."""
     sz, sy, sx = spacing
@@ -215,12 +216,22 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     marrow = np.zeros(column.shape, bool)
     if not slices:
         return marrow
+    # the sacrum goes on below its joints (S3 to the coccyx), as thin cortex round fatty marrow
+    below = [z for z in range(min(slices)) if column[z].any()]
+    if below and (min(slices) - below[0]) * sz <= SACRUM_BELOW_JOINTS_MM:
+        slices = below + slices
     radius = max(1, int(round(15.0 / sx)))
     pad = radius + 1
     part = np.pad(column[slices], ((0, 0), (pad, pad), (pad, pad)))
     closed = ndimage.binary_closing(part, _disk(radius))[:, pad:-pad, pad:-pad]
     marrow[slices] = _fill_planes(closed, 0) & ~other[slices] & ~column[slices]
     return marrow
+
+
+SACRUM_BELOW_JOINTS_MM = 90.0
+"""The sacrum and coccyx reach at most this far below the sacroiliac joints' lowest slice; a
+column that goes on farther below bone touching it on both sides (the occipital condyles over
+C1) is no sacrum."""
 
 
 def _landscape(smooth):
