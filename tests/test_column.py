@@ -110,8 +110,11 @@ def test_lumbar_myelogram_mask(rows):
     assert lumbar["dice"] >= 0.83 and lumbar["precision"] >= 0.82, lumbar
     # its osteoporotic bodies (cancellous bone 0-100 HU) are bone, not vessels: T11-L5 named; the
     # sacrum's fatty marrow below its joints is filled too, so L5 holds no sacrum
-    assert {"T11", "T12", "L1", "L2", "L3", "L4", "L5"} <= named_right(lumbar), lumbar["named_right"]
-    assert lumbar["level_dice"]["sacrum"] >= 0.75, lumbar["level_dice"]
+    # and its ilium, a thin cortex round fatty marrow in a 178 mm field of view, is thick bone at
+    # the sacroiliac joints: the sacrum is named, and counts up to L5
+    assert {"T11", "T12", "L1", "L2", "L3", "L4", "L5", "sacrum"} <= named_right(lumbar), lumbar[
+        "named_right"
+    ]
 
 
 def test_thoracolumbar_crop_named_from_the_ribs(rows):

@@ -261,6 +261,7 @@ def _levels_in_box(hu, mask, spacing):
     exclude[np.flatnonzero((contact & np.isin(labels, sacrum)).any(axis=(1, 2)))] = True
     sides = rib_sides(labels, count, other, axis, spacing, exclude & other)
     ribbed, unknown = ribbed_levels({k: sides[k] for k in present})
+    ribbed -= set(sacrum)  # the iliac bones beside the sacrum are no ribs
     heights = level_heights(discs, count, spacing)
     anchors = []
     if sacrum:

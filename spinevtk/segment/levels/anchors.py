@@ -59,31 +59,38 @@ CODES = {
 
 def sacroiliac_contact(mask, other, axis, spacing):
     """The column's voxels that touch both iliac bones: in each working slice, the mask within
-    JOINT_MM of a piece of ``other`` bone of at least ILIUM_MM2 and ILIUM_HALF_MM thick, where there are 3 such voxels or
-    more on each side of the axis (the sacroiliac joints); empty elsewhere."""
+    JOINT_MM of a piece of ``other`` bone of at least ILIUM_MM2 and ILIUM_HALF_MM thick (its
+    marrow included), where there are 3 such voxels or more on each side of the axis (the
+    sacroiliac joints); empty elsewhere."""
     sz, sy, sx = spacing
     reach = _disk(JOINT_MM / sx)[0]  # in-plane, (n, n)
     out = np.zeros(mask.shape, bool)
     for z in range(mask.shape[0]):
         if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():
             continue
-        pieces, count = ndimage.label(other[z])
-        areas = np.bincount(pieces.ravel(), minlength=count + 1) * sy * sx
-        large = (areas >= ILIUM_MM2)[pieces] & (pieces > 0)
-        if not large.any():
-            continue
-        depth = ndimage.distance_transform_edt(large, sampling=(sy, sx))
+        # an iliac bone with the fatty marrow inside its cortex (an osteoporotic ilium is a shell)
+        whole, count = ndimage.label(ndimage.binary_fill_holes(other[z]))
+        areas = np.bincount(whole.ravel(), minlength=count + 1) * sy * sx
+        depth = ndimage.distance_transform_edt(whole > 0, sampling=(sy, sx))
         thick = np.zeros(count + 1, bool)
-        thick[np.unique(pieces[depth >= ILIUM_HALF_MM])] = True
-        large &= thick[pieces]
+        thick[np.unique(whole[depth >= ILIUM_HALF_MM])] = True
+        accepted = (areas >= ILIUM_MM2) & thick
+        accepted[0] = False
+        large = other[z] & accepted[whole]
         if not large.any():
             continue
         touching = mask[z] & ndimage.binary_dilation(large, reach)
+        # the joints lie beside the sacrum's body and behind its front (a vessel lies in front)
+        touching[: max(0, int(np.floor(axis[z, 0] - JOINT_FRONT_MM / sy)))] = False
         xs = np.nonzero(touching)[1]
         cx = axis[z, 1]
         if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
             out[z] = touching
     return _longest_run(out, spacing[0])
+
+
+JOINT_FRONT_MM = 10.0
+"""A sacroiliac contact lies at most this far in front of the column's axis (the body's centre)."""
 
 
 JOINT_SPAN_MM = 9.0
@@ -101,9 +108,16 @@ def _longest_run(contact, sz):
     breaks = np.flatnonzero(np.diff(slices) > 2)
     runs = np.split(slices, breaks + 1)
     run = max(runs, key=lambda r: r[-1] - r[0])
-    if (run[-1] - run[0] + 1) * sz >= JOINT_SPAN_MM:
+    # cut by the scan's first slice, the stretch must show most of a joint's span to be one
+    least = JOINT_CUT_SPAN_MM if run[0] == 0 else JOINT_SPAN_MM
+    if (run[-1] - run[0] + 1) * sz >= least:
         out[run[0] : run[-1] + 1] = contact[run[0] : run[-1] + 1]
     return out
+
+
+JOINT_CUT_SPAN_MM = 25.0
+"""...and at least this where the scan's first slice cuts the stretch (the iliac crests touch the
+lowest lumbar vertebra's transverse processes over 10-15 mm)."""
 
 
 def rib_sides(levels, count, other, axis, spacing, exclude):
