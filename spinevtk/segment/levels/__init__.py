@@ -123,9 +123,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     corner = vol.world(np.array([[b.start for b in box[::-1]]], float))[0]  # the box's first voxel
     frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM, origin=corner)
     work_mask = (
-        _working_frame(
-            mask[box].astype(np.float32), vol.spacing, vol.direction, LEVELS_MM, origin=corner
-        ).values
+        _working_frame(mask[box].view(np.uint8), vol.spacing, vol.direction, LEVELS_MM, origin=corner).values
         >= 0.5
     )
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)

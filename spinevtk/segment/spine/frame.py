@@ -76,9 +76,7 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None)
     factors = tuple(max(1, int(round(work_mm / s))) if s < work_mm / 1.5 else 1 for s in array_spacing)
     lead = _block_starts(spacing, direction, world_axis, factors, origin)
     shape = values.shape
-    if any(lead):
-        values = np.pad(values, [(p, 0) for p in lead], mode="edge")
-    small = _block_mean(values, factors)
+    small = _block_mean(values, factors, lead)
     # array axis a (0 = z, 1 = y, 2 = x) is image axis (x, y, z)[2 - a]
     target = {2: 0, 1: 1, 0: 2}  # world axis (x=L, y=P, z=S) -> working axis (S=0, P=1, L=2)
     order = [None, None, None]
@@ -109,16 +107,23 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None)
     return _Frame(work, work_spacing, to_image, factors)
 
 
-def _block_mean(values, factors):
-    """The mean of each block of ``factors`` voxels (the last blocks padded with their edge)."""
+def _block_mean(values, factors, lead=(0, 0, 0)):
+    """The mean (float32) of each block of ``factors`` voxels, after ``lead`` voxels of padding
+    before the first (the blocks' start on the patient's lattice); partial blocks are padded
+    with their edge. Summed from strided views: no reduction over a reshaped copy."""
     if all(f == 1 for f in factors):
         return values
-    pad = [(0, (-n) % f) for n, f in zip(values.shape, factors)]
-    padded = np.pad(values, pad, mode="edge") if any(p for _, p in pad) else values
-    shape = []
-    for n, f in zip(padded.shape, factors):
-        shape += [n // f, f]
-    return padded.reshape(shape).mean(axis=(1, 3, 5), dtype=np.float32)
+    pad = [(p, (-(n + p)) % f) for n, f, p in zip(values.shape, factors, lead)]
+    padded = np.pad(values, pad, mode="edge") if any(a or b for a, b in pad) else values
+    counts = [n // f for n, f in zip(padded.shape, factors)]
+    fz, fy, fx = factors
+    total = None
+    for i in range(fz):
+        for j in range(fy):
+            for k in range(fx):
+                part = padded[i::fz, j::fy, k::fx][: counts[0], : counts[1], : counts[2]]
+                total = part.astype(np.float32) if total is None else total + part
+    return total / np.float32(fz * fy * fx)
 
 
 def _resampled_frame(values, spacing, direction, work_mm):
