@@ -1,241 +1,34 @@
-"""Transfer functions: intensity -> colour and opacity (paper eq. 9 / 17).
-
-A :class:`TransferFunction` is plain data - a sorted list of :class:`ControlPoint` - with
-converters to VTK (``vtkColorTransferFunction`` + ``vtkPiecewiseFunction``) and a numpy evaluator
-that gives the same numbers as those VTK functions.
-
-Units
------
-``units="HU"`` means the image's own units (HU for a CT from :func:`spinevtk.read_dicom`, 0..255
-for the uint8 output of :func:`spinevtk.normalize`). ``units="normalized"`` means the paper's
-``v = (V - Vmin) / (Vmax - Vmin)`` in 0..1 (eq. 2 without the factor 255); such a function needs
-the image's ``scalar_range = (Vmin, Vmax)`` to be placed on an image: ``x_image = lo + x*(hi-lo)``.
-
-Decisions
----------
-* Interpolation ``"linear"``: piecewise linear between points, clamped (constant) outside the
-  first and last point - VTK's midpoint 0.5 / sharpness 0.
-* Interpolation ``"smooth"``: VTK's own midpoint/sharpness Hermite curve with midpoint 0.5 and
-  sharpness :data:`SMOOTH_SHARPNESS` (0.1). Per segment it passes through both control points
-  with zero slope there (ease in / ease out, C1 overall), through the mean of the two values at
-  the segment's centre, and it is monotone between the two points (never overshoots). The numpy
-  evaluator implements the same formula, so ``to_vtk`` gives the same curve.
-* Equal x: VTK's functions keep only one point per x (a second ``AddPoint`` at the same x
-  replaces the first), so a :class:`TransferFunction` keeps its x strictly increasing. Two points
-  given at the same x are read as a *step*: the one given first (for :meth:`add_point` and
-  :meth:`move_point`: the point already there) is moved left to ``x - STEP_EPSILON`` (or halfway
-  to its left neighbour when that is nearer), the later one keeps ``x``. The value *at* ``x`` is
-  thus the later point's, which matches the paper's half-open intervals ``a <= v < b``. Three or
-  more points at one x raise :class:`~spinevtk.errors.ParameterError`.
-* Steps in the presets are written the same way, as two points :data:`STEP_EPSILON` (1e-3, in
-  the function's own units) apart, ending at the threshold.
+"""The transfer function itself: :class:`TransferFunction`, its editing, units, JSON, evaluation
+and VTK converters (module docstring of :mod:`spinevtk.transfer` for the decisions).
 """
 
 from __future__ import annotations
 
 import json
-import math
 import numbers
-from typing import NamedTuple
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
+from .curve import _evaluate
+from .points import (
+    _INTERPOLATIONS,
+    _MIDPOINT,
+    _UNITS,
+    SMOOTH_SHARPNESS,
+    ControlPoint,
+    _arrange,
+    _choice,
+    _color,
+    _control_point,
+    _real,
+    _scalar_range,
+    _unit_interval,
+)
+from .presets import _PRESETS, colormap_points
+from .visible import visible_ranges
 
-__all__ = [
-    "ControlPoint",
-    "TransferFunction",
-    "transfer_presets",
-    "STEP_EPSILON",
-    "SMOOTH_SHARPNESS",
-]
-
-#: Width of a step realised as two control points (in the transfer function's own units).
-STEP_EPSILON = 1e-3
-#: VTK sharpness used for ``interpolation="smooth"`` (midpoint is always 0.5).
-SMOOTH_SHARPNESS = 0.1
-_MIDPOINT = 0.5
-_UNITS = ("HU", "normalized")
-_INTERPOLATIONS = ("linear", "smooth")
 _FORMAT_VERSION = 1
-
-
-class ControlPoint(NamedTuple):
-    """One control point of a transfer function.
-
-    Attributes
-    ----------
-    x : float
-        Position, in the transfer function's units (HU / image units, or normalized 0..1).
-    color : tuple of 3 float
-        Red, green, blue in 0..1.
-    opacity : float
-        Opacity (alpha) in 0..1; 0 is fully transparent.
-    """
-
-    x: float
-    color: tuple
-    opacity: float
-
-
-# --------------------------------------------------------------------------- validation
-
-
-def _real(value, field: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.integer, np.floating)):
-        raise ParameterError(f"{field}: must be a real number, got {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ParameterError(f"{field}: must be finite, got {value!r}")
-    return out
-
-
-def _unit_interval(value, field: str) -> float:
-    out = _real(value, field)
-    if not 0.0 <= out <= 1.0:
-        raise ParameterError(f"{field}: must be in 0..1, got {value!r}")
-    return out
-
-
-def _color(value, field: str) -> tuple:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
-        raise ParameterError(f"{field}: must be 3 numbers (r, g, b) in 0..1, got {value!r}")
-    return tuple(_unit_interval(c, f"{field}[{i}]") for i, c in enumerate(value))
-
-
-def _control_point(value, field: str) -> ControlPoint:
-    if isinstance(value, dict):
-        missing = [k for k in ("x", "color", "opacity") if k not in value]
-        if missing:
-            raise ParameterError(f"{field}: missing key(s) {missing}")
-        extra = sorted(set(value) - {"x", "color", "opacity"})
-        if extra:
-            raise ParameterError(f"{field}: unknown key(s) {extra}")
-        x, color, opacity = value["x"], value["color"], value["opacity"]
-    else:
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
-            raise ParameterError(f"{field}: must be (x, (r, g, b), opacity), got {value!r}")
-        x, color, opacity = value
-    return ControlPoint(
-        _real(x, f"{field}.x"),
-        _color(color, f"{field}.color"),
-        _unit_interval(opacity, f"{field}.opacity"),
-    )
-
-
-def _choice(value, allowed, field: str) -> str:
-    if isinstance(value, str):
-        for a in allowed:
-            if value.lower() == a.lower():
-                return a
-    raise ParameterError(f"{field}: must be one of {list(allowed)}, got {value!r}")
-
-
-def _scalar_range(scalar_range, field: str = "scalar_range") -> tuple:
-    """(lo, hi) floats from a pair or from an image (its active scalars' range)."""
-    if hasattr(scalar_range, "get_data_range"):
-        scalar_range = scalar_range.get_data_range()
-    if (
-        isinstance(scalar_range, (str, bytes))
-        or not hasattr(scalar_range, "__len__")
-        or len(scalar_range) != 2
-    ):
-        raise ParameterError(f"{field}: must be (lo, hi) in image units, got {scalar_range!r}")
-    lo, hi = _real(scalar_range[0], f"{field}[0]"), _real(scalar_range[1], f"{field}[1]")
-    if not hi > lo:
-        raise ParameterError(f"{field}: needs hi > lo, got {scalar_range!r}")
-    return lo, hi
-
-
-def _arrange(entries: list, field: str = "points") -> list:
-    """Sort ``(x, color, opacity, tag)`` entries by x (stable) and resolve equal x as steps.
-
-    Of two entries with the same x the earlier one moves left (see the module docstring).
-    """
-    entries = sorted(entries, key=lambda e: e[0])
-    out = []
-    i = 0
-    while i < len(entries):
-        j = i
-        while j + 1 < len(entries) and entries[j + 1][0] == entries[i][0]:
-            j += 1
-        group = entries[i : j + 1]
-        if len(group) > 2:
-            raise ParameterError(
-                f"{field}: {len(group)} points at x={group[0][0]!r}; at most two points may share an "
-                "x (a step)"
-            )
-        if len(group) == 2:
-            x = group[0][0]
-            prev = out[-1][0] if out else -math.inf
-            cand = x - STEP_EPSILON
-            if cand == x:
-                cand = float(np.nextafter(x, -math.inf))
-            if cand <= prev:
-                cand = 0.5 * (prev + x)
-            if not (prev < cand < x) or not math.isfinite(cand):
-                raise ParameterError(
-                    f"{field}: no room for a step at x={x!r} (its left neighbour is too near)"
-                )
-            out.append((cand,) + tuple(group[0][1:]))
-            out.append(group[1])
-        else:
-            out.append(group[0])
-        i = j + 1
-    return out
-
-
-# --------------------------------------------------------------------------- evaluation
-
-
-def _evaluate(xs: np.ndarray, ys: np.ndarray, values, sharpness: float) -> np.ndarray:
-    """VTK's vtkPiecewiseFunction::GetTable formula (clamping on, midpoint 0.5), vectorised.
-
-    ``ys`` is (n,) or (n, k); the result has shape ``values.shape`` (+ (k,)). NaN gives NaN.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    flat = v.reshape(-1)
-    ys2 = ys.reshape(len(xs), -1)
-    out = np.empty((flat.size, ys2.shape[1]), dtype=np.float64)
-    idx = np.searchsorted(xs, flat, side="left")  # VTK: advance while x > node.X
-    nan = np.isnan(flat)
-    below = (idx == 0) & ~nan
-    above = (idx >= len(xs)) & ~nan
-    mid = ~(below | above | nan)
-    out[below] = ys2[0]
-    out[above] = ys2[-1]
-    out[nan] = np.nan
-    if mid.any():
-        k = idx[mid]
-        x1, x2 = xs[k - 1], xs[k]
-        y1, y2 = ys2[k - 1], ys2[k]
-        s = (flat[mid] - x1) / (x2 - x1)
-        m = _MIDPOINT
-        s = np.where(s < m, 0.5 * s / m, 0.5 + 0.5 * (s - m) / (1.0 - m))
-        if sharpness < 0.01:
-            s = s[:, None]
-            res = (1 - s) * y1 + s * y2
-        else:
-            e = 1.0 + 10 * sharpness
-            with np.errstate(invalid="ignore"):
-                lo = 0.5 * np.power(s * 2, e)
-                hi = 1.0 - 0.5 * np.power((1.0 - s) * 2, e)
-            s = np.where(s < 0.5, lo, np.where(s > 0.5, hi, s))[:, None]
-            ss = s * s
-            sss = ss * s
-            h1 = 2 * sss - 3 * ss + 1
-            h2 = -2 * sss + 3 * ss
-            h3 = sss - 2 * ss + s
-            h4 = sss - ss
-            t = (1.0 - sharpness) * (y2 - y1)
-            res = h1 * y1 + h2 * y2 + h3 * t + h4 * t
-            res = np.clip(res, np.minimum(y1, y2), np.maximum(y1, y2))
-        out[mid] = res
-    shape = v.shape if ys.ndim == 1 else v.shape + (ys2.shape[1],)
-    return out.reshape(shape)
-
-
-# --------------------------------------------------------------------------- the class
 
 
 class TransferFunction:
@@ -645,18 +438,7 @@ class TransferFunction:
         [(0.199, inf)]
         """
         xs, _, opac = self._arrays(scalar_range)
-        ranges = []
-        start = -math.inf if opac[0] > 0 else None
-        n = len(xs)
-        for i in range(n):
-            if opac[i] == 0 and start is not None:
-                ranges.append((float(start), float(xs[i])))
-                start = None
-            if i < n - 1 and start is None and (opac[i] > 0 or opac[i + 1] > 0):
-                start = xs[i]
-        if start is not None:
-            ranges.append((float(start), math.inf))
-        return ranges
+        return visible_ranges(xs, opac)
 
     # -- presets and colour maps ----------------------------------------------------------
 
@@ -735,110 +517,5 @@ class TransferFunction:
         >>> tf.points[1].color
         (1.0, 1.0, 1.0)
         """
-        units = _choice(units, _UNITS, "units")
-        if isinstance(n, bool) or not isinstance(n, (numbers.Integral, np.integer)) or n < 2:
-            raise ParameterError(f"n: must be an integer >= 2, got {n!r}")
-        n = int(n)
-        t = np.linspace(0.0, 1.0, n)
-        if not isinstance(name, str):
-            raise ParameterError(f"name: must be a colour map name, got {name!r}")
-        if name.lower() in ("grayscale", "greyscale"):
-            colors = np.repeat(t[:, None], 3, axis=1)
-        else:
-            import matplotlib
-
-            names = list(matplotlib.colormaps)
-            match = name if name in names else next((m for m in names if m.lower() == name.lower()), None)
-            if match is None:
-                raise ParameterError(
-                    f"name: unknown colour map {name!r}; try 'grayscale', 'rainbow', 'bone', 'viridis', "
-                    f"'plasma', 'gray', 'jet' (any of matplotlib's {len(names)})"
-                )
-            colors = np.asarray(matplotlib.colormaps[match](t))[:, :3]
-        if isinstance(opacity, (numbers.Real, np.number)) and not isinstance(opacity, bool):
-            opac = np.full(n, _unit_interval(opacity, "opacity"))
-        else:
-            if isinstance(opacity, (str, bytes)) or not hasattr(opacity, "__len__") or len(opacity) < 2:
-                raise ParameterError(f"opacity: must be a number or >= 2 numbers in 0..1, got {opacity!r}")
-            o = np.array([_unit_interval(a, f"opacity[{i}]") for i, a in enumerate(opacity)])
-            opac = np.interp(t, np.linspace(0.0, 1.0, len(o)), o)
-        if units == "HU":
-            if scalar_range is None:
-                raise ParameterError("scalar_range: required when units='HU' (where the map starts and ends)")
-            lo, hi = _scalar_range(scalar_range)
-            xs = lo + t * (hi - lo)
-        else:
-            xs = t
-        colors = np.clip(colors, 0.0, 1.0)
-        pts = [
-            ControlPoint(float(x), tuple(float(c) for c in col), float(np.clip(a, 0.0, 1.0)))
-            for x, col, a in zip(xs, colors, opac)
-        ]
-        return cls(pts, units=units, interpolation=interpolation)
-
-
-# --------------------------------------------------------------------------- presets
-
-_BLUE = (0.3, 0.5, 1.0)
-_WHITE = (1.0, 1.0, 1.0)
-_DENSE = (1.0, 0.95, 0.7)
-
-
-def _spine(soft_tissue_opacity, bone_opacity, dense_opacity):
-    e = STEP_EPSILON
-    return [
-        (0.0, _BLUE, 0.0),
-        (0.2 - e, _BLUE, 0.0),
-        (0.2, _BLUE, soft_tissue_opacity),
-        (0.5 - e, _BLUE, soft_tissue_opacity),
-        (0.5, _WHITE, bone_opacity),
-        (0.8 - e, _WHITE, bone_opacity),
-        (0.8, _DENSE, dense_opacity),
-        (1.0, _DENSE, dense_opacity),
-    ], "normalized"
-
-
-def _ct_bone():
-    return [
-        (-1024.0, (0.55, 0.45, 0.35), 0.0),
-        (150.0, (0.85, 0.75, 0.60), 0.0),
-        (300.0, (0.90, 0.82, 0.68), 0.15),
-        (700.0, (0.96, 0.91, 0.80), 0.6),
-        (1200.0, (1.0, 0.98, 0.94), 0.9),
-        (3071.0, (1.0, 1.0, 1.0), 0.9),
-    ], "HU"
-
-
-def _ct_soft_tissue():
-    return [
-        (-1024.0, (0.0, 0.0, 0.0), 0.0),
-        (-300.0, (0.55, 0.25, 0.15), 0.0),
-        (-200.0, (0.80, 0.55, 0.35), 0.05),
-        (0.0, (0.80, 0.30, 0.25), 0.15),
-        (200.0, (0.90, 0.40, 0.35), 0.25),
-        (300.0, (0.95, 0.90, 0.85), 0.05),
-        (3071.0, (1.0, 1.0, 1.0), 0.1),
-    ], "HU"
-
-
-def _grayscale():
-    return [(0.0, (0.0, 0.0, 0.0), 0.0), (1.0, (1.0, 1.0, 1.0), 1.0)], "normalized"
-
-
-_PRESETS = {
-    "spine": (_spine, {"soft_tissue_opacity": 0.08, "bone_opacity": 0.6, "dense_opacity": 0.95}),
-    "ct-bone": (_ct_bone, {}),
-    "ct-soft-tissue": (_ct_soft_tissue, {}),
-    "grayscale": (_grayscale, {}),
-}
-
-
-def transfer_presets() -> list:
-    """Names accepted by :meth:`TransferFunction.preset`.
-
-    Examples
-    --------
-    >>> transfer_presets()
-    ['spine', 'ct-bone', 'ct-soft-tissue', 'grayscale']
-    """
-    return list(_PRESETS)
+        points, units = colormap_points(name, opacity, units, n, scalar_range)
+        return cls(points, units=units, interpolation=interpolation)
