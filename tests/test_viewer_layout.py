@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from spinevtk.layout import DEFAULT_WINDOW, overlaps, viewer_layout, window_size_for_screen
 from spinevtk.viewer import KEYS, Viewer, help_text
+from spinevtk.viewer.layout import DEFAULT_WINDOW, overlaps, viewer_layout, window_size_for_screen
 
 SIZES = [(160, 120), (640, 480), (1024, 768), (1280, 1024), (1920, 1080), (3000, 600), (400, 1500)]
 

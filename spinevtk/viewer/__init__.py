@@ -6,6 +6,7 @@
 
 from .desktop import KEYS, Viewer, help_text, view, window_title
 from .editor import TransferFunctionEditor, transfer_function_from_vtk
+from .layout import DEFAULT_WINDOW, overlaps, viewer_layout, window_size_for_screen
 from .scene import INTERACTIVE_QUALITY, LAYERS, VIEWS, Scene, describe_voxel, oriented_outline
 from .sources import load_image, load_session
 
@@ -25,4 +26,8 @@ __all__ = [
     "oriented_outline",
     "help_text",
     "window_title",
+    "viewer_layout",
+    "overlaps",
+    "DEFAULT_WINDOW",
+    "window_size_for_screen",
 ]

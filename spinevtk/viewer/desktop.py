@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from ..layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from ..render import COMMON_PARAMETERS
 from .editor import TransferFunctionEditor
+from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from .scene import VIEWS, Scene, describe_voxel
 from .sources import load_image
 
@@ -184,7 +184,7 @@ class Viewer(Scene):
     # ------------------------------------------------------------- layout, status line, help
     def apply_layout(self) -> dict:
         """Put the 3D view, the editor strip, the slider column and the status line where
-        :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
+        :func:`spinevtk.viewer.layout.viewer_layout` says for the window's size now (done again on every
         render after a resize). Returns the layout."""
         width, height = self.plotter.ren_win.GetSize()
         layout = viewer_layout(
