@@ -163,7 +163,7 @@ def find_studies(sources, cache_dir=None, progress=None, failures=None, **connec
 def source_failure(source, reason: str) -> dict:
     """The record of a source given to the batch that yields no study: kept in the summary and the
     manifest, so that no source the user asked for vanishes without a trace."""
-    from .pacs.dicomweb import public_name
+    from .io.dicomweb import public_name
 
     name = public_name(source)
     return {
@@ -177,8 +177,8 @@ def source_failure(source, reason: str) -> dict:
 
 def _studies_of(source, cache_dir, progress, connection) -> list[StudyJob]:
     from .errors import DicomError
+    from .io.dicomweb import DicomwebServer, is_dicomweb_url
     from .io.series import list_series
-    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
 
     jobs: dict[str, StudyJob] = {}
     if is_dicomweb_url(source):
@@ -302,7 +302,7 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     if job.files:
         image = read_dicom(job.files, study=job.study_uid or None, progress=False, workers=1)
     else:
-        from .pacs.dicomweb import DicomwebServer
+        from .io.dicomweb import DicomwebServer
 
         connection = _connection(job.credentials or settings.get("credentials"))
         server = DicomwebServer(job.source, cache_dir=settings["cache_dir"], **connection)
@@ -346,8 +346,8 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
 def _store(views: dict, job: StudyJob, metadata: dict, settings: dict) -> dict:
     import pydicom
 
+    from .io.dicomweb import DicomwebServer
     from .pacs.capture import views_to_secondary_capture
-    from .pacs.dicomweb import DicomwebServer
 
     server = DicomwebServer(
         settings["store"], cache_dir=settings["cache_dir"], **_connection(settings.get("credentials"))
@@ -475,8 +475,8 @@ def run_batch(
     except ImportError:
         raise SpinevtkError("spinevtk batch needs dask.distributed: pip install 'spinevtk[batch]'") from None
     from ._progress import show_progress
-    from .pacs.credentials import Credentials
-    from .pacs.dicomweb import connection_arguments, public_name
+    from .io.credentials import Credentials
+    from .io.dicomweb import connection_arguments, public_name
 
     connection = connection_arguments(auth, token, headers, verify)
     settings = _settings(views, size, mode, method, store, cache_dir)

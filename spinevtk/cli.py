@@ -236,7 +236,7 @@ def _connection_arguments(command) -> None:
 
 def _connection(args) -> dict:
     """The DICOMweb keywords of --auth-file, --ca-bundle and --insecure."""
-    from .pacs.credentials import read_auth_file
+    from .io.credentials import read_auth_file
 
     connection = read_auth_file(args.auth_file) if args.auth_file else {}
     if args.ca_bundle and args.insecure:
@@ -250,12 +250,12 @@ def _connection(args) -> dict:
 
 def _info(args) -> int:
     from .io import list_series, read_dicom
-    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
+    from .io.dicomweb import DicomwebServer, is_dicomweb_url
 
     paths = args.path[0] if len(args.path) == 1 else args.path
     connection = _connection(args)
     if is_dicomweb_url(paths) and args.study is None:
-        from .pacs.cli_tables import studies_table
+        from .io.dicomweb_tables import studies_table
 
         print(studies_table(DicomwebServer(paths, **connection)))
         return 0

@@ -16,8 +16,8 @@ from dicomweb_fake import FakeDicomweb
 
 import spinevtk as sv
 from spinevtk.cli import main
+from spinevtk.io.credentials import TOKEN_ENV, Credentials
 from spinevtk.pacs import DicomwebServer
-from spinevtk.pacs.credentials import TOKEN_ENV, Credentials
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 

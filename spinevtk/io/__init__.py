@@ -1,5 +1,5 @@
-"""Reading DICOM series (and NIfTI, NRRD, MetaImage files: :mod:`.formats`) into
-:class:`pyvista.ImageData` (patient LPS millimetres, HU)."""
+"""Reading DICOM series (from a folder, files or a DICOMweb server: :mod:`.dicomweb`; and NIfTI,
+NRRD, MetaImage files: :mod:`.formats`) into :class:`pyvista.ImageData` (patient LPS millimetres, HU)."""
 
 from .dicom_seg import write_dicom_seg
 from .formats import read_image, write_image

@@ -10,7 +10,7 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import DicomError, ParameterError, SpinevtkWarning
-from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
+from .dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import Stack, stack_geometry
 from .limits import claimed_size_problem, default_memory_budget
 from .pixels import (

@@ -9,7 +9,7 @@ import numpy as np
 
 from .._progress import progress_bar
 from ..errors import DicomError, ParameterError
-from ..pacs.dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
+from .dicomweb import connection_arguments, fetch_for_reading, is_dicomweb_url
 from .geometry import duplicate_groups, orientation_label, stack_geometry
 from .headers import Frame, SkippedFile, find_files, read_frames
 from .limits import default_memory_budget
