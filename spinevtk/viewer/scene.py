@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pyvista as pv
 from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
 from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 
@@ -19,14 +18,15 @@ from ..errors import ParameterError, SpinevtkError
 from ..render import SpineVolume, modes, set_view
 from ..render.volume import vec3
 from ..transfer import TransferFunction
+from .layers import LAYERS, _binary, _is_levels, _window, oriented_outline
+from .probe import describe_voxel, pick_voxel, probe_voxel
+from .session import HEADLIGHT, _numbers, apply_scene_state, scene_state
 from .sources import load_session
 
 __all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "oriented_outline"]
 
-LAYERS = ("volume", "surface", "slices", "outline")
 VIEWS = ("anterior", "posterior", "left", "right", "superior", "inferior")  # patient LPS
 INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the camera moves
-_HEADLIGHT = {"azimuth": 0.0, "elevation": 0.0, "intensity": 1.0}
 
 
 class Scene:
@@ -91,7 +91,7 @@ class Scene:
         self._light_setups = [
             (light.GetLightType(), light.GetPosition(), light.GetFocalPoint()) for light in self._lights()
         ]
-        self.light = dict(_HEADLIGHT)
+        self.light = dict(HEADLIGHT)
         self.plotter.add_axes(xlabel="L", ylabel="P", zlabel="S")  # the world is patient LPS
         self.set_view(view)
         self.plotter.renderer.AddObserver("EndEvent", self._record_frame)
@@ -396,54 +396,12 @@ class Scene:
             where unnamed; None outside the spine). None outside the image. Both front ends' status lines show this dict
             through :func:`describe_voxel`.
         """
-        point = np.asarray(vec3(point, "point"))
-        origin, axes = _index_axes(self.image)
-        index = np.rint(np.linalg.solve(axes, point - origin)).astype(int)
-        if (index < 0).any() or (index > np.asarray(self.image.dimensions) - 1).any():
-            return None
-        centre, value = origin + axes @ index, _values_at(self.image, index[None])[0]
-        label = None
-        if self.mask is not None and tuple(self.mask.dimensions) == tuple(self.image.dimensions):
-            label = int(_values_at(self.mask, index[None])[0])
-        voxel = {
-            "index": tuple(int(v) for v in index),
-            "position_mm": tuple(float(v) for v in centre),
-            "value": float(value),
-            "units": self.image.active_scalars_name or "value",
-            "label": label,
-        }
-        if self.levels is not None:
-            name = self.levels.names.get(label) if label else None
-            voxel["level"] = name if name is not None else (label or None)
-        return voxel
+        return probe_voxel(self, point)
 
     def readout_at(self, x: int, y: int) -> dict | None:
         """:meth:`probe` at the first visible point under display pixel (x, y): where the
         volume's opacity passes 0.05 (clipping respected), or a slice or surface hit first."""
-        if self._picker is None:
-            from vtkmodules.vtkRenderingVolume import vtkVolumePicker
-
-            self._picker = vtkVolumePicker()
-            self._picker.SetVolumeOpacityIsovalue(0.05)
-            self._picker.PickClippingPlanesOff()
-        if not self._picker.Pick(x, y, 0, self.plotter.renderer):
-            return None
-        point = np.asarray(self._picker.GetPickPosition())
-        if self._picker.GetProp3D() is not self.volume.actor:
-            return self.probe(point)  # a slice or the surface
-        # The picker interpolates opacity, not values, so it stops early in the cell where the
-        # surface starts: name the visible corner of that cell nearest the hit.
-        corners = np.asarray(self._picker.GetCellIJK()) + np.array(list(np.ndindex(2, 2, 2)))
-        image = self.volume.image  # the grid the mapper draws (a block-averaged copy if too large)
-        corners = np.minimum(corners, np.asarray(image.dimensions) - 1)
-        origin, axes = _index_axes(image)
-        centres = origin + corners @ axes.T
-        shown = self.volume._effective_tf()  # the density threshold included
-        visible = shown.opacity_at(_values_at(image, corners)) > 0
-        distance = np.linalg.norm(centres - point, axis=1)
-        if visible.any():
-            distance[~visible] = np.inf
-        return self.probe(centres[int(np.argmin(distance))])
+        return pick_voxel(self, x, y)
 
     def status_text(self) -> str:
         """What the status line says now."""
@@ -477,34 +435,7 @@ class Scene:
     # ------------------------------------------------------------- sessions
     def state(self) -> dict:
         """Everything needed to draw the same picture again, as plain JSON-able data."""
-        camera = self.plotter.renderer.GetActiveCamera()
-        return {
-            "version": 1,
-            "camera": {
-                "position": list(camera.GetPosition()),
-                "focal_point": list(camera.GetFocalPoint()),
-                "view_up": list(camera.GetViewUp()),
-                "view_angle": camera.GetViewAngle(),
-                "parallel": bool(camera.GetParallelProjection()),
-                "parallel_scale": camera.GetParallelScale(),
-            },
-            "mode": self.volume.mode.name,
-            "transfer_function": self.volume.transfer_function.to_dict(),
-            "parameters": {
-                **{p.name: self.volume.get(p.name) for p in self.volume.parameters},
-                **(self._still_quality or {}),
-                "brightness": self._brightness,
-            },
-            "slices": list(self.slice_point),
-            "skip": self.volume._skip,
-            "clip_plane": None if self.clip_plane is None else [list(v) for v in self.clip_plane],
-            "crop": None if self.crop_bounds is None else list(self.crop_bounds),
-            "layers": {name: self.layer_visible(name) for name in LAYERS if name in self.actors},
-            "lens": self.volume.lens,
-            "light": dict(self.light),
-            "window_size": list(self.plotter.window_size),
-            "user_set": sorted(self.volume._explicit),  # the rest follows each mode's defaults
-        }
+        return scene_state(self)
 
     def save_state(self, path) -> None:
         with atomic_path(path) as tmp:
@@ -527,52 +458,7 @@ class Scene:
             raise ParameterError(f"the session{problem}") from None
 
     def _apply_state(self, state: dict) -> None:
-        saved = state["camera"]
-        camera_values = [_numbers(saved[key], 3, key) for key in ("position", "focal_point", "view_up")]
-        view_angle, parallel_scale = float(saved["view_angle"]), float(saved["parallel_scale"])
-        self.volume.set(
-            mode=state["mode"],
-            tf=TransferFunction.from_dict(state["transfer_function"]),
-            skip=state.get("skip", "auto"),
-        )
-        lens = state.get("lens")  # before the parameters: they include the lens mode's own
-        if lens:
-            self.set_lens(
-                lens["center"],
-                lens["radius"],
-                lens["mode"],
-                lens["context_opacity"],
-                lens["context_saturation"],
-                lens.get("edge_weight"),
-            )
-        else:
-            self.clear_lens()
-        parameters = dict(state["parameters"])
-        self.set(**parameters)  # through the viewer: the light's gain, the still frame while moving
-        user_set = set(state.get("user_set", parameters))
-        self.volume._explicit = {name for name in self.volume._explicit if name in user_set}
-        if state.get("slices"):
-            self.move_slices(state["slices"])
-        plane = state.get("clip_plane")
-        if plane is None:
-            self.clip_plane = None
-            self._apply_clipping()
-        else:
-            self.set_clip_plane(plane[0], plane[1])
-        self.set_crop(state.get("crop"))
-        for name, visible in state.get("layers", {}).items():
-            if name in self.actors:
-                self.show_layer(name, bool(visible))
-        camera = self.plotter.renderer.GetActiveCamera()
-        camera.SetPosition(*camera_values[0])
-        camera.SetFocalPoint(*camera_values[1])
-        camera.SetViewUp(*camera_values[2])
-        camera.SetViewAngle(view_angle)
-        camera.SetParallelProjection(bool(saved["parallel"]))
-        camera.SetParallelScale(parallel_scale)
-        self.plotter.renderer.ResetCameraClippingRange()
-        self.plotter.camera_set = True
-        self.set_light(**state.get("light", _HEADLIGHT))
+        apply_scene_state(self, state)
 
     # ------------------------------------------------------------- wiring
     def _before_frame(self, renderer, event) -> None:
@@ -599,86 +485,8 @@ class Scene:
             self.set_crop(np.column_stack([b[:, 0] + quarter, b[:, 1] - quarter]).ravel())
 
 
-def _index_axes(image: pv.ImageData) -> tuple[np.ndarray, np.ndarray]:
-    """Origin and the 3x3 matrix whose columns are the i, j, k steps in patient mm."""
-    axes = np.asarray(image.direction_matrix, dtype=float) * np.asarray(image.spacing)
-    return np.asarray(image.origin, dtype=float), axes
-
-
-def _values_at(image: pv.ImageData, indices: np.ndarray) -> np.ndarray:
-    """The stored values at integer (i, j, k) rows of ``indices``."""
-    nx, ny, _ = image.dimensions
-    flat = (indices[:, 2] * ny + indices[:, 1]) * nx + indices[:, 0]
-    return np.asarray(image.active_scalars)[flat]
-
-
-def describe_voxel(voxel: dict, index: bool = True) -> str:
-    """One line for a :meth:`Scene.probe` result: patient mm, the voxel index (``index``), the
-    value, and the segmentation label where there is one."""
-    x, y, z = voxel["position_mm"]
-    parts = [f"LPS {x:.1f}, {y:.1f}, {z:.1f} mm"]
-    if index:
-        parts.append("voxel ({}, {}, {})".format(*voxel["index"]))
-    parts.append(f"{voxel['value']:.0f} {voxel['units']}")
-    if voxel.get("level") is not None:
-        parts.append(str(voxel["level"]))
-    elif voxel.get("label") is not None and "level" not in voxel:
-        parts.append(f"label {voxel['label']}")
-    return "  ".join(parts)
-
-
-def _is_levels(mask) -> bool:
-    """A VertebraLevels (a label image with level names), not a plain mask."""
-    return hasattr(mask, "names") and isinstance(getattr(mask, "image", None), pv.ImageData)
-
-
-def _binary(labels: pv.ImageData) -> pv.ImageData:
-    """A 0/1 mask on a label image's grid (the surface of the whole spine, not of label 1)."""
-    out = pv.ImageData(
-        dimensions=labels.dimensions,
-        spacing=labels.spacing,
-        origin=labels.origin,
-        direction_matrix=labels.direction_matrix,
-    )
-    out.point_data["mask"] = (np.asarray(labels.active_scalars) > 0).astype(np.uint8)
-    out.set_active_scalars("mask")
-    return out
-
-
-def _numbers(value, count: int, name: str) -> tuple[float, ...]:
-    """``count`` finite numbers, or a ParameterError naming ``name``."""
-    try:
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        array = np.empty(0)
-    if array.size != count or not np.isfinite(array).all():
-        raise ParameterError(f"{name} must be {count} finite numbers, got {value!r}")
-    return tuple(float(v) for v in array)
-
-
-def oriented_outline(image: pv.ImageData) -> pv.PolyData:
-    """The 12 edges of the image's voxel-centre box in patient mm, along its own axes (a tilted
-    or oblique image gets a tilted box, not the axis-aligned box around it)."""
-    box = pv.ImageData(dimensions=image.dimensions, spacing=image.spacing).outline()
-    direction = np.asarray(image.direction_matrix, dtype=float)
-    box.points = np.asarray(box.points) @ direction.T + np.asarray(image.origin, dtype=float)
-    return box
-
-
 def _plane(origin, normal) -> vtkPlane:
     plane = vtkPlane()
     plane.SetOrigin(*np.asarray(origin, dtype=float))
     plane.SetNormal(*np.asarray(normal, dtype=float))
     return plane
-
-
-def _window(image) -> tuple[float, float]:
-    """Grey window from the DICOM header (centre, width) if known, else the data range."""
-    from ..io import get_metadata
-
-    window = get_metadata(image).get("window")
-    if window:
-        centre, width = window
-        return centre - width / 2, centre + width / 2
-    low, high = image.get_data_range()
-    return float(low), float(high)

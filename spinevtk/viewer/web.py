@@ -11,39 +11,27 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-import sys
 
 import numpy as np
 
-from ..errors import ParameterError, SpinevtkError
-from ..render import COMMON_PARAMETERS, modes
+from ..errors import ParameterError
+from ..render import modes
 from ..transfer import TransferFunction, transfer_presets
 from .access import TOKEN_PARAM, guard, make_token, needs_token
+from .histogram import _histogram
 from .scene import VIEWS, Scene, describe_voxel
 from .sources import load_image
+from .web_page import _mode_parameter_names, _mode_parameters, _param_key, build_page
+from .web_serving import LOCAL_HOST, _argv_of_our_own, _check_port, _trame, _warn_if_exposed, free_port
 
 __all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO"]
 
-LOCAL_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 # the moving frame's size against the still one's: with the scene's own level of detail this
 # keeps dragging above 15 frames a second at 800 x 800 on llvmpipe (benchmarks/bench_web.py)
 INTERACTIVE_RATIO = 0.5
 _AXES = {"L-R (x)": 0, "P-A (y)": 1, "I-S (z)": 2}
 _names = itertools.count()
-
-
-def _trame():
-    try:
-        from trame.app import get_server
-        from trame.ui.vuetify3 import SinglePageWithDrawerLayout
-        from trame.widgets import html, vuetify3
-        from trame.widgets import vtk as vtk_widgets
-    except ImportError as exc:
-        raise SpinevtkError(
-            f"the web viewer needs the web extra (pip install 'spinevtk[web]'): {exc}"
-        ) from None
-    return get_server, SinglePageWithDrawerLayout, html, vuetify3, vtk_widgets
 
 
 class WebViewer:
@@ -277,196 +265,7 @@ class WebViewer:
 
     # ------------------------------------------------------------- the page
     def _build_ui(self):
-        v, html, vtk_widgets = self._v, self._html, self._vtk
-        with self._layout_class(self.server, full_height=True) as layout:
-            layout.title.set_text("spinevtk")
-            with layout.toolbar:
-                v.VSpacer()
-                html.Div(
-                    "{{ status }}",
-                    id="status",
-                    style="font-family: monospace; font-size: 12px; white-space: pre;",
-                )
-            with layout.drawer as drawer:
-                drawer.width = 340
-                with v.VContainer(classes="pa-2", fluid=True):
-                    v.VSelect(
-                        v_model=("mode",),
-                        items=("modes",),
-                        label="mode",
-                        density="compact",
-                        id="mode",
-                        hide_details=True,
-                        classes="mb-2",
-                    )
-                    v.VSelect(
-                        v_model=("preset",),
-                        items=("presets",),
-                        label="preset",
-                        density="compact",
-                        id="preset",
-                        hide_details=True,
-                        classes="mb-2",
-                    )
-                    for mode_name in modes():
-                        for p in _mode_parameters(mode_name):
-                            v.VSlider(
-                                v_model=(_param_key(p.name),),
-                                v_if=f"mode === '{mode_name}'",
-                                label=p.name,
-                                min=p.minimum,
-                                max=p.maximum,
-                                step=_step(p),
-                                density="compact",
-                                hide_details=True,
-                                thumb_label=True,
-                                classes="mb-1",
-                            )
-                    html.Div("views", classes="text-caption mt-2")
-                    with html.Div(classes="d-flex flex-wrap"):
-                        for name in VIEWS:
-                            v.VBtn(
-                                name,
-                                click=(self.set_view, f"['{name}']"),
-                                size="x-small",
-                                classes="ma-1",
-                                id=f"view-{name}",
-                            )
-                    html.Div("layers", classes="text-caption mt-2")
-                    with html.Div(classes="d-flex flex-wrap"):
-                        v.VCheckbox(
-                            v_model=("layer_volume",), label="volume", density="compact", hide_details=True
-                        )
-                        v.VCheckbox(
-                            v_model=("layer_surface",),
-                            label="segmentation",
-                            density="compact",
-                            hide_details=True,
-                            v_if=("has_mask",),
-                            id="layer-surface",
-                        )
-                        v.VCheckbox(
-                            v_model=("layer_slices",), label="slices", density="compact", hide_details=True
-                        )
-                        v.VCheckbox(
-                            v_model=("layer_outline",), label="outline", density="compact", hide_details=True
-                        )
-                    for name in "xyz":
-                        v.VSlider(
-                            v_model=(f"slice_{name}",),
-                            min=(f"bounds_{name}[0]",),
-                            max=(f"bounds_{name}[1]",),
-                            label=f"slice {name} mm",
-                            density="compact",
-                            hide_details=True,
-                            v_if=("layer_slices",),
-                        )
-                    v.VSwitch(
-                        v_model=("clip_on",),
-                        label="clip plane",
-                        density="compact",
-                        hide_details=True,
-                        id="clip-on",
-                    )
-                    with html.Div(v_if=("clip_on",)):
-                        v.VSelect(
-                            v_model=("clip_axis",),
-                            items=("clip_axes",),
-                            label="normal",
-                            density="compact",
-                            hide_details=True,
-                        )
-                        for bounds, letter in (("bounds_x", "L"), ("bounds_y", "P"), ("bounds_z", "I")):
-                            v.VSlider(  # one slider per normal axis, over that axis' bounds
-                                v_model=("clip_position",),
-                                label="at mm",
-                                density="compact",
-                                hide_details=True,
-                                min=(f"{bounds}[0]",),
-                                max=(f"{bounds}[1]",),
-                                v_if=f"clip_axis[0] === '{letter}'",
-                            )
-                        v.VCheckbox(
-                            v_model=("clip_flip",),
-                            label="keep the other half",
-                            density="compact",
-                            hide_details=True,
-                        )
-                    v.VSwitch(v_model=("crop_on",), label="crop box", density="compact", hide_details=True)
-                    for name in "xyz":
-                        v.VRangeSlider(
-                            v_model=(f"crop_{name}",),
-                            min=(f"bounds_{name}[0]",),
-                            max=(f"bounds_{name}[1]",),
-                            label=f"crop {name} mm",
-                            density="compact",
-                            hide_details=True,
-                            v_if=("crop_on",),
-                        )
-                    html.Div("light", classes="text-caption mt-2")
-                    v.VSlider(
-                        v_model=("light_azimuth",),
-                        min=-90,
-                        max=90,
-                        label="azimuth",
-                        density="compact",
-                        hide_details=True,
-                    )
-                    v.VSlider(
-                        v_model=("light_elevation",),
-                        min=-90,
-                        max=90,
-                        label="elevation",
-                        density="compact",
-                        hide_details=True,
-                    )
-                    v.VSlider(
-                        v_model=("light_intensity",),
-                        min=0,
-                        max=2,
-                        step=0.05,
-                        label="intensity",
-                        density="compact",
-                        hide_details=True,
-                    )
-                    html.Div(
-                        "transfer function: opacity points over the histogram (log counts)",
-                        classes="text-caption mt-2",
-                    )
-                    html.Img(src=("tf_plot",), style="width: 100%;", id="tf-plot")
-                    with html.Div(v_for="(point, i) in tf_points", key="i", classes="d-flex align-center"):
-                        html.Span("{{ i }}", classes="text-caption mr-1")
-                        v.VSlider(
-                            v_model=("point.hu",),
-                            min=("value_range[0]",),
-                            max=("value_range[1]",),
-                            density="compact",
-                            hide_details=True,
-                            end=(self._on_tf_point, "[i, 'hu', $event]"),
-                        )
-                        v.VSlider(
-                            v_model=("point.opacity",),
-                            min=0,
-                            max=1,
-                            step=0.01,
-                            density="compact",
-                            hide_details=True,
-                            end=(self._on_tf_point, "[i, 'opacity', $event]"),
-                        )
-                        v.VBtn("x", size="x-small", variant="text", click=(self.remove_opacity_point, "[i]"))
-                    v.VBtn("add point", size="x-small", click=self.add_opacity_point)
-            with layout.content:
-                with v.VContainer(fluid=True, classes="pa-0 fill-height"):
-                    view = vtk_widgets.VtkRemoteView(
-                        self.scene.plotter.ren_win,
-                        ref="view",
-                        still_quality=95,
-                        interactive_ratio=self.interactive_ratio,
-                        interactive_quality=60,
-                    )
-                    self.ctrl.view_update = view.update
-                    self.view = view
-        return layout
+        return build_page(self)
 
     # ------------------------------------------------------------- running
     def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, token: str | None = None, **kwargs):
@@ -553,123 +352,3 @@ def serve(
     if state is not None:
         scene.apply_state(state)
     WebViewer(scene).start(port=port, host=host, token=token)
-
-
-class _Histogram:
-    """The image's histogram (log counts) as a picture with the opacity curve over it."""
-
-    def __init__(self, values, value_range):
-        counts, self.edges = np.histogram(
-            values[:: max(1, values.size // 2_000_000)], bins=128, range=value_range
-        )
-        self.heights = np.log1p(counts) / max(np.log1p(counts).max(), 1)
-        self.range = value_range
-
-    def plot(self, tf: TransferFunction) -> str:
-        """A PNG data URL: histogram bars, the opacity curve and its numbered points."""
-        import base64
-        import io
-
-        from matplotlib.figure import Figure
-
-        figure = Figure(figsize=(3.2, 1.3), dpi=100)
-        axes = figure.add_axes((0.1, 0.22, 0.88, 0.74))
-        axes.bar(
-            self.edges[:-1],
-            self.heights,
-            width=np.diff(self.edges),
-            align="edge",
-            color=(0.16, 0.35, 0.78, 0.6),
-        )
-        xs = np.linspace(*self.range, 256)
-        axes.plot(xs, tf.opacity_at(xs), color="white", lw=1)
-        points = [(p.x, p.opacity) for p in tf.points]
-        axes.scatter(*zip(*points), c=[tuple(p.color) for p in tf.points], edgecolors="white", s=18, zorder=3)
-        for n, (x, y) in enumerate(points):
-            axes.annotate(
-                str(n), (x, y), textcoords="offset points", xytext=(2, 3), color="white", fontsize=6
-            )
-        axes.set_xlim(*self.range)
-        axes.set_ylim(0, 1.05)
-        axes.set_facecolor("black")
-        figure.patch.set_facecolor((0.12, 0.12, 0.14))
-        axes.tick_params(colors="white", labelsize=6)
-        axes.set_xlabel("HU", color="white", fontsize=6, labelpad=1)
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", facecolor=figure.get_facecolor())
-        return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
-
-
-def _histogram(scene: Scene) -> _Histogram:
-    return _Histogram(np.asarray(scene.image.active_scalars), scene.volume.scalar_range)
-
-
-def _mode_parameters(name: str):
-    from ..render import get_mode
-
-    mode = get_mode(name)
-    return tuple(mode.parameters) + tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
-
-
-def _mode_parameter_names(name: str) -> list[str]:
-    return [p.name for p in _mode_parameters(name)]
-
-
-def _param_key(name: str) -> str:
-    return f"param_{name}"
-
-
-def _step(parameter) -> float:
-    """Slider steps: whole numbers for integer ranges of few values, else a hundredth."""
-    span = parameter.maximum - parameter.minimum
-    integral = float(parameter.minimum).is_integer() and float(parameter.maximum).is_integer()
-    if integral and float(parameter.default).is_integer() and span <= 20:
-        return 1
-    return float(f"{span / 100:.2g}")
-
-
-def free_port(host: str = LOCAL_HOST) -> int:
-    """A TCP port nobody listens on now."""
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind((host, 0))
-        return probe.getsockname()[1]
-
-
-def _warn_if_exposed(host: str, with_token: bool) -> None:
-    """Said on stderr at once (not a deferred warning): the server runs until interrupted."""
-    if needs_token(host):
-        print(
-            f"spinevtk serve: warning: listening on {host}, not only on this machine: whoever has the "
-            "printed URL (its token) sees the images and can drive the viewer; the token travels unencrypted "
-            "(plain HTTP): use it on a network you trust, or behind an HTTPS proxy",
-            file=sys.stderr,
-            flush=True,
-        )
-    elif with_token:
-        print("spinevtk serve: the page asks for the token of the printed URL", file=sys.stderr, flush=True)
-
-
-def _check_port(host: str, port: int) -> None:
-    """A port already taken or a host that is not this machine's, named before the volume is read."""
-    import socket
-
-    if not 0 <= int(port) <= 65535:
-        raise ParameterError(f"port must be 0..65535, got {port!r}")
-    try:
-        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
-            probe.bind((host, int(port)))
-    except OSError as exc:
-        raise SpinevtkError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-
-
-@contextlib.contextmanager
-def _argv_of_our_own():
-    """trame's server parses sys.argv for its own options (--port, --host, ...): hide ours from it."""
-    saved = sys.argv
-    sys.argv = saved[:1]
-    try:
-        yield
-    finally:
-        sys.argv = saved

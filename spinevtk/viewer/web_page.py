@@ -1,0 +1,230 @@
+"""The web viewer's page: the drawer of controls (mode, preset, the mode's parameters, views,
+layers, slices, clip plane, crop box, light, the transfer function over the histogram) and the
+remote view, bound to a :class:`~spinevtk.viewer.web.WebViewer`'s state and callbacks.
+"""
+
+from __future__ import annotations
+
+from ..render import COMMON_PARAMETERS, modes
+from .scene import VIEWS
+
+__all__ = ["build_page"]
+
+
+def build_page(viewer):
+    """The trame layout of ``viewer``'s page (its ``layout``); sets ``viewer.view`` and the
+    controller's ``view_update``."""
+    v, html, vtk_widgets = viewer._v, viewer._html, viewer._vtk
+    with viewer._layout_class(viewer.server, full_height=True) as layout:
+        layout.title.set_text("spinevtk")
+        with layout.toolbar:
+            v.VSpacer()
+            html.Div(
+                "{{ status }}",
+                id="status",
+                style="font-family: monospace; font-size: 12px; white-space: pre;",
+            )
+        with layout.drawer as drawer:
+            drawer.width = 340
+            with v.VContainer(classes="pa-2", fluid=True):
+                v.VSelect(
+                    v_model=("mode",),
+                    items=("modes",),
+                    label="mode",
+                    density="compact",
+                    id="mode",
+                    hide_details=True,
+                    classes="mb-2",
+                )
+                v.VSelect(
+                    v_model=("preset",),
+                    items=("presets",),
+                    label="preset",
+                    density="compact",
+                    id="preset",
+                    hide_details=True,
+                    classes="mb-2",
+                )
+                for mode_name in modes():
+                    for p in _mode_parameters(mode_name):
+                        v.VSlider(
+                            v_model=(_param_key(p.name),),
+                            v_if=f"mode === '{mode_name}'",
+                            label=p.name,
+                            min=p.minimum,
+                            max=p.maximum,
+                            step=_step(p),
+                            density="compact",
+                            hide_details=True,
+                            thumb_label=True,
+                            classes="mb-1",
+                        )
+                html.Div("views", classes="text-caption mt-2")
+                with html.Div(classes="d-flex flex-wrap"):
+                    for name in VIEWS:
+                        v.VBtn(
+                            name,
+                            click=(viewer.set_view, f"['{name}']"),
+                            size="x-small",
+                            classes="ma-1",
+                            id=f"view-{name}",
+                        )
+                html.Div("layers", classes="text-caption mt-2")
+                with html.Div(classes="d-flex flex-wrap"):
+                    v.VCheckbox(
+                        v_model=("layer_volume",), label="volume", density="compact", hide_details=True
+                    )
+                    v.VCheckbox(
+                        v_model=("layer_surface",),
+                        label="segmentation",
+                        density="compact",
+                        hide_details=True,
+                        v_if=("has_mask",),
+                        id="layer-surface",
+                    )
+                    v.VCheckbox(
+                        v_model=("layer_slices",), label="slices", density="compact", hide_details=True
+                    )
+                    v.VCheckbox(
+                        v_model=("layer_outline",), label="outline", density="compact", hide_details=True
+                    )
+                for name in "xyz":
+                    v.VSlider(
+                        v_model=(f"slice_{name}",),
+                        min=(f"bounds_{name}[0]",),
+                        max=(f"bounds_{name}[1]",),
+                        label=f"slice {name} mm",
+                        density="compact",
+                        hide_details=True,
+                        v_if=("layer_slices",),
+                    )
+                v.VSwitch(
+                    v_model=("clip_on",),
+                    label="clip plane",
+                    density="compact",
+                    hide_details=True,
+                    id="clip-on",
+                )
+                with html.Div(v_if=("clip_on",)):
+                    v.VSelect(
+                        v_model=("clip_axis",),
+                        items=("clip_axes",),
+                        label="normal",
+                        density="compact",
+                        hide_details=True,
+                    )
+                    for bounds, letter in (("bounds_x", "L"), ("bounds_y", "P"), ("bounds_z", "I")):
+                        v.VSlider(  # one slider per normal axis, over that axis' bounds
+                            v_model=("clip_position",),
+                            label="at mm",
+                            density="compact",
+                            hide_details=True,
+                            min=(f"{bounds}[0]",),
+                            max=(f"{bounds}[1]",),
+                            v_if=f"clip_axis[0] === '{letter}'",
+                        )
+                    v.VCheckbox(
+                        v_model=("clip_flip",),
+                        label="keep the other half",
+                        density="compact",
+                        hide_details=True,
+                    )
+                v.VSwitch(v_model=("crop_on",), label="crop box", density="compact", hide_details=True)
+                for name in "xyz":
+                    v.VRangeSlider(
+                        v_model=(f"crop_{name}",),
+                        min=(f"bounds_{name}[0]",),
+                        max=(f"bounds_{name}[1]",),
+                        label=f"crop {name} mm",
+                        density="compact",
+                        hide_details=True,
+                        v_if=("crop_on",),
+                    )
+                html.Div("light", classes="text-caption mt-2")
+                v.VSlider(
+                    v_model=("light_azimuth",),
+                    min=-90,
+                    max=90,
+                    label="azimuth",
+                    density="compact",
+                    hide_details=True,
+                )
+                v.VSlider(
+                    v_model=("light_elevation",),
+                    min=-90,
+                    max=90,
+                    label="elevation",
+                    density="compact",
+                    hide_details=True,
+                )
+                v.VSlider(
+                    v_model=("light_intensity",),
+                    min=0,
+                    max=2,
+                    step=0.05,
+                    label="intensity",
+                    density="compact",
+                    hide_details=True,
+                )
+                html.Div(
+                    "transfer function: opacity points over the histogram (log counts)",
+                    classes="text-caption mt-2",
+                )
+                html.Img(src=("tf_plot",), style="width: 100%;", id="tf-plot")
+                with html.Div(v_for="(point, i) in tf_points", key="i", classes="d-flex align-center"):
+                    html.Span("{{ i }}", classes="text-caption mr-1")
+                    v.VSlider(
+                        v_model=("point.hu",),
+                        min=("value_range[0]",),
+                        max=("value_range[1]",),
+                        density="compact",
+                        hide_details=True,
+                        end=(viewer._on_tf_point, "[i, 'hu', $event]"),
+                    )
+                    v.VSlider(
+                        v_model=("point.opacity",),
+                        min=0,
+                        max=1,
+                        step=0.01,
+                        density="compact",
+                        hide_details=True,
+                        end=(viewer._on_tf_point, "[i, 'opacity', $event]"),
+                    )
+                    v.VBtn("x", size="x-small", variant="text", click=(viewer.remove_opacity_point, "[i]"))
+                v.VBtn("add point", size="x-small", click=viewer.add_opacity_point)
+        with layout.content:
+            with v.VContainer(fluid=True, classes="pa-0 fill-height"):
+                view = vtk_widgets.VtkRemoteView(
+                    viewer.scene.plotter.ren_win,
+                    ref="view",
+                    still_quality=95,
+                    interactive_ratio=viewer.interactive_ratio,
+                    interactive_quality=60,
+                )
+                viewer.ctrl.view_update = view.update
+                viewer.view = view
+    return layout
+
+
+def _mode_parameters(name: str):
+    from ..render import get_mode
+
+    mode = get_mode(name)
+    return tuple(mode.parameters) + tuple(p for p in COMMON_PARAMETERS if p.name in mode.controls)
+
+
+def _mode_parameter_names(name: str) -> list[str]:
+    return [p.name for p in _mode_parameters(name)]
+
+
+def _param_key(name: str) -> str:
+    return f"param_{name}"
+
+
+def _step(parameter) -> float:
+    """Slider steps: whole numbers for integer ranges of few values, else a hundredth."""
+    span = parameter.maximum - parameter.minimum
+    integral = float(parameter.minimum).is_integer() and float(parameter.maximum).is_integer()
+    if integral and float(parameter.default).is_integer() and span <= 20:
+        return 1
+    return float(f"{span / 100:.2g}")
