@@ -73,7 +73,7 @@ def viewer_pictures(image, mask, size):
         ),
     }
     for name, arrange in scenes.items():
-        viewer = Viewer(image, mask=mask, off_screen=True, window_size=(int(size * 1.5), size))
+        viewer = Viewer(image, mask=mask, mode="phong", off_screen=True, window_size=(int(size * 1.5), size))
         arrange(viewer)
         viewer.screenshot(folder / f"{name}.png")
         viewer.plotter.close()

@@ -53,6 +53,8 @@ SERIES_HELP = (
     "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
 )
 MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
+LOOK_HELP = "; spine_color with --levels"
+PRESET_HELP = "transfer-function preset (default ct-bone: the bones through transparent soft tissue)"
 
 
 def _series_argument(text: str):
@@ -79,8 +81,8 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
     render.add_argument("-o", "--output", required=True, help="the PNG to write")
     render.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    render.add_argument("--mode", default="phong", help=MODE_HELP)
-    render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    render.add_argument("--mode", help=MODE_HELP + LOOK_HELP)
+    render.add_argument("--preset", help=PRESET_HELP)
     render.add_argument(
         "--view", default="anterior", help="anterior, posterior, left, right, superior or inferior"
     )
@@ -100,8 +102,8 @@ def _parser() -> argparse.ArgumentParser:
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
     viewer.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
     viewer.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    viewer.add_argument("--mode", default="phong", help=MODE_HELP)
-    viewer.add_argument("--preset", default="ct-bone")
+    viewer.add_argument("--mode", help=MODE_HELP)
+    viewer.add_argument("--preset", help=PRESET_HELP)
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
 
@@ -121,8 +123,8 @@ def _parser() -> argparse.ArgumentParser:
         "--token-file",
         help="the page's token: the first line of this file, instead of a random one (also on 127.0.0.1)",
     )
-    serve.add_argument("--mode", default="phong", help=MODE_HELP)
-    serve.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    serve.add_argument("--mode", help=MODE_HELP)
+    serve.add_argument("--preset", help=PRESET_HELP)
     serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
     serve.set_defaults(run=_serve)
 
@@ -400,6 +402,7 @@ def _path_argument(paths):
 
 
 def _render(args) -> int:
+    from .render.look import default_look
     from .segment import segment_spine
     from .viewer import Viewer, load_image, load_session
 
@@ -423,7 +426,7 @@ def _render(args) -> int:
         image,
         mask=mask,
         tf=args.preset,
-        mode=args.mode,
+        mode=args.mode or default_look(None, mask if args.levels else None).mode,
         view=args.view,
         window_size=(width, height),
         off_screen=True,

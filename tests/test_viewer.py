@@ -16,7 +16,8 @@ from spinevtk.viewer import Viewer
 @pytest.fixture()
 def viewer(small_phantom):
     image, truth = small_phantom
-    v = Viewer(image, mask=truth, off_screen=True, window_size=(160, 120))
+    # phong: these tests are about VTK's own shading (a mask alone would start spine_color)
+    v = Viewer(image, mask=truth, mode="phong", off_screen=True, window_size=(160, 120))
     v.show_layer("outline", False)
     v.plotter.hide_axes()  # the orientation marker's corner would count as picture
     yield v

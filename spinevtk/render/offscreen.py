@@ -9,6 +9,7 @@ from vtkmodules.vtkRenderingCore import vtkRenderer, vtkRenderWindow, vtkWindowT
 
 from .._files import atomic_path
 from ..errors import ParameterError
+from .look import apply_lighting, default_look
 from .volume import SpineVolume
 
 __all__ = ["VIEWS", "set_view", "render_png"]
@@ -49,11 +50,11 @@ def set_view(renderer, bounds, view: str = "anterior", zoom: float = 1.0) -> Non
 def render_png(
     image,
     path,
-    mode: str = "phong",
+    mode: str | None = None,
     size=(800, 800),
     view: str = "anterior",
     zoom: float = 1.0,
-    background=(0.0, 0.0, 0.0),
+    background=None,
     labels=None,
     **kwargs,
 ) -> np.ndarray:
@@ -65,15 +66,18 @@ def render_png(
     path : str or os.PathLike
         The PNG to write; None writes nothing.
     mode, **kwargs
-        Passed to :class:`SpineVolume` (``tf``, ``mask``, ``skip`` and any parameter).
+        Passed to :class:`SpineVolume` (``tf``, ``mask``, ``skip`` and any parameter). Without
+        them, the default look (:func:`~spinevtk.render.look.default_look`): ``phong``, or
+        ``spine_color`` where ``mask`` is given (each level in its colour for vertebra levels),
+        with the ``ct-bone`` preset, under the light kit the viewers use.
     size : (int, int)
         Width and height in pixels.
     view : str
         One of :data:`VIEWS`.
     zoom : float
         Camera zoom after fitting the volume.
-    background : (float, float, float)
-        Background colour, RGB in 0..1.
+    background : (float, float, float), optional
+        Background colour, RGB in 0..1 (the look's: black).
     labels : VertebraLevels, optional
         Write each level's name beside it (see :func:`~spinevtk.render.labels.add_level_labels`);
         with ``mode="spine_color", mask=labels, levels=1`` the levels are coloured too.
@@ -90,11 +94,13 @@ def render_png(
     window = vtkRenderWindow()
     window.SetOffScreenRendering(1)
     window.SetSize(width, height)
-    renderer = vtkRenderer()  # with no light of its own VTK adds a headlight
-    renderer.SetBackground(*background)
+    look = default_look(mode, kwargs.get("mask"))
+    renderer = vtkRenderer()
+    renderer.SetBackground(*(look.background if background is None else background))
+    apply_lighting(renderer, look.lighting)
     window.AddRenderer(renderer)
     try:
-        volume = SpineVolume(image, mode=mode, **kwargs)
+        volume = SpineVolume(image, **look.volume_options(kwargs))
         renderer.AddVolume(volume.actor)
         set_view(renderer, volume.actor.GetBounds(), view, zoom)
         if labels is not None:

@@ -498,8 +498,13 @@ def add_volume(plotter: pv.Plotter, image: pv.ImageData, **kwargs) -> SpineVolum
         The volume, in patient mm.
     **kwargs
         Passed to :class:`SpineVolume` (``tf``, ``mode``, ``mask``, ``skip`` and any parameter).
+        Without ``mode`` and ``tf``, the default look (:func:`~spinevtk.render.look.default_look`):
+        the bones through transparent soft tissue, the spine in colour where ``mask`` is given.
     """
-    volume = SpineVolume(image, **kwargs)
+    from .look import default_look
+
+    look = default_look(kwargs.pop("mode", None), kwargs.get("mask"))
+    volume = SpineVolume(image, **look.volume_options(kwargs))
     plotter.renderer.AddVolume(volume.actor)
     plotter.renderer.ResetCamera()
     return volume

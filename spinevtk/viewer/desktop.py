@@ -57,7 +57,8 @@ class Viewer(Scene):
     mask : pyvista.ImageData, optional
         A segmentation; gives the "surface" layer and the modes that colour it.
     tf, mode, skip, **params
-        As for :class:`spinevtk.SpineVolume`.
+        As for :class:`spinevtk.SpineVolume`; without ``tf`` and ``mode`` the default look, as for
+        :class:`~spinevtk.viewer.Scene`.
     view : str
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
@@ -74,8 +75,8 @@ class Viewer(Scene):
         plotter=None,
         *,
         mask=None,
-        tf="ct-bone",
-        mode="phong",
+        tf=None,
+        mode=None,
         skip="auto",
         view="anterior",
         interactive_quality=None,
@@ -397,9 +398,12 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     **options
         Passed to :class:`Viewer`; a segmentation of the image is the default ``mask``.
     """
+    from ..render.look import default_look
     from ..segment import segment_spine
 
     image = load_image(path_or_image, series=series)
+    if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
+        options["mode"] = default_look(None, options.get("mask")).mode
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
     if state is not None:

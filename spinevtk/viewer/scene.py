@@ -16,6 +16,7 @@ from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 from .._files import atomic_path
 from ..errors import ParameterError, SpinevtkError
 from ..render import SpineVolume, modes, set_view
+from ..render.look import apply_lighting, default_look
 from ..render.volume import vec3
 from ..transfer import TransferFunction
 from .layers import LAYERS, _binary, _is_levels, _window, oriented_outline
@@ -43,7 +44,10 @@ class Scene:
         :meth:`probe` reports. Vertebra levels (:func:`~spinevtk.label_vertebrae`) also give
         the level's name under the mouse, and ``spine_color`` shows each level in its colour.
     tf, mode, skip, **params
-        As for :class:`spinevtk.SpineVolume`.
+        As for :class:`spinevtk.SpineVolume`; without ``tf`` and ``mode`` the default look
+        (:func:`spinevtk.render.look.default_look`, as :func:`spinevtk.render_png` has it): the
+        bones through transparent soft tissue, the spine in colour where ``mask`` is given, under
+        the light kit (the plotter's lights are replaced by it).
     view : str
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
@@ -57,8 +61,8 @@ class Scene:
         plotter,
         *,
         mask=None,
-        tf="ct-bone",
-        mode="phong",
+        tf=None,
+        mode=None,
         skip="auto",
         view="anterior",
         interactive_quality=None,
@@ -66,12 +70,15 @@ class Scene:
     ):
         self.image = image
         self.plotter = plotter
-        self.plotter.set_background("black")
         self.levels = mask if _is_levels(mask) else None
         self.mask = mask.image if self.levels is not None else mask
-        if self.levels is not None and mode == "spine_color":
+        look = default_look(mode, mask)
+        self.plotter.set_background(look.background)
+        apply_lighting(self.plotter.renderer, look.lighting)
+        if self.levels is not None and look.mode == "spine_color":
             params.setdefault("levels", 1.0)
-        self.volume = SpineVolume(image, tf=tf, mode=mode, mask=self.mask, skip=skip, **params)
+        options = look.volume_options({"tf": tf, "mode": mode, "mask": self.mask, "skip": skip, **params})
+        self.volume = SpineVolume(image, **options)
         self.plotter.renderer.AddVolume(self.volume.actor)
         self.actors = {"volume": self.volume.actor}
         self._add_layers()
@@ -85,7 +92,7 @@ class Scene:
         self._picker = None
         self._frame_times: list[float] = []
         self._watched_styles: list = []
-        self._preset = tf if isinstance(tf, str) else None
+        self._preset = options["tf"] if isinstance(options["tf"], str) else None
         self._brightness = self.volume.get("brightness")
         self._light_intensities = [light.GetIntensity() for light in self._lights()]
         self._light_setups = [

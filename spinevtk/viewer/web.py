@@ -341,11 +341,14 @@ def serve(
     """
     import pyvista as pv
 
+    from ..render.look import default_look
     from ..segment import segment_spine
 
     _trame()  # a missing extra, a taken port: said before the volume is read
     _check_port(host, port)
     image = load_image(path_or_image, series=series)
+    if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
+        options["mode"] = default_look(None, options.get("mask")).mode
     options.setdefault("mask", segment_spine(image).mask)
     plotter = pv.Plotter(off_screen=True, window_size=tuple(window_size))
     scene = Scene(image, plotter, **options)
