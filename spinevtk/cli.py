@@ -54,6 +54,10 @@ SERIES_HELP = (
 )
 MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
 LOOK_HELP = "; spine_color with --levels"
+SOURCE_HELP = (
+    "a DICOM folder or files, a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image, or a DICOMweb URL (with --study "
+    "where it holds several studies); default: the built-in phantom"
+)
 PRESET_HELP = "transfer-function preset (default ct-bone: the bones through transparent soft tissue)"
 
 
@@ -78,9 +82,11 @@ def _parser() -> argparse.ArgumentParser:
     info.set_defaults(run=_info)
 
     render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
-    render.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    render.add_argument("path", nargs="*", help=SOURCE_HELP)
     render.add_argument("-o", "--output", required=True, help="the PNG to write")
     render.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    render.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(render)
     render.add_argument("--mode", help=MODE_HELP + LOOK_HELP)
     render.add_argument("--preset", help=PRESET_HELP)
     render.add_argument(
@@ -100,8 +106,10 @@ def _parser() -> argparse.ArgumentParser:
     render.set_defaults(run=_render)
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
-    viewer.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    viewer.add_argument("path", nargs="*", help=SOURCE_HELP)
     viewer.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    viewer.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(viewer)
     viewer.add_argument("--mode", help=MODE_HELP)
     viewer.add_argument("--preset", help=PRESET_HELP)
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
@@ -110,8 +118,10 @@ def _parser() -> argparse.ArgumentParser:
     serve = commands.add_parser(
         "serve", help="serve the viewer as a web page (rendered here, streamed to the browser)"
     )
-    serve.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    serve.add_argument("path", nargs="*", help=SOURCE_HELP)
     serve.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    serve.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(serve)
     serve.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; 0 takes a free one)")
     serve.add_argument(
         "--host",
@@ -415,7 +425,9 @@ def _render(args) -> int:
     width, height = _parse_pixels(size)
     if Path(args.output).is_dir():
         raise SpinevtkError(f"{args.output}: is a folder; -o takes the PNG file to write")
-    image = load_image(_path_argument(args.path), series=args.series)
+    image = load_image(
+        _path_argument(args.path), series=args.series, study=args.study, connection=_connection(args)
+    )
     segmentation = segment_spine(image)
     mask = segmentation.mask
     if args.levels:
@@ -457,7 +469,15 @@ def _view(args) -> int:
             "spinevtk view needs a display (DISPLAY is not set); "
             "spinevtk render -o out.png draws the same scene off-screen"
         )
-    view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
+    view(
+        _path_argument(args.path),
+        state=args.state,
+        series=args.series,
+        study=args.study,
+        connection=_connection(args),
+        tf=args.preset,
+        mode=args.mode,
+    )
     return 0
 
 
@@ -471,6 +491,8 @@ def _serve(args) -> int:
         host=args.host,
         token=read_token_file(args.token_file) if args.token_file else None,
         series=args.series,
+        study=args.study,
+        connection=_connection(args),
         state=args.state,
         tf=args.preset,
         mode=args.mode,

@@ -384,24 +384,29 @@ class Viewer(Scene):
         return self.plotter.show(**kwargs)
 
 
-def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
-    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
+def view(path_or_image=None, state=None, series=None, study=None, connection=None, **options) -> Viewer:
+    """Open a viewer window on any source the readers take, an ImageData, or (None) the phantom.
 
     Parameters
     ----------
-    path_or_image : str, os.PathLike, pyvista.ImageData or None
-        A DICOM folder or file, an image, or None for the built-in phantom.
+    path_or_image : str, os.PathLike, list of paths, pyvista.ImageData or None
+        A DICOM folder or file, a NIfTI, NRRD or MetaImage file, a DICOMweb URL, an image, or
+        None for the built-in phantom (see :func:`~spinevtk.viewer.load_image`).
     state : dict, str or os.PathLike, optional
         A saved session (a dict or a JSON path) to start from.
     series : int or str, optional
-        Chooses the volume of a DICOM path (as for :func:`read_dicom`).
+        Chooses the volume of a DICOM source (as for :func:`read_dicom`).
+    study : str, optional
+        StudyInstanceUID (a DICOMweb URL holding several studies).
+    connection : dict, optional
+        DICOMweb keywords (``auth``, ``token``, ``headers``, ``verify``).
     **options
         Passed to :class:`Viewer`; a segmentation of the image is the default ``mask``.
     """
     from ..render.look import default_look
     from ..segment import segment_spine
 
-    image = load_image(path_or_image, series=series)
+    image = load_image(path_or_image, series=series, study=study, connection=connection)
     if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
         options["mode"] = default_look(None, options.get("mask")).mode
     options.setdefault("mask", segment_spine(image).mask)

@@ -13,19 +13,43 @@ from ..errors import ParameterError
 __all__ = ["load_image", "load_session"]
 
 
-def load_image(path_or_image=None, series=None):
-    """An ImageData as it is, a DICOM path or list of files read, or (None) the built-in phantom.
+def load_image(path_or_image=None, series=None, study=None, connection=None):
+    """An ImageData as it is, or (None) the built-in phantom, or a volume read from any source
+    the readers take: a DICOM folder, file or list of files, a NIfTI, NRRD or MetaImage file
+    (:func:`spinevtk.read_image`), or a DICOMweb URL (:func:`spinevtk.read_dicom`).
 
-    ``series`` chooses the volume of a DICOM path (see :func:`spinevtk.read_dicom`).
+    Parameters
+    ----------
+    path_or_image : str, os.PathLike, list of paths, pyvista.ImageData or None
+        What to show.
+    series : int or str, optional
+        Chooses the volume of a DICOM source (see :func:`spinevtk.read_dicom`).
+    study : str, optional
+        StudyInstanceUID: the study of a DICOMweb server (or of a folder) to read.
+    connection : dict, optional
+        DICOMweb keywords (``auth``, ``token``, ``headers``, ``verify``); only with a URL.
+
+    Raises
+    ------
+    ParameterError
+        ``series``, ``study`` or ``connection`` given where they do not apply.
     """
     from ..data import spine_phantom
-    from ..io import read_dicom
+    from ..io import read_dicom, read_image
+    from ..io.dicomweb import is_dicomweb_url
 
+    connection = dict(connection or {})
     if path_or_image is None or isinstance(path_or_image, pv.ImageData):
-        if series is not None:
-            raise ParameterError("series= chooses among DICOM series; it needs a DICOM path")
+        given = [name for name, v in (("series", series), ("study", study), ("connection", connection)) if v]
+        if given:
+            raise ParameterError(f"{', '.join(given)}: choose among DICOM series; they need a DICOM source")
         return spine_phantom(seed=0)[0] if path_or_image is None else path_or_image
-    return read_dicom(path_or_image, series=series)
+    if is_dicomweb_url(path_or_image):
+        return read_dicom(path_or_image, series=series, study=study, **connection)
+    if connection:
+        raise ParameterError(f"{path_or_image}: DICOMweb credentials and certificates need a DICOMweb URL")
+    dicom_options = {name: v for name, v in (("series", series), ("study", study)) if v is not None}
+    return read_image(path_or_image, **dicom_options)
 
 
 def load_session(path) -> dict:

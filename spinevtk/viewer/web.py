@@ -327,12 +327,16 @@ def serve(
     port: int = DEFAULT_PORT,
     host: str = LOCAL_HOST,
     series=None,
+    study=None,
+    connection=None,
     state=None,
     window_size=(800, 800),
     token=None,
     **options,
 ) -> None:
-    """Serve the web viewer of a DICOM path, an ImageData or (None) the built-in phantom.
+    """Serve the web viewer of any source the readers take (a DICOM folder or file, a NIfTI,
+    NRRD or MetaImage file, a DICOMweb URL with ``study`` and ``connection``: see
+    :func:`~spinevtk.viewer.load_image`), an ImageData or (None) the built-in phantom.
 
     Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise; anywhere else (or
     with ``token`` given) the page needs a token, made at random unless given, which the printed
@@ -346,7 +350,7 @@ def serve(
 
     _trame()  # a missing extra, a taken port: said before the volume is read
     _check_port(host, port)
-    image = load_image(path_or_image, series=series)
+    image = load_image(path_or_image, series=series, study=study, connection=connection)
     if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
         options["mode"] = default_look(None, options.get("mask")).mode
     options.setdefault("mask", segment_spine(image).mask)
