@@ -42,7 +42,9 @@ def load_image(path_or_image=None, series=None, study=None, connection=None):
     if path_or_image is None or isinstance(path_or_image, pv.ImageData):
         given = [name for name, v in (("series", series), ("study", study), ("connection", connection)) if v]
         if given:
-            raise ParameterError(f"{', '.join(given)}: choose among DICOM series; they need a DICOM source")
+            raise ParameterError(
+                f"{'= and '.join(given)}= chooses among DICOM series; it needs a DICOM path (or a DICOMweb URL)"
+            )
         return spine_phantom(seed=0)[0] if path_or_image is None else path_or_image
     if is_dicomweb_url(path_or_image):
         return read_dicom(path_or_image, series=series, study=study, **connection)
