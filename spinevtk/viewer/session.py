@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from ..transfer import TransferFunction
+from ..transfer import TransferFunction, transfer_presets
 from .layers import LAYERS
 
 __all__ = ["scene_state", "apply_scene_state", "HEADLIGHT"]
@@ -51,11 +51,10 @@ def apply_scene_state(scene, state: dict) -> None:
     saved = state["camera"]
     camera_values = [_numbers(saved[key], 3, key) for key in ("position", "focal_point", "view_up")]
     view_angle, parallel_scale = float(saved["view_angle"]), float(saved["parallel_scale"])
-    scene.volume.set(
-        mode=state["mode"],
-        tf=TransferFunction.from_dict(state["transfer_function"]),
-        skip=state.get("skip", "auto"),
-    )
+    tf = TransferFunction.from_dict(state["transfer_function"])
+    scene.volume.set(mode=state["mode"], tf=tf, skip=state.get("skip", "auto"))
+    # the status line and the page's preset name the preset the session holds, if it is one
+    scene._preset = next((name for name in transfer_presets() if TransferFunction.preset(name) == tf), None)
     lens = state.get("lens")  # before the parameters: they include the lens mode's own
     if lens:
         scene.set_lens(
