@@ -64,6 +64,7 @@ def _local_scene(phantom, **options):
     from spinevtk.viewer import Scene
 
     image, mask = phantom
+    options.setdefault("mode", "phong")  # spinevtk serve's own segmentation is a layer: phong
     return Scene(image, pv.Plotter(off_screen=True, window_size=VIEW), mask=mask, **options)
 
 
@@ -118,8 +119,9 @@ def test_the_page_shows_the_volume_as_render_png_draws_it(page, phantom):
     reference = sv.render_png(image, None, mode="phong", mask=mask, tf="ct-bone", view="anterior", size=VIEW)
     # the same scene: equal but for the JPEG (41 dB measured); a camera or size off by little is < 20 dB
     assert _psnr(shown, here, keep) > 35
-    # render_png's bare renderer lights with one headlight, the viewer with PyVista's light kit: the
-    # volume covers the same pixels
+    # render_png lights its bare renderer with the viewer's light kit (the default look): the same
+    # picture but for the JPEG, and the volume covers the same pixels
+    assert _psnr(shown, reference, keep) > 35
     assert _silhouette_iou(shown, reference, keep) > 0.98
     assert (shown.max(axis=2) > 20).sum() > 0.1 * keep.sum()  # and it is there, not a blank frame
 

@@ -17,7 +17,7 @@ from ..render import COMMON_PARAMETERS
 from .editor import TransferFunctionEditor
 from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from .scene import VIEWS, Scene, describe_voxel
-from .sources import load_image
+from .sources import load_image, window_title
 
 __all__ = ["Viewer", "view", "KEYS", "help_text", "window_title"]
 
@@ -96,6 +96,8 @@ class Viewer(Scene):
         self._editor_in_layout = False
         self.layout = viewer_layout(*plotter.ren_win.GetSize())
         self._layout_size = None
+        self._interactor = None  # PyVista's, where the window has one (not off-screen)
+        self._resize_timer = None  # the one-shot timer that ends a resize's quick frames
         super().__init__(
             image,
             plotter,
@@ -228,9 +230,40 @@ class Viewer(Scene):
         if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
             self._sliders or self._editor_in_layout or self._status is not None
         ):
+            resized = self._layout_size is not None
             self.apply_layout()  # the window was resized: the same layout at the new size
+            if resized:
+                self._resizing()
         if self._status is not None:
             self._status[1].SetInput(self.status_text())
+
+    def on_screen(self) -> bool:
+        """A window on a display, with a running interactor (not off-screen)."""
+        return (
+            not self.plotter.off_screen
+            and self._interactor is not None
+            and bool(self._interactor.GetInitialized())
+        )
+
+    def _resizing(self) -> None:
+        """While the window is resized: quick frames with the busy sign, the still frame once
+        the size has stayed 0.3 s (a one-shot timer of the interactor)."""
+        if not self.on_screen():
+            return
+        self.mark_stale()
+        if self._resize_timer is not None:
+            self._interactor.DestroyTimer(self._resize_timer)
+        self._resize_timer = self._interactor.CreateOneShotTimer(300)
+
+    def _on_timer(self, interactor, event) -> None:
+        if self._resize_timer is not None and interactor.GetTimerEventId() == self._resize_timer:
+            self._resize_timer = None
+            self.end_stale()
+
+    def _end_edit(self) -> None:
+        """The mouse let go: a transfer-function drag in the editor is done."""
+        if self.busy and self._resize_timer is None:
+            self.end_stale()
 
     def add_status_line(self):
         """A line under everything: mode, preset, step and sampling, fps while the mouse moves,
@@ -353,8 +386,9 @@ class Viewer(Scene):
             "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
         }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
+        stale = {"m", "t"}  # a mode switch, a preset: a quick frame with the busy sign first
         for key, action in toggles.items():
-            self.plotter.add_key_event(key, _rendering(self.plotter, action))
+            self.plotter.add_key_event(key, _rendering(self, action, stale=key in stale))
         interactor = self.plotter.iren.interactor if self.plotter.iren else None
         if interactor is not None:
             # VTK's own key handler also sees "3" (a view here) and toggles red-blue stereo: undo
@@ -367,6 +401,9 @@ class Viewer(Scene):
 
             interactor.AddObserver("CharEvent", keep_stereo, -1.0)
             interactor.AddObserver("MouseMoveEvent", self._hover)
+            interactor.AddObserver("LeftButtonReleaseEvent", lambda *_: self._end_edit())
+            interactor.AddObserver("TimerEvent", self._on_timer)
+        self._interactor = interactor
         self.attach_interactor(interactor)
         self.plotter.renderer.AddObserver("EndEvent", self._update_readout)
 
@@ -421,14 +458,6 @@ def view(path_or_image=None, state=None, series=None, study=None, connection=Non
     return viewer
 
 
-def window_title(image) -> str:
-    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
-    from ..io import get_metadata
-
-    series = get_metadata(image).get("series")
-    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"
-
-
 def help_text() -> str:
     """Every key the viewer binds, and PyVista's own it keeps."""
     lines = [f"{key:>3}  {what}" for key, what in KEYS.items() if key not in _VIEW_KEYS]
@@ -458,10 +487,13 @@ def _default_window_size(off_screen) -> tuple[int, int]:
     return window_size_for_screen(screen)
 
 
-def _rendering(plotter, action):
+def _rendering(viewer, action, stale: bool = False):
     def run():
         action()
-        plotter.render()
+        if stale:
+            viewer.redraw_stale()
+        else:
+            viewer.plotter.render()
 
     return run
 

@@ -55,6 +55,7 @@ class TransferFunctionEditor:
         self.points.SetPiecewiseFunction(volume._opacity_function)
         for item in (opacity, self.points):
             self.chart.AddPlot(item)
+        self._title_axes()
         scene = vtkContextScene()
         scene.AddItem(self.chart)
         actor = vtkContextActor()
@@ -63,6 +64,17 @@ class TransferFunctionEditor:
         scene.SetRenderer(self.renderer)
         self._syncing = False
         volume._opacity_function.AddObserver("ModifiedEvent", self._read_back)
+
+    def _title_axes(self) -> None:
+        """The axes in the image's units (HU for CT) and opacity (VTK would say X and Y Axis)."""
+        from vtkmodules.vtkChartsCore import vtkAxis
+
+        units = self.viewer.image.active_scalars_name or "value"
+        self.chart.GetAxis(vtkAxis.BOTTOM).SetTitle(units)
+        self.chart.GetAxis(vtkAxis.LEFT).SetTitle("opacity")
+        for side in (vtkAxis.BOTTOM, vtkAxis.LEFT):
+            self.chart.GetAxis(side).GetTitleProperties().SetColor(0.85, 0.85, 0.85)
+            self.chart.GetAxis(side).GetLabelProperties().SetColor(0.85, 0.85, 0.85)
 
     def _add_histogram(self) -> None:
         from vtkmodules.util.numpy_support import numpy_to_vtk
@@ -95,6 +107,8 @@ class TransferFunctionEditor:
             volume = self.viewer.volume
             tf = transfer_function_from_vtk(volume._color_function, volume._opacity_function)
             volume.set(tf=tf, density_threshold=0.0)
+            if self.viewer.on_screen():  # a mouse drags the points
+                self.viewer.mark_stale()  # quick frames with the busy sign until the mouse lets go
         finally:
             self._syncing = False
 

@@ -24,10 +24,19 @@ from .probe import describe_voxel, pick_voxel, probe_voxel
 from .session import HEADLIGHT, _numbers, apply_scene_state, scene_state
 from .sources import load_session
 
-__all__ = ["Scene", "LAYERS", "VIEWS", "INTERACTIVE_QUALITY", "describe_voxel", "oriented_outline"]
+__all__ = [
+    "Scene",
+    "LAYERS",
+    "VIEWS",
+    "INTERACTIVE_QUALITY",
+    "BUSY_SIGN",
+    "describe_voxel",
+    "oriented_outline",
+]
 
 VIEWS = ("anterior", "posterior", "left", "right", "superior", "inferior")  # patient LPS
 INTERACTIVE_QUALITY = {"step_size": 3.0, "image_sample_distance": 4.0}  # while the camera moves
+BUSY_SIGN = "rendering..."  # first in the status line while the picture is stale
 
 
 class Scene:
@@ -86,6 +95,7 @@ class Scene:
         self.interactive_quality = dict(interactive_quality or INTERACTIVE_QUALITY)
         self._still_quality: dict | None = None
         self.render_when_still = True
+        self.busy = False  # the picture is stale (a change is being drawn): the status lines say so
         self.clip_plane: tuple | None = None
         self.crop_bounds: tuple | None = None
         self._hovered: dict | None = None  # the voxel under the mouse, where a front end shows it
@@ -390,6 +400,32 @@ class Scene:
             if self.render_when_still:
                 self.plotter.render()
 
+    # ------------------------------------------------------------- stale frames: the busy sign
+    def mark_stale(self) -> None:
+        """A change under way (a transfer function dragged, a window resized): the busy sign in
+        the status line and the moving quality's quick frames until :meth:`end_stale`."""
+        if not self.busy:
+            self.busy = True
+            self.start_interaction()
+
+    def end_stale(self) -> None:
+        """The change is done: the sign goes, and the still frame is drawn (as after a move)."""
+        if self.busy:
+            self.busy = False
+            self.end_interaction()
+
+    def redraw_stale(self) -> None:
+        """After a change that makes the picture stale (a mode switch, a preset): first a quick
+        frame at the moving quality with the busy sign, then the still frame."""
+        if self._still_quality is not None:  # the camera is moving: its own frames follow
+            self.plotter.render()
+            return
+        self.mark_stale()
+        self.plotter.render()
+        self.end_stale()
+        if not self.render_when_still:
+            self.plotter.render()
+
     # ------------------------------------------------------------- the voxel under a point, pictures
     def probe(self, point) -> dict | None:
         """The voxel nearest a patient position (LPS mm).
@@ -421,6 +457,8 @@ class Scene:
             parts.append(f"{1.0 / np.median(self._frame_times[-5:]):.1f} fps")
         if self._hovered is not None:
             parts.append(describe_voxel(self._hovered, index=False))
+        if self.busy:
+            parts.insert(0, BUSY_SIGN)
         return "   |   ".join(parts)
 
     def pixels(self) -> np.ndarray:

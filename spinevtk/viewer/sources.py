@@ -10,7 +10,7 @@ import pyvista as pv
 
 from ..errors import ParameterError
 
-__all__ = ["load_image", "load_session"]
+__all__ = ["load_image", "load_session", "window_title"]
 
 
 def load_image(path_or_image=None, series=None, study=None, connection=None):
@@ -63,3 +63,11 @@ def load_session(path) -> dict:
     if not isinstance(state, dict):
         raise ParameterError(f"the session {path} must be a JSON object")
     return state
+
+
+def window_title(image) -> str:
+    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
+    from ..io import get_metadata
+
+    series = get_metadata(image).get("series")
+    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"

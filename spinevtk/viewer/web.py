@@ -20,7 +20,7 @@ from ..transfer import TransferFunction, transfer_presets
 from .access import TOKEN_PARAM, guard, make_token, needs_token
 from .histogram import _histogram
 from .scene import VIEWS, Scene, describe_voxel
-from .sources import load_image
+from .sources import load_image, window_title
 from .web_page import _mode_parameter_names, _mode_parameters, _param_key, build_page
 from .web_serving import LOCAL_HOST, _argv_of_our_own, _check_port, _trame, _warn_if_exposed, free_port
 
@@ -122,6 +122,8 @@ class WebViewer:
         s.value_range = [float(v) for v in volume.scalar_range]
         self._tf_to_state()
         s.camera = self._camera()
+        s.busy = False
+        s.trame__title = window_title(scene.image)  # the browser's tab: the series, and spinevtk
         s.status = self.status_text()
 
     @staticmethod
@@ -144,9 +146,36 @@ class WebViewer:
         s.change("light_azimuth", "light_elevation", "light_intensity")(self._on_light)
 
     def _changed(self) -> None:
-        """After any change of the scene: the status line, and a new frame to the page."""
+        """After any change of the scene: the busy sign sent to the page at once (the frame it
+        shows is stale), a new frame, then the status line without the sign."""
+        self.scene.busy = True
+        self.state.busy = True
         self.state.status = self.status_text()
+        self.state.flush()  # now, not after the frame: the page shows the sign while it waits
         self.ctrl.view_update()
+        self.scene.busy = False
+        self.state.busy = False
+        self.state.status = self.status_text()
+
+    def hover(self, x, y) -> None:
+        """The mouse at display pixel (x, y) of the view (from the bottom left): the voxel there,
+        its value and level, in the status line (as the desktop's status line shows it)."""
+        try:
+            x, y = int(round(float(x))), int(round(float(y)))
+        except (TypeError, ValueError):
+            return
+        width, height = self.scene.plotter.ren_win.GetSize()
+        inside = 0 <= x < width and 0 <= y < height
+        hovered = self.scene.readout_at(x, y) if inside else None
+        if hovered != self.scene._hovered:
+            self.scene._hovered = hovered
+            self.state.status = self.status_text()
+
+    def _on_mouse_move(self, position) -> None:
+        """The vtk.js interactor's mouse position ({x, y, z}, display pixels from the bottom left)."""
+        position = position if isinstance(position, dict) else {}
+        if self.scene._still_quality is None:  # not while the camera moves
+            self.hover(position.get("x"), position.get("y"))
 
     def status_text(self) -> str:
         """The scene's status line, and the voxel where the three slices cross (HU, label)."""

@@ -16,8 +16,16 @@ def build_page(viewer):
     controller's ``view_update``."""
     v, html, vtk_widgets = viewer._v, viewer._html, viewer._vtk
     with viewer._layout_class(viewer.server, full_height=True) as layout:
-        layout.title.set_text("spinevtk")
+        layout.title.set_text(viewer.state.trame__title)
         with layout.toolbar:
+            v.VProgressLinear(  # the busy sign: the frame shown is stale, a new one is on its way
+                indeterminate=True,
+                v_show=("busy",),
+                absolute=True,
+                location="bottom",
+                color="orange",
+                id="busy",
+            )
             v.VSpacer()
             html.Div(
                 "{{ status }}",
@@ -200,6 +208,10 @@ def build_page(viewer):
                     still_quality=95,
                     interactive_ratio=viewer.interactive_ratio,
                     interactive_quality=60,
+                    # the page sends the mouse's moves (vtk.js starts each run of them with StartMouseMove)
+                    interactor_events=("view_events", ["StartMouseMove", "MouseMove"]),
+                    StartMouseMove=(viewer._on_mouse_move, "[$event.position]"),
+                    MouseMove=(viewer._on_mouse_move, "[$event.position]"),
                 )
                 viewer.ctrl.view_update = view.update
                 viewer.view = view
