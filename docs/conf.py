@@ -15,6 +15,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import api_pages  # noqa: E402
+import module_graph  # noqa: E402
 
 import spinevtk  # noqa: E402
 
@@ -53,6 +54,8 @@ templates_path = ["_templates"]
 
 # the reference: one page per public name, from the __all__ lists
 api_pages.write(HERE / "api")
+# the architecture page's picture of the module graph, from the code as it is now
+module_graph.draw(HERE / "_generated" / "module_graph.png")
 autosummary_generate = True
 autosummary_ignore_module_all = False
 autodoc_default_options = {"members": True, "inherited-members": False, "show-inheritance": True}
