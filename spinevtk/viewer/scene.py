@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkPlane, vtkPlaneCollection
-from vtkmodules.vtkRenderingCore import VTK_LIGHT_TYPE_SCENE_LIGHT
 
 from .._files import atomic_path
 from ..errors import ParameterError, SpinevtkError
@@ -20,6 +19,7 @@ from ..render.look import apply_lighting, default_look
 from ..render.volume import vec3
 from ..transfer import TransferFunction
 from .layers import LAYERS, _binary, _is_levels, _window, oriented_outline
+from .lighting import aim_light, apply_brightness, renderer_lights, set_scene_light
 from .probe import describe_voxel, pick_voxel, probe_voxel
 from .session import HEADLIGHT, _numbers, apply_scene_state, scene_state
 from .sources import load_session
@@ -275,61 +275,16 @@ class Scene:
         ``intensity`` scales the renderer's lights, and the shaded colour (``brightness``) in the
         modes spinevtk shades. Azimuth and elevation 0 give back the renderer's own lights.
         """
-        try:
-            values = np.array([azimuth, elevation, intensity], dtype=float)
-        except (TypeError, ValueError):
-            values = np.array([np.nan])
-        if not (np.isfinite(values).all() and values[-1] >= 0):
-            raise ParameterError("light: azimuth and elevation in degrees, intensity >= 0")
-        self.light = {"azimuth": float(azimuth), "elevation": float(elevation), "intensity": float(intensity)}
-        for light, base in zip(self._lights(), self._light_intensities):
-            light.SetIntensity(base * intensity)
-        self._turn_renderer_lights()
-        self._apply_brightness()
-        self._aim_light()
-
-    def _turn_renderer_lights(self) -> None:
-        """The same direction for VTK's own lighting (phong, slices, surface): the key light (the
-        brightest of the viewer's lights; the fill, back and head lights stay) is put at that
-        direction from the viewer, in camera space (x right, y up, z toward the viewer)."""
-        lights = self._lights()
-        movable = [
-            n for n, (kind, _, _) in enumerate(self._light_setups) if kind != VTK_LIGHT_TYPE_SCENE_LIGHT
-        ]
-        if not movable or len(lights) != len(self._light_setups):
-            return
-        key = max(movable, key=lambda n: self._light_intensities[n])
-        light, (kind, position, focal) = lights[key], self._light_setups[key]
-        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
-            light.SetLightType(kind)  # the renderer's own lights, as they were
-            light.SetPosition(*position)
-            light.SetFocalPoint(*focal)
-            return
-        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
-        light.SetLightTypeToCameraLight()
-        light.SetFocalPoint(0.0, 0.0, 0.0)
-        light.SetPosition(np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az))
+        set_scene_light(self, azimuth, elevation, intensity)
 
     def _apply_brightness(self) -> None:
-        """Effective brightness: the user's, times the light intensity in the modes spinevtk shades."""
-        gain = self.light["intensity"] if self.volume.mode.shade is not None else 1.0
-        self.volume.set(brightness=min(4.0, self._brightness * gain))
+        apply_brightness(self)
 
     def _lights(self):
-        lights = self.plotter.renderer.GetLights()
-        lights.InitTraversal()
-        return [lights.GetNextItem() for _ in range(lights.GetNumberOfItems())]
+        return renderer_lights(self.plotter.renderer)
 
     def _aim_light(self, *_):
-        if self.light["azimuth"] == 0 and self.light["elevation"] == 0:
-            self.volume.set_light(None)  # a headlight: exactly the view direction
-            return
-        camera = self.plotter.renderer.GetActiveCamera()
-        back = -np.asarray(camera.GetDirectionOfProjection())
-        up = np.asarray(camera.GetViewUp())
-        right = np.cross(-back, up)
-        az, el = np.radians(self.light["azimuth"]), np.radians(self.light["elevation"])
-        self.volume.set_light(np.cos(el) * (np.cos(az) * back + np.sin(az) * right) + np.sin(el) * up)
+        aim_light(self)
 
     def set_preset(self, name: str) -> None:
         """A transfer-function preset by name (see :func:`spinevtk.transfer_presets`)."""
