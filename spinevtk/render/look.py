@@ -19,10 +19,11 @@ Why a light kit
 ---------------
 The viewers draw into PyVista plotters, whose default lighting is VTK's light kit (a key, a
 fill, a back light and a headlight); :func:`render_png` draws into a bare VTK window, which
-without lights of its own gets one headlight, so the two looked about 14 dB apart. The light
-kit stays the lighting of every front end: VTK's own shading (``phong``) gets the soft fill it
-was tuned with, and the modes spinevtk shades take their light direction from the viewer
-either way (:meth:`spinevtk.viewer.Scene.set_light`).
+without lights of its own gets one headlight (with the presets that differed too, the two were
+about 14 dB apart; the lights alone, more than 5 dB below the 40 dB the front ends now agree to:
+``tests/test_one_look.py``). The light kit stays the lighting of every front end: VTK's own
+shading (``phong``) gets the soft fill it was tuned with, and the modes spinevtk shades take their
+light direction from the viewer either way (:meth:`spinevtk.viewer.Scene.set_light`).
 """
 
 from __future__ import annotations
