@@ -89,6 +89,24 @@ def test_the_web_page_shows_the_busy_sign_while_the_frame_is_stale(levels_phanto
         web.scene.plotter.close()
 
 
+def test_the_web_page_shows_the_busy_sign_while_a_resized_view_is_drawn(levels_phantom):
+    image, levels = levels_phantom
+    web = _web(image, mask=levels)
+    window = web.scene.plotter.ren_win
+    during = []
+    window.AddObserver("StartEvent", lambda *_: during.append((bool(web.state.busy), web.state.status)))
+    try:
+        web.scene.pixels()
+        assert during[-1] == (False, web.state.status) and not web.state.status.startswith(BUSY_SIGN)
+        window.SetSize(160, 120)  # what trame does when the page's view changes size
+        assert web.state.busy is True and web.state.status.startswith(BUSY_SIGN)
+        window.Render()  # the frame at the new size
+        assert during[-1][0] is True and during[-1][1].startswith(BUSY_SIGN)
+        assert web.state.busy is False and not web.state.status.startswith(BUSY_SIGN)
+    finally:
+        web.scene.plotter.close()
+
+
 def test_the_desktop_editor_axes_are_hu_and_opacity(levels_phantom):
     from vtkmodules.vtkChartsCore import vtkAxis
 

@@ -86,6 +86,27 @@ class WebViewer:
         if not interactor.GetInitialized():
             interactor.Initialize()  # a disabled interactor drops every mouse event the page sends
         self._interactor = interactor
+        self._resized = False  # the page resized the view: its next frame is the fresh one
+        window.AddObserver("WindowResizeEvent", self._on_resize)
+        window.AddObserver("EndEvent", self._after_frame)
+
+    def _on_resize(self, *_) -> None:
+        """The page's view changed size (trame sets the window's): the busy sign until the frame
+        at the new size is drawn."""
+        if not self.scene.busy and hasattr(self, "layout"):
+            self._resized = True
+            self.scene.busy = True
+            with self.state:  # sent now, before the frame
+                self.state.busy = True
+                self.state.status = self.status_text()
+
+    def _after_frame(self, *_) -> None:
+        if self._resized:
+            self._resized = False
+            self.scene.busy = False
+            with self.state:
+                self.state.busy = False
+                self.state.status = self.status_text()
 
     def _report_interaction(self, *_) -> None:
         """The camera and the status line (its step and sampling: the moving or the still ones)."""
