@@ -53,6 +53,12 @@ SERIES_HELP = (
     "which volume: its # in `spinevtk info`, or its SeriesInstanceUID (default: the largest axial CT)"
 )
 MODE_HELP = "rendering mode (default phong; an unknown name lists the registered ones)"
+LOOK_HELP = "; spine_color with --levels"
+SOURCE_HELP = (
+    "a DICOM folder or files, a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image, or a DICOMweb URL (with --study "
+    "where it holds several studies); default: the built-in phantom"
+)
+PRESET_HELP = "transfer-function preset (default ct-bone: the bones through transparent soft tissue)"
 
 
 def _series_argument(text: str):
@@ -76,11 +82,13 @@ def _parser() -> argparse.ArgumentParser:
     info.set_defaults(run=_info)
 
     render = commands.add_parser("render", help="render PATH (default: the phantom) off-screen to a PNG")
-    render.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    render.add_argument("path", nargs="*", help=SOURCE_HELP)
     render.add_argument("-o", "--output", required=True, help="the PNG to write")
     render.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    render.add_argument("--mode", default="phong", help=MODE_HELP)
-    render.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    render.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(render)
+    render.add_argument("--mode", help=MODE_HELP + LOOK_HELP)
+    render.add_argument("--preset", help=PRESET_HELP)
     render.add_argument(
         "--view", default="anterior", help="anterior, posterior, left, right, superior or inferior"
     )
@@ -98,18 +106,22 @@ def _parser() -> argparse.ArgumentParser:
     render.set_defaults(run=_render)
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
-    viewer.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    viewer.add_argument("path", nargs="*", help=SOURCE_HELP)
     viewer.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    viewer.add_argument("--mode", default="phong", help=MODE_HELP)
-    viewer.add_argument("--preset", default="ct-bone")
+    viewer.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(viewer)
+    viewer.add_argument("--mode", help=MODE_HELP)
+    viewer.add_argument("--preset", help=PRESET_HELP)
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
     viewer.set_defaults(run=_view)
 
     serve = commands.add_parser(
         "serve", help="serve the viewer as a web page (rendered here, streamed to the browser)"
     )
-    serve.add_argument("path", nargs="*", help="a DICOM folder or files (default: the built-in phantom)")
+    serve.add_argument("path", nargs="*", help=SOURCE_HELP)
     serve.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    serve.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(serve)
     serve.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; 0 takes a free one)")
     serve.add_argument(
         "--host",
@@ -121,8 +133,8 @@ def _parser() -> argparse.ArgumentParser:
         "--token-file",
         help="the page's token: the first line of this file, instead of a random one (also on 127.0.0.1)",
     )
-    serve.add_argument("--mode", default="phong", help=MODE_HELP)
-    serve.add_argument("--preset", default="ct-bone", help="transfer-function preset")
+    serve.add_argument("--mode", help=MODE_HELP)
+    serve.add_argument("--preset", help=PRESET_HELP)
     serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
     serve.set_defaults(run=_serve)
 
@@ -236,7 +248,7 @@ def _connection_arguments(command) -> None:
 
 def _connection(args) -> dict:
     """The DICOMweb keywords of --auth-file, --ca-bundle and --insecure."""
-    from .pacs.credentials import read_auth_file
+    from .io.credentials import read_auth_file
 
     connection = read_auth_file(args.auth_file) if args.auth_file else {}
     if args.ca_bundle and args.insecure:
@@ -250,12 +262,12 @@ def _connection(args) -> dict:
 
 def _info(args) -> int:
     from .io import list_series, read_dicom
-    from .pacs.dicomweb import DicomwebServer, is_dicomweb_url
+    from .io.dicomweb import DicomwebServer, is_dicomweb_url
 
     paths = args.path[0] if len(args.path) == 1 else args.path
     connection = _connection(args)
     if is_dicomweb_url(paths) and args.study is None:
-        from .pacs.cli_tables import studies_table
+        from .io.dicomweb_tables import studies_table
 
         print(studies_table(DicomwebServer(paths, **connection)))
         return 0
@@ -400,6 +412,7 @@ def _path_argument(paths):
 
 
 def _render(args) -> int:
+    from .render.look import default_look
     from .segment import segment_spine
     from .viewer import Viewer, load_image, load_session
 
@@ -412,7 +425,9 @@ def _render(args) -> int:
     width, height = _parse_pixels(size)
     if Path(args.output).is_dir():
         raise SpinevtkError(f"{args.output}: is a folder; -o takes the PNG file to write")
-    image = load_image(_path_argument(args.path), series=args.series)
+    image = load_image(
+        _path_argument(args.path), series=args.series, study=args.study, connection=_connection(args)
+    )
     segmentation = segment_spine(image)
     mask = segmentation.mask
     if args.levels:
@@ -423,7 +438,7 @@ def _render(args) -> int:
         image,
         mask=mask,
         tf=args.preset,
-        mode=args.mode,
+        mode=args.mode or default_look(None, mask if args.levels else None).mode,
         view=args.view,
         window_size=(width, height),
         off_screen=True,
@@ -454,7 +469,15 @@ def _view(args) -> int:
             "spinevtk view needs a display (DISPLAY is not set); "
             "spinevtk render -o out.png draws the same scene off-screen"
         )
-    view(_path_argument(args.path), state=args.state, series=args.series, tf=args.preset, mode=args.mode)
+    view(
+        _path_argument(args.path),
+        state=args.state,
+        series=args.series,
+        study=args.study,
+        connection=_connection(args),
+        tf=args.preset,
+        mode=args.mode,
+    )
     return 0
 
 
@@ -468,6 +491,8 @@ def _serve(args) -> int:
         host=args.host,
         token=read_token_file(args.token_file) if args.token_file else None,
         series=args.series,
+        study=args.study,
+        connection=_connection(args),
         state=args.state,
         tf=args.preset,
         mode=args.mode,

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from ..layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from ..render import COMMON_PARAMETERS
 from .editor import TransferFunctionEditor
+from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from .scene import VIEWS, Scene, describe_voxel
-from .sources import load_image
+from .sources import load_image, window_title
 
 __all__ = ["Viewer", "view", "KEYS", "help_text", "window_title"]
 
@@ -57,7 +57,8 @@ class Viewer(Scene):
     mask : pyvista.ImageData, optional
         A segmentation; gives the "surface" layer and the modes that colour it.
     tf, mode, skip, **params
-        As for :class:`spinevtk.SpineVolume`.
+        As for :class:`spinevtk.SpineVolume`; without ``tf`` and ``mode`` the default look, as for
+        :class:`~spinevtk.viewer.Scene`.
     view : str
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
@@ -74,8 +75,8 @@ class Viewer(Scene):
         plotter=None,
         *,
         mask=None,
-        tf="ct-bone",
-        mode="phong",
+        tf=None,
+        mode=None,
         skip="auto",
         view="anterior",
         interactive_quality=None,
@@ -95,6 +96,8 @@ class Viewer(Scene):
         self._editor_in_layout = False
         self.layout = viewer_layout(*plotter.ren_win.GetSize())
         self._layout_size = None
+        self._interactor = None  # PyVista's, where the window has one (not off-screen)
+        self._resize_timer = None  # the one-shot timer that ends a resize's quick frames
         super().__init__(
             image,
             plotter,
@@ -184,7 +187,7 @@ class Viewer(Scene):
     # ------------------------------------------------------------- layout, status line, help
     def apply_layout(self) -> dict:
         """Put the 3D view, the editor strip, the slider column and the status line where
-        :func:`spinevtk.layout.viewer_layout` says for the window's size now (done again on every
+        :func:`spinevtk.viewer.layout.viewer_layout` says for the window's size now (done again on every
         render after a resize). Returns the layout."""
         width, height = self.plotter.ren_win.GetSize()
         layout = viewer_layout(
@@ -227,9 +230,40 @@ class Viewer(Scene):
         if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
             self._sliders or self._editor_in_layout or self._status is not None
         ):
+            resized = self._layout_size is not None
             self.apply_layout()  # the window was resized: the same layout at the new size
+            if resized:
+                self._resizing()
         if self._status is not None:
             self._status[1].SetInput(self.status_text())
+
+    def on_screen(self) -> bool:
+        """A window on a display, with a running interactor (not off-screen)."""
+        return (
+            not self.plotter.off_screen
+            and self._interactor is not None
+            and bool(self._interactor.GetInitialized())
+        )
+
+    def _resizing(self) -> None:
+        """While the window is resized: quick frames with the busy sign, the still frame once
+        the size has stayed 0.3 s (a one-shot timer of the interactor)."""
+        if not self.on_screen():
+            return
+        self.mark_stale()
+        if self._resize_timer is not None:
+            self._interactor.DestroyTimer(self._resize_timer)
+        self._resize_timer = self._interactor.CreateOneShotTimer(300)
+
+    def _on_timer(self, interactor, event) -> None:
+        if self._resize_timer is not None and interactor.GetTimerEventId() == self._resize_timer:
+            self._resize_timer = None
+            self.end_stale()
+
+    def _end_edit(self) -> None:
+        """The mouse let go: a transfer-function drag in the editor is done."""
+        if self.busy and self._resize_timer is None:
+            self.end_stale()
 
     def add_status_line(self):
         """A line under everything: mode, preset, step and sampling, fps while the mouse moves,
@@ -352,8 +386,9 @@ class Viewer(Scene):
             "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
         }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
+        stale = {"m", "t"}  # a mode switch, a preset: a quick frame with the busy sign first
         for key, action in toggles.items():
-            self.plotter.add_key_event(key, _rendering(self.plotter, action))
+            self.plotter.add_key_event(key, _rendering(self, action, stale=key in stale))
         interactor = self.plotter.iren.interactor if self.plotter.iren else None
         if interactor is not None:
             # VTK's own key handler also sees "3" (a view here) and toggles red-blue stereo: undo
@@ -366,6 +401,9 @@ class Viewer(Scene):
 
             interactor.AddObserver("CharEvent", keep_stereo, -1.0)
             interactor.AddObserver("MouseMoveEvent", self._hover)
+            interactor.AddObserver("LeftButtonReleaseEvent", lambda *_: self._end_edit())
+            interactor.AddObserver("TimerEvent", self._on_timer)
+        self._interactor = interactor
         self.attach_interactor(interactor)
         self.plotter.renderer.AddObserver("EndEvent", self._update_readout)
 
@@ -383,23 +421,31 @@ class Viewer(Scene):
         return self.plotter.show(**kwargs)
 
 
-def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
-    """Open a viewer window on a DICOM path, an ImageData, or (None) the built-in phantom.
+def view(path_or_image=None, state=None, series=None, study=None, connection=None, **options) -> Viewer:
+    """Open a viewer window on any source the readers take, an ImageData, or (None) the phantom.
 
     Parameters
     ----------
-    path_or_image : str, os.PathLike, pyvista.ImageData or None
-        A DICOM folder or file, an image, or None for the built-in phantom.
+    path_or_image : str, os.PathLike, list of paths, pyvista.ImageData or None
+        A DICOM folder or file, a NIfTI, NRRD or MetaImage file, a DICOMweb URL, an image, or
+        None for the built-in phantom (see :func:`~spinevtk.viewer.load_image`).
     state : dict, str or os.PathLike, optional
         A saved session (a dict or a JSON path) to start from.
     series : int or str, optional
-        Chooses the volume of a DICOM path (as for :func:`read_dicom`).
+        Chooses the volume of a DICOM source (as for :func:`read_dicom`).
+    study : str, optional
+        StudyInstanceUID (a DICOMweb URL holding several studies).
+    connection : dict, optional
+        DICOMweb keywords (``auth``, ``token``, ``headers``, ``verify``).
     **options
         Passed to :class:`Viewer`; a segmentation of the image is the default ``mask``.
     """
+    from ..render.look import default_look
     from ..segment import segment_spine
 
-    image = load_image(path_or_image, series=series)
+    image = load_image(path_or_image, series=series, study=study, connection=connection)
+    if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
+        options["mode"] = default_look(None, options.get("mask")).mode
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
     if state is not None:
@@ -410,14 +456,6 @@ def view(path_or_image=None, state=None, series=None, **options) -> Viewer:
     viewer.add_status_line()
     viewer.show()
     return viewer
-
-
-def window_title(image) -> str:
-    """The window's title: the series it shows (the phantom or an image without DICOM header: so)."""
-    from ..io import get_metadata
-
-    series = get_metadata(image).get("series")
-    return f"spinevtk - {series}" if series else "spinevtk - image (no DICOM series)"
 
 
 def help_text() -> str:
@@ -449,10 +487,13 @@ def _default_window_size(off_screen) -> tuple[int, int]:
     return window_size_for_screen(screen)
 
 
-def _rendering(plotter, action):
+def _rendering(viewer, action, stale: bool = False):
     def run():
         action()
-        plotter.render()
+        if stale:
+            viewer.redraw_stale()
+        else:
+            viewer.plotter.render()
 
     return run
 
