@@ -135,45 +135,52 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     sides = {k: set() for k in range(1, count + 1)}
     if n == 0:
         return sides
+    grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
+    cross = ndimage.generate_binary_structure(3, 3)
+    # only the pieces that touch a level are looked at (each on its own box: the rest of the
+    # other bone, the pelvis, the shoulders, the skull, costs nothing)
+    touching = np.unique(pieces[ndimage.binary_dilation(levels > 0, cross, iterations=grow) & (pieces > 0)])
     banned = set(np.unique(pieces[exclude & (pieces > 0)]).tolist())
-    # a rib is thin all along and crosses an axial slice as a small section; an iliac wing (a
-    # plate 100 mm long in a slice) or a femoral head is not
-    half = ndimage.maximum(
-        ndimage.distance_transform_edt(other, sampling=spacing), pieces, np.arange(1, n + 1)
-    )
-    banned |= {i + 1 for i, h in enumerate(np.atleast_1d(half)) if h > RIB_HALF_MM}
     voxels = np.bincount(pieces.ravel(), minlength=n + 1)
     banned |= set(np.flatnonzero(voxels * (sz * sy * sx) > RIB_ML * 1000.0).tolist()) - {0}
-    in_slice = pieces.reshape(pieces.shape[0], -1)
-    slice_of, piece_of = np.nonzero(in_slice)
-    per_slice = np.bincount(
-        in_slice[slice_of, piece_of] * pieces.shape[0] + slice_of, minlength=(n + 1) * pieces.shape[0]
-    )
-    section = per_slice.reshape(n + 1, pieces.shape[0]).max(axis=1) * (sy * sx)
-    banned |= set(np.flatnonzero(section > RIB_SECTION_MM2).tolist()) - {0}
-    # a rib's head (its highest end) meets its own vertebra: a piece cut by the scan's top shows
-    # no head and names nothing; one cut by the scan's bottom shows its head, but not how far it
-    # reaches (the first ribs run down to the sternum, below a neck CT's last slice)
+    # a rib is thin all along and crosses an axial slice as a small section; an iliac wing (a
+    # plate 100 mm long in a slice) or a femoral head is not. A rib's head (its highest end)
+    # meets its own vertebra: a piece cut by the scan's top shows no head and names nothing; one
+    # cut by the scan's bottom shows its head, but not how far it reaches (the first ribs run down
+    # to the sternum, below a neck CT's last slice)
+    nz = pieces.shape[0]
     tops = np.zeros(n + 1, np.intp)
-    bottoms = np.full(n + 1, pieces.shape[0], np.intp)
-    zz, yy, xx = np.nonzero(pieces)
-    ids = pieces[zz, yy, xx]
-    np.maximum.at(tops, ids, zz)
-    np.minimum.at(bottoms, ids, zz)
-    headless = tops == pieces.shape[0] - 1
-    cut_below = (bottoms == 0) & ~headless
-    head_reach = int(round(RIB_HEAD_MM / sz))
-    grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
-    edge = int(round(RIB_EDGE_MM / sz))
-    ax = axis[:, 1]
-    valid = ~np.isnan(ax[zz])
-    offset = np.zeros(zz.size)
-    offset[valid] = (xx[valid] - ax[zz[valid]]) * sx
+    bottoms = np.full(n + 1, nz, np.intp)
     reach_left = np.zeros(n + 1)
     reach_right = np.zeros(n + 1)
-    np.maximum.at(reach_left, ids, np.where(valid, offset, 0.0))
-    np.maximum.at(reach_right, ids, np.where(valid, -offset, 0.0))
-    cross = ndimage.generate_binary_structure(3, 3)
+    ax = axis[:, 1]
+    boxes_of = ndimage.find_objects(pieces)
+    for piece in touching.tolist():
+        if piece in banned:
+            continue
+        box = boxes_of[piece - 1]
+        own = pieces[box] == piece
+        if own.sum(axis=(1, 2)).max() * (sy * sx) > RIB_SECTION_MM2:
+            banned.add(piece)
+            continue
+        # the box's sides inside the array border on bone-free voxels; at the border, as none
+        edges = [(int(b.start > 0), int(b.stop < m)) for b, m in zip(box, pieces.shape)]
+        half = ndimage.distance_transform_edt(np.pad(own, edges), sampling=spacing).max()
+        if half > RIB_HALF_MM:
+            banned.add(piece)
+            continue
+        tops[piece], bottoms[piece] = box[0].stop - 1, box[0].start
+        z, _, x = np.nonzero(own)
+        z, x = z + box[0].start, x + box[2].start
+        valid = ~np.isnan(ax[z])
+        if valid.any():
+            offset = (x[valid] - ax[z[valid]]) * sx
+            reach_left[piece] = max(0.0, float(offset.max()))
+            reach_right[piece] = max(0.0, float(-offset.min()))
+    headless = tops == nz - 1
+    cut_below = (bottoms == 0) & ~headless
+    head_reach = int(round(RIB_HEAD_MM / sz))
+    edge = int(round(RIB_EDGE_MM / sz))
     boxes = ndimage.find_objects(levels.astype(np.int32), max_label=count)
     for k, box in enumerate(boxes, start=1):
         if box is None:
