@@ -229,12 +229,13 @@ def _levels_in_box(hu, mask, spacing):
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
         discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     other = (hu >= BONE_HU) & ~mask
-    contact = sacroiliac_contact(mask, other, axis, spacing)
     # the sacroiliac joints are at the column's bottom, and never in a column under a skull
     # (a whole spine is longer than WHOLE_SPINE_MM)
-    contact[column_bottom + int(round(SACRUM_SPAN_MM / spacing[0])) + 1 :] = False
     if skull and (column_top - column_bottom) * spacing[0] < WHOLE_SPINE_MM:
-        contact[:] = False
+        contact = np.zeros(mask.shape, bool)
+    else:
+        highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
+        contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
     sacrum = _sacral_levels(labels, count, contact)
     if sacrum:

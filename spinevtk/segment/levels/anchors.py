@@ -57,15 +57,16 @@ CODES = {
 """Label value of each name, as in the VerSe benchmark's label maps (C1 = 1 ... L5 = 24, sacrum = 26)."""
 
 
-def sacroiliac_contact(mask, other, axis, spacing):
+def sacroiliac_contact(mask, other, axis, spacing, highest=None):
     """The column's voxels that touch both iliac bones: in each working slice, the mask within
     JOINT_MM of a piece of ``other`` bone of at least ILIUM_MM2 and ILIUM_HALF_MM thick (its
     marrow included), where there are 3 such voxels or more on each side of the axis (the
-    sacroiliac joints); empty elsewhere."""
+    sacroiliac joints); empty elsewhere, and above slice ``highest`` where given."""
     sz, sy, sx = spacing
     reach = _disk(JOINT_MM / sx)[0]  # in-plane, (n, n)
     out = np.zeros(mask.shape, bool)
-    for z in range(mask.shape[0]):
+    top = mask.shape[0] if highest is None else min(mask.shape[0], highest + 1)
+    for z in range(top):
         if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():
             continue
         # an iliac bone with the fatty marrow inside its cortex (an osteoporotic ilium is a shell)
