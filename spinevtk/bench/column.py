@@ -49,6 +49,7 @@ def score(case, seg, levels):
     ours = levels.array
     row = {
         "case": case.label,
+        "expect_names": case.expect_names,
         "mask_ml": float(np.count_nonzero(mask) * np.prod(case.image.spacing) / 1000.0),
     }
     named = {v: n for v, n in levels.names.items() if n is not None}
@@ -141,12 +142,24 @@ def summary(rows):
     levels = sum(len(r["reference_levels"]) for r in with_ref)
     right = sum(len(r["named_right"]) for r in with_ref)
     dices = [d for r in with_ref for d in r["level_dice"].values()]
+    # where an anchor is in view (the crops without one must name nothing, and do not count)
+    anchored = [r for r in with_ref if r.get("expect_names", True)]
+    anchored_levels = sum(len(r["reference_levels"]) for r in anchored)
+    anchored_right = sum(len(r["named_right"]) for r in anchored)
+    largest = (
+        max(with_ref, key=lambda r: r["shape"][0] * r["shape"][1])
+        if with_ref and "shape" in with_ref[0]
+        else None
+    )
     return {
         "cases": len(rows),
         "min_dice": min((r["dice"] for r in with_ref), default=float("nan")),
         "wrong_names": sum(r["wrong_names"] for r in rows),
         "named_right": f"{right} of {levels}",
         "named_right_share": right / levels if levels else float("nan"),
+        "named_right_anchored": f"{anchored_right} of {anchored_levels}",
+        "named_right_anchored_share": anchored_right / anchored_levels if anchored_levels else float("nan"),
+        "largest": largest,
         "median_level_dice": statistics.median(dices) if dices else float("nan"),
         "slower_than_paper": sum(r["seconds"] > r["paper_seconds"] for r in rows),
     }
@@ -184,6 +197,17 @@ def print_rows(rows):
         f"{s['median_level_dice']:.2f} (goal >= 0.80); cases slower than the paper pipeline "
         f"{s['slower_than_paper']}."
     )
+    print(
+        f"Where an anchor is in view (the crops without one left out): {s['named_right_anchored']} "
+        f"named right ({100 * s['named_right_anchored_share']:.0f}%)."
+    )
+    if s["largest"] is not None:
+        big = s["largest"]
+        print(
+            f"The largest in-plane spine CT ({big['case']}, {big['shape'][0]} x {big['shape'][1]}): "
+            f"{big['seconds']:.2f} s against the paper pipeline's {big['paper_seconds']:.2f} s "
+            f"({big['seconds'] / big['paper_seconds']:.2f}x; goal <= 1)."
+        )
     print()
     print("Per-level Dice (reference level: Dice of the level holding most of it):")
     for r in rows:
