@@ -17,6 +17,7 @@ from .io import (
     write_image,
     write_mesh,
 )
+from .measure import StraightenedSpine, straighten
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import (
     Segmentation,
@@ -43,6 +44,8 @@ __all__ = [
     "normalize",
     "SeriesInfo",
     "segment_spine",
+    "straighten",
+    "StraightenedSpine",
     "label_vertebrae",
     "VertebraLevels",
     "mask_to_surface",
