@@ -17,7 +17,7 @@ from .io import (
     write_image,
     write_mesh,
 )
-from .measure import StraightenedSpine, straighten
+from .measure import SpineMeasurements, StraightenedSpine, measure_spine, straighten
 from .render import SpineVolume, add_volume, get_mode, modes, render_png
 from .segment import (
     Segmentation,
@@ -46,6 +46,8 @@ __all__ = [
     "segment_spine",
     "straighten",
     "StraightenedSpine",
+    "measure_spine",
+    "SpineMeasurements",
     "label_vertebrae",
     "VertebraLevels",
     "mask_to_surface",

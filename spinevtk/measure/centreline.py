@@ -42,6 +42,9 @@ RAYS = 32
 CLOSED_RAYS = 28
 """Rays of RAYS that must meet the mask for the ring to count as closed (at the pedicles)."""
 
+FINAL_SIGMA_MM = 5.0
+"""Gaussian sigma (mm) of the last smoothing of the fine line."""
+
 STEP_MM = 2.0
 """Spacing (mm) of the fine centres along the line."""
 
@@ -87,6 +90,14 @@ def canal_centreline(spine, grid):
     line = _by_length(coarse, 1.0)
     mask = spine.astype(np.float32)
     fine, closed = _refine(line, mask, grid)
+    fine, closed = _refine(fine, mask, grid)  # again, across the better line: more rings close
+    # a Gaussian of FINAL_SIGMA_MM takes out the kinks left where the offsets' interpolation turns
+    # (a circle of 250 mm moves inwards by sigma^2 / 2R = 0.05 mm); the ends reflected oddly about
+    # their points so that the line keeps its direction there
+    pad = int(4 * FINAL_SIGMA_MM / STEP_MM)
+    if len(fine) > pad + 2:
+        ext = np.concatenate([2 * fine[:1] - fine[pad:0:-1], fine, 2 * fine[-1:] - fine[-2 : -pad - 2 : -1]])
+        fine = ndimage.gaussian_filter1d(ext, FINAL_SIGMA_MM / STEP_MM, axis=0)[pad:-pad]
     return fine, {"closed_fraction": closed, "coarse_mm": step}
 
 
@@ -220,19 +231,20 @@ def ray_polygon(mask, grid, centre, lateral, front_back, reach_mm=RAY_MM, rays=R
 
 def canal_rays(mask, grid, centre, lateral, front_back, reach_mm=RAY_MM, rays=RAYS):
     """:func:`ray_polygon` for a canal: NaN for every ray from a centre inside the mask (no canal
-    there) and for a ray longer than LEAK times the median (out through a foramen)."""
+    there) and for a ray longer than LEAK times the median and LEAK_MM (out through a foramen)."""
     radii, angles = ray_polygon(mask, grid, centre, lateral, front_back, reach_mm, rays)
     index = grid.to_index(centre)
     inside = ndimage.map_coordinates(mask, index[:, ::-1].T, order=1, cval=0.0, prefilter=False) >= 0.5
     radii[inside] = np.nan
     with np.errstate(invalid="ignore"):
         median = np.nanmedian(np.where(np.isnan(radii).all(axis=1, keepdims=True), 0.0, radii), axis=1)
-        radii[radii > LEAK * median[:, None]] = np.nan
+        radii[radii > np.maximum(LEAK * median, LEAK_MM)[:, None]] = np.nan
     return radii, angles
 
 
-LEAK = 1.6
-"""A ray longer than this times the median of its polygon's rays left the canal (a foramen)."""
+LEAK, LEAK_MM = 2.0, 14.0
+"""A ray longer than LEAK times the median of its polygon's rays and than LEAK_MM left the canal
+(through a foramen)."""
 
 MIN_CANAL_MM2 = 40.0
 """A closed ring smaller than this (mm2) is a foramen or a gap in the mask, not the canal."""

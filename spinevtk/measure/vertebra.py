@@ -1,0 +1,246 @@
+"""One vertebra's figures in patient mm: its body, the body's axis and endplates, the heights, the
+cancellous bone's HU and the canal across the mid-body.
+
+Everything is measured on a rigid local grid (lengths are not distorted, unlike the straightened
+grid, where a plane 30 mm in front of a bent line is stretched): first in the frame of the canal's
+centre line at the body's middle, then again in the body's own frame, whose axis bisects the two
+endplates' normals (a wedge's heights are measured along it)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .centreline import _sideways, canal_rays, fill_rays, polygon_area_centroid
+
+LOCAL_MM = 0.75
+"""Spacing (mm) of the local grid a vertebra is measured on (at most the image's own)."""
+
+CORTEX_MM = 3.0
+"""The body's core for the cancellous HU: this far inside the body's surface or more (the cortex and
+the partial volume beside it excluded), in the middle half of the body's height."""
+
+HEIGHT_AT = (0.1, 0.5, 0.9)
+"""Where across the body's depth (front to back, mid-sagittal) the anterior, middle and posterior
+heights are measured."""
+
+_PROFILE_MM = 0.1  # step of the height profiles
+
+
+def _frame(axis):
+    axis = np.asarray(axis, float)[None, :]
+    axis = axis / np.linalg.norm(axis)
+    ex, ey = _sideways(axis)
+    return ex[0], ey[0], axis[0]
+
+
+def _sample(mask, grid, origin, axes, ranges, step):
+    """The mask (float, linear) on a local grid: (nw, nv, nu) array and the (u, v, w) coordinates."""
+    u, v, w = (np.arange(lo, hi + 1e-9, step) for lo, hi in ranges)
+    ex, ey, ez = axes
+    base = grid.to_index([origin])[0]
+    inv = np.linalg.inv(grid.matrix)
+    au, av, aw = ex @ inv.T, ey @ inv.T, ez @ inv.T
+    coords = base + w[:, None, None, None] * aw + v[None, :, None, None] * av + u[None, None, :, None] * au
+    values = ndimage.map_coordinates(mask, np.moveaxis(coords[..., ::-1], -1, 0), order=1, prefilter=False)
+    return values, (u, v, w)
+
+
+def _component_at(mask, index):
+    labels, _ = ndimage.label(mask)
+    if labels[index]:
+        return labels == labels[index]
+    if not mask.any():
+        return mask
+    distance, nearest = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+    value = labels[tuple(n[index] for n in nearest)]
+    return labels == value
+
+
+def _runs_through(body, centre_w):
+    """Per (v, u) column, the first and last w index of the body's run through ``centre_w`` (or -1)."""
+    nw = body.shape[0]
+    up = np.cumprod(body[centre_w:], axis=0)
+    down = np.cumprod(body[centre_w::-1], axis=0)
+    top = centre_w + up.sum(axis=0) - 1
+    bottom = centre_w - down.sum(axis=0) + 1
+    has = body[centre_w]
+    return np.where(has, bottom, -1), np.where(has, np.minimum(top, nw - 1), -1)
+
+
+def _plane(u, v, w):
+    """Unit normal (u, v, w components, w > 0) of the least-squares plane w = a u + b v + c."""
+    if len(w) < 6:
+        return None
+    a, b, _ = np.linalg.lstsq(np.column_stack([u, v, np.ones_like(u)]), w, rcond=None)[0]
+    n = np.array([-a, -b, 1.0])
+    return n / np.linalg.norm(n)
+
+
+def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
+    """The body on a local grid: (body bool (nw, nv, nu), coordinates, posterior wall v)."""
+    values, (u, v, w) = _sample(
+        level, grid, origin, axes, ((-35.0, 35.0), (-70.0, canal_v + 8.0), w_range), step
+    )
+    inside = values >= 0.5
+    iu, iw = int(np.argmin(np.abs(u))), int(np.argmin(np.abs(w)))
+    ic = int(np.argmin(np.abs(v - canal_v)))
+    # the posterior wall: the first bone going forward from the canal's centre, mid-sagittal
+    line = inside[iw, : ic + 1, iu][::-1]
+    if not line.any():
+        return None, (u, v, w), None
+    wall = v[ic - int(np.argmax(line))]
+    body = inside & (v[None, :, None] <= wall + 0.5 * step)
+    seed = (iw, max(0, ic - int(np.argmax(line)) - int(round(8.0 / step))), iu)
+    body = _component_at(body, seed)
+    return body, (u, v, w), wall
+
+
+def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
+    """The figures of one level (see :func:`~spinevtk.measure.measure_spine`), or None without a body.
+
+    ``level`` and ``spine`` are float32 masks on the image's grid; ``s_mid`` the arc length of the
+    canal's centre line at the body's middle.
+    """
+    step = min(LOCAL_MM, min(grid.spacing))
+    c, tangent, _, _ = curve.frame([s_mid])
+    axes = _frame(tangent[0])
+    body, (u, v, w), wall = _body(level, grid, c[0], axes, 0.0, step)
+    if body is None or body.sum() * step**3 < 500.0:
+        return None
+    iw = int(np.argmin(np.abs(w)))
+    ends = _endplates(body, u, v, w, iw)
+    if ends is None:
+        return None
+    sup, inf = ends
+    if not sacrum and inf is not None:
+        # the body's own frame: its axis bisects the endplates' normals; centred on the body
+        local_axis = sup + inf
+        axis = local_axis[0] * axes[0] + local_axis[1] * axes[1] + local_axis[2] * axes[2]
+        zz, yy, xx = np.nonzero(body)
+        centre = c[0] + u[xx].mean() * axes[0] + v[yy].mean() * axes[1] + w[zz].mean() * axes[2]
+        new_axes = _frame(axis)
+        canal_v = float((c[0] - centre) @ new_axes[1])
+        body, (u, v, w), wall = _body(level, grid, centre, new_axes, canal_v, step)
+        if body is None:
+            return None
+        axes, origin = new_axes, centre
+        iw = int(np.argmin(np.abs(w)))
+        ends = _endplates(body, u, v, w, iw)
+        if ends is None:
+            return None
+        sup, inf = ends
+    else:
+        origin = c[0]
+    out = {
+        "superior_normal": _to_patient(sup, axes),
+        "inferior_normal": None if inf is None else _to_patient(inf, axes),
+        "centre_mm": origin,
+    }
+    if sacrum:
+        return out
+    heights = _heights(level, grid, origin, axes, body, u, v, w, iw, step)
+    out.update(heights)
+    out["cancellous_hu"], out["core_ml"] = _cancellous(hu, grid, origin, axes, body, (u, v, w), heights, step)
+    out["canal_area_mm2"], out["canal_ap_mm"] = _canal(spine, grid, curve, origin, axes, s_mid)
+    return out
+
+
+def _to_patient(n, axes):
+    return n[0] * axes[0] + n[1] * axes[1] + n[2] * axes[2]
+
+
+def _endplates(body, u, v, w, iw):
+    """Normals (local u, v, w) of the superior and inferior endplates (planes fitted over the
+    central part of the body's footprint), or None."""
+    bottom, top = _runs_through(body, iw)
+    has = top >= 0
+    if has.sum() < 20:
+        return None
+    vv, uu = np.nonzero(has)
+    # the central part: the middle 60% of the footprint's depth and width
+    iv, iu = np.arange(has.shape[0]), np.arange(has.shape[1])
+    keep_v = (iv >= vv.min() + 0.2 * np.ptp(vv)) & (iv <= vv.max() - 0.2 * np.ptp(vv))
+    keep_u = (iu >= uu.min() + 0.2 * np.ptp(uu)) & (iu <= uu.max() - 0.2 * np.ptp(uu))
+    keep = has & keep_v[:, None] & keep_u[None, :]
+    vv, uu = np.nonzero(keep)
+    if len(vv) < 6:
+        return None
+    sup = _plane(u[uu], v[vv], w[top[vv, uu]])
+    inf = _plane(u[uu], v[vv], w[bottom[vv, uu]])
+    return sup, inf
+
+
+def _profile_height(level, grid, origin, axes, u0, v0, half=40.0):
+    """Length (mm) of the level's run along the axis through local (u0, v0) that holds w = 0."""
+    w = np.arange(-half, half + 1e-9, _PROFILE_MM)
+    p = origin + u0 * axes[0] + v0 * axes[1] + w[:, None] * axes[2]
+    index = grid.to_index(p)
+    f = ndimage.map_coordinates(level, index[:, ::-1].T, order=1, prefilter=False) - 0.5
+    i0 = int(np.argmin(np.abs(w)))
+    if f[i0] < 0:
+        near = np.flatnonzero(f >= 0)
+        if near.size == 0 or abs(w[near[np.argmin(np.abs(near - i0))]]) > 5.0:
+            return np.nan
+        i0 = int(near[np.argmin(np.abs(near - i0))])
+    up = i0 + int(np.argmax(f[i0:] < 0)) if (f[i0:] < 0).any() else None
+    dn = i0 - int(np.argmax(f[i0::-1] < 0)) if (f[i0::-1] < 0).any() else None
+    if up is None or dn is None:
+        return np.nan
+    top = w[up - 1] + _PROFILE_MM * f[up - 1] / (f[up - 1] - f[up])
+    bot = w[dn + 1] - _PROFILE_MM * f[dn + 1] / (f[dn + 1] - f[dn])
+    return float(top - bot)
+
+
+def _heights(level, grid, origin, axes, body, u, v, w, iw, step):
+    """Anterior, middle and posterior heights (mm) in the mid-sagittal plane of the body."""
+    iu = int(np.argmin(np.abs(u)))
+    line = body[iw, :, iu]
+    if not line.any():
+        return {"height_mm": (np.nan, np.nan, np.nan), "depth_mm": np.nan}
+    front, back = v[np.flatnonzero(line)[[0, -1]]]
+    front, back = front - 0.5 * step, back + 0.5 * step
+    depth = back - front
+    out = []
+    for f in HEIGHT_AT:
+        v0 = front + f * depth
+        values = [_profile_height(level, grid, origin, axes, du, v0) for du in (-2.0, -1.0, 0.0, 1.0, 2.0)]
+        values = [x for x in values if np.isfinite(x)]
+        out.append(float(np.median(values)) if values else np.nan)
+    return {"height_mm": tuple(out), "depth_mm": float(depth)}
+
+
+def _cancellous(hu, grid, origin, axes, body, coords, heights, step):
+    """Median HU of the body's core (CORTEX_MM inside its surface, middle half of its height)."""
+    u, v, w = coords
+    filled = ndimage.binary_fill_holes(body)
+    depth = ndimage.distance_transform_edt(np.pad(filled, 1), sampling=step)[1:-1, 1:-1, 1:-1]
+    middle = heights["height_mm"][1]
+    half = 0.25 * (middle if np.isfinite(middle) else 20.0)
+    core = (depth >= CORTEX_MM) & (np.abs(w)[:, None, None] <= half)
+    if core.sum() < 10:
+        return np.nan, 0.0
+    zz, yy, xx = np.nonzero(core)
+    p = origin + u[xx, None] * axes[0] + v[yy, None] * axes[1] + w[zz, None] * axes[2]
+    index = grid.to_index(p)
+    values = ndimage.map_coordinates(hu, index[:, ::-1].T, order=1, prefilter=False)
+    return float(np.median(values)), float(core.sum() * step**3 / 1000.0)
+
+
+def _canal(spine, grid, curve, origin, axes, s_mid):
+    """Area (mm2) and front-back diameter (mm) of the canal in the mid-body plane (NaN where the
+    bony ring is open on more than a third of the rays)."""
+    s = np.linspace(max(0.0, s_mid - 25.0), min(curve.length, s_mid + 25.0), 201)
+    c = curve.spline(s)
+    k = int(np.argmin(np.abs((c - origin) @ axes[2])))
+    centre = c[k : k + 1]
+    ex, ey = axes[0][None, :], axes[1][None, :]
+    for _ in range(3):
+        radii, angles = canal_rays(spine, grid, centre, ex, ey, rays=64)
+        if np.sum(~np.isnan(radii)) < 64 * 2 / 3:
+            return np.nan, np.nan
+        full = fill_rays(radii)
+        area, cu, cv = polygon_area_centroid(full, angles)
+        centre = centre + cu[:, None] * ex + cv[:, None] * ey
+    ap = full[0, 16] + full[0, 48]  # the rays towards posterior and anterior
+    return float(area[0]), float(ap)
