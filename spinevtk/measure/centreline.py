@@ -200,7 +200,7 @@ def _sideways(tangent):
     return lateral, np.cross(tangent, lateral)
 
 
-def ray_polygon(mask, grid, centre, lateral, front_back, reach_mm=RAY_MM, rays=RAYS, step_mm=0.25):
+def ray_polygon(mask, grid, centre, lateral, front_back, reach_mm=RAY_MM, rays=RAYS, step_mm=0.5):
     """Distances (n, rays) from centres (n, 3) to the mask's edge across the line, NaN where none.
 
     Ray k leaves at angle ``2 pi k / rays`` from ``lateral`` towards ``front_back``; it ends where
@@ -212,10 +212,14 @@ def ray_polygon(mask, grid, centre, lateral, front_back, reach_mm=RAY_MM, rays=R
         + np.sin(angles)[None, :, None] * front_back[:, None, :]
     )
     radii = np.arange(step_mm, reach_mm + 1e-9, step_mm)
-    points = centre[:, None, None, :] + radii[None, None, :, None] * direction[:, :, None, :]
-    index = grid.to_index(points.reshape(-1, 3))
-    values = ndimage.map_coordinates(mask, index[:, ::-1].T, order=1, cval=0.0, prefilter=False)
-    values = values.reshape(points.shape[:3])
+    # voxel index of centre + r * direction: linear in r, so the (n, rays, steps) indices cost no matmul
+    inverse = np.linalg.inv(grid.matrix)
+    start = grid.to_index(centre)[:, None, None, :]
+    heading = (direction @ inverse.T)[:, :, None, :]
+    index = start + radii[None, None, :, None] * heading
+    values = ndimage.map_coordinates(
+        mask, np.moveaxis(index[..., ::-1], -1, 0), order=1, cval=0.0, prefilter=False
+    )
     inside = values >= 0.5
     hit = inside.any(axis=2)
     first = np.argmax(inside, axis=2)

@@ -82,8 +82,9 @@ class SpineMeasurements:
     ----------
     table : list of dict
         One dict per level, top down, with the keys of :data:`TABLE_KEYS`: heights in mm (None
-        for C1, C2 and the sacrum), the height ratios (anterior / posterior, middle / posterior,
-        posterior / the neighbours' mean posterior height), ``genant_grade`` (0-3, None where not
+        for C1, C2 and the sacrum), the height ratios (anterior / posterior, middle / the larger
+        of anterior and posterior, posterior / the mean posterior height of the levels above and
+        below), ``genant_grade`` (0-3, None where not
         graded), ``cancellous_hu`` (median HU), ``canal_area_mm2`` and ``canal_ap_mm`` (None where
         the bony ring is open).
     cobb : SpineAngle or None
@@ -181,9 +182,13 @@ def measure_spine(img, levels, *, names=None, straightened=None) -> SpineMeasure
     along the canal's centre line). The heights are the body's extent along that axis at 10%,
     50% and 90% of its depth, in the mid-sagittal plane (median over 5 lines 1 mm apart). The
     Genant grade is from the largest reduction: 1 - anterior / posterior (wedge), 1 - middle /
-    the larger of anterior and posterior (biconcave), 1 - posterior / the neighbours' mean
-    posterior height (crush). The endplates are planes fitted to the body's top and bottom
-    surfaces over the middle 60% of its footprint.
+    the larger of anterior and posterior (biconcave), 1 - posterior / the mean posterior height
+    of the vertebrae above and below (crush; only where both are measured). The endplates are
+    planes fitted to the body's top and bottom surfaces over the middle 60% of its footprint. A
+    body whose height profile reaches the image's edge (cut by the field of view) has no heights.
+    The cancellous HU is the median of the body's core, CORTEX_MM (3 mm) or more inside its
+    surface, in the middle half of its height. The canal is measured on 64 rays in the plane
+    across the body's axis through its middle, from the canal's centre to the spine's mask.
 
     Examples
     --------
@@ -217,9 +222,8 @@ def measure_spine(img, levels, *, names=None, straightened=None) -> SpineMeasure
         is_sacrum = name == "sacrum"
         at = s_top - 15.0 if is_sacrum else s_mid
         found = measure_level(level, hu32, spine, grid, cpr.curve, at, sacrum=is_sacrum)
-        if found is not None and not is_sacrum and _cut(labels == value):
-            notes.append(f"measure_spine: {name} is cut by the field of view; its body is not measured")
-            found = None
+        if found is not None and not is_sacrum and not np.all(np.isfinite(found["height_mm"])):
+            notes.append(f"measure_spine: {name}'s body is cut by the field of view (or open); no heights")
         elif found is None:
             notes.append(f"measure_spine: no vertebral body found for {name}")
         details[name] = found
@@ -254,13 +258,6 @@ def _top_down(labels, present, grid, cpr):
     return sorted(out, key=lambda r: -r[1])
 
 
-def _cut(mask):
-    """Whether a level touches the image's first or last slice along any axis."""
-    return any(
-        mask[(slice(None),) * axis + (end,)].any() for axis in range(3) for end in (0, mask.shape[axis] - 1)
-    )
-
-
 def _row(name, found):
     row = dict.fromkeys(TABLE_KEYS)
     row["level"] = name
@@ -268,9 +265,10 @@ def _row(name, found):
         return row
     if name not in NO_BODY and "height_mm" in found:
         a, m, p = found["height_mm"]
-        row["body_height_anterior_mm"] = _num(a)
-        row["body_height_middle_mm"] = _num(m)
-        row["body_height_posterior_mm"] = _num(p)
+        if np.all(np.isfinite(found["height_mm"])):  # all three or none: a cut body has no ratios
+            row["body_height_anterior_mm"] = _num(a)
+            row["body_height_middle_mm"] = _num(m)
+            row["body_height_posterior_mm"] = _num(p)
     if "cancellous_hu" in found:
         row["cancellous_hu"] = _num(found["cancellous_hu"], 1)
         row["canal_area_mm2"] = _num(found["canal_area_mm2"], 1)
@@ -295,7 +293,7 @@ def _grade(rows):
         row["height_ratio_anterior"] = round(float(a / p), 3)
         row["height_ratio_middle"] = round(float(m / max(a, p)), 3)
         reductions = [1 - a / p, 1 - m / max(a, p)]
-        if near:
+        if len(near) == 2:  # a crush is judged against the vertebrae above and below
             row["height_ratio_posterior"] = round(float(p / np.mean(near)), 3)
             reductions.append(1 - p / np.mean(near))
         if not row["level"].startswith("C"):

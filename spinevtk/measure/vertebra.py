@@ -90,7 +90,7 @@ def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
     if not line.any():
         return None, (u, v, w), None
     wall = v[ic - int(np.argmax(line))]
-    body = inside & (v[None, :, None] <= wall + 0.5 * step)
+    body = ndimage.binary_fill_holes(inside & (v[None, :, None] <= wall + 0.5 * step))
     seed = (iw, max(0, ic - int(np.argmax(line)) - int(round(8.0 / step))), iu)
     body = _component_at(body, seed)
     return body, (u, v, w), wall
@@ -172,24 +172,35 @@ def _endplates(body, u, v, w, iw):
 
 
 def _profile_height(level, grid, origin, axes, u0, v0, half=40.0):
-    """Length (mm) of the level's run along the axis through local (u0, v0) that holds w = 0."""
+    """Length (mm) of the level's run along the axis through local (u0, v0) that holds w = 0 (gaps
+    shorter than GAP_MM closed: a vessel's channel, a hole in a mask); NaN where the run reaches the
+    image's edge (the body is cut by the field of view)."""
     w = np.arange(-half, half + 1e-9, _PROFILE_MM)
     p = origin + u0 * axes[0] + v0 * axes[1] + w[:, None] * axes[2]
     index = grid.to_index(p)
     f = ndimage.map_coordinates(level, index[:, ::-1].T, order=1, prefilter=False) - 0.5
+    shape_xyz = np.array(grid.shape[::-1])
+    inside_image = np.all((index >= -0.5) & (index <= shape_xyz - 0.5), axis=1)
+    closed = ndimage.binary_closing(f >= 0, np.ones(int(GAP_MM / _PROFILE_MM) | 1, bool))
     i0 = int(np.argmin(np.abs(w)))
-    if f[i0] < 0:
-        near = np.flatnonzero(f >= 0)
+    if not closed[i0]:
+        near = np.flatnonzero(closed)
         if near.size == 0 or abs(w[near[np.argmin(np.abs(near - i0))]]) > 5.0:
             return np.nan
         i0 = int(near[np.argmin(np.abs(near - i0))])
-    up = i0 + int(np.argmax(f[i0:] < 0)) if (f[i0:] < 0).any() else None
-    dn = i0 - int(np.argmax(f[i0::-1] < 0)) if (f[i0::-1] < 0).any() else None
-    if up is None or dn is None:
+    if closed[i0:].all() or closed[: i0 + 1].all():
         return np.nan
-    top = w[up - 1] + _PROFILE_MM * f[up - 1] / (f[up - 1] - f[up])
-    bot = w[dn + 1] - _PROFILE_MM * f[dn + 1] / (f[dn + 1] - f[dn])
+    up = i0 + int(np.argmax(~closed[i0:]))  # first sample above the run
+    dn = i0 - int(np.argmax(~closed[i0::-1]))  # first sample below it
+    if not (inside_image[up] and inside_image[dn]):
+        return np.nan
+    top = w[up - 1] + _PROFILE_MM * f[up - 1] / max(f[up - 1] - f[up], 1e-9)
+    bot = w[dn + 1] - _PROFILE_MM * f[dn + 1] / max(f[dn + 1] - f[dn], 1e-9)
     return float(top - bot)
+
+
+GAP_MM = 3.0
+"""Gaps in a body's mask shorter than this along its axis are closed before its height is taken."""
 
 
 def _heights(level, grid, origin, axes, body, u, v, w, iw, step):
