@@ -207,6 +207,15 @@ def _parser() -> argparse.ArgumentParser:
     _connection_arguments(batch)
     batch.set_defaults(run=_batch)
 
+    report = commands.add_parser(
+        "report", help="segment, label and measure the spine of PATH; write a self-contained HTML report"
+    )
+    report.add_argument("path", help="a DICOM folder or file, or a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image")
+    report.add_argument("-o", "--output", required=True, help="the HTML page to write")
+    report.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    report.add_argument("--no-3d", action="store_true", help="leave out the 3-D view (no volume rendering)")
+    report.set_defaults(run=_report)
+
     demo = commands.add_parser(
         "demo",
         help="the whole pipeline on the built-in phantom: DICOM out and back in, segment, render a PNG",
@@ -302,6 +311,19 @@ def _batch_size(text: str) -> tuple[int, int]:
     except ValueError:
         raise ParameterError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
     return width, height
+
+
+def _report(args) -> int:
+    from .io import read_image
+    from .render.spine_report import spine_report
+
+    started = time.perf_counter()
+    options = {"series": args.series} if args.series is not None else {}
+    image = read_image(Path(args.path), **options)
+    measured = spine_report(image, args.output, source=str(args.path), view_3d=not args.no_3d)
+    levels = ", ".join(row["level"] for row in measured.table) or "no levels"
+    print(f"wrote {args.output}: {levels} ({time.perf_counter() - started:.2f} s)")
+    return 0
 
 
 def _segment(args) -> int:

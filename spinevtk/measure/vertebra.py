@@ -43,7 +43,8 @@ def _sample(mask, grid, origin, axes, ranges, step):
     au, av, aw = ex @ inv.T, ey @ inv.T, ez @ inv.T
     coords = base + w[:, None, None, None] * aw + v[None, :, None, None] * av + u[None, None, :, None] * au
     values = ndimage.map_coordinates(mask, np.moveaxis(coords[..., ::-1], -1, 0), order=1, prefilter=False)
-    return values, (u, v, w)
+    in_image = np.all((coords >= -0.5) & (coords <= np.array(grid.shape[::-1]) - 0.5), axis=-1)
+    return values, (u, v, w), in_image
 
 
 def _component_at(mask, index):
@@ -77,9 +78,13 @@ def _plane(u, v, w):
     return n / np.linalg.norm(n)
 
 
+CLOSE_MM = 3.0
+"""A body's mask is closed by this (mm) before it is measured: gaps and notches of a coarse mask."""
+
+
 def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
     """The body on a local grid: (body bool (nw, nv, nu), coordinates, posterior wall v)."""
-    values, (u, v, w) = _sample(
+    values, (u, v, w), in_image = _sample(
         level, grid, origin, axes, ((-35.0, 35.0), (-70.0, canal_v + 8.0), w_range), step
     )
     inside = values >= 0.5
@@ -90,10 +95,14 @@ def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
     if not line.any():
         return None, (u, v, w), None
     wall = v[ic - int(np.argmax(line))]
-    body = ndimage.binary_fill_holes(inside & (v[None, :, None] <= wall + 0.5 * step))
+    body = inside & (v[None, :, None] <= wall + 0.5 * step)
+    # a mask's notches and holes (a coarse or thresholded mask leaves cancellous bone out) closed
+    k = max(1, int(round(CLOSE_MM / step)))
+    body = ndimage.binary_closing(np.pad(body, k), iterations=k)[k:-k, k:-k, k:-k] | body
+    body = ndimage.binary_fill_holes(body)
     seed = (iw, max(0, ic - int(np.argmax(line)) - int(round(8.0 / step))), iu)
     body = _component_at(body, seed)
-    return body, (u, v, w), wall
+    return body, (u, v, w), in_image
 
 
 def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
@@ -105,7 +114,7 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
     step = min(LOCAL_MM, min(grid.spacing))
     c, tangent, _, _ = curve.frame([s_mid])
     axes = _frame(tangent[0])
-    body, (u, v, w), wall = _body(level, grid, c[0], axes, 0.0, step)
+    body, (u, v, w), in_image = _body(level, grid, c[0], axes, 0.0, step)
     if body is None or body.sum() * step**3 < 500.0:
         return None
     iw = int(np.argmin(np.abs(w)))
@@ -121,7 +130,7 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
         centre = c[0] + u[xx].mean() * axes[0] + v[yy].mean() * axes[1] + w[zz].mean() * axes[2]
         new_axes = _frame(axis)
         canal_v = float((c[0] - centre) @ new_axes[1])
-        body, (u, v, w), wall = _body(level, grid, centre, new_axes, canal_v, step)
+        body, (u, v, w), in_image = _body(level, grid, centre, new_axes, canal_v, step)
         if body is None:
             return None
         axes, origin = new_axes, centre
@@ -139,7 +148,7 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
     }
     if sacrum:
         return out
-    heights = _heights(level, grid, origin, axes, body, u, v, w, iw, step)
+    heights = _heights(body, in_image, u, v, w, iw, step)
     out.update(heights)
     out["cancellous_hu"], out["core_ml"] = _cancellous(hu, grid, origin, axes, body, (u, v, w), heights, step)
     out["canal_area_mm2"], out["canal_ap_mm"] = _canal(spine, grid, curve, origin, axes, s_mid)
@@ -171,39 +180,35 @@ def _endplates(body, u, v, w, iw):
     return sup, inf
 
 
-def _profile_height(level, grid, origin, axes, u0, v0, half=40.0):
-    """Length (mm) of the level's run along the axis through local (u0, v0) that holds w = 0 (gaps
-    shorter than GAP_MM closed: a vessel's channel, a hole in a mask); NaN where the run reaches the
-    image's edge (the body is cut by the field of view)."""
-    w = np.arange(-half, half + 1e-9, _PROFILE_MM)
-    p = origin + u0 * axes[0] + v0 * axes[1] + w[:, None] * axes[2]
-    index = grid.to_index(p)
-    f = ndimage.map_coordinates(level, index[:, ::-1].T, order=1, prefilter=False) - 0.5
-    shape_xyz = np.array(grid.shape[::-1])
-    inside_image = np.all((index >= -0.5) & (index <= shape_xyz - 0.5), axis=1)
-    closed = ndimage.binary_closing(f >= 0, np.ones(int(GAP_MM / _PROFILE_MM) | 1, bool))
-    i0 = int(np.argmin(np.abs(w)))
-    if not closed[i0]:
-        near = np.flatnonzero(closed)
-        if near.size == 0 or abs(w[near[np.argmin(np.abs(near - i0))]]) > 5.0:
+def _profile_height(body, in_image, coords, step, u0, v0):
+    """Length (mm) of the body's run along its axis through local (u0, v0) that holds w = 0; NaN
+    where the run reaches the image's edge (the body is cut by the field of view) or the grid's."""
+    u, v, w = coords
+    fine = np.arange(w[0], w[-1] + 1e-9, _PROFILE_MM)
+    index = np.stack(
+        [(fine - w[0]) / step, np.full_like(fine, (v0 - v[0]) / step), np.full_like(fine, (u0 - u[0]) / step)]
+    )
+    f = ndimage.map_coordinates(body.astype(np.float32), index, order=1, prefilter=False) - 0.5
+    edge = ~ndimage.map_coordinates(in_image.astype(np.float32), index, order=0, prefilter=False).astype(bool)
+    inside = f >= 0
+    i0 = int(np.argmin(np.abs(fine)))
+    if not inside[i0]:
+        near = np.flatnonzero(inside)
+        if near.size == 0 or abs(fine[near[np.argmin(np.abs(near - i0))]]) > 5.0:
             return np.nan
         i0 = int(near[np.argmin(np.abs(near - i0))])
-    if closed[i0:].all() or closed[: i0 + 1].all():
+    if inside[i0:].all() or inside[: i0 + 1].all():
+        return np.nan  # the run reaches the local grid's end
+    up = i0 + int(np.argmax(~inside[i0:]))  # first sample above the run
+    dn = i0 - int(np.argmax(~inside[i0::-1]))  # first sample below it
+    if edge[min(up + 1, len(f) - 1)] or edge[max(dn - 1, 0)]:
         return np.nan
-    up = i0 + int(np.argmax(~closed[i0:]))  # first sample above the run
-    dn = i0 - int(np.argmax(~closed[i0::-1]))  # first sample below it
-    if not (inside_image[up] and inside_image[dn]):
-        return np.nan
-    top = w[up - 1] + _PROFILE_MM * f[up - 1] / max(f[up - 1] - f[up], 1e-9)
-    bot = w[dn + 1] - _PROFILE_MM * f[dn + 1] / max(f[dn + 1] - f[dn], 1e-9)
+    top = fine[up - 1] + _PROFILE_MM * f[up - 1] / max(f[up - 1] - f[up], 1e-9)
+    bot = fine[dn + 1] - _PROFILE_MM * f[dn + 1] / max(f[dn + 1] - f[dn], 1e-9)
     return float(top - bot)
 
 
-GAP_MM = 3.0
-"""Gaps in a body's mask shorter than this along its axis are closed before its height is taken."""
-
-
-def _heights(level, grid, origin, axes, body, u, v, w, iw, step):
+def _heights(body, in_image, u, v, w, iw, step):
     """Anterior, middle and posterior heights (mm) in the mid-sagittal plane of the body."""
     iu = int(np.argmin(np.abs(u)))
     line = body[iw, :, iu]
@@ -215,7 +220,9 @@ def _heights(level, grid, origin, axes, body, u, v, w, iw, step):
     out = []
     for f in HEIGHT_AT:
         v0 = front + f * depth
-        values = [_profile_height(level, grid, origin, axes, du, v0) for du in (-2.0, -1.0, 0.0, 1.0, 2.0)]
+        values = [
+            _profile_height(body, in_image, (u, v, w), step, du, v0) for du in (-2.0, -1.0, 0.0, 1.0, 2.0)
+        ]
         values = [x for x in values if np.isfinite(x)]
         out.append(float(np.median(values)) if values else np.nan)
     return {"height_mm": tuple(out), "depth_mm": float(depth)}
