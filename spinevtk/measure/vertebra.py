@@ -208,14 +208,22 @@ def _profile_height(body, in_image, coords, step, u0, v0):
     return float(top - bot)
 
 
+TAIL = 0.6
+"""Across the body's depth, columns shorter than this times the median height are not body."""
+
+
 def _heights(body, in_image, u, v, w, iw, step):
     """Anterior, middle and posterior heights (mm) in the mid-sagittal plane of the body."""
     iu = int(np.argmin(np.abs(u)))
     line = body[iw, :, iu]
     if not line.any():
         return {"height_mm": (np.nan, np.nan, np.nan), "depth_mm": np.nan}
-    front, back = v[np.flatnonzero(line)[[0, -1]]]
-    front, back = front - 0.5 * step, back + 0.5 * step
+    # the body's depth: where its height through the mid-plane is at least TAIL of the median, so
+    # a thin tail (a pedicle's root, an osteophyte, a mask's spur) does not count as body
+    bottom, top = _runs_through(body[:, :, iu : iu + 1], iw)
+    run = np.where(top[:, 0] >= 0, top[:, 0] - bottom[:, 0] + 1, 0)
+    full = np.flatnonzero(run >= TAIL * np.median(run[run > 0]))
+    front, back = v[full[0]] - 0.5 * step, v[full[-1]] + 0.5 * step
     depth = back - front
     out = []
     for f in HEIGHT_AT:
