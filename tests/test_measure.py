@@ -177,3 +177,36 @@ def test_reference_map_of_the_real_abdomen_measures_plausibly():
         assert 150.0 <= rows[name]["canal_area_mm2"] <= 400.0
     assert 35.0 <= m.lordosis.degrees <= 70.0  # a normal lumbar lordosis
     assert rows["T11"]["body_height_anterior_mm"] is None  # cut by the field of view
+
+
+def test_cpr_png_names_beside_the_levels(wedge, tmp_path):
+    from spinevtk.render.cpr import cpr_panels
+
+    (img, labels, names, truth, _), _ = wedge
+    cpr = sv.straighten(img, labels, width_mm=60.0)
+    panels, marks = cpr_panels(cpr, labels, names, height_px=400)
+    assert [t for t, _ in panels][:3] == ["sagittal", "sagittal MIP 10 mm", "sagittal average 10 mm"]
+    assert [n for n, _, _ in marks] == ["L1", "L2", "L3", "L4", "L5"]  # top down
+    rows = [r for _, r, _ in marks]
+    # each name at its level's middle: LEVEL_MM apart on the picture's scale (superior up)
+    pixels_per_mm = 400 / (cpr.image.dimensions[2] * cpr.image.spacing[2])
+    assert np.allclose(np.diff(rows), LEVEL_MM * pixels_per_mm, atol=3)
+    # the sagittal MIP holds the cortex's 800 HU (178 of 255 in the -250..1250 window), the average less
+    mip, average = panels[1][1], panels[2][1]
+    assert 170 <= mip.max() <= 190 and average.max() < mip.max()
+    pixels = sv.render_png(img, tmp_path / "cpr.png", view="cpr", labels=labels, size=(300, 300))
+    assert (tmp_path / "cpr.png").stat().st_size > 1000 and pixels.shape[0] == 300 + 28
+    with pytest.raises(ParameterError, match="labels"):
+        sv.render_png(img, None, view="cpr")
+
+
+def test_report_command_writes_one_self_contained_page(tmp_path):
+    from spinevtk.cli import main
+
+    img, labels, names, *_ = column(LUMBAR)
+    sv.write_image(img, tmp_path / "ct.nii.gz")
+    # the phantom has no anchor for label_vertebrae's names: the page still has every figure
+    assert main(["report", str(tmp_path / "ct.nii.gz"), "-o", str(tmp_path / "r.html"), "--no-3d"]) == 0
+    text = (tmp_path / "r.html").read_text()
+    assert text.count("data:image/png;base64,") == 1 and "<table>" in text and "Cobb angle" in text
+    assert 'src="http' not in text and "<script" not in text  # nothing fetched from elsewhere

@@ -17,7 +17,7 @@ from vtkmodules.vtkRenderingCore import vtkTextProperty, vtkTextRenderer
 from .._files import atomic_path
 from ..errors import ParameterError
 
-__all__ = ["cpr_png", "cpr_panels"]
+__all__ = ["cpr_png", "cpr_panels", "straightened_png"]
 
 WINDOW_HU = (-250.0, 1250.0)
 """Grey levels of the pictures (a bone window)."""
@@ -131,6 +131,17 @@ def cpr_png(cpr, path, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDO
         with atomic_path(path) as tmp:
             _write_png(tmp, out)
     return out
+
+
+def straightened_png(img, levels, path, *, width_mm=120.0, height_px=800):
+    """Straighten ``img`` along the canal of ``levels`` and write :func:`cpr_png` (``render_png``'s
+    ``view="cpr"``). Returns the RGB pixels."""
+    from ..measure import straighten
+
+    if levels is None:
+        raise ParameterError('view="cpr" needs labels: the levels (or spine mask) whose canal is followed')
+    cpr = straighten(img, levels, width_mm=width_mm)
+    return cpr_png(cpr, path, levels, height_px=height_px)
 
 
 def _labels(cpr, labels, names):

@@ -69,7 +69,9 @@ def render_png(
     size : (int, int)
         Width and height in pixels.
     view : str
-        One of :data:`VIEWS`.
+        One of :data:`VIEWS`, or ``"cpr"``: the spine straightened along its canal, its sagittal and
+        coronal planes (thin, MIP, average) with the names of ``labels`` (required) beside them
+        (:func:`~spinevtk.render.cpr.cpr_png`; ``size`` gives the height).
     zoom : float
         Camera zoom after fitting the volume.
     background : (float, float, float)
@@ -86,6 +88,10 @@ def render_png(
         raise ParameterError(f"size must be (width, height) in pixels, got {size!r}")
     if not (np.isfinite(zoom) and zoom > 0):
         raise ParameterError(f"zoom must be a positive number, got {zoom!r}")
+    if view == "cpr":  # the straightened spine (issue 27): planes composed with numpy, not rendered
+        from .cpr import straightened_png
+
+        return straightened_png(image, labels, path, height_px=height)
     # a bare VTK window: a PyVista plotter costs ~55 MB more RSS for the same picture
     window = vtkRenderWindow()
     window.SetOffScreenRendering(1)
