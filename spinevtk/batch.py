@@ -327,6 +327,14 @@ def _process(job: StudyJob, work: Path, settings: dict) -> dict:
     tick = time.perf_counter()
     segmentation.save(work / "mask.mha")
     seconds["write"] = time.perf_counter() - tick
+    if settings.get("report"):  # the spine report (issue 27): levels, measurements, one HTML page
+        from .render.spine_report import spine_report
+        from .segment import label_vertebrae
+
+        tick = time.perf_counter()
+        levels = label_vertebrae(image, segmentation)
+        spine_report(image, work / "report.html", levels=levels, source=job.key)
+        seconds["report"] = time.perf_counter() - tick
     record = {
         "series": metadata.get("series"),
         "SeriesInstanceUID": metadata.get("SeriesInstanceUID"),
@@ -427,6 +435,7 @@ def run_batch(
     method="spine",
     cache_dir=None,
     progress=None,
+    report=False,
     auth=None,
     token=None,
     headers=None,
@@ -458,6 +467,9 @@ def run_batch(
         Cache of DICOMweb instances (default :func:`spinevtk.pacs.default_cache_dir`).
     progress : bool or None
         A progress bar; None shows it only on a terminal.
+    report : bool
+        Also write each study's spine report, ``<study>/report.html`` (levels, the straightened
+        spine, the per-level measurements: :func:`spinevtk.render.spine_report.spine_report`).
     auth, token, headers, verify
         Credentials and certificate checking for the DICOMweb roots (sources and ``store``), as
         :class:`spinevtk.pacs.DicomwebServer`; they travel to the workers in an object whose
@@ -480,6 +492,7 @@ def run_batch(
 
     connection = connection_arguments(auth, token, headers, verify)
     settings = _settings(views, size, mode, method, store, cache_dir)
+    settings["report"] = bool(report)
     settings["credentials"] = Credentials(**connection) if connection else None
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise ParameterError(f"workers must be a positive integer, got {workers!r}")

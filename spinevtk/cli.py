@@ -204,6 +204,9 @@ def _parser() -> argparse.ArgumentParser:
     batch.add_argument(
         "--method", default="spine", help="segmentation method: spine (default), bone or paper"
     )
+    batch.add_argument(
+        "--report", action="store_true", help="also write each study's spine report (<study>/report.html)"
+    )
     _connection_arguments(batch)
     batch.set_defaults(run=_batch)
 
@@ -299,6 +302,7 @@ def _batch(args) -> int:
         size=_batch_size(args.size),
         mode=args.mode,
         method=args.method,
+        report=args.report,
         **_connection(args),
     )
     print(result.table())

@@ -210,3 +210,22 @@ def test_report_command_writes_one_self_contained_page(tmp_path):
     text = (tmp_path / "r.html").read_text()
     assert text.count("data:image/png;base64,") == 1 and "<table>" in text and "Cobb angle" in text
     assert 'src="http' not in text and "<script" not in text  # nothing fetched from elsewhere
+
+
+def test_batch_study_writes_its_report_on_the_real_abdomen(tmp_path):
+    from spinevtk.batch import _settings, find_studies, process_study
+    from spinevtk.bench.variants import REAL
+
+    folder = REAL / "ts_abdomen" / "dicom"
+    if not folder.is_dir():
+        skip_unless_available("../shared/data/real/ts_abdomen/dicom is not there")
+    jobs = find_studies([folder])
+    settings = _settings(("anterior",), (64, 64), "phong", "spine", None, None)
+    settings["report"] = True
+    record = process_study(jobs[0], tmp_path, settings)
+    assert record["status"] == "ok", record
+    page = (tmp_path / jobs[0].key / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 2  # the straightened spine and the 3-D view
+    for name in ("L1", "L3", "L5", "sacrum"):
+        assert f"<td>{name}</td>" in page
+    assert record["seconds"]["report"] < 30.0
