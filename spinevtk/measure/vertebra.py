@@ -79,7 +79,7 @@ def _plane(u, v, w):
 
 
 CLOSE_MM = 3.0
-"""A body's mask is closed by this (mm) before it is measured: gaps and notches of a coarse mask."""
+"""A body's mask is closed by this (mm) before it is measured: a coarse mask's gaps and notches."""
 
 
 def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
@@ -148,7 +148,7 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
     }
     if sacrum:
         return out
-    heights = _heights(body, in_image, u, v, w, iw, step)
+    heights = _heights(body, in_image, u, v, w, iw, step, max(grid.spacing) + 2 * step)
     out.update(heights)
     out["cancellous_hu"], out["core_ml"] = _cancellous(hu, grid, origin, axes, body, (u, v, w), heights, step)
     out["canal_area_mm2"], out["canal_ap_mm"] = _canal(spine, grid, curve, origin, axes, s_mid)
@@ -180,7 +180,7 @@ def _endplates(body, u, v, w, iw):
     return sup, inf
 
 
-def _profile_height(body, in_image, coords, step, u0, v0):
+def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0):
     """Length (mm) of the body's run along its axis through local (u0, v0) that holds w = 0; NaN
     where the run reaches the image's edge (the body is cut by the field of view) or the grid's."""
     u, v, w = coords
@@ -201,7 +201,8 @@ def _profile_height(body, in_image, coords, step, u0, v0):
         return np.nan  # the run reaches the local grid's end
     up = i0 + int(np.argmax(~inside[i0:]))  # first sample above the run
     dn = i0 - int(np.argmax(~inside[i0::-1]))  # first sample below it
-    if edge[min(up + 1, len(f) - 1)] or edge[max(dn - 1, 0)]:
+    ahead = int(np.ceil(reach_mm / _PROFILE_MM))  # the image's edge within a voxel or two: cut there
+    if edge[up : up + ahead].any() or edge[max(dn - ahead + 1, 0) : dn + 1].any():
         return np.nan
     top = fine[up - 1] + _PROFILE_MM * f[up - 1] / max(f[up - 1] - f[up], 1e-9)
     bot = fine[dn + 1] - _PROFILE_MM * f[dn + 1] / max(f[dn + 1] - f[dn], 1e-9)
@@ -212,7 +213,7 @@ TAIL = 0.6
 """Across the body's depth, columns shorter than this times the median height are not body."""
 
 
-def _heights(body, in_image, u, v, w, iw, step):
+def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0):
     """Anterior, middle and posterior heights (mm) in the mid-sagittal plane of the body."""
     iu = int(np.argmin(np.abs(u)))
     line = body[iw, :, iu]
@@ -229,7 +230,8 @@ def _heights(body, in_image, u, v, w, iw, step):
     for f in HEIGHT_AT:
         v0 = front + f * depth
         values = [
-            _profile_height(body, in_image, (u, v, w), step, du, v0) for du in (-2.0, -1.0, 0.0, 1.0, 2.0)
+            _profile_height(body, in_image, (u, v, w), step, du, v0, reach_mm)
+            for du in (-2.0, -1.0, 0.0, 1.0, 2.0)
         ]
         values = [x for x in values if np.isfinite(x)]
         out.append(float(np.median(values)) if values else np.nan)
