@@ -48,14 +48,15 @@ def _sample(mask, grid, origin, axes, ranges, step):
 
 
 def _component_at(mask, index):
-    labels, _ = ndimage.label(mask)
+    """The connected part of ``mask`` holding ``index`` (the largest where none does)."""
+    labels, count = ndimage.label(mask)
     if labels[index]:
         return labels == labels[index]
-    if not mask.any():
+    if count == 0:
         return mask
-    distance, nearest = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-    value = labels[tuple(n[index] for n in nearest)]
-    return labels == value
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    return labels == int(np.argmax(sizes))
 
 
 def _runs_through(body, centre_w):
@@ -78,15 +79,19 @@ def _plane(u, v, w):
     return n / np.linalg.norm(n)
 
 
+FIRST_MM = 1.5
+"""Spacing (mm) of the first local grid (the body found in the canal's frame)."""
+
 CLOSE_MM = 3.0
 """A body's mask is closed by this (mm) before it is measured: a coarse mask's gaps and notches."""
 
 
-def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
-    """The body on a local grid: (body bool (nw, nv, nu), coordinates, posterior wall v)."""
-    values, (u, v, w), in_image = _sample(
-        level, grid, origin, axes, ((-35.0, 35.0), (-70.0, canal_v + 8.0), w_range), step
-    )
+def _body(level, grid, origin, axes, canal_v, step, front_mm=-70.0, half_mm=(35.0, 30.0)):
+    """The body on a local grid: (body bool (nw, nv, nu), coordinates, whether each grid point is
+    inside the image). The grid spans ``front_mm`` to the canal's centre and 8 mm beyond along the
+    front-back axis, +-``half_mm`` across (left-right, along the axis)."""
+    ranges = ((-half_mm[0], half_mm[0]), (front_mm, canal_v + 8.0), (-half_mm[1], half_mm[1]))
+    values, (u, v, w), in_image = _sample(level, grid, origin, axes, ranges, step)
     inside = values >= 0.5
     iu, iw = int(np.argmin(np.abs(u))), int(np.argmin(np.abs(w)))
     ic = int(np.argmin(np.abs(v - canal_v)))
@@ -98,8 +103,12 @@ def _body(level, grid, origin, axes, canal_v, step, w_range=(-30.0, 30.0)):
     body = inside & (v[None, :, None] <= wall + 0.5 * step)
     # a mask's notches and holes (a coarse or thresholded mask leaves cancellous bone out) closed
     k = max(1, int(round(CLOSE_MM / step)))
-    body = ndimage.binary_closing(np.pad(body, k), iterations=k)[k:-k, k:-k, k:-k] | body
-    body = ndimage.binary_fill_holes(body)
+    box = ndimage.find_objects(body.view(np.uint8))
+    if box:
+        part = body[box[0]]
+        part = ndimage.binary_closing(np.pad(part, k), iterations=k)[k:-k, k:-k, k:-k] | part
+        body = np.zeros_like(body)
+        body[box[0]] = ndimage.binary_fill_holes(part)
     seed = (iw, max(0, ic - int(np.argmax(line)) - int(round(8.0 / step))), iu)
     body = _component_at(body, seed)
     return body, (u, v, w), in_image
@@ -114,8 +123,9 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
     step = min(LOCAL_MM, min(grid.spacing))
     c, tangent, _, _ = curve.frame([s_mid])
     axes = _frame(tangent[0])
-    body, (u, v, w), in_image = _body(level, grid, c[0], axes, 0.0, step)
-    if body is None or body.sum() * step**3 < 500.0:
+    first = max(step, FIRST_MM)  # the first pass finds the body and its axis; the second measures
+    body, (u, v, w), in_image = _body(level, grid, c[0], axes, 0.0, first)
+    if body is None or body.sum() * first**3 < 500.0:
         return None
     iw = int(np.argmin(np.abs(w)))
     ends = _endplates(body, u, v, w, iw)
@@ -130,7 +140,7 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
         centre = c[0] + u[xx].mean() * axes[0] + v[yy].mean() * axes[1] + w[zz].mean() * axes[2]
         new_axes = _frame(axis)
         canal_v = float((c[0] - centre) @ new_axes[1])
-        body, (u, v, w), in_image = _body(level, grid, centre, new_axes, canal_v, step)
+        body, (u, v, w), in_image = _body(level, grid, centre, new_axes, canal_v, step, -32.0, (30.0, 28.0))
         if body is None:
             return None
         axes, origin = new_axes, centre
@@ -241,8 +251,9 @@ def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0):
 def _cancellous(hu, grid, origin, axes, body, coords, heights, step):
     """Median HU of the body's core (CORTEX_MM inside its surface, middle half of its height)."""
     u, v, w = coords
-    filled = ndimage.binary_fill_holes(body)
-    depth = ndimage.distance_transform_edt(np.pad(filled, 1), sampling=step)[1:-1, 1:-1, 1:-1]
+    box = ndimage.find_objects(body.view(np.uint8))[0]
+    depth = np.zeros(body.shape)
+    depth[box] = ndimage.distance_transform_edt(np.pad(body[box], 1), sampling=step)[1:-1, 1:-1, 1:-1]
     middle = heights["height_mm"][1]
     half = 0.25 * (middle if np.isfinite(middle) else 20.0)
     core = (depth >= CORTEX_MM) & (np.abs(w)[:, None, None] <= half)
