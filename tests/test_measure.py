@@ -185,7 +185,11 @@ def test_cpr_png_names_beside_the_levels(wedge, tmp_path):
     (img, labels, names, truth, _), _ = wedge
     cpr = sv.straighten(img, labels, width_mm=60.0)
     panels, marks = cpr_panels(cpr, labels, names, height_px=400)
-    assert [t for t, _ in panels][:3] == ["sagittal", "sagittal MIP 10 mm", "sagittal average 10 mm"]
+    assert [t for t, _ in panels] == ["sagittal", "MIP 10 mm", "average 10 mm"] * 1 + [
+        "coronal",
+        "MIP 10 mm",
+        "average 10 mm",
+    ]
     assert [n for n, _, _ in marks] == ["L1", "L2", "L3", "L4", "L5"]  # top down
     rows = [r for _, r, _ in marks]
     # each name at its level's middle: LEVEL_MM apart on the picture's scale (superior up)

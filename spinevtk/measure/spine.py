@@ -312,6 +312,8 @@ def _cobb(rows, details):
         d = details.get(row["level"])
         if row["level"] in NO_BODY or d is None or d.get("inferior_normal") is None:
             continue
+        if row["body_height_posterior_mm"] is None:  # cut by the field of view: its endplate is not seen
+            continue
         ends.append((_coronal(d["superior_normal"]), row["level"], "superior"))
         ends.append((_coronal(d["inferior_normal"]), row["level"], "inferior"))
     if len(ends) < 4:

@@ -47,7 +47,8 @@ def cpr_panels(cpr, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_H
     Returns
     -------
     panels : list of (title, RGB uint8 array)
-        Sagittal thin, MIP, average; coronal thin, MIP, average (superior up; anterior left in
+        Titled "sagittal", "MIP 10 mm", "average 10 mm", "coronal", "MIP 10 mm", "average 10 mm":
+        sagittal thin, MIP, average; coronal thin, MIP, average (superior up; anterior left in
         the sagittal planes, the patient's right on the left in the coronal ones).
     marks : list of (name, row, RGB)
         Each level's name and the panel row of its body's middle.
@@ -69,11 +70,11 @@ def cpr_panels(cpr, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_H
     cor = hu[:, max(0, coronal_y - half_y) : coronal_y + half_y + 1, :]
     planes = [
         ("sagittal", hu[:, :, nx // 2], sy, None if lab is None else lab[:, :, nx // 2]),
-        (f"sagittal MIP {slab_mm:g} mm", sag.max(axis=2), sy, None),
-        (f"sagittal average {slab_mm:g} mm", sag.mean(axis=2), sy, None),
+        (f"MIP {slab_mm:g} mm", sag.max(axis=2), sy, None),
+        (f"average {slab_mm:g} mm", sag.mean(axis=2), sy, None),
         ("coronal", hu[:, coronal_y, :], sx, None if lab is None else lab[:, coronal_y, :]),
-        (f"coronal MIP {slab_mm:g} mm", cor.max(axis=1), sx, None),
-        (f"coronal average {slab_mm:g} mm", cor.mean(axis=1), sx, None),
+        (f"MIP {slab_mm:g} mm", cor.max(axis=1), sx, None),
+        (f"average {slab_mm:g} mm", cor.mean(axis=1), sx, None),
     ]
     scale = height_px / (nz * sz)  # pixels per mm
     from ..segment.levels.result import level_colours
