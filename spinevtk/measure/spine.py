@@ -98,6 +98,9 @@ class SpineMeasurements:
     warnings : list of str
     timings : dict
         Seconds.
+    details : dict
+        Name -> what was found for that level (its endplates' normals and body centre in patient
+        mm, LPS; the heights' depth, the core's volume in mL), or None where no body was found.
     """
 
     table: list

@@ -104,6 +104,9 @@ class StraightenedSpine:
         Its length.
     source : Grid
         The grid of the image it was cut from (:meth:`resample` takes images on it).
+    curve : object
+        The centre line as a cubic spline of its arc length with the frame across it (what
+        :meth:`to_patient` and :meth:`from_patient` evaluate).
     info : dict
         How the line was found (``closed_fraction``, ``coarse_mm``; empty for a given line).
     """
