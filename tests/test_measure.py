@@ -42,11 +42,10 @@ def test_straightened_canal_is_straight_on_oblique_flipped_grid(oblique_curve):
     before = np.asarray(img.active_scalars).copy()
     cpr = sv.straighten(img, labels, width_mm=80.0)
     np.testing.assert_array_equal(np.asarray(img.active_scalars), before)  # input untouched
-    # between the outer vertebrae's centres: 1.9 mm at most on this curve (the goal, 0.5 mm, is met
-    # on a straight column only: see test_straight_column_canal_within_half_a_millimetre)
+    # the line within 0.5 mm of the true canal between the outer vertebrae's centres
     s = np.linspace(-2 * LEVEL_MM, 2 * LEVEL_MM, 13201)
     distance, _ = cKDTree(cpr.centreline_mm).query(centre(s))
-    assert distance.max() < 2.0, distance.max()
+    assert distance.max() < 0.5, distance.max()
     # in the straightened grid the canal (the hole in the ring) is centred at x = y = 0
     grid_labels = cpr.resample(labels)
     assert grid_labels.active_scalars.dtype == np.uint8  # labels stay labels (nearest)

@@ -283,6 +283,25 @@ def fill_rays(radii):
     return out
 
 
+RING_FIT_MM = 40.0
+"""Half-width (mm) of the local quadratic fit through the closed rings' centres."""
+
+
+def _local_quadratic(at, x, y, half):
+    """A quadratic fitted around each of ``at`` to the points (x, y) with tricube weights over
+    ``half``: (len(at), y.shape[1]); NaN where fewer than 4 points are near."""
+    out = np.full((len(at), y.shape[1]), np.nan)
+    for i, a in enumerate(at):
+        d = (x - a) / half
+        w = np.clip(1 - np.abs(d) ** 3, 0, None) ** 3
+        if np.count_nonzero(w) < 4:
+            continue
+        basis = np.column_stack([np.ones_like(d), d, d * d]) * np.sqrt(w)[:, None]
+        coef, *_ = np.linalg.lstsq(basis, y * np.sqrt(w)[:, None], rcond=None)
+        out[i] = coef[0]
+    return out
+
+
 def _refine(line, mask, grid):
     """The coarse line moved to the centroid of the closed bony ring across it (see the module doc)."""
     length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
@@ -308,4 +327,17 @@ def _refine(line, mask, grid):
         offset = np.zeros_like(offset)
     # the offsets lie across the line: along it they would only move points up or down the canal
     offset -= (offset * tangent).sum(axis=1, keepdims=True) * tangent
-    return samples + offset, float(ok.mean())
+    line = samples + offset
+    if ok.sum() >= 6:
+        # between the first and the last closed ring the line is a local quadratic fit to the rings'
+        # centres alone (the coarse line's own wiggles across the discs do not carry over); a ring's
+        # centre far off the smoothed offsets' line (closed by a neighbour's body, a rib) is left out
+        idx = np.arange(len(samples), dtype=float)
+        residual = np.linalg.norm(centre - line, axis=1)
+        keep = ok & (residual <= max(1.0, 3.0 * float(np.median(residual[ok]))))
+        first, last = np.flatnonzero(keep)[[0, -1]]
+        inner = slice(first, last + 1)
+        fitted = _local_quadratic(idx[inner], idx[keep], centre[keep], RING_FIT_MM / STEP_MM)
+        good = np.all(np.isfinite(fitted), axis=1)
+        line[inner][good] = fitted[good]
+    return line, float(ok.mean())
