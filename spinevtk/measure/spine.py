@@ -273,7 +273,8 @@ def _row(name, found):
             row["body_height_middle_mm"] = _num(m)
             row["body_height_posterior_mm"] = _num(p)
     if "cancellous_hu" in found:
-        row["cancellous_hu"] = _num(found["cancellous_hu"], 1)
+        if name != "C1":  # the atlas has no body: its "core" is a lateral mass or the dens
+            row["cancellous_hu"] = _num(found["cancellous_hu"], 1)
         row["canal_area_mm2"] = _num(found["canal_area_mm2"], 1)
         row["canal_ap_mm"] = _num(found["canal_ap_mm"])
     return row
