@@ -155,6 +155,15 @@ def test_table_writers_and_bad_input(wedge, tmp_path):
         sv.straighten(img, labels, spacing=(1.0, 0.0, 1.0))
     with pytest.raises(ParameterError, match="empty"):
         sv.straighten(img, np.zeros((nz, ny, nx), np.uint8))
+    with pytest.raises(ParameterError, match="names"):
+        sv.measure_spine(img, labels, names=["L1"])
+    with pytest.raises(ParameterError, match="img"):
+        sv.straighten(np.zeros((nz, ny, nx)), labels)
+    cpr = sv.straighten(img, labels, width_mm=20.0, spacing=2.0)
+    with pytest.raises(ParameterError, match="order"):
+        cpr.resample(labels, order=7)
+    with pytest.raises(ParameterError, match="points"):
+        cpr.from_patient([[1.0, 2.0]])
     assert sv.measure.genant_grade(0.19) == 0 and sv.measure.genant_grade(0.22) == 1
     assert sv.measure.genant_grade(0.3) == 2 and sv.measure.genant_grade(0.45) == 3
 

@@ -206,9 +206,9 @@ def measure_spine(img, levels, *, names=None, straightened=None) -> SpineMeasure
     grid = Grid.of(img)
     hu = values_of(img)
     labels, given = label_array(levels, grid, "levels")
-    names = dict(given or {}) if names is None else dict(names)
-    if not isinstance(names, dict):
-        raise ParameterError("names: need a dict {label value: name}")
+    if names is not None and not isinstance(names, dict):
+        raise ParameterError(f"names: need a dict {{label value: name}}, got {type(names).__name__}")
+    names = dict(given or {}) if names is None else {int(k): v for k, v in names.items()}
     present = [int(v) for v in np.unique(labels) if v != 0]
     if not present:
         raise ParameterError("levels: the label map is empty")
