@@ -241,3 +241,26 @@ def test_batch_study_writes_its_report_on_the_real_abdomen(tmp_path):
     for name in ("L1", "L3", "L5", "sacrum"):
         assert f"<td>{name}</td>" in page
     assert record["seconds"]["report"] < 30.0
+
+
+def test_prone_storage_of_the_real_abdomen_measures_the_same():
+    from spinevtk.bench.variants import flipped, shared_cases
+    from spinevtk.segment.levels.anchors import CODES
+
+    cases = [c for c in shared_cases() if c.label == "ts_abdomen"]
+    if not cases:
+        skip_unless_available("../shared/data/real/ts_abdomen is not there")
+    names = {v: k for k, v in CODES.items()}
+    case, prone = cases[0], flipped(cases[0], (1, 2), "prone")  # rows and columns reversed
+    a, b = sv.straighten(case.image, case.reference), sv.straighten(prone.image, prone.reference)
+    distance, _ = cKDTree(b.centreline_mm).query(a.centreline_mm)
+    assert distance.max() < 0.05 and abs(a.length_mm - b.length_mm) < 0.05
+    ma = sv.measure_spine(case.image, case.reference, names=names, straightened=a)
+    mb = sv.measure_spine(prone.image, prone.reference, names=names, straightened=b)
+    for ra, rb in zip(ma.table, mb.table):
+        for key, value in ra.items():
+            other = rb[key]
+            if isinstance(value, float):
+                assert other == pytest.approx(value, abs=0.3), (ra["level"], key)
+            else:
+                assert other == value, (ra["level"], key)
