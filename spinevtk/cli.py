@@ -216,8 +216,20 @@ def _parser() -> argparse.ArgumentParser:
     batch.add_argument(
         "--method", default="spine", help="segmentation method: spine (default), bone or paper"
     )
+    batch.add_argument(
+        "--report", action="store_true", help="also write each study's spine report (<study>/report.html)"
+    )
     _connection_arguments(batch)
     batch.set_defaults(run=_batch)
+
+    report = commands.add_parser(
+        "report", help="segment, label and measure the spine of PATH; write a self-contained HTML report"
+    )
+    report.add_argument("path", help="a DICOM folder or file, or a .nii/.nii.gz/.nrrd/.nhdr/.mha/.mhd image")
+    report.add_argument("-o", "--output", required=True, help="the HTML page to write")
+    report.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    report.add_argument("--no-3d", action="store_true", help="leave out the 3-D view (no volume rendering)")
+    report.set_defaults(run=_report)
 
     demo = commands.add_parser(
         "demo",
@@ -302,6 +314,7 @@ def _batch(args) -> int:
         size=_batch_size(args.size),
         mode=args.mode,
         method=args.method,
+        report=args.report,
         **_connection(args),
     )
     print(result.table())
@@ -314,6 +327,19 @@ def _batch_size(text: str) -> tuple[int, int]:
     except ValueError:
         raise ParameterError(f"--size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
     return width, height
+
+
+def _report(args) -> int:
+    from .io import read_image
+    from .render.spine_report import spine_report
+
+    started = time.perf_counter()
+    options = {"series": args.series} if args.series is not None else {}
+    image = read_image(Path(args.path), **options)
+    measured = spine_report(image, args.output, source=str(args.path), view_3d=not args.no_3d)
+    levels = ", ".join(row["level"] for row in measured.table) or "no levels"
+    print(f"wrote {args.output}: {levels} ({time.perf_counter() - started:.2f} s)")
+    return 0
 
 
 def _segment(args) -> int:
