@@ -47,7 +47,13 @@ def read(path: Path):
 
     sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])
     source = "sform" if sform_code > 0 else "qform" if qform_code > 0 else "pixdim (no sform or qform)"
-    affine = header.get_best_affine()  # sform if sform_code > 0, else qform if qform_code > 0, else pixdim
+    if source.startswith("pixdim"):
+        # NIfTI-1's method 1 (nifti1.h): x = pixdim[1] i, y = pixdim[2] j, z = pixdim[3] k; nibabel's
+        # get_best_affine would give ANALYZE's centred, x-mirrored affine instead
+        zooms = [abs(float(z)) or 1.0 for z in header.get_zooms()[:3]]
+        affine = np.diag(zooms + [1.0] * (4 - len(zooms)))
+    else:
+        affine = header.get_best_affine()  # sform if sform_code > 0, else qform if qform_code > 0
     unit = header.get_xyzt_units()[0]
     messages = []
     scale = _UNITS_TO_MM.get(unit, 1.0)
