@@ -7,6 +7,7 @@ another host).
 from __future__ import annotations
 
 import base64
+import io
 import json
 import re
 import threading
@@ -26,6 +27,13 @@ MISBEHAVIOURS = (
     "redirects",  # every request redirected to 127.0.0.2 (another host), same port
     "server error",  # HTTP 500 on fetches
     "dies mid-series",  # a whole series refused (500); then 2 instances served and the connection cut on the rest
+)
+# faults in what is served rather than how (tests/test_pacs_errors.py)
+INTEGRITY_FAULTS = (
+    "refuses series",  # a whole series refused (500); each instance served on its own
+    "wrong instance",  # a series' last instance replaced by its first; one asked alone answered by another
+    "short pixels",  # the last instance of every reply with half its pixel data (a valid file otherwise)
+    "refuses stores",  # STOW-RS answered with every instance in FailedSOPSequence (reason 0xA700)
 )
 
 
@@ -207,10 +215,19 @@ class _Handler(BaseHTTPRequestHandler):
             self.wfile.flush()
             fake.release.wait(120)
             return
+        if fake.misbehaviour == "refuses series" and len(keys) > 1:
+            self._send(500, b"series retrieval disabled", "text/plain")
+            return
+        if fake.misbehaviour == "wrong instance":
+            siblings = sorted(k for k in fake.instances if k[:2] == keys[0][:2])
+            keys = keys[:-1] + [keys[0]] if len(keys) > 1 else [next(k for k in siblings if k != keys[0])]
         body = b""
-        for key in keys:
+        for number, key in enumerate(keys):
             body += f"--{BOUNDARY}\r\nContent-Type: application/dicom\r\n\r\n".encode()
-            body += fake.instances[key][0].read_bytes() + b"\r\n"
+            raw = fake.instances[key][0].read_bytes()
+            if fake.misbehaviour == "short pixels" and number == len(keys) - 1:
+                raw = _with_half_the_pixels(fake.instances[key][0])
+            body += raw + b"\r\n"
         body += f"--{BOUNDARY}--\r\n".encode()
         if fake.misbehaviour == "truncated multipart":
             body = body[: len(body) - len(fake.instances[keys[-1]][0].read_bytes()) // 2]
@@ -229,7 +246,21 @@ class _Handler(BaseHTTPRequestHandler):
                 "Value": [{"00081155": _element("UI", sop.decode())} for sop in sops],
             }
         }
+        if self.fake.misbehaviour == "refuses stores":
+            failed = [
+                {"00081155": _element("UI", sop.decode()), "00081197": _element("US", 0xA700)} for sop in sops
+            ]
+            reply = {"00081198": {"vr": "SQ", "Value": failed}}
         self._send(200, json.dumps(reply).encode(), "application/dicom+json")
+
+
+def _with_half_the_pixels(path) -> bytes:
+    """The instance at ``path`` rewritten with the first half of its pixel data only."""
+    ds = pydicom.dcmread(path)
+    ds.PixelData = ds.PixelData[: len(ds.PixelData) // 2]
+    buffer = io.BytesIO()
+    ds.save_as(buffer, enforce_file_format=True)
+    return buffer.getvalue()
 
 
 def wait_until(condition, timeout_s: float = 10.0) -> bool:
