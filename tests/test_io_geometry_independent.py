@@ -43,6 +43,14 @@ NRRD_SPACE_SIGNS = {  # file frame -> signs that take it to LPS
     "left-anterior-superior": (1, -1, 1),
     "scanner-xyz": (1, 1, 1),  # not anatomical: taken as LPS, as ITK does
     "3D-right-handed": (1, 1, 1),
+    "RAS": (-1, -1, 1),  # the short names the NRRD format allows (written over pynrrd's long ones)
+    "LAS": (1, -1, 1),
+    "LPS": (1, 1, 1),
+}
+_SHORT_SPACES = {
+    "RAS": "right-anterior-superior",
+    "LAS": "left-anterior-superior",
+    "LPS": "left-posterior-superior",
 }
 
 
@@ -94,6 +102,9 @@ def _read(path) -> pv.ImageData:
 def _assert_same_voxels(image, expected_lps, values_xyz):
     ijk = _chosen_voxels()
     assert tuple(image.dimensions) == SHAPE_XYZ
+    np.testing.assert_allclose(image.spacing, SPACING, atol=1e-6)  # not folded into the direction
+    direction = np.asarray(image.direction_matrix)
+    np.testing.assert_allclose(direction.T @ direction, np.eye(3), atol=1e-6)
     np.testing.assert_allclose(_spinevtk_lps(image, ijk), expected_lps, atol=TOLERANCE_MM, rtol=0)
     for p in ijk.astype(int):
         assert _spinevtk_value(image, p) == values_xyz[tuple(p)]
@@ -200,13 +211,17 @@ def test_pynrrd_files_in_every_space_read_in_lps(tmp_path, space, direction):
     signs = np.asarray(NRRD_SPACE_SIGNS[space], float)
     lps_columns = np.asarray(DIRECTIONS[direction]) * np.asarray(SPACING)
     header = {
-        "space": space,
+        "space": _SHORT_SPACES.get(space, space),
         "space directions": (signs[:, None] * lps_columns).T,  # one row per axis, in the file's frame
         "space origin": signs * np.asarray(ORIGIN_LPS),
         "kinds": ["domain"] * 3,
     }
     path = tmp_path / "pynrrd.nrrd"
     nrrd.write(str(path), values, header, index_order="F")
+    if space in _SHORT_SPACES:
+        raw = path.read_bytes().replace(f"space: {_SHORT_SPACES[space]}".encode(), f"space: {space}".encode())
+        path.write_bytes(raw)
+        assert nrrd.read_header(str(path))["space"] == space
     expected = _truth_lps(DIRECTIONS[direction], _chosen_voxels())
     _assert_same_voxels(_read(path), expected, values)
     np.testing.assert_allclose(
@@ -360,6 +375,14 @@ def test_dicom_seg_frames_lie_where_the_mask_voxels_are(tmp_path, orientation):
     np.testing.assert_allclose(
         [float(v) for v in orientation_seg], np.r_[direction[:, 0], direction[:, 1]], atol=1e-6
     )
+    # the mask must lie on the source slices to 0.01 mm: a grid 0.05 mm off along the normal has none
+    shifted = mask.copy()
+    shifted.origin = np.asarray(mask.origin) + 0.05 * direction[:, 2]
+    with pytest.raises(sv.FormatError, match="no source slice at the mask's slice 0"):
+        sv.io.dicom_seg.write_dicom_seg(shifted, tmp_path / "shifted.dcm", source=folder)
+    nudged = mask.copy()
+    nudged.origin = np.asarray(mask.origin) + 0.005 * direction[:, 2]  # header rounding: accepted
+    sv.io.dicom_seg.write_dicom_seg(nudged, tmp_path / "nudged.dcm", source=folder)
     for label in (1, 2):
         k, j, i = np.nonzero(labels == label)
         expected = _truth_lps(direction, np.column_stack([i, j, k]))
