@@ -229,6 +229,26 @@ def test_pynrrd_files_in_every_space_read_in_lps(tmp_path, space, direction):
     )
 
 
+def test_a_single_slice_nrrd_in_3d_space_reads_on_its_plane(tmp_path):
+    """Two axes in a 3-D space (2 rows of 3 in space directions): the slice keeps its place and
+    its in-plane axes; the third axis is their normal."""
+    direction = DIRECTIONS["oblique"]
+    values = _values_xyz()[:, :, 0]
+    header = {
+        "space": "right-anterior-superior",
+        "space directions": (RAS_TO_LPS @ direction[:, :2] * np.asarray(SPACING[:2])).T,
+        "space origin": RAS_TO_LPS @ np.asarray(ORIGIN_LPS),
+        "kinds": ["domain"] * 2,
+    }
+    path = tmp_path / "slice.nrrd"
+    nrrd.write(str(path), values, header, index_order="F")
+    read = _read(path)
+    ijk = np.array([[0, 0, 0], [6, 0, 0], [0, 5, 0], [3, 2, 0]], float)
+    np.testing.assert_allclose(_spinevtk_lps(read, ijk), _truth_lps(direction, ijk), atol=TOLERANCE_MM)
+    np.testing.assert_allclose(np.asarray(read.direction_matrix)[:, 2], direction[:, 2], atol=1e-6)
+    assert _spinevtk_value(read, (3, 2, 0)) == values[3, 2]
+
+
 @pytest.mark.parametrize("extension", [".nrrd", ".nhdr"])
 @pytest.mark.parametrize("direction", list(DIRECTIONS))
 def test_spinevtk_nrrd_is_the_same_grid_for_pynrrd_and_simpleitk(tmp_path, extension, direction):

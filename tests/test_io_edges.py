@@ -1,12 +1,16 @@
-"""How many slices a resampled stack gets when its extent is an exact multiple of the spacing
-(issue 29): the floating-point sum of the gaps lands a hair below or above the multiple, and the
-count must be the multiple's, not one fewer or one more."""
+"""io edge cases (issue 29): how many slices a resampled stack gets when its extent is an exact
+multiple of the spacing (the floating-point sum of the gaps lands a hair below or above the
+multiple, and the count must be the multiple's, not one fewer or one more), and what a folder's
+files that are not DICOM are reported as."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 import pyvista as pv
+from pydicom.dataset import Dataset
 
 import spinevtk as sv
 from spinevtk.io.resample import uniform_positions
@@ -52,3 +56,23 @@ def test_read_dicom_at_a_spacing_dividing_the_extent_gives_its_count(tmp_path, s
     assert read.dimensions[2] == slices
     assert read.spacing[2] == pytest.approx(spacing_mm)
     assert read.origin[2] == pytest.approx(-118.3, abs=1e-4)
+
+
+def test_files_that_are_not_dicom_are_reported_as_such_not_as_truncated_dicom(tmp_path):
+    """Read with force (no preamble), a text file, random bytes and zeros hold no SOPClassUID,
+    Rows or Modality: "not a DICOM file", not counted among the unreadable DICOM files."""
+    (tmp_path / "notes.txt").write_text("no DICOM here")
+    (tmp_path / "random.bin").write_bytes(np.random.default_rng(0).bytes(4000))
+    (tmp_path / "zeros.dcm").write_bytes(bytes(300))
+    # DICOM elements without a preamble, but nothing of an image: no SOPClassUID, Rows or Modality
+    elements = Dataset()
+    elements.PatientName, elements.StudyDate = "Doe^Jane", "20260101"
+    elements.save_as(tmp_path / "elements.dcm", implicit_vr=True, little_endian=True)
+    found = sv.list_series(tmp_path, progress=False)
+    assert len(found) == 0
+    assert sorted((Path(f.path).name, f.reason, f.is_dicom) for f in found.skipped) == [
+        ("elements.dcm", "not a DICOM file", False),
+        ("notes.txt", "not a DICOM file", False),
+        ("random.bin", "not a DICOM file", False),
+        ("zeros.dcm", "not a DICOM file", False),
+    ]
