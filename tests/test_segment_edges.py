@@ -15,6 +15,7 @@ from spinevtk.segment.levels.anchors import SUCCESSION
 from spinevtk.segment.levels.discs import body_axis, disc_scores
 from spinevtk.segment.levels.naming import ORDER, name_levels
 from spinevtk.segment.spine.canal import _column_run, _track
+from spinevtk.segment.spine.column import _sacral_marrow
 from spinevtk.segment.spine.frame import _working_frame
 
 # discs ------------------------------------------------------------------------------------------
@@ -222,3 +223,30 @@ def test_the_canal_track_follows_scoliosis_to_30_degrees_and_the_sacrum_to_45(sl
     path = _track(score, spacing)
     followed = path[:, 1] if axis == "x" else path[:, 0]
     np.testing.assert_array_equal(followed, truth)
+
+
+# the sacroiliac joints -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("ilium_mm2, joined", [(300, True), (299, False)])
+def test_a_sacroiliac_joint_needs_bone_of_300_mm2_beside_the_column(ilium_mm2, joined):
+    """One slice at 1 mm: a column (a ring of bone around fatty marrow) touched on each side by a
+    piece of other bone. From 300 mm2 a piece is an iliac bone: the slice is a sacral one and
+    the ring's hole is marrow; at 299 mm2 (a rib's cross-section is smaller) it is not."""
+    ny, nx = 80, 120
+    yy, xx = np.mgrid[:ny, :nx]
+    distance = np.hypot(yy - 40, xx - 60)
+    column = ((distance <= 14) & (distance >= 9))[None]
+    other = np.zeros((1, ny, nx), bool)
+    for start in (60 - 14 - 4 - 15, 60 + 14 + 4):  # 4 mm clear of the ring, well within the 9 mm reach
+        piece = np.zeros((ny, nx), bool)
+        piece[30:50, start : start + 15] = True  # 20 x 15 = 300 mm2
+        if ilium_mm2 == 299:
+            piece[30, start] = False
+        other[0] |= piece
+    marrow = _sacral_marrow(column, other, np.array([True]), {0: (40, 60)}, (3.0, 1.0, 1.0))
+    hole = (distance < 9)[None]
+    if joined:
+        assert np.array_equal(marrow, hole)
+    else:
+        assert not marrow.any()
