@@ -5,6 +5,7 @@ error from a library or from spinevtk itself comes out of a call."""
 
 from __future__ import annotations
 
+import numpy as np
 import pydicom
 import pytest
 from dicomweb_fake import FakeDicomweb
@@ -135,3 +136,43 @@ def test_errors_inside_a_call_come_out_as_one_line_dicom_errors_with_the_url(tmp
     with pytest.raises(KeyboardInterrupt):  # not an error to report: it passes through
         with server._calls("fetching"):
             raise KeyboardInterrupt
+
+
+def test_the_views_go_into_series_9901_of_the_source_study(exam):
+    """The README's promise: a new series numbered 9901 in the source study, one image a view,
+    referring to the source series."""
+    from spinevtk.pacs.capture import views_to_secondary_capture
+
+    files, study, originals = exam
+    views = {"anterior": np.zeros((12, 16, 3), np.uint8), "left": np.full((12, 16, 3), 200, np.uint8)}
+    images = views_to_secondary_capture(views, files[0])
+    source = next(iter(originals.values()))
+    assert [int(i.SeriesNumber) for i in images] == [9901, 9901]
+    assert {str(i.StudyInstanceUID) for i in images} == {study}
+    assert len({str(i.SeriesInstanceUID) for i in images}) == 1
+    assert str(images[0].SeriesInstanceUID) != str(source.SeriesInstanceUID)
+    assert (int(images[1].Rows), int(images[1].Columns)) == (12, 16)
+
+
+@pytest.mark.parametrize(
+    "first, second, same",
+    [
+        ("https://pacs.example/dicom-web", "https://PACS.example:443/other", True),
+        ("http://pacs.example/dicom-web", "http://pacs.example:80/x", True),
+        ("https://pacs.example/dicom-web", "http://pacs.example/dicom-web", False),
+        ("https://pacs.example/dicom-web", "https://pacs.example:8443/dicom-web", False),
+    ],
+)
+def test_a_redirect_stays_on_the_server_only_to_the_same_scheme_host_and_port(first, second, same):
+    """The origin a redirect is checked against: the default ports of http and https included."""
+    from spinevtk.pacs.dicomweb import _origin
+
+    assert (_origin(first) == _origin(second)) == same
+
+
+def test_an_orthanc_that_cannot_start_says_why(monkeypatch):
+    from spinevtk.pacs import orthanc
+
+    monkeypatch.setattr(orthanc, "orthanc_missing", lambda: "no Orthanc executable on PATH")
+    with pytest.raises(sv.SpinevtkError, match="cannot start Orthanc: no Orthanc executable on PATH"):
+        orthanc.OrthancServer()
