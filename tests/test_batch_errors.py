@@ -192,6 +192,11 @@ def test_the_workers_render_and_segment_with_the_settings_given(tmp_path, cluste
     assert [r["status"] for r in result.records] == ["ok"], result.table()
     record = json.loads((out / uids[0] / batch.METRICS).read_text())
     assert record["views"] == ["left", "posterior"]
+    seconds = record["seconds"]
+    steps = [seconds[k] for k in ("read", "segment", "render", "write")]
+    assert all(0.0 <= s <= seconds["total"] for s in steps) and sum(steps) <= seconds["total"] + 1e-6
+    assert 0.0 < seconds["cpu"] <= seconds["total"] * (os.cpu_count() or 1)  # the worker process's CPU time
+    assert "1 done, 0 failed, 0 skipped" in result.table()
     image = sv.read_dicom(root / "src" / "study0", progress=False)
     assert record["mask_voxels"] == sv.segment_spine(image, method="bone").voxels
     assert record["mask_voxels"] != sv.segment_spine(image, method="spine").voxels  # the method shows
