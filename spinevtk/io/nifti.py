@@ -80,7 +80,7 @@ def read(path: Path):
         "warnings": messages,
     }
     for message in messages:
-        warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=4)
+        warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=3)  # read_image's caller
     return make_image(values, lps, name, metadata, path)
 
 

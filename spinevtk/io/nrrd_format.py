@@ -97,7 +97,7 @@ def read(path: Path):
         "warnings": messages,
     }
     for message in messages:
-        warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=4)
+        warnings.warn(f"{path}: {message}", SpinevtkWarning, stacklevel=3)  # read_image's caller
     return make_image(data, affine, clean_name(content) if content else "values", metadata, path)
 
 
