@@ -410,3 +410,17 @@ def test_dicom_seg_frames_lie_where_the_mask_voxels_are(tmp_path, orientation):
         assert len(got) == len(expected)
         for point in expected:
             assert np.min(np.linalg.norm(got - point, axis=1)) < TOLERANCE_MM, point
+
+
+def test_a_files_frame_warnings_point_at_the_callers_line(tmp_path):
+    """A NRRD without a space and a NIfTI without sform or qform are read with a warning, and the
+    warning names the line that called read_image (not a line inside spinevtk)."""
+    nrrd.write(str(tmp_path / "nospace.nrrd"), _values_xyz())
+    image = nib.Nifti1Image(_values_xyz(), None)
+    image.set_sform(None, code=0)
+    image.set_qform(None, code=0)
+    nib.save(image, tmp_path / "nocodes.nii")
+    for name, says in (("nospace.nrrd", "axes taken as LPS"), ("nocodes.nii", "no sform or qform")):
+        with pytest.warns(sv.SpinevtkWarning, match=says) as caught:
+            sv.read_image(tmp_path / name)
+        assert {w.filename for w in caught} == {__file__}, name
