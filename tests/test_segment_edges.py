@@ -13,7 +13,7 @@ import pytest
 
 from spinevtk.segment.levels.anchors import SUCCESSION
 from spinevtk.segment.levels.discs import body_axis, disc_scores
-from spinevtk.segment.levels.naming import ORDER, name_levels
+from spinevtk.segment.levels.naming import ORDER, doubtful_levels, name_levels
 from spinevtk.segment.spine.canal import _column_run, _track
 from spinevtk.segment.spine.column import _sacral_marrow
 from spinevtk.segment.spine.frame import _working_frame
@@ -250,3 +250,29 @@ def test_a_sacroiliac_joint_needs_bone_of_300_mm2_beside_the_column(ilium_mm2, j
         assert np.array_equal(marrow, hole)
     else:
         assert not marrow.any()
+
+
+def test_names_counted_from_one_anchor_stop_where_the_confidence_falls_below_0_6():
+    """From the sacrum alone (0.95, times 0.93 a level): 0.95 x 0.93^6 = 0.61 still names T12,
+    0.95 x 0.93^7 = 0.57 leaves T11 unnamed; from T12 alone (0.9) five levels each way."""
+    names, naming, _ = name_levels(list(range(1, 13)), [("sacrum", 1)], doubtful=set())
+    assert [names[k] for k in range(1, 13)] == ANATOMY[:7] + [None] * 5
+    assert naming[7]["confidence"] == round(0.95 * 0.93**6, 3)
+    names, _, _ = name_levels(list(range(1, 14)), [("T12", 7)], doubtful=set())
+    assert [names[k] for k in range(1, 14)] == [None] + ANATOMY[1:12] + [None]  # L5 to T7
+
+
+@pytest.mark.parametrize("ratio, doubtful", [(1.44, False), (1.46, True), (0.61, False), (0.59, True)])
+def test_a_level_is_doubtful_beyond_1_45_or_below_0_6_times_its_neighbours(ratio, doubtful):
+    """Five measured levels of 25 mm and the middle one ``ratio`` times that: taller than 1.45
+    times its neighbours it holds two vertebrae, shorter than 0.6 times it is part of one."""
+    heights = {1: None, 2: 25.0, 3: 25.0, 4: 25.0 * ratio, 5: 25.0, 6: 25.0, 7: None}
+    assert (4 in doubtful_levels(heights)) == doubtful
+    assert doubtful_levels(heights) <= {4}
+
+
+def test_no_level_is_taller_than_48_mm_whatever_its_neighbours():
+    heights = {1: None, 2: 47.5, 3: 47.5, 4: 47.9, 5: None}
+    assert doubtful_levels(heights) == set()
+    heights[4] = 48.1
+    assert doubtful_levels(heights) == {4}
