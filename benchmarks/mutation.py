@@ -46,7 +46,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # package -> (the files mutated, the tests that cover them, pytest's options); the tests are the
 # ones that exercise the package directly, fastest first so that a killed mutant stops early. Left
 # out for time: test_column.py (80 s; the column variants, also run by test_segment_spine.py),
-# test_io_fast.py, and test_batch.py's 200-study run (its other tests run the same code paths).
+# test_io_fast.py, and test_batch.py's 200-study and interrupted runs (each mutant of batch.py cost
+# up to 5 minutes with them; the other batch tests run the same code paths).
 PACKAGES = {
     "io": (
         ["spinevtk/io"],
@@ -95,7 +96,7 @@ PACKAGES = {
     "batch": (
         ["spinevtk/batch.py"],
         ["tests/test_batch_errors.py", "tests/test_batch.py"],
-        ["-k", "not test_200_studies"],
+        ["-k", "not test_200_studies and not test_an_interrupted_batch"],
     ),
 }
 # the types of parso node whose mutants are made; "string" and "fstring" are left out (see above)
