@@ -199,3 +199,22 @@ def test_the_density_threshold_is_a_share_of_the_scalar_range_from_its_minimum(t
     assert effective.opacity_at(below).tolist() == [0.0, 0.0]
     np.testing.assert_allclose(effective.opacity_at(above), wide.opacity_at(above), atol=1e-6)
     assert effective.opacity_at(above).min() > 0.4
+
+
+@pytest.mark.parametrize(
+    "key, inside, outside",
+    [
+        ("context_opacity", 1.0, 1.01),
+        ("context_saturation", 0.0, -0.01),
+        ("edge_weight", 1.0, 1.5),
+        ("radius", 0.5, 0.0),
+    ],
+)
+def test_the_lens_accepts_its_ranges_up_to_their_ends_and_refuses_beyond(key, inside, outside):
+    """context_opacity, context_saturation and edge_weight in [0, 1], a positive radius (mm)."""
+    volume = sv.SpineVolume(_ramp(n=8), tf=BAND, mode="unshaded")
+    volume.set_lens(mode="edge", **{key: inside})
+    assert volume._lens[key] == inside
+    with pytest.raises(sv.ParameterError, match="lens radius must be a positive number"):
+        volume.set_lens(**{key: outside})
+    assert volume._lens[key] == inside  # the refused value left the lens as it was
