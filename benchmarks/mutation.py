@@ -48,6 +48,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # out for time: test_column.py (80 s; the column variants, also run by test_segment_spine.py),
 # test_io_fast.py, and test_batch.py's 200-study and interrupted runs (each mutant of batch.py cost
 # up to 5 minutes with them; the other batch tests run the same code paths).
+# The DICOMweb client moved from pacs/ to io/ (issue 28); its mutants stay with the PACS tests
+DICOMWEB = ["spinevtk/io/dicomweb.py", "spinevtk/io/credentials.py", "spinevtk/io/dicomweb_tables.py"]
 PACKAGES = {
     "io": (
         ["spinevtk/io"],
@@ -84,7 +86,7 @@ PACKAGES = {
         [],
     ),
     "pacs": (
-        ["spinevtk/pacs"],
+        ["spinevtk/pacs", *DICOMWEB],
         [
             "tests/test_pacs_errors.py",
             "tests/test_dicomweb_auth.py",
@@ -155,6 +157,8 @@ def list_mutants(package: str, only_file: str | None = None) -> list[Mutant]:
     for root in roots:
         path = ROOT / root
         files += sorted(path.rglob("*.py")) if path.is_dir() else [path]
+    if package == "io":  # the DICOMweb client is mutated with the PACS tests
+        files = [f for f in files if str(f.relative_to(ROOT)) not in DICOMWEB]
     mutants = []
     for path in files:
         relative = str(path.relative_to(ROOT))

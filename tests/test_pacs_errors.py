@@ -165,7 +165,7 @@ def test_the_views_go_into_series_9901_of_the_source_study(exam):
 )
 def test_a_redirect_stays_on_the_server_only_to_the_same_scheme_host_and_port(first, second, same):
     """The origin a redirect is checked against: the default ports of http and https included."""
-    from spinevtk.pacs.dicomweb import _origin
+    from spinevtk.io.dicomweb import _origin
 
     assert (_origin(first) == _origin(second)) == same
 
