@@ -29,7 +29,8 @@ STEP_CONFIDENCE = 0.93
 one too many shifts every name beyond it)."""
 
 MIN_CONFIDENCE = 0.6
-"""A name less sure than this is not given (from the sacrum: up to L1, from T12: T6 to L4)."""
+"""A name less sure than this is not given (from the sacrum: up to T12, six levels; from T12 or T1:
+five levels each way, T7 to L5 and C3 to T6)."""
 
 TALL = 1.45
 """A level taller than this times its neighbours' median height holds two vertebrae."""
