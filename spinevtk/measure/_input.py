@@ -10,6 +10,7 @@ import numpy as np
 import pyvista as pv
 
 from ..errors import ParameterError
+from ..segment._input import image_values as values_of  # the active scalars as (nz, ny, nx)
 
 
 @dataclass(frozen=True)
@@ -64,18 +65,6 @@ class Grid:
         out.point_data[name] = np.ascontiguousarray(values).reshape(-1)
         out.set_active_scalars(name)
         return out
-
-
-def values_of(img, name="img"):
-    """The active scalars of an ImageData as a (nz, ny, nx) view."""
-    scalars = img.active_scalars
-    if scalars is None:
-        raise ParameterError(f"{name}: the image has no active point scalars")
-    scalars = np.asarray(scalars)
-    if scalars.ndim != 1:
-        raise ParameterError(f"{name}: the active scalars have {scalars.shape[1]} components, need 1")
-    nx, ny, nz = img.dimensions
-    return scalars.reshape(nz, ny, nx)
 
 
 def label_array(levels, grid, name="levels"):

@@ -37,6 +37,19 @@ def _warn(log, message):
     warnings.warn(message, SpinevtkWarning, stacklevel=4)
 
 
+def image_values(img, name="img"):
+    """The active point scalars of an ImageData as a (nz, ny, nx) view; a ParameterError naming
+    ``name`` where it has none or they have several components."""
+    scalars = img.active_scalars
+    if scalars is None:
+        raise ParameterError(f"{name}: the image has no active point scalars")
+    scalars = np.asarray(scalars)
+    if scalars.ndim != 1:
+        raise ParameterError(f"{name}: the active scalars have {scalars.shape[1]} components, need 1")
+    nx, ny, nz = img.dimensions
+    return scalars.reshape(nz, ny, nx)
+
+
 @dataclass(frozen=True)
 class _Volume:
     """The input's values as a (nz, ny, nx) array and its geometry."""
@@ -49,15 +62,8 @@ class _Volume:
     @classmethod
     def from_input(cls, img, name="img"):
         if isinstance(img, pv.ImageData):
-            scalars = img.active_scalars
-            if scalars is None:
-                raise ParameterError(f"{name}: the image has no active point scalars")
-            scalars = np.asarray(scalars)
-            if scalars.ndim != 1:
-                raise ParameterError(f"{name}: the active scalars have {scalars.shape[1]} components, need 1")
-            nx, ny, nz = img.dimensions
             return cls(
-                _check_dtype(scalars, name).reshape(nz, ny, nx),
+                _check_dtype(image_values(img, name), name),
                 tuple(map(float, img.spacing)),
                 tuple(map(float, img.origin)),
                 np.asarray(img.direction_matrix, dtype=float),
