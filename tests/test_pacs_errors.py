@@ -176,3 +176,148 @@ def test_an_orthanc_that_cannot_start_says_why(monkeypatch):
     monkeypatch.setattr(orthanc, "orthanc_missing", lambda: "no Orthanc executable on PATH")
     with pytest.raises(sv.SpinevtkError, match="cannot start Orthanc: no Orthanc executable on PATH"):
         orthanc.OrthancServer()
+
+
+# credentials: auth files, tokens, permissions ------------------------------------------------------
+
+PASSWORD = "pw-Qx93-never-shown"
+TOKEN = "tok-Vb41-never-shown"
+
+
+def _auth_file(tmp_path, text, mode=0o600):
+    path = tmp_path / "auth"
+    path.write_text(text)
+    path.chmod(mode)
+    return path
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (f"alice:{PASSWORD}\n", {"auth": ("alice", PASSWORD)}),
+        (f"alice:{PASSWORD}:more\nignored:line\n", {"auth": ("alice", f"{PASSWORD}:more")}),
+        (f"Bearer {TOKEN}\n", {"token": TOKEN}),
+        (f"  bEaReR   {TOKEN}  \n", {"token": TOKEN}),
+    ],
+)
+def test_an_auth_file_of_the_user_only_gives_its_first_line_without_a_warning(tmp_path, text, expected):
+    """The first line alone counts; a password may hold colons (only the first one splits); the
+    bearer keyword is case-insensitive and the token stripped; a 0600 file warns of nothing."""
+    import warnings
+
+    from spinevtk.io.credentials import read_auth_file
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_auth_file(_auth_file(tmp_path, text)) == expected
+
+
+@pytest.mark.parametrize("mode", [0o640, 0o604, 0o644])
+def test_an_auth_file_readable_by_others_is_used_with_a_warning_naming_it(tmp_path, mode):
+    from spinevtk.io.credentials import read_auth_file
+
+    path = _auth_file(tmp_path, f"alice:{PASSWORD}\n", mode)
+    with pytest.warns(sv.SpinevtkWarning, match="readable by other users") as caught:
+        assert read_auth_file(path) == {"auth": ("alice", PASSWORD)}
+    text = " ".join(str(w.message) for w in caught)
+    assert str(path) in text and "chmod 600" in text and PASSWORD not in text
+
+
+@pytest.mark.parametrize(
+    "text", ["", "\n", f"alice{PASSWORD}\n", f":{PASSWORD}\n", "alice:\n", f"\nalice:{PASSWORD}\n"]
+)
+def test_an_auth_file_of_neither_form_is_refused_without_quoting_it(tmp_path, text):
+    """Empty, no colon, no user, no password, or the credentials not on the first line: a
+    ParameterError naming the option and the file, and nothing of what the file holds."""
+    from spinevtk.io.credentials import read_auth_file
+
+    path = _auth_file(tmp_path, text)
+    with pytest.raises(sv.ParameterError) as caught:
+        read_auth_file(path)
+    message = str(caught.value)
+    assert message.startswith(f"--auth-file {path}: ") and "user:password or 'Bearer <token>'" in message
+    assert PASSWORD not in message and "alice" not in message
+
+
+def test_a_missing_or_unreadable_auth_file_is_a_parameter_error_naming_it(tmp_path):
+    from spinevtk.io.credentials import read_auth_file
+
+    with pytest.raises(sv.ParameterError, match=r"^--auth-file .*missing: cannot be read"):
+        read_auth_file(tmp_path / "missing")
+    with pytest.raises(sv.ParameterError, match="cannot be read"):
+        read_auth_file(tmp_path)  # a folder
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(auth=f"alice:{PASSWORD}"), "auth must be"),
+        (dict(auth=("alice", PASSWORD, "x")), "auth must be"),
+        (dict(auth=("alice", 12345)), "auth must be"),
+        (dict(token="   "), "token must be a non-empty string"),
+        (dict(token=b"tok-Vb41-never-shown"), "token must be"),
+        (dict(auth=("alice", PASSWORD), token=TOKEN), "not both"),
+        (dict(headers={"X-Api-Key": 5}), "headers must map"),
+        (dict(verify=1.0), "verify must be True, False or a CA bundle's path, got float"),
+    ],
+)
+def test_malformed_credentials_are_refused_without_showing_the_secret(kwargs, match):
+    from spinevtk.io.credentials import Credentials
+
+    with pytest.raises(sv.ParameterError, match=match) as caught:
+        Credentials(**kwargs)
+    assert PASSWORD not in str(caught.value) and TOKEN not in str(caught.value)
+
+
+def test_a_ca_bundle_must_be_a_file_and_is_enforced_over_the_environment(tmp_path, monkeypatch):
+    """A folder or a missing path is no CA bundle (the message names it); a real one is sent with
+    every request by the session's adapters, whatever $REQUESTS_CA_BUNDLE says; verify=True
+    leaves requests' own adapters."""
+    from spinevtk.io.credentials import Credentials
+
+    for bad in (tmp_path, tmp_path / "none.pem"):
+        with pytest.raises(sv.ParameterError, match=f"no CA bundle at {bad}"):
+            Credentials(verify=bad)
+    bundle = tmp_path / "ca.pem"
+    bundle.write_text("-----BEGIN CERTIFICATE-----\n")
+    monkeypatch.setenv("REQUESTS_CA_BUNDLE", str(tmp_path / "other.pem"))
+    session = Credentials(verify=bundle).session()
+    assert session.verify == str(bundle)
+    for scheme in ("https://host/", "http://host/"):
+        assert session.get_adapter(scheme)._verify == str(bundle)
+    assert not hasattr(Credentials().session().get_adapter("https://host/"), "_verify")
+
+
+def test_the_token_comes_from_the_environment_only_without_other_credentials(monkeypatch):
+    from spinevtk.io.credentials import TOKEN_ENV, Credentials
+
+    monkeypatch.setenv(TOKEN_ENV, f"  {TOKEN}\n")
+    assert Credentials().token == TOKEN and Credentials().given
+    assert Credentials(auth=("alice", PASSWORD)).token is None
+    assert Credentials(token="other").token == "other"
+    monkeypatch.setenv(TOKEN_ENV, "   ")
+    assert Credentials().token is None and not Credentials().given
+    assert Credentials(headers={"X-Api-Key": "k"}).given
+
+
+def test_no_secret_shows_in_repr_or_scrubbed_text_and_workers_get_the_values():
+    """repr and str name the kinds only; scrub hides the password, the token, header values and
+    the Basic header's base64 (longest first, so that a secret inside another goes too); a
+    pickled copy (a Dask worker's) sends the same values."""
+    import base64
+    import pickle
+
+    from spinevtk.io.credentials import Credentials
+
+    basic = Credentials(auth=("alice", PASSWORD), headers={"X-Api-Key": "key-" + PASSWORD})
+    encoded = base64.b64encode(f"alice:{PASSWORD}".encode()).decode()
+    text = f"user alice pw {PASSWORD} key key-{PASSWORD} header Basic {encoded}"
+    scrubbed = basic.scrub(text)
+    assert scrubbed == "user alice pw *** key *** header Basic ***"
+    for shown in (repr(basic), str(basic)):
+        assert PASSWORD not in shown and "basic" in shown and "headers" in shown
+    bearer = Credentials(token=TOKEN)
+    assert bearer.scrub(f"Bearer {TOKEN}.") == "Bearer ***." and TOKEN not in repr(bearer)
+    copy = pickle.loads(pickle.dumps(basic))
+    assert copy.auth == ("alice", PASSWORD) and copy.headers == basic.headers and copy.verify is True
+    assert Credentials().scrub("nothing to hide") == "nothing to hide"
