@@ -187,8 +187,9 @@ PITCH_MM = (11.0, 55.0)
 """Disc to disc along the axis: from the cervical spine's 13-17 mm to the lumbar spine's 35-45 mm."""
 
 PITCH_CHANGE = 0.35
-"""Penalty per unit of |log| change of the pitch from one vertebra to the next (in disc-score units
-times 1/PITCH_CHANGE: a vertebra 30% taller than the one below costs 0.75)."""
+"""A change of the pitch from one vertebra to the next costs 0.25 / PITCH_CHANGE disc-score units per
+unit of |log| change (:func:`disc_chain`): a vertebra 30% taller than the one below costs 0.19, one
+twice as tall 0.50, as much as a disc of 1.0 gains beyond DISC_COST."""
 
 END_CLEAR_MM = 6.0
 """A disc lies at least this far inside the column's ends (a vertebra above it and one below)."""
