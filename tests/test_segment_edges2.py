@@ -119,3 +119,180 @@ def test_a_valley_counts_in_units_of_valley_scale_hu(dip_hu):
     assert score[20] == pytest.approx(dip_hu / 150.0, abs=0.01)
     assert abs(normals[20][0]) == pytest.approx(1.0, abs=1e-6)  # the axial plane
     assert np.nanmax(np.r_[score[8:15], score[26:32]]) < 0.05
+
+
+# the canal --------------------------------------------------------------------------------------
+
+from spinevtk.segment.spine import canal  # noqa: E402
+from spinevtk.segment.spine.canal import _canal_score, _column_run, canal_contrast, skull_above  # noqa: E402
+
+
+def _ring_slice(inner_mm, ring_hu=400.0, content_hu=20.0, n=72):
+    """One 1 mm slice: a bone ring (``inner_mm`` to ``inner_mm`` + 3 mm from the centre) round
+    soft ``content_hu``, and a vertebral body's block of bone 14-36 mm in front of the centre."""
+    yy, xx = np.mgrid[:n, :n]
+    c = n // 2
+    distance = np.hypot(yy - c, xx - c)
+    work = np.where((distance >= inner_mm) & (distance <= inner_mm + 3), ring_hu, content_hu)
+    work = np.where(distance < inner_mm, content_hu, work)
+    work[c - 36 : c - 14, c - 12 : c + 13] = np.maximum(work[c - 36 : c - 14, c - 12 : c + 13], 400.0)
+    return work[None].astype(np.float32), c
+
+
+@pytest.mark.parametrize("content, soft", [(109.0, True), (110.0, False), (-199.0, True), (-200.0, False)])
+def test_the_canal_holds_soft_tissue_between_minus_200_and_110_hu(content, soft):
+    """SOFT_HU = (-200, 110), both ends left out: a ring-enclosed centre of that HU (body in
+    front, symmetric) scores 1 inside the range and 0 at its ends."""
+    assert canal.SOFT_HU == (-200.0, 110.0)
+    work, c = _ring_slice(8.0, content_hu=content)
+    score, enclosed = _canal_score(work, 1.0)
+    assert enclosed[0, c, c] == 1.0
+    assert score[0, c, c] == pytest.approx(1.0 if soft else 0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("ring_hu, closed", [(200.0, True), (199.0, False)])
+def test_rays_stop_at_cortical_bone_from_200_hu(ring_hu, closed):
+    """RAY_BONE_HU = 200: a ring of 200 HU stops every ray; at 199 HU only the rays towards the
+    body's block (400 HU) meet bone."""
+    work, c = _ring_slice(8.0, ring_hu=ring_hu)
+    _, enclosed = _canal_score(work, 1.0)
+    if closed:
+        assert enclosed[0, c, c] == 1.0
+    else:
+        assert 0.1 <= enclosed[0, c, c] <= 0.5
+
+
+@pytest.mark.parametrize("inner_mm, closed", [(24.5, True), (25.5, False)])
+def test_a_ray_looks_for_bone_up_to_25_mm(inner_mm, closed):
+    """_RAY_MM = 25 (a canal is 12-25 mm wide): a ring 24.5 mm away is met by all 16 rays, one
+    25.5 mm away by none (the body's block was moved out of reach by the ring's size)."""
+    n = 90
+    yy, xx = np.mgrid[:n, :n]
+    distance = np.hypot(yy - n // 2, xx - n // 2)
+    work = np.where((distance >= inner_mm) & (distance <= inner_mm + 3), 400.0, 20.0)[None]
+    _, enclosed = _canal_score(work.astype(np.float32), 1.0, symmetry=False)
+    assert enclosed[0, n // 2, n // 2] == (1.0 if closed else 0.0)
+
+
+def _run_of(along, enclosed=None):
+    return _column_run(np.asarray(along, float), np.ones(len(along)) if enclosed is None else enclosed, 1.0)
+
+
+@pytest.mark.parametrize("level, found", [(0.151, True), (0.149, False)])
+def test_a_canal_whose_mean_score_is_below_0_15_is_no_column(level, found):
+    """_MIN_MEAN_SCORE = 0.15: a 100 mm scan whose canal score is ``level`` throughout (present:
+    above 0.08, closed all round)."""
+    assert (_run_of(np.full(100, level)) == (0, 99)) == found
+    assert (_run_of(np.full(100, level)) is None) != found
+
+
+def test_a_column_needs_a_tenth_of_its_slices_closed_all_round_at_85_percent():
+    """_CLOSED_RING = 0.85 and the tenth: of a run of n slices, ceil(n / 10) at 85% of the rays
+    make a column, one fewer or all at 84% do not (a point beside one round bone)."""
+    along = np.r_[np.zeros(20), np.ones(60), np.zeros(20)]
+    z0, z1 = _run_of(along)
+    n = z1 - z0 + 1
+    need = int(np.ceil(0.1 * n))
+    for closed, value, found in ((need, 0.85, True), (need - 1, 0.85, False), (need, 0.84, False)):
+        enclosed = np.full(100, 0.5)
+        enclosed[z0 : z0 + closed] = value
+        assert (_run_of(along, enclosed) is not None) == found, (closed, value)
+
+
+def _myelogram(slices, hu=250.0, nz=100, offset_mm=0.0, radius_mm=4.0):
+    """A 1 mm grid with a straight canal at (20, 20) and a tube of ``hu`` (radius 4 mm, centred
+    ``offset_mm`` to the left of the canal) over ``slices`` slices of ``nz`` from the 10th (clear
+    of the run's ends, where the opening reflects): the contrast canal_contrast returns, or None."""
+    work = np.zeros((nz, 40, 40), np.float32)
+    yy, xx = np.mgrid[:40, :40]
+    tube = (yy - 20) ** 2 + (xx - 20 - offset_mm) ** 2 <= radius_mm**2
+    work[10 : 10 + slices, tube] = hu
+    path = np.full((nz, 2), 20, np.intp)
+    return canal_contrast(work, path, (0, nz - 1), (1.0, 1.0, 1.0)), tube
+
+
+@pytest.mark.parametrize("hu, found", [(250.0, True), (249.0, False)])
+def test_myelogram_contrast_starts_at_250_hu(hu, found):
+    """CONTRAST_HU = 250 (brighter than the canal's bone): a tube of 60 mm at 250 HU is the
+    sac's contrast, voxel for voxel; at 249 HU there is none."""
+    assert canal.CONTRAST_HU == 250.0
+    sac, tube = _myelogram(60, hu)
+    if found:
+        expected = np.zeros(sac.shape, bool)
+        expected[10:70, tube] = True
+        assert np.array_equal(sac, expected)
+    else:
+        assert sac is None
+
+
+@pytest.mark.parametrize("slices, found", [(31, True), (30, False)])
+def test_contrast_must_go_on_along_the_canal_for_30_mm(slices, found):
+    """_CONTRAST_RUN_MM = 30 (bone beside the canal is broken by discs and gaps): an opening of
+    31 slices at 1 mm (the odd length that holds 30 mm) keeps a tube of 31 slices, not 30."""
+    sac, _ = _myelogram(slices, nz=60)
+    assert (sac is not None) == found
+
+
+@pytest.mark.parametrize("slices, found", [(40, True), (39, False)])
+def test_the_scan_is_a_myelogram_with_contrast_in_40_percent_of_the_canal(slices, found):
+    """_CONTRAST_SHARE = 0.4: contrast in 40 of the canal's 100 slices makes a myelogram, in 39
+    it is something else (a vessel beside the canal)."""
+    sac, _ = _myelogram(slices, nz=100)
+    assert (sac is not None) == found
+
+
+@pytest.mark.parametrize("offset_mm, found", [(7.0, True), (9.0, False)])
+def test_only_contrast_within_6_mm_of_the_canals_centre_counts(offset_mm, found):
+    """A 2 mm tube 5 mm from the centre at its nearest is the sac's; 7 mm from it, not."""
+    sac, _ = _myelogram(60, offset_mm=offset_mm, radius_mm=2.0)
+    assert (sac is not None) == found
+
+
+def _skull_work(voxels, hu=200.0, extra_mm=None):
+    """A 3 mm grid (30 x 50 x 50), the canal's top at slice 5 and (25, 25): ``voxels`` bone
+    voxels of ``hu`` 33-57 mm from the canal's axis, slice by slice from slice 6 on, and one more
+    ``extra_mm`` to the left of the axis in slice 6 where given."""
+    work = np.zeros((30, 50, 50), np.float32)
+    yy, xx = np.mgrid[:50, :50]
+    distance = np.hypot(yy - 25, xx - 25) * 3.0
+    band = np.argwhere((distance > 33.0) & (distance < 57.0))
+    z, filled = 6, 0
+    while filled < voxels:
+        take = band[: voxels - filled]
+        work[z, take[:, 0], take[:, 1]] = hu
+        filled += len(take)
+        z += 1
+    if extra_mm is not None:
+        work[6, 25, 25 + int(round(extra_mm / 3.0))] = hu
+    return work
+
+
+def _skull(work):
+    return skull_above(work, (25, 25), 5, (3.0, 3.0, 3.0))
+
+
+def test_a_skull_is_25_ml_of_bone_30_to_60_mm_from_the_canal():
+    """SKULL_ML = 25: 926 voxels of 27 mm3 (25.0 mL) make a skull, 925 (24.98 mL) do not; bone
+    at BONE_HU (130) counts, at 129 not."""
+    assert canal.SKULL_ML == 25.0
+    assert _skull(_skull_work(926)) and not _skull(_skull_work(925))
+    assert _skull(_skull_work(926, hu=130.0)) and not _skull(_skull_work(926, hu=129.0))
+
+
+@pytest.mark.parametrize("at_mm, counted", [(30.0, True), (60.0, True), (27.0, False), (63.0, False)])
+def test_only_bone_in_the_30_to_60_mm_band_counts_for_the_skull(at_mm, counted):
+    """925 voxels inside the band and one more ``at_mm`` from the canal's axis: it tips the
+    volume over 25 mL only within 30-60 mm (the band's ends included)."""
+    assert _skull(_skull_work(925, extra_mm=at_mm)) == counted
+
+
+@pytest.mark.parametrize("first, counted", [(15, True), (16, False)])
+def test_the_skull_is_looked_for_in_the_45_mm_above_the_canal(first, counted):
+    """At 3 mm the 15 slices above the canal's top hold the 45 mm: bone from slice
+    z_top + 15 on counts, from z_top + 16 on (48 mm up) not."""
+    work = np.zeros((40, 50, 50), np.float32)
+    yy, xx = np.mgrid[:50, :50]
+    distance = np.hypot(yy - 25, xx - 25) * 3.0
+    work[5 + first, (distance >= 30) & (distance <= 60)] = 200.0  # one slice: 33 mL
+    assert skull_above(work, (25, 25), 5, (3.0, 3.0, 3.0)) == counted
+    assert not skull_above(work, (25, 25), 39, (3.0, 3.0, 3.0))  # nothing above the last slice
