@@ -296,3 +296,83 @@ def test_the_skull_is_looked_for_in_the_45_mm_above_the_canal(first, counted):
     work[5 + first, (distance >= 30) & (distance <= 60)] = 200.0  # one slice: 33 mL
     assert skull_above(work, (25, 25), 5, (3.0, 3.0, 3.0)) == counted
     assert not skull_above(work, (25, 25), 39, (3.0, 3.0, 3.0))  # nothing above the last slice
+
+
+# the column: vessels and the sacrum -----------------------------------------------------------
+
+from spinevtk.segment.spine import column  # noqa: E402
+from spinevtk.segment.spine.column import _sacral_marrow, _vessels  # noqa: E402
+
+
+def _tube(slices, hu=300.0, sz=1.5, strut_hu=None):
+    """A homogeneous bright tube (radius 9 mm) in 40 HU tissue on a (sz, 3, 3) mm grid of 60
+    slices, over ``slices`` slices from the 10th; a stent's strut of ``strut_hu`` on its wall
+    where given. (the array, the tube's voxels, the strut's index)"""
+    work = np.full((60, 24, 24), 40.0, np.float32)
+    yy, xx = np.mgrid[:24, :24]
+    tube = np.zeros(work.shape, bool)
+    tube[10 : 10 + slices, (yy - 12) ** 2 + (xx - 12) ** 2 <= 3**2] = True
+    work[tube] = hu
+    strut = (30, 12, 15)
+    if strut_hu is not None:
+        work[strut] = strut_hu
+    return work, tube, strut
+
+
+@pytest.mark.parametrize("slices, vessel", [(24, True), (23, False)])
+def test_a_bright_tube_is_a_vessel_from_36_mm_along_the_body(slices, vessel):
+    """VESSEL_LENGTH_MM = 36 (a vertebral body is 15-30 mm tall): at 1.5 mm, 24 slices of
+    contrast-filled blood are a vessel, 23 (34.5 mm) are left to the bone."""
+    assert column.VESSEL_LENGTH_MM == 36.0
+    work, tube, _ = _tube(slices)
+    found = _vessels(work, (1.5, 3.0, 3.0))
+    if vessel:
+        # the tube but the four corners of its 3 mm disk; grown by at most 3 slices at its ends
+        # (two 6 mm growth steps of one slice each, its ring)
+        assert found[tube].mean() >= 0.85 and not found[:7].any() and not found[13 + slices :].any()
+    else:
+        assert not found.any()
+
+
+@pytest.mark.parametrize("hu, vessel", [(150.0, True), (145.0, False), (600.0, True), (610.0, False)])
+def test_a_vessel_is_blood_of_150_to_600_hu(hu, vessel):
+    """VESSEL_HU = (150, 600): a long homogeneous tube inside the range is a vessel, one just
+    outside it (cancellous bone's dimmest, a cortex) is not."""
+    assert column.VESSEL_HU == (150.0, 600.0)
+    work, tube, _ = _tube(40, hu)
+    assert _vessels(work, (1.5, 3.0, 3.0))[tube].any() == vessel
+
+
+@pytest.mark.parametrize("strut_hu, inside", [(1200.0, True), (1150.0, False)])
+def test_metal_on_a_vessels_wall_belongs_to_the_vessel_from_1200_hu(strut_hu, inside):
+    """METAL_HU = 1200: a stent's strut on the wall is grown into the vessel; a voxel of 1150 HU
+    (bone's cortex) is not."""
+    assert column.METAL_HU == 1200.0
+    work, tube, strut = _tube(40, strut_hu=strut_hu)
+    found = _vessels(work, (1.5, 3.0, 3.0))
+    assert found[tube].mean() >= 0.85
+    assert found[strut] == inside
+
+
+@pytest.mark.parametrize("below_mm, filled", [(90.0, True), (93.0, False)])
+def test_the_sacrum_goes_on_at_most_90_mm_below_its_joints(below_mm, filled):
+    """SACRUM_BELOW_JOINTS_MM = 90: a column (a ring round fatty marrow) that ends 90 mm below the
+    lowest slice touching both iliac bones is a sacrum down to its end, and its marrow is filled
+    there too; one that goes on 93 mm below (C1 under the occipital condyles) is filled only at
+    the joints."""
+    assert column.SACRUM_BELOW_JOINTS_MM == 90.0
+    sz = 3.0
+    below = int(round(below_mm / sz))
+    nz, ny, nx = below + 3, 80, 120
+    yy, xx = np.mgrid[:ny, :nx]
+    distance = np.hypot(yy - 40, xx - 60)
+    col = np.zeros((nz, ny, nx), bool)
+    col[:] = (distance <= 14) & (distance >= 9)
+    other = np.zeros((nz, ny, nx), bool)
+    for start in (60 - 14 - 4 - 15, 60 + 14 + 4):
+        other[below:, 30:50, start : start + 15] = True  # 300 mm2 each, the joints' slices
+    centres = {z: (40, 60) for z in range(nz)}
+    marrow = _sacral_marrow(col, other, np.ones(nz, bool), centres, (sz, 1.0, 1.0))
+    hole = distance < 9
+    assert all(np.array_equal(marrow[z], hole) for z in range(below, nz))
+    assert all(np.array_equal(marrow[z], hole) == filled for z in range(below))
