@@ -376,3 +376,112 @@ def test_the_sacrum_goes_on_at_most_90_mm_below_its_joints(below_mm, filled):
     hole = distance < 9
     assert all(np.array_equal(marrow[z], hole) for z in range(below, nz))
     assert all(np.array_equal(marrow[z], hole) == filled for z in range(below))
+
+
+# the anchors: the sacroiliac joints, ribs, and their agreement -----------------------------------
+
+from spinevtk.segment.levels import anchors, naming  # noqa: E402
+from spinevtk.segment.levels.anchors import _longest_run, ribbed_levels, sacroiliac_contact  # noqa: E402
+from spinevtk.segment.levels.naming import consistent_anchors, name_levels  # noqa: E402
+
+
+def _stretch(first, last, nz=60):
+    contact = np.zeros((nz, 4, 4), bool)
+    contact[first : last + 1, 1:3, 1:3] = True
+    return contact
+
+
+@pytest.mark.parametrize(
+    "first, last, kept",
+    [(5, 13, True), (5, 12, False), (0, 24, True), (0, 23, False), (1, 9, True), (1, 8, False)],
+)
+def test_the_joints_span_9_mm_or_25_mm_where_the_scans_first_slice_cuts_them(first, last, kept):
+    """JOINT_SPAN_MM = 9 and JOINT_CUT_SPAN_MM = 25 (1 mm slices): a stretch of contact from
+    slice 5 is the joints from 9 slices on; one from the scan's first slice needs 25 (the iliac
+    crests touch L5's transverse processes over 10-15 mm); from slice 1 the 9 mm hold again."""
+    assert (anchors.JOINT_SPAN_MM, anchors.JOINT_CUT_SPAN_MM) == (9.0, 25.0)
+    contact = _stretch(first, last)
+    out = _longest_run(contact, 1.0)
+    assert np.array_equal(out, contact if kept else np.zeros_like(contact))
+
+
+def test_the_longest_stretch_of_joint_contact_is_kept_across_one_missing_slice():
+    """Gaps of one slice are bridged (slices 5-15 with 10 missing beat 30-39), gaps of two are
+    not (5-9 and 12-15 lose to 30-39); the missing slice stays without contact."""
+    bridged = _stretch(5, 9) | _stretch(11, 15)
+    assert np.array_equal(_longest_run(bridged | _stretch(30, 39), 1.0), bridged)
+    split = _stretch(5, 9) | _stretch(12, 15)
+    assert np.array_equal(_longest_run(split | _stretch(30, 39), 1.0), _stretch(30, 39))
+
+
+@pytest.mark.parametrize("piece_top, joined", [(2, True), (1, False)])
+def test_a_sacroiliac_contact_lies_at_most_10_mm_in_front_of_the_axis(piece_top, joined):
+    """JOINT_FRONT_MM = 10: the column (rows 20-60 of 1 mm, its axis at row 40) touched on both
+    sides by iliac bone (21 x 15 mm) in front of it; the piece's rows end 8 mm (the touch's
+    reach across one column of voxels) before the contact's last row. Contacts from row 30 (10 mm
+    in front of the axis) on count; a piece one row farther forward touches only rows a vessel
+    could."""
+    assert anchors.JOINT_FRONT_MM == 10.0
+    nz, ny, nx = 14, 80, 120
+    mask = np.zeros((nz, ny, nx), bool)
+    mask[:, 20:61, 50:71] = True
+    other = np.zeros_like(mask)
+    other[3:, piece_top : piece_top + 21, 35:50] = True
+    other[3:, piece_top : piece_top + 21, 71:86] = True
+    axis = np.tile([40.0, 60.0], (nz, 1))
+    contact = sacroiliac_contact(mask, other, axis, (1.0, 1.0, 1.0))
+    if joined:
+        rows = np.flatnonzero(contact.any(axis=(0, 2)))
+        assert rows.tolist() == [30] and contact[3:].any(axis=(1, 2)).all() and not contact[:3].any()
+    else:
+        assert not contact.any()
+
+
+@pytest.mark.parametrize(
+    "seen, ribbed, unknown",
+    [
+        ({"left", "right"}, True, False),
+        ({"left", "right cut"}, True, False),
+        ({"left cut", "right"}, True, False),
+        ({"left cut", "right cut"}, False, True),
+        ({"left"}, False, True),
+        ({"right cut"}, False, True),
+        ({"cut"}, False, True),
+        (set(), False, False),
+    ],
+)
+def test_a_level_bears_ribs_with_a_whole_rib_on_one_side_and_a_rib_on_the_other(seen, ribbed, unknown):
+    got_ribbed, got_unknown = ribbed_levels({3: seen})
+    assert (3 in got_ribbed, 3 in got_unknown) == (ribbed, unknown)
+
+
+def test_two_anchors_one_level_apart_are_both_kept_and_named_from_the_nearer():
+    """TRANSITIONAL_LEVELS = 1: the sacrum at 1 and T12 at 8 (a sixth lumbar vertebra) agree
+    within one level: both name levels, each its own side, and a warning says one more level."""
+    assert naming.TRANSITIONAL_LEVELS == 1
+    kept, warnings = consistent_anchors([("sacrum", 1), ("T12", 8)])
+    assert kept == [("sacrum", 1), ("T12", 8)] and warnings == []
+    names, _, warnings = name_levels(list(range(1, 12)), [("sacrum", 1), ("T12", 8)], doubtful=set())
+    assert names[2] == "L5" and names[8] == "T12" and names[9] == "T11"
+    assert len(warnings) == 1 and "1 more" in warnings[0]
+
+
+def test_two_anchors_two_levels_apart_name_nothing():
+    """Beyond TRANSITIONAL_LEVELS with no third anchor: a tie between anchors that disagree, so
+    neither names anything, and each is warned about."""
+    kept, warnings = consistent_anchors([("sacrum", 1), ("T12", 9)])
+    assert kept == [] and len(warnings) == 2 and all("another anchor" in w for w in warnings)
+    names, _, _ = name_levels(list(range(1, 12)), [("sacrum", 1), ("T12", 9)], doubtful=set())
+    assert set(names.values()) == {None}
+
+
+def test_the_anchor_two_levels_off_the_other_two_is_left_out():
+    """Three anchors, T12 two levels off the sacrum and T1 (which agree): T12 names nothing."""
+    kept, warnings = consistent_anchors([("sacrum", 1), ("T12", 9), ("T1", 18)])
+    assert kept == [("sacrum", 1), ("T1", 18)]
+    assert (
+        len(warnings) == 1
+        and "the T12 anchor (level 9)" in warnings[0]
+        and "the other anchors" in warnings[0]
+    )
+    assert consistent_anchors([("T1", 4)]) == ([("T1", 4)], [])
