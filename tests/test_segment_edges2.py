@@ -12,8 +12,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spinevtk.segment.levels import discs
+from spinevtk.segment import bone as bone_module
+from spinevtk.segment import segment_spine
+from spinevtk.segment.levels import anchors, discs, naming
+from spinevtk.segment.levels.anchors import _longest_run, ribbed_levels, sacroiliac_contact
 from spinevtk.segment.levels.discs import _bodies_beside, _disk_offsets, body_axis, disc_chain, disc_scores
+from spinevtk.segment.levels.naming import consistent_anchors, name_levels
+from spinevtk.segment.spine import canal, column
+from spinevtk.segment.spine import frame as frame_module
+from spinevtk.segment.spine.canal import _canal_score, _column_run, canal_contrast, skull_above
+from spinevtk.segment.spine.column import _sacral_marrow, _vessels
+from spinevtk.segment.spine.frame import _refine, _working_frame
 
 # the disc chain ----------------------------------------------------------------------------------
 
@@ -122,9 +131,6 @@ def test_a_valley_counts_in_units_of_valley_scale_hu(dip_hu):
 
 
 # the canal --------------------------------------------------------------------------------------
-
-from spinevtk.segment.spine import canal  # noqa: E402
-from spinevtk.segment.spine.canal import _canal_score, _column_run, canal_contrast, skull_above  # noqa: E402
 
 
 def _ring_slice(inner_mm, ring_hu=400.0, content_hu=20.0, n=72):
@@ -300,9 +306,6 @@ def test_the_skull_is_looked_for_in_the_45_mm_above_the_canal(first, counted):
 
 # the column: vessels and the sacrum -----------------------------------------------------------
 
-from spinevtk.segment.spine import column  # noqa: E402
-from spinevtk.segment.spine.column import _sacral_marrow, _vessels  # noqa: E402
-
 
 def _tube(slices, hu=300.0, sz=1.5, strut_hu=None):
     """A homogeneous bright tube (radius 9 mm) in 40 HU tissue on a (sz, 3, 3) mm grid of 60
@@ -379,10 +382,6 @@ def test_the_sacrum_goes_on_at_most_90_mm_below_its_joints(below_mm, filled):
 
 
 # the anchors: the sacroiliac joints, ribs, and their agreement -----------------------------------
-
-from spinevtk.segment.levels import anchors, naming  # noqa: E402
-from spinevtk.segment.levels.anchors import _longest_run, ribbed_levels, sacroiliac_contact  # noqa: E402
-from spinevtk.segment.levels.naming import consistent_anchors, name_levels  # noqa: E402
 
 
 def _stretch(first, last, nz=60):
@@ -485,3 +484,99 @@ def test_the_anchor_two_levels_off_the_other_two_is_left_out():
         and "the other anchors" in warnings[0]
     )
     assert consistent_anchors([("T1", 4)]) == ([("T1", 4)], [])
+
+
+# the frame's bone levels at full resolution -----------------------------------------------------
+
+
+def _refined(block_hu, layer_hu=120.0):
+    """A 30 mm cube at 1 mm, blocks of 3 mm on the working grid: the coarse mask is the block
+    (image voxels 9-20 each way) of ``block_hu``; beside its +x face, within one working voxel of
+    it (the refinement's reach), a 3 mm layer of ``layer_hu``. (refined mask, block, layer)"""
+    values = np.zeros((30, 30, 30), np.float32)
+    values[9:21, 9:21, 9:21] = block_hu
+    values[9:21, 9:21, 21:24] = layer_hu
+    work = _working_frame(values, (1.0, 1.0, 1.0), np.eye(3))
+    assert work.factors == (3, 3, 3)
+    mask = np.zeros(work.values.shape, bool)
+    mask[3:7, 3:7, 3:7] = True
+    empty = np.zeros_like(mask)
+    refined = _refine(values, work, mask, empty, empty)
+    block = np.zeros(values.shape, bool)
+    block[9:21, 9:21, 9:21] = True
+    layer = np.zeros(values.shape, bool)
+    layer[9:21, 9:21, 21:24] = True
+    return refined, block, layer
+
+
+def test_bone_at_fine_bone_hu_is_redone_at_150_hu_and_soft_bone_beside_it_left_out():
+    """FINE_BONE_HU = 150: a coarse mask whose bone reaches 150 HU at full resolution is redone
+    there: exactly the block, the 120 HU layer beside it left out."""
+    assert frame_module.FINE_BONE_HU == 150.0
+    refined, block, _ = _refined(150.0)
+    assert np.array_equal(refined, block)
+
+
+def test_bone_short_of_fine_bone_hu_falls_back_to_soft_bone_hu():
+    """At 149 HU the cortex does not close at FINE_BONE_HU (none of the coarse mask kept, below
+    55%): SOFT_BONE_HU (100) then takes the block and the part of the 120 HU layer whose
+    in-plane neighbours reach 100 HU too (its outer face is trimmed as a blurred rim)."""
+    assert frame_module.SOFT_BONE_HU == 100.0
+    refined, block, layer = _refined(149.0)
+    assert refined[block].all() and not refined[~(block | layer)].any()
+    assert 0.5 <= refined[layer].mean() < 1.0
+
+
+@pytest.mark.parametrize("block_hu, whole", [(100.0, True), (99.0, False)])
+def test_a_coarse_mask_below_soft_bone_hu_keeps_only_its_interior(block_hu, whole):
+    """At SOFT_BONE_HU the coarse mask's boundary stays bone; below it only the interior of the
+    working mask (cancellous bone enclosed on the working grid, whatever its HU) is kept."""
+    refined, block, _ = _refined(block_hu, layer_hu=0.0)
+    interior = np.zeros_like(block)
+    interior[12:18, 12:18, 12:18] = True  # the coarse mask eroded by one working voxel
+    assert np.array_equal(refined, block if whole else interior)
+
+
+# method="bone": the bone floor and the body --------------------------------------------------------
+
+
+def _two_blocks(bone_hu=400.0, body_hu=0.0):
+    """Air, a body (a 36 mm cylinder of ``body_hu``), a large bone block in its front half and a
+    smaller one in its back half, both across the midline (10 x 40 x 40 at 1 mm)."""
+    values = np.full((10, 40, 40), -1000.0, np.float32)
+    yy, xx = np.mgrid[:40, :40]
+    values[:, (yy - 20) ** 2 + (xx - 20) ** 2 <= 18**2] = body_hu
+    values[2:8, 6:15, 14:26] = bone_hu  # front: 648 voxels
+    values[2:8, 25:32, 16:24] = bone_hu  # back: 336 voxels
+    front = np.zeros(values.shape, bool)
+    front[2:8, 6:15, 14:26] = True
+    back = np.zeros(values.shape, bool)
+    back[2:8, 25:32, 16:24] = True
+    return values, front, back
+
+
+@pytest.mark.parametrize("bone_hu, found", [(150.0, True), (149.0, False)])
+def test_the_bone_method_finds_bone_from_150_hu(bone_hu, found):
+    """BONE_FLOOR_HU = 150: bone at the floor is segmented (the back block, the column), bone
+    1 HU below it leaves an empty mask with a warning naming the floor."""
+    assert bone_module.BONE_FLOOR_HU == 150.0
+    values, _, back = _two_blocks(bone_hu)
+    result = segment_spine(values, method="bone")
+    assert result.threshold.low_hu == 150.0
+    if found:
+        assert result.voxels == np.count_nonzero(back) and result.warnings == []
+    else:
+        assert result.empty and result.warnings == [
+            "no voxel reaches the bone floor of 150 HU; the mask is empty"
+        ]
+
+
+@pytest.mark.parametrize("body_hu, column", [(-499.0, "back"), (-501.0, "front")])
+def test_the_body_is_what_lies_above_minus_500_hu(body_hu, column):
+    """AIR_HU = -500: a body of -499 HU is the patient's, whose back half holds the column (the
+    smaller block behind); one of -501 is air, the body is then the largest bone itself and the
+    front block is taken."""
+    assert bone_module.AIR_HU == -500.0
+    values, front, back = _two_blocks(body_hu=body_hu)
+    result = segment_spine(values, method="bone")
+    assert result.voxels == np.count_nonzero(back if column == "back" else front)
