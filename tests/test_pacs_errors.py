@@ -321,3 +321,29 @@ def test_no_secret_shows_in_repr_or_scrubbed_text_and_workers_get_the_values():
     copy = pickle.loads(pickle.dumps(basic))
     assert copy.auth == ("alice", PASSWORD) and copy.headers == basic.headers and copy.verify is True
     assert Credentials().scrub("nothing to hide") == "nothing to hide"
+
+
+def test_a_ca_bundle_is_what_every_request_is_sent_with(tmp_path, monkeypatch):
+    """requests hands an adapter $REQUESTS_CA_BUNDLE as the request's verify (its issue 3829):
+    the session's adapter replaces it with the bundle asked for, or with False."""
+    import requests
+
+    from spinevtk.io.credentials import Credentials
+
+    sent = []
+
+    def send(self, request, **kwargs):
+        sent.append(kwargs.get("verify"))
+        response = requests.Response()
+        response.status_code, response.url, response.request = 200, request.url, request
+        return response
+
+    monkeypatch.setattr(requests.adapters.HTTPAdapter, "send", send)
+    monkeypatch.setenv("REQUESTS_CA_BUNDLE", str(tmp_path / "other.pem"))
+    bundle = tmp_path / "ca.pem"
+    bundle.write_text("-----BEGIN CERTIFICATE-----\n")
+    Credentials(verify=bundle).session().get("https://pacs.example/studies")
+    with pytest.warns(sv.SpinevtkWarning, match="verification is off"):
+        Credentials(verify=False).session().get("http://pacs.example/studies")
+    Credentials().session().get("https://pacs.example/studies")
+    assert sent == [str(bundle), False, str(tmp_path / "other.pem")]  # verify=True: the environment's

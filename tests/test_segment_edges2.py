@@ -254,13 +254,15 @@ def test_only_contrast_within_6_mm_of_the_canals_centre_counts(offset_mm, found)
     assert (sac is not None) == found
 
 
-def _skull_work(voxels, hu=200.0, extra_mm=None):
-    """A 3 mm grid (30 x 50 x 50), the canal's top at slice 5 and (25, 25): ``voxels`` bone
-    voxels of ``hu`` 33-57 mm from the canal's axis, slice by slice from slice 6 on, and one more
-    ``extra_mm`` to the left of the axis in slice 6 where given."""
-    work = np.zeros((30, 50, 50), np.float32)
-    yy, xx = np.mgrid[:50, :50]
-    distance = np.hypot(yy - 25, xx - 25) * 3.0
+def _skull_work(voxels, hu=200.0, extra_mm=None, step=3.0):
+    """A grid of ``step`` mm in-plane (3 mm slices, 30 x 50 x 50 at 3 mm), the canal's top at
+    slice 5 and the centre: ``voxels`` bone voxels of ``hu`` 33-57 mm from the canal's axis,
+    slice by slice from slice 6 on, and one more ``extra_mm`` to the left of the axis in slice 6
+    where given."""
+    n = 2 * int(round(75.0 / step))
+    work = np.zeros((30, n, n), np.float32)
+    yy, xx = np.mgrid[:n, :n]
+    distance = np.hypot(yy - n // 2, xx - n // 2) * step
     band = np.argwhere((distance > 33.0) & (distance < 57.0))
     z, filled = 6, 0
     while filled < voxels:
@@ -269,12 +271,12 @@ def _skull_work(voxels, hu=200.0, extra_mm=None):
         filled += len(take)
         z += 1
     if extra_mm is not None:
-        work[6, 25, 25 + int(round(extra_mm / 3.0))] = hu
+        work[6, n // 2, n // 2 + int(round(extra_mm / step))] = hu
     return work
 
 
-def _skull(work):
-    return skull_above(work, (25, 25), 5, (3.0, 3.0, 3.0))
+def _skull(work, step=3.0):
+    return skull_above(work, (work.shape[1] // 2,) * 2, 5, (3.0, step, step))
 
 
 def test_a_skull_is_25_ml_of_bone_30_to_60_mm_from_the_canal():
@@ -283,6 +285,9 @@ def test_a_skull_is_25_ml_of_bone_30_to_60_mm_from_the_canal():
     assert canal.SKULL_ML == 25.0
     assert _skull(_skull_work(926)) and not _skull(_skull_work(925))
     assert _skull(_skull_work(926, hu=130.0)) and not _skull(_skull_work(926, hu=129.0))
+    # with 3 x 1.825 x 1.825 mm voxels (10 mm3), 2500 hold exactly 25 mL: the edge itself counts
+    step = np.sqrt(10.0 / 3.0)
+    assert _skull(_skull_work(2500, step=step), step) and not _skull(_skull_work(2499, step=step), step)
 
 
 @pytest.mark.parametrize("at_mm, counted", [(30.0, True), (60.0, True), (27.0, False), (63.0, False)])
@@ -484,6 +489,15 @@ def test_the_anchor_two_levels_off_the_other_two_is_left_out():
         and "the other anchors" in warnings[0]
     )
     assert consistent_anchors([("T1", 4)]) == ([("T1", 4)], [])
+
+
+def test_an_anchor_one_level_off_two_others_is_kept_with_them():
+    """Within TRANSITIONAL_LEVELS each anchor supports the others: the sacrum one level off
+    T12 and T1 (which agree) is kept too, without a warning."""
+    assert consistent_anchors([("sacrum", 1), ("T12", 8), ("T1", 19)]) == (
+        [("sacrum", 1), ("T12", 8), ("T1", 19)],
+        [],
+    )
 
 
 # the frame's bone levels at full resolution -----------------------------------------------------
