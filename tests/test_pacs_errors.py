@@ -347,3 +347,59 @@ def test_a_ca_bundle_is_what_every_request_is_sent_with(tmp_path, monkeypatch):
         Credentials(verify=False).session().get("http://pacs.example/studies")
     Credentials().session().get("https://pacs.example/studies")
     assert sent == [str(bundle), False, str(tmp_path / "other.pem")]  # verify=True: the environment's
+
+
+# the studies table of `spinevtk info URL` -------------------------------------------------------
+
+
+class _Listed(DicomwebServer):
+    """A server whose QIDO-RS answers are given (nothing is sent)."""
+
+    def __init__(self, studies, series):
+        self.url, self._studies, self._series = "http://pacs.example/dicom-web", studies, series
+
+    def studies(self):
+        return self._studies
+
+    def series(self, study):
+        if study not in self._series:
+            raise DicomError(f"no study {study} on the server (HTTP 404 or an empty answer)", self.url)
+        return self._series[study]
+
+
+def test_the_studies_table_shows_missing_attributes_as_dashes_in_aligned_columns():
+    from spinevtk.io.dicomweb_tables import studies_table
+
+    server = _Listed(
+        [{"StudyInstanceUID": "1.2.3", "PatientID": "P7", "StudyDate": "20240102", "StudyDescription": "CT spine"}]
+        + [{"StudyInstanceUID": "1.2.4"}],
+        {
+            "1.2.3": [
+                {"SeriesInstanceUID": "1.2.3.1", "SeriesNumber": 2, "Modality": "CT",
+                 "NumberOfSeriesRelatedInstances": 120, "SeriesDescription": "bone"},
+                {"SeriesInstanceUID": "1.2.3.22", "Modality": "SEG"},
+            ],
+            "1.2.4": [],
+        },
+    )  # fmt: skip
+    lines = studies_table(server).splitlines()
+    assert lines[0] == "study 1.2.3  patient P7  date 20240102  CT spine"
+    assert lines[1].split() == ["series", "modality", "images", "description", "SeriesInstanceUID"]
+    assert lines[2].split() == ["2", "CT", "120", "bone", "1.2.3.1"]
+    assert lines[3].split() == ["-", "SEG", "-", "1.2.3.22"]
+    assert (
+        len({line.index("SeriesInstanceUID" if i == 1 else "1.2.3.") for i, line in enumerate(lines[1:4], 1)})
+        == 1
+    )
+    assert lines[4] == "study 1.2.4  patient -  date -"  # no trailing blank for a missing description
+    assert lines[-1].startswith(f"2 studies on {server.url}; `spinevtk info {server.url} --study UID`")
+    assert studies_table(_Listed([], {})).startswith("0 studies on http://pacs.example/dicom-web;")
+
+
+def test_a_study_whose_series_cannot_be_listed_fails_the_table_naming_the_url():
+    from spinevtk.io.dicomweb_tables import studies_table
+
+    server = _Listed([{"StudyInstanceUID": "1.2.5"}], {})
+    with pytest.raises(DicomError, match=r"no study 1\.2\.5 on the server") as caught:
+        studies_table(server)
+    assert "http://pacs.example/dicom-web" in str(caught.value)
