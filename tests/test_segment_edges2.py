@@ -20,7 +20,14 @@ from spinevtk.segment.levels.discs import _bodies_beside, _disk_offsets, body_ax
 from spinevtk.segment.levels.naming import consistent_anchors, name_levels
 from spinevtk.segment.spine import canal, column
 from spinevtk.segment.spine import frame as frame_module
-from spinevtk.segment.spine.canal import _canal_score, _column_run, canal_contrast, skull_above
+from spinevtk.segment.spine.canal import (
+    _body_prior,
+    _canal_score,
+    _column_run,
+    _unpaired,
+    canal_contrast,
+    skull_above,
+)
 from spinevtk.segment.spine.column import _sacral_marrow, _vessels
 from spinevtk.segment.spine.frame import _refine, _working_frame
 
@@ -594,3 +601,46 @@ def test_the_body_is_what_lies_above_minus_500_hu(body_hu, column):
     values, front, back = _two_blocks(body_hu=body_hu)
     result = segment_spine(values, method="bone")
     assert result.voxels == np.count_nonzero(back if column == "back" else front)
+
+
+@pytest.mark.parametrize("rows", [0, 3, 6])
+def test_the_canal_score_wants_a_quarter_of_bone_25_mm_in_front(rows):
+    """The body cue: the share of bone in a 41 x 25 mm window centred 25 mm in front of the
+    candidate, over 0.25 (a vertebral body's), clipped at 1. A ring alone (its front arc in the
+    window) and a bone band of ``rows`` mm 40-45 mm in front: the score is that share / 0.25."""
+    work, c = _ring_slice(8.0, n=100)
+    work[0, c - 36 : c - 14] = 20.0  # no block: the body cue is only what is put here
+    work[0, c - 45 : c - 45 + rows, c - 12 : c + 13] = 400.0
+    window = work[0, c - 45 : c - 4, c - 12 : c + 13] >= canal.RAY_BONE_HU
+    score, _ = _canal_score(work, 1.0)
+    assert score[0, c, c] == pytest.approx(min(1.0, window.mean() / 0.25), abs=1e-4)
+    assert score[0, c, c] < 1.0
+
+
+def test_the_body_prior_is_nil_in_front_of_45_percent_of_the_depth_and_full_behind_60():
+    """A body 80 mm deep (rows 10-89) and 300 mm wide: the weight rises from 0 at 45% of the
+    depth to 1 at 60%, and falls off the midline as a Gaussian of sigma 12% of the width (36 mm);
+    for a body 200 mm wide, the 30 mm floor."""
+    for width, sigma in ((300, 36.0), (200, 30.0)):
+        work = np.full((3, 100, width + 20), -1000.0, np.float32)  # (the body is opened in 3-D)
+        work[:, 10:90, 10 : 10 + width] = 0.0
+        weight, mid = _body_prior(work, 1.0)
+        x0 = int(mid[1])
+        assert mid[1] == pytest.approx(10 + (width - 1) / 2)
+        lateral = np.exp(-0.5 * ((x0 - mid[1]) / sigma) ** 2)
+        assert weight[1, 45, x0] == 0.0  # 44% of 79
+        assert weight[1, 58, x0] == pytest.approx(lateral)  # 61%
+        assert weight[1, 52, x0] == pytest.approx(lateral * (42 / 79 - 0.45) / 0.15)
+        off = x0 + int(sigma)
+        assert weight[1, 58, off] == pytest.approx(np.exp(-0.5 * ((off - mid[1]) / sigma) ** 2))
+
+
+@pytest.mark.parametrize("away_mm, weight", [(15, 1.0), (22, 8 / 15), (30, 0.0)])
+def test_a_candidate_with_a_twin_across_the_midline_is_one_of_a_pair_beyond_15_mm(away_mm, weight):
+    """_unpaired: two equal candidates ``away_mm`` either side of the midline: full weight within
+    15 mm, none for a perfect twin from 30 mm, linear between."""
+    score = np.zeros((3, 20, 101), np.float32)
+    score[:, 10, 50 - away_mm] = score[:, 10, 50 + away_mm] = 1.0
+    out = _unpaired(score, np.full(3, 50.0), 1.0)
+    assert out[1, 10, 50 + away_mm] == pytest.approx(weight, abs=1e-6)
+    assert out[1, 10, 50 - away_mm] == pytest.approx(weight, abs=1e-6)
