@@ -644,3 +644,22 @@ def test_a_candidate_with_a_twin_across_the_midline_is_one_of_a_pair_beyond_15_m
     out = _unpaired(score, np.full(3, 50.0), 1.0)
     assert out[1, 10, 50 + away_mm] == pytest.approx(weight, abs=1e-6)
     assert out[1, 10, 50 - away_mm] == pytest.approx(weight, abs=1e-6)
+
+
+def test_an_asymmetric_ring_costs_a_factor_e_per_6_mm_of_mismatch():
+    """The symmetry cue: exp(-mismatch / 6 mm), where the mismatch is the mean difference between
+    each ray and its mirror image about the best of five near-sagittal planes. A ring 8 mm away
+    on the right and 12 mm on the left is a few mm off its mirror image."""
+    n = 100
+    work, c = _ring_slice(8.0, n=n)
+    yy, xx = np.mgrid[:n, :n]
+    distance = np.hypot(yy - c, xx - c)
+    left = (xx > c) & (distance <= 16)
+    work[0][left] = 20.0
+    work[0][left & (distance >= 12) & (distance <= 15)] = 400.0
+    plain, _ = _canal_score(work, 1.0, symmetry=False)
+    scored, _ = _canal_score(work, 1.0)
+    rays = canal._ray_lengths(work >= canal.RAY_BONE_HU, 1.0, 25.0)[:, 0, c, c]
+    mismatch = min(np.abs(rays - rays[m]).mean() for m in canal._MIRRORS)
+    assert 1.5 <= mismatch <= 4.0 and plain[0, c, c] == pytest.approx(1.0)
+    assert scored[0, c, c] == pytest.approx(np.exp(-mismatch / 6.0), rel=1e-5)
