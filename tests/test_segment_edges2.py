@@ -663,3 +663,16 @@ def test_an_asymmetric_ring_costs_a_factor_e_per_6_mm_of_mismatch():
     mismatch = min(np.abs(rays - rays[m]).mean() for m in canal._MIRRORS)
     assert 1.5 <= mismatch <= 4.0 and plain[0, c, c] == pytest.approx(1.0)
     assert scored[0, c, c] == pytest.approx(np.exp(-mismatch / 6.0), rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    "width, depth, slab",
+    [(101.0, 14.0, True), (100.0, 14.0, False), (101.0, 101.0 / 7, False), (140.0, 19.9, True)],
+)
+def test_a_ct_table_is_over_half_the_body_wide_and_under_a_seventh_as_deep(width, depth, slab):
+    """_slab_like: in a body 200 mm wide, a component wider than 100 mm and less deep than a
+    seventh of its width is a CT table (left out of the column), both bounds strict."""
+    from types import SimpleNamespace
+
+    xr, yr = np.array([[0.0, width]]), np.array([[0.0, depth]])
+    assert bool(bone_module._slab_like(xr, yr, SimpleNamespace(width=200.0))[0]) == slab
