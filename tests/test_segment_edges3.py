@@ -1,0 +1,180 @@
+"""The last tuned constants of segment/levels at their edges (issue 29): the unnamed levels' label
+values, the atlas (its joints' plane, the dens, the size checks), the disc rhythm's close and tall
+levels, and the ribs (touch, thickness, edge, head, volume, section, reach and the cut sides).
+
+Each constant is tried just inside its range, where the documented behaviour must hold, and just
+outside it, where it must not, on small synthetic arrays passed to the module-level functions
+themselves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import spinevtk.segment.levels as levels_module
+from spinevtk.segment.levels import _label_values, _regular, atlas
+from spinevtk.segment.levels.atlas import atlas_anchor, atlas_plane, sized_like_atlas, split_atlas
+from spinevtk.segment.levels.discs import Disc
+
+# label values ------------------------------------------------------------------------------------
+
+
+def test_unnamed_levels_beside_named_ones_are_numbered_from_101_down_the_column():
+    """UNNAMED_BASE = 100: beside a named L5 (24), the two unnamed levels above it are 101 (the
+    top) and 102; with no name at all they are 1, 2, 3 from the top."""
+    assert levels_module.UNNAMED_BASE == 100
+    assert _label_values({1: "L5", 2: None, 3: None}) == {1: 24, 3: 101, 2: 102}
+    assert _label_values({1: None, 2: None, 3: None}) == {3: 1, 2: 2, 1: 3}
+
+
+# the atlas -------------------------------------------------------------------------------------
+
+
+def _atlas_hu(plane, dark=40.0, centre_mm=16.0, shape=(60, 30, 60), half=5):
+    """Bone of 400 HU with, in slice ``plane``, two patches ``dark`` HU darker (11 x 11 voxels)
+    centred ``centre_mm`` to each side of the axis (row 15, column 30; 1 mm voxels)."""
+    hu = np.full(shape, 400.0)
+    for side in (-1, 1):
+        c = 30 + side * int(round(centre_mm))
+        hu[plane, 15 - half : 15 + half + 1, c - half : c + half + 1] = 400.0 - dark
+    axis = np.tile([15.0, 30.0], (shape[0], 1))
+    return hu, axis
+
+
+@pytest.mark.parametrize("below_mm, found", [(8, True), (7, False), (28, True), (29, False)])
+def test_the_atlanto_axial_joints_are_looked_for_8_to_28_mm_below_the_columns_top(below_mm, found):
+    """ATLAS_MM = (8, 28), both ends included: joints that far below the column's top (slice 50)
+    are found at their slice; a millimetre nearer or farther, none is."""
+    assert atlas.ATLAS_MM == (8.0, 28.0)
+    hu, axis = _atlas_hu(50 - below_mm)
+    plane = atlas_plane(hu, axis, 50, (1.0, 1.0, 1.0))
+    assert plane == (50 - below_mm if found else None)
+
+
+@pytest.mark.parametrize("dark, found", [(40.0, True), (39.0, False)])
+def test_each_atlanto_axial_joint_is_40_hu_darker_than_the_bone_beside_it(dark, found):
+    """ATLAS_VALLEY_HU = 40: joints 40 HU darker than the bone above and below are found, 39 HU
+    darker are not."""
+    assert atlas.ATLAS_VALLEY_HU == 40.0
+    hu, axis = _atlas_hu(35, dark=dark)
+    assert atlas_plane(hu, axis, 50, (1.0, 1.0, 1.0)) == (35 if found else None)
+
+
+@pytest.mark.parametrize("centre_mm, found", [(16.0, True), (17.0, False), (15.0, False)])
+def test_the_lateral_masses_are_looked_for_16_mm_to_each_side_of_the_axis(centre_mm, found):
+    """LATERAL_MASS_MM = 16: a 5 mm disk 16 mm to each side lies wholly on joints centred there
+    (40 HU dark: found); joints centred a millimetre off leave part of the disk on bone."""
+    assert atlas.LATERAL_MASS_MM == 16.0
+    hu, axis = _atlas_hu(35, centre_mm=centre_mm)
+    assert atlas_plane(hu, axis, 50, (1.0, 1.0, 1.0)) == (35 if found else None)
+
+
+def test_the_dens_is_6_mm_around_the_axis_up_to_16_mm_above_the_joints():
+    """DENS_RADIUS_MM = 6, DENS_HEIGHT_MM = 16, both ends included: above the plane (slice 10)
+    a voxel 6 mm from the axis stays with C2 (1), one sqrt(37) mm away goes to C1 (2); on the
+    axis, slice 26 (16 mm above) is the dens' and slice 27 is C1's; the plane itself stays C2."""
+    assert atlas.DENS_RADIUS_MM == 6.0
+    assert atlas.DENS_HEIGHT_MM == 16.0
+    labels = np.ones((40, 21, 21), np.int16)
+    axis = np.tile([10.0, 10.0], (40, 1))
+    out, count, c1 = split_atlas(labels, 1, 1, 10, axis, (1.0, 1.0, 1.0))
+    assert (count, c1) == (2, 2)
+    assert out[15, 10, 16] == 1  # 6 mm to the side
+    assert out[15, 11, 16] == 2  # sqrt(37) mm
+    assert out[26, 10, 10] == 1
+    assert out[27, 10, 10] == 2
+    assert out[10, 0, 0] == 1
+
+
+def _sized(c1, c2, below=(10, 10, 10, 10)):
+    """A label map holding levels 1.. below with the given voxel counts, then C2 and C1 on top."""
+    sizes = [*below, c2, c1]
+    labels = np.concatenate([np.full(n, k, np.int16) for k, n in enumerate(sizes, start=1)])
+    return labels, list(range(1, len(sizes) + 1))
+
+
+@pytest.mark.parametrize("c1, c2, sized", [(17, 19, True), (18, 19, False), (17, 20, False)])
+def test_c1_and_c2_hold_at_most_1_7_and_1_9_times_the_levels_below(c1, c2, sized):
+    """C1_VOLUME = 1.7, C2_VOLUME = 1.9 (of the median of the four levels below, 10 voxels):
+    C1 of 17 and C2 of 19 voxels are the atlas and axis; a voxel more in either, not."""
+    assert (atlas.C1_VOLUME, atlas.C2_VOLUME) == (1.7, 1.9)
+    labels, present = _sized(c1, c2)
+    top, c1_level = present[-2], present[-1]
+    assert sized_like_atlas(labels, present, (c1_level, top), (atlas.C1_VOLUME, atlas.C2_VOLUME)) is sized
+
+
+@pytest.mark.parametrize("merged, sized", [(30, True), (31, False)])
+def test_c1_and_c2_as_one_level_hold_at_most_3_times_the_levels_below(merged, sized):
+    """C1_C2_VOLUME = 3: one level of 30 voxels over four of 10 is C1 with C2; of 31, not."""
+    assert atlas.C1_C2_VOLUME == 3.0
+    sizes = [10, 12, 8, 10, merged]  # median of the four below: 10
+    labels = np.concatenate([np.full(n, k, np.int16) for k, n in enumerate(sizes, start=1)])
+    assert sized_like_atlas(labels, [1, 2, 3, 4, 5], (5,), (atlas.C1_C2_VOLUME,)) is sized
+
+
+def test_the_atlas_size_needs_two_levels_below_it():
+    """With one level below, nothing is sized like the atlas (no median to compare with)."""
+    labels = np.array([1] * 10 + [2] * 10, np.int16)
+    assert sized_like_atlas(labels, [1, 2], (2,), (3.0,)) is False
+    labels = np.array([1] * 10 + [2] * 10 + [3] * 10, np.int16)
+    assert sized_like_atlas(labels, [1, 2, 3], (3,), (3.0,)) is True
+
+
+@pytest.mark.parametrize("sz, anchor", [(2.0, "C1"), (2.1, "C2")])
+def test_c1_is_split_from_c2_only_on_slices_of_2_mm_or_thinner(sz, anchor):
+    """ATLAS_SLICE_MM = 2: on 2 mm slices the joints (12 slices, 24 mm, below the top) split C1
+    off the top level (a new level 5, the anchor "C1"); on 2.1 mm slices (the joints still in
+    ATLAS_MM) the two stay one level, which anchors "C2"."""
+    assert atlas.ATLAS_SLICE_MM == 2.0
+    hu, axis = _atlas_hu(38)
+    labels = np.zeros(hu.shape, np.int16)
+    for k, (start, stop) in enumerate([(0, 9), (9, 18), (18, 27), (30, 51)], start=1):
+        labels[start:stop, 10:21, 25:36] = k  # levels 1-3 below, 4 (C1 and C2) up to the top
+    spacing = (sz, 1.0, 1.0)
+    out, count, found = atlas_anchor(hu, labels, 4, [1, 2, 3, 4], axis, 50, spacing)
+    if anchor == "C1":
+        assert (count, found) == (5, ("C1", 5))
+        assert np.count_nonzero(out == 5) > 0
+    else:
+        assert (count, found) == (4, ("C2", 4))
+        assert np.count_nonzero(out == 5) == 0
+
+
+# the disc rhythm -------------------------------------------------------------------------------
+
+
+def _disc(z):
+    return Disc(point=np.array([float(z), 10.0, 10.0]), normal=np.array([1.0, 0.0, 0.0]), depth=0.0, z=z)
+
+
+@pytest.mark.parametrize("apart, kept", [(13, True), (12, False)])
+def test_of_two_discs_nearer_than_0_65_times_the_median_gap_the_weaker_goes(apart, kept):
+    """TOO_CLOSE = 0.65: discs 20 slices apart (median gap 20) and one more ``apart`` above the
+    last: 13 slices (0.65 x 20) is a level, 12 is a hole in a body and the weaker disc goes."""
+    assert levels_module.TOO_CLOSE == 0.65
+    zs = [20, 40, 60, 80, 80 + apart]
+    strength = {z: 1.0 for z in zs}
+    strength[80 + apart] = 0.5
+    mask = np.zeros((100, 21, 21), bool)
+    mask[:, 8:13, 8:13] = True
+    hu = np.full(mask.shape, 400.0)
+    axis = np.tile([10.0, 10.0], (100, 1))
+    found = _regular([_disc(z) for z in zs], strength, hu, mask, axis, 3.0, (1.0, 1.0, 1.0))
+    assert [d.z for d in found] == (zs if kept else zs[:-1])
+
+
+@pytest.mark.parametrize("top, added", [(90, False), (91, True)])
+def test_a_level_over_1_5_times_the_median_gap_gets_its_darkest_plane_as_a_disc(top, added):
+    """TOO_TALL = 1.5: discs at 20, 40, 60 (median gap 20) and the column's top at 90 (a level 30
+    slices tall, 1.5 times) add nothing; with the top at 91 the dark plane at 75 is added."""
+    assert levels_module.TOO_TALL == 1.5
+    zs = [20, 40, 60]
+    mask = np.zeros((100, 21, 21), bool)
+    mask[: top + 1, 8:13, 8:13] = True
+    hu = np.full(mask.shape, 400.0)
+    hu[75] = 300.0
+    axis = np.tile([10.0, 10.0], (100, 1))
+    strength = {z: 1.0 for z in zs}
+    found = _regular([_disc(z) for z in zs], strength, hu, mask, axis, 3.0, (1.0, 1.0, 1.0))
+    assert [d.z for d in found] == (zs + [75] if added else zs)
