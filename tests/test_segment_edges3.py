@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import spinevtk.segment.levels as levels_module
-from spinevtk.segment.levels import _label_values, _regular, atlas
+from spinevtk.segment.levels import _label_values, _regular, anchors, atlas
+from spinevtk.segment.levels.anchors import rib_sides
 from spinevtk.segment.levels.atlas import atlas_anchor, atlas_plane, sized_like_atlas, split_atlas
 from spinevtk.segment.levels.discs import Disc
 
@@ -178,3 +179,135 @@ def test_a_level_over_1_5_times_the_median_gap_gets_its_darkest_plane_as_a_disc(
     strength = {z: 1.0 for z in zs}
     found = _regular([_disc(z) for z in zs], strength, hu, mask, axis, 3.0, (1.0, 1.0, 1.0))
     assert [d.z for d in found] == (zs + [75] if added else zs)
+
+
+# the ribs --------------------------------------------------------------------------------------
+
+
+def _rib_scene(nz=20, ny=24, nx=130):
+    """A level (1) over all ``nz`` slices, rows 4-8 and columns 62-66 around the axis (row 6,
+    column 64), no other bone yet; 1 mm voxels unless told."""
+    levels = np.zeros((nz, ny, nx), np.int16)
+    levels[:, 4:9, 62:67] = 1
+    return levels, np.zeros(levels.shape, bool), np.tile([6.0, 64.0], (nz, 1))
+
+
+def _sides(levels, other, axis, spacing=(1.0, 1.0, 1.0)):
+    return rib_sides(levels, 1, other, axis, spacing, np.zeros_like(other))[1]
+
+
+@pytest.mark.parametrize("reach, sides", [(60, {"left"}), (59, set())])
+def test_a_rib_reaches_60_mm_to_its_side_of_the_axis(reach, sides):
+    """RIB_REACH_MM = 60: a rod from the level to 60 mm left of the axis is a rib on the left;
+    one reaching 59 mm is none (its head in view, uncut: it is not a cut rib either)."""
+    assert anchors.RIB_REACH_MM == 60.0
+    levels, other, axis = _rib_scene()
+    other[8:11, 5:8, 67 : 64 + reach + 1] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("reach, sides", [(60, {"right"}), (59, set())])
+def test_a_rib_on_the_right_reaches_60_mm_too(reach, sides):
+    """The same on the right (columns below the axis')."""
+    levels, other, axis = _rib_scene()
+    other[8:11, 5:8, 64 - reach : 62] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("start, sides", [(70, {"left"}), (71, set())])
+def test_a_rib_touches_its_level_within_4_5_mm(start, sides):
+    """RIB_TOUCH_MM = 4.5 (4 voxels of 1 mm, diagonals included): a rib starting 4 columns past
+    the level's last (66) touches it, one starting 5 columns past does not."""
+    assert anchors.RIB_TOUCH_MM == 4.5
+    levels, other, axis = _rib_scene()
+    other[8:11, 5:8, start:125] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("side, sides", [(17, {"left"}), (19, set())])
+def test_no_part_of_a_rib_lies_over_9_mm_inside_it(side, sides):
+    """RIB_HALF_MM = 9: a rib ending in a cube of 17 voxels (its centre 9 mm inside) is a rib;
+    ending in one of 19 (10 mm inside) it is too thick (an iliac bone, a femoral head)."""
+    assert anchors.RIB_HALF_MM == 9.0
+    levels, other, axis = _rib_scene(nz=30)
+    other[8:11, 5:8, 67:125] = True
+    other[2 : 2 + side, 2 : 2 + side, 100 : 100 + side] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("z, sides", [(15, {"left"}), (16, set())])
+def test_contacts_within_4_5_mm_of_the_scans_last_slice_do_not_count(z, sides):
+    """RIB_EDGE_MM = 4.5 (4 slices of 1 mm): of 20 slices, a rib in slice 15 counts, one in slice
+    16 (within 4 slices of the last, 19) rides on the level below and does not."""
+    assert anchors.RIB_EDGE_MM == 4.5
+    levels, other, axis = _rib_scene()
+    other[z, 5:8, 67:125] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("head, sides", [(19, {"left"}), (20, set())])
+def test_a_ribs_head_lies_up_to_10_mm_above_its_vertebra(head, sides):
+    """RIB_HEAD_MM = 10: a level in slices 0-9 and a rib touching it in slices 6-8 whose highest
+    voxel (a strut far out) is in slice 19 (10 mm above the level's top) is its rib; with the
+    head in slice 20 the rib belongs to the vertebra above."""
+    assert anchors.RIB_HEAD_MM == 10.0
+    levels, other, axis = _rib_scene(nz=30)
+    levels[10:] = 0
+    other[6:9, 5:8, 67:125] = True
+    other[6 : head + 1, 5:8, 120:123] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("extra, sides", [(22, {"left"}), (23, set())])
+def test_a_rib_holds_at_most_60_ml(extra, sides):
+    """RIB_ML = 60, on 3 mm voxels (27 mm3): a wall of 2,200 voxels and 22 more (59.99 mL) is a
+    rib; with 23 more (60.02 mL) it is an iliac bone. (The wall is 9 mm thick inside and crosses
+    a slice in 900 mm2: at both other edges, inside.)"""
+    assert anchors.RIB_ML == 60.0
+    nz = 30
+    levels = np.zeros((nz, 12, 50), np.int16)
+    levels[:, 4:9, 24:27] = 1
+    axis = np.tile([6.0, 25.0], (nz, 1))
+    other = np.zeros(levels.shape, bool)
+    other[5:27, 2:7, 27:47] = True
+    wall = np.zeros((12, 50), bool)
+    wall[2:7, 27:47] = True
+    other[27][np.nonzero(wall)[0][:extra], np.nonzero(wall)[1][:extra]] = True
+    assert np.count_nonzero(other) == 2200 + extra
+    assert _sides(levels, other, axis, (3.0, 3.0, 3.0)) == sides
+
+
+@pytest.mark.parametrize("extra, sides", [(0, {"left"}), (1, set())])
+def test_a_rib_crosses_an_axial_slice_in_at_most_900_mm2(extra, sides):
+    """RIB_SECTION_MM2 = 900: a plate of 15 x 60 voxels in one slice is a rib; a voxel more and
+    it is an iliac wing."""
+    assert anchors.RIB_SECTION_MM2 == 900.0
+    levels, other, axis = _rib_scene()
+    other[10, 2:17, 67:127] = True
+    other[10, 17, 67 : 67 + extra] = True
+    assert _sides(levels, other, axis) == sides
+
+
+@pytest.mark.parametrize("first, sides", [(0, {"left cut"}), (1, set())])
+def test_a_short_rib_cut_by_the_scans_first_slice_with_its_head_here_is_a_left_cut(first, sides):
+    """A rib reaching 30 mm in slices 0-6 (its head, slice 6, on the level; the scan's first
+    slice cuts it) is a "left cut" rib; starting in slice 1 it is whole and too short: none."""
+    levels, other, axis = _rib_scene()
+    other[first:7, 5:8, 67:95] = True
+    assert _sides(levels, other, axis) == sides
+
+
+def test_a_short_rib_cut_by_the_scans_first_slice_on_the_right_is_a_right_cut():
+    levels, other, axis = _rib_scene()
+    other[0:7, 5:8, 34:62] = True
+    assert _sides(levels, other, axis) == {"right cut"}
+
+
+@pytest.mark.parametrize("last, reach, sides", [(19, 60, {"cut"}), (19, 59, set()), (18, 60, {"left"})])
+def test_a_rib_cut_by_the_scans_last_slice_reaching_60_mm_is_cut(last, reach, sides):
+    """A piece in slices 13-19 of 20 (cut by the top: its head not in view) reaching 60 mm is a
+    "cut" rib (the level is not known to be free); reaching 59 mm it is nothing; ending in slice
+    18 (its head in view) it is a whole rib on the left."""
+    levels, other, axis = _rib_scene()
+    other[13 : last + 1, 5:8, 67 : 64 + reach + 1] = True
+    assert _sides(levels, other, axis) == sides
