@@ -311,3 +311,53 @@ def test_a_rib_cut_by_the_scans_last_slice_reaching_60_mm_is_cut(last, reach, si
     levels, other, axis = _rib_scene()
     other[13 : last + 1, 5:8, 67 : 64 + reach + 1] = True
     assert _sides(levels, other, axis) == sides
+
+
+# the disc candidates ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "ring, dark, kept",
+    [
+        (0.69, 20.0, True),  # open enough, dark enough
+        (0.70, 79.0, False),  # ringed by bone, not dark enough to be a disc all the same
+        (0.70, 80.0, True),  # ringed, but a strong valley: uncinate processes, rib heads
+        (0.95, 80.0, True),
+        (0.50, 19.5, False),  # open, too shallow a valley
+        (0.95, 19.5, False),
+    ],
+)
+def test_a_disc_candidate_ringed_by_bone_needs_a_strong_valley(monkeypatch, ring, dark, kept):
+    """ENCLOSED_MAX = 0.7, STRONG_VALLEY_HU = 80, VALLEY_MIN_HU = 20: a candidate meeting bone on
+    under 0.7 of its rays is a disc from a 20 HU valley on; on 0.7 or more, only from 80 HU. The
+    chain's one candidate (slice 30 of a 60-slice column) and its ring and valley are given,
+    the rest of :func:`_levels_in_box` runs on the column."""
+    assert (levels_module.ENCLOSED_MAX, levels_module.STRONG_VALLEY_HU) == (0.7, 80.0)
+    assert levels_module.VALLEY_MIN_HU == 20.0
+    disc = _disc(30)
+    monkeypatch.setattr(levels_module, "disc_chain", lambda *args: [disc])
+    monkeypatch.setattr(levels_module, "enclosed", lambda *args, **kw: ring)
+    monkeypatch.setattr(levels_module, "valley", lambda *args, **kw: dark)
+    mask = np.zeros((60, 21, 21), bool)
+    mask[:, 7:14, 7:14] = True
+    hu = np.where(mask, 400.0, 0.0)
+    labels, names, info = levels_module._levels_in_box(hu, mask, (1.0, 1.0, 1.0))
+    assert info["discs"] == ([disc] if kept else [])
+    assert len(names) == (2 if kept else 1)
+
+
+@pytest.mark.parametrize("extra, sides", [(100, {"left"}), (101, set())])
+def test_a_rib_of_exactly_60_ml_is_still_a_rib(extra, sides):
+    """RIB_ML = 60 is included: on voxels of 3.75 x 2 x 2 mm (15 mm3) a wall of 3,900 voxels
+    and 100 more holds 60.000 mL and is a rib; a voxel more and it is not."""
+    nz = 32
+    levels = np.zeros((nz, 12, 70), np.int16)
+    levels[:, 4:9, 24:27] = 1
+    axis = np.tile([6.0, 25.0], (nz, 1))
+    other = np.zeros(levels.shape, bool)
+    other[3:29, 2:7, 27:57] = True
+    wall = np.zeros((12, 70), bool)
+    wall[2:7, 27:57] = True
+    other[29][np.nonzero(wall)[0][:extra], np.nonzero(wall)[1][:extra]] = True
+    assert np.count_nonzero(other) == 3900 + extra
+    assert _sides(levels, other, axis, (3.75, 2.0, 2.0)) == sides
