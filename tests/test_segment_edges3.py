@@ -361,3 +361,75 @@ def test_a_rib_of_exactly_60_ml_is_still_a_rib(extra, sides):
     other[29][np.nonzero(wall)[0][:extra], np.nonzero(wall)[1][:extra]] = True
     assert np.count_nonzero(other) == 3900 + extra
     assert _sides(levels, other, axis, (3.75, 2.0, 2.0)) == sides
+
+
+def _box(monkeypatch, disc_zs, nz=60, sz=1.0, skull=False, contact_slices=None):
+    """:func:`_levels_in_box` on a column of ``nz`` slices with the disc chain's candidates at
+    ``disc_zs`` (open, 50 HU dark), ``skull`` above it or not, and the sacroiliac contact (both
+    sides of the column) in ``contact_slices``; returns its result and the ``highest`` slice the
+    contact was looked for up to (None where it was not looked for)."""
+    chain = [_disc(z) for z in disc_zs]
+    looked = {}
+
+    def contact(mask, other, axis, spacing, highest=None):
+        looked["highest"] = highest
+        out = np.zeros(mask.shape, bool)
+        if contact_slices is not None:
+            out[contact_slices] = mask[contact_slices]
+        return out
+
+    monkeypatch.setattr(levels_module, "disc_chain", lambda *args: chain)
+    monkeypatch.setattr(levels_module, "enclosed", lambda *args, **kw: 0.0)
+    monkeypatch.setattr(levels_module, "valley", lambda *args, **kw: 50.0)
+    monkeypatch.setattr(levels_module, "skull_above", lambda *args: skull)
+    monkeypatch.setattr(levels_module, "sacroiliac_contact", contact)
+    mask = np.zeros((nz, 21, 21), bool)
+    mask[:, 7:14, 7:14] = True
+    hu = np.where(mask, 400.0, 0.0)
+    return levels_module._levels_in_box(hu, mask, (sz, 1.0, 1.0)), looked.get("highest")
+
+
+@pytest.mark.parametrize("contact_top, counts", [(15, True), (14, False)])
+def test_a_sacrum_reaching_over_15_mm_above_its_joints_names_only_itself(monkeypatch, contact_top, counts):
+    """SACRUM_REACH_MM = 15, SACRUM_ALONE = 0.7: a sacrum (the level below the disc at slice 30)
+    whose joints reach slice 15 (15 mm below its top) anchors the count (the level above is L5);
+    with the joints' top in slice 14 (16 mm) it holds L5 too: it is named "sacrum" with
+    confidence 0.7 and nothing is counted from it."""
+    assert (levels_module.SACRUM_REACH_MM, levels_module.SACRUM_ALONE) == (15.0, 0.7)
+    (labels, names, info), _ = _box(monkeypatch, [30], contact_slices=slice(5, contact_top + 1))
+    assert info["anchors"]["sacrum"] is True
+    assert names[1] == "sacrum"
+    if counts:
+        assert names[2] == "L5"
+        assert info["naming"][1]["confidence"] > levels_module.SACRUM_ALONE
+    else:
+        assert names[2] is None
+        assert info["naming"][1] == {"anchor": "sacrum", "levels_away": 0, "confidence": 0.7}
+
+
+def test_the_sacroiliac_joints_are_looked_for_up_to_130_mm_above_the_columns_bottom(monkeypatch):
+    """SACRUM_SPAN_MM = 130: on 2 mm slices the contact is looked for up to 65 slices above the
+    column's lowest (slice 0)."""
+    assert levels_module.SACRUM_SPAN_MM == 130.0
+    _, highest = _box(monkeypatch, [50], nz=100, sz=2.0)
+    assert highest == 65
+
+
+@pytest.mark.parametrize("slices, looked_for", [(46, True), (45, False)])
+def test_under_a_skull_only_a_whole_spine_of_450_mm_has_its_sacrum_looked_for(
+    monkeypatch, slices, looked_for
+):
+    """WHOLE_SPINE_MM = 450: under a skull, a column of 46 slices of 10 mm (450 mm from its
+    lowest slice to its highest) may show the sacrum; one of 45 (440 mm) cannot."""
+    assert levels_module.WHOLE_SPINE_MM == 450.0
+    _, highest = _box(monkeypatch, [20], nz=slices, sz=10.0, skull=True)
+    assert (highest is not None) is looked_for
+
+
+@pytest.mark.parametrize("disc_z, kept", [(24, True), (25, False)])
+def test_under_a_skull_no_disc_is_taken_within_34_mm_of_the_columns_top(monkeypatch, disc_z, kept):
+    """C1_C2_ZONE_MM = 34: under a skull, of a column whose top is slice 59, a disc in slice 24
+    (35 mm below) is kept and one in slice 25 (34 mm) is a dip between C1 and C2."""
+    assert atlas.C1_C2_ZONE_MM == 34.0
+    (_, _, info), _ = _box(monkeypatch, [disc_z], skull=True)
+    assert [d.z for d in info["discs"]] == ([disc_z] if kept else [])
