@@ -13,10 +13,13 @@ import numpy as np
 import pytest
 
 import spinevtk.segment.levels as levels_module
+from spinevtk.segment import spine as spine_module
+from spinevtk.segment._input import _Volume
 from spinevtk.segment.levels import _label_values, _regular, anchors, atlas
 from spinevtk.segment.levels.anchors import rib_sides
 from spinevtk.segment.levels.atlas import atlas_anchor, atlas_plane, sized_like_atlas, split_atlas
 from spinevtk.segment.levels.discs import Disc
+from spinevtk.segment.spine.frame import _working_frame
 
 # label values ------------------------------------------------------------------------------------
 
@@ -433,3 +436,57 @@ def test_under_a_skull_no_disc_is_taken_within_34_mm_of_the_columns_top(monkeypa
     assert atlas.C1_C2_ZONE_MM == 34.0
     (_, _, info), _ = _box(monkeypatch, [disc_z], skull=True)
     assert [d.z for d in info["discs"]] == ([disc_z] if kept else [])
+
+
+# the canal's top under a skull -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("score, last", [(0.25, 16), (0.249, 15)])
+def test_under_a_skull_the_column_starts_9_mm_below_the_last_strong_canal_slice(monkeypatch, score, last):
+    """STRONG_CANAL = 0.25, SKULL_MARGIN_MM = 9: under a skull, on 2 mm working slices, the
+    column's flood starts 4 slices (round(9 / 2), 8 mm) below the last slice whose canal score is 0.25 or more (the
+    canal's run ends at slice 19, scoring 0.5 to slice 15, ``score`` at 16, 0.1 above). The
+    canal, the skull and the column's flood are given; :func:`spine_mask` runs the rest."""
+    assert (spine_module.STRONG_CANAL, spine_module.SKULL_MARGIN_MM) == (0.25, 9.0)
+    nz = 24
+    along = np.full(nz, 0.5)
+    along[16] = score
+    along[17:] = 0.1
+    path = np.tile([8, 8], (nz, 1))
+    seeds = {}
+
+    def column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None):
+        seeds["top"] = seed_top
+        empty = np.zeros(work.shape, bool)
+        empty[run[0] : run[1] + 1, 6:11, 6:11] = True
+        return empty, np.zeros(work.shape, bool), np.zeros(work.shape, bool)
+
+    monkeypatch.setattr(spine_module, "_find_canal", lambda *args: (path, (0, 19), along))
+    monkeypatch.setattr(spine_module, "canal_contrast", lambda *args: None)
+    monkeypatch.setattr(spine_module, "skull_above", lambda *args: True)
+    monkeypatch.setattr(spine_module, "_column_bone", column_bone)
+    vol = _Volume(np.zeros((nz, 16, 16), np.float32), (2.0, 2.0, 2.0), (0.0, 0.0, 0.0), np.eye(3))
+    steps = spine_module.Steps(follow_bone=False, refine=False)
+    mask, confidence, notes = spine_module.spine_mask(vol, steps=steps)
+    assert confidence["found"] is True
+    assert seeds["top"] == last - 4
+
+
+# the level map on the image's grid -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("end, filled", [(13, True), (14, False)])
+def test_a_mask_voxel_within_6_mm_of_a_level_takes_it(end, filled):
+    """FILL_MM = 6: a level in columns 0-4 of a bar of mask reaching column ``end`` (1 mm voxels,
+    the working grid the image's) grows 3 voxels first (to column 7); column 13 is then 6 mm
+    from it and takes the level, column 14 (7 mm) stays out of the level map."""
+    assert levels_module.FILL_MM == 6.0
+    frame = _working_frame(np.zeros((5, 5, 20), np.float32), (1.0, 1.0, 1.0), np.eye(3), 1.5)
+    assert frame.factors == (1, 1, 1)
+    ordinal = np.zeros((5, 5, 20), np.int16)
+    ordinal[2, 2, 0:5] = 1
+    mask = np.zeros((5, 5, 20), bool)
+    mask[2, 2, 0 : end + 1] = True
+    out = levels_module._to_image(ordinal, 1, frame, mask, (1.0, 1.0, 1.0))
+    assert out[2, 2, : end + 1].tolist() == ([1] * (end + 1) if filled else [1] * end + [0])
+    assert np.count_nonzero(out[~mask]) == 0
