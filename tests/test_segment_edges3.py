@@ -442,11 +442,14 @@ def test_under_a_skull_no_disc_is_taken_within_34_mm_of_the_columns_top(monkeypa
 
 
 @pytest.mark.parametrize("score, last", [(0.25, 16), (0.249, 15)])
-def test_under_a_skull_the_column_starts_9_mm_below_the_last_strong_canal_slice(monkeypatch, score, last):
-    """STRONG_CANAL = 0.25, SKULL_MARGIN_MM = 9: under a skull, on 2 mm working slices, the
-    column's flood starts 4 slices (round(9 / 2), 8 mm) below the last slice whose canal score is 0.25 or more (the
-    canal's run ends at slice 19, scoring 0.5 to slice 15, ``score`` at 16, 0.1 above). The
-    canal, the skull and the column's flood are given; :func:`spine_mask` runs the rest."""
+@pytest.mark.parametrize("sz", [2.0, 2.5])
+def test_under_a_skull_the_column_starts_9_mm_below_the_last_strong_canal_slice(monkeypatch, score, last, sz):
+    """STRONG_CANAL = 0.25, SKULL_MARGIN_MM = 9: under a skull, on 2 mm and 2.5 mm working
+    slices, the column's flood starts 4 slices (round(9 / 2) = 4, 8 mm; round(9 / 2.5) = 4,
+    10 mm) below the last slice whose canal score is 0.25 or more (the canal's run ends at slice
+    19, scoring 0.5 to slice 15, ``score`` at 16, 0.1 above). The canal, the skull and the
+    column's flood are given; :func:`spine_mask` runs the rest (two spacings: on one, banker's
+    rounding makes 8 mm and 7 mm the same 4 slices)."""
     assert (spine_module.STRONG_CANAL, spine_module.SKULL_MARGIN_MM) == (0.25, 9.0)
     nz = 24
     along = np.full(nz, 0.5)
@@ -465,7 +468,7 @@ def test_under_a_skull_the_column_starts_9_mm_below_the_last_strong_canal_slice(
     monkeypatch.setattr(spine_module, "canal_contrast", lambda *args: None)
     monkeypatch.setattr(spine_module, "skull_above", lambda *args: True)
     monkeypatch.setattr(spine_module, "_column_bone", column_bone)
-    vol = _Volume(np.zeros((nz, 16, 16), np.float32), (2.0, 2.0, 2.0), (0.0, 0.0, 0.0), np.eye(3))
+    vol = _Volume(np.zeros((nz, 16, 16), np.float32), (2.0, 2.0, sz), (0.0, 0.0, 0.0), np.eye(3))
     steps = spine_module.Steps(follow_bone=False, refine=False)
     mask, confidence, notes = spine_module.spine_mask(vol, steps=steps)
     assert confidence["found"] is True
@@ -490,3 +493,32 @@ def test_a_mask_voxel_within_6_mm_of_a_level_takes_it(end, filled):
     out = levels_module._to_image(ordinal, 1, frame, mask, (1.0, 1.0, 1.0))
     assert out[2, 2, : end + 1].tolist() == ([1] * (end + 1) if filled else [1] * end + [0])
     assert np.count_nonzero(out[~mask]) == 0
+
+
+# the crop around the mask ----------------------------------------------------------------------
+
+
+def test_the_image_is_cropped_48_mm_along_the_column_and_75_mm_across_it():
+    """CROP_MM[0] = 48 along the patient's z and CROP_MM[2] = 75 on both in-plane axes (1 mm
+    voxels: 48 + 1 and 75 + 1 voxels) around a one-voxel mask at (55, 80, 80)."""
+    assert levels_module.CROP_MM == (48.0, 15.0, 75.0)
+    mask = np.zeros((110, 160, 160), bool)
+    mask[55, 80, 80] = True
+    vol = _Volume(np.zeros(mask.shape, np.uint8), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), np.eye(3))
+    assert levels_module._region(mask, vol) == (slice(6, 105), slice(4, 157), slice(4, 157))
+
+
+def test_the_working_box_is_48_mm_above_and_below_15_mm_behind_and_75_mm_beside_the_mask(monkeypatch):
+    """On the working grid (1 mm here) the box around a one-voxel mask at (55, 20, 80) reaches
+    48 slices, 15 rows and 75 columns each way (CROP_MM, superior, posterior, left)."""
+    seen = {}
+
+    def in_box(hu, mask, spacing):
+        seen["shape"] = hu.shape
+        return np.zeros(hu.shape, np.int16), {}, {"warnings": [], "anchors": {}, "discs": []}
+
+    monkeypatch.setattr(levels_module, "_levels_in_box", in_box)
+    mask = np.zeros((110, 40, 160), bool)
+    mask[55, 20, 80] = True
+    levels_module._levels(np.zeros(mask.shape, np.float32), mask, (1.0, 1.0, 1.0))
+    assert seen["shape"] == (97, 31, 151)
