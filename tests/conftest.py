@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -126,6 +127,34 @@ def skip_unless_available(reason: str | None) -> None:
         if os.environ.get("CI"):
             pytest.fail(f"CI is set and {reason} (.ci/run installs it)")
         pytest.skip(reason)
+
+
+def dask_missing() -> str | None:
+    """Why the Dask tests cannot run here, or None."""
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return "dask.distributed is missing (pip install -e '.[batch]')"
+    return None
+
+
+def local_cluster(n_workers):
+    """A Dask LocalCluster of ``n_workers`` single-threaded worker processes on 127.0.0.1, for a
+    fixture to yield from (closed after); skips without Dask (fails with CI set)."""
+    skip_unless_available(dask_missing())
+    from dask.distributed import LocalCluster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        local = LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+    yield local
+    local.close()
 
 
 @pytest.fixture(scope="session")

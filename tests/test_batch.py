@@ -13,12 +13,11 @@ import subprocess
 import sys
 import threading
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import skip_unless_available
+from conftest import dask_missing, local_cluster, skip_unless_available
 
 import spinevtk as sv
 
@@ -32,26 +31,9 @@ BROKEN = {  # how a study is broken -> what its error must say
 }
 
 
-def _dask_missing():
-    try:
-        import dask.distributed  # noqa: F401
-    except ImportError:
-        return "dask.distributed is missing (pip install -e '.[batch]')"
-    return None
-
-
 @pytest.fixture(scope="module")
 def cluster():
-    skip_unless_available(_dask_missing())
-    from dask.distributed import LocalCluster
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        local = LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        )
-    yield local
-    local.close()
+    yield from local_cluster(2)
 
 
 @pytest.fixture(scope="module")
@@ -207,7 +189,7 @@ def _settled(out: Path, quiet_s: float = 1.0, timeout_s: float = 60.0) -> set[st
 def test_batch_from_dicomweb_stores_the_views_back(tmp_path, phantom):
     from spinevtk.pacs.orthanc import OrthancServer, orthanc_missing
 
-    skip_unless_available(orthanc_missing() or _dask_missing())
+    skip_unless_available(orthanc_missing() or dask_missing())
     import pydicom
 
     image, _ = phantom
@@ -259,7 +241,7 @@ def _read_png(path: Path) -> np.ndarray:
 
 
 def test_cli_batch_reports_a_failing_study_and_goes_on(tmp_path, phantom):
-    skip_unless_available(_dask_missing())
+    skip_unless_available(dask_missing())
     image, _ = phantom
     _write_study(image, tmp_path / "src" / "good", seed=40000)
     _write_study(image, tmp_path / "src" / "bad", seed=40001, broken="no geometry")
@@ -289,7 +271,7 @@ def test_cli_batch_reports_a_failing_study_and_goes_on(tmp_path, phantom):
 
 
 def test_bad_views_fail_before_any_work(tmp_path):
-    skip_unless_available(_dask_missing())
+    skip_unless_available(dask_missing())
     with pytest.raises(sv.ParameterError, match="views"):
         sv.batch.run_batch([tmp_path], tmp_path / "out", views=("front",))
     assert not (tmp_path / "out").exists()

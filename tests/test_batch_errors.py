@@ -8,13 +8,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pydicom
 import pytest
-from conftest import skip_unless_available
+from conftest import local_cluster
 
 import spinevtk as sv
 import spinevtk.batch as batch
@@ -144,24 +143,7 @@ def test_a_torn_manifest_line_is_skipped_and_the_last_record_of_a_study_wins(tmp
 
 @pytest.fixture(scope="module")
 def cluster():
-    skip_unless_available(None if _has_dask() else "dask.distributed is missing (pip install -e '.[batch]')")
-    from dask.distributed import LocalCluster
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        local = LocalCluster(
-            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        )
-    yield local
-    local.close()
-
-
-def _has_dask() -> bool:
-    try:
-        import dask.distributed  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    yield from local_cluster(1)
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ import certifi
 import numpy as np
 import pydicom
 import pytest
-from conftest import hu, skip_unless_available
+from conftest import dask_missing, hu, skip_unless_available
 from tls_proxy import TlsProxy
 
 import spinevtk as sv
@@ -112,7 +112,7 @@ def test_refused_and_missing_logins_say_so(secure_pacs, tmp_path, caplog, robust
 def test_batch_with_an_auth_file_reads_and_stores_back_over_https(secure_pacs, tmp_path):
     from spinevtk.cli import main
 
-    skip_unless_available(None if _has_dask() else "dask.distributed is missing (pip install -e '.[batch]')")
+    skip_unless_available(dask_missing())
     pacs, ca_bundle, _, study = secure_pacs
     auth_file = tmp_path / "login"
     auth_file.write_text(f"{USER}:{PASSWORD}\n")
@@ -132,11 +132,3 @@ def test_batch_with_an_auth_file_reads_and_stores_back_over_https(secure_pacs, t
     assert main(argv + ["--ca-bundle", str(ca_bundle)]) == 1  # the source failed: said, not vanished
     last = [line for line in (out / "manifest.jsonl").read_text().splitlines() if '"kind": "source"' in line]
     assert len(last) == 1 and "the server refused the credentials (HTTP 401" in last[0]
-
-
-def _has_dask() -> bool:
-    try:
-        import dask.distributed  # noqa: F401
-    except ImportError:
-        return False
-    return True
