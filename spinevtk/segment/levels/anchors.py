@@ -138,9 +138,21 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         return sides
     grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
     cross = ndimage.generate_binary_structure(3, 3)
-    # only the pieces that touch a level are looked at (each on its own box: the rest of the
-    # other bone, the pelvis, the shoulders, the skull, costs nothing)
-    touching = np.unique(pieces[ndimage.binary_dilation(levels > 0, cross, iterations=grow) & (pieces > 0)])
+    # each level's contacts with other bone: (level, its own slices, the contact voxels)
+    contacts = []
+    for k, box in enumerate(ndimage.find_objects(levels.astype(np.int32), max_label=count), start=1):
+        if box is None:
+            continue
+        box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
+        near = ndimage.binary_dilation(levels[box] == k, cross, iterations=grow) & (pieces[box] > 0)
+        if near.any():
+            z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
+            contacts.append((k, box[0].start + grow, box[0].stop - grow - 1, z, y, x))
+    # only the pieces that touch a level are measured (each on its own box: the rest of the other
+    # bone, the pelvis, the shoulders, the skull, costs nothing)
+    touching = set()
+    for *_, z, y, x in contacts:
+        touching.update(np.unique(pieces[z, y, x]).tolist())
     banned = set(np.unique(pieces[exclude & (pieces > 0)]).tolist())
     voxels = np.bincount(pieces.ravel(), minlength=n + 1)
     banned |= set(np.flatnonzero(voxels * (sz * sy * sx) > RIB_ML * 1000.0).tolist()) - {0}
@@ -156,9 +168,7 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     reach_right = np.zeros(n + 1)
     ax = axis[:, 1]
     boxes_of = ndimage.find_objects(pieces)
-    for piece in touching.tolist():
-        if piece in banned:
-            continue
+    for piece in sorted(touching - banned):
         box = boxes_of[piece - 1]
         own = pieces[box] == piece
         if own.sum(axis=(1, 2)).max() * (sy * sx) > RIB_SECTION_MM2:
@@ -182,16 +192,7 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     cut_below = (bottoms == 0) & ~headless
     head_reach = int(round(RIB_HEAD_MM / sz))
     edge = int(round(RIB_EDGE_MM / sz))
-    boxes = ndimage.find_objects(levels.astype(np.int32), max_label=count)
-    for k, box in enumerate(boxes, start=1):
-        if box is None:
-            continue
-        box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
-        near = ndimage.binary_dilation(levels[box] == k, cross, iterations=grow) & (pieces[box] > 0)
-        if not near.any():
-            continue
-        z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
-        low, high = box[0].start + grow, box[0].stop - grow - 1  # the level's own slices
+    for k, low, high, z, y, x in contacts:
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
             if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
                 continue
