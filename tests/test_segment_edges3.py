@@ -267,17 +267,25 @@ def test_a_rib_holds_at_most_60_ml(extra, sides):
     rib; with 23 more (60.02 mL) it is an iliac bone. (The wall is 9 mm thick inside and crosses
     a slice in 900 mm2: at both other edges, inside.)"""
     assert anchors.RIB_ML == 60.0
-    nz = 30
-    levels = np.zeros((nz, 12, 50), np.int16)
+    levels, other, axis = _rib_wall(30, 50, (5, 27), 20, extra)
+    assert np.count_nonzero(other) == 2200 + extra
+    assert _sides(levels, other, axis, (3.0, 3.0, 3.0)) == sides
+
+
+def _rib_wall(nz, nx, slices, length, extra):
+    """A level (one column of voxels 4-8 rows deep) and a wall of other bone beside it, 5 rows
+    deep and ``length`` columns long in ``slices`` (first, stop), with ``extra`` voxels of the
+    same wall in the slice above."""
+    levels = np.zeros((nz, 12, nx), np.int16)
     levels[:, 4:9, 24:27] = 1
     axis = np.tile([6.0, 25.0], (nz, 1))
     other = np.zeros(levels.shape, bool)
-    other[5:27, 2:7, 27:47] = True
-    wall = np.zeros((12, 50), bool)
-    wall[2:7, 27:47] = True
-    other[27][np.nonzero(wall)[0][:extra], np.nonzero(wall)[1][:extra]] = True
-    assert np.count_nonzero(other) == 2200 + extra
-    assert _sides(levels, other, axis, (3.0, 3.0, 3.0)) == sides
+    other[slices[0] : slices[1], 2:7, 27 : 27 + length] = True
+    wall = np.zeros((12, nx), bool)
+    wall[2:7, 27 : 27 + length] = True
+    rows, columns = np.nonzero(wall)
+    other[slices[1]][rows[:extra], columns[:extra]] = True
+    return levels, other, axis
 
 
 @pytest.mark.parametrize("extra, sides", [(0, {"left"}), (1, set())])
@@ -353,15 +361,7 @@ def test_a_disc_candidate_ringed_by_bone_needs_a_strong_valley(monkeypatch, ring
 def test_a_rib_of_exactly_60_ml_is_still_a_rib(extra, sides):
     """RIB_ML = 60 is included: on voxels of 3.75 x 2 x 2 mm (15 mm3) a wall of 3,900 voxels
     and 100 more holds 60.000 mL and is a rib; a voxel more and it is not."""
-    nz = 32
-    levels = np.zeros((nz, 12, 70), np.int16)
-    levels[:, 4:9, 24:27] = 1
-    axis = np.tile([6.0, 25.0], (nz, 1))
-    other = np.zeros(levels.shape, bool)
-    other[3:29, 2:7, 27:57] = True
-    wall = np.zeros((12, 70), bool)
-    wall[2:7, 27:57] = True
-    other[29][np.nonzero(wall)[0][:extra], np.nonzero(wall)[1][:extra]] = True
+    levels, other, axis = _rib_wall(32, 70, (3, 29), 30, extra)
     assert np.count_nonzero(other) == 3900 + extra
     assert _sides(levels, other, axis, (3.75, 2.0, 2.0)) == sides
 
