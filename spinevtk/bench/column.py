@@ -146,11 +146,7 @@ def summary(rows):
     anchored = [r for r in with_ref if r.get("expect_names", True)]
     anchored_levels = sum(len(r["reference_levels"]) for r in anchored)
     anchored_right = sum(len(r["named_right"]) for r in anchored)
-    largest = (
-        max(with_ref, key=lambda r: r["shape"][0] * r["shape"][1])
-        if with_ref and "shape" in with_ref[0]
-        else None
-    )
+    largest = max(with_ref, key=lambda r: r["shape"][0] * r["shape"][1], default=None)
     return {
         "cases": len(rows),
         "min_dice": min((r["dice"] for r in with_ref), default=float("nan")),
