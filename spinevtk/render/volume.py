@@ -25,6 +25,7 @@ from .texture_limit import fit_texture_limit
 __all__ = ["SpineVolume", "add_volume"]
 
 _SKIP_CHOICES = ("auto", "mask", "off")
+_SAMPLING_ONLY = {"step_size", "image_sample_distance"}  # set on the mapper alone (see _apply_sampling)
 _EDGE_WEIGHT = next(p for p in COMMON_PARAMETERS if p.name == "edge_weight")
 _BLEND = {
     "composite": "SetBlendModeToComposite",
@@ -218,7 +219,9 @@ class SpineVolume:
             self._explicit.add(name)
         if tf is not None:
             self._tf = TransferFunction.preset(tf) if isinstance(tf, str) else tf.copy()
-        if tf is not None or params:
+        if tf is None and params and set(params) <= _SAMPLING_ONLY and not self._preintegrate:
+            self._apply_sampling()  # the viewer's level of detail, every moving frame: no TF work
+        elif tf is not None or params:
             self._apply_values()
 
     def check(self) -> None:
@@ -380,8 +383,7 @@ class SpineVolume:
         for parameter in self.parameters:  # python-side ones too: shaders may read them (u_ambient)
             uniforms.SetUniformf(parameter.uniform, float(values[parameter.name]))
         spacing = min(self.image.spacing)
-        self.mapper.SetSampleDistance(values["step_size"] * spacing)
-        self.mapper.SetImageSampleDistance(values["image_sample_distance"])
+        self._apply_sampling()
         self.property.SetAmbient(values["ambient"])
         self.property.SetDiffuse(values["diffuse"])
         self.property.SetSpecular(values["specular"])
@@ -404,6 +406,16 @@ class SpineVolume:
             uniforms.SetUniform1fv("u_preint", tables.size, [float(v) for v in tables.reshape(-1)])
             uniforms.SetUniformf("u_preint_distance", float(values["step_size"]))
         self._update_leap_map(tf)
+
+    def _apply_sampling(self) -> None:
+        """The ray step and the rays a pixel: the mapper's own settings, nothing derived from them
+        (without pre-integration, whose tables hold the step)."""
+        uniforms = self.actor.GetShaderProperty().GetFragmentCustomUniforms()
+        for parameter in self.parameters:
+            if parameter.name in _SAMPLING_ONLY:
+                uniforms.SetUniformf(parameter.uniform, float(self._values[parameter.name]))
+        self.mapper.SetSampleDistance(self._values["step_size"] * min(self.image.spacing))
+        self.mapper.SetImageSampleDistance(self._values["image_sample_distance"])
 
     def _effective_tf(self) -> TransferFunction:
         """The transfer function in image units, with the density threshold applied."""

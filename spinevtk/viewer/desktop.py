@@ -14,6 +14,7 @@ import numpy as np
 import pyvista as pv
 
 from ..render import COMMON_PARAMETERS
+from .detail import INTERACTIVE_FPS
 from .editor import TransferFunctionEditor
 from .layout import DEFAULT_WINDOW, viewer_layout, window_size_for_screen
 from .scene import VIEWS, Scene, describe_voxel
@@ -63,7 +64,10 @@ class Viewer(Scene):
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
         Parameters used while the mouse moves (level of detail); the still frame uses the
-        others. Default: step 3 voxels, image sample distance 4.
+        others. Default: step 3 voxels, image sample distance 4 to start from.
+    interactive_fps : float or None
+        The frame rate the moving frames are held to (the sample distance follows the frame
+        time; :mod:`spinevtk.viewer.detail`); None keeps ``interactive_quality``.
     window_size, off_screen
         For a new plotter. Without ``window_size``: 80% of the screen when one is known, else
         1024 x 768. The window's title names the series.
@@ -80,6 +84,7 @@ class Viewer(Scene):
         skip="auto",
         view="anterior",
         interactive_quality=None,
+        interactive_fps=INTERACTIVE_FPS,
         window_size=None,
         off_screen=None,
         **params,
@@ -107,6 +112,7 @@ class Viewer(Scene):
             skip=skip,
             view=view,
             interactive_quality=interactive_quality,
+            interactive_fps=interactive_fps,
             **params,
         )
         self._bind()

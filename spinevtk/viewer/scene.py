@@ -18,6 +18,7 @@ from ..render import SpineVolume, modes, set_view
 from ..render.look import apply_lighting, default_look
 from ..render.volume import vec3
 from ..transfer import TransferFunction
+from .detail import INTERACTIVE_FPS, MovingDetail
 from .layers import LAYERS, _binary, _is_levels, _window, oriented_outline
 from .lighting import aim_light, apply_brightness, renderer_lights, set_scene_light
 from .probe import describe_voxel, pick_voxel, probe_voxel
@@ -61,7 +62,10 @@ class Scene:
         Initial named view (see :data:`spinevtk.render.VIEWS`).
     interactive_quality : dict
         Parameters used while the camera moves (level of detail); the still frame uses the
-        others. Default: step 3 voxels, image sample distance 4.
+        others. Default: step 3 voxels, image sample distance 4 to start from.
+    interactive_fps : float or None
+        The frame rate the moving frames are held to: the image sample distance follows the
+        measured frame time (:mod:`spinevtk.viewer.detail`); None keeps ``interactive_quality``.
     """
 
     def __init__(
@@ -75,6 +79,7 @@ class Scene:
         skip="auto",
         view="anterior",
         interactive_quality=None,
+        interactive_fps=INTERACTIVE_FPS,
         **params,
     ):
         self.image = image
@@ -91,8 +96,12 @@ class Scene:
         self.plotter.renderer.AddVolume(self.volume.actor)
         self.actors = {"volume": self.volume.actor}
         self._add_layers()
-        # measured on llvmpipe at 800x800, 40x512x512: ~26 fps while moving, 33 dB from the still frame
-        self.interactive_quality = dict(interactive_quality or INTERACTIVE_QUALITY)
+        self._detail = MovingDetail(
+            self.plotter.ren_win,
+            self.volume,
+            dict(interactive_quality or INTERACTIVE_QUALITY),
+            interactive_fps,
+        )
         self._still_quality: dict | None = None
         self.render_when_still = True
         self.busy = False  # the picture is stale (a change is being drawn): the status lines say so
@@ -340,18 +349,37 @@ class Scene:
         return self._preset
 
     # ------------------------------------------------------------- level of detail
+    @property
+    def interactive_quality(self) -> dict:
+        """The moving frames' parameters now (the sample distance as the frame rate has set it)."""
+        return self._detail.quality
+
+    @interactive_quality.setter
+    def interactive_quality(self, quality: dict) -> None:
+        self._detail.quality = dict(quality)
+
+    @property
+    def interactive_fps(self) -> float | None:
+        """The frame rate the moving frames are held to (None: fixed ``interactive_quality``)."""
+        return self._detail.target_fps
+
+    @property
+    def moving_frame_times_s(self) -> list[float]:
+        """How long the last moving frames took (seconds, latest last)."""
+        return list(self._detail.frame_times_s)
+
     def start_interaction(self) -> None:
-        """While the mouse moves: the cheaper parameters of ``interactive_quality``."""
+        """While the mouse moves: the cheaper parameters of ``interactive_quality``, held to
+        ``interactive_fps``, without multisampling."""
         if self._still_quality is None:
-            self._still_quality = {name: self.volume.get(name) for name in self.interactive_quality}
-            self.volume.set(**self.interactive_quality)
+            self._still_quality = self._detail.start()
 
     def end_interaction(self) -> None:
         """Back to full quality, and one still frame (unless :attr:`render_when_still` is off:
         the web front end's server renders the still frame itself, at full size)."""
         if self._still_quality is not None:
             still, self._still_quality = self._still_quality, None
-            self.volume.set(**still)
+            self._detail.stop(still)
             if self.render_when_still:
                 self.plotter.render()
 

@@ -21,6 +21,7 @@ from .access import TOKEN_PARAM, guard, make_token, needs_token
 from .histogram import _histogram
 from .scene import VIEWS, Scene, describe_voxel
 from .sources import load_image, window_title
+from .web_frames import FrameReuse, InBetweenQuality, warm_up
 from .web_page import _mode_parameter_names, _mode_parameters, _param_key, build_page
 from .web_serving import LOCAL_HOST, _argv_of_our_own, _check_port, _trame, _warn_if_exposed, free_port
 
@@ -58,10 +59,13 @@ class WebViewer:
         self.state, self.ctrl = self.server.state, self.server.controller
         self.interactive_ratio = float(interactive_ratio)
         self._histogram = _histogram(scene)
+        self._warming = False
+        self.frames: FrameReuse | None = None  # set once the page's view exists
         self._attach_interactor()
         self._init_state()
         self._bind_state()
         self.layout = self._build_ui()
+        self.frames = _frame_reuse(self.server, scene.plotter.ren_win)
 
     # ------------------------------------------------------------- the render window
     def _attach_interactor(self) -> None:
@@ -87,12 +91,17 @@ class WebViewer:
             interactor.Initialize()  # a disabled interactor drops every mouse event the page sends
         self._interactor = interactor
         self._resized = False  # the page resized the view: its next frame is the fresh one
+        self._in_between = InBetweenQuality(
+            self.scene, after_frame=lambda: self.frames and self.frames.changed()
+        )
         window.AddObserver("WindowResizeEvent", self._on_resize)
         window.AddObserver("EndEvent", self._after_frame)
 
     def _on_resize(self, *_) -> None:
         """The page's view changed size (trame sets the window's): the busy sign until the frame
         at the new size is drawn."""
+        if self._warming:
+            return
         if not self.scene.busy and hasattr(self, "layout"):
             self._resized = True
             self.scene.busy = True
@@ -173,6 +182,8 @@ class WebViewer:
         self.state.busy = True
         self.state.status = self.status_text()
         self.state.flush()  # now, not after the frame: the page shows the sign while it waits
+        if self.frames is not None:
+            self.frames.changed()
         self.ctrl.view_update()
         self.scene.busy = False
         self.state.busy = False
@@ -318,6 +329,15 @@ class WebViewer:
         return build_page(self)
 
     # ------------------------------------------------------------- running
+    def warm_up(self) -> None:
+        """One small frame now (shaders compiled, the volume uploaded), so that the page's first
+        frame does not wait for them; :meth:`start` and :meth:`show_in_notebook` call it."""
+        self._warming = True
+        try:
+            warm_up(self.scene)
+        finally:
+            self._warming = False
+
     def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, token: str | None = None, **kwargs):
         """Serve the page (blocking); ``port=0`` takes a free one.
 
@@ -331,6 +351,7 @@ class WebViewer:
             self.ctrl.on_server_bind.add(lambda wslink_server, **_: guard(wslink_server, token))
         _warn_if_exposed(host, token is not None)
         query = f"?{TOKEN_PARAM}={token}" if token is not None else ""
+        self.warm_up()
         self.server.controller.on_server_ready.add(
             lambda **_: print(f"spinevtk serve: http://{host}:{self.server.port}/{query}", flush=True)
         )
@@ -348,6 +369,7 @@ class WebViewer:
         from IPython.display import IFrame, display
 
         port = free_port()
+        self.warm_up()
         with _argv_of_our_own():
             self.server.start(
                 exec_mode="task",
@@ -369,6 +391,19 @@ class WebViewer:
 
     async def stop(self) -> None:
         await self.server.stop()
+
+
+def _frame_reuse(server, window) -> FrameReuse | None:
+    """The frame reuse over trame-vtk's application for this server (None where this trame-vtk
+    keeps it elsewhere: every ask is then drawn, as trame-vtk does)."""
+    try:
+        from trame_vtk.modules.vtk import get_helper
+    except ImportError:
+        return None
+    app = getattr(get_helper(server), "_vtk_core", None)
+    if app is None or not hasattr(app, "StillRenderToBuffer"):
+        return None
+    return FrameReuse(app, window)
 
 
 def serve(
