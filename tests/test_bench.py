@@ -101,9 +101,15 @@ def test_viewer_interaction_is_measured(report):
     _, figures = report
     v = figures["viewer"]
     # PSNR over the drawn pixels only (no longer padded by the background): at this 64-pixel
-    # window the moving frame has 16 x 16 rays, 12.6 dB (23.9 dB at 128 pixels); a black frame
-    # scores 5.3 dB. How close the moving frame is at full size is the README's 800-pixel figure.
-    assert v["interactive_fps"] > v["still_fps"] and v["psnr_interactive_vs_still_db"] > 10
+    # window the moving frame had 16 x 16 rays at the fixed sampling 4, 12.6 dB (23.9 dB at 128
+    # pixels); a black frame scores 5.3 dB. How close the moving frame is at full size is the
+    # README's 800-pixel figure. The moving sampling is held to a frame rate (viewer/detail.py):
+    # a window this small reaches it with more rays than 16 x 16, so the moving frames are either
+    # faster than the still ones or already at the target rate.
+    from spinevtk.viewer.detail import INTERACTIVE_FPS
+
+    assert v["interactive_fps"] > v["still_fps"] or v["interactive_fps"] >= INTERACTIVE_FPS
+    assert v["psnr_interactive_vs_still_db"] > 10
 
 
 def test_the_load_peers_read_only_the_chosen_series_of_a_real_folder(tmp_path, small_phantom):

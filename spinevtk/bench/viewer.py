@@ -6,6 +6,7 @@ python benchmarks/bench_viewer.py [--size 40x512x512] [--window 800] [--frames 1
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -25,12 +26,15 @@ def measure(image, mask, window: int = 800, frames: int = 10) -> dict:
         style.InvokeEvent("StartInteractionEvent")  # as a mouse press does
         moving_s = _turn(viewer, frames)
         moving = viewer.pixels().astype(float)
-        style.InvokeEvent("EndInteractionEvent")
+        released = time.perf_counter()
+        style.InvokeEvent("EndInteractionEvent")  # the viewer draws its full-quality frame now
+        back_s = time.perf_counter() - released
         still = viewer.pixels().astype(float)  # the same camera, full quality
         return {
             "window": window,
             "still_fps": 1 / still_s,
             "interactive_fps": 1 / moving_s,
+            "still_after_release_s": back_s,
             "interactive_quality": dict(viewer.interactive_quality),
             "psnr_interactive_vs_still_db": psnr(moving, still),
         }
@@ -80,6 +84,7 @@ def measure_in_fresh_process(size, window: int, frames: int, path=None) -> dict:
 
 def main(argv=None) -> int:
     import spinevtk as sv
+    from spinevtk.viewer.detail import INTERACTIVE_FPS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="40x512x512")
@@ -102,11 +107,13 @@ def main(argv=None) -> int:
 
         Path(args.json).write_text(json.dumps(figures))
         return 0
+    source = args.dicom or f"the phantom {args.size}"
     print(
-        f"viewer on the phantom {args.size}, {args.window}x{args.window}, phong, ct-bone: still "
+        f"viewer on {source}, {args.window}x{args.window}, the default look: still "
         f"{figures['still_fps']:.1f} fps, while moving {figures['interactive_fps']:.1f} fps "
-        f"({figures['interactive_quality']}), interactive frame against the still one: "
-        f"{figures['psnr_interactive_vs_still_db']:.1f} dB"
+        f"(reached {figures['interactive_quality']}, held to {INTERACTIVE_FPS:g} fps), the full-quality frame "
+        f"{figures['still_after_release_s']:.2f} s after the release; interactive frame against the still "
+        f"one: {figures['psnr_interactive_vs_still_db']:.1f} dB; load average {os.getloadavg()[0]:.1f}"
     )
     return 0
 

@@ -252,18 +252,19 @@ def rss_peak_mb(pid: int) -> float:
     return float("nan")
 
 
-def render_alone(view: int = 800, frames: int = 9) -> dict:
-    """The peer in the same run: the server's scene (the phantom ``spinevtk serve`` shows) rendered
-    in this process with no browser, still at ``view`` pixels and moving as the page gets it (the
-    interactive ratio of the size, the scene's level of detail), median seconds a frame."""
+def render_alone(view: int = 800, frames: int = 9, path=None) -> dict:
+    """The peer in the same run: the server's scene (``path``, or the phantom ``spinevtk serve``
+    shows without one) rendered in this process with no browser, still at ``view`` pixels and
+    moving as the page gets it (the interactive ratio of the size, the scene's level of detail,
+    held to its frame rate), median seconds a frame."""
     import pyvista as pv
 
     from ..data import spine_phantom
     from ..segment import segment_spine
-    from ..viewer import Scene
+    from ..viewer import Scene, load_image
     from ..viewer.web import INTERACTIVE_RATIO
 
-    image, _ = spine_phantom(seed=0)
+    image = load_image(path) if path is not None else spine_phantom(seed=0)[0]
     scene = Scene(
         image, pv.Plotter(off_screen=True, window_size=(view, view)), mask=segment_spine(image).mask
     )
@@ -286,7 +287,12 @@ def render_alone(view: int = 800, frames: int = 9) -> dict:
         window.SetSize(moving, moving)
         scene.start_interaction()
         moving_s = turn()
-        return {"still_render_s": still_s, "moving_render_s": moving_s, "moving_size": moving}
+        return {
+            "still_render_s": still_s,
+            "moving_render_s": moving_s,
+            "moving_size": moving,
+            "moving_quality": dict(scene.interactive_quality),
+        }
     finally:
         scene.plotter.close()
 
@@ -308,7 +314,7 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             wait_for(lambda: frame_count(driver) > before, 30, "a frame after the click", 0.005)
             still_s.append(frame_times_s(driver)[before] - clicked)
             wait_for_still_frame(driver, quiet_s=0.5)
-        fps, intervals = [], []
+        fps, intervals, back_s = [], [], []
         for n in range(drags):
             before = frame_count(driver)
             pressed, released = drag(driver, image, (-1) ** n * 300, 0, steps=60, step_ms=33)
@@ -316,6 +322,7 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             fps.append(len(times) / (released - pressed))
             intervals += list(np.diff(times))
             wait_for_still_frame(driver)
+            back_s.append(frame_times_s(driver)[-1] - released)  # the full-size still frame, shown
         return {
             "view": view,
             "first_frame_s": first_frame_s,
@@ -323,6 +330,7 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             "drag_fps": statistics.median(fps),
             "drag_frame_interval_s": statistics.median(intervals),
             "drag_fps_runs": fps,
+            "still_after_release_s": statistics.median(back_s),
             "server_peak_rss_mb": rss_peak_mb(process.pid),
         }
 
@@ -341,25 +349,29 @@ def main(argv=None) -> int:
         print(f"bench_web: cannot run: {missing}", file=sys.stderr)
         return 2
     from ..viewer import INTERACTIVE_QUALITY
+    from ..viewer.detail import INTERACTIVE_FPS
     from ..viewer.web import INTERACTIVE_RATIO
 
     load_before = os.getloadavg()[0]
-    alone = render_alone(args.view)
+    alone = render_alone(args.view, path=args.path[0] if args.path else None)
     figures = measure(args.path, args.view, args.drags, args.clicks)
     load_after = os.getloadavg()[0]
+    source = args.path[0] if args.path else "the phantom"
     print(
-        f"web viewer, {args.view}x{args.view} view, phong, ct-bone, {os.cpu_count()} cores, Chromium headless on "
+        f"web viewer on {source}, {args.view}x{args.view} view, {os.cpu_count()} cores, Chromium headless on "
         f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load; a click to its frame "
         f"{1000 * figures['still_round_trip_s']:.0f} ms (median of {args.clicks}); while dragging "
         f"{figures['drag_fps']:.1f} frames per second (median of {args.drags} drags: "
         f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
         f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "
-        f"{INTERACTIVE_QUALITY}); server peak memory {figures['server_peak_rss_mb']:.0f} MB"
+        f"starting from {INTERACTIVE_QUALITY}, held to {INTERACTIVE_FPS:g} fps); the full-quality frame "
+        f"{figures['still_after_release_s']:.2f} s after the release (median); server peak memory "
+        f"{figures['server_peak_rss_mb']:.0f} MB"
     )
     print(
         f"the same scene rendered alone in this run (no browser, no encoding): still {args.view}x{args.view} "
         f"{alone['still_render_s']:.3f} s a frame, moving {alone['moving_size']}x{alone['moving_size']} "
-        f"{alone['moving_render_s']:.3f} s ({1 / alone['moving_render_s']:.1f} fps); the page gets "
+        f"{alone['moving_render_s']:.3f} s ({1 / alone['moving_render_s']:.1f} fps, {alone['moving_quality']}); the page gets "
         f"{figures['drag_fps'] * alone['moving_render_s']:.2f} of that rate while dragging and a click's frame "
         f"after {figures['still_round_trip_s'] / alone['still_render_s']:.1f} still renders' time; "
         f"load average {load_before:.1f} before, {load_after:.1f} after (2 cores)"
