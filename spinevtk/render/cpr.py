@@ -7,6 +7,8 @@ works without a GPU and in a second or so."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import vtkmodules.vtkRenderingFreeType  # noqa: F401  (registers the FreeType text renderer)
 from scipy import ndimage
@@ -17,7 +19,7 @@ from vtkmodules.vtkRenderingCore import vtkTextProperty, vtkTextRenderer
 from .._files import atomic_path
 from ..errors import ParameterError
 
-__all__ = ["cpr_png", "cpr_panels", "straightened_png"]
+__all__ = ["cpr_png", "cpr_panels", "straightened_png", "SagittalPanel", "sagittal_panel"]
 
 WINDOW_HU = (-250.0, 1250.0)
 """Grey levels of the pictures (a bone window)."""
@@ -143,6 +145,145 @@ def straightened_png(img, levels, path, *, width_mm=120.0, height_px=800):
         raise ParameterError('view="cpr" needs labels: the levels (or spine mask) whose canal is followed')
     cpr = straighten(img, levels, width_mm=width_mm)
     return cpr_png(cpr, path, levels, height_px=height_px)
+
+
+@dataclass(frozen=True, eq=False)
+class SagittalPanel:
+    """The straightened sagittal plane as one picture, with the level names in a gutter on its
+    left, and the map between its pixels and the straightened image's mm.
+
+    Attributes
+    ----------
+    rgb : ndarray (height, width, 3) uint8
+        The picture: the names' gutter (``gutter_px`` wide), then the plane (superior up,
+        anterior left).
+    gutter_px : int
+        Width of the names' gutter, left of the plane.
+    labels : ndarray (height, width - gutter_px) or None
+        The level value under each pixel of the plane (0 off the levels).
+    marks : list of (value, name, row, RGB)
+        Each level's label value, name and the row of its body's middle (rows from the top).
+    y_mm, z_mm : (float, float)
+        The straightened image's y (front-back) of the plane's first and last column, and z (arc
+        length) of its first (top) and last row.
+    """
+
+    rgb: np.ndarray
+    gutter_px: int
+    labels: np.ndarray | None
+    marks: list
+    y_mm: tuple
+    z_mm: tuple
+
+    @property
+    def plane_shape(self) -> tuple:
+        """(rows, columns) of the plane (the picture less its gutter)."""
+        return self.rgb.shape[0], self.rgb.shape[1] - self.gutter_px
+
+    def to_cpr_mm(self, column, row) -> np.ndarray:
+        """The straightened (x, y, z) mm at a pixel of the picture (column from the left, row from
+        the top; fractions allowed): x = 0, the mid-sagittal plane. A column in the gutter is
+        taken as the plane's first (its anterior edge)."""
+        rows, columns = self.plane_shape
+        u = np.clip((float(column) - self.gutter_px) / max(columns - 1, 1), 0.0, 1.0)
+        v = np.clip(float(row) / max(rows - 1, 1), 0.0, 1.0)
+        return np.array(
+            [
+                0.0,
+                self.y_mm[0] + u * (self.y_mm[1] - self.y_mm[0]),
+                self.z_mm[0] + v * (self.z_mm[1] - self.z_mm[0]),
+            ]
+        )
+
+    def to_pixel(self, cpr_mm) -> tuple:
+        """The (column, row) of the picture showing straightened (y, z) mm (x is ignored)."""
+        rows, columns = self.plane_shape
+        _, y, z = (float(c) for c in cpr_mm)
+        u = (y - self.y_mm[0]) / (self.y_mm[1] - self.y_mm[0])
+        v = (z - self.z_mm[0]) / (self.z_mm[1] - self.z_mm[0])
+        return self.gutter_px + u * (columns - 1), v * (rows - 1)
+
+    def label_at(self, column, row) -> int:
+        """The level value under a pixel of the plane (0 off the levels, in the gutter or outside)."""
+        if self.labels is None:
+            return 0
+        c, r = int(round(float(column))) - self.gutter_px, int(round(float(row)))
+        if 0 <= r < self.labels.shape[0] and 0 <= c < self.labels.shape[1]:
+            return int(self.labels[r, c])
+        return 0
+
+
+def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=600) -> SagittalPanel:
+    """The straightened spine's mid-sagittal plane with each level's outline and name: the
+    viewer's CPR panel (only the plane x = 0 of ``cpr`` is read, so a straightened grid a few mm
+    wide serves).
+
+    Parameters are those of :func:`cpr_panels`.
+
+    Returns
+    -------
+    SagittalPanel
+        The picture and the map between its pixels and ``cpr``'s mm.
+    """
+    nx, ny, nz = cpr.image.dimensions
+    sx, sy, sz = cpr.image.spacing
+    hu = np.asarray(cpr.image["HU"]).reshape(nz, ny, nx)[:, :, nx // 2]
+    lab, names = _labels(cpr, labels, names)
+    plane_labels = None if lab is None else lab[:, :, nx // 2]
+    scale = height_px / (nz * sz)  # pixels per mm
+    zoom = (sz * scale, sy * scale)
+    grey = ndimage.zoom(hu[::-1].astype(np.float32), zoom, order=1)
+    g = np.clip((grey - window[0]) / (window[1] - window[0]) * 255.0, 0, 255).astype(np.uint8)
+    plane = np.repeat(g[..., None], 3, axis=2)
+    from ..segment.levels.result import level_colours
+
+    colours = level_colours(names) if names else {}
+    big = None
+    if plane_labels is not None:
+        big = ndimage.zoom(plane_labels[::-1], zoom, order=0)
+        edge = (big != ndimage.grey_erosion(big, size=3)) & (big > 0)
+        for value, colour in colours.items():
+            plane[edge & (big == value)] = (np.array(colour) * 255).astype(np.uint8)
+    gutter = 60
+    rgb = np.zeros((plane.shape[0], gutter + plane.shape[1], 3), np.uint8)
+    rgb[:, gutter:] = plane
+    rows = plane.shape[0]
+    marks = []
+    if plane_labels is not None:
+        for value in sorted(colours):
+            z = np.nonzero(lab == value)[0]
+            if z.size:
+                row = int(round((nz - 1 - np.median(z)) * (rows - 1) / max(nz - 1, 1)))
+                colour = tuple(int(255 * c) for c in colours[value])
+                marks.append((int(value), str(names[value] or value), row, colour))
+                rgb[max(0, row - 1) : row + 1, gutter - 10 : gutter - 2] = colour
+                _text(rgb, marks[-1][1], 4, row - 8, colour, 13)
+    y0 = float(cpr.image.origin[1])
+    return SagittalPanel(
+        rgb=rgb,
+        gutter_px=gutter,
+        labels=big,
+        marks=marks,
+        y_mm=(y0, y0 + (ny - 1) * sy),
+        z_mm=(float(cpr.image.origin[2]) + (nz - 1) * sz, float(cpr.image.origin[2])),
+    )
+
+
+def png_bytes(pixels: np.ndarray) -> bytes:
+    """RGB pixels (height, width, 3) as the bytes of a PNG file (nothing written to disk)."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+    from vtkmodules.vtkIOImage import vtkPNGWriter
+
+    height, width = pixels.shape[:2]
+    data = vtkImageData()
+    data.SetDimensions(width, height, 1)
+    flat = np.ascontiguousarray(pixels[::-1]).reshape(-1, pixels.shape[2])
+    data.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
+    writer = vtkPNGWriter()
+    writer.WriteToMemoryOn()
+    writer.SetInputData(data)
+    writer.Write()
+    return vtk_to_numpy(writer.GetResult()).tobytes()
 
 
 def _labels(cpr, labels, names):

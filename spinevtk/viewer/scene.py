@@ -18,6 +18,7 @@ from ..render import SpineVolume, modes, set_view
 from ..render.look import apply_lighting, default_look
 from ..render.volume import vec3
 from ..transfer import TransferFunction
+from . import cpr_link
 from .layers import LAYERS, _binary, _is_levels, _window, oriented_outline
 from .lighting import aim_light, apply_brightness, renderer_lights, set_scene_light
 from .probe import describe_voxel, pick_voxel, probe_voxel
@@ -80,6 +81,8 @@ class Scene:
         self.image = image
         self.plotter = plotter
         self.levels = mask if _is_levels(mask) else None
+        self._straightened = None  # the CPR panel's straightened spine: made when first shown
+        self._cpr_panels: dict = {}
         self.mask = mask.image if self.levels is not None else mask
         look = default_look(mode, mask)
         self.plotter.set_background(look.background)
@@ -172,6 +175,57 @@ class Scene:
             block.copy_from(moved)  # in place: the actor keeps drawing the same blocks
         self._slices.Modified()
         self.slice_point = (x, y, z)
+
+    # ------------------------------------------------------------- the CPR panel, linked
+    @property
+    def straightened(self):
+        """The straightened spine of the scene's levels (:func:`spinevtk.straighten`), made on
+        first use: only the few mm across the canal that the CPR panel's sagittal plane needs
+        (:data:`~spinevtk.viewer.cpr_link.CPR_WIDTH_MM`). Needs ``mask=`` vertebra levels."""
+        return cpr_link.straightened_for(self)
+
+    def cpr_panel(self, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX):
+        """The CPR panel's picture: the straightened mid-sagittal plane with the level names
+        (:class:`~spinevtk.render.cpr.SagittalPanel`; made once per height)."""
+        return cpr_link.panel_for(self, height_px)
+
+    def cpr_pick(self, pixel=None, cpr_mm=None, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX) -> dict:
+        """What lies under a click on the CPR panel.
+
+        Parameters
+        ----------
+        pixel : (float, float), optional
+            (column, row) of the panel's picture at ``height_px`` (rows from the top).
+        cpr_mm : (float, float, float), optional
+            Or the straightened image's (x, y, z) mm.
+
+        Returns
+        -------
+        dict
+            ``cpr_mm``, ``patient_mm`` (LPS) and ``level``: the level's name (its label value
+            where unnamed) under the click, or in the names' gutter the name nearest it; None
+            off the levels.
+        """
+        return cpr_link.pick(self, pixel, cpr_mm, height_px)
+
+    def click_cpr(self, pixel=None, cpr_mm=None, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX) -> dict:
+        """A click on the CPR panel: :meth:`focus_level` on the level under it, else
+        :meth:`focus_point` on the patient point under it. Returns :meth:`cpr_pick`'s dict."""
+        picked = self.cpr_pick(pixel, cpr_mm, height_px)
+        if picked["level"] is not None:
+            self.focus_level(picked["level"])
+        else:
+            self.focus_point(picked["patient_mm"])
+        return picked
+
+    def focus_level(self, name) -> None:
+        """Centre the camera on a level (its centroid, patient mm) and put the slices through it."""
+        self.focus_point(cpr_link.level_centre(self, name))
+
+    def focus_point(self, point_mm) -> None:
+        """Centre the camera on ``point_mm`` (patient mm; its direction and distance kept) and put
+        the three slices through it."""
+        cpr_link.focus_point(self, point_mm)
 
     def layer_visible(self, name: str) -> bool:
         return name in self.actors and bool(self.actors[name].GetVisibility())

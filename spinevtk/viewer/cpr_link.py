@@ -1,0 +1,113 @@
+"""The straightened spine beside the 3D view, linked to it: the CPR panel's picture, a click on it
+mapped to the patient point and level under it, and the camera and slices moved there. GUI-free:
+the desktop window and the web page draw the panel and pass their clicks to the
+:class:`~spinevtk.viewer.scene.Scene` methods that call these.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..render.volume import vec3
+
+__all__ = ["CPR_WIDTH_MM", "CPR_PANEL_HEIGHT_PX"]
+
+CPR_WIDTH_MM = (6.0, 120.0)
+"""Cross-section of the scene's straightened grid (left-right, front-back mm): the panel shows its
+mid-sagittal plane only, so a few mm across are all that is resampled."""
+
+CPR_PANEL_HEIGHT_PX = 600
+"""Height of the panel's picture (the front ends scale it to their room)."""
+
+
+def straightened_for(scene):
+    """The straightened spine of the scene's levels, made on first use and kept."""
+    if scene._straightened is None:
+        if scene.levels is None:
+            raise ParameterError("the CPR panel needs mask= vertebra levels (spinevtk.label_vertebrae)")
+        from ..measure import straighten
+
+        scene._straightened = straighten(scene.image, scene.levels, width_mm=CPR_WIDTH_MM)
+    return scene._straightened
+
+
+def panel_for(scene, height_px: int):
+    """The scene's :class:`~spinevtk.render.cpr.SagittalPanel` at ``height_px``, made once."""
+    from ..render.cpr import sagittal_panel
+
+    height_px = int(height_px)
+    if height_px < 50:
+        raise ParameterError(f"the CPR panel needs a height of at least 50 pixels, got {height_px!r}")
+    cached = scene._cpr_panels.get(height_px)
+    if cached is None:
+        cached = sagittal_panel(straightened_for(scene), scene.levels, height_px=height_px)
+        scene._cpr_panels = {height_px: cached}  # one size kept: the one a front end shows
+    return cached
+
+
+def pick(scene, pixel=None, cpr_mm=None, height_px: int = CPR_PANEL_HEIGHT_PX) -> dict:
+    """The patient point and level under a click on the panel (see :meth:`Scene.cpr_pick`)."""
+    if (pixel is None) == (cpr_mm is None):
+        raise ParameterError("cpr_pick: give pixel=(column, row) or cpr_mm=(x, y, z), one of them")
+    panel = panel_for(scene, height_px)
+    if pixel is not None:
+        column, row = _pair(pixel, "pixel")
+        cpr_point = panel.to_cpr_mm(column, row)
+        value = panel.label_at(column, row)
+        if value == 0 and column < panel.gutter_px:  # the names' gutter: the name nearest the click
+            value = _nearest_mark(panel, row)
+    else:
+        cpr_point = np.asarray(vec3(cpr_mm, "cpr_mm"), float)
+        value = panel.label_at(*panel.to_pixel(cpr_point))
+    cpr = straightened_for(scene)
+    name = scene.levels.names.get(value) if value else None
+    level = (name if name is not None else value) if value else None
+    return {
+        "cpr_mm": tuple(float(v) for v in cpr_point),
+        "patient_mm": tuple(float(v) for v in cpr.to_patient(cpr_point)),
+        "level": level,
+    }
+
+
+def focus_point(scene, point_mm) -> None:
+    """The camera's focal point on ``point_mm`` (its direction and distance kept), the slices
+    through it."""
+    point = np.asarray(vec3(point_mm, "point_mm"), float)
+    renderer = scene.plotter.renderer
+    camera = renderer.GetActiveCamera()
+    shift = point - np.asarray(camera.GetFocalPoint())
+    camera.SetFocalPoint(*point)
+    camera.SetPosition(*(np.asarray(camera.GetPosition()) + shift))
+    renderer.ResetCameraClippingRange()
+    scene.plotter.camera_set = True
+    scene.move_slices(point)
+
+
+def level_centre(scene, name) -> tuple:
+    """A level's centroid (patient mm) by its name, or its label value where unnamed."""
+    if scene.levels is None:
+        raise ParameterError("focus_level needs mask= vertebra levels (spinevtk.label_vertebrae)")
+    centroids = scene.levels.centroids
+    if name not in centroids:
+        raise ParameterError(f"no level {name!r}; the levels are {list(centroids)}")
+    return tuple(float(v) for v in centroids[name])
+
+
+def _nearest_mark(panel, row) -> int:
+    if not panel.marks:
+        return 0
+    rows = np.array([m[2] for m in panel.marks], float)
+    nearest = int(np.argmin(np.abs(rows - row)))
+    spacing = np.median(np.abs(np.diff(np.sort(rows)))) if len(rows) > 1 else np.inf
+    return panel.marks[nearest][0] if abs(rows[nearest] - row) <= 0.5 * spacing else 0
+
+
+def _pair(value, name):
+    try:
+        pair = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        pair = ()
+    if len(pair) != 2 or not all(np.isfinite(pair)):
+        raise ParameterError(f"cpr_pick: {name} must be (column, row) pixels, got {value!r}")
+    return pair
