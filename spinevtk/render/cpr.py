@@ -203,6 +203,15 @@ class SagittalPanel:
         v = (z - self.z_mm[0]) / (self.z_mm[1] - self.z_mm[0])
         return self.gutter_px + u * (columns - 1), v * (rows - 1)
 
+    def marked(self, row, colour=(255, 220, 0)) -> np.ndarray:
+        """A copy of :attr:`rgb` with a line across the plane at ``row`` (where the viewer's
+        slices cross the column)."""
+        rgb = self.rgb.copy()
+        r = int(round(float(row)))
+        if 0 <= r < rgb.shape[0]:
+            rgb[max(0, r - 1) : r + 1, self.gutter_px :] = colour
+        return rgb
+
     def label_at(self, column, row) -> int:
         """The level value under a pixel of the plane (0 off the levels, in the gutter or outside)."""
         if self.labels is None:

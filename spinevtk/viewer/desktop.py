@@ -35,6 +35,7 @@ KEYS = {
     "t": "next transfer-function preset",
     "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
+    "C": "CPR panel on/off: the straightened spine beside the 3D view; click a level to centre on it",
     "1": "anterior view",
     "2": "posterior view",
     "3": "left view",
@@ -90,6 +91,9 @@ class Viewer(Scene):
         self._sliders: list = []  # the widgets in the side column, top to bottom
         self._panel = None  # the side column's renderer
         self._status = None  # (renderer, text actor) of the status line
+        self._cpr_renderer = None  # the CPR panel's renderer, once shown
+        self._cpr_shown = False
+        self._cpr_press_tag = None
         self._help = None
         self._readout = None
         self.editor = None
@@ -196,6 +200,8 @@ class Viewer(Scene):
             sliders=len(self._sliders),
             editor=self._editor_in_layout,
             status=self._status is not None,
+            cpr=self._cpr_shown,
+            cpr_aspect=self._cpr_aspect(),
         )
         self.layout, self._layout_size = layout, (width, height)
         scene = layout["scene"]
@@ -211,6 +217,9 @@ class Viewer(Scene):
             renderer.SetViewport(*layout["status"])
             text.GetTextProperty().SetFontSize(max(8, int(0.6 * layout["status"][3] * height)))
             text.SetPosition(6, max(1, int(0.2 * layout["status"][3] * height)))
+        if self._cpr_shown:
+            self._cpr_renderer.SetViewport(*layout["cpr"])
+            self._fit_cpr_camera(layout["cpr"], width, height)
         if self._panel is not None:
             self._panel.SetViewport(*layout["column"])
             for widget, (a, b) in zip(self._sliders, layout["sliders"]):
@@ -228,7 +237,7 @@ class Viewer(Scene):
 
     def _before_window_render(self, *_) -> None:
         if tuple(self.plotter.ren_win.GetSize()) != self._layout_size and (
-            self._sliders or self._editor_in_layout or self._status is not None
+            self._sliders or self._editor_in_layout or self._status is not None or self._cpr_shown
         ):
             resized = self._layout_size is not None
             self.apply_layout()  # the window was resized: the same layout at the new size
@@ -236,6 +245,133 @@ class Viewer(Scene):
                 self._resizing()
         if self._status is not None:
             self._status[1].SetInput(self.status_text())
+        if self._cpr_shown:  # the slices may have moved (a click, the slice widget, a session)
+            self._mark_cpr_focus()
+
+    # ------------------------------------------------------------- the CPR panel
+    def show_cpr_panel(self, visible: bool = True) -> bool:
+        """The straightened spine (its mid-sagittal plane, the level names beside it) in a
+        viewport of its own right of the 3D view (:func:`~spinevtk.viewer.layout.viewer_layout`'s
+        ``"cpr"``); a click on it centres the 3D view and the slices on the level under it
+        (:meth:`click_cpr_panel`). Made when first shown; needs ``mask=`` vertebra levels.
+        Returns whether it is shown."""
+        if visible and self._cpr_renderer is None:
+            from vtkmodules.util.numpy_support import numpy_to_vtk
+            from vtkmodules.vtkCommonDataModel import vtkImageData
+            from vtkmodules.vtkRenderingCore import vtkImageActor, vtkRenderer
+
+            rgb = self.cpr_panel().rgb
+            height, width = rgb.shape[:2]
+            picture = vtkImageData()
+            picture.SetDimensions(width, height, 1)
+            flat = np.ascontiguousarray(rgb[::-1]).reshape(-1, 3)  # VTK's rows run bottom up
+            picture.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
+            actor = vtkImageActor()
+            actor.GetMapper().SetInputData(picture)
+            actor.InterpolateOn()
+            renderer = vtkRenderer()
+            renderer.SetBackground(0.0, 0.0, 0.0)
+            renderer.InteractiveOff()  # the 3D view's camera style never turns it
+            renderer.AddViewProp(actor)
+            renderer.GetActiveCamera().ParallelProjectionOn()
+            self._cpr_focus = self._cpr_focus_line(renderer, width)
+            self.plotter.ren_win.AddRenderer(renderer)
+            self._cpr_renderer, self._cpr_actor = renderer, actor
+            self._mark_cpr_focus()
+        if self._cpr_renderer is not None:
+            self._cpr_renderer.SetDraw(bool(visible))
+        self._cpr_shown = bool(visible) and self._cpr_renderer is not None
+        self.apply_layout()
+        return self._cpr_shown
+
+    def toggle_cpr_panel(self) -> bool:
+        """Show or hide the CPR panel (key ``C``); returns whether it is shown."""
+        return self.show_cpr_panel(not self._cpr_shown)
+
+    @property
+    def cpr_panel_shown(self) -> bool:
+        return self._cpr_shown
+
+    def click_cpr_panel(self, x: float, y: float) -> dict | None:
+        """A click at display pixel (x, y) (from the window's bottom left): where it lands on the
+        CPR panel's picture, :meth:`~spinevtk.viewer.scene.Scene.click_cpr` (the camera and the
+        slices move to the level under it) and a new frame. Returns its dict, or None off the
+        panel's picture."""
+        if not self._cpr_shown or not self._cpr_renderer.IsInViewport(int(x), int(y)):
+            return None
+        renderer = self._cpr_renderer
+        renderer.SetDisplayPoint(float(x), float(y), 0.0)
+        renderer.DisplayToWorld()
+        wx, wy, _, w = renderer.GetWorldPoint()
+        height, width = self.cpr_panel().rgb.shape[:2]
+        column, row = wx / (w or 1.0), (height - 1) - wy / (w or 1.0)
+        if not (-0.5 <= column <= width - 0.5 and -0.5 <= row <= height - 0.5):
+            return None
+        picked = self.click_cpr(pixel=(column, row))
+        self.plotter.render()
+        return picked
+
+    def _cpr_focus_line(self, renderer, width: int):
+        """The line across the panel's plane where the slices cross the column."""
+        from vtkmodules.vtkFiltersSources import vtkLineSource
+        from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
+
+        line = vtkLineSource()
+        line.SetPoint1(self.cpr_panel().gutter_px, 0.0, 1.0)
+        line.SetPoint2(width - 1.0, 0.0, 1.0)
+        mapper = vtkPolyDataMapper()
+        mapper.SetInputConnection(line.GetOutputPort())
+        actor = vtkActor()
+        actor.SetMapper(mapper)
+        actor.GetProperty().SetColor(1.0, 0.86, 0.0)
+        actor.GetProperty().SetLineWidth(2.0)
+        actor.GetProperty().LightingOff()
+        renderer.AddActor(actor)
+        return line
+
+    def _mark_cpr_focus(self) -> None:
+        height = self.cpr_panel().rgb.shape[0]
+        _, row = self.cpr_focus_pixel()
+        for point, setter in (
+            (self._cpr_focus.GetPoint1(), self._cpr_focus.SetPoint1),
+            (self._cpr_focus.GetPoint2(), self._cpr_focus.SetPoint2),
+        ):
+            setter(point[0], height - 1 - row, 1.0)
+
+    def cpr_display_point(self, column: float, row: float) -> tuple:
+        """The display pixel (x, y, from the window's bottom left) showing the panel picture's
+        (column, row) (rows from the top): where a click lands on it."""
+        height = self.cpr_panel().rgb.shape[0]
+        renderer = self._cpr_renderer
+        renderer.SetWorldPoint(float(column), float(height - 1 - row), 0.0, 1.0)
+        renderer.WorldToDisplay()
+        x, y, _ = renderer.GetDisplayPoint()
+        return x, y
+
+    def _cpr_aspect(self) -> float:
+        if not self._cpr_shown:
+            return 0.45
+        height, width = self.cpr_panel().rgb.shape[:2]
+        return width / height
+
+    def _fit_cpr_camera(self, viewport, width: int, height: int) -> None:
+        """The whole picture in the panel's viewport, centred, pixels square."""
+        rows, columns = self.cpr_panel().rgb.shape[:2]
+        room_w = max((viewport[2] - viewport[0]) * width, 1.0)
+        room_h = max((viewport[3] - viewport[1]) * height, 1.0)
+        camera = self._cpr_renderer.GetActiveCamera()
+        centre = ((columns - 1) / 2.0, (rows - 1) / 2.0)
+        camera.SetFocalPoint(*centre, 0.0)
+        camera.SetPosition(*centre, 1000.0)
+        camera.SetViewUp(0.0, 1.0, 0.0)
+        camera.SetParallelScale(max(rows / 2.0, columns / 2.0 * room_h / room_w))
+        self._cpr_renderer.ResetCameraClippingRange()
+
+    def _cpr_press(self, interactor, event) -> None:
+        """A left click on the CPR panel goes to it (and not to the 3D view's camera style)."""
+        x, y = interactor.GetEventPosition()
+        if self.click_cpr_panel(x, y) is not None and self._cpr_press_tag is not None:
+            interactor.GetCommand(self._cpr_press_tag).SetAbortFlag(1)
 
     def on_screen(self) -> bool:
         """A window on a display, with a running interactor (not off-screen)."""
@@ -383,6 +519,7 @@ class Viewer(Scene):
             "question": self.toggle_help,
             "t": self.next_preset,
             "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
+            "C": lambda: self.levels is not None and self.toggle_cpr_panel(),  # needs levels
             "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
         }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
@@ -403,6 +540,7 @@ class Viewer(Scene):
             interactor.AddObserver("MouseMoveEvent", self._hover)
             interactor.AddObserver("LeftButtonReleaseEvent", lambda *_: self._end_edit())
             interactor.AddObserver("TimerEvent", self._on_timer)
+            self._cpr_press_tag = interactor.AddObserver("LeftButtonPressEvent", self._cpr_press, 10.0)
         self._interactor = interactor
         self.attach_interactor(interactor)
         self.plotter.renderer.AddObserver("EndEvent", self._update_readout)

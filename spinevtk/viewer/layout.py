@@ -20,13 +20,23 @@ def window_size_for_screen(screen=None, fraction: float = 0.8) -> tuple[int, int
 
 
 def viewer_layout(
-    width: int, height: int, *, sliders: int = 0, editor: bool = False, status: bool = False
+    width: int,
+    height: int,
+    *,
+    sliders: int = 0,
+    editor: bool = False,
+    status: bool = False,
+    cpr: bool = False,
+    cpr_aspect: float = 0.45,
 ) -> dict:
     """Viewports and slider places for a ``width`` x ``height`` pixel window.
 
     The status line (when ``status``) spans the bottom; the slider column (when ``sliders`` > 0)
     takes the right side above it; the editor strip (when ``editor``) lies under the 3D view, left
-    of the column; the 3D view ("scene") takes the rest. Without any panel the scene is the whole
+    of the column; the CPR panel (when ``cpr``: the straightened spine, ``cpr_aspect`` its picture's
+    width over height) stands between the 3D view and the column, above the status line, as wide
+    as its picture needs at that height but at most 30% of the window and no wider than the 3D view; the 3D view ("scene")
+    takes the rest. Without any panel the scene is the whole
     window. Each slider gets a slot of its own in the column: ``slots[n]`` is its rectangle,
     ``sliders[n]`` its (pointa, pointb) ends, and ``text_height`` the height of its title and value
     as a fraction of the window's height (what VTK's slider representation takes), so that the
@@ -37,12 +47,18 @@ def viewer_layout(
     column_px = min(max(0.22 * width, 200.0), 320.0, 0.4 * width) if sliders else 0.0
     editor_px = min(max(0.22 * height, 110.0), 240.0, 0.3 * height) if editor else 0.0
     left = width - column_px
+    cpr_px = (
+        min(max(float(cpr_aspect), 0.05) * (height - status_px), 0.3 * width, 0.5 * (width - column_px))
+        if cpr
+        else 0.0
+    )  # never wider than the 3D view beside it
     n = lambda x, y: (x / width, y / height)  # noqa: E731
-    scene = (*n(0.0, status_px + editor_px), *n(left, height))
+    scene = (*n(0.0, status_px + editor_px), *n(left - cpr_px, height))
     layout = {
         "window": (width, height),
         "scene": scene,
-        "editor": (*n(0.0, status_px), *n(left, status_px + editor_px)) if editor else None,
+        "editor": (*n(0.0, status_px), *n(left - cpr_px, status_px + editor_px)) if editor else None,
+        "cpr": (*n(left - cpr_px, status_px), *n(left, height)) if cpr else None,
         "status": (*n(0.0, 0.0), *n(width, status_px)) if status else None,
         "column": (*n(left, status_px), *n(width, height)) if sliders else None,
         "slots": [],

@@ -218,6 +218,12 @@ class Scene:
             self.focus_point(picked["patient_mm"])
         return picked
 
+    def cpr_focus_pixel(self, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX) -> tuple:
+        """The (column, row) of the CPR panel's picture where the slices cross (their point
+        carried onto the straightened plane): where the front ends mark the focus."""
+        cpr_point = self.straightened.from_patient(self.slice_point)
+        return self.cpr_panel(height_px).to_pixel(cpr_point)
+
     def focus_level(self, name) -> None:
         """Centre the camera on a level (its centroid, patient mm) and put the slices through it."""
         self.focus_point(cpr_link.level_centre(self, name))

@@ -1,0 +1,193 @@
+"""The CPR panel beside the 3D view (issue 27): the straightened spine's sagittal plane with the
+level names, linked to the 3D view. A click on a level's middle in the panel centres the camera on
+that level and puts the slices there; the desktop panel has a viewport of its own. Off-screen, on
+the levels phantom named by spinevtk's own levels."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import spinevtk as sv
+from spinevtk.viewer import KEYS, Scene, Viewer, help_text
+from spinevtk.viewer.layout import overlaps, viewer_layout
+
+
+@pytest.fixture(scope="module")
+def phantom_levels():
+    image, _ = sv.data.spine_levels_phantom()
+    return image, sv.label_vertebrae(image)
+
+
+def body_middle(panel, value):
+    """The panel pixel (column, row) in the middle of a level's body: on the row of its name, the
+    middle of the first (most anterior) run of its pixels."""
+    row = next(m[2] for m in panel.marks if m[0] == value)
+    columns = np.nonzero(panel.labels[row] == value)[0]
+    first_run = columns[: int(np.argmax(np.diff(np.append(columns, columns[-1] + 2)) > 1)) + 1]
+    return panel.gutter_px + (first_run[0] + first_run[-1]) / 2.0, row
+
+
+def focal_point(scene) -> np.ndarray:
+    return np.asarray(scene.plotter.renderer.GetActiveCamera().GetFocalPoint())
+
+
+@pytest.fixture()
+def scene(phantom_levels):
+    image, levels = phantom_levels
+    s = Scene(image, pv.Plotter(off_screen=True, window_size=(200, 200)), mask=levels)
+    yield s
+    s.plotter.close()
+
+
+def test_the_straightened_spine_is_made_only_when_the_panel_is_asked_for(scene):
+    assert scene._straightened is None  # a scene without the panel straightens nothing
+    panel = scene.cpr_panel()
+    cpr = scene.straightened
+    assert cpr.image.dimensions[0] <= 5  # only the few mm across the canal that the sagittal plane needs
+    assert panel.rgb.shape[0] == 600 and panel.rgb.dtype == np.uint8
+    assert [m[1] for m in panel.marks] == ["T10", "T11", "T12", "L1", "L2", "L3", "L4", "L5", "sacrum"]
+    rows = [m[2] for m in panel.marks]
+    assert rows == sorted(rows)  # superior up
+
+
+def test_a_click_on_a_levels_middle_centres_the_camera_and_the_slices_on_it(scene, phantom_levels):
+    _, levels = phantom_levels
+    panel = scene.cpr_panel()
+    for value, name, _, _ in panel.marks:
+        camera = scene.plotter.renderer.GetActiveCamera()
+        before = np.asarray(camera.GetPosition()) - focal_point(scene)
+        picked = scene.click_cpr(pixel=body_middle(panel, value))
+        assert picked["level"] == name
+        # the click's patient point lies in that vertebra (the voxel there carries its name)
+        assert scene.probe(picked["patient_mm"])["level"] == name
+        centroid = np.asarray(levels.centroids[name])
+        assert np.linalg.norm(focal_point(scene) - centroid) < 2.0, name
+        assert np.allclose(scene.slice_point, centroid, atol=1e-6)
+        after = np.asarray(camera.GetPosition()) - focal_point(scene)
+        assert np.allclose(
+            after, before, atol=1e-6
+        )  # the camera moved along, its direction and distance kept
+
+
+def test_the_panel_maps_pixels_to_the_patient_and_back(scene):
+    panel = scene.cpr_panel()
+    cpr = scene.straightened
+    for column, row in ((120.0, 100.0), (200.0, 450.0)):
+        picked = scene.cpr_pick(pixel=(column, row))
+        cpr_mm = np.asarray(picked["cpr_mm"])
+        assert cpr_mm[0] == 0.0  # the mid-sagittal plane
+        assert np.allclose(panel.to_pixel(cpr_mm), (column, row), atol=1e-6)
+        assert np.allclose(cpr.from_patient(picked["patient_mm"]), cpr_mm, atol=0.05)
+        assert scene.cpr_pick(cpr_mm=cpr_mm)["patient_mm"] == pytest.approx(picked["patient_mm"])
+    # off the levels (in front of the bodies): the view centres on the point itself
+    front = (panel.gutter_px + 2.0, 300.0)
+    picked = scene.click_cpr(pixel=front)
+    assert picked["level"] is None
+    assert np.allclose(focal_point(scene), picked["patient_mm"], atol=1e-6)
+    assert np.allclose(scene.slice_point, picked["patient_mm"])
+    assert np.allclose(scene.cpr_focus_pixel(), front, atol=0.05)  # where the panel marks the focus
+    # a click on a name in the gutter: that level
+    value, name, row, _ = panel.marks[3]
+    assert scene.click_cpr(pixel=(20.0, row + 3))["level"] == name
+
+
+def test_focus_level_and_its_errors(scene, phantom_levels):
+    _, levels = phantom_levels
+    scene.focus_level("L1")
+    assert np.allclose(focal_point(scene), levels.centroids["L1"])
+    with pytest.raises(sv.ParameterError, match="no level 'C2'"):
+        scene.focus_level("C2")
+    with pytest.raises(sv.ParameterError, match="one of them"):
+        scene.cpr_pick()
+    image, _ = phantom_levels
+    plain = Scene(image, pv.Plotter(off_screen=True, window_size=(64, 64)))
+    with pytest.raises(sv.ParameterError, match="vertebra levels"):
+        plain.cpr_panel()
+    plain.plotter.close()
+
+
+@pytest.mark.parametrize("size", [(640, 480), (1024, 768), (1920, 1080), (3000, 600), (400, 1500)])
+def test_the_cpr_panel_tiles_the_window_with_the_others(size):
+    layout = viewer_layout(*size, sliders=6, editor=True, status=True, cpr=True, cpr_aspect=0.44)
+    panels = [layout[name] for name in ("scene", "editor", "status", "column", "cpr")]
+    for a, b in itertools.combinations(panels, 2):
+        assert not overlaps(a, b)
+    assert sum((r[2] - r[0]) * (r[3] - r[1]) for r in panels) == pytest.approx(1.0)
+    cpr, scene = layout["cpr"], layout["scene"]
+    assert cpr[0] == pytest.approx(scene[2]) and cpr[2] == pytest.approx(layout["column"][0])  # beside
+    assert (cpr[2] - cpr[0]) <= 0.3 + 1e-9 and (cpr[2] - cpr[0]) <= (scene[2] - scene[0]) + 1e-9
+    # with three panels beside it, the 3D view keeps a quarter of a usual window (a fifth of a narrow one)
+    assert (scene[2] - scene[0]) * (scene[3] - scene[1]) > (0.25 if min(size) >= 480 else 0.2)
+
+
+@pytest.fixture()
+def desktop(phantom_levels):
+    image, levels = phantom_levels
+    v = Viewer(image, mask=levels, off_screen=True, window_size=(900, 600))
+    v.add_parameter_sliders()
+    v.add_transfer_function_editor()
+    v.add_status_line()
+    yield v
+    v.plotter.close()
+
+
+def _region(pixels, rect):
+    height, width = pixels.shape[:2]
+    x0, y0, x1, y1 = rect
+    return pixels[
+        int(round((1 - y1) * height)) : int(round((1 - y0) * height)),
+        int(round(x0 * width)) : int(round(x1 * width)),
+    ]
+
+
+def test_the_desktop_panel_has_its_own_viewport_and_a_click_on_it_moves_the_3d_view(desktop, phantom_levels):
+    v = desktop
+    _, levels = phantom_levels
+    without = v.pixels()
+    assert v.layout["cpr"] is None and not v.cpr_panel_shown
+    assert v.toggle_cpr_panel() is True
+    shown = v.pixels()
+    layout = v.layout
+    assert v._cpr_renderer.GetViewport() == pytest.approx(layout["cpr"])
+    assert v.plotter.renderer.GetViewport() == pytest.approx(layout["scene"])
+    for other in ("scene", "editor", "column", "status"):
+        assert not overlaps(layout["cpr"], layout[other]), other
+    assert v.editor.renderer.GetViewport() == pytest.approx(layout["editor"])
+    panel = _region(shown, layout["cpr"])
+    assert (panel.max(axis=-1) > 60).mean() > 0.1  # the plane is drawn in its viewport
+    assert (_region(shown, layout["scene"]).max(axis=-1) > 40).mean() > 0.05  # and the volume in its own
+    # the picture fills the panel's height, pixels square
+    rows, columns = v.cpr_panel().rgb.shape[:2]
+    top = v.cpr_display_point(0, 0)
+    bottom = v.cpr_display_point(columns - 1, rows - 1)
+    height_px = (layout["cpr"][3] - layout["cpr"][1]) * 600
+    assert abs((top[1] - bottom[1]) - height_px * (rows - 1) / rows) < 2
+    assert abs((bottom[0] - top[0]) / (top[1] - bottom[1]) - (columns - 1) / (rows - 1)) < 0.01
+    before = v.pixels()
+    value = next(m[0] for m in v.cpr_panel().marks if m[1] == "L4")
+    x, y = v.cpr_display_point(*body_middle(v.cpr_panel(), value))
+    picked = v.click_cpr_panel(x, y)
+    assert picked["level"] == "L4"
+    assert np.linalg.norm(focal_point(v) - levels.centroids["L4"]) < 2.0
+    assert np.allclose(v.slice_point, levels.centroids["L4"])
+    after = v.pixels()
+    assert np.abs(_region(after, layout["scene"]).astype(int) - _region(before, layout["scene"])).max() > 50
+    # the focus line across the plane, at L4's row
+    line_y = v._cpr_focus.GetPoint1()[1]
+    assert abs((rows - 1 - line_y) - v.cpr_focus_pixel()[1]) < 1e-6
+    assert v.click_cpr_panel(*[c * s for c, s in zip(layout["scene"][:2], (900, 600))]) is None  # not on it
+    assert v.toggle_cpr_panel() is False  # hidden: the 3D view takes its room back
+    assert v.layout["cpr"] is None and v.layout["scene"][2] == pytest.approx(layout["cpr"][2])
+    assert v.plotter.renderer.GetViewport() == pytest.approx(v.layout["scene"])
+    v.focus_point(v.image.center)
+    v.set_view("anterior")
+    assert np.abs(v.pixels().astype(int) - without).max() <= 2  # as it was before the panel
+
+
+def test_the_key_c_is_in_the_help_and_the_key_table():
+    assert "C" in KEYS and "CPR panel" in KEYS["C"]
+    assert any(line.strip().startswith("C  CPR panel") for line in help_text().splitlines())
