@@ -136,6 +136,11 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--mode", help=MODE_HELP)
     serve.add_argument("--preset", help=PRESET_HELP)
     serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
+    serve.add_argument(
+        "--levels",
+        action="store_true",
+        help="name the vertebrae and show the straightened spine beside the view (a click on a level centres on it)",
+    )
     serve.set_defaults(run=_serve)
 
     segment = commands.add_parser(
@@ -522,6 +527,7 @@ def _serve(args) -> int:
         state=args.state,
         tf=args.preset,
         mode=args.mode,
+        levels=args.levels,
     )
     return 0
 

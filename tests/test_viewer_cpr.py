@@ -191,3 +191,30 @@ def test_the_desktop_panel_has_its_own_viewport_and_a_click_on_it_moves_the_3d_v
 def test_the_key_c_is_in_the_help_and_the_key_table():
     assert "C" in KEYS and "CPR panel" in KEYS["C"]
     assert any(line.strip().startswith("C  CPR panel") for line in help_text().splitlines())
+
+
+def test_the_web_page_click_on_the_panel_reaches_the_scene(phantom_levels):
+    """The web page's handler (what a click on the panel's picture sends), called directly: the
+    picture shown at twice its size in a wider element (letterboxed across), a click on L3's body."""
+    try:
+        from spinevtk.viewer.web import WebViewer
+    except ImportError as exc:
+        if __import__("os").environ.get("CI"):
+            raise
+        pytest.skip(f"the web extra is not installed: {exc}")
+    image, levels = phantom_levels
+    scene = Scene(image, pv.Plotter(off_screen=True, window_size=(200, 200)), mask=levels)
+    app = WebViewer(scene)
+    assert app.state.has_levels and app.state.cpr_on
+    assert app.state.cpr_png.startswith("data:image/png;base64,")
+    rows, columns = scene.cpr_panel().rgb.shape[:2]
+    column, row = body_middle(scene.cpr_panel(), next(m[0] for m in scene.cpr_panel().marks if m[1] == "L3"))
+    shown_w, shown_h = 2 * columns + 100, 2 * rows  # 50 px of black each side of the picture
+    picked = app.click_cpr_panel(50 + 2 * column, 2 * row, shown_w, shown_h)
+    assert picked["level"] == "L3"
+    assert np.linalg.norm(focal_point(scene) - levels.centroids["L3"]) < 2.0
+    assert [app.state[f"slice_{a}"] for a in "xyz"] == pytest.approx(levels.centroids["L3"])
+    assert app.state.camera["focal_point"] == pytest.approx(list(levels.centroids["L3"]))
+    assert app.state.cpr_pick.startswith("L3 at")
+    assert app.click_cpr_panel(10, 2 * row, shown_w, shown_h) is None  # on the black beside it
+    scene.plotter.close()

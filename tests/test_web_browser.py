@@ -351,3 +351,86 @@ def test_the_notebook_runs_and_its_cell_shows_the_viewer():
     lines = ndimage.binary_dilation((scene.pixels() != here).any(axis=2), iterations=2)
     # the JPEG blurs the outline's one-pixel lines: compared away from them (41 dB measured)
     assert _psnr(shown, here, _outside_axes() & ~lines) > 35
+
+
+@pytest.fixture(scope="module")
+def levels_phantom_file(tmp_path_factory):
+    image, _ = sv.data.spine_levels_phantom()
+    path = tmp_path_factory.mktemp("levels") / "levels_phantom.nrrd"
+    sv.write_image(image, path)
+    return path
+
+
+def test_the_cpr_panel_beside_the_view_moves_it_to_the_level_clicked(levels_phantom_file, tmp_path):
+    """``spinevtk serve PATH --levels``: the straightened spine beside the 3D view; a click on L2's
+    body in it centres the camera and the slices on L2 (the same levels named here) and a new frame
+    comes."""
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    _need_browser()
+    image = sv.read_image(levels_phantom_file)
+    levels = sv.label_vertebrae(image)  # what the server names, the same function on the same image
+    with web.running_server([levels_phantom_file, "--levels"]) as (url, _), web.chromium() as driver:
+        web.open_viewer(driver, url)  # the window's own size: the view takes what the panel leaves
+        panel = web.wait_for(lambda: driver.find_elements(By.ID, "cpr-panel"), 60, "the CPR panel")[0]
+        web.wait_for(
+            lambda: driver.execute_script("return arguments[0].naturalWidth", panel) > 0, 30, "its picture"
+        )
+        picture_size = driver.execute_script(
+            "return [arguments[0].naturalWidth, arguments[0].naturalHeight]", panel
+        )
+        view = driver.execute_script(_VIEW_RECT)
+        box = driver.execute_script(_RECT, panel)
+        assert box[0] >= view[0] + view[2] - 1  # beside the 3D view, right of it, not over it
+        assert box[3] > 0.9 * view[3]  # as tall as the view
+        shown = min(box[2] / picture_size[0], box[3] / picture_size[1]) * np.asarray(picture_size)
+        assert shown[1] > 0.9 * box[3] or shown[0] > 0.9 * box[2]  # the picture fills its room
+        before = web.wait_for_still_frame(driver)
+        camera = web.state_value(driver, "camera")
+        driver.save_screenshot(str(tmp_path / "page_before.png"))
+        # where L2's body is in the panel's picture: the server's panel, made here the same way
+        import pyvista as pv
+
+        from spinevtk.viewer import Scene
+
+        here = Scene(image, pv.Plotter(off_screen=True, window_size=(64, 64)), mask=levels)
+        picture = here.cpr_panel()
+        value = next(m[0] for m in picture.marks if m[1] == "L2")
+        row = next(m[2] for m in picture.marks if m[0] == value)
+        columns = np.nonzero(picture.labels[row] == value)[0]
+        first_run = columns[: int(np.argmax(np.diff(np.append(columns, columns[-1] + 2)) > 1)) + 1]
+        column = picture.gutter_px + (first_run[0] + first_run[-1]) / 2.0
+        natural = driver.execute_script(
+            "return [arguments[0].naturalWidth, arguments[0].naturalHeight]", panel
+        )
+        assert natural == [picture.rgb.shape[1], picture.rgb.shape[0]]
+        scale = min(box[2] / natural[0], box[3] / natural[1])  # object-fit: contain, centred, at the top
+        x = (box[2] - natural[0] * scale) / 2 + (column + 0.5) * scale - box[2] / 2
+        y = (row + 0.5) * scale - box[3] / 2
+        ActionChains(driver).move_to_element_with_offset(panel, round(x), round(y)).click().perform()
+        text = web.wait_for(
+            lambda: (t := driver.find_element(By.ID, "cpr-pick").text).startswith("L2") and t, 30, "L2 picked"
+        )
+        centroid = np.asarray(levels.centroids["L2"])
+        moved = web.wait_for(
+            lambda: (c := web.state_value(driver, "camera")) != camera and c, 20, "the camera moved"
+        )
+        assert np.linalg.norm(np.asarray(moved["focal_point"]) - centroid) < 2.0, (text, moved)
+        slices = [web.state_value(driver, f"slice_{a}") for a in "xyz"]
+        assert np.allclose(slices, centroid, atol=1e-3)
+        after = web.wait_for_still_frame(driver)
+        assert after.shape == before.shape
+        keep = _outside_axes(after.shape[1::-1])
+        assert _psnr(after, before, keep) < 30  # the 3D view moved: another frame
+        driver.save_screenshot(str(tmp_path / "page_after.png"))
+        shot = os.environ.get("SPINEVTK_CPR_PAGE_SCREENSHOT")
+        if shot:  # the README's picture of the page
+            driver.save_screenshot(shot)
+
+
+_RECT = "const r = arguments[0].getBoundingClientRect(); return [r.left, r.top, r.width, r.height]"
+_VIEW_RECT = (
+    "const i = Array.from(document.querySelectorAll('img')).find(i => i.src.startsWith('blob:'));"
+    " const r = i.getBoundingClientRect(); return [r.left, r.top, r.width, r.height]"
+)

@@ -143,6 +143,11 @@ class WebViewer:
         s.value_range = [float(v) for v in volume.scalar_range]
         self._tf_to_state()
         s.camera = self._camera()
+        # the CPR panel beside the view: shown from the start where the scene has vertebra levels
+        s.has_levels = scene.levels is not None
+        s.cpr_on, s.cpr_png, s.cpr_pick = s.has_levels, "", ""
+        if s.cpr_on:
+            self._cpr_to_state()
         s.busy = False
         s.trame__title = window_title(scene.image)  # the browser's tab: the series, and spinevtk
         s.status = self.status_text()
@@ -165,6 +170,7 @@ class WebViewer:
         for layer in ("slices", "outline", "surface", "volume"):
             s.change(f"layer_{layer}")(lambda layer=layer, **kw: self._on_layer(layer, kw[f"layer_{layer}"]))
         s.change("light_azimuth", "light_elevation", "light_intensity")(self._on_light)
+        s.change("cpr_on")(self._on_cpr_on)
 
     def _changed(self) -> None:
         """After any change of the scene: the busy sign sent to the page at once (the frame it
@@ -247,8 +253,59 @@ class WebViewer:
             self._changed()
 
     def _on_slices(self, slice_x, slice_y, slice_z, **_) -> None:
-        self.scene.move_slices((slice_x, slice_y, slice_z))
+        point = (float(slice_x), float(slice_y), float(slice_z))
+        if np.allclose(point, self.scene.slice_point):  # the echo of a click on the CPR panel
+            return
+        self.scene.move_slices(point)
+        if self.state.cpr_on:
+            self._cpr_to_state()  # the focus line follows the slices
         self._changed()
+
+    # ------------------------------------------------------------- the CPR panel
+    def _on_cpr_on(self, cpr_on, **_) -> None:
+        if cpr_on and self.state.has_levels and not self.state.cpr_png:
+            self._cpr_to_state()  # made when first shown
+
+    def _cpr_to_state(self) -> None:
+        """The panel's picture (made here, PNG), with a line where the slices cross the column."""
+        import base64
+
+        from ..render.cpr import png_bytes
+
+        panel = self.scene.cpr_panel()
+        _, row = self.scene.cpr_focus_pixel()
+        self.state.cpr_png = "data:image/png;base64," + base64.b64encode(png_bytes(panel.marked(row))).decode(
+            "ascii"
+        )
+
+    def click_cpr_panel(self, x_px, y_px, shown_width_px, shown_height_px) -> dict | None:
+        """A click on the CPR panel at (x, y) pixels from its top left, on an element of
+        ``shown_width_px`` x ``shown_height_px`` that shows the whole picture, its pixels square,
+        centred across and at the top (CSS ``object-fit: contain; object-position: center top``);
+        a click beside the picture is ignored. The scene centres the camera and the slices
+        on the level under it (:meth:`~spinevtk.viewer.scene.Scene.click_cpr`), and a new frame.
+        Returns the scene's dict (None for a click the page could not place)."""
+        try:
+            x, y, w, h = (float(v) for v in (x_px, y_px, shown_width_px, shown_height_px))
+        except (TypeError, ValueError):
+            return None
+        if not (w > 0 and h > 0 and self.scene.levels is not None):
+            return None
+        rows, columns = self.scene.cpr_panel().rgb.shape[:2]
+        scale = min(w / columns, h / rows)  # shown pixels per picture pixel
+        column, row = (x - (w - columns * scale) / 2.0) / scale, y / scale
+        if not (0.0 <= column < columns and 0.0 <= row < rows):
+            return None
+        picked = self.scene.click_cpr(pixel=(column, row))
+        point = self.scene.slice_point
+        for axis, name in enumerate("xyz"):
+            self.state[f"slice_{name}"] = float(point[axis])
+        where = ", ".join(f"{v:.1f}" for v in point)
+        self.state.cpr_pick = f"{picked['level'] or 'point'} at ({where}) mm"
+        self.state.camera = self._camera()
+        self._cpr_to_state()
+        self._changed()
+        return picked
 
     def _on_layer(self, layer: str, visible) -> None:
         if layer in self.scene.actors and bool(visible) != self.scene.layer_visible(layer):
@@ -382,6 +439,7 @@ def serve(
     state=None,
     window_size=(800, 800),
     token=None,
+    levels=False,
     **options,
 ) -> None:
     """Serve the web viewer of any source the readers take (a DICOM folder or file, a NIfTI,
@@ -391,7 +449,9 @@ def serve(
     Blocks until interrupted. ``host`` is 127.0.0.1 unless told otherwise; anywhere else (or
     with ``token`` given) the page needs a token, made at random unless given, which the printed
     URL carries (:meth:`WebViewer.start`). ``state`` is a saved session; ``options`` go to the
-    scene (``mode``, ``tf``, ...; a segmentation of the image is the default ``mask``).
+    scene (``mode``, ``tf``, ...; a segmentation of the image is the default ``mask``). With
+    ``levels`` the vertebrae are named (:func:`spinevtk.label_vertebrae`) and the page shows the
+    straightened spine beside the view, linked to it.
     """
     import pyvista as pv
 
@@ -403,6 +463,10 @@ def serve(
     image = load_image(path_or_image, series=series, study=study, connection=connection)
     if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
         options["mode"] = default_look(None, options.get("mask")).mode
+    if levels and options.get("mask") is None:
+        from ..segment import label_vertebrae
+
+        options["mask"] = label_vertebrae(image)
     options.setdefault("mask", segment_spine(image).mask)
     plotter = pv.Plotter(off_screen=True, window_size=tuple(window_size))
     scene = Scene(image, plotter, **options)

@@ -107,6 +107,14 @@ def build_page(viewer):
                         v_if=("layer_slices",),
                     )
                 v.VSwitch(
+                    v_model=("cpr_on",),
+                    label="straightened spine (CPR) beside the view",
+                    density="compact",
+                    hide_details=True,
+                    v_if=("has_levels",),
+                    id="cpr-on",
+                )
+                v.VSwitch(
                     v_model=("clip_on",),
                     label="clip plane",
                     density="compact",
@@ -202,17 +210,44 @@ def build_page(viewer):
                 v.VBtn("add point", size="x-small", click=viewer.add_opacity_point)
         with layout.content:
             with v.VContainer(fluid=True, classes="pa-0 fill-height"):
-                view = vtk_widgets.VtkRemoteView(
-                    viewer.scene.plotter.ren_win,
-                    ref="view",
-                    still_quality=95,
-                    interactive_ratio=viewer.interactive_ratio,
-                    interactive_quality=60,
-                    # the page sends the mouse's moves (vtk.js starts each run of them with StartMouseMove)
-                    interactor_events=("view_events", ["StartMouseMove", "MouseMove"]),
-                    StartMouseMove=(viewer._on_mouse_move, "[$event.position]"),
-                    MouseMove=(viewer._on_mouse_move, "[$event.position]"),
-                )
+                with html.Div(style="display: flex; width: 100%; height: 100%;"):
+                    with html.Div(style="flex: 1 1 auto; min-width: 0; height: 100%; position: relative;"):
+                        view = vtk_widgets.VtkRemoteView(
+                            viewer.scene.plotter.ren_win,
+                            ref="view",
+                            still_quality=95,
+                            interactive_ratio=viewer.interactive_ratio,
+                            interactive_quality=60,
+                            # the page sends the mouse's moves (vtk.js starts each run with StartMouseMove)
+                            interactor_events=("view_events", ["StartMouseMove", "MouseMove"]),
+                            StartMouseMove=(viewer._on_mouse_move, "[$event.position]"),
+                            MouseMove=(viewer._on_mouse_move, "[$event.position]"),
+                        )
+                    # the straightened spine beside the view, made on the server: a click on a level
+                    # centres the view and the slices on it
+                    with html.Div(
+                        v_if=("has_levels && cpr_on",),
+                        id="cpr",
+                        style="flex: 0 0 30%; max-width: 30%; height: 100%; display: flex;"
+                        " flex-direction: column; background: black;",
+                    ):
+                        html.Img(
+                            src=("cpr_png",),
+                            id="cpr-panel",
+                            # the whole picture, its pixels square, at the top of the column
+                            style="width: 100%; height: calc(100% - 20px); object-fit: contain;"
+                            " object-position: center top; display: block; cursor: crosshair;",
+                            click=(
+                                viewer.click_cpr_panel,
+                                "[$event.offsetX, $event.offsetY,"
+                                " $event.target.clientWidth, $event.target.clientHeight]",
+                            ),
+                        )
+                        html.Div(
+                            "{{ cpr_pick }}",
+                            id="cpr-pick",
+                            style="height: 20px; font-family: monospace; font-size: 12px; color: #ddd;",
+                        )
                 viewer.ctrl.view_update = view.update
                 viewer.view = view
     return layout
