@@ -218,3 +218,27 @@ def test_the_web_page_click_on_the_panel_reaches_the_scene(phantom_levels):
     assert app.state.cpr_pick.startswith("L3 at")
     assert app.click_cpr_panel(10, 2 * row, shown_w, shown_h) is None  # on the black beside it
     scene.plotter.close()
+
+
+def test_on_the_real_abdomen_a_click_on_each_level_centres_the_view_on_it():
+    """The shared real CT (TotalSegmentator's abdomen), named by spinevtk's own levels: a click on
+    the middle of each body in the desktop panel lands in that vertebra and centres the camera and
+    the slices on its centroid."""
+    from conftest import REAL_CT
+
+    if not REAL_CT.exists():
+        pytest.skip(f"{REAL_CT} is absent (the real CT with its reference lives in ../shared)")
+    image = sv.read_dicom(REAL_CT / "dicom")
+    levels = sv.label_vertebrae(image)
+    v = Viewer(image, mask=levels, off_screen=True, window_size=(800, 600))
+    v.show_cpr_panel()
+    panel = v.cpr_panel()
+    names = [m[1] for m in panel.marks]
+    assert {"L1", "L2", "L3", "L4", "L5"} <= set(names)
+    for value, name, _, _ in panel.marks:
+        picked = v.click_cpr_panel(*v.cpr_display_point(*body_middle(panel, value)))
+        assert picked["level"] == name
+        assert v.probe(picked["patient_mm"])["level"] == name  # the click's point is in that vertebra
+        assert np.linalg.norm(focal_point(v) - levels.centroids[name]) < 2.0, name
+        assert np.allclose(v.slice_point, levels.centroids[name])
+    v.plotter.close()
