@@ -6,6 +6,7 @@ the levels phantom named by spinevtk's own levels."""
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -189,8 +190,10 @@ def test_the_desktop_panel_has_its_own_viewport_and_a_click_on_it_moves_the_3d_v
 
 
 def test_the_key_c_is_in_the_help_and_the_key_table():
-    assert "C" in KEYS and "CPR panel" in KEYS["C"]
-    assert any(line.strip().startswith("C  CPR panel") for line in help_text().splitlines())
+    assert "c" in KEYS and "CPR panel" in KEYS["c"]
+    assert any(line.strip().startswith("c  CPR panel") for line in help_text().splitlines())
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "| `c` | CPR panel on and off" in readme
 
 
 def test_the_web_page_click_on_the_panel_reaches_the_scene(phantom_levels):
@@ -242,3 +245,31 @@ def test_on_the_real_abdomen_a_click_on_each_level_centres_the_view_on_it():
         assert np.linalg.norm(focal_point(v) - levels.centroids[name]) < 2.0, name
         assert np.allclose(v.slice_point, levels.centroids[name])
     v.plotter.close()
+
+
+def test_key_c_and_a_real_mouse_press_on_the_panel_go_through_the_interactor(desktop, phantom_levels):
+    """The window's own events (as the interactor gets them from the display): key c shows the
+    panel (PyVista keeps C for its cell picking); a left press on L5 in it centres the view on L5
+    and does not start turning the camera."""
+    v = desktop
+    _, levels = phantom_levels
+    interactor = v._interactor
+    interactor.SetKeySym("c")
+    interactor.InvokeEvent("KeyPressEvent")
+    assert v.cpr_panel_shown and v.layout["cpr"] is not None
+    v.pixels()
+    panel = v.cpr_panel()
+    x, y = v.cpr_display_point(*body_middle(panel, next(m[0] for m in panel.marks if m[1] == "L5")))
+    camera = v.plotter.renderer.GetActiveCamera()
+    direction = np.asarray(camera.GetDirectionOfProjection())
+    interactor.SetEventInformation(int(round(x)), int(round(y)), 0, 0)
+    interactor.InvokeEvent("LeftButtonPressEvent")
+    interactor.SetEventInformation(int(round(x)) + 40, int(round(y)), 0, 0)
+    interactor.InvokeEvent("MouseMoveEvent")  # a drag after the press would turn the 3D camera
+    interactor.InvokeEvent("LeftButtonReleaseEvent")
+    assert np.linalg.norm(focal_point(v) - levels.centroids["L5"]) < 2.0
+    # the press was the panel's: without it, the drag turns the camera (0.15 of its direction, measured)
+    assert np.allclose(camera.GetDirectionOfProjection(), direction, atol=1e-9)
+    interactor.SetKeySym("c")
+    interactor.InvokeEvent("KeyPressEvent")
+    assert not v.cpr_panel_shown

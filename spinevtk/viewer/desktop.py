@@ -35,7 +35,7 @@ KEYS = {
     "t": "next transfer-function preset",
     "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
-    "C": "CPR panel on/off: the straightened spine beside the 3D view; click a level to centre on it",
+    "c": "CPR panel on/off: the straightened spine beside the 3D view; click a level to centre on it",
     "1": "anterior view",
     "2": "posterior view",
     "3": "left view",
@@ -285,7 +285,7 @@ class Viewer(Scene):
         return self._cpr_shown
 
     def toggle_cpr_panel(self) -> bool:
-        """Show or hide the CPR panel (key ``C``); returns whether it is shown."""
+        """Show or hide the CPR panel (key ``c``); returns whether it is shown."""
         return self.show_cpr_panel(not self._cpr_shown)
 
     @property
@@ -519,7 +519,7 @@ class Viewer(Scene):
             "question": self.toggle_help,
             "t": self.next_preset,
             "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
-            "C": lambda: self.levels is not None and self.toggle_cpr_panel(),  # needs levels
+            "c": lambda: self.levels is not None and self.toggle_cpr_panel(),  # needs levels
             "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
         }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})
