@@ -113,6 +113,11 @@ def _parser() -> argparse.ArgumentParser:
     viewer.add_argument("--mode", help=MODE_HELP)
     viewer.add_argument("--preset", help=PRESET_HELP)
     viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
+    viewer.add_argument(
+        "--levels",
+        action="store_true",
+        help="name the vertebrae and open the straightened spine beside the view (key c; a click on a level centres on it)",
+    )
     viewer.set_defaults(run=_view)
 
     serve = commands.add_parser(
@@ -508,6 +513,7 @@ def _view(args) -> int:
         connection=_connection(args),
         tf=args.preset,
         mode=args.mode,
+        levels=args.levels,
     )
     return 0
 

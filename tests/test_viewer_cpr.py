@@ -6,6 +6,7 @@ the levels phantom named by spinevtk's own levels."""
 from __future__ import annotations
 
 import itertools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,18 @@ def body_middle(panel, value):
     columns = np.nonzero(panel.labels[row] == value)[0]
     first_run = columns[: int(np.argmax(np.diff(np.append(columns, columns[-1] + 2)) > 1)) + 1]
     return panel.gutter_px + (first_run[0] + first_run[-1]) / 2.0, row
+
+
+def _need_trame():
+    """Skip where the web extra is missing, never when CI is set (as tests/test_web.py does)."""
+    try:
+        import trame  # noqa: F401
+        import trame_vtk  # noqa: F401
+        import trame_vuetify  # noqa: F401
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(f"the web extra is not installed: {exc}")
 
 
 def focal_point(scene) -> np.ndarray:
@@ -199,12 +212,9 @@ def test_the_key_c_is_in_the_help_and_the_key_table():
 def test_the_web_page_click_on_the_panel_reaches_the_scene(phantom_levels):
     """The web page's handler (what a click on the panel's picture sends), called directly: the
     picture shown at twice its size in a wider element (letterboxed across), a click on L3's body."""
-    try:
-        from spinevtk.viewer.web import WebViewer
-    except ImportError as exc:
-        if __import__("os").environ.get("CI"):
-            raise
-        pytest.skip(f"the web extra is not installed: {exc}")
+    _need_trame()
+    from spinevtk.viewer.web import WebViewer
+
     image, levels = phantom_levels
     scene = Scene(image, pv.Plotter(off_screen=True, window_size=(200, 200)), mask=levels)
     app = WebViewer(scene)
@@ -273,3 +283,43 @@ def test_key_c_and_a_real_mouse_press_on_the_panel_go_through_the_interactor(des
     interactor.SetKeySym("c")
     interactor.InvokeEvent("KeyPressEvent")
     assert not v.cpr_panel_shown
+
+
+def _levels_file(image, tmp_path):
+    path = tmp_path / "levels.nrrd"
+    sv.write_image(image, path)
+    return path
+
+
+def test_view_levels_opens_the_window_with_the_panel(phantom_levels, tmp_path, monkeypatch):
+    """``spinevtk view PATH --levels``: the vertebrae named, the window opened with the panel shown
+    (not opened here: ``show`` is replaced)."""
+    from spinevtk.cli import main
+
+    image, levels = phantom_levels
+    shown = []
+    monkeypatch.setenv("DISPLAY", ":0")  # the command's check; the window stays off-screen
+    monkeypatch.setattr(pv, "OFF_SCREEN", True)
+    monkeypatch.setattr(Viewer, "show", lambda self, **_: shown.append(self))
+    assert main(["view", str(_levels_file(image, tmp_path)), "--levels"]) == 0
+    (viewer,) = shown
+    assert viewer.cpr_panel_shown and viewer.levels.names == levels.names
+    assert [m[1] for m in viewer.cpr_panel().marks][-3:] == ["L4", "L5", "sacrum"]
+    viewer.plotter.close()
+
+
+def test_serve_levels_gives_the_page_its_panel(phantom_levels, tmp_path, monkeypatch):
+    """``spinevtk serve PATH --levels``: the page's scene has the named levels and the panel on
+    (not served here: ``start`` is replaced)."""
+    _need_trame()
+    from spinevtk.cli import main
+    from spinevtk.viewer.web import WebViewer
+
+    image, levels = phantom_levels
+    served = []
+    monkeypatch.setattr(WebViewer, "start", lambda self, **_: served.append(self))
+    assert main(["serve", str(_levels_file(image, tmp_path)), "--levels", "--port", "0"]) == 0
+    (app,) = served
+    assert app.state.cpr_on and app.scene.levels.names == levels.names
+    assert app.state.cpr_png.startswith("data:image/png;base64,")
+    app.scene.plotter.close()

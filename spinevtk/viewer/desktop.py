@@ -559,7 +559,9 @@ class Viewer(Scene):
         return self.plotter.show(**kwargs)
 
 
-def view(path_or_image=None, state=None, series=None, study=None, connection=None, **options) -> Viewer:
+def view(
+    path_or_image=None, state=None, series=None, study=None, connection=None, levels=False, **options
+) -> Viewer:
     """Open a viewer window on any source the readers take, an ImageData, or (None) the phantom.
 
     Parameters
@@ -575,6 +577,9 @@ def view(path_or_image=None, state=None, series=None, study=None, connection=Non
         StudyInstanceUID (a DICOMweb URL holding several studies).
     connection : dict, optional
         DICOMweb keywords (``auth``, ``token``, ``headers``, ``verify``).
+    levels : bool
+        Name the vertebrae (:func:`spinevtk.label_vertebrae`, the ``mask``) and open the CPR panel
+        beside the 3D view (:meth:`Viewer.show_cpr_panel`; key c).
     **options
         Passed to :class:`Viewer`; a segmentation of the image is the default ``mask``.
     """
@@ -584,6 +589,10 @@ def view(path_or_image=None, state=None, series=None, study=None, connection=Non
     image = load_image(path_or_image, series=series, study=study, connection=connection)
     if options.get("mode") is None:  # the segmentation made here is the surface layer: phong
         options["mode"] = default_look(None, options.get("mask")).mode
+    if levels and options.get("mask") is None:
+        from ..segment import label_vertebrae
+
+        options["mask"] = label_vertebrae(image)
     options.setdefault("mask", segment_spine(image).mask)
     viewer = Viewer(image, **options)
     if state is not None:
@@ -592,6 +601,8 @@ def view(path_or_image=None, state=None, series=None, study=None, connection=Non
     viewer.add_light_sliders()
     viewer.add_transfer_function_editor()
     viewer.add_status_line()
+    if levels:
+        viewer.show_cpr_panel()
     viewer.show()
     return viewer
 
