@@ -190,6 +190,17 @@ def test_the_desktop_panel_has_its_own_viewport_and_a_click_on_it_moves_the_3d_v
     assert np.allclose(v.slice_point, levels.centroids["L4"])
     after = v.pixels()
     assert np.abs(_region(after, layout["scene"]).astype(int) - _region(before, layout["scene"])).max() > 50
+    v.plotter.window_size = (700, 800)  # resized: the panel keeps its place, the picture its pixels square
+    v.pixels()
+    assert v._cpr_renderer.GetViewport() == pytest.approx(v.layout["cpr"])
+    assert v.layout == viewer_layout(
+        700, 800, sliders=len(v._sliders), editor=True, status=True, cpr=True, cpr_aspect=columns / rows
+    )
+    top, bottom = v.cpr_display_point(0, 0), v.cpr_display_point(columns - 1, rows - 1)
+    assert abs((bottom[0] - top[0]) / (top[1] - bottom[1]) - (columns - 1) / (rows - 1)) < 0.01
+    v.plotter.window_size = (900, 600)
+    v.pixels()
+    layout = v.layout
     # the focus line across the plane, at L4's row
     line_y = v._cpr_focus.GetPoint1()[1]
     assert abs((rows - 1 - line_y) - v.cpr_focus_pixel()[1]) < 1e-6

@@ -263,8 +263,8 @@ class WebViewer:
 
     # ------------------------------------------------------------- the CPR panel
     def _on_cpr_on(self, cpr_on, **_) -> None:
-        if cpr_on and self.state.has_levels and not self.state.cpr_png:
-            self._cpr_to_state()  # made when first shown
+        if cpr_on and self.state.has_levels:
+            self._cpr_to_state()  # made when first shown; its line where the slices are now
 
     def _cpr_to_state(self) -> None:
         """The panel's picture (made here, PNG), with a line where the slices cross the column."""
