@@ -104,6 +104,13 @@ def test_the_panel_maps_pixels_to_the_patient_and_back(scene):
     assert np.allclose(focal_point(scene), picked["patient_mm"], atol=1e-6)
     assert np.allclose(scene.slice_point, picked["patient_mm"])
     assert np.allclose(scene.cpr_focus_pixel(), front, atol=0.05)  # where the panel marks the focus
+    # beyond the image (the panel's top corner, above the scan): the slices stay at its edge
+    picked = scene.click_cpr(cpr_mm=(0.0, panel.y_mm[0], panel.z_mm[0]))
+    low, high = np.reshape(scene.image.bounds, (3, 2)).T
+    assert not np.all((low <= picked["patient_mm"]) & (picked["patient_mm"] <= high))  # outside indeed
+    assert np.allclose(focal_point(scene), picked["patient_mm"], atol=1e-6)
+    assert np.allclose(scene.slice_point, np.clip(picked["patient_mm"], low, high))
+    assert all(block.n_points > 0 for block in scene._slices)
     # a click on a name in the gutter: that level
     value, name, row, _ = panel.marks[3]
     assert scene.click_cpr(pixel=(20.0, row + 3))["level"] == name

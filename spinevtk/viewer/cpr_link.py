@@ -72,7 +72,7 @@ def pick(scene, pixel=None, cpr_mm=None, height_px: int = CPR_PANEL_HEIGHT_PX) -
 
 def focus_point(scene, point_mm) -> None:
     """The camera's focal point on ``point_mm`` (its direction and distance kept), the slices
-    through it."""
+    through it (held inside the image's bounds)."""
     point = np.asarray(vec3(point_mm, "point_mm"), float)
     renderer = scene.plotter.renderer
     camera = renderer.GetActiveCamera()
@@ -81,7 +81,8 @@ def focus_point(scene, point_mm) -> None:
     camera.SetPosition(*(np.asarray(camera.GetPosition()) + shift))
     renderer.ResetCameraClippingRange()
     scene.plotter.camera_set = True
-    scene.move_slices(point)
+    low, high = np.reshape(scene.image.bounds, (3, 2)).T
+    scene.move_slices(np.clip(point, low, high))  # a point beyond the image: the slices at its edge
 
 
 def level_centre(scene, name) -> tuple:

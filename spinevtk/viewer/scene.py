@@ -230,7 +230,7 @@ class Scene:
 
     def focus_point(self, point_mm) -> None:
         """Centre the camera on ``point_mm`` (patient mm; its direction and distance kept) and put
-        the three slices through it."""
+        the three slices through it (held inside the image's bounds)."""
         cpr_link.focus_point(self, point_mm)
 
     def layer_visible(self, name: str) -> bool:
