@@ -237,7 +237,7 @@ def _levels_in_box(hu, mask, spacing):
         highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
         contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
-    sacrum = _sacral_levels(labels, count, contact)
+    sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
         contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
         if (level_top - contact_top) * spacing[0] > SACRUM_REACH_MM:
@@ -246,9 +246,9 @@ def _levels_in_box(hu, mask, spacing):
             high = level_top - int(round(SACRUM_REACH_MM / spacing[0]))
             hidden = best_valley(hu, axis, radius, spacing, (low, high))
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
-                discs = sorted(discs + [hidden[1]], key=lambda d: d.z)
+                discs = _beside_hidden(discs, hidden, hu, radius, spacing)
                 labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
-                sacrum = _sacral_levels(labels, count, contact)
+                sacrum = _sacral_levels(labels, count, contact, discs)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
     if sacrum:
         # still reaching well above the joints: L5 (or more) is in it, so the sacrum names only itself
@@ -379,6 +379,25 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     return sorted(discs + added, key=lambda d: d.z)
 
 
+def _beside_hidden(discs, hidden, hu, radius, spacing):
+    """The discs with the hidden L5-S1 disc (``hidden``: its valley and plane) added. A disc below
+    it nearer than TOO_CLOSE times the median gap lies in the sacrum (a dip in S1, or the remnant
+    of the S1-S2 disc, taken for L5-S1 where the joints' contact did not reach up to it) and
+    goes; one above it that near goes where its valley is shallower."""
+    dark, disc = hidden
+    gaps = np.diff([d.z for d in discs])
+    if gaps.size >= 2:
+        near = TOO_CLOSE * float(np.median(gaps))
+
+        def keep(d):
+            if abs(d.z - disc.z) >= near:
+                return True
+            return d.z > disc.z and valley(hu, d.point, d.normal, radius, spacing) >= dark
+
+        discs = [d for d in discs if keep(d)]
+    return sorted(discs + [disc], key=lambda d: d.z)
+
+
 def _sacral_reach(labels, count, sacrum, contact, discs):
     """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
     (its voxels' highest slice, or the disc above it)."""
@@ -388,12 +407,16 @@ def _sacral_reach(labels, count, sacrum, contact, discs):
     return contact_top, level_top
 
 
-def _sacral_levels(labels, count, contact):
-    """The lowest run of levels that touch both iliac bones in two slices or more, with any
-    level below it (the coccyx): the sacrum."""
+def _sacral_levels(labels, count, contact, discs=()):
+    """The lowest run of levels that touch both iliac bones in two slices or more at or above the
+    disc below them on the axis (``discs``, bottom up), with any level below it (the coccyx): the
+    sacrum. L5's transverse and articular processes hang below its lower disc beside the iliac
+    crests; touching there makes it no sacral level."""
     touching = []
     for k in range(1, count + 1):
         slices = np.unique(np.nonzero(contact & (labels == k))[0])
+        if k >= 2 and len(discs) >= k - 1:
+            slices = slices[slices >= discs[k - 2].z]
         touching.append(slices.size >= 2)
     if not any(touching):
         return []
