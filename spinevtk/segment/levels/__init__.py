@@ -222,12 +222,9 @@ def _levels_in_box(hu, mask, spacing):
         if (ring < ENCLOSED_MAX or dark >= STRONG_VALLEY_HU) and dark >= VALLEY_MIN_HU:
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring)
-    discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
     column_bottom, column_top = (int(z) for z in np.flatnonzero(mask.any(axis=(1, 2)))[[0, -1]])
     defined = np.flatnonzero(~np.isnan(axis[:, 0]))
     skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
-    if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
-        discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     other = (hu >= BONE_HU) & ~mask
     # the sacroiliac joints are at the column's bottom, and never in a column under a skull
     # (a whole spine is longer than WHOLE_SPINE_MM)
@@ -236,6 +233,9 @@ def _levels_in_box(hu, mask, spacing):
     else:
         highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
         contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
+    discs = _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()))
+    if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
+        discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
     sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
@@ -346,10 +346,12 @@ TOO_TALL = 1.5
 """A level taller than this times the median level height hides a disc (the mask bridges it)."""
 
 
-def _regular(discs, strength, hu, mask, axis, radius, spacing):
+def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
-    times openness) is dropped; a level much taller than the others (the lowest excepted: the sacrum
-    is long) gets the darkest plane in its middle as a disc when that plane passes the disc tests."""
+    times openness) is dropped; a level much taller than the others gets the darkest plane in its
+    middle as a disc when that plane passes the disc tests. The lowest level is excepted where it
+    may be the sacrum (``sacrum_below``: the sacroiliac joints are in view; the sacrum is long);
+    elsewhere the scan's bottom cuts it, and cut it is no shorter than what it shows."""
 
     def median_gap(ds):
         gaps = np.diff([d.z for d in ds])
@@ -365,8 +367,10 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     gap = median_gap(discs)
     if gap is None:
         return discs
-    top = int(np.nonzero(mask.any(axis=(1, 2)))[0].max())
-    bounds = [d.z for d in discs] + [top]
+    slices = np.flatnonzero(mask.any(axis=(1, 2)))
+    bounds = [d.z for d in discs] + [int(slices[-1])]
+    if not sacrum_below:
+        bounds.insert(0, int(slices[0]))
     added = []
     for lower, upper in zip(bounds[:-1], bounds[1:]):
         if upper - lower <= TOO_TALL * gap:
