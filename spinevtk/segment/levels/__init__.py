@@ -297,6 +297,7 @@ def _levels_in_box(hu, mask, spacing):
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights)
+    _leave_ribs_out(labels, [k for k, name in names.items() if name and name[0] == "T"], axis, spacing)
     if sacrum and not sacrum_counts and "sacrum" not in names.values():
         names[max(sacrum)] = "sacrum"
         naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
@@ -402,6 +403,29 @@ def _beside_hidden(discs, hidden, hu, radius, spacing):
     return sorted(discs + [disc], key=lambda d: d.z)
 
 
+RIB_BEARING_HALF_WIDTH_MM = 40.0
+"""A thoracic vertebra reaches no farther than this to either side of its axis (T1's transverse
+processes, the widest of the thoracic spine, span 70-80 mm): beyond it a level named T1-T12 holds
+a rib the spine's mask took in. Unnamed levels keep all their voxels (an iliac crest touching a
+lumbar crop's lowest level can look like a rib; the sacrum's alae reach 50-60 mm)."""
+
+RIB_IN_MASK = -1
+"""Working label of such rib voxels: kept apart from the levels and left out of the level map."""
+
+
+def _leave_ribs_out(labels, thoracic, axis, spacing):
+    """Mark (RIB_IN_MASK, in place) the voxels of the ``thoracic`` levels (ordinals) farther than
+    RIB_BEARING_HALF_WIDTH_MM to the side of the axis."""
+    if not thoracic:
+        return
+    defined = ~np.isnan(axis[:, 1])
+    centre = np.where(defined, axis[:, 1], np.nan)[:, None, None]
+    x = np.arange(labels.shape[2])[None, None, :]
+    with np.errstate(invalid="ignore"):
+        far = np.abs(x - centre) * spacing[2] > RIB_BEARING_HALF_WIDTH_MM
+    labels[far & np.isin(labels, sorted(thoracic))] = RIB_IN_MASK
+
+
 def _sacral_reach(labels, count, sacrum, contact, discs):
     """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
     (its voxels' highest slice, or the disc above it)."""
@@ -469,7 +493,7 @@ def _to_image(ordinal, count, frame, mask, spacing):
         coarse = frame.to_image(ordinal)
     else:
         coarse = np.zeros(mask.shape, np.int16)
-        for k in np.unique(ordinal[ordinal > 0]):
+        for k in np.unique(ordinal[ordinal != 0]):
             coarse[frame.to_image(ordinal == k)] = k
     coarse = np.where(mask, coarse, 0)
     missing = mask & (coarse == 0)
@@ -481,4 +505,5 @@ def _to_image(ordinal, count, frame, mask, spacing):
             distance, index = ndimage.distance_transform_edt(part == 0, sampling=spacing, return_indices=True)
             gaps = missing[box] & (distance <= FILL_MM)
             part[gaps] = part[tuple(i[gaps] for i in index)]
+    coarse[coarse == RIB_IN_MASK] = 0  # a rib the mask took in is no vertebra
     return coarse
