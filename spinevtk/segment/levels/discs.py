@@ -195,6 +195,11 @@ END_CLEAR_MM = 6.0
 """A disc lies at least this far inside the column's ends (a vertebra above it and one below)."""
 
 DISC_COST = 0.5
+
+TILT_COST = 0.15
+"""Choosing a disc's plane, a tilt of the largest searched angle off the axis' tangent costs this
+(disc-score units, growing with the square of the angle): a disc lies nearly square to the column
+between its bodies; on thick slices a steep plane otherwise threads the partial-volume gaps."""
 """What a disc must score beyond to be worth adding to the chain."""
 
 
@@ -232,7 +237,8 @@ def disc_scores(hu, mask, axis, radius_mm, spacing):
         f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
         dark = np.clip(valley(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
         s = (1.0 - f) + dark
-        k = int(np.argmax(s))
+        off_axis = np.degrees(np.arccos(np.clip(planes @ tangents[z], -1.0, 1.0))) / SAGITTAL_TILTS_DEG[-1]
+        k = int(np.argmax(s - TILT_COST * off_axis**2))
         # a disc lies between two bodies: the mask's gap counts only as far as the mask fills the
         # disk on both sides of it (a stretch of column the mask missed is no disc at every slice)
         between = _bodies_beside(fraction, point * scale, planes[k], offsets, scale)
