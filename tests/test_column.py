@@ -72,7 +72,9 @@ def test_neck_is_the_cervical_spine_from_c1(rows):
     # below the neck T1-T3 are split (their rib heads hide the discs' gap in the mask) and named
     # from C1 and from the first ribs, which the scan's bottom cuts
     assert {"T1", "T2", "T3"} <= set(neck["names"]), neck["names"]  # and none wrong (above)
-    assert "T2" in named_right(neck) and neck["level_dice"]["T3"] >= 0.65, neck["level_dice"]
+    assert {"T2", "T3"} <= named_right(neck), neck["level_dice"]
+    # the first ribs the mask took in (beyond T1's 40 mm half width) are left out of T1
+    assert neck["level_dice"]["T1"] >= 0.68, neck["level_dice"]
     assert np.median([neck["level_dice"][f"C{k}"] for k in range(3, 8)]) >= 0.80, neck["level_dice"]
 
 
@@ -149,6 +151,9 @@ def test_stented_contrast_aorta_stays_out(rows):
 def test_noise_and_thick_slices_keep_the_mask(rows):
     noisy = rows["lumbar: noise sigma 40 HU"]
     assert noisy["dice"] >= 0.78 and len(noisy["named_right"]) >= 5, noisy
+    # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
+    # from the sacrum and named
+    assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]
     assert rows["lumbar: 5 mm slices"]["dice"] >= 0.71
 
 

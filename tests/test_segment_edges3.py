@@ -15,7 +15,7 @@ import pytest
 import spinevtk.segment.levels as levels_module
 from spinevtk.segment import spine as spine_module
 from spinevtk.segment._input import _Volume
-from spinevtk.segment.levels import _label_values, _regular, anchors, atlas
+from spinevtk.segment.levels import _label_values, _leave_ribs_out, _regular, _sacral_levels, anchors, atlas
 from spinevtk.segment.levels.anchors import rib_sides
 from spinevtk.segment.levels.atlas import atlas_anchor, atlas_plane, sized_like_atlas, split_atlas
 from spinevtk.segment.levels.discs import Disc
@@ -182,6 +182,48 @@ def test_a_level_over_1_5_times_the_median_gap_gets_its_darkest_plane_as_a_disc(
     strength = {z: 1.0 for z in zs}
     found = _regular([_disc(z) for z in zs], strength, hu, mask, axis, 3.0, (1.0, 1.0, 1.0))
     assert [d.z for d in found] == (zs + [75] if added else zs)
+
+
+@pytest.mark.parametrize("sacrum_below, added", [(True, False), (False, True)])
+def test_the_lowest_level_gets_the_rhythms_disc_where_no_sacrum_is_in_view(sacrum_below, added):
+    """Discs at 40, 60, 80 (median gap 20) over a column from slice 0: the lowest level is 40
+    slices tall. Where the sacroiliac joints are in view it may be the sacrum and is left; where
+    they are not, the scan's bottom cuts it and the dark plane at 20 is added."""
+    zs = [40, 60, 80]
+    mask = np.zeros((100, 21, 21), bool)
+    mask[:, 8:13, 8:13] = True
+    hu = np.full(mask.shape, 400.0)
+    hu[20] = 300.0
+    axis = np.tile([10.0, 10.0], (100, 1))
+    strength = {z: 1.0 for z in zs}
+    found = _regular([_disc(z) for z in zs], strength, hu, mask, axis, 3.0, (1.0, 1.0, 1.0), sacrum_below)
+    assert [d.z for d in found] == ([20] + zs if added else zs)
+
+
+def test_a_level_touching_the_iliac_bones_only_below_its_lower_disc_is_not_sacral():
+    """Level 2's processes hang below its lower disc (slice 20) beside the iliac crests: its
+    contact there (slices 15-18) makes it no sacral level; without the discs it would be one."""
+    labels = np.zeros((40, 10, 10), np.int16)
+    labels[:20, :, :5] = 1
+    labels[20:, :, :] = 2
+    labels[15:20, :, 5:] = 2
+    contact = np.zeros(labels.shape, bool)
+    contact[5:19] = True
+    assert _sacral_levels(labels, 2, contact) == [1, 2]
+    assert _sacral_levels(labels, 2, contact, [_disc(20)]) == [1]
+
+
+def test_a_thoracic_level_keeps_no_voxel_beyond_40_mm_to_the_side():
+    """RIB_BEARING_HALF_WIDTH_MM = 40: a named thoracic level's voxels more than 40 mm from the
+    axis (column 50, 1 mm voxels) are a rib the mask took in; an unnamed level keeps them."""
+    assert levels_module.RIB_BEARING_HALF_WIDTH_MM == 40.0
+    labels = np.ones((3, 2, 101), np.int16)
+    axis = np.tile([1.0, 50.0], (3, 1))
+    _leave_ribs_out(labels, [], axis, (1.0, 1.0, 1.0))
+    assert (labels == 1).all()
+    _leave_ribs_out(labels, [1], axis, (1.0, 1.0, 1.0))
+    rib = labels[0, 0] == levels_module.RIB_IN_MASK
+    assert np.flatnonzero(~rib).tolist() == list(range(10, 91))
 
 
 # the ribs --------------------------------------------------------------------------------------
