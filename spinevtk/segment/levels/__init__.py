@@ -418,12 +418,17 @@ def _leave_ribs_out(labels, thoracic, axis, spacing):
     RIB_BEARING_HALF_WIDTH_MM to the side of the axis."""
     if not thoracic:
         return
-    defined = ~np.isnan(axis[:, 1])
-    centre = np.where(defined, axis[:, 1], np.nan)[:, None, None]
-    x = np.arange(labels.shape[2])[None, None, :]
-    with np.errstate(invalid="ignore"):
-        far = np.abs(x - centre) * spacing[2] > RIB_BEARING_HALF_WIDTH_MM
-    labels[far & np.isin(labels, sorted(thoracic))] = RIB_IN_MASK
+    x = np.arange(labels.shape[2])[None, :]
+    with np.errstate(invalid="ignore"):  # NaN where the axis is undefined: never far
+        far = np.abs(x - axis[:, 1:2]) * spacing[2] > RIB_BEARING_HALF_WIDTH_MM  # (slices, columns)
+    slices = np.flatnonzero(far.any(axis=1))
+    if slices.size == 0:
+        return
+    is_thoracic = np.zeros(int(labels.max()) + 1, bool)
+    is_thoracic[list(thoracic)] = True
+    part = labels[slices]
+    part[is_thoracic[np.maximum(part, 0)] & far[slices][:, None, :]] = RIB_IN_MASK
+    labels[slices] = part
 
 
 def _sacral_reach(labels, count, sacrum, contact, discs):
