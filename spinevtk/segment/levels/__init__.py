@@ -13,16 +13,21 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    with partial volume, are in it). The discs are the chain of candidates that scores best while
    keeping the column's rhythm (the height changes little from one vertebra to the next); a
    candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
+   A level much taller than the rhythm gets its darkest plane as a disc; the lowest too, unless
+   the sacroiliac joints are in view (only the sacrum is that long).
    Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
-   vertebra's posterior elements stay with its body (they reach it through the pedicles).
+   vertebra's posterior elements stay with its body (they reach it through the pedicles). A
+   level named T1-T12 keeps nothing farther than 40 mm to the side of the axis (a rib the mask
+   took in; RIB_BEARING_HALF_WIDTH_MM).
 4. *Anchors* (:mod:`.anchors`): the sacrum, the lowest level both iliac bones touch (the
    sacroiliac joints, within 130 mm of the column's bottom and never under a skull); a sacrum
    still reaching well above the joints after a search for the hidden L5-S1 disc holds L5 too,
-   and names only itself. T12: the lowest rib-bearing level (a thin piece of other bone touching
-   it reaching 60 mm to both sides) with rib-free levels below; T1: the highest with rib-free
-   levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
+   and names only itself; a level touching the joints only below its lower disc (L5's processes
+   beside the iliac crests) is not sacral. T12: the lowest rib-bearing level (a thin piece of
+   other bone touching it reaching 60 mm to both sides) with rib-free levels below; T1: the
+   highest with rib-free levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
    the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
    such joint is seen, C1 and C2 stay one level that anchors "C2" and gets no name of its own. A
    C1 or C2 far larger than the levels below holds the skull's base and anchors nothing.
