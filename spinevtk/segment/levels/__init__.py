@@ -13,16 +13,21 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    with partial volume, are in it). The discs are the chain of candidates that scores best while
    keeping the column's rhythm (the height changes little from one vertebra to the next); a
    candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
+   A level much taller than the rhythm gets its darkest plane as a disc; the lowest too, unless
+   the sacroiliac joints are in view (only the sacrum is that long).
    Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
-   vertebra's posterior elements stay with its body (they reach it through the pedicles).
+   vertebra's posterior elements stay with its body (they reach it through the pedicles). A
+   level named T1-T12 keeps nothing farther than 40 mm to the side of the axis (a rib the mask
+   took in; RIB_BEARING_HALF_WIDTH_MM).
 4. *Anchors* (:mod:`.anchors`): the sacrum, the lowest level both iliac bones touch (the
    sacroiliac joints, within 130 mm of the column's bottom and never under a skull); a sacrum
    still reaching well above the joints after a search for the hidden L5-S1 disc holds L5 too,
-   and names only itself. T12: the lowest rib-bearing level (a thin piece of other bone touching
-   it reaching 60 mm to both sides) with rib-free levels below; T1: the highest with rib-free
-   levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
+   and names only itself; a level touching the joints only below its lower disc (L5's processes
+   beside the iliac crests) is not sacral. T12: the lowest rib-bearing level (a thin piece of
+   other bone touching it reaching 60 mm to both sides) with rib-free levels below; T1: the
+   highest with rib-free levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
    the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
    such joint is seen, C1 and C2 stay one level that anchors "C2" and gets no name of its own. A
    C1 or C2 far larger than the levels below holds the skull's base and anchors nothing.
@@ -222,12 +227,9 @@ def _levels_in_box(hu, mask, spacing):
         if (ring < ENCLOSED_MAX or dark >= STRONG_VALLEY_HU) and dark >= VALLEY_MIN_HU:
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring)
-    discs = _regular(discs, strength, hu, mask, axis, radius, spacing)
     column_bottom, column_top = (int(z) for z in np.flatnonzero(mask.any(axis=(1, 2)))[[0, -1]])
     defined = np.flatnonzero(~np.isnan(axis[:, 0]))
     skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
-    if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
-        discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     other = (hu >= BONE_HU) & ~mask
     # the sacroiliac joints are at the column's bottom, and never in a column under a skull
     # (a whole spine is longer than WHOLE_SPINE_MM)
@@ -236,8 +238,11 @@ def _levels_in_box(hu, mask, spacing):
     else:
         highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
         contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
+    discs = _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()))
+    if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
+        discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
-    sacrum = _sacral_levels(labels, count, contact)
+    sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
         contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
         if (level_top - contact_top) * spacing[0] > SACRUM_REACH_MM:
@@ -246,9 +251,9 @@ def _levels_in_box(hu, mask, spacing):
             high = level_top - int(round(SACRUM_REACH_MM / spacing[0]))
             hidden = best_valley(hu, axis, radius, spacing, (low, high))
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
-                discs = sorted(discs + [hidden[1]], key=lambda d: d.z)
+                discs = _beside_hidden(discs, hidden, hu, radius, spacing)
                 labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
-                sacrum = _sacral_levels(labels, count, contact)
+                sacrum = _sacral_levels(labels, count, contact, discs)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
     if sacrum:
         # still reaching well above the joints: L5 (or more) is in it, so the sacrum names only itself
@@ -297,6 +302,7 @@ def _levels_in_box(hu, mask, spacing):
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights)
+    _leave_ribs_out(labels, [k for k, name in names.items() if name and name[0] == "T"], axis, spacing)
     if sacrum and not sacrum_counts and "sacrum" not in names.values():
         names[max(sacrum)] = "sacrum"
         naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
@@ -346,10 +352,12 @@ TOO_TALL = 1.5
 """A level taller than this times the median level height hides a disc (the mask bridges it)."""
 
 
-def _regular(discs, strength, hu, mask, axis, radius, spacing):
+def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
-    times openness) is dropped; a level much taller than the others (the lowest excepted: the sacrum
-    is long) gets the darkest plane in its middle as a disc when that plane passes the disc tests."""
+    times openness) is dropped; a level much taller than the others gets the darkest plane in its
+    middle as a disc when that plane passes the disc tests. The lowest level is excepted where it
+    may be the sacrum (``sacrum_below``: the sacroiliac joints are in view; the sacrum is long);
+    elsewhere the scan's bottom cuts it, and cut it is no shorter than what it shows."""
 
     def median_gap(ds):
         gaps = np.diff([d.z for d in ds])
@@ -365,8 +373,10 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     gap = median_gap(discs)
     if gap is None:
         return discs
-    top = int(np.nonzero(mask.any(axis=(1, 2)))[0].max())
-    bounds = [d.z for d in discs] + [top]
+    slices = np.flatnonzero(mask.any(axis=(1, 2)))
+    bounds = [d.z for d in discs] + [int(slices[-1])]
+    if not sacrum_below:
+        bounds.insert(0, int(slices[0]))
     added = []
     for lower, upper in zip(bounds[:-1], bounds[1:]):
         if upper - lower <= TOO_TALL * gap:
@@ -379,6 +389,53 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing):
     return sorted(discs + added, key=lambda d: d.z)
 
 
+def _beside_hidden(discs, hidden, hu, radius, spacing):
+    """The discs with the hidden L5-S1 disc (``hidden``: its valley and plane) added. A disc below
+    it nearer than TOO_CLOSE times the median gap lies in the sacrum (a dip in S1, or the remnant
+    of the S1-S2 disc, taken for L5-S1 where the joints' contact did not reach up to it) and
+    goes; one above it that near goes where its valley is shallower."""
+    dark, disc = hidden
+    gaps = np.diff([d.z for d in discs])
+    if gaps.size >= 2:
+        near = TOO_CLOSE * float(np.median(gaps))
+
+        def keep(d):
+            if abs(d.z - disc.z) >= near:
+                return True
+            return d.z > disc.z and valley(hu, d.point, d.normal, radius, spacing) >= dark
+
+        discs = [d for d in discs if keep(d)]
+    return sorted(discs + [disc], key=lambda d: d.z)
+
+
+RIB_BEARING_HALF_WIDTH_MM = 40.0
+"""A thoracic vertebra reaches no farther than this to either side of its axis (T1's transverse
+processes, the widest of the thoracic spine, span 70-80 mm): beyond it a level named T1-T12 holds
+a rib the spine's mask took in. Unnamed levels keep all their voxels (an iliac crest touching a
+lumbar crop's lowest level can look like a rib; the sacrum's alae reach 50-60 mm)."""
+
+RIB_IN_MASK = -1
+"""Working label of such rib voxels: kept apart from the levels and left out of the level map."""
+
+
+def _leave_ribs_out(labels, thoracic, axis, spacing):
+    """Mark (RIB_IN_MASK, in place) the voxels of the ``thoracic`` levels (ordinals) farther than
+    RIB_BEARING_HALF_WIDTH_MM to the side of the axis."""
+    if not thoracic:
+        return
+    x = np.arange(labels.shape[2])[None, :]
+    with np.errstate(invalid="ignore"):  # NaN where the axis is undefined: never far
+        far = np.abs(x - axis[:, 1:2]) * spacing[2] > RIB_BEARING_HALF_WIDTH_MM  # (slices, columns)
+    slices = np.flatnonzero(far.any(axis=1))
+    if slices.size == 0:
+        return
+    is_thoracic = np.zeros(int(labels.max()) + 1, bool)
+    is_thoracic[list(thoracic)] = True
+    part = labels[slices]
+    part[is_thoracic[np.maximum(part, 0)] & far[slices][:, None, :]] = RIB_IN_MASK
+    labels[slices] = part
+
+
 def _sacral_reach(labels, count, sacrum, contact, discs):
     """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
     (its voxels' highest slice, or the disc above it)."""
@@ -388,12 +445,16 @@ def _sacral_reach(labels, count, sacrum, contact, discs):
     return contact_top, level_top
 
 
-def _sacral_levels(labels, count, contact):
-    """The lowest run of levels that touch both iliac bones in two slices or more, with any
-    level below it (the coccyx): the sacrum."""
+def _sacral_levels(labels, count, contact, discs=()):
+    """The lowest run of levels that touch both iliac bones in two slices or more at or above the
+    disc below them on the axis (``discs``, bottom up), with any level below it (the coccyx): the
+    sacrum. L5's transverse and articular processes hang below its lower disc beside the iliac
+    crests; touching there makes it no sacral level."""
     touching = []
     for k in range(1, count + 1):
         slices = np.unique(np.nonzero(contact & (labels == k))[0])
+        if k >= 2 and len(discs) >= k - 1:
+            slices = slices[slices >= discs[k - 2].z]
         touching.append(slices.size >= 2)
     if not any(touching):
         return []
@@ -442,7 +503,7 @@ def _to_image(ordinal, count, frame, mask, spacing):
         coarse = frame.to_image(ordinal)
     else:
         coarse = np.zeros(mask.shape, np.int16)
-        for k in np.unique(ordinal[ordinal > 0]):
+        for k in np.unique(ordinal[ordinal != 0]):
             coarse[frame.to_image(ordinal == k)] = k
     coarse = np.where(mask, coarse, 0)
     missing = mask & (coarse == 0)
@@ -454,4 +515,5 @@ def _to_image(ordinal, count, frame, mask, spacing):
             distance, index = ndimage.distance_transform_edt(part == 0, sampling=spacing, return_indices=True)
             gaps = missing[box] & (distance <= FILL_MM)
             part[gaps] = part[tuple(i[gaps] for i in index)]
+    coarse[coarse == RIB_IN_MASK] = 0  # a rib the mask took in is no vertebra
     return coarse
