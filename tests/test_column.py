@@ -83,6 +83,17 @@ def test_upper_cervical_crop_keeps_its_names(rows):
     assert {"C1", "C2", "C3", "C4", "C5"} <= named_right(crop), crop["named_right"]
 
 
+def test_lower_neck_canal_is_tracked_inside_its_ring(rows):
+    """Under the shoulders the canal lies near the middle of the body's depth: a closed ring there
+    is taken for it (the track had gone into the soft tissue behind the laminae, and the canal's
+    lumen, the rib necks and the right first rib into the mask: neck 0.808, C5-T1 0.790, T2-T3
+    0.737 before)."""
+    assert rows["ts_neck"]["dice"] >= 0.82 and rows["ts_neck"]["precision"] >= 0.77, rows["ts_neck"]
+    shoulders = rows["neck: C5-T1 with the shoulders"]
+    assert shoulders["dice"] >= 0.815 and shoulders["precision"] >= 0.78, shoulders
+    assert rows["neck: T2-T3 (upper thoracic)"]["dice"] >= 0.745, rows["neck: T2-T3 (upper thoracic)"]
+
+
 def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):
     """Prone storage (rows and columns reversed) and reversed slices and columns: the working
     grids' blocks lie on the patient's lattice, not on the array's first voxel, so mask and

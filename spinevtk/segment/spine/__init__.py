@@ -10,8 +10,10 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
 2. *Canal score* (:mod:`.canal`) per voxel of each axial slice: soft tissue (-200..110 HU)
    enclosed by bone (200 HU) on most of 16 rays of 25 mm, mirror-symmetric about the sagittal
    plane or one turned by up to 22.5 degrees (a patient rolled on the table), with a vertebral
-   body's bone in front; weighted towards the body's midline and its back half, and against a
-   candidate with a twin across the midline (a femoral head, an iliac wing).
+   body's bone in front; weighted towards the body's midline and its back half (a closed ring
+   nearer the middle of the body's depth where no ring lies behind it: the lower neck and upper
+   thorax under the shoulders' muscles), and against a candidate with a twin across the midline
+   (a femoral head, an iliac wing).
 3. *Tracking* (:mod:`.canal`). The canal is the path through the slices of maximum summed score
    under a stiff penalty on sideways and a mild one on forward-backward moves (dynamic
    programming over every position of every slice). The column is where the score along it stays
@@ -46,6 +48,7 @@ import numpy as np
 from .._input import _Volume, _warn
 from ..result import Threshold
 from .canal import (
+    _CLOSED_RING,
     RAY_BONE_HU,
     SKULL_MARGIN_MM,
     SOFT_HU,
@@ -191,7 +194,7 @@ def _find_canal(work, spacing, steps):
     sx = spacing[2]
     score, enclosed = _canal_score(work, sx, symmetry=steps.symmetry)
     if steps.body_prior:
-        prior, mid = _body_prior(work, sx)
+        prior, mid = _body_prior(work, sx, ringed=score * (enclosed >= _CLOSED_RING))
         prior = prior * _unpaired(score, mid, sx)
     else:
         prior = 1.0

@@ -91,7 +91,7 @@ def _canal_score(work, step_mm, symmetry=True):
     return score, enclosed
 
 
-def _body_prior(work, step_mm):
+def _body_prior(work, step_mm, ringed=None):
     """(nz, ny, nx) weight of where in the body a spinal canal can be.
 
     Left-right: near the body's midline (scoliosis moves the canal by centimetres, so the weight
@@ -99,6 +99,12 @@ def _body_prior(work, step_mm):
     back half of the body (0 in front of 45% of its depth, 1 behind 60%), which rules out the
     pubic symphysis and the sternum, midline structures enclosed by bone too. The body is the
     largest component above -400 HU once thin links (a CT table's pad) are opened.
+
+    With ``ringed`` (the canal score where the canal is closed all round by bone, 0 elsewhere):
+    in a slice where no such ring in the back half scores RINGED_BACK_SCORE, a ring may lie as
+    far forward as RINGED_FRONT of the depth (the lower neck and upper thorax, where the
+    shoulders' and back's muscles put the canal near the middle of the body's depth; in front of
+    it the tracked canal had been pulled into the soft tissue behind the laminae).
     """
     nz, ny, nx = work.shape
     body = ndimage.binary_opening(work > -400.0, ndimage.generate_binary_structure(3, 1))
@@ -121,7 +127,24 @@ def _body_prior(work, step_mm):
     depth = np.maximum(back - front, 1).astype(np.float32)
     rel = (np.arange(ny)[None, :, None] - front[:, None, :]) / depth[:, None, :]
     behind = np.clip((rel - 0.45) / 0.15, 0.0, 1.0)
+    if ringed is not None:
+        # a closed bony ring may lie farther forward (under the shoulders' and back's thick
+        # muscles), in a slice where no ring lies in the back half
+        lone = (ringed * behind).max(axis=(1, 2)) < RINGED_BACK_SCORE
+        forward = (ringed > 0) & lone[:, None, None]
+        behind = np.where(forward, np.clip((rel - RINGED_FRONT) / 0.15, 0.0, 1.0), behind)
     return (lateral[:, None, :] * behind).astype(np.float32), mid
+
+
+RINGED_FRONT = 0.30
+"""A canal candidate closed all round by bone (_CLOSED_RING of its rays) may lie this far back in
+the body's depth and more (the lower neck and upper thorax under the shoulders' and back's muscles
+put the canal near the middle of the body's depth)."""
+
+
+RINGED_BACK_SCORE = 0.25
+"""...only in a slice where no closed ring in the back half scores this much (in the lumbar
+spine the canal is there, and a ring farther forward is a vertebral body's fatty marrow)."""
 
 
 def _unpaired(score, mid, step_mm):
