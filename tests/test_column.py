@@ -94,6 +94,18 @@ def test_lower_neck_canal_is_tracked_inside_its_ring(rows):
     assert rows["neck: T2-T3 (upper thoracic)"]["dice"] >= 0.745, rows["neck: T2-T3 (upper thoracic)"]
 
 
+def test_sacral_alae_are_filled_out_to_the_joints(rows):
+    """The alae's marrow beside the sacroiliac joints, enclosed by the column and the iliac bones
+    together, is the sacrum's (abdomen 0.863, its stent variant 0.860 and its sacrum 0.79 before);
+    the myelogram keeps its L5 and sacrum (the fill stays clear of the joints' top, where L5's
+    transverse processes lie beside the iliac crests)."""
+    abdomen = rows["ts_abdomen"]
+    assert abdomen["dice"] >= 0.865 and abdomen["level_dice"]["sacrum"] >= 0.80, abdomen
+    assert rows["abdomen: stented contrast aorta against the bodies"]["dice"] >= 0.862
+    lumbar = rows["ts_lumbar"]
+    assert {"L5", "sacrum"} <= named_right(lumbar) and lumbar["level_dice"]["sacrum"] >= 0.76, lumbar
+
+
 def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):
     """Prone storage (rows and columns reversed) and reversed slices and columns: the working
     grids' blocks lie on the patient's lattice, not on the array's first voxel, so mask and

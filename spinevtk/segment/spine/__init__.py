@@ -28,7 +28,8 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
 5. *Cancellous bone* (:mod:`.column`). Holes are filled in axial, coronal and sagittal planes (the
    canal's lumen and disc values spared), the partial-volume rim below 60 HU is trimmed, and
    between the sacroiliac joints and below them (S3 to the coccyx) the sacrum's fatty marrow is
-   filled after a 15 mm closing; never under a skull (the occipital condyles touch C1 like joints).
+   filled after a 15 mm closing, out to the joints (what the column and the iliac bones enclose
+   together); never under a skull (the occipital condyles touch C1 like joints).
 6. *Full resolution* (:mod:`.frame`). When the working grid is coarser than the image, the mask
    is carried back to the image's grid and its boundary redone there.
 

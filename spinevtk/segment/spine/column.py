@@ -190,7 +190,10 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     column closed over 15 mm, and so in the column's slices below them (S3 to the coccyx) where
     it ends within SACRUM_BELOW_JOINTS_MM of them. The sacral alae hold marrow near fat (under 60 HU)
     behind thin cortex, open to the outside through the sacral foramina, so neither a threshold
-    nor a plain hole filling keeps them."""
+    nor a plain hole filling keeps them. Out at the joints the alae's cortex may have gone to the
+    iliac bones' flood, so there (from ALA_BELOW_TOP_MM below the joints' top down) what the
+    column and the iliac bones enclose together is filled too, within ALA_REACH_MM of the
+    column's closed outline, less the iliac bones' own marrow."""
     sz, sy, sx = spacing
     nz, ny, nx = column.shape
     reach = _disk(9.0 / sx)
@@ -225,8 +228,26 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     part = np.pad(column[slices], ((0, 0), (pad, pad), (pad, pad)))
     closed = ndimage.binary_closing(part, _disk(radius))[:, pad:-pad, pad:-pad]
     marrow[slices] = _fill_planes(closed, 0) & ~other[slices] & ~column[slices]
+    # the alae reach out to the joints: what the column and the iliac bones enclose together,
+    # less the iliac bones' own marrow, within ALA_REACH_MM of the column's outline, and not in
+    # the joints' top ALA_BELOW_TOP_MM (L5's transverse processes lie beside the iliac crests)
+    top = max(slices) - ALA_BELOW_TOP_MM / sz
+    low = [i for i, z in enumerate(slices) if z <= top]
+    if low:
+        zs = [slices[i] for i in low]
+        beside = other[zs]
+        reach = ndimage.binary_dilation(closed[low], _disk(ALA_REACH_MM / sx))
+        ala = _fill_planes(closed[low] | beside, 0) & ~_fill_planes(beside, 0) & reach
+        marrow[zs] |= ala & ~beside & ~column[zs]
     return marrow
 
+
+ALA_REACH_MM = 9.0
+"""The sacral alae's marrow reaches at most this far beyond the column's closed outline, out to
+the sacroiliac joints."""
+
+ALA_BELOW_TOP_MM = 15.0
+"""...filled only this far below the joints' highest slice and lower."""
 
 SACRUM_BELOW_JOINTS_MM = 90.0
 """The sacrum and coccyx reach at most this far below the sacroiliac joints' lowest slice; a
