@@ -141,3 +141,16 @@ def test_add_volume_starts_from_the_same_look():
         assert sv.add_volume(plotter, image, tf="spine", mode="toon").mode.name == "toon"
     finally:
         plotter.close()
+
+
+def test_an_empty_mask_is_drawn_as_bones_not_in_spine_colour():
+    # a scan with no spine (a head CT) gets an empty mask: nothing to colour, so the plain
+    # shaded bones, not spine_color's heavier shader; a mask that marks voxels gets the colour
+    image, truth = sv.data.spine_phantom(shape=(12, 48, 48), seed=4)
+    empty = image.copy()
+    empty.point_data.clear()
+    empty.point_data["mask"] = np.zeros(image.n_points, dtype=np.uint8)
+    assert default_look(None, empty).mode == "phong"
+    assert default_look(None, truth).mode == "spine_color"
+    assert default_look(None, None).mode == "phong"
+    assert default_look("toon", empty).mode == "toon"  # a mode asked for is kept

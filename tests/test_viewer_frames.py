@@ -14,7 +14,13 @@ import pyvista as pv
 import spinevtk as sv
 from spinevtk.errors import ParameterError
 from spinevtk.viewer import Scene, Viewer
-from spinevtk.viewer.detail import FRAME_SHARE, SAMPLE_DISTANCE_RANGE, next_sample_distance
+from spinevtk.viewer.detail import (
+    FRAME_SHARE,
+    SAMPLE_DISTANCE_RANGE,
+    STEP_RANGE,
+    next_quality,
+    next_sample_distance,
+)
 from spinevtk.viewer.web_frames import FrameReuse, InBetweenQuality, warm_up
 
 SIZE = (160, 160)
@@ -37,6 +43,21 @@ def test_the_sample_distance_follows_the_frame_time():
     assert next_sample_distance(1.5, budget / 100, 20.0) == SAMPLE_DISTANCE_RANGE[0]
 
 
+def test_the_step_grows_only_where_the_rays_are_fewest_and_comes_back_first():
+    budget = FRAME_SHARE / 20.0
+    slow, fast = 2.0 * budget, budget / 4.0
+    largest = SAMPLE_DISTANCE_RANGE[1]
+    assert next_quality({"step_size": 3.0, "image_sample_distance": 4.0}, slow, 20.0, 3.0) == {
+        "step_size": 3.0,
+        "image_sample_distance": round(4 * math.sqrt(2) * 4) / 4,
+    }
+    grown = next_quality({"step_size": 3.0, "image_sample_distance": largest}, slow, 20.0, 3.0)
+    assert grown == {"step_size": STEP_RANGE[1], "image_sample_distance": largest}  # 3 x 2, at most 4
+    back = next_quality(grown, fast, 20.0, 3.0)
+    assert back == {"step_size": 3.0, "image_sample_distance": largest}  # the step first
+    assert next_quality(back, fast, 20.0, 3.0)["image_sample_distance"] == largest / 2
+
+
 def _turn(viewer, frames):
     camera = viewer.plotter.renderer.GetActiveCamera()
     for _ in range(frames):
@@ -56,8 +77,12 @@ def test_moving_frames_are_held_to_the_frame_rate_without_multisampling(phantom)
         assert viewer.volume.get("step_size") == 3.0 and viewer.volume.get("image_sample_distance") == 4.0
         _turn(viewer, 6)
         assert len(viewer.moving_frame_times_s) == 6
-        assert viewer.interactive_quality["image_sample_distance"] == SAMPLE_DISTANCE_RANGE[1]
+        assert viewer.interactive_quality == {
+            "step_size": STEP_RANGE[1],
+            "image_sample_distance": SAMPLE_DISTANCE_RANGE[1],
+        }
         assert viewer.volume.mapper.GetImageSampleDistance() == SAMPLE_DISTANCE_RANGE[1]
+        assert viewer.volume.mapper.GetSampleDistance() == pytest.approx(STEP_RANGE[1] * min(phantom.spacing))
         viewer.end_interaction()
         assert window.GetMultiSamples() == 4
         assert {n: viewer.volume.get(n) for n in still} == still

@@ -77,9 +77,20 @@ class Look(NamedTuple):
 
 
 def default_mode(mask=None) -> str:
-    """``"spine_color"`` (the spine in colour) where a mask or vertebra levels are given, else
-    ``"phong"`` (the bones, shaded)."""
-    return "phong" if mask is None else "spine_color"
+    """``"spine_color"`` (the spine in colour) where a mask or vertebra levels mark some voxel,
+    else ``"phong"`` (the bones, shaded): an empty mask (no spine in the scan) has nothing to
+    colour, and its shader would only cost time."""
+    return "spine_color" if _marks_a_voxel(mask) else "phong"
+
+
+def _marks_a_voxel(mask) -> bool:
+    import numpy as np
+
+    if mask is None:
+        return False
+    image = getattr(mask, "image", mask)  # VertebraLevels hold their label image
+    values = getattr(image, "active_scalars", None)
+    return values is None or bool(np.any(np.asarray(values)))
 
 
 def default_look(mode: str | None = None, mask=None) -> Look:

@@ -8,7 +8,9 @@ VTK's ``AutoAdjustSampleDistances`` does inside its mapper, but for the whole wi
 outline, surface) and with spinevtk's own step: after each moving frame the distance is scaled by
 ``sqrt(frame time / budget)`` (the rays go as ``1 / d**2``), where the budget is
 :data:`FRAME_SHARE` of the target frame period (the rest is events, and on the web page JPEG
-encoding and the websocket). The distance reached is kept for the next interaction.
+encoding and the websocket). Where the largest distance is not enough, the step grows too (up to
+4 voxels), and comes back first when frames are fast again. What is reached is kept for the next
+interaction.
 
 Multisampling is switched off while moving: it costs about 18 ms a frame at 800 x 800 on
 llvmpipe (a 4-sample framebuffer cleared and resolved) and does nothing for the volume, whose
@@ -22,11 +24,20 @@ import time
 
 from ..errors import ParameterError
 
-__all__ = ["INTERACTIVE_FPS", "FRAME_SHARE", "SAMPLE_DISTANCE_RANGE", "next_sample_distance", "MovingDetail"]
+__all__ = [
+    "INTERACTIVE_FPS",
+    "FRAME_SHARE",
+    "SAMPLE_DISTANCE_RANGE",
+    "STEP_RANGE",
+    "next_sample_distance",
+    "next_quality",
+    "MovingDetail",
+]
 
 INTERACTIVE_FPS = 20.0  # the moving frames' target (frames a second)
 FRAME_SHARE = 0.75  # of the target frame period for the render itself
 SAMPLE_DISTANCE_RANGE = (1.0, 8.0)  # pixels a ray, at least and at most (the parameter's own range ends at 8)
+STEP_RANGE = (0.05, 4.0)  # voxels: the step parameter's own range
 _KEEP = (0.6, 1.0)  # frame time / budget: inside it the distance stays (no flicker between frames)
 
 
@@ -60,6 +71,26 @@ def next_sample_distance(
     return float(min(max(round(scaled * 4.0) / 4.0, bounds[0]), bounds[1]))
 
 
+def next_quality(quality: dict, frame_s: float, target_fps: float, start_step: float) -> dict:
+    """The moving frames' parameters after one that took ``frame_s``.
+
+    Fewer rays first (:func:`next_sample_distance`); where the sample distance is at its largest
+    and the frame still too slow, a longer step (up to :data:`STEP_RANGE`'s end: the samples go as
+    ``1 / step``); where the frame is fast, the step returns to ``start_step`` before the rays
+    come back.
+    """
+    distance, step = float(quality["image_sample_distance"]), float(quality["step_size"])
+    ratio = float(frame_s) / (FRAME_SHARE / float(target_fps))
+    following = dict(quality)
+    if ratio > _KEEP[1] and distance >= SAMPLE_DISTANCE_RANGE[1] and step < STEP_RANGE[1]:
+        following["step_size"] = min(round(step * ratio * 4.0) / 4.0, STEP_RANGE[1])
+    elif ratio < _KEEP[0] and step > start_step:
+        following["step_size"] = max(round(step * max(ratio, 1e-3) * 4.0) / 4.0, start_step)
+    else:
+        following["image_sample_distance"] = next_sample_distance(distance, frame_s, target_fps)
+    return following
+
+
 class MovingDetail:
     """The moving frames' parameters of one scene, and their adaptation to the frame rate.
 
@@ -79,7 +110,7 @@ class MovingDetail:
             raise ParameterError(f"interactive_fps must lie in [1, 240] or be None, got {target_fps!r}")
         self.window = window
         self.volume = volume
-        self.quality = dict(quality)
+        self.reset(quality)
         self.target_fps = None if target_fps is None else float(target_fps)
         self.moving = False
         self.frame_times_s: list[float] = []  # the moving frames' times, latest last
@@ -87,6 +118,11 @@ class MovingDetail:
         self._started_s = None
         window.AddObserver("StartEvent", self._frame_started)
         window.AddObserver("EndEvent", self._frame_ended)
+
+    def reset(self, quality: dict) -> None:
+        """New moving parameters to start from (and the step to come back to)."""
+        self.quality = dict(quality)
+        self._start_step = float(self.quality["step_size"])
 
     def start(self) -> dict:
         """Switch to the moving parameters; returns the still ones they replace."""
@@ -115,8 +151,7 @@ class MovingDetail:
         self.frame_times_s = (self.frame_times_s + [frame_s])[-20:]
         if self.target_fps is None:
             return
-        distance = self.quality["image_sample_distance"]
-        following = next_sample_distance(distance, frame_s, self.target_fps)
-        if following != distance:
-            self.quality["image_sample_distance"] = following
-            self.volume.set(image_sample_distance=following)
+        following = next_quality(self.quality, frame_s, self.target_fps, self._start_step)
+        if following != self.quality:
+            self.quality = following
+            self.volume.set(**following)

@@ -416,7 +416,7 @@ class Scene:
 
     @interactive_quality.setter
     def interactive_quality(self, quality: dict) -> None:
-        self._detail.quality = dict(quality)
+        self._detail.reset(quality)
 
     @property
     def interactive_fps(self) -> float | None:
