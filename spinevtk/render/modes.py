@@ -110,7 +110,7 @@ class Mode:
 
 COMMON_PARAMETERS = (
     Parameter("step_size", 0.5, 0.05, 4.0, "ray step in voxels of the finest spacing", "python"),
-    Parameter("image_sample_distance", 1.0, 0.5, 8.0, "pixels per ray along each screen axis", "python"),
+    Parameter("image_sample_distance", 1.0, 0.5, 16.0, "pixels per ray along each screen axis", "python"),
     Parameter("max_steps", 4096, 1, 100000, "largest number of samples per ray"),
     Parameter(
         "termination_opacity",
