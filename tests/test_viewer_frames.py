@@ -138,13 +138,18 @@ class _FakeApp:
 
     def __init__(self):
         self.invalidated, self.asked = 0, []
+        self.encoding = 0  # asks until the frame drawn last is encoded
 
     def InvalidateCache(self, view):
         self.invalidated += 1
 
     def StillRenderToBuffer(self, view, mtime, quality):
         self.asked.append(mtime)
-        return None
+        self.encoding = max(self.encoding - 1, 0)
+        return f"picture {len(self.asked)}"
+
+    def GetHasImagesBeingProcessed(self, view):
+        return self.encoding > 0
 
 
 def test_an_unchanged_window_is_not_drawn_again(phantom):
@@ -214,5 +219,47 @@ def test_warm_up_draws_one_small_frame_and_leaves_the_window_as_it_was(phantom):
     try:
         warm_up(scene, size=(48, 40))
         assert sizes == [(48, 40)] and tuple(scene.plotter.ren_win.GetSize()) == SIZE
+    finally:
+        scene.plotter.close()
+
+
+def test_the_page_gets_the_frame_just_drawn_not_the_one_before(phantom):
+    # the encoder works on its own thread: right after drawing, the application still holds the
+    # previous picture; the server waits for the new one and sends that
+    scene = Scene(phantom, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong")
+    app = _FakeApp()
+    FrameReuse(app, scene.plotter.ren_win)
+    window = scene.plotter.ren_win
+    try:
+        app.encoding = 3  # the first answer and one poll find it still encoding
+        sent = app.StillRenderToBuffer(window, 55, 95)
+        assert app.asked == [55, 0, 0, 0] and sent == "picture 4"  # drawn, polled twice, then taken
+        app.encoding = 0
+        app.asked.clear()
+        window.SetSize(SIZE[0] + 4, SIZE[1])
+        app.InvalidateCache(window)
+        assert app.StillRenderToBuffer(window, 56, 95) == "picture 1" and app.asked == [56]  # encoded already
+    finally:
+        scene.plotter.close()
+
+
+def test_the_pages_first_frame_is_quick_and_a_still_one_is_asked_for(phantom):
+    scene = Scene(phantom, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong", interactive_fps=None)
+    scene.render_when_still = False
+    asked = []
+    rule = InBetweenQuality(scene, refresh=lambda: asked.append(1))
+    window = scene.plotter.ren_win
+    drawn_with = []
+    window.AddObserver("EndEvent", lambda *_: drawn_with.append(scene.volume.mapper.GetSampleDistance()), 5.0)
+    spacing = min(phantom.spacing)
+    try:
+        window.Render()  # before serving (the warm-up): nothing pending, the still quality
+        assert drawn_with == [pytest.approx(0.5 * spacing)] and asked == []
+        rule.first_frame_pending = True  # what WebViewer.warm_up sets
+        window.Render()
+        assert drawn_with[-1] == pytest.approx(3.0 * spacing) and asked == [1]
+        window.Render()  # the still frame that follows
+        assert drawn_with[-1] == pytest.approx(0.5 * spacing) and asked == [1]
+        assert scene.volume.get("step_size") == 0.5
     finally:
         scene.plotter.close()

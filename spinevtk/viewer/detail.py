@@ -36,7 +36,10 @@ __all__ = [
 
 INTERACTIVE_FPS = 20.0  # the moving frames' target (frames a second)
 FRAME_SHARE = 0.75  # of the target frame period for the render itself
-SAMPLE_DISTANCE_RANGE = (1.0, 10.0)  # pixels a ray, at least and at most (10: VTK's MaximumImageSampleDistance)
+SAMPLE_DISTANCE_RANGE = (
+    1.0,
+    10.0,
+)  # pixels a ray, at least and at most (10: VTK's MaximumImageSampleDistance)
 STEP_RANGE = (0.05, 4.0)  # voxels: the step parameter's own range
 _KEEP = (0.6, 1.0)  # frame time / budget: inside it the distance stays (no flicker between frames)
 

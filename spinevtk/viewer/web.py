@@ -60,6 +60,7 @@ class WebViewer:
         self.interactive_ratio = float(interactive_ratio)
         self._histogram = _histogram(scene)
         self._warming = False
+        self._frames_drawn = 0
         self.frames: FrameReuse | None = None  # set once the page's view exists
         self._attach_interactor()
         self._init_state()
@@ -92,7 +93,7 @@ class WebViewer:
         self._interactor = interactor
         self._resized = False  # the page resized the view: its next frame is the fresh one
         self._in_between = InBetweenQuality(
-            self.scene, after_frame=lambda: self.frames and self.frames.changed()
+            self.scene, after_frame=lambda: self.frames and self.frames.changed(), refresh=self._refresh_soon
         )
         window.AddObserver("WindowResizeEvent", self._on_resize)
         window.AddObserver("EndEvent", self._after_frame)
@@ -110,6 +111,7 @@ class WebViewer:
                 self.state.status = self.status_text()
 
     def _after_frame(self, *_) -> None:
+        self._frames_drawn += 1
         if self._resized:
             self._resized = False
             self.scene.busy = False
@@ -388,12 +390,31 @@ class WebViewer:
     # ------------------------------------------------------------- running
     def warm_up(self) -> None:
         """One small frame now (shaders compiled, the volume uploaded), so that the page's first
-        frame does not wait for them; :meth:`start` and :meth:`show_in_notebook` call it."""
+        frame does not wait for them, and that first frame drawn quickly (a still one follows);
+        :meth:`start` and :meth:`show_in_notebook` call it."""
         self._warming = True
         try:
             warm_up(self.scene)
         finally:
             self._warming = False
+        self._in_between.first_frame_pending = True
+
+    def _refresh_soon(self, wait_s: float = 0.5) -> None:
+        """The still frame after a quick one, unless the page has asked for a frame by then (it
+        asks at its own size within a fraction of a second of its first frame)."""
+        import asyncio
+
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:  # no server running: nobody to send it to
+            return
+        drawn = self._frames_drawn
+
+        def refresh():
+            if self._frames_drawn == drawn:
+                self.ctrl.view_update()
+
+        loop.call_later(wait_s, refresh)
 
     def start(self, port: int = DEFAULT_PORT, host: str = LOCAL_HOST, token: str | None = None, **kwargs):
         """Serve the page (blocking); ``port=0`` takes a free one.

@@ -4,13 +4,19 @@ trame-vtk's remote view asks the server for a frame whenever the page's view box
 resize observer, a layout shift as the first picture arrives), and its image protocol throws the
 server's last frame away on every ask, so the page's first load drew the same 945 x 661 frame
 four times in a row (1.2-1.8 s each on llvmpipe for the 140-slice head CT) before a click could be
-served. Two rules keep only the frames a user sees, without touching trame-vtk:
+served. Three rules keep only the frames a user sees, without touching trame-vtk:
 
 * *Reuse*: a frame asked for again while nothing the picture depends on has changed (the
   window's size, every renderer's camera, lights and props, the volume's shader uniforms, and
   every change the page makes) is the frame already drawn; it is sent again, not redrawn.
 * *After a drag*, a frame still at the moving size (trame's animation loop ends with one) keeps
-  the moving quality; the still quality returns with the first frame at another size.
+  the moving quality; the still quality returns with the first frame at another size. The
+  page's very first frame, asked for before the page has said its size, is drawn quickly too,
+  and a still frame follows.
+* *This frame, not the last one*: the application encodes each frame as JPEG on a thread of its
+  own and answers with the last finished picture, so the page got the frame before the one just
+  drawn, and the new one only 0.5 s later (trame-vtk's stale timer). The server waits for the
+  encoding of the frame it drew (a few to a few tens of milliseconds) and sends that.
 
 :func:`warm_up` draws one tiny frame before the server listens, so that the page's first frame
 does not wait for the shaders to compile and the volume to reach the GPU.
@@ -18,7 +24,11 @@ does not wait for the shaders to compile and the volume to reach the GPU.
 
 from __future__ import annotations
 
-__all__ = ["FrameReuse", "warm_up", "InBetweenQuality"]
+import time
+
+__all__ = ["FrameReuse", "warm_up", "InBetweenQuality", "ENCODING_WAIT_S"]
+
+ENCODING_WAIT_S = 0.25  # the longest wait for a frame's JPEG (an 800 x 800 frame takes about 20 ms)
 
 
 class FrameReuse:
@@ -87,16 +97,35 @@ class FrameReuse:
             self.reused += 1
             return self._render(view, 0, quality)  # time 0: the cached frame, even if sent before
         self.redrawn += 1
-        return self._render(view, mtime, quality)
+        encoded = self._render(view, mtime, quality)
+        if view is self.window and self._encoded(view, quality):
+            encoded = self._render(view, 0, quality)  # the frame just drawn, now encoded
+        return encoded
+
+    def _encoded(self, view, quality, timeout_s: float = ENCODING_WAIT_S) -> bool:
+        """Wait for the encoder to finish the frame just drawn; False where it was done already
+        (nothing to ask again) or took longer than ``timeout_s`` (trame's stale timer sends it)."""
+        if not self.app.GetHasImagesBeingProcessed(view):
+            return False
+        deadline = time.perf_counter() + timeout_s
+        while time.perf_counter() < deadline:
+            time.sleep(0.002)
+            self._render(view, 0, quality)  # polls the encoder: the latest picture becomes the cached one
+            if not self.app.GetHasImagesBeingProcessed(view):
+                return True
+        return False
 
 
 class InBetweenQuality:
-    """After a drag, the frames still at the moving size keep the moving quality.
+    """Frames no user looks at for long, drawn at the moving quality.
 
-    trame's animation loop can send one more frame at the moving size after the mouse is
-    released; drawn at the still quality it cost 1.2 s on llvmpipe before the page's own still
-    frame (at full size) could start. The still quality returns with the first frame at another
-    size.
+    * After a drag, a frame still at the moving size: trame's animation loop can send one more
+      after the mouse is released; drawn at the still quality it cost 1.2 s on llvmpipe before
+      the page's own still frame (at full size) could start. The still quality returns with the
+      first frame at another size.
+    * The page's first frame, asked for before the page has said its view's size (it comes at
+      the server window's size, and the page asks again at its own within a second): drawn
+      quickly, then ``refresh`` is called so that a still frame follows in any case.
 
     Parameters
     ----------
@@ -104,14 +133,17 @@ class InBetweenQuality:
         Its ``start_interaction`` and ``end_interaction`` switch the quality.
     after_frame : callable, optional
         Called after each such frame (the frame reuse is told: such a frame is not the still one).
+    refresh : callable, optional
+        Asks for a new frame (after the first one).
     """
 
-    def __init__(self, scene, after_frame=None):
+    def __init__(self, scene, after_frame=None, refresh=None):
         self.scene = scene
         self.moving_size = None  # the frames' size while the camera last moved
-        self.frames_drawn = 0  # frames drawn under this rule
-        self._after = after_frame
-        self._switched = False
+        self.first_frame_pending = False  # set by the web viewer once it serves (after its warm-up)
+        self.frames_drawn = 0  # frames drawn under these rules
+        self._after, self._refresh = after_frame, refresh
+        self._switched = self._first = False
         window = scene.plotter.ren_win
         window.AddObserver("StartEvent", self._before_frame, 10.0)  # before the scene's own
         window.AddObserver("EndEvent", self._after_frame)
@@ -120,10 +152,12 @@ class InBetweenQuality:
         size = tuple(window.GetSize())
         if self.scene._still_quality is not None:  # moving: the scene's level of detail
             self.moving_size = size
+            self.first_frame_pending = False
             return
         if self.moving_size is not None and size != self.moving_size:
             self.moving_size = None
-        if self.moving_size is not None:
+        self._first, self.first_frame_pending = self.first_frame_pending, False
+        if self.moving_size is not None or self._first:
             self.scene.start_interaction()
             self._switched = True
 
@@ -134,6 +168,9 @@ class InBetweenQuality:
             self.scene.end_interaction()  # the web scene draws no still frame itself
             if self._after is not None:
                 self._after()
+            if self._first and self._refresh is not None:
+                self._refresh()
+            self._first = False
 
 
 def warm_up(scene, size=(64, 64)) -> None:
