@@ -263,3 +263,30 @@ def test_the_pages_first_frame_is_quick_and_a_still_one_is_asked_for(phantom):
         assert scene.volume.get("step_size") == 0.5
     finally:
         scene.plotter.close()
+
+
+def test_a_change_on_the_page_gets_a_quick_frame_then_one_still_frame(phantom):
+    import asyncio
+
+    pytest.importorskip("trame")
+    from spinevtk.viewer.web import STILL_AFTER_S, WebViewer
+
+    web = WebViewer(Scene(phantom, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong"))
+    steps = []
+    web.ctrl.view_update = lambda *a, **k: steps.append((web.scene.volume.get("step_size"), web.scene.busy))
+
+    async def two_changes_in_a_row():
+        web.set_view("left")
+        web.set_view("posterior")  # before the still frame of the first: it is shared
+        assert steps == [(3.0, True), (3.0, True)]  # quick frames, the busy sign on
+        await asyncio.sleep(STILL_AFTER_S + 0.1)
+
+    try:
+        asyncio.run(two_changes_in_a_row())
+        assert steps == [(3.0, True), (3.0, True), (0.5, True)]  # then one still frame
+        assert web.scene.busy is False and web.state.busy is False
+        assert web.scene.volume.get("step_size") == 0.5
+        web.set_view("anterior")  # no server loop running (a script): the still frame at once
+        assert steps[-1] == (0.5, True) and len(steps) == 4 and web.state.busy is False
+    finally:
+        web.scene.plotter.close()

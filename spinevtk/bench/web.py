@@ -151,21 +151,24 @@ def open_viewer(driver, url: str, view_size=None, timeout_s: float = 120.0):
     driver.get(url)
     driver.execute_script(_WATCH_FRAMES)
     image = wait_for(lambda: _view_image(driver, require_size=None), timeout_s, "the first frame")
-    if view_size is not None:
-        want = tuple(int(v) for v in view_size)
-        for _ in range(3):
-            rect = driver.execute_script(
-                "const r = arguments[0].getBoundingClientRect(); return [r.width, r.height]", image
-            )
-            size = driver.get_window_size()
-            driver.set_window_size(
-                size["width"] + want[0] - round(rect[0]), size["height"] + want[1] - round(rect[1])
-            )
-            image = wait_for(
-                lambda: _view_image(driver, require_size=want), 30, f"a {want[0]}x{want[1]} frame"
-            )
-            if image is not None:
-                break
+    return image if view_size is None else resize_view(driver, image, view_size)
+
+
+def resize_view(driver, image, view_size):
+    """Resize the browser window so that the remote view gets ``view_size`` (w, h) pixels; the
+    view's image once a frame of that size has come."""
+    want = tuple(int(v) for v in view_size)
+    for _ in range(3):
+        rect = driver.execute_script(
+            "const r = arguments[0].getBoundingClientRect(); return [r.width, r.height]", image
+        )
+        size = driver.get_window_size()
+        driver.set_window_size(
+            size["width"] + want[0] - round(rect[0]), size["height"] + want[1] - round(rect[1])
+        )
+        resized = wait_for(lambda: _view_image(driver, require_size=want), 30, f"a {want[0]}x{want[1]} frame")
+        if resized is not None:
+            return resized
     return image
 
 
@@ -303,17 +306,20 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
 
     with running_server(arguments) as (url, process), chromium() as driver:
         started = time.perf_counter()
-        image = open_viewer(driver, url, view_size=(view, view))
+        open_viewer(driver, url)  # the page at the browser window's own size: its first frame
         first_frame_s = time.perf_counter() - started
+        image = resize_view(driver, _view_image(driver), (view, view))  # the same page, resized
+        sized_frame_s = time.perf_counter() - started
         wait_for_still_frame(driver)
-        still_s = []
-        for n in range(clicks):  # a named view: a still frame after a state change
+        still_s, full_s = [], []
+        for n in range(clicks):  # a named view: a quick frame, then the still one
             before = frame_count(driver)
             button = driver.find_element(By.ID, f"view-{('left', 'anterior')[n % 2]}")
             clicked = driver.execute_script("arguments[0].click(); return performance.now()", button) / 1000.0
             wait_for(lambda: frame_count(driver) > before, 30, "a frame after the click", 0.005)
             still_s.append(frame_times_s(driver)[before] - clicked)
-            wait_for_still_frame(driver, quiet_s=0.5)
+            wait_for_still_frame(driver, quiet_s=1.0)
+            full_s.append(frame_times_s(driver)[-1] - clicked)
         fps, intervals, back_s = [], [], []
         for n in range(drags):
             before = frame_count(driver)
@@ -326,7 +332,9 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
         return {
             "view": view,
             "first_frame_s": first_frame_s,
+            "sized_frame_s": sized_frame_s,
             "still_round_trip_s": statistics.median(still_s),
+            "full_round_trip_s": statistics.median(full_s),
             "drag_fps": statistics.median(fps),
             "drag_frame_interval_s": statistics.median(intervals),
             "drag_fps_runs": fps,
@@ -359,8 +367,10 @@ def main(argv=None) -> int:
     source = args.path[0] if args.path else "the phantom"
     print(
         f"web viewer on {source}, {args.view}x{args.view} view, {os.cpu_count()} cores, Chromium headless on "
-        f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load; a click to its frame "
-        f"{1000 * figures['still_round_trip_s']:.0f} ms (median of {args.clicks}); while dragging "
+        f"127.0.0.1: first frame {figures['first_frame_s']:.1f} s after page load ({figures['sized_frame_s']:.1f} s "
+        f"to the {args.view}x{args.view} one after resizing the window); a click to its first frame "
+        f"{1000 * figures['still_round_trip_s']:.0f} ms, to its full-quality frame "
+        f"{1000 * figures['full_round_trip_s']:.0f} ms (medians of {args.clicks}); while dragging "
         f"{figures['drag_fps']:.1f} frames per second (median of {args.drags} drags: "
         f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
         f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "

@@ -25,12 +25,13 @@ from .web_frames import FrameReuse, InBetweenQuality, warm_up
 from .web_page import _mode_parameter_names, _mode_parameters, _param_key, build_page
 from .web_serving import LOCAL_HOST, _argv_of_our_own, _check_port, _trame, _warn_if_exposed, free_port
 
-__all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO"]
+__all__ = ["WebViewer", "serve", "LOCAL_HOST", "DEFAULT_PORT", "INTERACTIVE_RATIO", "STILL_AFTER_S"]
 
 DEFAULT_PORT = 8080
 # the moving frame's size against the still one's: with the scene's own level of detail this
 # keeps dragging above 15 frames a second at 800 x 800 on llvmpipe (benchmarks/bench_web.py)
 INTERACTIVE_RATIO = 0.5
+STILL_AFTER_S = 0.01  # after a change's quick frame, the still one (the quick frame goes out first)
 _AXES = {"L-R (x)": 0, "P-A (y)": 1, "I-S (z)": 2}
 _names = itertools.count()
 
@@ -60,6 +61,7 @@ class WebViewer:
         self.interactive_ratio = float(interactive_ratio)
         self._histogram = _histogram(scene)
         self._warming = False
+        self._still_pending = False  # a still frame is to follow a quick one
         self._frames_drawn = 0
         self.frames: FrameReuse | None = None  # set once the page's view exists
         self._attach_interactor()
@@ -185,17 +187,48 @@ class WebViewer:
 
     def _changed(self) -> None:
         """After any change of the scene: the busy sign sent to the page at once (the frame it
-        shows is stale), a new frame, then the status line without the sign."""
+        shows is stale), a quick frame at the moving quality, and once that frame is on its way
+        the still frame and the status line without the sign. Changes that come while the still
+        frame waits share it; without a running server (a script, a test) the still frame is
+        drawn at once."""
         self.scene.busy = True
         self.state.busy = True
         self.state.status = self.status_text()
         self.state.flush()  # now, not after the frame: the page shows the sign while it waits
+        loop = _running_loop()
+        if loop is None or self.scene._still_quality is not None:  # no server, or the camera moving
+            self._draw(quick=False)
+            self._drawn_still()
+            return
+        self._draw(quick=True)
+        if not self._still_pending:
+            self._still_pending = True
+            loop.call_later(STILL_AFTER_S, self._draw_still)
+
+    def _draw(self, quick: bool) -> None:
         if self.frames is not None:
             self.frames.changed()
-        self.ctrl.view_update()
+        if quick:
+            self.scene.start_interaction()
+        try:
+            self.ctrl.view_update()
+        finally:
+            if quick:
+                self.scene.end_interaction()  # the web scene draws no still frame itself
+                self._in_between.moving_size = None  # a quick frame is no drag's
+
+    def _draw_still(self) -> None:
+        self._still_pending = False
+        self._draw(quick=False)
+        self._drawn_still(send=True)
+
+    def _drawn_still(self, send: bool = False) -> None:
+        """The sign goes; ``send``: now (from a timer: no state change of the page's to carry it)."""
         self.scene.busy = False
         self.state.busy = False
         self.state.status = self.status_text()
+        if send:
+            self.state.flush()
 
     def hover(self, x, y) -> None:
         """The mouse at display pixel (x, y) of the view (from the bottom left): the voxel there,
@@ -402,11 +435,8 @@ class WebViewer:
     def _refresh_soon(self, wait_s: float = 0.5) -> None:
         """The still frame after a quick one, unless the page has asked for a frame by then (it
         asks at its own size within a fraction of a second of its first frame)."""
-        import asyncio
-
-        try:
-            loop = asyncio.get_running_loop()
-        except RuntimeError:  # no server running: nobody to send it to
+        loop = _running_loop()
+        if loop is None:  # no server running: nobody to send it to
             return
         drawn = self._frames_drawn
 
@@ -469,6 +499,16 @@ class WebViewer:
 
     async def stop(self) -> None:
         await self.server.stop()
+
+
+def _running_loop():
+    """The server's event loop, where one runs (None in a script or a test)."""
+    import asyncio
+
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
 
 
 def _frame_reuse(server, window) -> FrameReuse | None:
