@@ -318,7 +318,7 @@ def measure(arguments=(), view: int = 800, drags: int = 3, clicks: int = 9) -> d
             clicked = driver.execute_script("arguments[0].click(); return performance.now()", button) / 1000.0
             wait_for(lambda: frame_count(driver) > before, 30, "a frame after the click", 0.005)
             still_s.append(frame_times_s(driver)[before] - clicked)
-            wait_for_still_frame(driver, quiet_s=1.0)
+            wait_for_still_frame(driver)  # quiet for 2.5 s: the still frame has come
             full_s.append(frame_times_s(driver)[-1] - clicked)
         fps, intervals, back_s = [], [], []
         for n in range(drags):
