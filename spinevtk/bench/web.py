@@ -265,11 +265,14 @@ def render_alone(view: int = 800, frames: int = 9, path=None) -> dict:
     from ..data import spine_phantom
     from ..segment import segment_spine
     from ..viewer import Scene, load_image
-    from ..viewer.web import INTERACTIVE_RATIO
+    from ..viewer.web import INTERACTIVE_RATIO, SERVED_RENDER_FPS
 
     image = load_image(path) if path is not None else spine_phantom(seed=0)[0]
     scene = Scene(
-        image, pv.Plotter(off_screen=True, window_size=(view, view)), mask=segment_spine(image).mask
+        image,
+        pv.Plotter(off_screen=True, window_size=(view, view)),
+        mask=segment_spine(image).mask,
+        interactive_fps=SERVED_RENDER_FPS,
     )
     window, camera = scene.plotter.ren_win, scene.plotter.renderer.GetActiveCamera()
 
@@ -357,8 +360,7 @@ def main(argv=None) -> int:
         print(f"bench_web: cannot run: {missing}", file=sys.stderr)
         return 2
     from ..viewer import INTERACTIVE_QUALITY
-    from ..viewer.detail import INTERACTIVE_FPS
-    from ..viewer.web import INTERACTIVE_RATIO
+    from ..viewer.web import INTERACTIVE_RATIO, SERVED_RENDER_FPS
 
     load_before = os.getloadavg()[0]
     alone = render_alone(args.view, path=args.path[0] if args.path else None)
@@ -374,7 +376,7 @@ def main(argv=None) -> int:
         f"{figures['drag_fps']:.1f} frames per second (median of {args.drags} drags: "
         f"{', '.join(f'{v:.1f}' for v in figures['drag_fps_runs'])}; median gap "
         f"{1000 * figures['drag_frame_interval_s']:.0f} ms; moving frames at {INTERACTIVE_RATIO} of the size, "
-        f"starting from {INTERACTIVE_QUALITY}, held to {INTERACTIVE_FPS:g} fps); the full-quality frame "
+        f"starting from {INTERACTIVE_QUALITY}, renders held to {SERVED_RENDER_FPS:g} fps); the full-quality frame "
         f"{figures['still_after_release_s']:.2f} s after the release (median); server peak memory "
         f"{figures['server_peak_rss_mb']:.0f} MB"
     )

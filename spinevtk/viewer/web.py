@@ -32,6 +32,10 @@ DEFAULT_PORT = 8080
 # keeps dragging above 15 frames a second at 800 x 800 on llvmpipe (benchmarks/bench_web.py)
 INTERACTIVE_RATIO = 0.5
 STILL_AFTER_S = 0.01  # after a change's quick frame, the still one (the quick frame goes out first)
+# the frame rate the served scene's moving renders are held to: on the page a frame also costs its
+# JPEG, the websocket and the browser's decoding (on the same 2 cores here: 20-25 ms a frame), so
+# 30 renders a second give the page 20 frames (benchmarks/bench_web.py)
+SERVED_RENDER_FPS = 30.0
 _AXES = {"L-R (x)": 0, "P-A (y)": 1, "I-S (z)": 2}
 _names = itertools.count()
 
@@ -564,6 +568,7 @@ def serve(
 
         options["mask"] = label_vertebrae(image)
     options.setdefault("mask", segment_spine(image).mask)
+    options.setdefault("interactive_fps", SERVED_RENDER_FPS)
     plotter = pv.Plotter(off_screen=True, window_size=tuple(window_size))
     scene = Scene(image, plotter, **options)
     if state is not None:
