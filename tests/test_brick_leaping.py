@@ -130,29 +130,3 @@ def test_a_change_that_leaves_every_brick_as_it_was_derives_nothing():
     assert volume._bricks.codes is codes
     volume.set(tf="ct-bone")
     assert volume._bricks.codes is not codes
-
-
-def _lookups(volume) -> int | None:
-    """The brick-lookup switch as the volume last set it (None: not declared)."""
-    from vtkmodules.vtkCommonCore import reference
-
-    from spinevtk.render.brick_leaping import LOOKUP_UNIFORM
-
-    uniforms = volume.actor.GetShaderProperty().GetFragmentCustomUniforms()
-    value = reference(-1)
-    return int(value) if uniforms.GetUniformi(LOOKUP_UNIFORM, value) else None
-
-
-def test_no_brick_is_looked_up_where_every_brick_may_show():
-    # grayscale shows every value but the lowest: no brick is empty, so a lookup could never
-    # leap; the shader then makes none, and the picture is the plain march's
-    image = _blobs()
-    everything = sv.SpineVolume(image, mode="phong", tf="grayscale", skip="auto")
-    assert everything._occupied.all() and _lookups(everything) == 0
-    plain = sv.SpineVolume(image, mode="phong", tf="grayscale", skip="off")
-    a, b = _pictures([everything, plain], image, (33.0, 21.0))
-    assert a.max() > 50 and np.array_equal(a, b)
-    band = sv.SpineVolume(image, mode="phong", tf=BAND, skip="auto")  # air is empty: lookups on
-    assert not band._occupied.all() and _lookups(band) == 1
-    band.set(tf="grayscale")  # and off again when the function shows every brick
-    assert _lookups(band) == 0

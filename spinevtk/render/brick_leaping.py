@@ -29,15 +29,11 @@ __all__ = [
     "BrickLeapTexture",
     "brick_codes",
     "SAMPLER_UNIFORM",
-    "LOOKUP_UNIFORM",
     "SAMPLER_DECLARATION",
     "BRICK_LEAP_DECLARATIONS",
 ]
 
 SAMPLER_UNIFORM = "u_spinevtk_bricks"
-# 1 while some brick is empty; 0 where every brick may show (a transfer function that shows all
-# but nothing, as grayscale does): a lookup could never leap, so none is made (the same picture)
-LOOKUP_UNIFORM = "u_spinevtk_brick_lookups"
 # VTK declares every custom uniform itself; an int one is retyped to the sampler it holds
 SAMPLER_DECLARATION = (f"uniform int {SAMPLER_UNIFORM};", f"uniform sampler3D {SAMPLER_UNIFORM};")
 _LARGEST_CODE = 255
@@ -56,7 +52,7 @@ float g_spinevtkBrickCheckT = -1.0;
 # skipped). Sets l_leap (-1: the sample may show).
 BRICK_LEAP_GLSL = """
     float l_leap = -1.0;
-    if (u_spinevtk_brick_lookups == 1 && g_currentT >= g_spinevtkBrickCheckT)
+    if (g_currentT >= g_spinevtkBrickCheckT)
     {
       vec3 l_voxel = (g_rayOrigin + g_currentT * g_dirStep) * u_volumeDimensions - 0.5;
       vec3 l_step = g_dirStep * u_volumeDimensions;

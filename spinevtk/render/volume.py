@@ -16,7 +16,7 @@ from vtkmodules.vtkRenderingVolumeOpenGL2 import vtkOpenGLGPUVolumeRayCastMapper
 from ..errors import ParameterError, RenderError
 from ..transfer import TransferFunction
 from . import glsl
-from .brick_leaping import LOOKUP_UNIFORM, SAMPLER_UNIFORM, BrickLeapTexture, brick_codes
+from .brick_leaping import SAMPLER_UNIFORM, BrickLeapTexture, brick_codes
 from .modes import COMMON_PARAMETERS, Mode, Parameter, get_mode
 from .preintegration import integral_tables, margin_entries
 from .skipping import BrickRanges, level_codes, mask_codes
@@ -364,7 +364,6 @@ class SpineVolume:
         uniforms.SetUniform3f("u_volumeDimensions", [float(n) for n in self.image.dimensions])
         if leaping:
             uniforms.SetUniformi(SAMPLER_UNIFORM, 0)  # the unit, set around each draw
-            uniforms.SetUniformi(LOOKUP_UNIFORM, 1)  # until the bricks are known
             uniforms.SetUniformf("u_brick_size", float(self._ranges().brick))
             uniforms.SetUniform3f("u_brick_grid", [float(n) for n in self._ranges().minimum.shape[::-1]])
         self._update_mask_input(mode)
@@ -456,8 +455,6 @@ class SpineVolume:
         if self._occupied is None or not np.array_equal(occupied, self._occupied):
             self._bricks.set_codes(brick_codes(occupied))  # not when a drag leaves every brick as it was
         self._occupied = occupied
-        uniforms = self.actor.GetShaderProperty().GetFragmentCustomUniforms()
-        uniforms.SetUniformi(LOOKUP_UNIFORM, 0 if occupied.all() else 1)
 
     def _update_mask_input(self, mode: Mode) -> None:
         """The mapper's mask input: per-voxel codes (skipping.mask_codes), only where the scene
