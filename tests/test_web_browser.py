@@ -22,7 +22,7 @@ import spinevtk as sv
 from spinevtk.bench import web
 from spinevtk.bench.render import psnr
 from spinevtk.viewer import INTERACTIVE_QUALITY
-from spinevtk.viewer.detail import SAMPLE_DISTANCE_RANGE
+from spinevtk.viewer.detail import SAMPLE_DISTANCE_RANGE, STEP_RANGE
 
 VIEW = (400, 400)  # the remote view's pixels: small, so that llvmpipe keeps up
 NOTEBOOK = Path(__file__).resolve().parents[1] / "docs" / "web_viewer.ipynb"
@@ -183,12 +183,15 @@ def test_a_drag_turns_the_camera_about_the_view_up(page):
     assert still.shape == (VIEW[1], VIEW[0], 3)  # the still frame at full size again
     assert min(sizes) <= VIEW[0] // 2  # while moving, smaller frames (the interactive ratio)
     # and cheaper ones (the scene's level of detail), said by the status line; full quality after.
-    # The sampling is held to the frame rate (spinevtk.viewer.detail): any value of its range
-    moving = re.compile(rf"step {INTERACTIVE_QUALITY['step_size']:g}  sampling (\d+(?:\.\d+)?)")
-    samplings = [float(m.group(1)) for m in map(moving.search, statuses) if m]
-    assert samplings and all(SAMPLE_DISTANCE_RANGE[0] <= v <= SAMPLE_DISTANCE_RANGE[1] for v in samplings), (
-        statuses
-    )
+    # The moving frames are held to the frame rate (spinevtk.viewer.detail): the step starts at 3
+    # voxels and may grow to 4 on a slow machine, the sampling anywhere in its range
+    quality = re.compile(r"step (\d+(?:\.\d+)?)  sampling (\d+(?:\.\d+)?)")
+    shown = [tuple(map(float, m.groups())) for m in map(quality.search, statuses) if m]
+    moving = [(step, sampling) for step, sampling in shown if step >= INTERACTIVE_QUALITY["step_size"]]
+    assert moving and all(
+        step <= STEP_RANGE[1] and SAMPLE_DISTANCE_RANGE[0] <= sampling <= SAMPLE_DISTANCE_RANGE[1]
+        for step, sampling in moving
+    ), statuses
     assert "step 0.5  sampling 1" in web.state_value(driver, "status")
 
 
