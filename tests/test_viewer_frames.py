@@ -185,14 +185,23 @@ def test_an_unchanged_window_is_not_drawn_again(phantom):
         scene.plotter.close()
 
 
+def _web_scene_recording_steps(image):
+    """A scene as the web front end has it (fixed moving quality, no still frame of its own) and
+    the ray step (mm) each of its frames was drawn with."""
+    scene = Scene(image, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong", interactive_fps=None)
+    scene.render_when_still = False
+    drawn_with = []
+    scene.plotter.ren_win.AddObserver(
+        "EndEvent", lambda *_: drawn_with.append(scene.volume.mapper.GetSampleDistance()), 5.0
+    )
+    return scene, drawn_with
+
+
 def test_a_frame_left_at_the_moving_size_keeps_the_moving_quality(phantom):
-    scene = Scene(phantom, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong", interactive_fps=None)
-    scene.render_when_still = False  # as the web front end has it
+    scene, drawn_with = _web_scene_recording_steps(phantom)
     told = []
     rule = InBetweenQuality(scene, after_frame=lambda: told.append(1))
     window = scene.plotter.ren_win
-    drawn_with = []
-    window.AddObserver("EndEvent", lambda *_: drawn_with.append(scene.volume.mapper.GetSampleDistance()), 5.0)
     spacing = min(phantom.spacing)
     try:
         window.SetSize(80, 80)
@@ -244,13 +253,10 @@ def test_the_page_gets_the_frame_just_drawn_not_the_one_before(phantom):
 
 
 def test_the_pages_first_frame_is_quick_and_a_still_one_is_asked_for(phantom):
-    scene = Scene(phantom, pv.Plotter(off_screen=True, window_size=SIZE), mode="phong", interactive_fps=None)
-    scene.render_when_still = False
+    scene, drawn_with = _web_scene_recording_steps(phantom)
     asked = []
     rule = InBetweenQuality(scene, refresh=lambda: asked.append(1))
     window = scene.plotter.ren_win
-    drawn_with = []
-    window.AddObserver("EndEvent", lambda *_: drawn_with.append(scene.volume.mapper.GetSampleDistance()), 5.0)
     spacing = min(phantom.spacing)
     try:
         window.Render()  # before serving (the warm-up): nothing pending, the still quality
