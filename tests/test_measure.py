@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import skip_unless_available
 from measure_phantom import CANAL_R, LEVEL_MM, column, expected_heights
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 import spinevtk as sv
@@ -111,6 +112,27 @@ def test_wedge_heights_grade_and_cancellous_hu(wedge):
         assert row["canal_ap_mm"] == pytest.approx(2 * CANAL_R, abs=1.0 + 1e-6)
         assert row["canal_area_mm2"] == pytest.approx(np.pi * CANAL_R**2, rel=0.1)
     assert m.cobb_angle_deg < 2.0  # a straight column
+
+
+def test_heights_from_the_endplates_where_the_labels_hold_half_the_discs():
+    """A label map 3 mm too tall at each end (a mask that took in half of each disc, as a coarse
+    or thresholded one does where discs are as bright as marrow): the heights are still the bodies'
+    25 mm, from the endplates' edges in the image, not 31 mm from the labels."""
+    img, labels, names, _, _ = column(LUMBAR, noise=10.0)
+    nx, ny, nz = labels.dimensions
+    lab = np.asarray(labels.active_scalars).reshape(nz, ny, nx)
+    grown = ndimage.grey_dilation(lab, size=(7, 1, 1))  # 3 voxels of 1 mm up and down
+    into_discs = (lab == 0) & (grown > 0)
+    hu = np.asarray(img.active_scalars).reshape(nz, ny, nx).copy()
+    hu[into_discs] = 110  # a disc's HU: brighter than the soft tissue, darker than the endplates
+    img_discs = img.copy()
+    img_discs.point_data["HU"] = hu.reshape(-1)
+    labels_grown = labels.copy()
+    labels_grown.point_data["level"] = np.where(into_discs, grown, lab).reshape(-1)
+    rows = {r["level"]: r for r in sv.measure_spine(img_discs, labels_grown, names=names).table}
+    for name in ("L2", "L3", "L4"):
+        got = [rows[name][f"body_height_{k}_mm"] for k in ("anterior", "middle", "posterior")]
+        assert np.allclose(got, 25.0, atol=1.0), (name, got)
 
 
 def test_cobb_angle_of_a_lateral_curve():

@@ -21,7 +21,8 @@ METHODS = {
     "average slabs, names at each level's middle.",
     "3d": "Volume rendering of the CT with each vertebra coloured by its level (spine_color mode), names beside.",
     "heights": "Body heights: the body's extent along its own axis (bisecting its endplates' normals) at 10%, "
-    "50% and 90% of its depth in the mid-sagittal plane, on a rigid 0.75 mm grid; none for C1, C2, the "
+    "50% and 90% of its depth in the mid-sagittal plane, on a rigid 0.75 mm grid, each end at the endplate's "
+    "edge in the image (the half maximum of the fall from endplate to disc); none for C1, C2, the "
     "sacrum and bodies cut by the field of view.",
     "genant": "Genant grade from the largest height reduction (wedge 1 - Ha/Hp, biconcave 1 - Hm/max(Ha, Hp), "
     "crush 1 - Hp / mean Hp of the levels above and below): 0 below 20%, 1 20-25%, 2 25-40%, 3 above 40%; "

@@ -183,7 +183,10 @@ def measure_spine(img, levels, *, names=None, straightened=None) -> SpineMeasure
     Each body is measured on a rigid grid of LOCAL_MM in its own frame (the axis bisecting its
     endplates' normals), apart from the posterior elements (behind the body's posterior wall
     along the canal's centre line). The heights are the body's extent along that axis at 10%,
-    50% and 90% of its depth, in the mid-sagittal plane (median over 5 lines 1 mm apart). The
+    50% and 90% of its depth, in the mid-sagittal plane (median over 5 lines 1 mm apart), each
+    end at the endplate's edge in the image (the half maximum where the HU fall most steeply from
+    the endplate into the disc, up to 8 mm inside the label's end and 1 mm outside it), so that a
+    label holding part of a disc, or cut short by partial volume, measures the body itself. The
     Genant grade is from the largest reduction: 1 - anterior / posterior (wedge), 1 - middle /
     the larger of anterior and posterior (biconcave), 1 - posterior / the mean posterior height
     of the vertebrae above and below (crush; only where both are measured). The endplates are

@@ -158,7 +158,9 @@ def measure_level(level, hu, spine, grid, curve, s_mid, sacrum=False):
     }
     if sacrum:
         return out
-    heights = _heights(body, in_image, u, v, w, iw, step, max(grid.spacing) + 2 * step)
+    heights = _heights(
+        body, in_image, u, v, w, iw, step, max(grid.spacing) + 2 * step, _hu_line(hu, grid, origin, axes)
+    )
     out.update(heights)
     out["cancellous_hu"], out["core_ml"] = _cancellous(hu, grid, origin, axes, body, (u, v, w), heights, step)
     out["canal_area_mm2"], out["canal_ap_mm"] = _canal(spine, grid, curve, origin, axes, s_mid)
@@ -190,9 +192,78 @@ def _endplates(body, u, v, w, iw):
     return sup, inf
 
 
-def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0):
+def _hu_line(hu, grid, origin, axes):
+    """HU along the local axis: ``line(u0, v0, w)`` -> values at local (u0, v0, w[i]) mm."""
+
+    def line(u0, v0, w):
+        p = origin + u0 * axes[0] + v0 * axes[1] + np.asarray(w)[:, None] * axes[2]
+        return ndimage.map_coordinates(hu, grid.to_index(p)[:, ::-1].T, order=1, prefilter=False)
+
+    return line
+
+
+ENDPLATE_DROP_HU = 60.0
+"""An endplate's edge: the HU fall at least this much from the endplate's cortex to the disc beyond
+it (the cortex is 300-1000 HU, a disc 50-130; on a 3 mm grid the thin cortex reads 150-250)."""
+
+ENDPLATE_INSIDE_MM = 8.0
+"""The edge is looked for up to this far inside the mask's end (a mask that holds the disc next to
+the body, or half of it: a disc is 4-12 mm tall)..."""
+
+ENDPLATE_OUTSIDE_MM = 1.0
+"""...and up to this far outside it (a mask cut short by partial volume; farther, across a thin
+disc, the next vertebra's endplate falls into its own marrow just as steeply)."""
+
+_EDGE_SMOOTH_MM = 0.7  # the profile is smoothed this much (a Gaussian's sigma) before its slope is taken
+_EDGE_REACH_MM = 4.0  # the cortex's peak and the disc's floor are looked for this far on each side
+
+
+def _endplate(w, values, end, outward, inside_mm=ENDPLATE_INSIDE_MM):
+    """Position (mm) of one endplate's outer surface along a profile, or None.
+
+    ``w`` the profile's positions (mm, evenly spaced, increasing), ``values`` its HU, ``end`` the
+    mask's end (mm), ``outward`` +1 (superior) or -1 (inferior). The surface is where the HU fall
+    most steeply going out of the body within ``inside_mm`` inside to ENDPLATE_OUTSIDE_MM
+    outside the mask's end (the endplate's cortex into the disc), placed at the half maximum
+    between the densest sample within 4 mm inside it and the softest within 4 mm outside: a
+    blurred cortex's edge, whatever the mask's boundary did with the partial volume and the disc.
+    The cancellous bone's density rising towards the endplates does not count: it falls outwards
+    only at the edge. None where the fall is under ENDPLATE_DROP_HU.
+    """
+    dw = float(w[1] - w[0])
+    smooth = ndimage.gaussian_filter1d(np.asarray(values, float), _EDGE_SMOOTH_MM / dw)
+    slope = np.gradient(smooth) * outward  # < 0: falling going outwards
+    shift = (w - end) * outward
+    window = np.flatnonzero((shift >= -inside_mm) & (shift <= ENDPLATE_OUTSIDE_MM))
+    if window.size < 3:
+        return None
+    i = int(window[np.argmin(slope[window])])
+    reach = int(round(_EDGE_REACH_MM / dw))
+    inner = np.arange(i - outward * reach, i + outward, outward)
+    outer = np.arange(i, i + outward * (reach + 1), outward)
+    if inner.min() < 0 or outer.min() < 0 or inner.max() >= len(w) or outer.max() >= len(w):
+        return None
+    # the crossing on the profile itself: smoothing lowers a thin cortex's peak and moves the
+    # half maximum outwards
+    raw = np.asarray(values, float)
+    top, bottom = raw[inner].max(), smooth[outer].min()
+    if top - bottom < ENDPLATE_DROP_HU:
+        return None
+    half = 0.5 * (top + bottom)
+    j = int(inner[np.argmax(raw[inner])])  # from the densest sample out to the half maximum
+    while 0 <= j + outward < len(w) and raw[j + outward] >= half:
+        j += outward
+    k = j + outward
+    if not 0 <= k < len(w):
+        return None
+    return float(w[j] + (w[k] - w[j]) * (raw[j] - half) / max(raw[j] - raw[k], 1e-6))
+
+
+def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0, hu_line=None):
     """Length (mm) of the body's run along its axis through local (u0, v0) that holds w = 0; NaN
-    where the run reaches the image's edge (the body is cut by the field of view) or the grid's."""
+    where the run reaches the image's edge (the body is cut by the field of view) or the grid's.
+    With ``hu_line`` (see :func:`_hu_line`), each end is the endplate's surface in the image where
+    one is found (:func:`_endplate`), the mask's end otherwise."""
     u, v, w = coords
     fine = np.arange(w[0], w[-1] + 1e-9, _PROFILE_MM)
     index = np.stack(
@@ -216,6 +287,14 @@ def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0):
         return np.nan
     top = fine[up - 1] + _PROFILE_MM * f[up - 1] / max(f[up - 1] - f[up], 1e-9)
     bot = fine[dn + 1] - _PROFILE_MM * f[dn + 1] / max(f[dn + 1] - f[dn], 1e-9)
+    if hu_line is not None:
+        values = hu_line(u0, v0, fine)
+        # never past a quarter of the run from its end: a small cervical body's middle is no edge
+        inside = min(ENDPLATE_INSIDE_MM, 0.25 * (top - bot))
+        found_top = _endplate(fine, values, top, +1, inside)
+        found_bot = _endplate(fine, values, bot, -1, inside)
+        top = top if found_top is None else found_top
+        bot = bot if found_bot is None else found_bot
     return float(top - bot)
 
 
@@ -223,7 +302,7 @@ TAIL = 0.6
 """Across the body's depth, columns shorter than this times the median height are not body."""
 
 
-def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0):
+def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0, hu_line=None):
     """Anterior, middle and posterior heights (mm) in the mid-sagittal plane of the body."""
     iu = int(np.argmin(np.abs(u)))
     line = body[iw, :, iu]
@@ -240,7 +319,7 @@ def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0):
     for f in HEIGHT_AT:
         v0 = front + f * depth
         values = [
-            _profile_height(body, in_image, (u, v, w), step, du, v0, reach_mm)
+            _profile_height(body, in_image, (u, v, w), step, du, v0, reach_mm, hu_line)
             for du in (-2.0, -1.0, 0.0, 1.0, 2.0)
         ]
         values = [x for x in values if np.isfinite(x)]
