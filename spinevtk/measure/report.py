@@ -27,7 +27,8 @@ METHODS = {
     "genant": "Genant grade from the largest height reduction (wedge 1 - Ha/Hp, biconcave 1 - Hm/max(Ha, Hp), "
     "crush 1 - Hp / mean Hp of the levels above and below): 0 below 20%, 1 20-25%, 2 25-40%, 3 above 40%; "
     "thoracic and lumbar levels.",
-    "hu": "Cancellous HU: the median of the body's core, 3 mm or more inside its surface, middle half of its height.",
+    "hu": "Cancellous HU: the median of the body's core, 3 mm or more inside its surface, middle half of its height, "
+    "front two thirds of its depth (the basivertebral veins behind left out).",
     "canal": "Canal: area and front-back diameter of the polygon of 64 rays from the canal's centre to the "
     "spine's mask, in the plane across the body's axis through its middle (none where a third of the "
     "rays find no bone).",

@@ -193,7 +193,9 @@ def measure_spine(img, levels, *, names=None, straightened=None) -> SpineMeasure
     planes fitted to the body's top and bottom surfaces over the middle 60% of its footprint. A
     body whose height profile reaches the image's edge (cut by the field of view) has no heights.
     The cancellous HU is the median of the body's core, CORTEX_MM (3 mm) or more inside its
-    surface, in the middle half of its height. The canal is measured on 64 rays in the plane
+    surface, in the middle half of its height and the front two thirds of its depth (the
+    screening's region of interest: the basivertebral veins behind it left out). The canal is
+    measured on 64 rays in the plane
     across the body's axis through its middle, from the canal's centre to the spine's mask.
 
     Examples

@@ -18,7 +18,13 @@ LOCAL_MM = 0.75
 
 CORTEX_MM = 3.0
 """The body's core for the cancellous HU: this far inside the body's surface or more (the cortex and
-the partial volume beside it excluded), in the middle half of the body's height."""
+the partial volume beside it excluded), in the middle half of the body's height and the front
+CORE_FRONT_SHARE of its depth."""
+
+CORE_FRONT_SHARE = 2.0 / 3.0
+"""The core is the front two thirds of the body's depth: the opportunistic screening's region of
+interest (Pickhardt et al. 2013) leaves out the back of the body, where the basivertebral veins run
+and where a mask that took in part of the canal (a myelogram's contrast) would add it."""
 
 HEIGHT_AT = (0.1, 0.5, 0.9)
 """Where across the body's depth (front to back, mid-sagittal) the anterior, middle and posterior
@@ -307,7 +313,7 @@ def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0, hu_line=None):
     iu = int(np.argmin(np.abs(u)))
     line = body[iw, :, iu]
     if not line.any():
-        return {"height_mm": (np.nan, np.nan, np.nan), "depth_mm": np.nan}
+        return {"height_mm": (np.nan, np.nan, np.nan), "depth_mm": np.nan, "front_mm": np.nan}
     # the body's depth: where its height through the mid-plane is at least TAIL of the median, so
     # a thin tail (a pedicle's root, an osteophyte, a mask's spur) does not count as body
     bottom, top = _runs_through(body[:, :, iu : iu + 1], iw)
@@ -324,11 +330,12 @@ def _heights(body, in_image, u, v, w, iw, step, reach_mm=3.0, hu_line=None):
         ]
         values = [x for x in values if np.isfinite(x)]
         out.append(float(np.median(values)) if values else np.nan)
-    return {"height_mm": tuple(out), "depth_mm": float(depth)}
+    return {"height_mm": tuple(out), "depth_mm": float(depth), "front_mm": float(front)}
 
 
 def _cancellous(hu, grid, origin, axes, body, coords, heights, step):
-    """Median HU of the body's core (CORTEX_MM inside its surface, middle half of its height)."""
+    """Median HU of the body's core (CORTEX_MM inside its surface, middle half of its height, front
+    CORE_FRONT_SHARE of its depth)."""
     u, v, w = coords
     box = ndimage.find_objects(body.view(np.uint8))[0]
     depth = np.zeros(body.shape)
@@ -336,6 +343,9 @@ def _cancellous(hu, grid, origin, axes, body, coords, heights, step):
     middle = heights["height_mm"][1]
     half = 0.25 * (middle if np.isfinite(middle) else 20.0)
     core = (depth >= CORTEX_MM) & (np.abs(w)[:, None, None] <= half)
+    if np.isfinite(heights.get("front_mm", np.nan)):
+        back = heights["front_mm"] + CORE_FRONT_SHARE * heights["depth_mm"]
+        core &= (v <= back)[None, :, None]
     if core.sum() < 10:
         return np.nan, 0.0
     zz, yy, xx = np.nonzero(core)
