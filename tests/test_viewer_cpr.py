@@ -58,7 +58,7 @@ def scene(phantom_levels):
 
 
 def test_the_straightened_spine_is_made_only_when_the_panel_is_asked_for(scene):
-    assert scene._straightened is None  # a scene without the panel straightens nothing
+    assert scene._straightened == {}  # a scene without the panel straightens nothing
     panel = scene.cpr_panel()
     cpr = scene.straightened
     assert cpr.image.dimensions[0] <= 5  # only the few mm across the canal that the sagittal plane needs
@@ -114,6 +114,45 @@ def test_the_panel_maps_pixels_to_the_patient_and_back(scene):
     # a click on a name in the gutter: that level
     value, name, row, _ = panel.marks[3]
     assert scene.click_cpr(pixel=(20.0, row + 3))["level"] == name
+
+
+def test_every_view_of_the_panel_its_plane_its_slab_and_a_click_on_each_level(scene, phantom_levels):
+    """The panel's six views: the coronal plane runs through the bodies in front of the canal, its
+    columns across the patient; a MIP slab is nowhere darker than its thin plane and an average
+    slab lies between; in each view a click on a level's middle centres the view on that level."""
+    from spinevtk.render.cpr import _cut
+    from spinevtk.viewer.cpr_link import CPR_VIEWS
+
+    _, levels = phantom_levels
+    assert scene.cpr_view == ("sagittal", "thin")
+    seen = []
+    for _ in CPR_VIEWS:
+        panel = scene.cpr_panel()
+        assert (panel.plane, panel.slab) == scene.cpr_view
+        seen.append(scene.cpr_view)
+        assert [m[1] for m in panel.marks] == ["T10", "T11", "T12", "L1", "L2", "L3", "L4", "L5", "sacrum"]
+        for value, name, _, _ in panel.marks:
+            picked = scene.click_cpr(pixel=body_middle(panel, value))
+            assert picked["level"] == name, scene.cpr_view
+            assert scene.probe(picked["patient_mm"])["level"] == name, scene.cpr_view
+            assert np.linalg.norm(focal_point(scene) - levels.centroids[name]) < 2.0
+            assert np.allclose(panel.to_pixel(picked["cpr_mm"]), body_middle(panel, value), atol=1e-6)
+        if panel.plane == "coronal":
+            assert panel.through_mm < -3.0  # in front of the canal: through the bodies
+            assert panel.across_mm[0] < -50.0 and panel.across_mm[1] > 50.0  # across the patient
+            with pytest.raises(sv.ParameterError, match="across_mm"):
+                panel.y_mm
+        scene.next_cpr_view()
+    assert seen == list(CPR_VIEWS) and scene.cpr_view == CPR_VIEWS[0]  # round again
+    wide = scene._straightened[(120.0, 120.0)]  # the views past the first need the wide grid
+    for plane in ("sagittal", "coronal"):
+        thin, mip, average = (_cut(wide, None, plane, slab, 10.0)[0] for slab in ("thin", "mip", "average"))
+        assert np.all(mip >= thin) and np.all(average <= mip + 1e-3)
+        assert (mip > thin + 100.0).mean() > 0.01  # the slab shows bone beside the plane
+    with pytest.raises(sv.ParameterError, match="plane must be 'sagittal' or 'coronal'"):
+        scene.cpr_view = ("axial", "thin")
+    with pytest.raises(sv.ParameterError, match="slab 'thin', 'mip' or 'average'"):
+        scene.cpr_view = ("coronal", "minip")
 
 
 def test_focus_level_and_its_errors(scene, phantom_levels):
@@ -248,6 +287,15 @@ def test_the_web_page_click_on_the_panel_reaches_the_scene(phantom_levels):
     assert app.state.camera["focal_point"] == pytest.approx(list(levels.centroids["L3"]))
     assert app.state.cpr_pick.startswith("L3 at")
     assert app.click_cpr_panel(10, 2 * row, shown_w, shown_h) is None  # on the black beside it
+    # the menu's coronal view: the scene's panel and the page's picture follow
+    assert app.state.cpr_views[0] == app.state.cpr_view == "sagittal" and len(app.state.cpr_views) == 6
+    sagittal_png = app.state.cpr_png
+    app.state.cpr_view = "coronal MIP 10 mm"
+    app._on_cpr_view("coronal MIP 10 mm")
+    assert scene.cpr_view == ("coronal", "mip")
+    assert app.state.cpr_png.startswith("data:image/png;base64,") and app.state.cpr_png != sagittal_png
+    app._on_cpr_view("axial")  # not a view of the menu: nothing changes
+    assert scene.cpr_view == ("coronal", "mip")
     scene.plotter.close()
 
 
@@ -298,6 +346,16 @@ def test_key_c_and_a_real_mouse_press_on_the_panel_go_through_the_interactor(des
     assert np.linalg.norm(focal_point(v) - levels.centroids["L5"]) < 2.0
     # the press was the panel's: without it, the drag turns the camera (0.15 of its direction, measured)
     assert np.allclose(camera.GetDirectionOfProjection(), direction, atol=1e-9)
+    # key V: the panel's next view, its picture in the panel's actor
+    for expected in (("sagittal", "mip"), ("sagittal", "average"), ("coronal", "thin")):
+        interactor.SetKeySym("V")
+        interactor.InvokeEvent("KeyPressEvent")
+        assert v.cpr_view == expected
+    shown = v._cpr_actor.GetMapper().GetInput()
+    rows, columns = v.cpr_panel().rgb.shape[:2]
+    assert shown.GetDimensions()[:2] == (columns, rows)
+    flat = np.asarray(shown.GetPointData().GetScalars()).reshape(rows, columns, 3)[::-1]
+    assert np.array_equal(flat, v.cpr_panel().rgb)
     interactor.SetKeySym("c")
     interactor.InvokeEvent("KeyPressEvent")
     assert not v.cpr_panel_shown

@@ -19,7 +19,17 @@ from vtkmodules.vtkRenderingCore import vtkTextProperty, vtkTextRenderer
 from .._files import atomic_path
 from ..errors import ParameterError
 
-__all__ = ["cpr_png", "cpr_panels", "straightened_png", "SagittalPanel", "sagittal_panel"]
+__all__ = [
+    "cpr_png",
+    "cpr_panels",
+    "cpr_panel",
+    "straightened_png",
+    "CprPanel",
+    "SagittalPanel",
+    "sagittal_panel",
+    "PLANES",
+    "SLABS",
+]
 
 WINDOW_HU = (-250.0, 1250.0)
 """Grey levels of the pictures (a bone window)."""
@@ -59,25 +69,13 @@ def cpr_panels(cpr, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_H
         raise ParameterError(f"slab_mm must be a positive thickness in mm, got {slab_mm!r}")
     nx, ny, nz = cpr.image.dimensions
     sx, sy, sz = cpr.image.spacing
-    hu = np.asarray(cpr.image["HU"]).reshape(nz, ny, nx)
     lab, names = _labels(cpr, labels, names)
-    coronal_y = ny // 2
-    if lab is not None:  # the coronal planes through the bodies' middle, in front of the canal
-        zz, yy, xx = np.nonzero(lab)
-        front = yy < ny // 2 - int(round(3.0 / sy))
-        if front.any():
-            coronal_y = int(np.median(yy[front]))
-    half_x, half_y = max(0, int(round(slab_mm / (2 * sx)))), max(0, int(round(slab_mm / (2 * sy))))
-    sag = hu[:, :, nx // 2 - half_x : nx // 2 + half_x + 1]
-    cor = hu[:, max(0, coronal_y - half_y) : coronal_y + half_y + 1, :]
-    planes = [
-        ("sagittal", hu[:, :, nx // 2], sy, None if lab is None else lab[:, :, nx // 2]),
-        (f"MIP {slab_mm:g} mm", sag.max(axis=2), sy, None),
-        (f"average {slab_mm:g} mm", sag.mean(axis=2), sy, None),
-        ("coronal", hu[:, coronal_y, :], sx, None if lab is None else lab[:, coronal_y, :]),
-        (f"MIP {slab_mm:g} mm", cor.max(axis=1), sx, None),
-        (f"average {slab_mm:g} mm", cor.mean(axis=1), sx, None),
-    ]
+    planes = []
+    for plane in PLANES:
+        for slab in SLABS:
+            values, outline, step, _, _ = _cut(cpr, lab, plane, slab, slab_mm)
+            title = plane if slab == "thin" else f"{'MIP' if slab == 'mip' else slab} {slab_mm:g} mm"
+            planes.append((title, values, step, outline if slab == "thin" else None))
     scale = height_px / (nz * sz)  # pixels per mm
     from ..segment.levels.result import level_colours
 
@@ -102,6 +100,46 @@ def cpr_panels(cpr, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_H
                 row = int(round((nz - 1 - np.median(z)) * sz * scale))
                 marks.append((str(names[value] or value), row, tuple(int(255 * c) for c in colours[value])))
     return panels, marks
+
+
+PLANES = ("sagittal", "coronal")
+"""The straightened planes: sagittal (anterior left) through the canal's centre, coronal (the
+patient's right on the left) through the bodies' middle."""
+
+SLABS = ("thin", "mip", "average")
+"""How a plane is drawn: the plane itself, or the maximum or the mean over a slab of ``slab_mm``
+across it."""
+
+
+def _cut(cpr, lab, plane, slab, slab_mm):
+    """One plane of the straightened image: (HU (nz, columns), labels of its middle plane or None,
+    column spacing mm, (first, last) column coordinate mm along the straightened x or y, the
+    plane's own coordinate mm across it)."""
+    if plane not in PLANES:
+        raise ParameterError(f"plane must be one of {PLANES}, got {plane!r}")
+    if slab not in SLABS:
+        raise ParameterError(f"slab must be one of {SLABS}, got {slab!r}")
+    nx, ny, nz = cpr.image.dimensions
+    sx, sy, _ = cpr.image.spacing
+    x0, y0, _ = (float(c) for c in cpr.image.origin)
+    hu = np.asarray(cpr.image["HU"]).reshape(nz, ny, nx)
+    if plane == "sagittal":
+        at, half = nx // 2, max(0, int(round(slab_mm / (2 * sx))))
+        block = hu[:, :, max(0, at - half) : at + half + 1]
+        values = {"thin": hu[:, :, at], "mip": block.max(axis=2), "average": block.mean(axis=2)}[slab]
+        outline = None if lab is None else lab[:, :, at]
+        return values, outline, sy, (y0, y0 + (ny - 1) * sy), x0 + at * sx
+    at = ny // 2
+    if lab is not None:  # through the bodies' middle, in front of the canal
+        _, yy, _ = np.nonzero(lab)
+        front = yy < ny // 2 - int(round(3.0 / sy))
+        if front.any():
+            at = int(np.median(yy[front]))
+    half = max(0, int(round(slab_mm / (2 * sy))))
+    block = hu[:, max(0, at - half) : at + half + 1, :]
+    values = {"thin": hu[:, at, :], "mip": block.max(axis=1), "average": block.mean(axis=1)}[slab]
+    outline = None if lab is None else lab[:, at, :]
+    return values, outline, sx, (x0, x0 + (nx - 1) * sx), y0 + at * sy
 
 
 def cpr_png(cpr, path, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_HU, height_px=800):
@@ -148,32 +186,50 @@ def straightened_png(img, levels, path, *, width_mm=120.0, height_px=800):
 
 
 @dataclass(frozen=True, eq=False)
-class SagittalPanel:
-    """The straightened sagittal plane as one picture, with the level names in a gutter on its
-    left, and the map between its pixels and the straightened image's mm.
+class CprPanel:
+    """One straightened plane (sagittal or coronal, thin or a slab) as one picture, with the level
+    names in a gutter on its left, and the map between its pixels and the straightened image's mm:
+    the viewer's CPR panel.
 
     Attributes
     ----------
     rgb : ndarray (height, width, 3) uint8
-        The picture: the names' gutter (``gutter_px`` wide), then the plane (superior up,
-        anterior left).
+        The picture: the names' gutter (``gutter_px`` wide), then the plane (superior up;
+        anterior left in a sagittal plane, the patient's right left in a coronal one).
     gutter_px : int
         Width of the names' gutter, left of the plane.
     labels : ndarray (height, width - gutter_px) or None
-        The level value under each pixel of the plane (0 off the levels).
+        The level value under each pixel of the plane's middle (0 off the levels).
     marks : list of (value, name, row, RGB)
         Each level's label value, name and the row of its body's middle (rows from the top).
-    y_mm, z_mm : (float, float)
-        The straightened image's y (front-back) of the plane's first and last column, and z (arc
-        length) of its first (top) and last row.
+    across_mm : (float, float)
+        The straightened image's coordinate along the columns (y, front-back, in a sagittal
+        plane; x, left-right, in a coronal one) of the first and last column.
+    z_mm : (float, float)
+        z (arc length) of the plane's first (top) and last row.
+    plane, slab : str
+        One of :data:`PLANES` and of :data:`SLABS`.
+    through_mm : float
+        The plane's own coordinate: x of a sagittal plane (0, the canal's centre), y of a coronal
+        one (the bodies' middle).
     """
 
     rgb: np.ndarray
     gutter_px: int
     labels: np.ndarray | None
     marks: list
-    y_mm: tuple
+    across_mm: tuple
     z_mm: tuple
+    plane: str = "sagittal"
+    slab: str = "thin"
+    through_mm: float = 0.0
+
+    @property
+    def y_mm(self) -> tuple:
+        """A sagittal panel's :attr:`across_mm` (its columns run front to back)."""
+        if self.plane != "sagittal":
+            raise ParameterError("y_mm: a coronal panel's columns run along x (across_mm)")
+        return self.across_mm
 
     @property
     def plane_shape(self) -> tuple:
@@ -182,24 +238,24 @@ class SagittalPanel:
 
     def to_cpr_mm(self, column, row) -> np.ndarray:
         """The straightened (x, y, z) mm at a pixel of the picture (column from the left, row from
-        the top; fractions allowed): x = 0, the mid-sagittal plane. A column in the gutter is
-        taken as the plane's first (its anterior edge)."""
+        the top; fractions allowed), in the plane's middle (x = 0 in a sagittal plane). A column
+        in the gutter is taken as the plane's first."""
         rows, columns = self.plane_shape
         u = np.clip((float(column) - self.gutter_px) / max(columns - 1, 1), 0.0, 1.0)
         v = np.clip(float(row) / max(rows - 1, 1), 0.0, 1.0)
-        return np.array(
-            [
-                0.0,
-                self.y_mm[0] + u * (self.y_mm[1] - self.y_mm[0]),
-                self.z_mm[0] + v * (self.z_mm[1] - self.z_mm[0]),
-            ]
-        )
+        across = self.across_mm[0] + u * (self.across_mm[1] - self.across_mm[0])
+        z = self.z_mm[0] + v * (self.z_mm[1] - self.z_mm[0])
+        if self.plane == "sagittal":
+            return np.array([self.through_mm, across, z])
+        return np.array([across, self.through_mm, z])
 
     def to_pixel(self, cpr_mm) -> tuple:
-        """The (column, row) of the picture showing straightened (y, z) mm (x is ignored)."""
+        """The (column, row) of the picture showing straightened (x, y, z) mm (the coordinate across
+        the plane is ignored)."""
         rows, columns = self.plane_shape
-        _, y, z = (float(c) for c in cpr_mm)
-        u = (y - self.y_mm[0]) / (self.y_mm[1] - self.y_mm[0])
+        x, y, z = (float(c) for c in cpr_mm)
+        across = y if self.plane == "sagittal" else x
+        u = (across - self.across_mm[0]) / (self.across_mm[1] - self.across_mm[0])
         v = (z - self.z_mm[0]) / (self.z_mm[1] - self.z_mm[0])
         return self.gutter_px + u * (columns - 1), v * (rows - 1)
 
@@ -222,28 +278,48 @@ class SagittalPanel:
         return 0
 
 
-def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=600) -> SagittalPanel:
-    """The straightened spine's mid-sagittal plane with each level's outline and name: the
-    viewer's CPR panel (only the plane x = 0 of ``cpr`` is read, so a straightened grid a few mm
-    wide serves).
+SagittalPanel = CprPanel  # the name of the sagittal-only panel of spinevtk 0.x
 
-    Parameters are those of :func:`cpr_panels`.
+
+def cpr_panel(
+    cpr,
+    labels=None,
+    names=None,
+    *,
+    plane="sagittal",
+    slab="thin",
+    slab_mm=SLAB_MM,
+    window=WINDOW_HU,
+    height_px=600,
+) -> CprPanel:
+    """One straightened plane with each level's outline and name: the viewer's CPR panel.
+
+    Parameters
+    ----------
+    cpr, labels, names, slab_mm, window, height_px
+        As for :func:`cpr_panels`. A sagittal plane reads only the few mm of ``cpr`` across the
+        canal that its slab needs; a coronal one needs ``cpr`` as wide as the bodies (about
+        120 mm left-right).
+    plane : {"sagittal", "coronal"}
+    slab : {"thin", "mip", "average"}
+        The plane itself, or the maximum or the mean over ``slab_mm`` across it.
 
     Returns
     -------
-    SagittalPanel
+    CprPanel
         The picture and the map between its pixels and ``cpr``'s mm.
     """
+    if not (np.isfinite(slab_mm) and slab_mm > 0):
+        raise ParameterError(f"slab_mm must be a positive thickness in mm, got {slab_mm!r}")
     nx, ny, nz = cpr.image.dimensions
-    sx, sy, sz = cpr.image.spacing
-    hu = np.asarray(cpr.image["HU"]).reshape(nz, ny, nx)[:, :, nx // 2]
+    sz = cpr.image.spacing[2]
     lab, names = _labels(cpr, labels, names)
-    plane_labels = None if lab is None else lab[:, :, nx // 2]
+    values, plane_labels, step, across, through = _cut(cpr, lab, plane, slab, slab_mm)
     scale = height_px / (nz * sz)  # pixels per mm
-    zoom = (sz * scale, sy * scale)
-    grey = ndimage.zoom(hu[::-1].astype(np.float32), zoom, order=1)
+    zoom = (sz * scale, step * scale)
+    grey = ndimage.zoom(values[::-1].astype(np.float32), zoom, order=1)
     g = np.clip((grey - window[0]) / (window[1] - window[0]) * 255.0, 0, 255).astype(np.uint8)
-    plane = np.repeat(g[..., None], 3, axis=2)
+    picture = np.repeat(g[..., None], 3, axis=2)
     from ..segment.levels.result import level_colours
 
     colours = level_colours(names) if names else {}
@@ -252,11 +328,11 @@ def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=
         big = ndimage.zoom(plane_labels[::-1], zoom, order=0)
         edge = (big != ndimage.grey_erosion(big, size=3)) & (big > 0)
         for value, colour in colours.items():
-            plane[edge & (big == value)] = (np.array(colour) * 255).astype(np.uint8)
+            picture[edge & (big == value)] = (np.array(colour) * 255).astype(np.uint8)
     gutter = 60
-    rgb = np.zeros((plane.shape[0], gutter + plane.shape[1], 3), np.uint8)
-    rgb[:, gutter:] = plane
-    rows = plane.shape[0]
+    rgb = np.zeros((picture.shape[0], gutter + picture.shape[1], 3), np.uint8)
+    rgb[:, gutter:] = picture
+    rows = picture.shape[0]
     marks = []
     if plane_labels is not None:
         for value in sorted(colours):
@@ -267,15 +343,24 @@ def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=
                 marks.append((int(value), str(names[value] or value), row, colour))
                 rgb[max(0, row - 1) : row + 1, gutter - 10 : gutter - 2] = colour
                 _text(rgb, marks[-1][1], 4, row - 8, colour, 13)
-    y0 = float(cpr.image.origin[1])
-    return SagittalPanel(
+    z0 = float(cpr.image.origin[2])
+    return CprPanel(
         rgb=rgb,
         gutter_px=gutter,
         labels=big,
         marks=marks,
-        y_mm=(y0, y0 + (ny - 1) * sy),
-        z_mm=(float(cpr.image.origin[2]) + (nz - 1) * sz, float(cpr.image.origin[2])),
+        across_mm=across,
+        z_mm=(z0 + (nz - 1) * sz, z0),
+        plane=plane,
+        slab=slab,
+        through_mm=float(through),
     )
+
+
+def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=600) -> CprPanel:
+    """:func:`cpr_panel`'s thin mid-sagittal plane (only the plane x = 0 of ``cpr`` is read, so a
+    straightened grid a few mm wide serves)."""
+    return cpr_panel(cpr, labels, names, window=window, height_px=height_px)
 
 
 def png_bytes(pixels: np.ndarray) -> bytes:

@@ -11,39 +11,68 @@ import numpy as np
 from ..errors import ParameterError
 from ..render.volume import vec3
 
-__all__ = ["CPR_WIDTH_MM", "CPR_PANEL_HEIGHT_PX"]
+__all__ = ["CPR_WIDTH_MM", "CPR_WIDE_MM", "CPR_PANEL_HEIGHT_PX", "CPR_VIEWS", "cpr_view_label"]
 
 CPR_WIDTH_MM = (6.0, 120.0)
-"""Cross-section of the scene's straightened grid (left-right, front-back mm): the panel shows its
-mid-sagittal plane only, so a few mm across are all that is resampled."""
+"""Cross-section of the scene's straightened grid (left-right, front-back mm) for the thin
+mid-sagittal plane, the panel's first view: a few mm across are all that is resampled."""
+
+CPR_WIDE_MM = (120.0, 120.0)
+"""Cross-section of the straightened grid the other views need (a slab across the sagittal plane,
+the coronal plane through the bodies), made when one is first shown."""
+
+CPR_VIEWS = tuple((plane, slab) for plane in ("sagittal", "coronal") for slab in ("thin", "mip", "average"))
+"""The panel's views, (plane, slab), in the order the desktop's key ``V`` steps through them."""
 
 CPR_PANEL_HEIGHT_PX = 600
 """Height of the panel's picture (the front ends scale it to their room)."""
 
 
 def straightened_for(scene):
-    """The straightened spine of the scene's levels, made on first use and kept."""
-    if scene._straightened is None:
+    """The straightened spine of the scene's levels as wide as the panel's view needs, made on
+    first use and kept (the thin sagittal plane's few mm, or CPR_WIDE_MM)."""
+    width = CPR_WIDTH_MM if scene.cpr_view == CPR_VIEWS[0] else CPR_WIDE_MM
+    if width not in scene._straightened:
         if scene.levels is None:
             raise ParameterError("the CPR panel needs mask= vertebra levels (spinevtk.label_vertebrae)")
         from ..measure import straighten
 
-        scene._straightened = straighten(scene.image, scene.levels, width_mm=CPR_WIDTH_MM)
-    return scene._straightened
+        scene._straightened[width] = straighten(scene.image, scene.levels, width_mm=width)
+    return scene._straightened[width]
 
 
 def panel_for(scene, height_px: int):
-    """The scene's :class:`~spinevtk.render.cpr.SagittalPanel` at ``height_px``, made once."""
-    from ..render.cpr import sagittal_panel
+    """The scene's :class:`~spinevtk.render.cpr.CprPanel` of its view at ``height_px``, made once."""
+    from ..render.cpr import cpr_panel
 
     height_px = int(height_px)
     if height_px < 50:
         raise ParameterError(f"the CPR panel needs a height of at least 50 pixels, got {height_px!r}")
-    cached = scene._cpr_panels.get(height_px)
+    key = (scene.cpr_view, height_px)
+    cached = scene._cpr_panels.get(key)
     if cached is None:
-        cached = sagittal_panel(straightened_for(scene), scene.levels, height_px=height_px)
-        scene._cpr_panels = {height_px: cached}  # one size kept: the one a front end shows
+        plane, slab = scene.cpr_view
+        cached = cpr_panel(straightened_for(scene), scene.levels, plane=plane, slab=slab, height_px=height_px)
+        scene._cpr_panels = {key: cached}  # one kept: the one a front end shows
     return cached
+
+
+def cpr_view_label(view) -> str:
+    """A view's name for a menu: "sagittal", "coronal MIP 10 mm", "sagittal average 10 mm"."""
+    from ..render.cpr import SLAB_MM
+
+    plane, slab = view
+    return plane if slab == "thin" else f"{plane} {'MIP' if slab == 'mip' else slab} {SLAB_MM:g} mm"
+
+
+def view_of(plane, slab) -> tuple:
+    """(plane, slab) checked against CPR_VIEWS."""
+    if (plane, slab) not in CPR_VIEWS:
+        raise ParameterError(
+            f"cpr view: plane must be 'sagittal' or 'coronal' and slab 'thin', 'mip' or 'average', "
+            f"got plane={plane!r}, slab={slab!r}"
+        )
+    return (plane, slab)
 
 
 def pick(scene, pixel=None, cpr_mm=None, height_px: int = CPR_PANEL_HEIGHT_PX) -> dict:

@@ -37,6 +37,7 @@ KEYS = {
     "L": "magic lens on/off (edge mode inside)",
     "P": "screenshot (spinevtk-<time>.png)",
     "c": "CPR panel on/off: the straightened spine beside the 3D view; click a level to centre on it",
+    "V": "CPR panel's next view: sagittal, coronal; each thin, MIP and average slab",
     "1": "anterior view",
     "2": "posterior view",
     "3": "left view",
@@ -262,28 +263,19 @@ class Viewer(Scene):
         (:meth:`click_cpr_panel`). Made when first shown; needs ``mask=`` vertebra levels.
         Returns whether it is shown."""
         if visible and self._cpr_renderer is None:
-            from vtkmodules.util.numpy_support import numpy_to_vtk
-            from vtkmodules.vtkCommonDataModel import vtkImageData
             from vtkmodules.vtkRenderingCore import vtkImageActor, vtkRenderer
 
-            rgb = self.cpr_panel().rgb
-            height, width = rgb.shape[:2]
-            picture = vtkImageData()
-            picture.SetDimensions(width, height, 1)
-            flat = np.ascontiguousarray(rgb[::-1]).reshape(-1, 3)  # VTK's rows run bottom up
-            picture.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
             actor = vtkImageActor()
-            actor.GetMapper().SetInputData(picture)
             actor.InterpolateOn()
             renderer = vtkRenderer()
             renderer.SetBackground(0.0, 0.0, 0.0)
             renderer.InteractiveOff()  # the 3D view's camera style never turns it
             renderer.AddViewProp(actor)
             renderer.GetActiveCamera().ParallelProjectionOn()
-            self._cpr_focus = self._cpr_focus_line(renderer, width)
-            self.plotter.ren_win.AddRenderer(renderer)
             self._cpr_renderer, self._cpr_actor = renderer, actor
-            self._mark_cpr_focus()
+            self._cpr_focus = self._cpr_focus_line(renderer)
+            self.plotter.ren_win.AddRenderer(renderer)
+            self._show_cpr_picture()
         if self._cpr_renderer is not None:
             self._cpr_renderer.SetDraw(bool(visible))
         self._cpr_shown = bool(visible) and self._cpr_renderer is not None
@@ -293,6 +285,32 @@ class Viewer(Scene):
     def toggle_cpr_panel(self) -> bool:
         """Show or hide the CPR panel (key ``c``); returns whether it is shown."""
         return self.show_cpr_panel(not self._cpr_shown)
+
+    def next_cpr_view(self) -> tuple:
+        """The CPR panel's next view (key ``V``: sagittal, then coronal; each thin, MIP and
+        average slab), shown at once where the panel is; returns it."""
+        view = super().next_cpr_view()
+        if self._cpr_renderer is not None:
+            self._show_cpr_picture()
+            self.apply_layout()  # a coronal picture is wider
+        return view
+
+    def _show_cpr_picture(self) -> None:
+        """The panel's picture of the current view into its image actor, the focus line across it."""
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonDataModel import vtkImageData
+
+        panel = self.cpr_panel()
+        height, width = panel.rgb.shape[:2]
+        picture = vtkImageData()
+        picture.SetDimensions(width, height, 1)
+        flat = np.ascontiguousarray(panel.rgb[::-1]).reshape(-1, 3)  # VTK's rows run bottom up
+        picture.GetPointData().SetScalars(numpy_to_vtk(flat, deep=True))
+        self._cpr_actor.GetMapper().SetInputData(picture)
+        self._cpr_actor.Update()
+        self._cpr_focus.SetPoint1(panel.gutter_px, 0.0, 1.0)
+        self._cpr_focus.SetPoint2(width - 1.0, 0.0, 1.0)
+        self._mark_cpr_focus()
 
     @property
     def cpr_panel_shown(self) -> bool:
@@ -317,14 +335,13 @@ class Viewer(Scene):
         self.plotter.render()
         return picked
 
-    def _cpr_focus_line(self, renderer, width: int):
-        """The line across the panel's plane where the slices cross the column."""
+    def _cpr_focus_line(self, renderer):
+        """The line across the panel's plane where the slices cross the column (placed by
+        :meth:`_show_cpr_picture`)."""
         from vtkmodules.vtkFiltersSources import vtkLineSource
         from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
 
         line = vtkLineSource()
-        line.SetPoint1(self.cpr_panel().gutter_px, 0.0, 1.0)
-        line.SetPoint2(width - 1.0, 0.0, 1.0)
         mapper = vtkPolyDataMapper()
         mapper.SetInputConnection(line.GetOutputPort())
         actor = vtkActor()
@@ -526,6 +543,7 @@ class Viewer(Scene):
             "t": self.next_preset,
             "L": lambda: self.clear_lens() if self.volume.lens else self.set_lens(),
             "c": lambda: self.levels is not None and self.toggle_cpr_panel(),  # needs levels
+            "V": lambda: self.levels is not None and self.next_cpr_view(),  # PyVista keeps C
             "P": lambda: self.screenshot(f"spinevtk-{time.strftime('%Y%m%d-%H%M%S')}.png"),
         }
         toggles.update({key: (lambda name=name: self.set_view(name)) for key, name in _VIEW_KEYS.items()})

@@ -86,8 +86,9 @@ class Scene:
         self.image = image
         self.plotter = plotter
         self.levels = mask if _is_levels(mask) else None
-        self._straightened = None  # the CPR panel's straightened spine: made when first shown
+        self._straightened: dict = {}  # the CPR panel's straightened spine per width: made when first shown
         self._cpr_panels: dict = {}
+        self._cpr_view = cpr_link.CPR_VIEWS[0]
         self.mask = mask.image if self.levels is not None else mask
         look = default_look(mode, mask)
         self.plotter.set_background(look.background)
@@ -189,13 +190,35 @@ class Scene:
     @property
     def straightened(self):
         """The straightened spine of the scene's levels (:func:`spinevtk.straighten`), made on
-        first use: only the few mm across the canal that the CPR panel's sagittal plane needs
-        (:data:`~spinevtk.viewer.cpr_link.CPR_WIDTH_MM`). Needs ``mask=`` vertebra levels."""
+        first use: only the few mm across the canal that the CPR panel's thin sagittal plane
+        needs (:data:`~spinevtk.viewer.cpr_link.CPR_WIDTH_MM`), as wide as the bodies for its
+        other views. Needs ``mask=`` vertebra levels."""
         return cpr_link.straightened_for(self)
 
+    @property
+    def cpr_view(self) -> tuple:
+        """The CPR panel's view: (plane, slab), plane "sagittal" or "coronal", slab "thin", "mip"
+        or "average" (:data:`~spinevtk.render.cpr.SLAB_MM` across the plane)."""
+        return self._cpr_view
+
+    @cpr_view.setter
+    def cpr_view(self, view) -> None:
+        try:
+            plane, slab = view
+        except (TypeError, ValueError):
+            plane, slab = view, None
+        self._cpr_view = cpr_link.view_of(plane, slab)
+
+    def next_cpr_view(self) -> tuple:
+        """The CPR panel's next view of :data:`~spinevtk.viewer.cpr_link.CPR_VIEWS` (after the
+        last, the first); returns it."""
+        views = cpr_link.CPR_VIEWS
+        self.cpr_view = views[(views.index(self._cpr_view) + 1) % len(views)]
+        return self._cpr_view
+
     def cpr_panel(self, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX):
-        """The CPR panel's picture: the straightened mid-sagittal plane with the level names
-        (:class:`~spinevtk.render.cpr.SagittalPanel`; made once per height)."""
+        """The CPR panel's picture: the straightened plane of :attr:`cpr_view` with the level
+        names (:class:`~spinevtk.render.cpr.CprPanel`; made once per view and height)."""
         return cpr_link.panel_for(self, height_px)
 
     def cpr_pick(self, pixel=None, cpr_mm=None, height_px: int = cpr_link.CPR_PANEL_HEIGHT_PX) -> dict:

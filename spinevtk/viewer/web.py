@@ -18,6 +18,7 @@ from ..errors import ParameterError
 from ..render import modes
 from ..transfer import TransferFunction, transfer_presets
 from .access import TOKEN_PARAM, guard, make_token, needs_token
+from .cpr_link import CPR_VIEWS, cpr_view_label
 from .histogram import _histogram
 from .scene import VIEWS, Scene, describe_voxel
 from .sources import load_image, window_title
@@ -163,6 +164,8 @@ class WebViewer:
         # the CPR panel beside the view: shown from the start where the scene has vertebra levels
         s.has_levels = scene.levels is not None
         s.cpr_on, s.cpr_png, s.cpr_pick = s.has_levels, "", ""
+        s.cpr_views = [cpr_view_label(view) for view in CPR_VIEWS]
+        s.cpr_view = cpr_view_label(scene.cpr_view)
         if s.cpr_on:
             self._cpr_to_state()
         s.busy = False
@@ -188,6 +191,7 @@ class WebViewer:
             s.change(f"layer_{layer}")(lambda layer=layer, **kw: self._on_layer(layer, kw[f"layer_{layer}"]))
         s.change("light_azimuth", "light_elevation", "light_intensity")(self._on_light)
         s.change("cpr_on")(self._on_cpr_on)
+        s.change("cpr_view")(self._on_cpr_view)
 
     def _changed(self) -> None:
         """After any change of the scene: the busy sign sent to the page at once (the frame it
@@ -315,6 +319,14 @@ class WebViewer:
     def _on_cpr_on(self, cpr_on, **_) -> None:
         if cpr_on and self.state.has_levels:
             self._cpr_to_state()  # made when first shown; its line where the slices are now
+
+    def _on_cpr_view(self, cpr_view, **_) -> None:
+        views = {cpr_view_label(view): view for view in CPR_VIEWS}
+        if cpr_view not in views or views[cpr_view] == self.scene.cpr_view:
+            return
+        self.scene.cpr_view = views[cpr_view]
+        if self.state.cpr_on and self.state.has_levels:
+            self._cpr_to_state()
 
     def _cpr_to_state(self) -> None:
         """The panel's picture (made here, PNG), with a line where the slices cross the column."""

@@ -114,6 +114,16 @@ def build_page(viewer):
                     v_if=("has_levels",),
                     id="cpr-on",
                 )
+                v.VSelect(
+                    v_model=("cpr_view",),
+                    items=("cpr_views",),
+                    label="CPR view",
+                    density="compact",
+                    hide_details=True,
+                    v_if=("has_levels && cpr_on",),
+                    id="cpr-view",
+                    classes="mb-2",
+                )
                 v.VSwitch(
                     v_model=("clip_on",),
                     label="clip plane",
