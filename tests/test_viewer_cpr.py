@@ -399,3 +399,29 @@ def test_serve_levels_gives_the_page_its_panel(phantom_levels, tmp_path, monkeyp
     assert app.state.cpr_on and app.scene.levels.names == levels.names
     assert app.state.cpr_png.startswith("data:image/png;base64,")
     app.scene.plotter.close()
+
+
+def test_a_session_keeps_the_panel_and_its_view(phantom_levels, tmp_path):
+    """Saved with the coronal MIP panel shown, a session opens with that panel; one saved without the
+    panel closes it again."""
+    image, levels = phantom_levels
+    v = Viewer(image, mask=levels, off_screen=True, window_size=(600, 400))
+    v.show_cpr_panel()
+    v.cpr_view = ("coronal", "mip")
+    v.save_state(tmp_path / "session.json")
+    v.plotter.close()
+    w = Viewer(image, mask=levels, off_screen=True, window_size=(600, 400))
+    assert not w.cpr_panel_shown and w.cpr_view == ("sagittal", "thin")
+    w.apply_state(tmp_path / "session.json")
+    assert w.cpr_panel_shown and w.cpr_view == ("coronal", "mip") and w.layout["cpr"] is not None
+    shown = w._cpr_actor.GetMapper().GetInput()
+    rows, columns = w.cpr_panel().rgb.shape[:2]
+    assert shown.GetDimensions()[:2] == (columns, rows)  # the coronal picture, not the first view's
+    state = w.state()
+    state["cpr_shown"], state["cpr_view"] = False, ["sagittal", "average"]
+    w.apply_state(state)
+    assert not w.cpr_panel_shown and w.cpr_view == ("sagittal", "average")
+    with pytest.raises(sv.ParameterError, match="the session: cpr view"):
+        w.apply_state({**state, "cpr_view": ["axial", "thin"]})
+    assert w.cpr_view == ("sagittal", "average")  # a bad session leaves the viewer as it was
+    w.plotter.close()

@@ -286,14 +286,12 @@ class Viewer(Scene):
         """Show or hide the CPR panel (key ``c``); returns whether it is shown."""
         return self.show_cpr_panel(not self._cpr_shown)
 
-    def next_cpr_view(self) -> tuple:
-        """The CPR panel's next view (key ``V``: sagittal, then coronal; each thin, MIP and
-        average slab), shown at once where the panel is; returns it."""
-        view = super().next_cpr_view()
+    def _cpr_view_changed(self) -> None:
+        """A new view of the panel (key ``V``, :attr:`cpr_view`, a session) shown at once where the
+        panel is."""
         if self._cpr_renderer is not None:
             self._show_cpr_picture()
             self.apply_layout()  # a coronal picture is wider
-        return view
 
     def _show_cpr_picture(self) -> None:
         """The panel's picture of the current view into its image actor, the focus line across it."""

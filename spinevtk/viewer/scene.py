@@ -207,7 +207,13 @@ class Scene:
             plane, slab = view
         except (TypeError, ValueError):
             plane, slab = view, None
-        self._cpr_view = cpr_link.view_of(plane, slab)
+        view = cpr_link.view_of(plane, slab)
+        if view != self._cpr_view:
+            self._cpr_view = view
+            self._cpr_view_changed()
+
+    def _cpr_view_changed(self) -> None:
+        """A front end's panel shows the new view (the desktop's redraws its picture)."""
 
     def next_cpr_view(self) -> tuple:
         """The CPR panel's next view of :data:`~spinevtk.viewer.cpr_link.CPR_VIEWS` (after the

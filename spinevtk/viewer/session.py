@@ -41,6 +41,8 @@ def scene_state(scene) -> dict:
         "lens": scene.volume.lens,
         "light": dict(scene.light),
         "window_size": list(scene.plotter.window_size),
+        "cpr_view": list(scene.cpr_view),
+        "cpr_shown": bool(getattr(scene, "cpr_panel_shown", False)),
         "user_set": sorted(scene.volume._explicit),  # the rest follows each mode's defaults
     }
 
@@ -93,6 +95,10 @@ def apply_scene_state(scene, state: dict) -> None:
     scene.plotter.renderer.ResetCameraClippingRange()
     scene.plotter.camera_set = True
     scene.set_light(**state.get("light", HEADLIGHT))
+    scene.cpr_view = tuple(state.get("cpr_view", ("sagittal", "thin")))
+    shown = bool(state.get("cpr_shown", False))
+    if hasattr(scene, "show_cpr_panel") and scene.levels is not None and shown != scene.cpr_panel_shown:
+        scene.show_cpr_panel(shown)  # the desktop's panel
 
 
 def _numbers(value, count: int, name: str) -> tuple[float, ...]:
