@@ -515,7 +515,7 @@ class Viewer(Scene):
         return text if self._hovered is None else f"{text}\n{describe_voxel(self._hovered)}"
 
     def _hover(self, interactor, event) -> None:
-        if (self._readout is None and self._status is None) or self._still_quality is not None:
+        if (self._readout is None and self._status is None) or self.moving:
             return  # nothing shows it, or the camera is moving
         x, y = interactor.GetEventPosition()
         hovered = self.readout_at(x, y) if self.plotter.renderer.IsInViewport(x, y) else None

@@ -457,6 +457,12 @@ class Scene:
         """How long the last moving frames took (seconds, latest last)."""
         return list(self._detail.frame_times_s)
 
+    @property
+    def moving(self) -> bool:
+        """Whether the camera is moving: between :meth:`start_interaction` and
+        :meth:`end_interaction`, the frames drawn at the moving quality."""
+        return self._still_quality is not None
+
     def start_interaction(self) -> None:
         """While the mouse moves: the cheaper parameters of ``interactive_quality``, held to
         ``interactive_fps``, without multisampling."""

@@ -204,7 +204,7 @@ class WebViewer:
         self.state.status = self.status_text()
         self.state.flush()  # now, not after the frame: the page shows the sign while it waits
         loop = _running_loop()
-        if loop is None or self.scene._still_quality is not None:  # no server, or the camera moving
+        if loop is None or self.scene.moving:  # no server, or the camera moving
             self._draw(quick=False)
             self._drawn_still()
             return
@@ -255,7 +255,7 @@ class WebViewer:
     def _on_mouse_move(self, position) -> None:
         """The vtk.js interactor's mouse position ({x, y, z}, display pixels from the bottom left)."""
         position = position if isinstance(position, dict) else {}
-        if self.scene._still_quality is None:  # not while the camera moves
+        if not self.scene.moving:  # not while the camera moves
             self.hover(position.get("x"), position.get("y"))
 
     def status_text(self) -> str:

@@ -150,7 +150,7 @@ class InBetweenQuality:
 
     def _before_frame(self, window, event) -> None:
         size = tuple(window.GetSize())
-        if self.scene._still_quality is not None:  # moving: the scene's level of detail
+        if self.scene.moving:  # moving: the scene's level of detail
             self.moving_size = size
             self.first_frame_pending = False
             return
