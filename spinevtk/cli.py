@@ -106,27 +106,13 @@ def _parser() -> argparse.ArgumentParser:
     render.set_defaults(run=_render)
 
     viewer = commands.add_parser("view", help="open the interactive viewer on PATH (default: the phantom)")
-    viewer.add_argument("path", nargs="*", help=SOURCE_HELP)
-    viewer.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    viewer.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
-    _connection_arguments(viewer)
-    viewer.add_argument("--mode", help=MODE_HELP)
-    viewer.add_argument("--preset", help=PRESET_HELP)
-    viewer.add_argument("--state", help="a saved viewer session (JSON) to start from")
-    viewer.add_argument(
-        "--levels",
-        action="store_true",
-        help="name the vertebrae and open the straightened spine beside the view (key c; a click on a level centres on it)",
-    )
+    _viewer_arguments(viewer, "key c and V; ")
     viewer.set_defaults(run=_view)
 
     serve = commands.add_parser(
         "serve", help="serve the viewer as a web page (rendered here, streamed to the browser)"
     )
-    serve.add_argument("path", nargs="*", help=SOURCE_HELP)
-    serve.add_argument("--series", type=_series_argument, help=SERIES_HELP)
-    serve.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
-    _connection_arguments(serve)
+    _viewer_arguments(serve, "")
     serve.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; 0 takes a free one)")
     serve.add_argument(
         "--host",
@@ -137,14 +123,6 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument(
         "--token-file",
         help="the page's token: the first line of this file, instead of a random one (also on 127.0.0.1)",
-    )
-    serve.add_argument("--mode", help=MODE_HELP)
-    serve.add_argument("--preset", help=PRESET_HELP)
-    serve.add_argument("--state", help="a saved viewer session (JSON) to start from")
-    serve.add_argument(
-        "--levels",
-        action="store_true",
-        help="name the vertebrae and show the straightened spine beside the view (a click on a level centres on it)",
     )
     serve.set_defaults(run=_serve)
 
@@ -253,6 +231,23 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--mode", default="spine_color", help="rendering mode (default spine_color)")
     demo.set_defaults(run=_demo)
     return parser
+
+
+def _viewer_arguments(parser, keys: str) -> None:
+    """The arguments ``view`` and ``serve`` share: what to show and how it starts."""
+    parser.add_argument("path", nargs="*", help=SOURCE_HELP)
+    parser.add_argument("--series", type=_series_argument, help=SERIES_HELP)
+    parser.add_argument("--study", help="StudyInstanceUID (a DICOMweb URL or a folder with several studies)")
+    _connection_arguments(parser)
+    parser.add_argument("--mode", help=MODE_HELP)
+    parser.add_argument("--preset", help=PRESET_HELP)
+    parser.add_argument("--state", help="a saved viewer session (JSON) to start from")
+    parser.add_argument(
+        "--levels",
+        action="store_true",
+        help="name the vertebrae and show the straightened spine beside the view "
+        f"({keys}a click on a level centres on it)",
+    )
 
 
 def _connection_arguments(command) -> None:

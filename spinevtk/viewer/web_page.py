@@ -10,6 +10,9 @@ from .scene import VIEWS
 
 __all__ = ["build_page"]
 
+COMPACT = {"density": "compact", "hide_details": True}
+"""Every control of the page's side panel: dense, without a hint line below it."""
+
 
 def build_page(viewer):
     """The trame layout of ``viewer``'s page (its ``layout``); sets ``viewer.view`` and the
@@ -39,18 +42,16 @@ def build_page(viewer):
                     v_model=("mode",),
                     items=("modes",),
                     label="mode",
-                    density="compact",
                     id="mode",
-                    hide_details=True,
+                    **COMPACT,
                     classes="mb-2",
                 )
                 v.VSelect(
                     v_model=("preset",),
                     items=("presets",),
                     label="preset",
-                    density="compact",
                     id="preset",
-                    hide_details=True,
+                    **COMPACT,
                     classes="mb-2",
                 )
                 for mode_name in modes():
@@ -62,8 +63,7 @@ def build_page(viewer):
                             min=p.minimum,
                             max=p.maximum,
                             step=_step(p),
-                            density="compact",
-                            hide_details=True,
+                            **COMPACT,
                             thumb_label=True,
                             classes="mb-1",
                         )
@@ -79,38 +79,29 @@ def build_page(viewer):
                         )
                 html.Div("layers", classes="text-caption mt-2")
                 with html.Div(classes="d-flex flex-wrap"):
-                    v.VCheckbox(
-                        v_model=("layer_volume",), label="volume", density="compact", hide_details=True
-                    )
+                    v.VCheckbox(v_model=("layer_volume",), label="volume", **COMPACT)
                     v.VCheckbox(
                         v_model=("layer_surface",),
                         label="segmentation",
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                         v_if=("has_mask",),
                         id="layer-surface",
                     )
-                    v.VCheckbox(
-                        v_model=("layer_slices",), label="slices", density="compact", hide_details=True
-                    )
-                    v.VCheckbox(
-                        v_model=("layer_outline",), label="outline", density="compact", hide_details=True
-                    )
+                    v.VCheckbox(v_model=("layer_slices",), label="slices", **COMPACT)
+                    v.VCheckbox(v_model=("layer_outline",), label="outline", **COMPACT)
                 for name in "xyz":
                     v.VSlider(
                         v_model=(f"slice_{name}",),
                         min=(f"bounds_{name}[0]",),
                         max=(f"bounds_{name}[1]",),
                         label=f"slice {name} mm",
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                         v_if=("layer_slices",),
                     )
                 v.VSwitch(
                     v_model=("cpr_on",),
                     label="straightened spine (CPR) beside the view",
-                    density="compact",
-                    hide_details=True,
+                    **COMPACT,
                     v_if=("has_levels",),
                     id="cpr-on",
                 )
@@ -118,8 +109,7 @@ def build_page(viewer):
                     v_model=("cpr_view",),
                     items=("cpr_views",),
                     label="CPR view",
-                    density="compact",
-                    hide_details=True,
+                    **COMPACT,
                     v_if=("has_levels && cpr_on",),
                     id="cpr-view",
                     classes="mb-2",
@@ -127,8 +117,7 @@ def build_page(viewer):
                 v.VSwitch(
                     v_model=("clip_on",),
                     label="clip plane",
-                    density="compact",
-                    hide_details=True,
+                    **COMPACT,
                     id="clip-on",
                 )
                 with html.Div(v_if=("clip_on",)):
@@ -136,15 +125,13 @@ def build_page(viewer):
                         v_model=("clip_axis",),
                         items=("clip_axes",),
                         label="normal",
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                     )
                     for bounds, letter in (("bounds_x", "L"), ("bounds_y", "P"), ("bounds_z", "I")):
                         v.VSlider(  # one slider per normal axis, over that axis' bounds
                             v_model=("clip_position",),
                             label="at mm",
-                            density="compact",
-                            hide_details=True,
+                            **COMPACT,
                             min=(f"{bounds}[0]",),
                             max=(f"{bounds}[1]",),
                             v_if=f"clip_axis[0] === '{letter}'",
@@ -152,46 +139,25 @@ def build_page(viewer):
                     v.VCheckbox(
                         v_model=("clip_flip",),
                         label="keep the other half",
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                     )
-                v.VSwitch(v_model=("crop_on",), label="crop box", density="compact", hide_details=True)
+                v.VSwitch(v_model=("crop_on",), label="crop box", **COMPACT)
                 for name in "xyz":
                     v.VRangeSlider(
                         v_model=(f"crop_{name}",),
                         min=(f"bounds_{name}[0]",),
                         max=(f"bounds_{name}[1]",),
                         label=f"crop {name} mm",
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                         v_if=("crop_on",),
                     )
                 html.Div("light", classes="text-caption mt-2")
-                v.VSlider(
-                    v_model=("light_azimuth",),
-                    min=-90,
-                    max=90,
-                    label="azimuth",
-                    density="compact",
-                    hide_details=True,
-                )
-                v.VSlider(
-                    v_model=("light_elevation",),
-                    min=-90,
-                    max=90,
-                    label="elevation",
-                    density="compact",
-                    hide_details=True,
-                )
-                v.VSlider(
-                    v_model=("light_intensity",),
-                    min=0,
-                    max=2,
-                    step=0.05,
-                    label="intensity",
-                    density="compact",
-                    hide_details=True,
-                )
+                for name, low, high, step in (
+                    ("azimuth", -90, 90, 1),
+                    ("elevation", -90, 90, 1),
+                    ("intensity", 0, 2, 0.05),
+                ):
+                    v.VSlider(v_model=(f"light_{name}",), min=low, max=high, step=step, label=name, **COMPACT)
                 html.Div(
                     "transfer function: opacity points over the histogram (log counts)",
                     classes="text-caption mt-2",
@@ -203,8 +169,7 @@ def build_page(viewer):
                         v_model=("point.hu",),
                         min=("value_range[0]",),
                         max=("value_range[1]",),
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                         end=(viewer._on_tf_point, "[i, 'hu', $event]"),
                     )
                     v.VSlider(
@@ -212,8 +177,7 @@ def build_page(viewer):
                         min=0,
                         max=1,
                         step=0.01,
-                        density="compact",
-                        hide_details=True,
+                        **COMPACT,
                         end=(viewer._on_tf_point, "[i, 'opacity', $event]"),
                     )
                     v.VBtn("x", size="x-small", variant="text", click=(viewer.remove_opacity_point, "[i]"))
