@@ -179,3 +179,49 @@ def test_empty_mask_and_wrong_grid():
     assert levels.names == {} and not levels.array.any()
     with pytest.raises(ParameterError, match="seg has shape"):
         sv.label_vertebrae(img, np.zeros((nz, ny, nx + 1), bool))
+
+
+def _rotation_z(degrees):
+    a = np.radians(degrees)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_each_levels_marrow_enclosed_in_its_sagittal_planes_joins_it_and_the_disc_between_stays_out():
+    """fill_marrow: two bodies, each a cortex shell (front and back walls, two endplates) around
+    marrow the mask left out, with a disc between them: each body's marrow takes its own label, the
+    disc (enclosed by neither alone) stays 0; on a grid turned 30 degrees about the head-foot axis
+    (no axis within 10 degrees of left-right) nothing changes."""
+    from spinevtk.segment.levels.split import fill_marrow
+
+    labels = np.zeros((40, 30, 20), np.int16)  # (z, y, x)
+    for value, (z0, z1) in ((1, (22, 36)), (2, (4, 18))):
+        labels[z0:z1, 5:25, 4:16] = value
+        labels[z0 + 2 : z1 - 2, 7:23, 6:14] = 0  # the marrow the mask missed
+    marrow_1 = np.zeros(labels.shape, bool)
+    marrow_1[24:34, 7:23, 6:14] = True
+    disc = np.zeros(labels.shape, bool)
+    disc[18:22, 5:25, 4:16] = True
+    filled = fill_marrow(labels.copy(), np.eye(3))
+    assert np.all(filled[marrow_1] == 1) and np.all(filled[4 + 2 : 18 - 2, 7:23, 6:14] == 2)
+    assert not filled[disc].any()
+    assert np.array_equal(filled[labels > 0], labels[labels > 0])  # no level loses a voxel
+    turned = fill_marrow(labels.copy(), _rotation_z(30.0))
+    assert np.array_equal(turned, labels)
+
+
+def test_the_levels_take_in_their_bodies_marrow_on_the_real_ct(real_ct):
+    """On the shared abdomen the levels' bodies are filled in their sagittal planes: each lumbar
+    level's Dice against TotalSegmentator at least what it is without the fill, and L1 0.85 or more."""
+    import spinevtk.segment.levels as levels_module
+
+    hu, reference, names = real_ct
+    img = image(hu)
+    with_fill = level_dice(sv.label_vertebrae(img), reference, names)
+    plain = levels_module.fill_marrow
+    try:
+        levels_module.fill_marrow = lambda labels, direction: labels
+        without = level_dice(sv.label_vertebrae(img), reference, names)
+    finally:
+        levels_module.fill_marrow = plain
+    assert all(with_fill[n] >= without[n] - 1e-6 for n in LUMBAR), (with_fill, without)
+    assert with_fill["L1"] >= 0.85 and with_fill["L1"] > without["L1"], (with_fill, without)

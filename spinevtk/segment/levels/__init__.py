@@ -20,7 +20,9 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
    vertebra's posterior elements stay with its body (they reach it through the pedicles). A
    level named T1-T12 keeps nothing farther than 40 mm to the side of the axis (a rib the mask
-   took in; RIB_BEARING_HALF_WIDTH_MM).
+   took in; RIB_BEARING_HALF_WIDTH_MM). On the image's grid, each level's holes in its sagittal
+   planes are its own (:func:`.split.fill_marrow`: the marrow its cortex encloses; a disc lies
+   between two levels and stays out).
 4. *Anchors* (:mod:`.anchors`): the sacrum, the lowest level both iliac bones touch (the
    sacroiliac joints, within 130 mm of the column's bottom and never under a skull); a sacrum
    still reaching well above the joints after a search for the hidden L5-S1 disc holds L5 too,
@@ -58,7 +60,7 @@ from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
 from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
-from .split import best_valley, split_levels
+from .split import best_valley, fill_marrow, split_levels
 
 __all__ = ["label_vertebrae", "VertebraLevels", "CODES"]
 
@@ -135,6 +137,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     labels = np.zeros(mask.shape, np.int16)
     array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
     labels[box] = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
+    fill_marrow(labels[box], vol.direction)
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
     lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)

@@ -59,3 +59,35 @@ def best_valley(hu, axis, radius_mm, spacing, z_range):
         if best is None or dark[k] > best[0]:
             best = (float(dark[k]), Disc(point=point, normal=normals[k], depth=0.0, z=z))
     return best
+
+
+def fill_marrow(labels, direction, cos_min=np.cos(np.radians(10.0))):
+    """Each level's holes in every sagittal plane of the image's grid given to that level, in place.
+
+    A vertebral body's marrow that the spine's mask left out (osteoporotic marrow reads like soft
+    tissue) is enclosed by the body's own cortex in its sagittal planes (the front and back walls,
+    the two endplates); a disc lies between two levels and is enclosed by neither, so it stays
+    out. Only where a grid axis runs within 10 degrees of left-right (``direction``, the image's
+    direction matrix); elsewhere the labels are left as they are.
+
+    Parameters
+    ----------
+    labels : int ndarray (nz, ny, nx)
+        The levels on the image's grid (0 outside).
+    direction : (3, 3) array
+        The image's direction matrix (columns: the grid's x, y and z axes in LPS).
+    """
+    from ..morphology import _fill_planes
+
+    across = np.abs(np.asarray(direction, float)[0])
+    axis = int(np.argmax(across))
+    if across[axis] < cos_min:
+        return labels
+    for where, value in zip(ndimage.find_objects(labels), range(1, labels.max() + 1), strict=False):
+        if where is None:
+            continue
+        where = tuple(slice(max(0, s.start - 1), s.stop + 1) for s in where)
+        part = labels[where]
+        holes = _fill_planes(part == value, 2 - axis) & (part == 0)  # the grid's x is the array's last axis
+        part[holes] = value
+    return labels
