@@ -504,7 +504,7 @@ def test_under_a_skull_the_column_starts_9_mm_below_the_last_strong_canal_slice(
         seeds["top"] = seed_top
         empty = np.zeros(work.shape, bool)
         empty[run[0] : run[1] + 1, 6:11, 6:11] = True
-        return empty, np.zeros(work.shape, bool), np.zeros(work.shape, bool)
+        return empty, np.zeros(work.shape, bool), np.zeros(work.shape, bool), np.zeros(work.shape, bool)
 
     monkeypatch.setattr(spine_module, "_find_canal", lambda *args: (path, (0, 19), along))
     monkeypatch.setattr(spine_module, "canal_contrast", lambda *args: None)

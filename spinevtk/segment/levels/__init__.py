@@ -26,7 +26,8 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    still reaching well above the joints after a search for the hidden L5-S1 disc holds L5 too,
    and names only itself; a level touching the joints only below its lower disc (L5's processes
    beside the iliac crests) is not sacral. T12: the lowest rib-bearing level (a thin piece of
-   other bone touching it reaching 60 mm to both sides) with rib-free levels below; T1: the
+   other bone touching it reaching 60 mm to both sides; each rib counts for the level it
+   touches most, its head and tubercle) with rib-free levels below; T1: the
    highest with rib-free levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
    the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
    such joint is seen, C1 and C2 stay one level that anchors "C2" and gets no name of its own. A

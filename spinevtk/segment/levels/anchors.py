@@ -130,7 +130,10 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     A rib is a connected piece of ``other`` bone (3-D) that touches the level (within RIB_TOUCH_MM)
     and reaches RIB_REACH_MM to that side of the axis, away from the scan's first and last slices
     (RIB_EDGE_MM); pieces in ``exclude`` (the iliac bones) and pieces thicker than RIB_HALF_MM,
-    larger than RIB_ML or with an axial section above RIB_SECTION_MM2 are not ribs."""
+    larger than RIB_ML or with an axial section above RIB_SECTION_MM2 are not ribs. A rib counts
+    for the one level it touches most (its head and tubercle): rib k also touches vertebra k-1
+    at its head's upper facet, and the first rib, out of the spine's mask, touches C7's
+    transverse process."""
     sz, sy, sx = spacing
     pieces, n = ndimage.label(other)
     sides = {k: set() for k in range(1, count + 1)}
@@ -192,6 +195,9 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     cut_below = (bottoms == 0) & ~headless
     head_reach = int(round(RIB_HEAD_MM / sz))
     edge = int(round(RIB_EDGE_MM / sz))
+    # each rib goes to the level it touches most (its head and tubercle): rib k touches the
+    # vertebra above it too, at its head's upper facet, but 3-20 times less
+    touches = {}  # piece -> {level: {side: contact voxels}}
     for k, low, high, z, y, x in contacts:
         for piece, zi, xi in zip(pieces[z, y, x], z, x):
             if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
@@ -203,11 +209,18 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
             if not low <= tops[piece] <= high + head_reach:
                 continue  # its head lies at another vertebra (the 12th rib runs down beside L1)
             if xi > ax[zi] and reach_left[piece] >= RIB_REACH_MM:
-                sides[k].add("left")
+                side = "left"
             elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
-                sides[k].add("right")
+                side = "right"
             elif cut_below[piece]:  # its head is here; the rest of it may be below the scan
-                sides[k].add("left cut" if xi > ax[zi] else "right cut")
+                side = "left cut" if xi > ax[zi] else "right cut"
+            else:
+                continue
+            counts = touches.setdefault(piece, {}).setdefault(k, {})
+            counts[side] = counts.get(side, 0) + 1
+    for by_level in touches.values():
+        k = max(by_level, key=lambda j: sum(by_level[j].values()))
+        sides[k].update(by_level[k])
     return sides
 
 

@@ -24,7 +24,11 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    by darker tissue) and the stents in them are taken out of the bone (130 HU); the rest is split
    between the column and the other bones (ilium, ribs, femurs, sternum) by a watershed from
    markers (bone near the canal, bone outside the column's corridor) that meets in the joint
-   lines (a black top-hat of the HU).
+   lines (a black top-hat of the HU). The ribs' heads and necks that flood gave the column are
+   flooded apart again from a narrow core (the canal's ring, the body and the spinous process)
+   and from the ribs (thin, small pieces of other bone touching the column and reaching 50 mm
+   to its side, and the column's own thin bone beyond 50 mm), so that they meet at the
+   costovertebral and costotransverse joints.
 5. *Cancellous bone* (:mod:`.column`). Holes are filled in axial, coronal and sagittal planes (the
    canal's lumen and disc values spared), the partial-volume rim below 60 HU is trimmed, and
    between the sacroiliac joints and below them (S3 to the coccyx) the sacrum's fatty marrow is
@@ -94,6 +98,7 @@ class Steps:
     follow_bone: bool = True  # the column continued along the midline bone past the canal's ends
     vessels: bool = True  # contrast-filled vessels (and stents in them) kept out of the bone
     split_joints: bool = True  # the watershed between the column and the other bones
+    ribs_off: bool = True  # the ribs' heads and necks flooded apart from the column at their joints
     fill_across: bool = True  # cancellous bone filled in coronal and sagittal planes too
     sacral_fill: bool = True  # the sacrum's fatty marrow between and below the sacroiliac joints
     trim_rim: bool = True  # the partial-volume rim below RIM_HU dropped
@@ -167,7 +172,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
             strong = np.flatnonzero(along[z0 : z1 + 1] >= STRONG_CANAL) + z0
             last = int(strong[-1]) if strong.size else z1
             seed_top = last - int(round(SKULL_MARGIN_MM / sz))
-        mask, outside, marrow = _column_bone(
+        mask, outside, marrow, ribs = _column_bone(
             work, centres, (z0, z1), spacing, steps, beside_ilia, seed_top=seed_top
         )
     confidence = {
@@ -180,7 +185,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
         else:
-            full = _refine(values, frame, mask, outside, marrow)
+            full = _refine(values, frame, mask, outside, marrow, ribs)
         if inside is not None:
             full &= inside
     return full, confidence, []

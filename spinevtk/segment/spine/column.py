@@ -97,7 +97,9 @@ def _ring(shape, centres, spacing, radius_mm, top=None):
 
 
 def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None):
-    """The column's voxels on the working grid (see the module doc, steps 4 and 5)."""
+    """The column's voxels on the working grid (see the module doc, steps 4 and 5); never bone of
+    the column (the canal's lumen, the vessels); the sacrum's marrow; and the ribs' heads and
+    necks taken off the column (:func:`_ribs_off`)."""
     smooth = ndimage.gaussian_filter(work, 0.6)
     corridor = _boxes(work.shape, centres, spacing, 65.0, 70.0, 55.0)
     box = _bbox_of(corridor, pad=2)
@@ -131,24 +133,22 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
     markers = np.zeros(w.shape, np.int32)
     markers[near & keep[pieces]] = 1
     markers[bone & ~c] = 2
+    ribs = np.zeros(w.shape, bool)
     if steps.split_joints:
-        split = watershed(_landscape(s), markers, mask=bone)
+        landscape = _landscape(s)
+        split = watershed(landscape, markers, mask=bone)
         column = split == 1
+        if steps.ribs_off:
+            first = column
+            column = _ribs_off(column, (split == 2) & c, landscape, local, spacing, seed_top)
+            ribs = first & ~column
     else:  # the bone connected to the canal's ring, in the corridor
         labels, _ = ndimage.label(bone & c)
         seeds = np.unique(labels[markers == 1])
         column = np.isin(labels, seeds[seeds > 0])
-    disk = np.zeros((1, 5, 5), bool)
-    yy, xx = np.mgrid[-2:3, -2:3]
-    disk[0] = yy**2 + xx**2 <= 4
-    closed = ndimage.binary_closing(np.pad(column, ((0, 0), (3, 3), (3, 3))), disk)[:, 3:-3, 3:-3]
-    across = _fill_planes(column, 1) | _fill_planes(column, 2) if steps.fill_across else column
-    disc_like = (s > DISC_HU[0]) & (s < DISC_HU[1])  # enclosed between two endplates: a disc
-    filled = _fill_planes(closed, 0) | (across & ~disc_like) | column
-    filled &= ~(lumen | vessels)
-    if steps.trim_rim:
-        rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
-        filled &= ~(rim & (s < RIM_HU))
+    filled = _cancellous(column, s, lumen | vessels, steps)
+    if ribs.any():  # the bone the first flood gave, for the full-resolution step's measure
+        ribs = _cancellous(column | ribs, s, lumen | vessels, steps) & ~filled
     marrow = np.zeros(w.shape, bool)
     if steps.sacral_fill and steps.split_joints and seed_top is None:  # under a skull: no sacrum
         marrow = _sacral_marrow(column, split == 2, beside_ilia[box[0]], local, spacing) & ~(lumen | vessels)
@@ -159,7 +159,128 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
     outside[sub] = lumen | vessels
     enclosed = np.zeros(work.shape, bool)
     enclosed[sub] = marrow
-    return out, outside, enclosed
+    cut = np.zeros(work.shape, bool)
+    cut[sub] = ribs & ~filled
+    return out, outside, enclosed, cut
+
+
+RIB_HALF_MM = 9.0
+"""No part of a rib is farther than this from its surface (a rib is 5-15 mm thick; the iliac bones
+and the skull's base are thicker)."""
+
+RIB_SIDE_MM = 50.0
+"""A rib reaches at least this far to the side of the canal's line (the widest vertebra, T1,
+spans 70-80 mm; a rib runs on far beyond)."""
+
+RIB_CORRIDOR_ML = 10.0
+"""A rib's first 65 mm from the column (the corridor the watershed works in) hold at most this
+(1-5 mL); the iliac bones' parts there hold 30-60 mL, and may be no thicker than a rib at 3 mm."""
+
+MIDLINE_CORE_MM = 10.0
+"""The column's bone this close to the canal's sagittal line (the body in front of the canal, the
+spinous process behind it) is vertebra whatever touches it: a thoracic body is at least 25 mm
+wide, and the rib heads meet it at its sides."""
+
+
+def _ribs_off(column, other, landscape, centres, spacing, below=None):
+    """The column without the ribs' heads, necks and first centimetres that the first watershed
+    gave it.
+
+    The first flood seeds the whole of a 35 mm wide box around the canal as column, so a rib is
+    cut wherever the floods happen to meet, 35-65 mm out (or not at all where the scan ends
+    before the rib leaves the corridor), and its head and neck (against the body's side and in
+    front of the transverse process) stay in the mask. Here the column's bone is flooded again,
+    through the same black top-hat landscape, from a narrow core (the canal's ring within
+    RING_MM, the body and the spinous process within MIDLINE_CORE_MM of the canal's line) and
+    from the ribs:
+
+    - thin, small pieces of other bone (no voxel deeper than RIB_HALF_MM, at most
+      RIB_CORRIDOR_ML; the iliac bones and the skull are thicker or larger) that touch the
+      column and reach RIB_SIDE_MM to its side;
+    - the column's own thin bone beyond RIB_SIDE_MM that runs RIB_FAR_SPAN_MM along the body and
+      touches no iliac bone (no vertebra reaches that far; a lumbar transverse process' tip is
+      shorter, and the sacral alae lie against the iliac bones): a rib the first flood took whole.
+
+    The two floods meet in the costovertebral and costotransverse joint lines where those show,
+    so the transverse process stays with the vertebra and the rib goes. ``below``: under a skull,
+    the slice above which the skull's base lies (no rib there). Where no rib is seen nothing
+    changes."""
+    sz, sy, sx = spacing
+    nz, ny, nx = column.shape
+    offsets = np.full((nz, nx), np.nan)  # mm to the side of the canal's line, per slice
+    for z, (cy, cx) in centres.items():
+        offsets[z] = np.abs(np.arange(nx) - cx) * sx
+    with np.errstate(invalid="ignore"):
+        lateral = offsets > MIDLINE_CORE_MM
+        far = offsets > RIB_SIDE_MM
+    pieces, count = ndimage.label(other)
+    touch = ndimage.binary_dilation(column, ndimage.generate_binary_structure(3, 1)) & other
+    touching = np.unique(pieces[touch & lateral[:, None, :]])
+    thin = np.zeros(count + 1, bool)  # a rib
+    thick = np.zeros(count + 1, bool)  # an iliac bone, the skull: thick or large
+    boxes = ndimage.find_objects(pieces)
+    for piece in touching[touching > 0]:
+        box = tuple(slice(max(0, b.start - 1), b.stop + 1) for b in boxes[piece - 1])
+        own = pieces[box] == piece
+        large = np.count_nonzero(own) * sz * sy * sx > RIB_CORRIDOR_ML * 1000.0
+        if large or ndimage.distance_transform_edt(own, sampling=spacing).max() > RIB_HALF_MM:
+            thick[piece] = True
+            continue
+        if below is not None and box[0].stop - 1 > below:
+            continue  # the skull's base (under a skull the column's flood starts below it)
+        z, _, xi = np.nonzero(own)
+        thin[piece] = np.nanmax(offsets[z + box[0].start, xi + box[2].start], initial=0.0) >= RIB_SIDE_MM
+    ribs = thin[pieces] & (pieces > 0)
+    # the column's own bone far out: a rib the first flood took whole
+    outer, n = ndimage.label(column & far[:, None, :])
+    beside_thick = np.unique(outer[ndimage.binary_dilation(thick[pieces] & (pieces > 0)) & (outer > 0)])
+    for i, box in enumerate(ndimage.find_objects(outer), start=1):
+        if box is None or i in beside_thick or (box[0].stop - box[0].start) * sz < RIB_FAR_SPAN_MM:
+            continue
+        if below is not None and box[0].stop - 1 > below:
+            continue
+        own = outer[box] == i
+        if ndimage.distance_transform_edt(np.pad(own, 1), sampling=spacing).max() <= RIB_HALF_MM:
+            ribs[box] |= own
+    if not ribs.any():
+        return column
+    zs = np.flatnonzero(ribs.any(axis=(1, 2)))
+    reach = int(np.ceil(30.0 / sz))  # a rib's head lies within a vertebra of where it is seen
+    part = slice(max(0, zs[0] - reach), zs[-1] + reach + 1)
+    col, rib = column[part], ribs[part]
+    local = {z - part.start: c for z, c in centres.items() if part.start <= z < part.stop}
+    core = _ring(col.shape, local, spacing, RING_MM) | ~lateral[part][:, None, :]
+    markers = np.zeros(col.shape, np.int32)
+    markers[col & core] = 1
+    markers[rib] = 2
+    split = watershed(landscape[part], markers, mask=col | rib)
+    out = column.copy()
+    out[part] = col & (split != 2)
+    return out
+
+
+RIB_FAR_SPAN_MM = 15.0
+"""The column's thin bone beyond RIB_SIDE_MM that runs this far along the body is a rib (the first
+ribs fall steeply from their heads; a lumbar transverse process' tip is 5-10 mm tall)."""
+
+
+def _cancellous(column, smooth, outside, steps):
+    """The column's bone with its cancellous bone filled (see the module doc, step 5): closed and
+    filled in axial planes, filled in coronal and sagittal ones where that adds no disc values,
+    ``outside`` left out, the partial-volume rim trimmed."""
+    s = smooth
+    disk = np.zeros((1, 5, 5), bool)
+    yy, xx = np.mgrid[-2:3, -2:3]
+    disk[0] = yy**2 + xx**2 <= 4
+    closed = ndimage.binary_closing(np.pad(column, ((0, 0), (3, 3), (3, 3))), disk)[:, 3:-3, 3:-3]
+    across = _fill_planes(column, 1) | _fill_planes(column, 2) if steps.fill_across else column
+    disc_like = (s > DISC_HU[0]) & (s < DISC_HU[1])  # enclosed between two endplates: a disc
+    filled = _fill_planes(closed, 0) | (across & ~disc_like) | column
+    filled &= ~outside
+    if steps.trim_rim:
+        rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
+        filled &= ~(rim & (s < RIM_HU))
+    return filled
 
 
 def _beside_ilia(bone, centres, spacing):

@@ -162,7 +162,7 @@ def _resampled_frame(values, spacing, direction, work_mm):
     return _Frame(work, (step, step, step), to_image, None)
 
 
-def _refine(values, frame, mask, outside, marrow):
+def _refine(values, frame, mask, outside, marrow, cut=None):
     """The working mask on the image's grid, redone at full resolution.
 
     Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
@@ -170,14 +170,18 @@ def _refine(values, frame, mask, outside, marrow):
     canal's lumen and the vessels left out. Where the cortex does not close at full resolution (a soft kernel,
     an image interpolated from a coarser one) that keeps less than 55% of the coarse mask; then
     the coarse mask is kept where the image reaches SOFT_BONE_HU, with the fine bone added.
+    ``cut`` (the ribs' heads and necks the column's first flood held) is measured with the
+    mask, so that whether the cortex closes is judged on the same bone with or without it, and
+    is left out after, with the voxels around it that the mask does not hold.
     """
-    region = frame.to_image(ndimage.binary_dilation(mask))
+    cut = np.zeros(mask.shape, bool) if cut is None else cut
+    region = frame.to_image(ndimage.binary_dilation(mask | cut))
     if not region.any():
         return region
     box = tuple(_bbox_of(region, pad=1))
     v, r = values[box], region[box]
     canal = frame.to_image(outside)[box]
-    coarse = frame.to_image(mask)[box]
+    coarse = frame.to_image(mask | cut)[box]
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
         fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
@@ -189,6 +193,8 @@ def _refine(values, frame, mask, outside, marrow):
         frame.to_image(ndimage.binary_erosion(mask, ndimage.generate_binary_structure(3, 1)))[box] & ~canal
     )
     fine = _half_maximum(v, fine)
+    if cut.any():
+        fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask)[box]
     out = np.zeros(values.shape, bool)
     out[box] = fine
     return out
