@@ -14,7 +14,9 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    keeping the column's rhythm (the height changes little from one vertebra to the next); a
    candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
    A level much taller than the rhythm gets its darkest plane as a disc; the lowest too, unless
-   the sacroiliac joints are in view (only the sacrum is that long).
+   the sacroiliac joints are in view (only the sacrum is that long): where the scan cuts it, as
+   soon as it is as tall as naming would doubt, and as near the scan's edge as 3 mm (the
+   vertebra below may show only its upper endplate).
    Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
@@ -28,7 +30,9 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    beside the iliac crests) is not sacral. T12: the lowest rib-bearing level (a thin piece of
    other bone touching it reaching 60 mm to both sides; each rib counts for the level it
    touches most, its head and tubercle) with rib-free levels below; T1: the
-   highest with rib-free levels above. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
+   highest with rib-free levels above, or, where none is seen so, the highest with a rib on one
+   side whose own voxels reach past 40 mm on the other (that rib held by the spine's mask),
+   with a warning and one count's less confidence. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
    the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
    such joint is seen, C1 and C2 stay one level that anchors "C2" and gets no name of its own. A
    C1 or C2 far larger than the levels below holds the skull's base and anchors nothing.
@@ -54,10 +58,10 @@ from .._input import _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
-from .anchors import CODES, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
+from .anchors import CODES, held_ribs, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
-from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
+from .naming import TALL, doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
 from .split import best_valley, split_levels
 
@@ -283,6 +287,21 @@ def _levels_in_box(hu, mask, spacing):
     if lowest is not None and fits(heights, {lowest: "T12", lowest - 1: "L1"}):
         anchors.append(("T12", lowest))
     highest = rib_border(present, ribbed, upward=True, unknown=unknown)
+    sure = {}
+    if highest is None or highest == lowest:
+        # a rib seen on one side only, the other side's rib held by the spine's mask
+        held = held_ribs(
+            labels, {k: sides[k] for k in present if k in unknown}, axis, spacing, RIB_BEARING_HALF_WIDTH_MM
+        )
+        border = rib_border(present, ribbed | held, upward=True, unknown=unknown - held)
+        if border in held and border != lowest:
+            highest = border
+            sure["T1"] = ONE_SIDED_T1
+            info["warnings"].append(
+                "label_vertebrae: the highest rib-bearing vertebra (named T1) shows a whole rib on one side "
+                "only, the other side's rib held by the spine's mask; a cervical rib on C7 would look alike, "
+                "so the names counted from it are less sure"
+            )
     if highest is not None and highest != lowest and fits(heights, {highest: "T1", highest + 1: "C7"}):
         anchors.append(("T1", highest))
     top = max(present) if present else None
@@ -302,7 +321,7 @@ def _levels_in_box(hu, mask, spacing):
     anchors = [(name, k) for name, k in anchors if k not in doubtful or name in ("sacrum", "C1", "C2")]
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
-    names, naming, warned = name_levels(present, anchors, doubtful, heights)
+    names, naming, warned = name_levels(present, anchors, doubtful, heights, sure)
     _leave_ribs_out(labels, [k for k, name in names.items() if name and name[0] == "T"], axis, spacing)
     if sacrum and not sacrum_counts and "sacrum" not in names.values():
         names[max(sacrum)] = "sacrum"
@@ -335,6 +354,11 @@ def _levels_in_box(hu, mask, spacing):
     return labels, names, info
 
 
+ONE_SIDED_T1 = 0.9 * 0.93
+"""The confidence of a T1 seen with a whole rib on one side only (the other side's rib in the
+spine's mask): one count less sure than a T1 with both first ribs (a one-sided cervical rib on
+C7, in about 0.5% of people, would look alike)."""
+
 SACRUM_ALONE = 0.7
 """The confidence of a sacrum that holds more than itself (L5 not split from it): it is named, but
 nothing is counted from it."""
@@ -351,6 +375,10 @@ TOO_CLOSE = 0.65
 
 TOO_TALL = 1.5
 """A level taller than this times the median level height hides a disc (the mask bridges it)."""
+
+CUT_MARGIN_MM = 3.0
+"""A disc hidden in the lowest level, where the scan cuts it, lies at least this above the mask's
+lowest slice: the vertebra below shows its upper endplate at least."""
 
 
 def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True):
@@ -380,10 +408,14 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
         bounds.insert(0, int(slices[0]))
     added = []
     for lower, upper in zip(bounds[:-1], bounds[1:]):
-        if upper - lower <= TOO_TALL * gap:
+        # the lowest level cut by the scan: as tall as naming doubts, and the vertebra below may
+        # show no more than its upper endplate
+        cut = not sacrum_below and lower == bounds[0]
+        if upper - lower <= (TALL if cut else TOO_TALL) * gap:
             continue
         margin = int(np.ceil(TOO_CLOSE * gap))  # not too close to either disc beside it
-        found = best_valley(hu, axis, radius, spacing, (lower + margin, upper - margin))
+        start = lower + (int(np.ceil(CUT_MARGIN_MM / spacing[0])) if cut else margin)
+        found = best_valley(hu, axis, radius, spacing, (start, upper - margin))
         if found is None or found[0] < VALLEY_MIN_HU:
             continue
         added.append(found[1])  # the rhythm asks for a disc here: bone around it (rib heads) is no hole

@@ -246,6 +246,32 @@ def rib_border(present, ribbed, upward, unknown=()):
     return max(found) if upward else min(found)
 
 
+def held_ribs(levels, sides, axis, spacing, half_width_mm):
+    """The levels with a rib on one side only (whole, or its head here and the rest cut by the
+    scan's bottom; ``sides``, from :func:`rib_sides`) whose own voxels reach farther than
+    ``half_width_mm`` to the other side of the axis: the other rib is
+    there, but the spine's mask holds it (no cervical transverse process reaches that far; a
+    cervical rib on C7 may be one-sided, but its other side is a transverse process)."""
+    x = np.arange(levels.shape[2])[None, :]
+    with np.errstate(invalid="ignore"):  # NaN where the axis is undefined: never far
+        offset = (x - axis[:, 1:2]) * spacing[2]  # (slices, columns), + towards the left
+    out = set()
+    for k, seen in sides.items():
+        left = "left" in seen or "left cut" in seen
+        right = "right" in seen or "right cut" in seen
+        if left == right:
+            continue
+        z, _, xi = np.nonzero(levels == k)
+        if z.size == 0:
+            continue
+        along = offset[z, xi]
+        along = along[~np.isnan(along)]
+        other_side = -along if left else along  # mm towards the side without a rib
+        if along.size and other_side.max() > half_width_mm:
+            out.add(k)
+    return out
+
+
 def ribbed_levels(sides):
     """The levels bearing ribs on both sides, and those not known to be free of them.
 

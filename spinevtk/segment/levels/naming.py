@@ -89,7 +89,7 @@ def tallest(name):
     return TALLEST_MM
 
 
-def name_levels(present, anchors, doubtful, heights=None):
+def name_levels(present, anchors, doubtful, heights=None, sure=None):
     """Names by ordinal (1 = the lowest level) and how each was named.
 
     Parameters
@@ -103,6 +103,9 @@ def name_levels(present, anchors, doubtful, heights=None):
     heights : dict, optional
         Ordinal -> height (mm) or None: a count stops at a level taller than :func:`tallest`
         allows for the name it would give.
+    sure : dict, optional
+        Anchor name -> its confidence, where it is less than ANCHOR_CONFIDENCE (a T1 seen with
+        one first rib only).
 
     Returns
     -------
@@ -127,7 +130,9 @@ def name_levels(present, anchors, doubtful, heights=None):
                     break
                 if (heights.get(k) or 0.0) > tallest(ORDER[i]):
                     break
-                confidence = ANCHOR_CONFIDENCE[anchor] * STEP_CONFIDENCE ** abs(k - k0)
+                confidence = (sure or {}).get(anchor, ANCHOR_CONFIDENCE[anchor]) * STEP_CONFIDENCE ** abs(
+                    k - k0
+                )
                 options[k].append((confidence, ORDER[i], anchor, abs(k - k0)))
                 k += step
     names = {k: None for k in present}
