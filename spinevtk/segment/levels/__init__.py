@@ -30,7 +30,9 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    beside the iliac crests) is not sacral. T12: the lowest rib-bearing level (a thin piece of
    other bone touching it reaching 60 mm to both sides; each rib counts for the level it
    touches most, its head and tubercle) with rib-free levels below; T1: the
-   highest with rib-free levels above, or, where none is seen so, the highest with a rib on one
+   highest with rib-free levels above (a level whose ribs' heads are seen on both sides, the
+   rest of them cut by the scan's bottom, bears ribs where the level below does), or, where none
+   is seen so, the highest with a rib on one
    side whose own voxels reach past 40 mm on the other (that rib held by the spine's mask),
    with a warning and one count's less confidence. C1: under a skull (bone 30-60 mm from the axis in the 45 mm above the column),
    the part of the column's top above the lateral atlanto-axial joints, less the dens; where no
@@ -286,14 +288,17 @@ def _levels_in_box(hu, mask, spacing):
     lowest = rib_border(present, ribbed, upward=False, unknown=unknown)
     if lowest is not None and fits(heights, {lowest: "T12", lowest - 1: "L1"}):
         anchors.append(("T12", lowest))
-    highest = rib_border(present, ribbed, upward=True, unknown=unknown)
+    # the first ribs run down to the sternum, below a neck CT's last slice: their heads at a level
+    # on both sides, cut by the scan, above a rib-bearing level, bear ribs too
+    cut_both = {k for k in present if {"left cut", "right cut"} <= sides[k] and k - 1 in ribbed}
+    highest = rib_border(present, ribbed | cut_both, upward=True, unknown=unknown - cut_both)
     sure = {}
     if highest is None or highest == lowest:
         # a rib seen on one side only, the other side's rib held by the spine's mask
         held = held_ribs(
             labels, {k: sides[k] for k in present if k in unknown}, axis, spacing, RIB_BEARING_HALF_WIDTH_MM
         )
-        border = rib_border(present, ribbed | held, upward=True, unknown=unknown - held)
+        border = rib_border(present, ribbed | cut_both | held, upward=True, unknown=unknown - cut_both - held)
         if border in held and border != lowest:
             highest = border
             sure["T1"] = ONE_SIDED_T1

@@ -197,9 +197,10 @@ def _ribs_off(column, other, landscape, centres, spacing, below=None):
     - thin, small pieces of other bone (no voxel deeper than RIB_HALF_MM, at most
       RIB_CORRIDOR_ML; the iliac bones and the skull are thicker or larger) that touch the
       column and reach RIB_SIDE_MM to its side;
-    - the column's own thin bone beyond RIB_SIDE_MM that runs RIB_FAR_SPAN_MM along the body and
-      touches no iliac bone (no vertebra reaches that far; a lumbar transverse process' tip is
-      shorter, and the sacral alae lie against the iliac bones): a rib the first flood took whole.
+    - the column's own thin bone beyond RIB_SIDE_MM that runs RIB_FAR_SPAN_MM along the body (or
+      is cut by the scan's end, so may run farther) and touches no iliac bone (no vertebra
+      reaches that far; a lumbar transverse process' tip is shorter, and the sacral alae lie
+      against the iliac bones): a rib the first flood took whole.
 
     The two floods meet in the costovertebral and costotransverse joint lines where those show,
     so the transverse process stays with the vertebra and the rib goes. ``below``: under a skull,
@@ -235,7 +236,10 @@ def _ribs_off(column, other, landscape, centres, spacing, below=None):
     outer, n = ndimage.label(column & far[:, None, :])
     beside_thick = np.unique(outer[ndimage.binary_dilation(thick[pieces] & (pieces > 0)) & (outer > 0)])
     for i, box in enumerate(ndimage.find_objects(outer), start=1):
-        if box is None or i in beside_thick or (box[0].stop - box[0].start) * sz < RIB_FAR_SPAN_MM:
+        if box is None or i in beside_thick:
+            continue
+        cut = box[0].start == 0 or box[0].stop == nz  # the scan's end cuts it: a rib may be longer
+        if (box[0].stop - box[0].start) * sz < RIB_FAR_SPAN_MM and not cut:
             continue
         if below is not None and box[0].stop - 1 > below:
             continue
