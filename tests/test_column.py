@@ -96,6 +96,31 @@ def test_lower_neck_canal_is_tracked_inside_its_ring(rows):
     assert rows["neck: T2-T3 (upper thoracic)"]["dice"] >= 0.745, rows["neck: T2-T3 (upper thoracic)"]
 
 
+def test_ribs_are_cut_off_at_their_joints(rows):
+    """The ribs' heads and necks, which the column's first flood took in up to 65 mm out (and
+    whole where the scan ends before they leave the corridor), go at the costovertebral joints
+    (neck 0.826 / precision 0.78, C5-T1 0.824 / 0.79, T2-T3 0.749 / 0.65 before); the abdomen's
+    and the myelogram's T12 still bear their ribs (their names, below)."""
+    neck = rows["ts_neck"]
+    assert neck["dice"] >= 0.85 and neck["precision"] >= 0.85, neck
+    shoulders = rows["neck: C5-T1 with the shoulders"]
+    assert shoulders["dice"] >= 0.85 and shoulders["precision"] >= 0.87, shoulders
+    thoracic = rows["neck: T2-T3 (upper thoracic)"]
+    assert thoracic["dice"] >= 0.82 and thoracic["precision"] >= 0.82, thoracic
+    assert rows["neck: 3 mm slices"]["dice"] >= 0.85, rows["neck: 3 mm slices"]
+    for label in ("ts_abdomen", "ts_lumbar", "lumbar: T10-L3 (no sacrum)", "abdomen: T12-L2 (no sacrum)"):
+        assert "T12" in named_right(rows[label]), (label, rows[label]["named_right"])
+
+
+def test_lower_neck_is_named_from_its_first_ribs(rows):
+    """C5-T1 with the shoulders: T1 bears the first ribs (their heads here, the rest below the
+    scan's last slice), C7 and the levels above none; the lowest level, cut by the scan, holds
+    T1 and T2's top until its hidden disc is found (no name at all before)."""
+    shoulders = rows["neck: C5-T1 with the shoulders"]
+    assert {"C5", "C6", "C7", "T1"} <= named_right(shoulders), shoulders["level_dice"]
+    assert len(shoulders["named_right"]) >= 5, shoulders["named_right"]
+
+
 def test_sacral_alae_are_filled_out_to_the_joints(rows):
     """The alae's marrow beside the sacroiliac joints, enclosed by the column and the iliac bones
     together, is the sacrum's (abdomen 0.863, its stent variant 0.860 and its sacrum 0.79 before);

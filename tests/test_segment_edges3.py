@@ -564,3 +564,50 @@ def test_the_working_box_is_48_mm_above_and_below_15_mm_behind_and_75_mm_beside_
     mask[55, 20, 80] = True
     levels_module._levels(np.zeros(mask.shape, np.float32), mask, (1.0, 1.0, 1.0))
     assert seen["shape"] == (97, 31, 151)
+
+
+def test_a_rib_counts_for_the_level_it_touches_most():
+    """Rib k touches vertebra k-1 too (its head's upper facet), far less than its own: the rib
+    bears only the level it touches most."""
+    levels, other, axis = _rib_scene(nz=30)
+    levels[15:] = np.where(levels[15:] == 1, 2, 0)  # level 2 above level 1
+    other[5:16, 5:8, 67:130] = True  # a rib beside level 1's slices, one slice into level 2's
+    sides = rib_sides(levels, 2, other, axis, (1.0, 1.0, 1.0), np.zeros_like(other))
+    assert sides[1] == {"left"} and sides[2] == set()
+
+
+@pytest.mark.parametrize("reach_mm, held", [(45, {1}), (35, set())])
+def test_a_rib_held_by_the_mask_is_seen_by_the_level_reaching_past_40_mm(reach_mm, held):
+    """A rib on one side only, and the level's own voxels reaching past 40 mm on the other (the
+    other first rib in the spine's mask): rib-bearing. A level reaching no farther is not (a
+    transverse process: a cervical rib on C7 looks like that)."""
+    from spinevtk.segment.levels.anchors import held_ribs
+
+    levels, _, axis = _rib_scene()
+    levels[8:12, 5:7, 64 - reach_mm : 62] = 1  # 1 mm voxels, towards the right of the axis
+    assert held_ribs(levels, {1: {"left"}}, axis, (1.0, 1.0, 1.0), 40.0) == held
+    assert held_ribs(levels, {1: {"left", "right"}}, axis, (1.0, 1.0, 1.0), 40.0) == set()
+
+
+def test_a_rib_the_first_flood_gave_the_column_goes_at_its_joint():
+    """A body and its ring around the canal, and a rib 6 mm thick running out of its side to 90 mm
+    (3 mm voxels), in the column up to 60 mm: the second flood, from the core and from the rib
+    beyond, meets the column's at the joint line (a ridge of the black top-hat), so it takes the
+    rib's part in the column off it and keeps the body; with no rib, nothing changes."""
+    from spinevtk.segment.spine.column import _ribs_off
+
+    spacing = (3.0, 3.0, 3.0)
+    shape = (12, 30, 64)
+    centres = {z: (15, 32) for z in range(shape[0])}
+    column = np.zeros(shape, bool)
+    column[:, 5:20, 27:38] = True  # the body and the ring, 33 mm wide
+    rib = np.zeros(shape, bool)
+    rib[5:7, 10:12, 38:62] = True  # from the body's side 18 mm out to 90 mm, to the left
+    column |= rib & (np.arange(shape[2]) <= 52)  # the column's flood took it up to 60 mm
+    other = rib & ~column
+    landscape = np.zeros(shape, np.float32)
+    landscape[5:7, 10:12, 38] = 50.0  # the costovertebral joint line: the top-hat's ridge
+    kept = _ribs_off(column, other, landscape, centres, spacing)
+    assert kept[:, 5:20, 27:38].all()  # the body stays
+    assert not (kept & rib)[:, :, 39:].any()  # the rib goes, up to its joint with the body
+    assert (_ribs_off(column, np.zeros(shape, bool), landscape, centres, spacing) == column).all()
