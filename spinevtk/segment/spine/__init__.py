@@ -180,7 +180,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
         else:
-            full = _refine(values, frame, mask, outside, marrow)
+            full = _refine(values, frame, mask, outside, marrow, tuple(vol.spacing[::-1]))
         if inside is not None:
             full &= inside
     return full, confidence, []

@@ -162,7 +162,7 @@ def _resampled_frame(values, spacing, direction, work_mm):
     return _Frame(work, (step, step, step), to_image, None)
 
 
-def _refine(values, frame, mask, outside, marrow):
+def _refine(values, frame, mask, outside, marrow, image_spacing=None):
     """The working mask on the image's grid, redone at full resolution.
 
     Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
@@ -185,31 +185,59 @@ def _refine(values, frame, mask, outside, marrow):
     # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
     # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
     # at full resolution); only the boundary is redone
-    fine |= (
-        frame.to_image(ndimage.binary_erosion(mask, ndimage.generate_binary_structure(3, 1)))[box] & ~canal
-    )
-    fine = _half_maximum(v, fine)
+    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)))[box] & ~canal
+    fine = _half_maximum(v, fine, image_spacing)
     out = np.zeros(values.shape, bool)
     out[box] = fine
     return out
+
+
+THICK_AXIS_MM = 1.25 * WORK_MM
+"""A working axis spaced more than this (the slices of a 4-5 mm scan, kept as they are) is no
+axis to erode the coarse mask along: one such voxel is a third of a lumbar body's height, and its
+values already average the endplate with the disc."""
+
+
+def _working_cross(spacing):
+    """The 3-D cross of the working grid with arms only along axes spaced at most THICK_AXIS_MM."""
+    cross = ndimage.generate_binary_structure(3, 1)
+    for axis, step in enumerate(spacing):
+        if step > THICK_AXIS_MM:
+            index = [1, 1, 1]
+            for end in (0, 2):
+                index[axis] = end
+                cross[tuple(index)] = False
+    return cross
 
 
 SOFT_LEVEL_HU = 40.0
 """Soft tissue beside the bone (muscle, fat and fluid mixed), for the half-maximum boundary."""
 
 
-def _half_maximum(v, mask, layers=1):
+def _half_maximum(v, mask, spacing=None, layers=1):
     """The mask's surface moved to the bone's half maximum: a voxel on its boundary stays only
-    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within 2 voxels (the
-    cortex nearby); peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values
-    over a voxel or two of soft tissue, which any fixed floor takes for bone."""
-    cross = ndimage.generate_binary_structure(3, 1)
-    peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=(3, 3, 3))
+    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within PEAK_REACH_MM (the
+    cortex nearby; 2 voxels across when ``spacing``, the array's (z, y, x) in mm, is not given);
+    peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values over a voxel or two
+    of soft tissue, which any fixed floor takes for bone. Along an axis spaced more than
+    THICK_AXIS_MM (4-5 mm slices) the boundary is not peeled: each slice's HU already average
+    bone with what lies above and below it, and a slice is a third of a body's height."""
+    if spacing is None:
+        size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
+    else:
+        size = tuple(2 * int(np.floor(PEAK_REACH_MM / s + 0.5)) + 1 for s in spacing)
+        cross = _working_cross(spacing)
+    peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=size)
     level = SOFT_LEVEL_HU + 0.35 * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
         boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
         mask = mask & ~(boundary & (v < level))
     return mask
+
+
+PEAK_REACH_MM = 1.5
+"""The cortex a boundary voxel's half maximum is measured against lies within this (one voxel
+each way at 1.5 mm, two at 0.75 mm, one slice at 3 mm, none across 4-5 mm slices)."""
 
 
 def _fine_bone(v, region, floor):
