@@ -10,7 +10,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
-from .column import _bbox_of, _fill_planes
+from .column import THICK_SLICE_MM, _bbox_of, _fill_planes
 
 WORK_MM = 3.0
 """Spacing (mm) of the working grid: finer images are block-averaged to about this."""
@@ -192,17 +192,12 @@ def _refine(values, frame, mask, outside, marrow, image_spacing=None):
     return out
 
 
-THICK_AXIS_MM = 1.25 * WORK_MM
-"""A working axis spaced more than this (the slices of a 4-5 mm scan, kept as they are) is no
-axis to erode the coarse mask along: one such voxel is a third of a lumbar body's height, and its
-values already average the endplate with the disc."""
-
-
 def _working_cross(spacing):
-    """The 3-D cross of the working grid with arms only along axes spaced at most THICK_AXIS_MM."""
+    """The 6-neighbourhood of a grid of ``spacing`` (mm per array axis), with arms only along the
+    axes spaced at most THICK_SLICE_MM."""
     cross = ndimage.generate_binary_structure(3, 1)
     for axis, step in enumerate(spacing):
-        if step > THICK_AXIS_MM:
+        if step > THICK_SLICE_MM:
             index = [1, 1, 1]
             for end in (0, 2):
                 index[axis] = end
@@ -217,10 +212,10 @@ SOFT_LEVEL_HU = 40.0
 def _half_maximum(v, mask, spacing=None, layers=1):
     """The mask's surface moved to the bone's half maximum: a voxel on its boundary stays only
     where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within PEAK_REACH_MM (the
-    cortex nearby; 2 voxels across when ``spacing``, the array's (z, y, x) in mm, is not given);
+    cortex nearby; one voxel each way when ``spacing``, the array's (z, y, x) in mm, is not given);
     peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values over a voxel or two
     of soft tissue, which any fixed floor takes for bone. Along an axis spaced more than
-    THICK_AXIS_MM (4-5 mm slices) the boundary is not peeled: each slice's HU already average
+    THICK_SLICE_MM (4-5 mm slices) the boundary is not peeled: each slice's HU already average
     bone with what lies above and below it, and a slice is a third of a body's height."""
     if spacing is None:
         size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
