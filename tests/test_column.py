@@ -177,7 +177,10 @@ def test_noise_and_thick_slices_keep_the_mask(rows):
     # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
     # from the sacrum and named
     assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]
-    assert rows["lumbar: 5 mm slices"]["dice"] >= 0.71
+    # 5 mm slices: each slice already averages the endplate with the disc, so the rim is neither
+    # trimmed nor peeled from above and below (the bodies and the sacrum keep their top and bottom)
+    thick = rows["lumbar: 5 mm slices"]
+    assert thick["dice"] >= 0.79 and thick["recall"] >= 0.79, thick
 
 
 # --- naming, on its own ------------------------------------------------------------------------
