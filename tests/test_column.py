@@ -161,7 +161,10 @@ def test_abdomen_with_metal_and_finer_grid(rows):
     assert metal["dice"] >= 0.83, metal
     assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     fine = rows["abdomen: 0.75 mm in-plane"]
-    assert fine["dice"] >= 0.79 and len(fine["named_right"]) >= 6, fine
+    # the half maximum looks for the cortex in the next voxel only (0.75 mm), not 3 mm away in the
+    # next slice: T12 keeps its boundary and its name
+    assert fine["dice"] >= 0.80, fine
+    assert named_right(fine) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, fine["level_dice"]
 
 
 def test_stented_contrast_aorta_stays_out(rows):

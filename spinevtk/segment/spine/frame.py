@@ -230,9 +230,11 @@ def _half_maximum(v, mask, spacing=None, layers=1):
     return mask
 
 
-PEAK_REACH_MM = 1.5
-"""The cortex a boundary voxel's half maximum is measured against lies within this (one voxel
-each way at 1.5 mm, two at 0.75 mm, one slice at 3 mm, none across 4-5 mm slices)."""
+PEAK_REACH_MM = 1.0
+"""The cortex a boundary voxel's half maximum is measured against lies within this, rounded to
+whole voxels: the next voxel each way along axes spaced up to 2 mm (0.75 and 1.5 mm alike: the
+blur of a cortex), none along 3-5 mm slices, whose next slice's centre lies beyond a cortex's blur
+(its bone is another endplate)."""
 
 
 def _fine_bone(v, region, floor):
