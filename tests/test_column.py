@@ -180,10 +180,13 @@ def test_noise_and_thick_slices_keep_the_mask(rows):
     # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
     # from the sacrum and named
     assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]
-    # 5 mm slices: each slice already averages the endplate with the disc, so the rim is neither
-    # trimmed nor peeled from above and below (the bodies and the sacrum keep their top and bottom)
+    # 5 mm slices: each slice averages the endplate with the disc, so the mask's top and bottom
+    # slices are judged against the slice inwards, not peeled as a blurred surface (the bodies keep
+    # their end slices); on the neck at 5 mm, whose processes' tips the slices graze, no worse
     thick = rows["lumbar: 5 mm slices"]
-    assert thick["dice"] >= 0.79 and thick["recall"] >= 0.79, thick
+    assert thick["dice"] >= 0.78 and thick["recall"] >= 0.75, thick
+    neck = rows["neck: 5 mm slices"]
+    assert neck["dice"] >= 0.81 and neck["recall"] >= 0.88, neck
 
 
 # --- naming, on its own ------------------------------------------------------------------------

@@ -290,6 +290,7 @@ def variant_cases(cases):
         out.append(crop_to_levels(neck, "T3", "T2", "neck: T2-T3 (upper thoracic)", expect_names=False))
         out.append(flipped(neck, (1, 2), "neck: prone (rows, columns reversed)"))
         out.append(resampled(neck, (1.5, 1.5, 3.0), "neck: 3 mm slices"))
+        out.append(resampled(neck, (1.5, 1.5, 5.0), "neck: 5 mm slices"))
     if lumbar is not None:
         out.append(crop_to_levels(lumbar, "L3", "T10", "lumbar: T10-L3 (no sacrum)"))
         out.append(

@@ -32,9 +32,10 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    together); never under a skull (the occipital condyles touch C1 like joints).
 6. *Full resolution* (:mod:`.frame`). When the working grid is coarser than the image, the mask
    is carried back to the image's grid and its boundary redone there: moved to the bone's half
-   maximum (against the cortex in the next voxel, along axes spaced up to 2 mm). Slices thicker
-   than 3.75 mm (4-5 mm scans) are neither trimmed (step 5) nor peeled here from above and below:
-   such a slice already averages the endplate with the disc.
+   maximum (against the cortex in the next voxel, along axes spaced up to 2 mm). Across slices
+   thicker than 3.75 mm (4-5 mm scans) the mask's top and bottom slices are not peeled as a
+   blurred surface (such a slice averages the endplate with the disc): each end voxel stays where
+   it holds a quarter of the HU contrast of the slice inwards.
 
 No column (a head CT, a phantom without one): no canal stretch passes, the mask is empty and a
 warning says so. The result's ``confidence`` says how sure the method is: the canal's tracked

@@ -147,7 +147,7 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
     filled = _fill_planes(closed, 0) | (across & ~disc_like) | column
     filled &= ~(lumen | vessels)
     if steps.trim_rim:
-        rim = filled & ~ndimage.binary_erosion(filled, _rim_structure(spacing))
+        rim = filled & ~ndimage.binary_erosion(filled, ndimage.generate_binary_structure(3, 2))
         filled &= ~(rim & (s < RIM_HU))
     marrow = np.zeros(w.shape, bool)
     if steps.sacral_fill and steps.split_joints and seed_top is None:  # under a skull: no sacrum
@@ -160,22 +160,6 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
     enclosed = np.zeros(work.shape, bool)
     enclosed[sub] = marrow
     return out, outside, enclosed
-
-
-THICK_SLICE_MM = 3.75
-"""Slices thicker than this (a 4-5 mm scan's; the working grid keeps them as they are) are not
-trimmed or peeled from above and below, here or at full resolution (``frame._half_maximum``): such
-a slice already averages the endplate with the disc, and it is a third of a lumbar body's
-height."""
-
-
-def _rim_structure(spacing):
-    """The 18-neighbourhood whose erosion finds the mask's rim; without the neighbours above and
-    below where the slices are thicker than THICK_SLICE_MM."""
-    structure = ndimage.generate_binary_structure(3, 2)
-    if spacing[0] > THICK_SLICE_MM:
-        structure[0] = structure[2] = False
-    return structure
 
 
 def _beside_ilia(bone, centres, spacing):

@@ -10,7 +10,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
-from .column import THICK_SLICE_MM, _bbox_of, _fill_planes
+from .column import _bbox_of, _fill_planes
 
 WORK_MM = 3.0
 """Spacing (mm) of the working grid: finer images are block-averaged to about this."""
@@ -192,6 +192,13 @@ def _refine(values, frame, mask, outside, marrow, image_spacing=None):
     return out
 
 
+THICK_SLICE_MM = 3.75
+"""Slices thicker than this (a 4-5 mm scan's; the working grid keeps them as they are) each
+average the bone with what lies above and below them over a third of a lumbar body's height: the
+mask's ends along them are judged against the bone in the next slice inwards
+(:func:`_thick_slice_ends`), not peeled as a blurred surface, nor eroded."""
+
+
 def _working_cross(spacing):
     """The 6-neighbourhood of a grid of ``spacing`` (mm per array axis), with arms only along the
     axes spaced at most THICK_SLICE_MM."""
@@ -215,8 +222,8 @@ def _half_maximum(v, mask, spacing=None, layers=1):
     cortex nearby; one voxel each way when ``spacing``, the array's (z, y, x) in mm, is not given);
     peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values over a voxel or two
     of soft tissue, which any fixed floor takes for bone. Along an axis spaced more than
-    THICK_SLICE_MM (4-5 mm slices) the boundary is not peeled: each slice's HU already average
-    bone with what lies above and below it, and a slice is a third of a body's height."""
+    THICK_SLICE_MM (4-5 mm slices) the mask's ends are judged by :func:`_thick_slice_ends`
+    instead (``spacing`` given)."""
     if spacing is None:
         size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
     else:
@@ -226,7 +233,10 @@ def _half_maximum(v, mask, spacing=None, layers=1):
     level = SOFT_LEVEL_HU + 0.35 * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
         boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
-        mask = mask & ~(boundary & (v < level))
+        drop = boundary & (v < level)
+        if spacing is not None:
+            drop |= _thick_slice_ends(v, mask, spacing)
+        mask = mask & ~drop
     return mask
 
 
@@ -235,6 +245,30 @@ PEAK_REACH_MM = 1.0
 whole voxels: the next voxel each way along axes spaced up to 2 mm (0.75 and 1.5 mm alike: the
 blur of a cortex), none along 3-5 mm slices, whose next slice's centre lies beyond a cortex's blur
 (its bone is another endplate)."""
+
+THICK_END_FRACTION = 0.25
+"""A thick slice at the mask's top or bottom holds bone at its centre where its HU reach this
+fraction of the way from SOFT_LEVEL_HU to the HU of the next slice inwards: the end slice
+averages the endplate's cortex (denser than the cancellous bone inwards) with the disc or soft
+tissue beyond it, so a quarter of the contrast already marks bone at its centre; a process's tip
+that the slice only grazes stays below it."""
+
+
+def _thick_slice_ends(v, mask, spacing):
+    """The mask's end voxels along each axis spaced more than THICK_SLICE_MM (out of the mask on
+    one side, in it on the other) whose HU stay below THICK_END_FRACTION of the contrast of the
+    next voxel inwards."""
+    drop = np.zeros(mask.shape, bool)
+    for axis, step in enumerate(spacing):
+        if step <= THICK_SLICE_MM or mask.shape[axis] < 3:
+            continue
+        m, x, out = (np.moveaxis(a, axis, 0) for a in (mask, v, drop))
+        # (the neighbour beyond, the neighbour inwards) below and above each inner voxel
+        for beyond, inward in ((slice(None, -2), slice(2, None)), (slice(2, None), slice(None, -2))):
+            end = m[1:-1] & ~m[beyond] & m[inward]
+            level = SOFT_LEVEL_HU + THICK_END_FRACTION * (x[inward] - SOFT_LEVEL_HU)
+            out[1:-1] |= end & (x[1:-1] < level)
+    return drop
 
 
 def _fine_bone(v, region, floor):
