@@ -186,7 +186,10 @@ def test_abdomen_with_metal_and_finer_grid(rows):
     assert metal["dice"] >= 0.83, metal
     assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     fine = rows["abdomen: 0.75 mm in-plane"]
-    assert fine["dice"] >= 0.79 and len(fine["named_right"]) >= 6, fine
+    # the half maximum looks for the cortex in the next voxel only (0.75 mm), not 3 mm away in the
+    # next slice: T12 keeps its boundary and its name
+    assert fine["dice"] >= 0.80, fine
+    assert named_right(fine) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, fine["level_dice"]
 
 
 def test_stented_contrast_aorta_stays_out(rows):
@@ -202,7 +205,13 @@ def test_noise_and_thick_slices_keep_the_mask(rows):
     # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
     # from the sacrum and named
     assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]
-    assert rows["lumbar: 5 mm slices"]["dice"] >= 0.71
+    # 5 mm slices: each slice averages the endplate with the disc, so the mask's top and bottom
+    # slices are judged against the slice inwards, not peeled as a blurred surface (the bodies keep
+    # their end slices); on the neck at 5 mm, whose processes' tips the slices graze, no worse
+    thick = rows["lumbar: 5 mm slices"]
+    assert thick["dice"] >= 0.78 and thick["recall"] >= 0.75, thick
+    neck = rows["neck: 5 mm slices"]
+    assert neck["dice"] >= 0.81 and neck["recall"] >= 0.88, neck
 
 
 # --- naming, on its own ------------------------------------------------------------------------

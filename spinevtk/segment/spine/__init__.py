@@ -35,7 +35,11 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    filled after a 15 mm closing, out to the joints (what the column and the iliac bones enclose
    together); never under a skull (the occipital condyles touch C1 like joints).
 6. *Full resolution* (:mod:`.frame`). When the working grid is coarser than the image, the mask
-   is carried back to the image's grid and its boundary redone there.
+   is carried back to the image's grid and its boundary redone there: moved to the bone's half
+   maximum (against the cortex in the next voxel, along axes spaced up to 2 mm). Across slices
+   thicker than 3.75 mm (4-5 mm scans) the mask's top and bottom slices are not peeled as a
+   blurred surface (such a slice averages the endplate with the disc): each end voxel stays where
+   it holds a quarter of the HU contrast of the slice inwards.
 
 No column (a head CT, a phantom without one): no canal stretch passes, the mask is empty and a
 warning says so. The result's ``confidence`` says how sure the method is: the canal's tracked
@@ -185,7 +189,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
             full = frame.to_image(mask)
         else:
-            full = _refine(values, frame, mask, outside, marrow, ribs)
+            full = _refine(values, frame, mask, outside, marrow, ribs, tuple(vol.spacing[::-1]))
         if inside is not None:
             full &= inside
     return full, confidence, []

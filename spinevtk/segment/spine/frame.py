@@ -162,7 +162,7 @@ def _resampled_frame(values, spacing, direction, work_mm):
     return _Frame(work, (step, step, step), to_image, None)
 
 
-def _refine(values, frame, mask, outside, marrow, cut=None):
+def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     """The working mask on the image's grid, redone at full resolution.
 
     Bone at FINE_BONE_HU within one working voxel of the coarse mask (the blurred rim of dense
@@ -172,7 +172,8 @@ def _refine(values, frame, mask, outside, marrow, cut=None):
     the coarse mask is kept where the image reaches SOFT_BONE_HU, with the fine bone added.
     ``cut`` (the ribs' heads and necks the column's first flood held) is measured with the
     mask, so that whether the cortex closes is judged on the same bone with or without it, and
-    is left out after, with the voxels around it that the mask does not hold.
+    is left out after, with the voxels around it that the mask does not hold. ``image_spacing``
+    (mm, the values' (z, y, x)) sizes the boundary's peel in mm (see :func:`_half_maximum`).
     """
     cut = np.zeros(mask.shape, bool) if cut is None else cut
     region = frame.to_image(ndimage.binary_dilation(mask | cut))
@@ -189,10 +190,8 @@ def _refine(values, frame, mask, outside, marrow, cut=None):
     # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
     # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
     # at full resolution); only the boundary is redone
-    fine |= (
-        frame.to_image(ndimage.binary_erosion(mask, ndimage.generate_binary_structure(3, 1)))[box] & ~canal
-    )
-    fine = _half_maximum(v, fine)
+    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)))[box] & ~canal
+    fine = _half_maximum(v, fine, image_spacing)
     if cut.any():
         fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask)[box]
     out = np.zeros(values.shape, bool)
@@ -200,22 +199,83 @@ def _refine(values, frame, mask, outside, marrow, cut=None):
     return out
 
 
+THICK_SLICE_MM = 3.75
+"""Slices thicker than this (a 4-5 mm scan's; the working grid keeps them as they are) each
+average the bone with what lies above and below them over a third of a lumbar body's height: the
+mask's ends along them are judged against the bone in the next slice inwards
+(:func:`_thick_slice_ends`), not peeled as a blurred surface, nor eroded."""
+
+
+def _working_cross(spacing):
+    """The 6-neighbourhood of a grid of ``spacing`` (mm per array axis), with arms only along the
+    axes spaced at most THICK_SLICE_MM."""
+    cross = ndimage.generate_binary_structure(3, 1)
+    for axis, step in enumerate(spacing):
+        if step > THICK_SLICE_MM:
+            index = [1, 1, 1]
+            for end in (0, 2):
+                index[axis] = end
+                cross[tuple(index)] = False
+    return cross
+
+
 SOFT_LEVEL_HU = 40.0
 """Soft tissue beside the bone (muscle, fat and fluid mixed), for the half-maximum boundary."""
 
 
-def _half_maximum(v, mask, layers=1):
+def _half_maximum(v, mask, spacing=None, layers=1):
     """The mask's surface moved to the bone's half maximum: a voxel on its boundary stays only
-    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within 2 voxels (the
-    cortex nearby); peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values
-    over a voxel or two of soft tissue, which any fixed floor takes for bone."""
-    cross = ndimage.generate_binary_structure(3, 1)
-    peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=(3, 3, 3))
+    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within PEAK_REACH_MM (the
+    cortex nearby; one voxel each way when ``spacing``, the array's (z, y, x) in mm, is not given);
+    peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values over a voxel or two
+    of soft tissue, which any fixed floor takes for bone. Along an axis spaced more than
+    THICK_SLICE_MM (4-5 mm slices) the mask's ends are judged by :func:`_thick_slice_ends`
+    instead (``spacing`` given)."""
+    if spacing is None:
+        size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
+    else:
+        size = tuple(2 * int(np.floor(PEAK_REACH_MM / s + 0.5)) + 1 for s in spacing)
+        cross = _working_cross(spacing)
+    peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=size)
     level = SOFT_LEVEL_HU + 0.35 * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
         boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
-        mask = mask & ~(boundary & (v < level))
+        drop = boundary & (v < level)
+        if spacing is not None:
+            drop |= _thick_slice_ends(v, mask, spacing)
+        mask = mask & ~drop
     return mask
+
+
+PEAK_REACH_MM = 1.0
+"""The cortex a boundary voxel's half maximum is measured against lies within this, rounded to
+whole voxels: the next voxel each way along axes spaced up to 2 mm (0.75 and 1.5 mm alike: the
+blur of a cortex), none along 3-5 mm slices, whose next slice's centre lies beyond a cortex's blur
+(its bone is another endplate)."""
+
+THICK_END_FRACTION = 0.25
+"""A thick slice at the mask's top or bottom holds bone at its centre where its HU reach this
+fraction of the way from SOFT_LEVEL_HU to the HU of the next slice inwards: the end slice
+averages the endplate's cortex (denser than the cancellous bone inwards) with the disc or soft
+tissue beyond it, so a quarter of the contrast already marks bone at its centre; a process's tip
+that the slice only grazes stays below it."""
+
+
+def _thick_slice_ends(v, mask, spacing):
+    """The mask's end voxels along each axis spaced more than THICK_SLICE_MM (out of the mask on
+    one side, in it on the other) whose HU stay below THICK_END_FRACTION of the contrast of the
+    next voxel inwards."""
+    drop = np.zeros(mask.shape, bool)
+    for axis, step in enumerate(spacing):
+        if step <= THICK_SLICE_MM or mask.shape[axis] < 3:
+            continue
+        m, x, out = (np.moveaxis(a, axis, 0) for a in (mask, v, drop))
+        # (the neighbour beyond, the neighbour inwards) below and above each inner voxel
+        for beyond, inward in ((slice(None, -2), slice(2, None)), (slice(2, None), slice(None, -2))):
+            end = m[1:-1] & ~m[beyond] & m[inward]
+            level = SOFT_LEVEL_HU + THICK_END_FRACTION * (x[inward] - SOFT_LEVEL_HU)
+            out[1:-1] |= end & (x[1:-1] < level)
+    return drop
 
 
 def _fine_bone(v, region, floor):
