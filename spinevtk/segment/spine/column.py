@@ -219,6 +219,9 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     marrow = np.zeros(column.shape, bool)
     if not slices:
         return marrow
+    # the joints are one stretch of slices: where one side's contact is missed inside it (noise,
+    # a gap in the joint's cortex) the slice is sacral all the same
+    slices = [z for z in range(min(slices), max(slices) + 1) if column[z].any()]
     # the sacrum goes on below its joints (S3 to the coccyx), as thin cortex round fatty marrow
     below = [z for z in range(min(slices)) if column[z].any()]
     if below and (min(slices) - below[0]) * sz <= SACRUM_BELOW_JOINTS_MM:
