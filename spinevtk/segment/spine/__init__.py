@@ -31,7 +31,9 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    filled after a 15 mm closing, out to the joints (what the column and the iliac bones enclose
    together); never under a skull (the occipital condyles touch C1 like joints).
 6. *Full resolution* (:mod:`.frame`). When the working grid is coarser than the image, the mask
-   is carried back to the image's grid and its boundary redone there.
+   is carried back to the image's grid and its boundary redone there; when it is the image's own
+   grid (about 3 mm), the surface voxels that hold only the blur of the cortex nearby (a tenth of
+   the way from soft tissue to it: an endplate's blur into a disc) are dropped.
 
 No column (a head CT, a phantom without one): no canal stretch passes, the mask is empty and a
 warning says so. The result's ``confidence`` says how sure the method is: the canal's tracked
@@ -64,7 +66,7 @@ from .canal import (
     skull_above,
 )
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
-from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _refine, _working_frame
+from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _coarse_surface, _refine, _working_frame
 
 __all__ = [
     "Steps",
@@ -177,8 +179,10 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         "canal_score": float(along[z0 : z1 + 1].mean()),
     }
     with timer.step("refine"):
-        if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
+        if not steps.refine:
             full = frame.to_image(mask)
+        elif frame.factors is not None and all(f == 1 for f in frame.factors):
+            full = frame.to_image(_coarse_surface(work, mask, marrow))  # the image is the working grid
         else:
             full = _refine(values, frame, mask, outside, marrow)
         if inside is not None:

@@ -198,14 +198,30 @@ SOFT_LEVEL_HU = 40.0
 """Soft tissue beside the bone (muscle, fat and fluid mixed), for the half-maximum boundary."""
 
 
-def _half_maximum(v, mask, layers=1):
+COARSE_SURFACE_FRACTION = 0.1
+"""Where the working grid is the image's own (an image of about 3 mm, nothing finer to redo the
+boundary on), a voxel on the mask's surface stays where its HU reach this fraction of the way from
+SOFT_LEVEL_HU to the densest bone within 2 voxels (:func:`_half_maximum`): within 6 mm that bone
+is the cortex of a wall or an endplate, far brighter than the thin shell a 3 mm voxel of the body's
+surface averages, so its half maximum cuts bone; a voxel under a tenth of it is the blur of the
+cortex into a disc, the canal or muscle (an endplate's voxel beside a disc reads 130-180 HU)."""
+
+
+def _coarse_surface(work, mask, marrow):
+    """The working mask's surface at COARSE_SURFACE_FRACTION (the sacrum's fatty marrow, ``marrow``,
+    is fat at any resolution and stays)."""
+    return _half_maximum(work, mask, fraction=COARSE_SURFACE_FRACTION) | (mask & marrow)
+
+
+def _half_maximum(v, mask, layers=1, fraction=0.35):
     """The mask's surface moved to the bone's half maximum: a voxel on its boundary stays only
-    where its HU reach halfway from SOFT_LEVEL_HU to the densest bone within 2 voxels (the
-    cortex nearby); peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values
+    where its HU reach ``fraction`` of the way (0.35: about halfway, past the partial-volume
+    ramp's foot) from SOFT_LEVEL_HU to the densest bone within 2 voxels (the cortex nearby);
+    peeled ``layers`` times. A blurred cortex of 1000 HU spreads bone values
     over a voxel or two of soft tissue, which any fixed floor takes for bone."""
     cross = ndimage.generate_binary_structure(3, 1)
     peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=(3, 3, 3))
-    level = SOFT_LEVEL_HU + 0.35 * (peak - SOFT_LEVEL_HU)
+    level = SOFT_LEVEL_HU + fraction * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
         boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
         mask = mask & ~(boundary & (v < level))
