@@ -151,6 +151,10 @@ def test_thoracolumbar_crop_named_from_the_ribs(rows):
 def test_abdomen_keeps_every_level(rows):
     abdomen = rows["ts_abdomen"]
     assert abdomen["dice"] >= 0.85, abdomen
+    # a 3 mm image is its own working grid: the cortex's blur into the discs and the canal (a
+    # tenth of the way to the cortex) is left out (0.866 before; the T12-L2 crop 0.894)
+    assert abdomen["dice"] >= 0.869 and abdomen["precision"] >= 0.86, abdomen
+    assert rows["abdomen: T12-L2 (no sacrum)"]["dice"] >= 0.898
     assert named_right(abdomen) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     crop = rows["abdomen: T12-L2 (no sacrum)"]
     assert {"T12", "L1", "L2"} <= named_right(crop), crop["named_right"]
@@ -159,6 +163,7 @@ def test_abdomen_keeps_every_level(rows):
 def test_abdomen_with_metal_and_finer_grid(rows):
     metal = rows["abdomen: pedicle screw in L3, streaks"]
     assert metal["dice"] >= 0.83, metal
+    assert metal["dice"] >= 0.856, metal  # 0.854 before the coarse grid's surface rule
     assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     fine = rows["abdomen: 0.75 mm in-plane"]
     assert fine["dice"] >= 0.79 and len(fine["named_right"]) >= 6, fine
@@ -168,12 +173,16 @@ def test_stented_contrast_aorta_stays_out(rows):
     stent = rows["abdomen: stented contrast aorta against the bodies"]
     assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]
     assert stent["dice"] >= 0.84, stent
+    assert stent["dice"] >= 0.866, stent  # 0.864 before the coarse grid's surface rule
     assert len(stent["named_right"]) == 7, stent["named_right"]
 
 
 def test_noise_and_thick_slices_keep_the_mask(rows):
     noisy = rows["lumbar: noise sigma 40 HU"]
     assert noisy["dice"] >= 0.78 and len(noisy["named_right"]) >= 5, noisy
+    # the sacroiliac joints are one stretch of slices: where noise breaks one side's contact in a
+    # few of them, their sacral marrow is filled all the same (0.802 and sacrum 0.65 before)
+    assert noisy["dice"] >= 0.83 and noisy["level_dice"]["sacrum"] >= 0.74, noisy
     # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
     # from the sacrum and named
     assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]
