@@ -4,8 +4,10 @@ For each shared real CT with a reference (neck, lumbar myelogram, abdomen), each
 (head phantoms: no spine, so an empty mask and no name is right) and each variant the tests build
 (:mod:`spinevtk.bench.variants`: crops to each part of the column, flipped and prone storage, other
 spacings, noise, a pedicle screw with streaks, a stented contrast aorta), it prints: spine Dice,
-precision and recall against the reference ("Dice against the TotalSegmentator reference"); the
-aorta's share in the mask (stent case); the reference levels in view, how many are named right
+precision and recall of the column as the pipeline gives it (``segment_spine``'s mask less the
+discs' own voxels: ``label_vertebrae``'s ``spine``) against the reference ("Dice against the
+TotalSegmentator reference"); the aorta's share in the mask (stent case); the reference levels
+in view, how many are named right
 (our level of that name has Dice >= 0.70 with it), the wrong names (a named level whose voxels are
 mostly another level or not spine, or a name given where no anchor is in view); the median Dice
 of each reference level with the level that holds most of it (named or not); the seconds of
@@ -44,8 +46,11 @@ def score(case, seg, levels):
     from ..segment.levels.anchors import CODES
 
     by_code = {v: k for k, v in CODES.items()}
-    nx, ny, nz = seg.mask.dimensions
-    mask = np.asarray(seg.mask.active_scalars).reshape(nz, ny, nx) > 0
+    # the column as the pipeline gives it: segment_spine's mask less the discs' own voxels, which
+    # label_vertebrae finds (their planes are its levels' borders); segment_spine's own where absent
+    spine_image = levels.spine if getattr(levels, "spine", None) is not None else seg.mask
+    nx, ny, nz = spine_image.dimensions
+    mask = np.asarray(spine_image.active_scalars).reshape(nz, ny, nx) > 0
     ours = levels.array
     row = {
         "case": case.label,

@@ -38,7 +38,10 @@ def segment_spine(
         ``"spine"`` (default): the vertebral column and nothing else (vertebral bodies with
         their cancellous bone, posterior elements, sacrum, coccyx), found from the spinal canal
         on real CT with the pelvis, ribs, femurs and contrast-filled vessels left out; an empty
-        mask and a warning when there is no column (see :mod:`spinevtk.segment.spine`).
+        mask and a warning when there is no column (see :mod:`spinevtk.segment.spine`). The
+        intervertebral discs between the bodies' endplates are in this mask where they are as
+        bright as the bodies' cancellous bone; :func:`~spinevtk.label_vertebrae`, which finds
+        the discs' planes, gives the column without them as its result's ``spine``.
         ``"bone"``: all bone of the component(s) that straddle the body's midline in its back
         half, with whatever is fused to them at the threshold (on a real abdomen CT: the
         column with the pelvis and ribs; on the phantom, the vertebrae). ``"paper"``: the

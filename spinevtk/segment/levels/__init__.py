@@ -37,6 +37,12 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    threshold are not given. Anchors that disagree (a transitional vertebra, eleven or thirteen rib
    pairs) are warned about and each level is named from the nearer one. With no anchor in view
    the levels are numbered from the top and their names are None, with a warning.
+6. *Disc spaces* (:mod:`.disc_space`): the mask's voxels between the two endplates of each disc
+   above the sacrum (darker than halfway from the disc to its endplates, an endplate above and
+   below them) are a disc, not a vertebra: they are left out of the level map and of the
+   result's ``spine``, the column without its discs. The spine method cannot leave them out
+   itself: osteoporotic cancellous bone reads as low as a disc, and only the discs' planes,
+   found here, tell the two apart.
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
 from .anchors import CODES, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
+from .disc_space import disc_voxels
 from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
 from .naming import doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
@@ -134,7 +141,11 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
     labels = np.zeros(mask.shape, np.int16)
     array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
-    labels[box] = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
+    placed = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
+    spine = mask.copy()  # the spine's mask less the discs' own voxels
+    spine[box] &= placed != DISC_SPACE
+    placed[placed == DISC_SPACE] = 0
+    labels[box] = placed
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
     lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)
@@ -154,7 +165,19 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         warnings=info["warnings"],
         timings=timings,
         naming=naming,
+        spine=_mask_image(spine, vol),
     )
+
+
+def _mask_image(mask, vol):
+    """A bool (nz, ny, nx) mask as a uint8 ImageData (point array ``"mask"``) on ``vol``'s grid."""
+    nz, ny, nx = mask.shape
+    image = pv.ImageData(
+        dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin, direction_matrix=vol.direction
+    )
+    image.point_data["mask"] = mask.view(np.uint8).reshape(-1)
+    image.set_active_scalars("mask")
+    return image
 
 
 def _region(mask, vol):
@@ -303,6 +326,11 @@ def _levels_in_box(hu, mask, spacing):
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights)
     _leave_ribs_out(labels, [k for k, name in names.items() if name and name[0] == "T"], axis, spacing)
+    # the discs' own voxels are no vertebra (disc i lies between levels i + 1 and i + 2; the
+    # sacrum's fused segments have none)
+    base = max(sacrum) if sacrum else 0
+    between = [d for i, d in enumerate(discs) if i + 2 > base]
+    labels[disc_voxels(hu, mask, between, axis, radius, spacing) & (labels > 0)] = DISC_SPACE
     if sacrum and not sacrum_counts and "sacrum" not in names.values():
         names[max(sacrum)] = "sacrum"
         naming[max(sacrum)] = {"anchor": "sacrum", "levels_away": 0, "confidence": SACRUM_ALONE}
@@ -416,6 +444,11 @@ lumbar crop's lowest level can look like a rib; the sacrum's alae reach 50-60 mm
 
 RIB_IN_MASK = -1
 """Working label of such rib voxels: kept apart from the levels and left out of the level map."""
+
+
+DISC_SPACE = -2
+"""Working label of a disc's own voxels (:mod:`.disc_space`): left out of the level map and of
+the spine's mask that the result carries (``spine``)."""
 
 
 def _leave_ribs_out(labels, thoracic, axis, spacing):

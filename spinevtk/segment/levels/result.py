@@ -41,6 +41,10 @@ class VertebraLevels:
         Label value -> how that level was named: ``{"anchor": "sacrum", "levels_away": 2,
         "confidence": 0.82}`` (the anchor seen, how many levels were counted from it, and the
         confidence, 0..1); only named levels are in it.
+    spine : pyvista.ImageData or None
+        The spine's mask that was split (point array ``"mask"``, uint8, the input's grid) less the
+        intervertebral discs' own voxels, which lie between the endplates of the discs found: the
+        column without its discs (:mod:`spinevtk.segment.levels.disc_space`).
     """
 
     image: pv.ImageData
@@ -52,6 +56,7 @@ class VertebraLevels:
     warnings: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     naming: dict = field(default_factory=dict)
+    spine: pv.ImageData | None = None
 
     @classmethod
     def from_labels(cls, labels, vol, names, **kwargs):

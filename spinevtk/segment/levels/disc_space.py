@@ -1,0 +1,126 @@
+"""The intervertebral discs' own voxels in the spine's mask, on the levels' grid: what lies between
+the two endplates of each disc found (:mod:`.discs`).
+
+A disc is soft tissue (60-170 HU in the lumbar spine at 1.5 mm, 200-360 HU in the neck with
+partial volume) between two endplates, the cortical plates that close the bodies above and below
+it. Osteoporotic cancellous bone reads as low as the disc (its median 85-130 HU in the myelogram's
+bodies), so no HU threshold tells them apart in the body; the endplates do. Across each disc's
+plane the profile of the mean HU over the body's core disk (:func:`.discs.valley`'s disk) rises to
+the two endplates; the disc is the part of the mask near the plane that is darker than halfway
+from the disc to the dimmer endplate and has an endplate brighter than that both above and below
+it, along the column (cancellous bone beyond an endplate has it on one side only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .discs import _disk_offsets, _planes_points
+from .split import signed_distance
+
+ENDPLATE_SEARCH_MM = 12.0
+"""The endplates are looked for this far above and below a disc's plane (lumbar discs are 8-12 mm
+tall in the young, 3-5 mm when degenerate; tilted, their planes' points lie within this)."""
+
+ENDPLATE_PITCH_SHARE = 0.4
+"""...and no farther than this share of the column's pitch (disc to disc): a disc is at most a
+third of it tall (lumbar 8-12 of 35-45 mm, cervical 4-6 of 13-17), so the next body's far endplate
+lies beyond."""
+
+DISC_NEAR_PLANE_MM = 3.0
+"""The disc's darkest disk lies this close to its plane (the plane is the mask's or the HU's dip)."""
+
+ENDPLATE_CURVE_MM = 2.0
+"""The endplates curve (concave towards the disc, the ring apophysis at the rim) by up to this
+against the core disk's mean profile: the disc is looked for this far past its endplates' peaks."""
+
+DISC_HALFWAY = 0.5
+"""Disc voxels are darker than this fraction of the way from the disc's HU (the profile's minimum)
+to the dimmer endplate's (its peak on that side); the endplates are at least this bright."""
+
+RESOLVED_SLICES = 2.0
+"""A disc is left in the mask where its endplates' peaks lie less than this many slices apart: on
+thick slices (a cervical disc of 4-6 mm on 3 mm slices) no slice holds the disc alone, and what
+reads darker between the endplates is their partial volume."""
+
+TALLEST_DISC_MM = 16.0
+"""Endplate peaks farther apart than this are no disc's (the tallest, L5-S1's front, is 15 mm;
+the core disk's profile is less): the plane is a dip elsewhere (in a body, on thick slices)."""
+
+BODY_REACH = 2.5
+"""The disc reaches out to this times the body's core radius from the axis, in the slice (a lumbar
+body is 40-50 mm wide, its core radius 12 mm); the facet joints and the laminae lie farther back."""
+
+
+def _profile(hu, disc, radius_mm, spacing, offsets_mm):
+    """Mean HU of the core disk on planes parallel to the disc's, at ``offsets_mm`` along its normal."""
+    scale = np.array(spacing)
+    disk = _disk_offsets(radius_mm, min(spacing))
+    centre = np.asarray(disc.point, float) * scale
+    normal = np.asarray(disc.normal, float)
+    coords = [_planes_points(centre + d * normal, normal[None], disk, scale) for d in offsets_mm]
+    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
+    return values.reshape(len(offsets_mm), disk.shape[0]).mean(axis=1)
+
+
+def disc_voxels(hu, mask, discs, axis, radius_mm, spacing):
+    """The voxels of ``mask`` that are disc (see the module doc), bool like ``mask``.
+
+    Parameters
+    ----------
+    hu : float ndarray (nz, ny, nx)
+        The levels' working grid (axes superior, posterior, left), HU.
+    mask : bool ndarray
+        The spine's mask on it.
+    discs : list of Disc
+        The discs' planes (:func:`.discs.disc_chain`), in working voxels.
+    axis : float ndarray (nz, 2)
+        The column's axis (:func:`.discs.body_axis`); NaN outside the column.
+    radius_mm : float
+        The body's core radius.
+    spacing : tuple of float
+        (sz, sy, sx) mm.
+    """
+    sz, sy, sx = spacing
+    out = np.zeros(mask.shape, bool)
+    if not discs:
+        return out
+    step = min(spacing) / 2
+    search = ENDPLATE_SEARCH_MM
+    if len(discs) >= 2:  # a disc's endplates lie nearer to it than to the next disc
+        pitch_mm = float(np.median(np.diff(sorted(d.z for d in discs)))) * sz
+        search = min(search, ENDPLATE_PITCH_SHARE * pitch_mm)
+    offsets = np.arange(-search, search + step / 2, step)
+    near = np.abs(offsets) <= DISC_NEAR_PLANE_MM
+    smooth = ndimage.gaussian_filter(hu, 0.7)
+    _, yy, xx = np.ogrid[: mask.shape[0], : mask.shape[1], : mask.shape[2]]
+    ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
+    ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
+    body = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (BODY_REACH * radius_mm) ** 2
+    reach = int(np.ceil((search + ENDPLATE_CURVE_MM) / sz)) + 1
+    for disc in discs:
+        p = _profile(hu, disc, radius_mm, spacing, offsets)
+        lowest = np.flatnonzero(near)[np.argmin(p[near])]
+        above = lowest + int(np.argmax(p[lowest:]))
+        below = int(np.argmax(p[: lowest + 1]))
+        if above == lowest or below == lowest:
+            continue  # no endplate on one side: no disc between two bodies
+        height = offsets[above] - offsets[below]
+        if height < RESOLVED_SLICES * sz or height > TALLEST_DISC_MM:
+            continue  # the disc's voxels all mix it with its endplates, or the peaks are no endplates
+        level = p[lowest] + DISC_HALFWAY * (min(p[above], p[below]) - p[lowest])
+        z0, z1 = max(0, disc.z - 2 * reach), min(mask.shape[0], disc.z + 2 * reach + 1)
+        part = (slice(z0, z1),)
+        shifted = type(disc)(disc.point - np.array([z0, 0, 0]), disc.normal, disc.depth, disc.z - z0)
+        d = signed_distance(mask[part].shape, shifted, spacing)
+        slab = (
+            (d >= offsets[below] - ENDPLATE_CURVE_MM) & (d <= offsets[above] + ENDPLATE_CURVE_MM) & body[part]
+        )
+        s = smooth[part]
+        bright = (s >= level) & slab
+        # an endplate above and one below along the column (the slices run superior)
+        has_above = np.flip(np.logical_or.accumulate(np.flip(bright, 0), axis=0), 0)
+        has_below = np.logical_or.accumulate(bright, axis=0)
+        out[part] |= mask[part] & slab & (s < level) & has_above & has_below
+    return out
