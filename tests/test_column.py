@@ -133,6 +133,28 @@ def test_sacral_alae_are_filled_out_to_the_joints(rows):
     assert {"L5", "sacrum"} <= named_right(lumbar) and lumbar["level_dice"]["sacrum"] >= 0.76, lumbar
 
 
+def test_discs_are_left_out_of_the_column(rows):
+    """label_vertebrae's ``spine`` is segment_spine's mask less the discs' own voxels (between each
+    disc's endplates): what it leaves out is mostly not vertebra in the reference (87% in the neck
+    and the myelogram, 76% in the abdomen), and the column's Dice rises (the benchmark scores it:
+    myelogram 0.839 -> 0.844, neck 0.826 -> 0.832)."""
+    import spinevtk as sv
+
+    for case in variants.shared_cases():
+        seg = sv.segment_spine(case.image)
+        levels = sv.label_vertebrae(case.image, seg)
+        nx, ny, nz = seg.mask.dimensions
+        mask = np.asarray(seg.mask.active_scalars).reshape(nz, ny, nx) > 0
+        spine = np.asarray(levels.spine.active_scalars).reshape(nz, ny, nx) > 0
+        assert not (spine & ~mask).any(), case.label
+        left_out = mask & ~spine
+        truth = case.reference > 0
+        assert np.count_nonzero(left_out) * np.prod(case.image.spacing) >= 2000.0, case.label  # 2 mL
+        assert np.count_nonzero(left_out & ~truth) >= 0.7 * np.count_nonzero(left_out), case.label
+        assert column._dice(spine, truth) > column._dice(mask, truth), case.label
+    assert rows["ts_lumbar"]["dice"] >= 0.842 and rows["ts_neck"]["dice"] >= 0.83, rows["ts_lumbar"]
+
+
 def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):
     """Prone storage (rows and columns reversed) and reversed slices and columns: the working
     grids' blocks lie on the patient's lattice, not on the array's first voxel, so mask and
@@ -176,6 +198,10 @@ def test_thoracolumbar_crop_named_from_the_ribs(rows):
 def test_abdomen_keeps_every_level(rows):
     abdomen = rows["ts_abdomen"]
     assert abdomen["dice"] >= 0.85, abdomen
+    # a 3 mm image is its own working grid: the cortex's blur into the discs and the canal (a
+    # tenth of the way to the cortex) is left out (0.866 before; the T12-L2 crop 0.894)
+    assert abdomen["dice"] >= 0.869 and abdomen["precision"] >= 0.86, abdomen
+    assert rows["abdomen: T12-L2 (no sacrum)"]["dice"] >= 0.898
     assert named_right(abdomen) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     crop = rows["abdomen: T12-L2 (no sacrum)"]
     assert {"T12", "L1", "L2"} <= named_right(crop), crop["named_right"]
@@ -184,6 +210,7 @@ def test_abdomen_keeps_every_level(rows):
 def test_abdomen_with_metal_and_finer_grid(rows):
     metal = rows["abdomen: pedicle screw in L3, streaks"]
     assert metal["dice"] >= 0.83, metal
+    assert metal["dice"] >= 0.856, metal  # 0.854 before the coarse grid's surface rule
     assert named_right(metal) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}
     fine = rows["abdomen: 0.75 mm in-plane"]
     # the half maximum looks for the cortex in the next voxel only (0.75 mm), not 3 mm away in the
@@ -196,12 +223,16 @@ def test_stented_contrast_aorta_stays_out(rows):
     stent = rows["abdomen: stented contrast aorta against the bodies"]
     assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]
     assert stent["dice"] >= 0.84, stent
+    assert stent["dice"] >= 0.866, stent  # 0.864 before the coarse grid's surface rule
     assert len(stent["named_right"]) == 7, stent["named_right"]
 
 
 def test_noise_and_thick_slices_keep_the_mask(rows):
     noisy = rows["lumbar: noise sigma 40 HU"]
     assert noisy["dice"] >= 0.78 and len(noisy["named_right"]) >= 5, noisy
+    # the sacroiliac joints are one stretch of slices: where noise breaks one side's contact in a
+    # few of them, their sacral marrow is filled all the same (0.802 and sacrum 0.65 before)
+    assert noisy["dice"] >= 0.83 and noisy["level_dice"]["sacrum"] >= 0.74, noisy
     # L5's processes touch the iliac crests below its lower disc: no sacral level, so L5 is split
     # from the sacrum and named
     assert {"L1", "L2", "L3", "L4", "L5"} <= named_right(noisy), noisy["level_dice"]

@@ -39,7 +39,9 @@ of about 3 mm in the patient's axes (LPS). The steps, and the module that holds 
    maximum (against the cortex in the next voxel, along axes spaced up to 2 mm). Across slices
    thicker than 3.75 mm (4-5 mm scans) the mask's top and bottom slices are not peeled as a
    blurred surface (such a slice averages the endplate with the disc): each end voxel stays where
-   it holds a quarter of the HU contrast of the slice inwards.
+   it holds a quarter of the HU contrast of the slice inwards. When the working grid is the
+   image's own (about 3 mm), the surface voxels that hold only the blur of the cortex nearby (a
+   tenth of the way from soft tissue to it: an endplate's blur into a disc) are dropped.
 
 No column (a head CT, a phantom without one): no canal stretch passes, the mask is empty and a
 warning says so. The result's ``confidence`` says how sure the method is: the canal's tracked
@@ -72,7 +74,7 @@ from .canal import (
     skull_above,
 )
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
-from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _refine, _working_frame
+from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _coarse_surface, _refine, _working_frame
 
 __all__ = [
     "Steps",
@@ -186,8 +188,10 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         "canal_score": float(along[z0 : z1 + 1].mean()),
     }
     with timer.step("refine"):
-        if not steps.refine or (frame.factors is not None and all(f == 1 for f in frame.factors)):
+        if not steps.refine:
             full = frame.to_image(mask)
+        elif frame.factors is not None and all(f == 1 for f in frame.factors):
+            full = frame.to_image(_coarse_surface(work, mask, marrow))  # the image is the working grid
         else:
             full = _refine(values, frame, mask, outside, marrow, ribs, tuple(vol.spacing[::-1]))
         if inside is not None:
