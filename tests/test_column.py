@@ -135,9 +135,10 @@ def test_sacral_alae_are_filled_out_to_the_joints(rows):
 
 def test_discs_are_left_out_of_the_column(rows):
     """label_vertebrae's ``spine`` is segment_spine's mask less the discs' own voxels (between each
-    disc's endplates): what it leaves out is mostly not vertebra in the reference (87% in the neck
-    and the myelogram, 76% in the abdomen), and the column's Dice rises (the benchmark scores it:
-    myelogram 0.839 -> 0.844, neck 0.826 -> 0.832)."""
+    disc's endplates), with the marrow each level's cortex encloses in its sagittal planes: what it
+    leaves out is mostly not vertebra in the reference (87% in the neck and the myelogram, 76% in
+    the abdomen), what it adds mostly is (77-87%), and the column's Dice rises (the benchmark
+    scores it)."""
     import spinevtk as sv
 
     for case in variants.shared_cases():
@@ -146,13 +147,15 @@ def test_discs_are_left_out_of_the_column(rows):
         nx, ny, nz = seg.mask.dimensions
         mask = np.asarray(seg.mask.active_scalars).reshape(nz, ny, nx) > 0
         spine = np.asarray(levels.spine.active_scalars).reshape(nz, ny, nx) > 0
-        assert not (spine & ~mask).any(), case.label
-        left_out = mask & ~spine
         truth = case.reference > 0
+        added = spine & ~mask
+        assert np.count_nonzero(added & truth) >= 0.7 * np.count_nonzero(added), case.label
+        left_out = mask & ~spine
         assert np.count_nonzero(left_out) * np.prod(case.image.spacing) >= 2000.0, case.label  # 2 mL
         assert np.count_nonzero(left_out & ~truth) >= 0.7 * np.count_nonzero(left_out), case.label
         assert column._dice(spine, truth) > column._dice(mask, truth), case.label
-    assert rows["ts_lumbar"]["dice"] >= 0.842 and rows["ts_neck"]["dice"] >= 0.83, rows["ts_lumbar"]
+    assert rows["ts_lumbar"]["dice"] >= 0.85 and rows["ts_neck"]["dice"] >= 0.85, rows["ts_lumbar"]
+    assert rows["ts_abdomen"]["dice"] >= 0.88, rows["ts_abdomen"]
 
 
 def test_the_same_patient_stored_otherwise_gives_the_same_result(rows):

@@ -43,8 +43,10 @@ class VertebraLevels:
         confidence, 0..1); only named levels are in it.
     spine : pyvista.ImageData or None
         The spine's mask that was split (point array ``"mask"``, uint8, the input's grid) less the
-        intervertebral discs' own voxels, which lie between the endplates of the discs found: the
-        column without its discs (:mod:`spinevtk.segment.levels.disc_space`).
+        intervertebral discs' own voxels, which lie between the endplates of the discs found
+        (:mod:`spinevtk.segment.levels.disc_space`), with the marrow each level's cortex encloses
+        in its sagittal planes (:func:`spinevtk.segment.levels.split.fill_marrow`): the column
+        without its discs, its bodies filled.
     """
 
     image: pv.ImageData
