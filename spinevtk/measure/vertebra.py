@@ -277,7 +277,10 @@ def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0, hu_line=
     )
     f = ndimage.map_coordinates(body.astype(np.float32), index, order=1, prefilter=False) - 0.5
     edge = ~ndimage.map_coordinates(in_image.astype(np.float32), index, order=0, prefilter=False).astype(bool)
-    inside = f >= 0
+    # a gap in the body's own label along its axis is no endplate: the basivertebral veins' foramen
+    # in the back wall, a hole the mask left in the marrow (discs lie between two levels' labels)
+    bridge = int(round(BRIDGE_MM / _PROFILE_MM))
+    inside = ndimage.binary_closing(np.pad(f >= 0, bridge), np.ones(bridge + 1, bool))[bridge:-bridge]
     i0 = int(np.argmin(np.abs(fine)))
     if not inside[i0]:
         near = np.flatnonzero(inside)
@@ -303,6 +306,10 @@ def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0, hu_line=
         bot = bot if found_bot is None else found_bot
     return float(top - bot)
 
+
+BRIDGE_MM = 5.0
+"""Along a height's line, gaps of the body's label this short or shorter are bridged (the
+basivertebral foramen in the back wall is 3-6 mm tall; a disc lies outside the level's label)."""
 
 TAIL = 0.6
 """Across the body's depth, columns shorter than this times the median height are not body."""
