@@ -411,6 +411,15 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
     if gap is None:
         return discs
     slices = np.flatnonzero(mask.any(axis=(1, 2)))
+    for _ in range(REGULAR_ROUNDS):
+        added = _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below)
+        if not added:
+            break
+        discs = sorted(discs + added, key=lambda d: d.z)
+    return discs
+
+
+def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below):
     bounds = [d.z for d in discs] + [int(slices[-1])]
     if not sacrum_below:
         bounds.insert(0, int(slices[0]))
@@ -427,7 +436,10 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
         if found is None or found[0] < VALLEY_MIN_HU:
             continue
         added.append(found[1])  # the rhythm asks for a disc here: bone around it (rib heads) is no hole
-    return sorted(discs + added, key=lambda d: d.z)
+    return added
+
+
+REGULAR_ROUNDS = 3
 
 
 def _beside_hidden(discs, hidden, hu, radius, spacing):
