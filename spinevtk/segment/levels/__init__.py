@@ -64,7 +64,17 @@ from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
 from .anchors import CODES, held_ribs, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
-from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
+from .discs import (
+    DISC_COST,
+    THICK_SLICE_MM,
+    body_axis,
+    disc_chain,
+    disc_scores,
+    either,
+    enclosed,
+    ridge,
+    valley,
+)
 from .naming import TALL, doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
 from .split import best_valley, fill_marrow, split_levels
@@ -229,14 +239,7 @@ def _levels(hu, mask, spacing):
 def _levels_in_box(hu, mask, spacing):
     info = {"warnings": [], "anchors": {}, "discs": []}
     axis, radius = body_axis(mask, spacing)
-    score, normals = disc_scores(hu, mask, axis, radius, spacing)
-    discs, strength = [], {}
-    for disc in disc_chain(score, normals, axis, spacing):
-        ring = enclosed(hu, disc.point, disc.normal, spacing)
-        dark = valley(hu, disc.point, disc.normal, radius, spacing)
-        if (ring < ENCLOSED_MAX or dark >= STRONG_VALLEY_HU) and dark >= VALLEY_MIN_HU:
-            discs.append(disc)
-            strength[disc.z] = dark * (1.0 - ring)
+    discs, strength, contrast = _disc_candidates(hu, mask, axis, radius, spacing)
     column_bottom, column_top = (int(z) for z in np.flatnonzero(mask.any(axis=(1, 2)))[[0, -1]])
     defined = np.flatnonzero(~np.isnan(axis[:, 0]))
     skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
@@ -248,7 +251,9 @@ def _levels_in_box(hu, mask, spacing):
     else:
         highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
         contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
-    discs = _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()))
+    discs = _regular(
+        discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()), contrast=contrast
+    )
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
         discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
     labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
@@ -259,7 +264,7 @@ def _levels_in_box(hu, mask, spacing):
             # the promontory (S1's top) may lie a little above the joints' top
             low = contact_top - int(round(SACRUM_REACH_MM / 2 / spacing[0]))
             high = level_top - int(round(SACRUM_REACH_MM / spacing[0]))
-            hidden = best_valley(hu, axis, radius, spacing, (low, high))
+            hidden = best_valley(hu, axis, radius, spacing, (low, high), contrast)
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
                 discs = _beside_hidden(discs, hidden, hu, radius, spacing)
                 labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
@@ -362,6 +367,34 @@ def _levels_in_box(hu, mask, spacing):
     return labels, names, info
 
 
+def _disc_candidates(hu, mask, axis, radius, spacing):
+    """The chain's discs that pass the disc tests, each one's strength, and the HU cue they were
+    found with (:func:`.discs.valley`, or on thick slices :func:`.discs.either` where the discs'
+    planes read brighter than the marrow: the chain of ridges scored more than that of valleys).
+
+    A valley's disc is no hole in a body: it is not ringed by bone (ENCLOSED_MAX) unless it is
+    STRONG_VALLEY_HU dark. On thick slices (THICK_SLICE_MM) the endplates ring every disc's
+    plane; a ridge's disc needs only its contrast."""
+    found = []
+    polarities = [valley] + ([ridge] if spacing[0] >= THICK_SLICE_MM else [])
+    for cue in polarities:
+        score, normals = disc_scores(hu, mask, axis, radius, spacing, contrast=cue)
+        discs, strength = [], {}
+        for disc in disc_chain(score, normals, axis, spacing):
+            ring = enclosed(hu, disc.point, disc.normal, spacing)
+            dark = cue(hu, disc.point, disc.normal, radius, spacing)
+            if dark < VALLEY_MIN_HU:
+                continue
+            if cue is valley and ring >= ENCLOSED_MAX and dark < STRONG_VALLEY_HU:
+                continue
+            discs.append(disc)
+            strength[disc.z] = dark * (1.0 - ring) if cue is valley else dark
+        value = sum(d.depth - DISC_COST for d in discs)
+        found.append((value, discs, strength, valley if cue is valley else either))
+    value, discs, strength, contrast = max(found, key=lambda f: f[0])
+    return discs, strength, contrast
+
+
 ONE_SIDED_T1 = 0.9 * 0.93
 """The confidence of a T1 seen with a whole rib on one side only (the other side's rib in the
 spine's mask): one count less sure than a T1 with both first ribs (a one-sided cervical rib on
@@ -389,7 +422,7 @@ CUT_MARGIN_MM = 3.0
 lowest slice: the vertebra below shows its upper endplate at least."""
 
 
-def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True):
+def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True, contrast=valley):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
     times openness) is dropped; a level much taller than the others gets the darkest plane in its
     middle as a disc when that plane passes the disc tests. The lowest level is excepted where it
@@ -412,14 +445,14 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
         return discs
     slices = np.flatnonzero(mask.any(axis=(1, 2)))
     for _ in range(REGULAR_ROUNDS):
-        added = _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below)
+        added = _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, contrast)
         if not added:
             break
         discs = sorted(discs + added, key=lambda d: d.z)
     return discs
 
 
-def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below):
+def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, contrast):
     bounds = [d.z for d in discs] + [int(slices[-1])]
     if not sacrum_below:
         bounds.insert(0, int(slices[0]))
@@ -432,7 +465,7 @@ def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below):
             continue
         margin = int(np.ceil(TOO_CLOSE * gap))  # not too close to either disc beside it
         start = lower + (int(np.ceil(CUT_MARGIN_MM / spacing[0])) if cut else margin)
-        found = best_valley(hu, axis, radius, spacing, (start, upper - margin))
+        found = best_valley(hu, axis, radius, spacing, (start, upper - margin), contrast)
         if found is None or found[0] < VALLEY_MIN_HU:
             continue
         added.append(found[1])  # the rhythm asks for a disc here: bone around it (rib heads) is no hole

@@ -176,6 +176,43 @@ def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
     return float(out[0]) if np.ndim(normal) == 1 else out
 
 
+THICK_SLICE_MM = 4.0
+"""Slices this thick or more cannot resolve a thin disc (3-6 mm: a cervical disc, a degenerate
+lumbar one) between its endplates: a slice near it samples the endplates' cortex, and the disc's
+plane reads brighter than the marrow of the bodies beside it (a ridge, :func:`ridge`), or, where
+a slice falls inside a taller disc, darker (the valley)."""
+
+RIDGE_OFFSETS_MM = (5.0, 10.0)
+"""On thick slices, the marrow beside a disc is looked for this far above and below its plane
+(within the bodies, 12-30 mm tall, clear of the endplates)."""
+
+
+def ridge(hu, point, normal, radius_mm, spacing, offsets_mm=RIDGE_OFFSETS_MM):
+    """How much brighter (HU) the disk at the plane is than the marrow on both sides of it: the
+    plane's disk mean less the larger of the darkest disk mean within ``offsets_mm`` above and
+    below. As :func:`valley`, for one (3,) or several (k, 3) normals."""
+    scale = np.array(spacing)
+    disk = _disk_offsets(radius_mm, min(spacing))
+    centre_mm = np.asarray(point) * scale
+    normals = np.atleast_2d(np.asarray(normal, float))
+    shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
+    coords = [_planes_points(centre_mm + d * normals[:, None, :], normals, disk, scale) for d in shifts]
+    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
+    means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+    k = len(offsets_mm)
+    above = means[1 : 1 + k].min(axis=0)
+    below = means[1 + k :].min(axis=0)
+    out = means[0] - np.maximum(above, below)
+    return float(out[0]) if np.ndim(normal) == 1 else out
+
+
+def either(hu, point, normal, radius_mm, spacing):
+    """The larger of :func:`valley` and :func:`ridge`: a plane unlike the bodies on both sides."""
+    return np.maximum(
+        valley(hu, point, normal, radius_mm, spacing), ridge(hu, point, normal, radius_mm, spacing)
+    )
+
+
 VALLEY_SCALE_HU = 150.0
 """A disc plane's HU valley (endplates minus disc) counts as much as an empty disk at this depth."""
 
@@ -203,7 +240,7 @@ between its bodies; on thick slices a steep plane otherwise threads the partial-
 """What a disc must score beyond to be worth adding to the chain."""
 
 
-def disc_scores(hu, mask, axis, radius_mm, spacing):
+def disc_scores(hu, mask, axis, radius_mm, spacing, contrast=valley):
     """How much each plane across the axis looks like a disc, at its best tilt, per slice.
 
     Two cues, added: the part of a body-core disk that is not in the mask (lumbar and thoracic
@@ -211,7 +248,8 @@ def disc_scores(hu, mask, axis, radius_mm, spacing):
     the endplates 3-6 mm above and below it, in units of VALLEY_SCALE_HU (cervical discs at
     1.5 mm read 200-360 HU, inside the mask, but the endplates beside them are brighter still).
     Within a body neither cue is strong: the mask is full and cancellous bone is as bright as
-    the bone 3-6 mm away.
+    the bone 3-6 mm away. ``contrast`` is the HU cue (:func:`valley`; :func:`ridge` on thick
+    slices, where the disc's plane samples its endplates).
 
     Returns
     -------
@@ -235,7 +273,7 @@ def disc_scores(hu, mask, axis, radius_mm, spacing):
         planes = _normals(tangents[z])
         coords = _planes_points(point * scale, planes, offsets, scale)
         f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
-        dark = np.clip(valley(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
+        dark = np.clip(contrast(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
         s = (1.0 - f) + dark
         off_axis = np.degrees(np.arccos(np.clip(planes @ tangents[z], -1.0, 1.0))) / SAGITTAL_TILTS_DEG[-1]
         k = int(np.argmax(s - TILT_COST * off_axis**2))

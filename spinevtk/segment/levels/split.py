@@ -44,7 +44,7 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing):
     return labels.astype(np.int16), count
 
 
-def best_valley(hu, axis, radius_mm, spacing, z_range):
+def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=valley):
     """The disc plane of largest HU valley with its axis point in ``z_range`` (working slices),
     over the tilts of :func:`.discs._normals`; None when the axis is undefined there."""
     tangents = _tangents(axis, spacing)
@@ -54,7 +54,7 @@ def best_valley(hu, axis, radius_mm, spacing, z_range):
             continue
         point = np.array([z, axis[z, 0], axis[z, 1]])
         normals = _normals(tangents[z])
-        dark = valley(hu, point, normals, radius_mm, spacing)
+        dark = contrast(hu, point, normals, radius_mm, spacing)
         k = int(np.argmax(dark))
         if best is None or dark[k] > best[0]:
             best = (float(dark[k]), Disc(point=point, normal=normals[k], depth=0.0, z=z))
