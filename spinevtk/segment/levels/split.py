@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
-from .discs import Disc, _normals, _tangents, valley
+from .discs import THICK_SLICE_MM, Disc, _normals, _tangents, valley
 
 SEED_CLEARANCE_MM = 3.0
 """Seeds stay this far from a disc plane."""
@@ -23,7 +23,12 @@ def signed_distance(shape, disc, spacing):
 
 
 def split_levels(mask, hu, discs, axis, radius_mm, spacing):
-    """Labels 1..len(discs)+1 from the bottom (0 outside the mask) and the count."""
+    """Labels 1..len(discs)+1 from the bottom (0 outside the mask) and the count.
+
+    On slices THICK_SLICE_MM or thicker each level is the mask between its two disc planes: the
+    facet joints and the gaps between the laminae are not resolved there, so a flood would run
+    through the posterior elements from one level into the next, while the disc's plane, carried
+    backwards, passes the intervertebral foramen and the facet joint at the disc's height."""
     sz, sy, sx = spacing
     shape = mask.shape
     count = len(discs) + 1
@@ -33,6 +38,8 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing):
         d = signed_distance(shape, disc, spacing)
         below += d > 0
         clear &= np.abs(d) >= SEED_CLEARANCE_MM
+    if sz >= THICK_SLICE_MM:
+        return np.where(mask, below + 1, 0).astype(np.int16), count
     zz, yy, xx = np.ogrid[: shape[0], : shape[1], : shape[2]]
     ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
     ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
