@@ -154,6 +154,16 @@ def test_neck_with_thick_slices(rows):
     assert {"C3", "C6"} <= named_right(thick), thick["level_dice"]
 
 
+def test_lumbar_with_thick_slices_is_split_and_named(rows):
+    """5 mm slices over thin discs with sclerotic endplates: a slice near a disc samples both
+    endplates, so the discs are ridges brighter than the marrow, and each level is the mask
+    between its disc planes; the sacrum anchors the count up the lumbar spine."""
+    thick = rows["lumbar: 5 mm slices"]
+    assert {"T12", "L1", "L2", "L3"} <= named_right(thick), thick["level_dice"]
+    assert len(named_right(thick)) >= 5, thick["level_dice"]
+    assert np.median(list(thick["level_dice"].values())) >= 0.70, thick["level_dice"]
+
+
 def test_lumbar_myelogram_mask(rows):
     """Contrast in the canal (brighter than bone) is the canal's content, not spine."""
     lumbar = rows["ts_lumbar"]

@@ -225,3 +225,24 @@ def test_the_levels_take_in_their_bodies_marrow_on_the_real_ct(real_ct):
         levels_module.fill_marrow = plain
     assert all(with_fill[n] >= without[n] - 1e-6 for n in LUMBAR), (with_fill, without)
     assert with_fill["L1"] >= 0.85 and with_fill["L1"] > without["L1"], (with_fill, without)
+
+
+def test_a_thin_disc_on_thick_slices_is_a_ridge_and_a_tall_one_a_valley():
+    """On 5 mm slices a slice near a thin disc samples both endplates: brighter than the marrow
+    5-10 mm above and below (a ridge, not a valley); a slice inside a tall disc is darker (a
+    valley, not a ridge); the marrow itself is neither, and ``either`` takes the larger."""
+    from spinevtk.segment.levels.discs import either, ridge, valley
+
+    spacing = (5.0, 1.5, 1.5)
+    hu = np.full((20, 40, 40), 150.0, np.float32)  # cancellous bone
+    hu[8] = 450.0  # a thin disc: its endplates' cortex in one slice
+    hu[14] = 80.0  # a tall disc: the slice inside it
+    normal = np.array([1.0, 0.0, 0.0])
+
+    def at(z, cue):
+        return cue(hu, np.array([z, 20.0, 20.0]), normal, 8.0, spacing)
+
+    assert at(8, ridge) >= 250.0 and at(8, valley) < 0.0
+    assert at(14, valley) >= 60.0 and at(14, ridge) < 0.0
+    assert abs(at(4, ridge)) < 1.0 and abs(at(4, valley)) < 1.0
+    assert at(8, either) == pytest.approx(at(8, ridge)) and at(14, either) == pytest.approx(at(14, valley))

@@ -10,17 +10,24 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    -40..40 degrees sagittally and -15..15 coronally about the axis' tangent (lordosis, kyphosis,
    scoliosis), scores as a disc where it holds little of the mask (lumbar and thoracic discs are
    left out of it) or is darker than the endplates 3-6 mm above and below (cervical discs, bright
-   with partial volume, are in it). The discs are the chain of candidates that scores best while
-   keeping the column's rhythm (the height changes little from one vertebra to the next); a
+   with partial volume, are in it). On slices 4 mm or thicker a thin disc cannot be resolved
+   between its endplates: the slice near it samples both endplates' cortex and reads brighter
+   than the marrow 5-10 mm above and below (a ridge), so the chain of ridges is scored too and
+   the better of the two chains is kept. The discs are the chain of candidates that scores best
+   while keeping the column's rhythm (the height changes little from one vertebra to the next); a
    candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
-   A level much taller than the rhythm gets its darkest plane as a disc; the lowest too, unless
+   A level much taller than the rhythm gets its darkest plane (on ridge-found discs, the plane
+   least like the bodies beside it) as a disc, again while any level stays that tall (thick
+   slices miss several discs in a row); the lowest too, unless
    the sacroiliac joints are in view (only the sacrum is that long): where the scan cuts it, as
    soon as it is as tall as naming would doubt, and as near the scan's edge as 3 mm (the
    vertebra below may show only its upper endplate).
    Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
-   vertebra's posterior elements stay with its body (they reach it through the pedicles). A
+   vertebra's posterior elements stay with its body (they reach it through the pedicles). Where
+   the discs were found as ridges (slices too thick to resolve them, nor the facet joints),
+   each level is the mask between its disc planes. A
    level named T1-T12 keeps nothing farther than 40 mm to the side of the axis (a rib the mask
    took in; RIB_BEARING_HALF_WIDTH_MM). On the image's grid, each level's holes in its sagittal
    planes are its own (:func:`.split.fill_marrow`: the marrow its cortex encloses; a disc lies
@@ -72,6 +79,7 @@ from .discs import (
     disc_scores,
     either,
     enclosed,
+    mask_gap,
     ridge,
     valley,
 )
@@ -256,7 +264,7 @@ def _levels_in_box(hu, mask, spacing):
     )
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
         discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
-    labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+    labels, count = split_levels(mask, hu, discs, axis, radius, spacing, by_planes=contrast is either)
     sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
         contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
@@ -267,7 +275,9 @@ def _levels_in_box(hu, mask, spacing):
             hidden = best_valley(hu, axis, radius, spacing, (low, high), contrast)
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
                 discs = _beside_hidden(discs, hidden, hu, radius, spacing)
-                labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+                labels, count = split_levels(
+                    mask, hu, discs, axis, radius, spacing, by_planes=contrast is either
+                )
                 sacrum = _sacral_levels(labels, count, contact, discs)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
     if sacrum:
@@ -374,10 +384,15 @@ def _disc_candidates(hu, mask, axis, radius, spacing):
 
     A valley's disc is no hole in a body: it is not ringed by bone (ENCLOSED_MAX) unless it is
     STRONG_VALLEY_HU dark. On thick slices (THICK_SLICE_MM) the endplates ring every disc's
-    plane; a ridge's disc needs only its contrast."""
+    plane; a ridge's disc needs only its contrast. Ridges are looked for only where the valleys'
+    discs are mostly in the mask: where the mask leaves them out (RESOLVED_GAP), the slices
+    resolved each disc apart from its endplates, and each endplate would be a ridge."""
     found = []
-    polarities = [valley] + ([ridge] if spacing[0] >= THICK_SLICE_MM else [])
-    for cue in polarities:
+    for cue in (valley, ridge):
+        if cue is ridge:
+            gaps = [mask_gap(mask, d.point, d.normal, radius, spacing) for d in found[0][1]]
+            if spacing[0] < THICK_SLICE_MM or (gaps and np.median(gaps) >= RESOLVED_GAP):
+                break
         score, normals = disc_scores(hu, mask, axis, radius, spacing, contrast=cue)
         discs, strength = [], {}
         for disc in disc_chain(score, normals, axis, spacing):
@@ -394,6 +409,10 @@ def _disc_candidates(hu, mask, axis, radius, spacing):
     value, discs, strength, contrast = max(found, key=lambda f: f[0])
     return discs, strength, contrast
 
+
+RESOLVED_GAP = 0.5
+"""Valley-found discs whose body-core disk is, in the median, at least this much out of the mask
+were resolved by the slices (a disc's 60-120 HU seen apart from its endplates is left out)."""
 
 ONE_SIDED_T1 = 0.9 * 0.93
 """The confidence of a T1 seen with a whole rib on one side only (the other side's rib in the
@@ -425,7 +444,8 @@ lowest slice: the vertebra below shows its upper endplate at least."""
 def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True, contrast=valley):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
     times openness) is dropped; a level much taller than the others gets the darkest plane in its
-    middle as a disc when that plane passes the disc tests. The lowest level is excepted where it
+    middle (of largest ``contrast``) as a disc when that plane passes the disc tests, for up to
+    REGULAR_ROUNDS rounds. The lowest level is excepted where it
     may be the sacrum (``sacrum_below``: the sacroiliac joints are in view; the sacrum is long);
     elsewhere the scan's bottom cuts it, and cut it is no shorter than what it shows."""
 
@@ -453,6 +473,7 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
 
 
 def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, contrast):
+    """One disc (the plane of largest ``contrast``) for each level taller than the rhythm asks."""
     bounds = [d.z for d in discs] + [int(slices[-1])]
     if not sacrum_below:
         bounds.insert(0, int(slices[0]))
@@ -473,6 +494,8 @@ def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, cont
 
 
 REGULAR_ROUNDS = 3
+"""A level still too tall after a disc was added to it gets another, up to this many rounds (thick
+slices miss several discs in a row)."""
 
 
 def _beside_hidden(discs, hidden, hu, radius, spacing):

@@ -7,7 +7,9 @@ a vertebra, so the weight lands there, not in the posterior elements), smoothed 
 A disc is a plane across the axis where a disk the size of the body's core holds little of the
 mask, or is darker than the endplates on both sides (:func:`disc_scores`). The plane is searched
 over tilts about the axis' own tangent (lordosis puts the L5-S1 disc 30-40 degrees off the axial
-plane); the discs are the chain of candidates that keeps the column's rhythm (:func:`disc_chain`)."""
+plane); the discs are the chain of candidates that keeps the column's rhythm (:func:`disc_chain`).
+On thick slices (THICK_SLICE_MM) a thin disc's plane samples both endplates and reads brighter
+than the marrow beside it: :func:`ridge` is that cue, :func:`either` the larger of the two."""
 
 from __future__ import annotations
 
@@ -204,6 +206,15 @@ def ridge(hu, point, normal, radius_mm, spacing, offsets_mm=RIDGE_OFFSETS_MM):
     below = means[1 + k :].min(axis=0)
     out = means[0] - np.maximum(above, below)
     return float(out[0]) if np.ndim(normal) == 1 else out
+
+
+def mask_gap(mask, point, normal, radius_mm, spacing):
+    """The part (0..1) of a body-core disk in the plane (through ``point``, working voxels, with
+    ``normal``) that is not in the mask."""
+    scale = np.array(spacing)
+    disk = _disk_offsets(radius_mm, min(spacing))
+    coords = _planes_points(np.asarray(point) * scale, np.asarray(normal, float)[None], disk, scale)
+    return 1.0 - float(ndimage.map_coordinates(mask.astype(np.float32), coords, order=1, cval=0.0).mean())
 
 
 def either(hu, point, normal, radius_mm, spacing):

@@ -1,6 +1,7 @@
 """The column split into vertebrae on the working grid: seeds in each body between two disc
 planes, flooded through the column's mask (posterior elements reach their own body through the
-pedicles) with the floods meeting in the joint lines."""
+pedicles) with the floods meeting in the joint lines; on slices too thick to resolve the discs,
+the mask between the planes."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
-from .discs import THICK_SLICE_MM, Disc, _normals, _tangents, valley
+from .discs import Disc, _normals, _tangents, valley
 
 SEED_CLEARANCE_MM = 3.0
 """Seeds stay this far from a disc plane."""
@@ -22,13 +23,14 @@ def signed_distance(shape, disc, spacing):
     return ((z - p[0]) * sz * n[0]) + ((y - p[1]) * sy * n[1]) + ((x - p[2]) * sx * n[2])
 
 
-def split_levels(mask, hu, discs, axis, radius_mm, spacing):
+def split_levels(mask, hu, discs, axis, radius_mm, spacing, by_planes=False):
     """Labels 1..len(discs)+1 from the bottom (0 outside the mask) and the count.
 
-    On slices THICK_SLICE_MM or thicker each level is the mask between its two disc planes: the
-    facet joints and the gaps between the laminae are not resolved there, so a flood would run
-    through the posterior elements from one level into the next, while the disc's plane, carried
-    backwards, passes the intervertebral foramen and the facet joint at the disc's height."""
+    With ``by_planes`` (slices too thick to resolve the discs, see :func:`.discs.ridge`) each
+    level is the mask between its two disc planes: the facet joints and the gaps between the
+    laminae are not resolved either, so a flood would run through the posterior elements from one
+    level into the next, while the disc's plane, carried backwards, passes the intervertebral
+    foramen and the facet joint at the disc's height."""
     sz, sy, sx = spacing
     shape = mask.shape
     count = len(discs) + 1
@@ -38,7 +40,7 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing):
         d = signed_distance(shape, disc, spacing)
         below += d > 0
         clear &= np.abs(d) >= SEED_CLEARANCE_MM
-    if sz >= THICK_SLICE_MM:
+    if by_planes:
         return np.where(mask, below + 1, 0).astype(np.int16), count
     zz, yy, xx = np.ogrid[: shape[0], : shape[1], : shape[2]]
     ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
@@ -52,8 +54,9 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing):
 
 
 def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=valley):
-    """The disc plane of largest HU valley with its axis point in ``z_range`` (working slices),
-    over the tilts of :func:`.discs._normals`; None when the axis is undefined there."""
+    """The disc plane of largest HU valley (or other ``contrast``, e.g. :func:`.discs.either`) with
+    its axis point in ``z_range`` (working slices), over the tilts of :func:`.discs._normals`, and
+    that contrast; None when the axis is undefined there."""
     tangents = _tangents(axis, spacing)
     best = None
     for z in range(max(0, z_range[0]), min(axis.shape[0], z_range[1] + 1)):
