@@ -264,7 +264,7 @@ def _levels_in_box(hu, mask, spacing):
     )
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
         discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
-    labels, count = split_levels(mask, hu, discs, axis, radius, spacing, by_planes=contrast is either)
+    labels, count = split_levels(mask, hu, discs, axis, radius, spacing, by_planes=contrast is not None)
     sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
         contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
@@ -276,7 +276,7 @@ def _levels_in_box(hu, mask, spacing):
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
                 discs = _beside_hidden(discs, hidden, hu, radius, spacing)
                 labels, count = split_levels(
-                    mask, hu, discs, axis, radius, spacing, by_planes=contrast is either
+                    mask, hu, discs, axis, radius, spacing, by_planes=contrast is not None
                 )
                 sacrum = _sacral_levels(labels, count, contact, discs)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
@@ -378,9 +378,10 @@ def _levels_in_box(hu, mask, spacing):
 
 
 def _disc_candidates(hu, mask, axis, radius, spacing):
-    """The chain's discs that pass the disc tests, each one's strength, and the HU cue they were
-    found with (:func:`.discs.valley`, or on thick slices :func:`.discs.either` where the discs'
-    planes read brighter than the marrow: the chain of ridges scored more than that of valleys).
+    """The chain's discs that pass the disc tests, each one's strength, and the HU cue that finds
+    more of them: None for the valley (:func:`.discs.valley`), or on thick slices
+    :func:`.discs.either` where the discs' planes read brighter than the marrow (the chain of
+    ridges scored more than that of valleys).
 
     A valley's disc is no hole in a body: it is not ringed by bone (ENCLOSED_MAX) unless it is
     STRONG_VALLEY_HU dark. On thick slices (THICK_SLICE_MM) the endplates ring every disc's
@@ -393,7 +394,9 @@ def _disc_candidates(hu, mask, axis, radius, spacing):
             gaps = [mask_gap(mask, d.point, d.normal, radius, spacing) for d in found[0][1]]
             if spacing[0] < THICK_SLICE_MM or (gaps and np.median(gaps) >= RESOLVED_GAP):
                 break
-        score, normals = disc_scores(hu, mask, axis, radius, spacing, contrast=cue)
+        score, normals = disc_scores(
+            hu, mask, axis, radius, spacing, **({} if cue is valley else {"contrast": cue})
+        )
         discs, strength = [], {}
         for disc in disc_chain(score, normals, axis, spacing):
             ring = enclosed(hu, disc.point, disc.normal, spacing)
@@ -405,7 +408,7 @@ def _disc_candidates(hu, mask, axis, radius, spacing):
             discs.append(disc)
             strength[disc.z] = dark * (1.0 - ring) if cue is valley else dark
         value = sum(d.depth - DISC_COST for d in discs)
-        found.append((value, discs, strength, valley if cue is valley else either))
+        found.append((value, discs, strength, None if cue is valley else either))
     value, discs, strength, contrast = max(found, key=lambda f: f[0])
     return discs, strength, contrast
 
@@ -441,7 +444,7 @@ CUT_MARGIN_MM = 3.0
 lowest slice: the vertebra below shows its upper endplate at least."""
 
 
-def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True, contrast=valley):
+def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True, contrast=None):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
     times openness) is dropped; a level much taller than the others gets the darkest plane in its
     middle (of largest ``contrast``) as a disc when that plane passes the disc tests, for up to

@@ -53,10 +53,11 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing, by_planes=False):
     return labels.astype(np.int16), count
 
 
-def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=valley):
+def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=None):
     """The disc plane of largest HU valley (or other ``contrast``, e.g. :func:`.discs.either`) with
     its axis point in ``z_range`` (working slices), over the tilts of :func:`.discs._normals`, and
     that contrast; None when the axis is undefined there."""
+    contrast = valley if contrast is None else contrast
     tangents = _tangents(axis, spacing)
     best = None
     for z in range(max(0, z_range[0]), min(axis.shape[0], z_range[1] + 1)):
