@@ -10,17 +10,24 @@ cervical disc is 4-6 mm tall; see :mod:`spinevtk.segment.spine.frame`):
    -40..40 degrees sagittally and -15..15 coronally about the axis' tangent (lordosis, kyphosis,
    scoliosis), scores as a disc where it holds little of the mask (lumbar and thoracic discs are
    left out of it) or is darker than the endplates 3-6 mm above and below (cervical discs, bright
-   with partial volume, are in it). The discs are the chain of candidates that scores best while
-   keeping the column's rhythm (the height changes little from one vertebra to the next); a
+   with partial volume, are in it). On slices 4 mm or thicker a thin disc cannot be resolved
+   between its endplates: the slice near it samples both endplates' cortex and reads brighter
+   than the marrow 5-10 mm above and below (a ridge), so the chain of ridges is scored too and
+   the better of the two chains is kept. The discs are the chain of candidates that scores best
+   while keeping the column's rhythm (the height changes little from one vertebra to the next); a
    candidate ringed by bone and barely darker than its endplates (a hole in a body) is dropped.
-   A level much taller than the rhythm gets its darkest plane as a disc; the lowest too, unless
+   A level much taller than the rhythm gets its darkest plane (on ridge-found discs, the plane
+   least like the bodies beside it) as a disc, again while any level stays that tall (thick
+   slices miss several discs in a row); the lowest too, unless
    the sacroiliac joints are in view (only the sacrum is that long): where the scan cuts it, as
    soon as it is as tall as naming would doubt, and as near the scan's edge as 3 mm (the
    vertebra below may show only its upper endplate).
    Under a skull no disc is taken within 34 mm of the column's top (C1 and C2 have none).
 3. *Split* (:mod:`.split`): seeds in each body (near the axis, 3 mm clear of the planes) flood
    the mask through a black top-hat of the HU, so floods meet in the joint lines and each
-   vertebra's posterior elements stay with its body (they reach it through the pedicles). A
+   vertebra's posterior elements stay with its body (they reach it through the pedicles). Where
+   the discs were found as ridges (slices too thick to resolve them, nor the facet joints),
+   each level is the mask between its disc planes. A
    level named T1-T12 keeps nothing farther than 40 mm to the side of the axis (a rib the mask
    took in; RIB_BEARING_HALF_WIDTH_MM). On the image's grid, each level's holes in its sagittal
    planes are its own (:func:`.split.fill_marrow`: the marrow its cortex encloses; a disc lies
@@ -71,7 +78,18 @@ from ..spine.frame import _working_frame
 from .anchors import CODES, held_ribs, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .disc_space import disc_voxels
-from .discs import body_axis, disc_chain, disc_scores, enclosed, valley
+from .discs import (
+    DISC_COST,
+    THICK_SLICE_MM,
+    body_axis,
+    disc_chain,
+    disc_scores,
+    either,
+    enclosed,
+    mask_gap,
+    ridge,
+    valley,
+)
 from .naming import TALL, doubtful_levels, end_heights, fits, level_heights, name_levels
 from .result import VertebraLevels
 from .split import best_valley, fill_marrow, split_levels
@@ -253,14 +271,7 @@ def _levels(hu, mask, spacing):
 def _levels_in_box(hu, mask, spacing):
     info = {"warnings": [], "anchors": {}, "discs": []}
     axis, radius = body_axis(mask, spacing)
-    score, normals = disc_scores(hu, mask, axis, radius, spacing)
-    discs, strength = [], {}
-    for disc in disc_chain(score, normals, axis, spacing):
-        ring = enclosed(hu, disc.point, disc.normal, spacing)
-        dark = valley(hu, disc.point, disc.normal, radius, spacing)
-        if (ring < ENCLOSED_MAX or dark >= STRONG_VALLEY_HU) and dark >= VALLEY_MIN_HU:
-            discs.append(disc)
-            strength[disc.z] = dark * (1.0 - ring)
+    discs, strength, contrast = _disc_candidates(hu, mask, axis, radius, spacing)
     column_bottom, column_top = (int(z) for z in np.flatnonzero(mask.any(axis=(1, 2)))[[0, -1]])
     defined = np.flatnonzero(~np.isnan(axis[:, 0]))
     skull = skull_above(hu, axis[defined[-1]].round().astype(int), column_top, spacing)
@@ -272,10 +283,12 @@ def _levels_in_box(hu, mask, spacing):
     else:
         highest = column_bottom + int(round(SACRUM_SPAN_MM / spacing[0]))
         contact = sacroiliac_contact(mask, other, axis, spacing, highest=highest)
-    discs = _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()))
+    discs = _regular(
+        discs, strength, hu, mask, axis, radius, spacing, sacrum_below=bool(contact.any()), contrast=contrast
+    )
     if skull:  # C1 and C2 have no disc between them: dips there are joints, the dens' base
         discs = [d for d in discs if (column_top - d.z) * spacing[0] > C1_C2_ZONE_MM]
-    labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+    labels, count = split_levels(mask, hu, discs, axis, radius, spacing, by_planes=contrast is not None)
     sacrum = _sacral_levels(labels, count, contact, discs)
     if sacrum:
         contact_top, level_top = _sacral_reach(labels, count, sacrum, contact, discs)
@@ -283,10 +296,12 @@ def _levels_in_box(hu, mask, spacing):
             # the promontory (S1's top) may lie a little above the joints' top
             low = contact_top - int(round(SACRUM_REACH_MM / 2 / spacing[0]))
             high = level_top - int(round(SACRUM_REACH_MM / spacing[0]))
-            hidden = best_valley(hu, axis, radius, spacing, (low, high))
+            hidden = best_valley(hu, axis, radius, spacing, (low, high), contrast)
             if hidden is not None and hidden[0] >= VALLEY_MIN_HU:
                 discs = _beside_hidden(discs, hidden, hu, radius, spacing)
-                labels, count = split_levels(mask, hu, discs, axis, radius, spacing)
+                labels, count = split_levels(
+                    mask, hu, discs, axis, radius, spacing, by_planes=contrast is not None
+                )
                 sacrum = _sacral_levels(labels, count, contact, discs)
     sacrum_counts = bool(sacrum)  # whether names may be counted from the sacrum
     if sacrum:
@@ -391,6 +406,46 @@ def _levels_in_box(hu, mask, spacing):
     return labels, names, info
 
 
+def _disc_candidates(hu, mask, axis, radius, spacing):
+    """The chain's discs that pass the disc tests, each one's strength, and the HU cue that finds
+    more of them: None for the valley (:func:`.discs.valley`), or on thick slices
+    :func:`.discs.either` where the discs' planes read brighter than the marrow (the chain of
+    ridges scored more than that of valleys).
+
+    A valley's disc is no hole in a body: it is not ringed by bone (ENCLOSED_MAX) unless it is
+    STRONG_VALLEY_HU dark. On thick slices (THICK_SLICE_MM) the endplates ring every disc's
+    plane; a ridge's disc needs only its contrast. Ridges are looked for only where the valleys'
+    discs are mostly in the mask: where the mask leaves them out (RESOLVED_GAP), the slices
+    resolved each disc apart from its endplates, and each endplate would be a ridge."""
+    found = []
+    for cue in (valley, ridge):
+        if cue is ridge:
+            gaps = [mask_gap(mask, d.point, d.normal, radius, spacing) for d in found[0][1]]
+            if spacing[0] < THICK_SLICE_MM or (gaps and np.median(gaps) >= RESOLVED_GAP):
+                break
+        score, normals = disc_scores(
+            hu, mask, axis, radius, spacing, **({} if cue is valley else {"contrast": cue})
+        )
+        discs, strength = [], {}
+        for disc in disc_chain(score, normals, axis, spacing):
+            ring = enclosed(hu, disc.point, disc.normal, spacing)
+            dark = cue(hu, disc.point, disc.normal, radius, spacing)
+            if dark < VALLEY_MIN_HU:
+                continue
+            if cue is valley and ring >= ENCLOSED_MAX and dark < STRONG_VALLEY_HU:
+                continue
+            discs.append(disc)
+            strength[disc.z] = dark * (1.0 - ring) if cue is valley else dark
+        value = sum(d.depth - DISC_COST for d in discs)
+        found.append((value, discs, strength, None if cue is valley else either))
+    value, discs, strength, contrast = max(found, key=lambda f: f[0])
+    return discs, strength, contrast
+
+
+RESOLVED_GAP = 0.5
+"""Valley-found discs whose body-core disk is, in the median, at least this much out of the mask
+were resolved by the slices (a disc's 60-120 HU seen apart from its endplates is left out)."""
+
 ONE_SIDED_T1 = 0.9 * 0.93
 """The confidence of a T1 seen with a whole rib on one side only (the other side's rib in the
 spine's mask): one count less sure than a T1 with both first ribs (a one-sided cervical rib on
@@ -418,10 +473,11 @@ CUT_MARGIN_MM = 3.0
 lowest slice: the vertebra below shows its upper endplate at least."""
 
 
-def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True):
+def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True, contrast=None):
     """Discs at the spacing vertebrae have: of two much closer than the others the weaker (valley
     times openness) is dropped; a level much taller than the others gets the darkest plane in its
-    middle as a disc when that plane passes the disc tests. The lowest level is excepted where it
+    middle (of largest ``contrast``) as a disc when that plane passes the disc tests, for up to
+    REGULAR_ROUNDS rounds. The lowest level is excepted where it
     may be the sacrum (``sacrum_below``: the sacroiliac joints are in view; the sacrum is long);
     elsewhere the scan's bottom cuts it, and cut it is no shorter than what it shows."""
 
@@ -440,6 +496,16 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
     if gap is None:
         return discs
     slices = np.flatnonzero(mask.any(axis=(1, 2)))
+    for _ in range(REGULAR_ROUNDS):
+        added = _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, contrast)
+        if not added:
+            break
+        discs = sorted(discs + added, key=lambda d: d.z)
+    return discs
+
+
+def _fill_tall(discs, gap, slices, hu, axis, radius, spacing, sacrum_below, contrast):
+    """One disc (the plane of largest ``contrast``) for each level taller than the rhythm asks."""
     bounds = [d.z for d in discs] + [int(slices[-1])]
     if not sacrum_below:
         bounds.insert(0, int(slices[0]))
@@ -452,11 +518,16 @@ def _regular(discs, strength, hu, mask, axis, radius, spacing, sacrum_below=True
             continue
         margin = int(np.ceil(TOO_CLOSE * gap))  # not too close to either disc beside it
         start = lower + (int(np.ceil(CUT_MARGIN_MM / spacing[0])) if cut else margin)
-        found = best_valley(hu, axis, radius, spacing, (start, upper - margin))
+        found = best_valley(hu, axis, radius, spacing, (start, upper - margin), contrast)
         if found is None or found[0] < VALLEY_MIN_HU:
             continue
         added.append(found[1])  # the rhythm asks for a disc here: bone around it (rib heads) is no hole
-    return sorted(discs + added, key=lambda d: d.z)
+    return added
+
+
+REGULAR_ROUNDS = 3
+"""A level still too tall after a disc was added to it gets another, up to this many rounds (thick
+slices miss several discs in a row)."""
 
 
 def _beside_hidden(discs, hidden, hu, radius, spacing):
