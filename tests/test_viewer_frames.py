@@ -7,6 +7,7 @@ moving size after a drag keeps the moving quality, and one small frame before se
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 import pyvista as pv
@@ -66,8 +67,10 @@ def _turn(viewer, frames):
 
 
 def test_moving_frames_are_held_to_the_frame_rate_without_multisampling(phantom):
-    # 240 fps asks for 3 ms a frame: llvmpipe cannot, so the distance grows to its largest
+    # 240 fps asks for 3 ms a frame; each frame here takes 20 ms or more (a pause inside it: a small
+    # frame on an idle machine may take only a few ms), so the distance grows to its largest
     viewer = Viewer(phantom, off_screen=True, window_size=SIZE, interactive_fps=240.0)
+    viewer.plotter.renderer.AddObserver("StartEvent", lambda *_: time.sleep(0.02))
     try:
         window = viewer.plotter.ren_win
         window.SetMultiSamples(4)
