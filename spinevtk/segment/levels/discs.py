@@ -131,13 +131,17 @@ def _normals(t):
     return _TILTS @ np.stack([t, left, front])
 
 
-def _planes_points(centre_mm, normals, offsets, scale):
+def _planes_points(centre_mm, normals, offsets, scale, shifts_mm=None):
     """The disk ``offsets`` (m, 2) mm in the plane through ``centre_mm`` with each normal (k, 3)
-    (``centre_mm`` (3,), or one per normal, (k, 1, 3)), as working-voxel coordinates (3, k * m)."""
+    (``centre_mm`` (3,), or one per normal, (k, 1, 3)), as working-voxel coordinates (3, k * m);
+    with ``shifts_mm`` (s,), the planes moved that far along their normals, one after the other
+    (3, s * k * m), the planes' in-plane axes computed once."""
     left = np.array([0.0, 0.0, 1.0])[None] - normals[:, 2:3] * normals
     left /= np.linalg.norm(left, axis=1, keepdims=True)
     u = np.cross(normals, left)
-    pts = centre_mm + offsets[None, :, :1] * left[:, None] + offsets[None, :, 1:] * u[:, None]
+    if shifts_mm is not None:
+        centre_mm = centre_mm + np.asarray(shifts_mm, float)[:, None, None, None] * normals[None, :, None, :]
+    pts = centre_mm + offsets[..., :1] * left[:, None] + offsets[..., 1:] * u[:, None]
     return (pts.reshape(-1, 3) / scale).T
 
 
@@ -166,10 +170,8 @@ def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
     centre_mm = np.asarray(point) * scale
     normals = np.atleast_2d(np.asarray(normal, float))
     shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
-    coords = []
-    for d in shifts:
-        coords.append(_planes_points(centre_mm + d * normals[:, None, :], normals, disk, scale))
-    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
+    coords = _planes_points(centre_mm, normals, disk, scale, shifts)
+    values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
     means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
     k = len(offsets_mm)
     above = means[1 : 1 + k].max(axis=0)
@@ -198,8 +200,8 @@ def ridge(hu, point, normal, radius_mm, spacing, offsets_mm=RIDGE_OFFSETS_MM):
     centre_mm = np.asarray(point) * scale
     normals = np.atleast_2d(np.asarray(normal, float))
     shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
-    coords = [_planes_points(centre_mm + d * normals[:, None, :], normals, disk, scale) for d in shifts]
-    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
+    coords = _planes_points(centre_mm, normals, disk, scale, shifts)
+    values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
     means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
     k = len(offsets_mm)
     above = means[1 : 1 + k].min(axis=0)
