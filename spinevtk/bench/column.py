@@ -5,7 +5,8 @@ For each shared real CT with a reference (neck, lumbar myelogram, abdomen), each
 (:mod:`spinevtk.bench.variants`: crops to each part of the column, flipped and prone storage, other
 spacings, noise, a pedicle screw with streaks, a stented contrast aorta), it prints: spine Dice,
 precision and recall of the column as the pipeline gives it (``segment_spine``'s mask less the
-discs' own voxels: ``label_vertebrae``'s ``spine``) against the reference ("Dice against the
+discs' own voxels, with the marrow each level encloses: ``label_vertebrae``'s ``spine``) against
+the reference ("Dice against the
 TotalSegmentator reference"); the aorta's share in the mask (stent case); the reference levels
 in view, how many are named right
 (our level of that name has Dice >= 0.70 with it), the wrong names (a named level whose voxels are
@@ -47,7 +48,8 @@ def score(case, seg, levels):
 
     by_code = {v: k for k, v in CODES.items()}
     # the column as the pipeline gives it: segment_spine's mask less the discs' own voxels, which
-    # label_vertebrae finds (their planes are its levels' borders); segment_spine's own where absent
+    # label_vertebrae finds (their planes are its levels' borders), with the marrow each level
+    # encloses; segment_spine's own where absent
     spine_image = levels.spine if getattr(levels, "spine", None) is not None else seg.mask
     nx, ny, nz = spine_image.dimensions
     mask = np.asarray(spine_image.active_scalars).reshape(nz, ny, nx) > 0

@@ -299,9 +299,9 @@ def _profile_height(body, in_image, coords, step, u0, v0, reach_mm=3.0, hu_line=
     if hu_line is not None:
         values = hu_line(u0, v0, fine)
         # never past a quarter of the run from its end: a small cervical body's middle is no edge
-        inside = min(ENDPLATE_INSIDE_MM, 0.25 * (top - bot))
-        found_top = _endplate(fine, values, top, +1, inside)
-        found_bot = _endplate(fine, values, bot, -1, inside)
+        inside_mm = min(ENDPLATE_INSIDE_MM, 0.25 * (top - bot))
+        found_top = _endplate(fine, values, top, +1, inside_mm)
+        found_bot = _endplate(fine, values, bot, -1, inside_mm)
         top = top if found_top is None else found_top
         bot = bot if found_bot is None else found_bot
     return float(top - bot)
@@ -350,7 +350,7 @@ def _cancellous(hu, grid, origin, axes, body, coords, heights, step):
     middle = heights["height_mm"][1]
     half = 0.25 * (middle if np.isfinite(middle) else 20.0)
     core = (depth >= CORTEX_MM) & (np.abs(w)[:, None, None] <= half)
-    if np.isfinite(heights.get("front_mm", np.nan)):
+    if np.isfinite(heights["front_mm"]):
         back = heights["front_mm"] + CORE_FRONT_SHARE * heights["depth_mm"]
         core &= (v <= back)[None, :, None]
     if core.sum() < 10:

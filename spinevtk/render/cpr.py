@@ -25,8 +25,7 @@ __all__ = [
     "cpr_panel",
     "straightened_png",
     "CprPanel",
-    "SagittalPanel",
-    "sagittal_panel",
+    "slab_label",
     "PLANES",
     "SLABS",
 ]
@@ -74,7 +73,7 @@ def cpr_panels(cpr, labels=None, names=None, *, slab_mm=SLAB_MM, window=WINDOW_H
     for plane in PLANES:
         for slab in SLABS:
             values, outline, step, _, _ = _cut(cpr, lab, plane, slab, slab_mm)
-            title = plane if slab == "thin" else f"{'MIP' if slab == 'mip' else slab} {slab_mm:g} mm"
+            title = plane if slab == "thin" else slab_label(slab, slab_mm)
             planes.append((title, values, step, outline if slab == "thin" else None))
     scale = height_px / (nz * sz)  # pixels per mm
     from ..segment.levels.result import level_colours
@@ -109,6 +108,11 @@ patient's right on the left) through the bodies' middle."""
 SLABS = ("thin", "mip", "average")
 """How a plane is drawn: the plane itself, or the maximum or the mean over a slab of ``slab_mm``
 across it."""
+
+
+def slab_label(slab, slab_mm=SLAB_MM) -> str:
+    """A slab's name in a picture's title or a menu: "MIP 10 mm", "average 10 mm"."""
+    return f"{'MIP' if slab == 'mip' else slab} {slab_mm:g} mm"
 
 
 def _cut(cpr, lab, plane, slab, slab_mm):
@@ -278,9 +282,6 @@ class CprPanel:
         return 0
 
 
-SagittalPanel = CprPanel  # the name of the sagittal-only panel of spinevtk 0.x
-
-
 def cpr_panel(
     cpr,
     labels=None,
@@ -355,12 +356,6 @@ def cpr_panel(
         slab=slab,
         through_mm=float(through),
     )
-
-
-def sagittal_panel(cpr, labels=None, names=None, *, window=WINDOW_HU, height_px=600) -> CprPanel:
-    """:func:`cpr_panel`'s thin mid-sagittal plane (only the plane x = 0 of ``cpr`` is read, so a
-    straightened grid a few mm wide serves)."""
-    return cpr_panel(cpr, labels, names, window=window, height_px=height_px)
 
 
 def png_bytes(pixels: np.ndarray) -> bytes:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from ..render.cpr import PLANES, SLABS, slab_label
 from ..render.volume import vec3
 
 __all__ = ["CPR_WIDTH_MM", "CPR_WIDE_MM", "CPR_PANEL_HEIGHT_PX", "CPR_VIEWS", "cpr_view_label"]
@@ -21,7 +22,7 @@ CPR_WIDE_MM = (120.0, 120.0)
 """Cross-section of the straightened grid the other views need (a slab across the sagittal plane,
 the coronal plane through the bodies), made when one is first shown."""
 
-CPR_VIEWS = tuple((plane, slab) for plane in ("sagittal", "coronal") for slab in ("thin", "mip", "average"))
+CPR_VIEWS = tuple((plane, slab) for plane in PLANES for slab in SLABS)
 """The panel's views, (plane, slab), in the order the desktop's key ``V`` steps through them."""
 
 CPR_PANEL_HEIGHT_PX = 600
@@ -59,10 +60,8 @@ def panel_for(scene, height_px: int):
 
 def cpr_view_label(view) -> str:
     """A view's name for a menu: "sagittal", "coronal MIP 10 mm", "sagittal average 10 mm"."""
-    from ..render.cpr import SLAB_MM
-
     plane, slab = view
-    return plane if slab == "thin" else f"{plane} {'MIP' if slab == 'mip' else slab} {SLAB_MM:g} mm"
+    return plane if slab == "thin" else f"{plane} {slab_label(slab)}"
 
 
 def view_of(plane, slab) -> tuple:

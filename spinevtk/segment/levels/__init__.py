@@ -71,7 +71,7 @@ import pyvista as pv
 from scipy import ndimage
 
 from ...errors import ParameterError, SpinevtkWarning
-from .._input import _Volume
+from .._input import _output, _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
@@ -194,19 +194,8 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         warnings=info["warnings"],
         timings=timings,
         naming=naming,
-        spine=_mask_image(spine, vol),
+        spine=_output(vol, (tuple(slice(0, n) for n in spine.shape), spine), (0, 0, 0)),
     )
-
-
-def _mask_image(mask, vol):
-    """A bool (nz, ny, nx) mask as a uint8 ImageData (point array ``"mask"``) on ``vol``'s grid."""
-    nz, ny, nx = mask.shape
-    image = pv.ImageData(
-        dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin, direction_matrix=vol.direction
-    )
-    image.point_data["mask"] = mask.view(np.uint8).reshape(-1)
-    image.set_active_scalars("mask")
-    return image
 
 
 def _region(mask, vol):

@@ -5,7 +5,7 @@ A disc is soft tissue (60-170 HU in the lumbar spine at 1.5 mm, 200-360 HU in th
 partial volume) between two endplates, the cortical plates that close the bodies above and below
 it. Osteoporotic cancellous bone reads as low as the disc (its median 85-130 HU in the myelogram's
 bodies), so no HU threshold tells them apart in the body; the endplates do. Across each disc's
-plane the profile of the mean HU over the body's core disk (:func:`.discs.valley`'s disk) rises to
+plane the profile of the mean HU over the body's core disk (:func:`.discs.disk_means`) rises to
 the two endplates; the disc is the part of the mask near the plane that is darker than halfway
 from the disc to the dimmer endplate and has an endplate brighter than that both above and below
 it, along the column (cancellous bone beyond an endplate has it on one side only).
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .discs import _disk_offsets, _planes_points
+from .discs import disk_means
 from .split import signed_distance
 
 ENDPLATE_SEARCH_MM = 12.0
@@ -51,17 +51,6 @@ the core disk's profile is less): the plane is a dip elsewhere (in a body, on th
 BODY_REACH = 2.5
 """The disc reaches out to this times the body's core radius from the axis, in the slice (a lumbar
 body is 40-50 mm wide, its core radius 12 mm); the facet joints and the laminae lie farther back."""
-
-
-def _profile(hu, disc, radius_mm, spacing, offsets_mm):
-    """Mean HU of the core disk on planes parallel to the disc's, at ``offsets_mm`` along its normal."""
-    scale = np.array(spacing)
-    disk = _disk_offsets(radius_mm, min(spacing))
-    centre = np.asarray(disc.point, float) * scale
-    normal = np.asarray(disc.normal, float)
-    coords = [_planes_points(centre + d * normal, normal[None], disk, scale) for d in offsets_mm]
-    values = ndimage.map_coordinates(hu, np.concatenate(coords, axis=1), order=1, cval=-1000.0)
-    return values.reshape(len(offsets_mm), disk.shape[0]).mean(axis=1)
 
 
 def disc_voxels(hu, mask, discs, axis, radius_mm, spacing):
@@ -100,7 +89,7 @@ def disc_voxels(hu, mask, discs, axis, radius_mm, spacing):
     body = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (BODY_REACH * radius_mm) ** 2
     reach = int(np.ceil((search + ENDPLATE_CURVE_MM) / sz)) + 1
     for disc in discs:
-        p = _profile(hu, disc, radius_mm, spacing, offsets)
+        p = disk_means(hu, disc.point, disc.normal, radius_mm, spacing, offsets)[:, 0]
         lowest = np.flatnonzero(near)[np.argmin(p[near])]
         above = lowest + int(np.argmax(p[lowest:]))
         below = int(np.argmax(p[: lowest + 1]))

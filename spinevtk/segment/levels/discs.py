@@ -161,18 +161,23 @@ def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
     return float(np.mean((values >= bone_hu).any(axis=1)))
 
 
+def disk_means(hu, point, normal, radius_mm, spacing, shifts_mm):
+    """Mean HU of the body-core disk (``radius_mm``) in the plane through ``point`` (working
+    voxels) with each ``normal`` ((3,) or (k, 3)), moved ``shifts_mm`` along it: (s, k)."""
+    scale = np.array(spacing)
+    disk = _disk_offsets(radius_mm, min(spacing))
+    normals = np.atleast_2d(np.asarray(normal, float))
+    shifts = np.asarray(shifts_mm, float)
+    coords = _planes_points(np.asarray(point) * scale, normals, disk, scale, shifts)
+    values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
+    return values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+
+
 def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
     """How much darker (HU) the disk at the plane is than the endplates on both sides of it: the
     smaller of the brightest disk mean within ``offsets_mm`` above and below, minus the plane's.
     ``normal`` may be one (3,) or several (k, 3) normals; the result is a float or a (k,) array."""
-    scale = np.array(spacing)
-    disk = _disk_offsets(radius_mm, min(spacing))
-    centre_mm = np.asarray(point) * scale
-    normals = np.atleast_2d(np.asarray(normal, float))
-    shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
-    coords = _planes_points(centre_mm, normals, disk, scale, shifts)
-    values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
-    means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+    means = disk_means(hu, point, normal, radius_mm, spacing, [0.0, *offsets_mm, *(-d for d in offsets_mm)])
     k = len(offsets_mm)
     above = means[1 : 1 + k].max(axis=0)
     below = means[1 + k :].max(axis=0)
@@ -195,14 +200,7 @@ def ridge(hu, point, normal, radius_mm, spacing, offsets_mm=RIDGE_OFFSETS_MM):
     """How much brighter (HU) the disk at the plane is than the marrow on both sides of it: the
     plane's disk mean less the larger of the darkest disk mean within ``offsets_mm`` above and
     below. As :func:`valley`, for one (3,) or several (k, 3) normals."""
-    scale = np.array(spacing)
-    disk = _disk_offsets(radius_mm, min(spacing))
-    centre_mm = np.asarray(point) * scale
-    normals = np.atleast_2d(np.asarray(normal, float))
-    shifts = np.array([0.0, *offsets_mm, *(-d for d in offsets_mm)])
-    coords = _planes_points(centre_mm, normals, disk, scale, shifts)
-    values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
-    means = values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+    means = disk_means(hu, point, normal, radius_mm, spacing, [0.0, *offsets_mm, *(-d for d in offsets_mm)])
     k = len(offsets_mm)
     above = means[1 : 1 + k].min(axis=0)
     below = means[1 + k :].min(axis=0)

@@ -72,7 +72,7 @@ def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=None):
     return best
 
 
-def fill_marrow(labels, direction, cos_min=np.cos(np.radians(10.0))):
+def fill_marrow(labels, direction):
     """Each level's holes in every sagittal plane of the image's grid given to that level, in place.
 
     A vertebral body's marrow that the spine's mask left out (osteoporotic marrow reads like soft
@@ -89,10 +89,11 @@ def fill_marrow(labels, direction, cos_min=np.cos(np.radians(10.0))):
         The image's direction matrix (columns: the grid's x, y and z axes in LPS).
     """
     from ..morphology import _fill_planes
+    from ..spine.frame import _ALIGNED_COS
 
     across = np.abs(np.asarray(direction, float)[0])
     axis = int(np.argmax(across))
-    if across[axis] < cos_min:
+    if across[axis] < _ALIGNED_COS:
         return labels
     for where, value in zip(ndimage.find_objects(labels), range(1, labels.max() + 1), strict=False):
         if where is None:
