@@ -202,6 +202,27 @@ def test_lumbar_myelogram_mask(rows):
     ]
 
 
+def test_upper_thoracic_crop_is_no_myelogram():
+    """The thoracic laminae, shingled one over the next, are a bony wall along the canal as steady
+    as a myelogram's sac; in a crop of T2-T3 (42 mm) they were taken for one and the canal's lumen
+    filled (25% of it in the mask, 4% now). The lumen: each slice's holes in the reference's
+    ring, where the ring is closed (seven of the crop's 27 slices)."""
+    from scipy import ndimage
+
+    import spinevtk as sv
+
+    if not (variants.REAL / "ts_neck").exists():
+        pytest.skip(f"{variants.REAL} is absent (the real CTs with their references live in ../shared)")
+    neck = next(c for c in variants.shared_cases() if c.label == "ts_neck")
+    crop = variants.crop_to_levels(neck, "T3", "T2")
+    nx, ny, nz = crop.image.dimensions
+    mask = np.asarray(sv.segment_spine(crop.image).mask.active_scalars).reshape(nz, ny, nx) > 0
+    ring = crop.reference > 0
+    lumen = np.stack([ndimage.binary_fill_holes(s) for s in ring]) & ~ring
+    assert lumen.sum() > 500
+    assert (mask & lumen).sum() / lumen.sum() <= 0.05, (mask & lumen).sum() / lumen.sum()
+
+
 def test_thoracolumbar_crop_named_from_the_ribs(rows):
     crop = rows["lumbar: T10-L3 (no sacrum)"]
     assert {"T11", "T12", "L1", "L2", "L3"} <= named_right(crop), crop["named_right"]

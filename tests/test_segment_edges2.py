@@ -261,6 +261,19 @@ def test_only_contrast_within_6_mm_of_the_canals_centre_counts(offset_mm, found)
     assert (sac is not None) == found
 
 
+@pytest.mark.parametrize("thickness, found", [(1, False), (3, True)])
+def test_a_wall_along_the_canal_is_no_myelogram(thickness, found):
+    """The sac fills the canal, a wall lines it: a plate of bone 300 HU bright, steady along all
+    100 slices and 4 mm behind the canal's centre, is the sac's contrast only where some voxel of
+    it has it on all four sides in its slice (3 voxels thick), not one voxel thick (the thoracic
+    laminae, shingled one over the next, on the 3 mm working grid)."""
+    work = np.zeros((100, 40, 40), np.float32)
+    work[:, 24 : 24 + thickness, 14:27] = 300.0
+    path = np.full((100, 2), 20, np.intp)
+    sac = canal_contrast(work, path, (0, 99), (1.0, 1.0, 1.0))
+    assert (sac is not None) == found
+
+
 def _skull_work(voxels, hu=200.0, extra_mm=None, step=3.0):
     """A grid of ``step`` mm in-plane (3 mm slices, 30 x 50 x 50 at 3 mm), the canal's top at
     slice 5 and the centre: ``voxels`` bone voxels of ``hu`` 33-57 mm from the canal's axis,

@@ -276,8 +276,11 @@ def canal_contrast(work, path, run, spacing):
     straightened axis): the thecal sac is one continuous tube, while the bone beside the canal
     (the bodies' back walls, the pedicles and laminae) is broken by discs, foramina and the gaps
     between the laminae. Only the parts within 6 mm of the canal's centre count, and only when
-    they are there in _CONTRAST_SHARE of the canal's slices: the scan is then a myelogram and the
-    returned voxels are the sac's contrast.
+    they are there in _CONTRAST_SHARE of the canal's slices and fill the canal there, not line
+    it: in that share of the slices some voxel of them has them on all four sides (the sac is a
+    filled tube, 9 mm across or more; the thoracic laminae, shingled one over the next, are a
+    wall along the canal as steady as a sac, one working voxel thick). The scan is then a
+    myelogram and the returned voxels are the sac's contrast.
     """
     sz, sy, sx = spacing
     nz, ny, nx = work.shape
@@ -301,6 +304,9 @@ def canal_contrast(work, path, run, spacing):
     central = np.unique(labels[bright & centre[None]])
     sac = np.isin(labels, central[central > 0])
     if np.count_nonzero((sac & centre[None]).any(axis=(1, 2))) < _CONTRAST_SHARE * sac.shape[0]:
+        return None
+    filled = ndimage.binary_erosion(sac, ndimage.generate_binary_structure(2, 1)[None])
+    if np.count_nonzero(filled.any(axis=(1, 2))) < _CONTRAST_SHARE * sac.shape[0]:
         return None
     out = np.zeros(work.shape, bool)
     for i, z in enumerate(range(z0, z1 + 1)):
