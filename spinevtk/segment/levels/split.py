@@ -9,7 +9,7 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
-from .discs import Disc, _normals, _tangents, valley
+from .discs import SAGITTAL_TILTS_DEG, TILT_COST, VALLEY_SCALE_HU, Disc, _normals, _tangents, valley
 
 SEED_CLEARANCE_MM = 3.0
 """Seeds stay this far from a disc plane."""
@@ -56,7 +56,9 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing, by_planes=False):
 def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=None):
     """The disc plane of largest HU valley (or other ``contrast``, e.g. :func:`.discs.either`) with
     its axis point in ``z_range`` (working slices), over the tilts of :func:`.discs._normals`, and
-    that contrast; None when the axis is undefined there."""
+    that contrast; None when the axis is undefined there. A tilt off the axis' tangent costs as
+    in :func:`.discs.disc_scores` (TILT_COST, in VALLEY_SCALE_HU units): on thick slices the
+    steepest plane otherwise threads the partial-volume gaps across the bodies."""
     contrast = valley if contrast is None else contrast
     tangents = _tangents(axis, spacing)
     best = None
@@ -66,10 +68,12 @@ def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=None):
         point = np.array([z, axis[z, 0], axis[z, 1]])
         normals = _normals(tangents[z])
         dark = contrast(hu, point, normals, radius_mm, spacing)
-        k = int(np.argmax(dark))
-        if best is None or dark[k] > best[0]:
-            best = (float(dark[k]), Disc(point=point, normal=normals[k], depth=0.0, z=z))
-    return best
+        off_axis = np.degrees(np.arccos(np.clip(normals @ tangents[z], -1.0, 1.0))) / SAGITTAL_TILTS_DEG[-1]
+        value = dark - TILT_COST * VALLEY_SCALE_HU * off_axis**2
+        k = int(np.argmax(value))
+        if best is None or value[k] > best[2]:
+            best = (float(dark[k]), Disc(point=point, normal=normals[k], depth=0.0, z=z), float(value[k]))
+    return None if best is None else best[:2]
 
 
 def fill_marrow(labels, direction):
