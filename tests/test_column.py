@@ -253,6 +253,16 @@ def test_abdomen_with_metal_and_finer_grid(rows):
     assert named_right(fine) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, fine["level_dice"]
 
 
+def test_abdomen_on_2_mm_voxels(rows):
+    """Resampled to 2 mm, the abdomen's rows are 1.993 mm apart: block-averaged to about 3 mm they
+    had become 4 mm and the columns stayed 2 mm, the canal's rays ran on the wrong scale and no
+    column was found (Dice 0). Both in-plane axes now get one factor, and none is averaged
+    coarser than 3.75 mm."""
+    case = rows["abdomen: 2 mm voxels"]
+    assert case["dice"] >= 0.84, case
+    assert named_right(case) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, case["level_dice"]
+
+
 def test_stented_contrast_aorta_stays_out(rows):
     stent = rows["abdomen: stented contrast aorta against the bodies"]
     assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]

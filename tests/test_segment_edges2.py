@@ -689,3 +689,20 @@ def test_a_ct_table_is_over_half_the_body_wide_and_under_a_seventh_as_deep(width
 
     xr, yr = np.array([[0.0, width]]), np.array([[0.0, depth]])
     assert bool(bone_module._slab_like(xr, yr, SimpleNamespace(width=200.0))[0]) == slab
+
+
+@pytest.mark.parametrize(
+    "array_spacing, coarsest_mm, factors",
+    [
+        ((2.0, 1.9934, 2.0), 3.75, (1, 1, 1)),  # the rows had gone to 4 mm, the columns stayed 2 mm
+        ((2.0, 1.9934, 2.0), None, (1, 2, 2)),  # one factor in-plane, from the mean spacing
+        ((3.0, 0.75, 0.75), 3.75, (1, 4, 4)),
+        ((1.5, 1.5, 1.5), 3.75, (2, 2, 2)),
+        ((1.0, 0.977, 0.977), 3.75, (3, 3, 3)),
+        ((3.0, 0.7, 1.4), 3.75, (1, 4, 2)),  # unequal pixels keep a factor each
+    ],
+)
+def test_block_factors_keep_the_working_grid_square_in_plane(array_spacing, coarsest_mm, factors):
+    from spinevtk.segment.spine.frame import _block_factors
+
+    assert _block_factors(array_spacing, 3.0, (1, 2), coarsest_mm) == factors

@@ -303,6 +303,7 @@ def variant_cases(cases):
         out.append(crop_slices(lumbar, mid - 10, mid + 10, "lumbar: 20 slices", expect_names=False))
     if abdomen is not None:
         out.append(resampled(abdomen, (0.75, 0.75, 3.0), "abdomen: 0.75 mm in-plane"))
+        out.append(resampled(abdomen, (2.0, 2.0, 2.0), "abdomen: 2 mm voxels"))
         out.append(with_metal(abdomen, "abdomen: pedicle screw in L3, streaks"))
         out.append(with_stented_aorta(abdomen, "abdomen: stented contrast aorta against the bodies"))
         out.append(crop_to_levels(abdomen, "L2", "T12", "abdomen: T12-L2 (no sacrum)"))

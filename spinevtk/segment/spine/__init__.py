@@ -74,7 +74,15 @@ from .canal import (
     skull_above,
 )
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
-from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _coarse_surface, _refine, _working_frame
+from .frame import (
+    COARSEST_WORK_MM,
+    FINE_BONE_HU,
+    SOFT_BONE_HU,
+    WORK_MM,
+    _coarse_surface,
+    _refine,
+    _working_frame,
+)
 
 __all__ = [
     "Steps",
@@ -139,7 +147,9 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         values = np.asarray(vol.values, dtype=np.float32)
         if inside is not None:
             values = np.where(inside, values, np.float32(-1024.0))
-        frame = _working_frame(values, vol.spacing, vol.direction, origin=vol.origin)
+        frame = _working_frame(
+            values, vol.spacing, vol.direction, origin=vol.origin, coarsest_mm=COARSEST_WORK_MM
+        )
         work = frame.values
         spacing = frame.spacing
         sz, sy, sx = spacing

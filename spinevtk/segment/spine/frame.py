@@ -15,6 +15,11 @@ from .column import _bbox_of, _fill_planes
 WORK_MM = 3.0
 """Spacing (mm) of the working grid: finer images are block-averaged to about this."""
 
+COARSEST_WORK_MM = 3.75
+"""...and never coarser than this: on a 4 mm grid a lumbar canal, 15-18 mm across, is four
+voxels, and its score along the scan falls short (a 2 mm abdomen: 68 mm of its canal found
+instead of 194)."""
+
 FINE_BONE_HU = 150.0
 """Bone at full resolution, where partial volume is smaller."""
 
@@ -34,8 +39,9 @@ class _Frame:
     factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
 
 
-def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None):
-    """Values on an (S, P, L) grid of about ``work_mm``, and the way back to the image's grid.
+def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None, coarsest_mm=None):
+    """Values on an (S, P, L) grid of about ``work_mm`` (block-averaged no coarser than
+    ``coarsest_mm`` where given), and the way back to the image's grid.
 
     With ``origin`` (the patient position of the first voxel, mm), the blocks of an aligned image
     are laid on the patient's own lattice of voxel positions, not from the array's first voxel:
@@ -45,7 +51,7 @@ def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None):
     world_axis = np.argmax(np.abs(direction), axis=0)  # for array axes (x, y, z): world axis 0/1/2
     cosines = np.abs(direction[world_axis, np.arange(3)])
     if sorted(world_axis.tolist()) == [0, 1, 2] and cosines.min() >= _ALIGNED_COS:
-        return _aligned_frame(values, spacing, direction, world_axis, work_mm, origin)
+        return _aligned_frame(values, spacing, direction, world_axis, work_mm, origin, coarsest_mm)
     return _resampled_frame(values, spacing, direction, work_mm)
 
 
@@ -70,10 +76,32 @@ def _block_starts(spacing, direction, world_axis, factors, origin):
     return tuple(pads)
 
 
-def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None):
+def _block_factors(array_spacing, work_mm, in_plane, coarsest_mm=None):
+    """Block factor per array axis: spacings finer than ``work_mm`` / 1.5 are averaged in blocks
+    to about ``work_mm``, never coarser than ``coarsest_mm``; the two ``in_plane`` axes get one
+    factor where their spacings are within 10% of each other (the canal's rays are laid out in
+    one in-plane spacing: a 2.0 x 1.99 mm image had been averaged to 2 x 4 mm)."""
+
+    def factor(s):
+        if s >= work_mm / 1.5:
+            return 1
+        f = max(1, int(round(work_mm / s)))
+        while coarsest_mm is not None and f > 1 and s * f > coarsest_mm:
+            f -= 1
+        return f
+
+    factors = [factor(s) for s in array_spacing]
+    a, b = in_plane
+    if abs(array_spacing[a] - array_spacing[b]) <= 0.1 * min(array_spacing[a], array_spacing[b]):
+        factors[a] = factors[b] = factor(0.5 * (array_spacing[a] + array_spacing[b]))
+    return tuple(factors)
+
+
+def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None, coarsest_mm=None):
     sx, sy, sz = spacing
     array_spacing = (sz, sy, sx)  # of the array axes (z, y, x)
-    factors = tuple(max(1, int(round(work_mm / s))) if s < work_mm / 1.5 else 1 for s in array_spacing)
+    in_plane = [2 - i for i in range(3) if world_axis[i] != 2]  # array axes along L and P
+    factors = _block_factors(array_spacing, work_mm, in_plane, coarsest_mm)
     lead = _block_starts(spacing, direction, world_axis, factors, origin)
     shape = values.shape
     small = _block_mean(values, factors, lead)
