@@ -312,13 +312,22 @@ def _bodies_beside(fraction, centre_mm, normal, offsets, scale):
     return float(min(f[:k].max(), f[k:].max()))
 
 
+MISSED_DISC_COST = 0.25
+"""A chain may pass over one disc that scores no candidate (a thin or degenerate disc seen on
+thick slices, less dark than the 3-6 mm beside it): two discs up to twice PITCH_MM apart, at this
+cost, their pitch counted as half the gap; the levels' rhythm then looks for the missed disc
+(:func:`spinevtk.segment.levels._regular`). Without it the chain broke there and kept only its
+longer part."""
+
+
 def disc_chain(score, normals, axis, spacing):
     """The discs: the chain of disc candidates (local maxima of ``score`` at DISC_SCORE_MIN or
     more) that scores best, where a chain's score is the sum of its discs' scores less
     DISC_COST each, less PITCH_CHANGE-weighted changes of the pitch between neighbours (the
     vertebrae's heights change slowly along the column), with every pitch within PITCH_MM. A
     dip inside a body (a vascular channel, a Schmorl node) is passed over when it would break
-    the column's rhythm; a weak disc is taken when the rhythm asks for it."""
+    the column's rhythm; a weak disc is taken when the rhythm asks for it; one that scores too
+    little to be a candidate may be passed over (MISSED_DISC_COST)."""
     sz = spacing[0]
     s = np.where(np.isnan(score), -np.inf, score)
     zs = [z for z in range(s.size) if s[z] >= DISC_SCORE_MIN and s[z] >= s[max(0, z - 1) : z + 2].max()]
@@ -331,6 +340,10 @@ def disc_chain(score, normals, axis, spacing):
     if n == 0:
         return []
     lo, hi = PITCH_MM[0] / sz, PITCH_MM[1] / sz
+
+    def pitch(gap):  # beyond the tallest vertebra, two vertebrae with the disc between them missed
+        return gap if gap <= hi else gap / 2.0
+
     gain = np.array([s[z] - DISC_COST for z in zs])
     # best[j, i]: the best chain whose last two discs are j < i; start[i]: i alone
     best = np.full((n, n), -np.inf)
@@ -338,15 +351,16 @@ def disc_chain(score, normals, axis, spacing):
     for i in range(n):
         for j in range(i):
             gap = zs[i] - zs[j]
-            if not lo <= gap <= hi:
+            if not lo <= gap <= 2 * hi:
                 continue
-            value = gain[j] + gain[i]  # j starts the chain
+            skip = MISSED_DISC_COST if gap > hi else 0.0
+            value = gain[j] + gain[i] - skip  # j starts the chain
             prev = -1
             for k in range(j):
                 if best[k, j] == -np.inf:
                     continue
-                change = abs(np.log(gap / (zs[j] - zs[k])))
-                candidate = best[k, j] + gain[i] - change / PITCH_CHANGE * 0.25
+                change = abs(np.log(pitch(gap) / pitch(zs[j] - zs[k])))
+                candidate = best[k, j] + gain[i] - skip - change / PITCH_CHANGE * 0.25
                 if candidate > value:
                     value, prev = candidate, k
             best[j, i], back[j, i] = value, prev
