@@ -175,7 +175,9 @@ def test_neck_with_thick_slices(rows):
     with no name, which anchors the count from C2: C3-C6 are named (none wrongly, above)."""
     thick = rows["neck: 3 mm slices"]
     assert thick["dice"] >= 0.80 and thick["recall"] >= 0.85, thick
-    assert {"C3", "C4", "C5", "C6"} <= set(thick["names"]) and "C1" not in thick["names"], thick["names"]
+    assert {"C3", "C4", "C5", "C6"} <= set(thick["names"]), thick["names"]
+    # the merged level (C1's voxels 48% of it) is named neither C1 nor C2 (it was "C2")
+    assert "C1" not in thick["names"] and "C2" not in thick["names"], thick["names"]
     assert {"C3", "C6"} <= named_right(thick), thick["level_dice"]
 
 

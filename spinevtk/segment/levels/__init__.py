@@ -358,6 +358,9 @@ def _levels_in_box(hu, mask, spacing):
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights, sure)
+    if "merged_top" in info:  # C1 and C2 in one level: it anchors the count, but is neither
+        names[info["merged_top"]] = None
+        naming.pop(info["merged_top"], None)
     _leave_ribs_out(labels, [k for k, name in names.items() if name and name[0] == "T"], axis, spacing)
     # the discs' own voxels are no vertebra (disc i lies between levels i + 1 and i + 2; the
     # sacrum's fused segments have none)
