@@ -706,3 +706,19 @@ def test_block_factors_keep_the_working_grid_square_in_plane(array_spacing, coar
     from spinevtk.segment.spine.frame import _block_factors
 
     assert _block_factors(array_spacing, 3.0, (1, 2), coarsest_mm) == factors
+
+
+@pytest.mark.parametrize("jump, lowest", [(8, 0), (10, 10), (-4, 10)])
+def test_below_the_canal_the_bone_is_followed_three_reaches_behind(jump, lowest):
+    """BELOW_RUN_REACH = 3: under the canal's run (from slice 20 down, 3 mm grid, reach 3 voxels)
+    a midline bone that moves 8 voxels (24 mm) behind at slice 9 is followed down to slice 0 (the
+    sacrum curving back, its blurred cortex below BONE_HU in between); 10 voxels behind, or 4 in
+    front, it is lost and the centres end at slice 10."""
+    from spinevtk.segment.spine.canal import _follow_midline_bone
+
+    work = np.zeros((30, 50, 40), np.float32)
+    work[10:20, 20, 18:23] = 300.0
+    work[0:10, 20 + jump, 18:23] = 300.0
+    path = np.full((30, 2), 20, np.intp)
+    centres = _follow_midline_bone(work, path, 20, 29, (3.0, 3.0, 3.0))
+    assert min(centres) == lowest, sorted(centres)

@@ -230,19 +230,30 @@ def _column_run(along, enclosed, sz):
     return int(z0), int(z1)
 
 
+BELOW_RUN_REACH = 3
+"""Below the canal's run, the midline bone is followed this many times as far behind the last
+centre as in front of it."""
+
+
 def _follow_midline_bone(work, path, z0, z1, spacing):
     """Centres below and above the canal's run, following the bone on the midline (the sacrum
-    and coccyx below the sacral canal's end), until no bone is near for more than 9 mm."""
+    and coccyx below the sacral canal's end), until no bone is near for more than 9 mm. Below
+    the run the bone is looked for three times as far behind as in front: the sacrum curves
+    backwards under the lumbar bodies, and where its thin cortex is blurred below BONE_HU (soft
+    kernels, thick or resampled slices) the next bone of it lies well behind the last."""
     sz, sy, sx = spacing
     bone = work >= BONE_HU
     reach = int(np.ceil((1.2 * sz + 3.0) / sy))
     half = max(1, int(round(6.0 / sx)))
     centres = {}
-    for zs, (cy, cx) in ((range(z0 - 1, -1, -1), path[z0]), (range(z1 + 1, work.shape[0]), path[z1])):
+    for zs, (cy, cx), behind in (
+        (range(z0 - 1, -1, -1), path[z0], BELOW_RUN_REACH * reach),
+        (range(z1 + 1, work.shape[0]), path[z1], reach),
+    ):
         cy, cx, missed = int(cy), int(cx), 0
         for z in zs:
             lo = max(0, cy - reach)
-            column = bone[z, lo : cy + reach + 1, max(0, cx - half) : cx + half + 1].any(axis=1)
+            column = bone[z, lo : cy + behind + 1, max(0, cx - half) : cx + half + 1].any(axis=1)
             rows = np.flatnonzero(column) + lo
             if rows.size == 0:
                 missed += 1
