@@ -265,6 +265,23 @@ def test_abdomen_on_2_mm_voxels(rows):
     assert named_right(case) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, case["level_dice"]
 
 
+def test_other_spacings(rows):
+    """The real scans resampled to spacings a clinic uses. The 1.5 mm abdomen (its 3 mm scan
+    interpolated, the sacrum's thin cortex blurred below 130 HU) lost its sacrum and coccyx below
+    the canal (0.782, sacrum Dice 0.56); C1 and C2 on 4 mm slices, one level, were named "C2"
+    with C1's voxels the larger part of it. The lumbar CT myelogram on 3 mm slices is split into
+    five levels where there are nine, none named: its thin, degenerate discs read as bright as
+    the osteoporotic marrow beside them (a known failure, not asserted beyond its mask)."""
+    fine = rows["neck: 0.75 mm in-plane"]
+    assert fine["dice"] >= 0.80, fine
+    assert {"C2", "C3", "C4", "C5", "C6", "C7", "T1"} <= named_right(fine), fine["level_dice"]
+    assert rows["neck: 4 mm slices"]["dice"] >= 0.83, rows["neck: 4 mm slices"]
+    assert rows["lumbar: 3 mm slices"]["dice"] >= 0.80, rows["lumbar: 3 mm slices"]
+    abdomen = rows["abdomen: 1.5 mm voxels"]
+    assert abdomen["dice"] >= 0.81 and abdomen["level_dice"]["sacrum"] >= 0.70, abdomen
+    assert named_right(abdomen) == {"T12", "L1", "L2", "L3", "L4", "L5", "sacrum"}, abdomen["level_dice"]
+
+
 def test_stented_contrast_aorta_stays_out(rows):
     stent = rows["abdomen: stented contrast aorta against the bodies"]
     assert stent["aorta_in_mask"] <= 0.02, stent["aorta_in_mask"]

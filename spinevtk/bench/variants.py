@@ -291,6 +291,8 @@ def variant_cases(cases):
         out.append(flipped(neck, (1, 2), "neck: prone (rows, columns reversed)"))
         out.append(resampled(neck, (1.5, 1.5, 3.0), "neck: 3 mm slices"))
         out.append(resampled(neck, (1.5, 1.5, 5.0), "neck: 5 mm slices"))
+        out.append(resampled(neck, (1.5, 1.5, 4.0), "neck: 4 mm slices"))
+        out.append(resampled(neck, (0.75, 0.75, 1.5), "neck: 0.75 mm in-plane"))
     if lumbar is not None:
         out.append(crop_to_levels(lumbar, "L3", "T10", "lumbar: T10-L3 (no sacrum)"))
         out.append(
@@ -298,12 +300,14 @@ def variant_cases(cases):
         )
         out.append(flipped(lumbar, (0, 2), "lumbar: flipped (slices, columns reversed)"))
         out.append(resampled(lumbar, (1.5, 1.5, 5.0), "lumbar: 5 mm slices"))
+        out.append(resampled(lumbar, (1.5, 1.5, 3.0), "lumbar: 3 mm slices"))
         out.append(noisier(lumbar, 40.0, "lumbar: noise sigma 40 HU"))
         mid = lumbar.hu.shape[_z_axis(lumbar.image)] // 2
         out.append(crop_slices(lumbar, mid - 10, mid + 10, "lumbar: 20 slices", expect_names=False))
     if abdomen is not None:
         out.append(resampled(abdomen, (0.75, 0.75, 3.0), "abdomen: 0.75 mm in-plane"))
         out.append(resampled(abdomen, (2.0, 2.0, 2.0), "abdomen: 2 mm voxels"))
+        out.append(resampled(abdomen, (1.5, 1.5, 1.5), "abdomen: 1.5 mm voxels"))
         out.append(with_metal(abdomen, "abdomen: pedicle screw in L3, streaks"))
         out.append(with_stented_aorta(abdomen, "abdomen: stented contrast aorta against the bodies"))
         out.append(crop_to_levels(abdomen, "L2", "T12", "abdomen: T12-L2 (no sacrum)"))
