@@ -1,6 +1,7 @@
 """Real CT scans with a vertebra reference, and the variants of them that the column benchmark and
-the tests build: crops to each part of the column, flipped and prone storage, other spacings,
-noise, metal with its streaks, and a stented contrast-filled aorta laid against the bodies.
+the tests build: crops to each part of the column, flipped and prone storage, oblique (turned)
+direction matrices, other spacings, noise, metal with its streaks, and a stented contrast-filled
+aorta laid against the bodies.
 
 Every variant carries its reference transformed the same way, so that Dice and names are measured
 against what the variant really shows. A case is a :class:`Case`; reference labels use the VerSe
@@ -174,6 +175,22 @@ def flipped(case, axes, label):
     return replace(case, label=label, image=img, reference=ref, aorta=aorta)
 
 
+def turned(case, axis, degrees, label):
+    """The same array with its direction matrix turned by ``degrees`` about the patient's ``axis``
+    ("x": a tilted gantry's slices, or a neck bent forward; "y": a patient rolled on the table),
+    about the volume's centre: the anatomy lies oblique to the patient's axes, so the methods take
+    their resampled path. Array and reference are unchanged, voxel for voxel."""
+    spacing, origin, direction = _geometry(case.image)
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    turn = {"x": [[1, 0, 0], [0, c, -s], [0, s, c]], "y": [[c, 0, s], [0, 1, 0], [-s, 0, c]]}[axis]
+    turn = np.array(turn, float)
+    centre = origin + direction @ ((np.array(case.hu.shape[::-1]) - 1) * np.array(spacing) / 2.0)
+    new_direction = turn @ direction
+    new_origin = centre + turn @ (origin - centre)
+    return replace(case, label=label, image=image(case.hu, spacing, new_origin, new_direction), aorta=None)
+
+
 def resampled(case, spacing_mm, label):
     """The scan on another grid (linear for the HU, nearest for the labels), covering the same
     extent from the same first voxel."""
@@ -293,6 +310,7 @@ def variant_cases(cases):
         out.append(resampled(neck, (1.5, 1.5, 5.0), "neck: 5 mm slices"))
         out.append(resampled(neck, (1.5, 1.5, 4.0), "neck: 4 mm slices"))
         out.append(resampled(neck, (0.75, 0.75, 1.5), "neck: 0.75 mm in-plane"))
+        out.append(turned(neck, "x", 15.0, "neck: turned 15 degrees about left-right (a tilted gantry)"))
     if lumbar is not None:
         out.append(crop_to_levels(lumbar, "L3", "T10", "lumbar: T10-L3 (no sacrum)"))
         out.append(
@@ -301,6 +319,7 @@ def variant_cases(cases):
         out.append(flipped(lumbar, (0, 2), "lumbar: flipped (slices, columns reversed)"))
         out.append(resampled(lumbar, (1.5, 1.5, 5.0), "lumbar: 5 mm slices"))
         out.append(resampled(lumbar, (1.5, 1.5, 3.0), "lumbar: 3 mm slices"))
+        out.append(turned(lumbar, "y", 15.0, "lumbar: turned 15 degrees about front-back (rolled)"))
         out.append(noisier(lumbar, 40.0, "lumbar: noise sigma 40 HU"))
         mid = lumbar.hu.shape[_z_axis(lumbar.image)] // 2
         out.append(crop_slices(lumbar, mid - 10, mid + 10, "lumbar: 20 slices", expect_names=False))
