@@ -47,16 +47,17 @@ def test_no_wrong_name_on_any_case(rows):
     assert rows[TURNED_ROLLED]["wrong_names"] <= 4, rows[TURNED_ROLLED]["wrong"]
 
 
-def test_oblique_scans_known_failures(rows):
+def test_oblique_scans(rows):
     """The same arrays under a direction matrix turned by 15 degrees go through the resampled
-    working frame, which fails today (open, issue 24): the tilted neck's canal track runs on into
-    the posterior fossa where the scan's slanted top reaches higher, so no skull is found above
-    it, the skull and mandible join the column (precision 0.50) and nothing is named; on the
-    rolled myelogram the chain finds three disc planes of eight (one inside L1), the rhythm's
-    guesses fill the rest, and counting from T12 names four levels one too high. Asserted as they are, so that a change
-    that makes them worse fails."""
+    working frame. The tilted neck's canal track ran on into the posterior fossa, where the scan's
+    slanted top reaches higher, and no skull was found above it: the skull and mandible joined the
+    column (Dice 0.624, precision 0.50) and nothing was named; the skull is now looked for above
+    the canal's last clear slice. The rolled myelogram fails (open, issue 24): the chain finds
+    three disc planes of eight (one inside L1), the rhythm's guesses fill the rest, and counting
+    from T12 names four levels one too high; asserted as it is, so that no change makes it worse."""
     tilted = rows[TURNED_TILTED]
-    assert tilted["dice"] >= 0.60 and all(n.isdigit() for n in tilted["names"]), tilted
+    assert tilted["dice"] >= 0.81 and tilted["precision"] >= 0.80, tilted
+    assert {"C4", "C5", "C6", "C7", "T1", "T2"} <= named_right(tilted), tilted["level_dice"]
     rolled = rows[TURNED_ROLLED]
     assert rolled["dice"] >= 0.80, rolled
 

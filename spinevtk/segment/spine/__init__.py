@@ -175,7 +175,13 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
     z0, z1 = run
     with timer.step("column"):
         centres = {z: (int(path[z, 0]), int(path[z, 1])) for z in range(z0, z1 + 1)}
-        skull = skull_above(work, path[z1], z1, spacing)
+        strong = np.flatnonzero(along[z0 : z1 + 1] >= STRONG_CANAL) + z0
+        last = int(strong[-1]) if strong.size else z1
+        # where the canal's clear part ends far below the run's top, the track wandered on (into
+        # the posterior fossa, where an oblique scan's slanted top reaches higher): the skull is
+        # looked for above the clear part
+        top = last if (z1 - last) * sz > WANDERED_MM else z1
+        skull = skull_above(work, path[top], top, spacing)
         if steps.follow_bone:
             followed = _follow_midline_bone(work, path, z0, z1, spacing)
             centres.update({z: c for z, c in followed.items() if z < z0 or not skull})
@@ -185,8 +191,6 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         # starts below it, the skull's above, and they meet in the atlanto-occipital joints
         seed_top = None
         if skull:  # from the last slice where the canal is still clearly there (the run's end wavers)
-            strong = np.flatnonzero(along[z0 : z1 + 1] >= STRONG_CANAL) + z0
-            last = int(strong[-1]) if strong.size else z1
             seed_top = last - int(round(SKULL_MARGIN_MM / sz))
         mask, outside, marrow, ribs = _column_bone(
             work, centres, (z0, z1), spacing, steps, beside_ilia, seed_top=seed_top
@@ -208,6 +212,9 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
             full &= inside
     return full, confidence, []
 
+
+WANDERED_MM = 30.0
+"""A run whose top lies this far above its last clear canal slice (STRONG_CANAL) wandered on."""
 
 STRONG_CANAL = 0.25
 """A canal score this high along the path: the canal is clearly there (a closed ring, soft inside)."""
