@@ -45,31 +45,40 @@ def _chain(peaks, n=200, sz=1.0):
     return [d.z for d in disc_chain(score, normals, axis, (sz, 1.0, 1.0))]
 
 
-@pytest.mark.parametrize("gap, chained", [(11, True), (10, False), (55, True), (56, False)])
-def test_two_discs_are_one_chain_only_with_a_pitch_within_11_to_55_mm(gap, chained):
-    """PITCH_MM = (11, 55) mm, both ends included: two equal discs that far apart are both
-    taken; one slice nearer or farther, only one is (a lone disc is a chain of one)."""
-    assert discs.PITCH_MM == (11.0, 55.0)
-    found = _chain({50: 1.0, 50 + gap: 1.0})
+@pytest.mark.parametrize(
+    "gap, strength, chained",
+    [(11, 1.0, True), (10, 1.0, False), (55, 1.0, True), (56, 1.0, True), (110, 1.0, True), (111, 1.0, False)]
+    + [(55, 0.7, True), (56, 0.7, False)],
+)
+def test_two_discs_are_one_chain_with_a_pitch_within_11_to_55_mm_or_one_missed_between(
+    gap, strength, chained
+):
+    """PITCH_MM = (11, 55) mm, both ends included: two discs that far apart are neighbours. Up to
+    twice 55 mm they are linked over a disc missed between them, at MISSED_DISC_COST (0.25): two
+    discs of 1.0 (each worth 0.5 beyond DISC_COST) are worth that, two of 0.7 are not (0.2 + 0.2 -
+    0.25 is less than one of them alone); one slice nearer than 11 mm or farther than 110 mm, only
+    one is taken (a lone disc is a chain of one)."""
+    assert discs.PITCH_MM == (11.0, 55.0) and discs.MISSED_DISC_COST == 0.25
+    found = _chain({50: strength, 50 + gap: strength})
     assert found == ([50, 50 + gap] if chained else [50])
 
 
 @pytest.mark.parametrize("sz", [1.5, 3.0])
 def test_the_pitch_range_is_in_mm_whatever_the_slice_spacing(sz):
-    """At 1.5 and 3 mm slices the same 11-55 mm holds (a pitch in slices would shrink or grow)."""
-    inside, outside = int(np.floor(55.0 / sz)), int(np.floor(55.0 / sz)) + 1
-    assert _chain({20: 1.0, 20 + inside: 1.0}, n=100, sz=sz) == [20, 20 + inside]
-    assert len(_chain({20: 1.0, 20 + outside: 1.0}, n=100, sz=sz)) == 1
+    """At 1.5 and 3 mm slices the same 11-110 mm holds (a pitch in slices would shrink or grow)."""
+    inside, outside = int(np.floor(110.0 / sz)), int(np.floor(110.0 / sz)) + 1
+    assert _chain({20: 1.0, 20 + inside: 1.0}, n=120, sz=sz) == [20, 20 + inside]
+    assert len(_chain({20: 1.0, 20 + outside: 1.0}, n=120, sz=sz)) == 1
 
 
 @pytest.mark.parametrize("weak, taken", [(0.3, True), (0.29, False)])
 def test_a_weak_disc_the_rhythm_asks_for_is_taken_from_disc_score_min_on(weak, taken):
     """Two strong discs 60 mm apart (beyond PITCH_MM: they cannot be neighbours) and a weak one
-    half-way: at DISC_SCORE_MIN (0.3) it is a candidate and joins them (0.5 - 0.2 + 0.5 beats a
-    lone disc's 0.5), below it the chain is one disc."""
+    half-way: at DISC_SCORE_MIN (0.3) it is a candidate and joins them (0.5 - 0.2 + 0.5 beats
+    0.5 + 0.5 - 0.25 over a missed disc), below it the chain passes over it as a missed disc."""
     assert discs.DISC_SCORE_MIN == 0.3
     found = _chain({40: 1.0, 70: weak, 100: 1.0})
-    assert found == ([40, 70, 100] if taken else [40])
+    assert found == ([40, 70, 100] if taken else [40, 100])
 
 
 @pytest.mark.parametrize("score, count", [(0.51, 2), (0.49, 0)])
