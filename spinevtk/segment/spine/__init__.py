@@ -177,7 +177,7 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
         centres = {z: (int(path[z, 0]), int(path[z, 1])) for z in range(z0, z1 + 1)}
         strong = np.flatnonzero(along[z0 : z1 + 1] >= STRONG_CANAL) + z0
         last = int(strong[-1]) if strong.size else z1
-        # where the canal's clear part ends far below the run's top, the track wandered on (into
+        # where the canal's clear part ends well below the run's top, the track wandered on (into
         # the posterior fossa, where an oblique scan's slanted top reaches higher): the skull is
         # looked for above the clear part
         top = last if (z1 - last) * sz > WANDERED_MM else z1
@@ -213,8 +213,10 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
     return full, confidence, []
 
 
-WANDERED_MM = 30.0
-"""A run whose top lies this far above its last clear canal slice (STRONG_CANAL) wandered on."""
+WANDERED_MM = 20.0
+"""A run whose top lies this far above its last clear canal slice (STRONG_CANAL) wandered on (on
+the real neck the two are 12 mm apart; turned 15 degrees about left-right either way, 30 and 54
+mm; rolled 15 degrees, 24 mm)."""
 
 STRONG_CANAL = 0.25
 """A canal score this high along the path: the canal is clearly there (a closed ring, soft inside)."""
