@@ -163,14 +163,27 @@ def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
 
 def disk_means(hu, point, normal, radius_mm, spacing, shifts_mm):
     """Mean HU of the body-core disk (``radius_mm``) in the plane through ``point`` (working
-    voxels) with each ``normal`` ((3,) or (k, 3)), moved ``shifts_mm`` along it: (s, k)."""
+    voxels) with each ``normal`` ((3,) or (k, 3)), moved ``shifts_mm`` along it: (s, k). With
+    several points (c, 3), each with its own normals (c, k, 3): (s, c, k), from one sampling."""
     scale = np.array(spacing)
     disk = _disk_offsets(radius_mm, min(spacing))
-    normals = np.atleast_2d(np.asarray(normal, float))
     shifts = np.asarray(shifts_mm, float)
-    coords = _planes_points(np.asarray(point) * scale, normals, disk, scale, shifts)
+    centre_mm, normals = _per_normal(point, normal, scale)
+    coords = _planes_points(centre_mm, normals, disk, scale, shifts)
     values = ndimage.map_coordinates(hu, coords, order=1, cval=-1000.0)
-    return values.reshape(shifts.size, normals.shape[0], disk.shape[0]).mean(axis=2)
+    planes = np.shape(normal)[:-1] or (1,)  # (k,), or (c, k) for several points
+    return values.reshape(shifts.size, *planes, disk.shape[0]).mean(axis=-1)
+
+
+def _per_normal(point, normal, scale):
+    """The plane centres (mm) and normals (k, 3) for :func:`_planes_points`: one centre, or, for
+    points (c, 3) with normals (c, k, 3), each point's centre repeated for its k normals."""
+    point = np.asarray(point)
+    normals = np.asarray(normal, float)
+    if point.ndim == 1:
+        return point * scale, np.atleast_2d(normals)
+    per_point = normals.shape[1]
+    return np.repeat(point * scale, per_point, axis=0)[:, None, :], normals.reshape(-1, 3)
 
 
 def valley(hu, point, normal, radius_mm, spacing, offsets_mm=(3.0, 6.0)):
@@ -277,14 +290,23 @@ def disc_scores(hu, mask, axis, radius_mm, spacing, contrast=valley):
     score = np.full(nz, np.nan)
     normals = np.zeros((nz, 3))
     tangents = _tangents(axis, spacing)
-    for z in range(nz):
-        if np.isnan(axis[z, 0]):
-            continue
-        point = np.array([z, axis[z, 0], axis[z, 1]])
-        planes = _normals(tangents[z])
-        coords = _planes_points(point * scale, planes, offsets, scale)
-        f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0).reshape(len(planes), -1).mean(axis=1)
-        dark = np.clip(contrast(hu, point, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU
+    defined = np.flatnonzero(~np.isnan(axis[:, 0]))
+    if defined.size == 0:
+        return score, normals
+    points = np.stack([np.array([z, axis[z, 0], axis[z, 1]]) for z in defined])
+    planes_at = np.stack([_normals(tangents[z]) for z in defined])
+    # the mask's fraction and the HU cue of every slice's planes, sampled a batch of slices at a
+    # time (one interpolation call each instead of several per slice)
+    f_at, dark_at = [], []
+    for i in range(0, defined.size, _BATCH_SLICES):
+        p, planes = points[i : i + _BATCH_SLICES], planes_at[i : i + _BATCH_SLICES]
+        coords = _planes_points(*_per_normal(p, planes, scale), offsets, scale)
+        f = ndimage.map_coordinates(fraction, coords, order=1, cval=0.0)
+        f_at.append(f.reshape(*planes.shape[:2], -1).mean(axis=-1))
+        dark_at.append(np.clip(contrast(hu, p, planes, radius_mm, spacing), 0.0, None) / VALLEY_SCALE_HU)
+    f_at, dark_at = np.concatenate(f_at), np.concatenate(dark_at)
+    for i, z in enumerate(defined):
+        point, planes, f, dark = points[i], planes_at[i], f_at[i], dark_at[i]
         s = (1.0 - f) + dark
         off_axis = np.degrees(np.arccos(np.clip(planes @ tangents[z], -1.0, 1.0))) / SAGITTAL_TILTS_DEG[-1]
         k = int(np.argmax(s - TILT_COST * off_axis**2))
@@ -294,6 +316,10 @@ def disc_scores(hu, mask, axis, radius_mm, spacing, contrast=valley):
         score[z] = (1.0 - f[k]) * between + dark[k]
         normals[z] = planes[k]
     return score, normals
+
+
+_BATCH_SLICES = 32
+"""Slices whose disc planes are sampled in one interpolation call (about 2 M points)."""
 
 
 BODY_OFFSETS_MM = (3.0, 6.0, 9.0)
