@@ -9,18 +9,25 @@ import numpy as np
 from scipy import ndimage
 from skimage.segmentation import watershed
 
+from .._input import _bbox
 from .discs import Disc, _normals, _tangents, valley
 
 SEED_CLEARANCE_MM = 3.0
 """Seeds stay this far from a disc plane."""
 
 
-def signed_distance(shape, disc, spacing):
-    """Signed distance (mm) of every working voxel to a disc's plane (positive above it)."""
+def signed_distance(shape, disc, spacing, start=(0, 0, 0)):
+    """Signed distance (mm) of every working voxel to a disc's plane (positive above it); of a
+    box of ``shape`` whose first voxel is ``start`` (working voxels) when given."""
     sz, sy, sx = spacing
-    z, y, x = np.ogrid[: shape[0], : shape[1], : shape[2]]
+    z, y, x = np.ogrid[tuple(slice(a, a + n) for a, n in zip(start, shape))]
     p, n = disc.point, disc.normal
     return ((z - p[0]) * sz * n[0]) + ((y - p[1]) * sy * n[1]) + ((x - p[2]) * sx * n[2])
+
+
+LANDSCAPE_REACH = 4
+"""Voxels of HU that the split's landscape at a voxel depends on, each way: the Gaussian's
+(sigma 0.6, truncated at 4 sigma) 2 and the black top-hat's closing over 3 voxels 2."""
 
 
 def split_levels(mask, hu, discs, axis, radius_mm, spacing, by_planes=False):
@@ -32,25 +39,39 @@ def split_levels(mask, hu, discs, axis, radius_mm, spacing, by_planes=False):
     level into the next, while the disc's plane, carried backwards, passes the intervertebral
     foramen and the facet joint at the disc's height."""
     sz, sy, sx = spacing
-    shape = mask.shape
     count = len(discs) + 1
+    out = np.zeros(mask.shape, np.int16)
+    box = _bbox(mask)
+    if box is None:
+        return out, count
+    # everything happens in the mask's bounding box: the flood never leaves the mask, and the
+    # landscape there needs only LANDSCAPE_REACH voxels of HU around it
+    start = tuple(b.start for b in box)
+    inside = mask[box]
+    shape = inside.shape
     below = np.zeros(shape, np.int16)  # how many disc planes lie below each voxel
     clear = np.ones(shape, bool)
     for disc in discs:
-        d = signed_distance(shape, disc, spacing)
+        d = signed_distance(shape, disc, spacing, start)
         below += d > 0
         clear &= np.abs(d) >= SEED_CLEARANCE_MM
     if by_planes:
-        return np.where(mask, below + 1, 0).astype(np.int16), count
-    zz, yy, xx = np.ogrid[: shape[0], : shape[1], : shape[2]]
-    ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
-    ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
+        out[box] = np.where(inside, below + 1, 0)
+        return out, count
+    zz, yy, xx = np.ogrid[box]
+    ay = np.where(np.isnan(axis[box[0], 0]), -1e6, axis[box[0], 0])[:, None, None]
+    ax = np.where(np.isnan(axis[box[0], 1]), -1e6, axis[box[0], 1])[:, None, None]
     core = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (1.6 * radius_mm) ** 2
-    markers = np.where(mask & clear & core, below + 1, 0).astype(np.int32)
-    smooth = ndimage.gaussian_filter(hu, 0.6)
+    markers = np.where(inside & clear & core, below + 1, 0).astype(np.int32)
+    wide = tuple(
+        slice(max(0, b.start - LANDSCAPE_REACH), min(n, b.stop + LANDSCAPE_REACH))
+        for b, n in zip(box, mask.shape)
+    )
+    smooth = ndimage.gaussian_filter(hu[wide], 0.6)
     landscape = ndimage.black_tophat(smooth, size=(3, 3, 3))
-    labels = watershed(landscape, markers, mask=mask)
-    return labels.astype(np.int16), count
+    landscape = landscape[tuple(slice(b.start - w.start, b.stop - w.start) for b, w in zip(box, wide))]
+    out[box] = watershed(landscape, markers, mask=inside)
+    return out, count
 
 
 def best_valley(hu, axis, radius_mm, spacing, z_range, contrast=None):
