@@ -10,6 +10,8 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
+from .._input import _bbox
+from ..morphology import _dilate, _erode, _unpad
 from .column import _bbox_of, _fill_planes
 
 WORK_MM = 3.0
@@ -30,8 +32,16 @@ class _Frame:
 
     values: np.ndarray  # float32 (nz, ny, nx) with axes superior, posterior, left
     spacing: tuple  # (sz, sy, sx) in mm of the working axes
-    to_image: object  # function: bool array on the working grid -> bool array on the image's grid
+    to_image: object  # function: array on the working grid (and a box of the image's) -> on the image's grid
     factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
+    image_box: object = None  # function: bool array on the working grid -> its bounding box on the image's
+
+    def box_on_image(self, mask, pad=0):
+        """The bounding box (slices) of ``to_image(mask)``, widened by ``pad``; None when empty."""
+        if self.image_box is not None:
+            return self.image_box(mask, pad)
+        on_image = self.to_image(mask)
+        return tuple(_bbox_of(on_image, pad)) if on_image.any() else None
 
 
 def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None):
@@ -94,17 +104,36 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None)
     work_spacing = tuple(array_spacing[a] * factors[a] for a in order)
     inverse = np.argsort(order)
 
-    def to_image(mask):
+    def on_array_axes(mask):  # the working array in the image array's axes, one voxel per block
         m = mask
         for axis in flips:
             m = np.flip(m, axis)
-        m = np.transpose(m, inverse)
+        return np.transpose(m, inverse)
+
+    def to_image(mask, box=None):
+        """``mask`` on the image's grid, or only on its ``box`` (slices of the image's array)."""
+        box = box or tuple(slice(0, n) for n in shape)
+        # the blocks that cover the box, each repeated over the image voxels it holds
+        cover = tuple(
+            slice((b.start + p) // f, (b.stop - 1 + p) // f + 1) for b, f, p in zip(box, factors, lead)
+        )
+        m = on_array_axes(mask)[cover]
         for a, f in enumerate(factors):
             if f > 1:
                 m = np.repeat(m, f, axis=a)
-        return np.ascontiguousarray(m[tuple(slice(p, p + n) for p, n in zip(lead, shape))])
+        first = [b.start + p - c.start * f for b, c, f, p in zip(box, cover, factors, lead)]
+        return np.ascontiguousarray(m[tuple(slice(i, i + b.stop - b.start) for i, b in zip(first, box))])
 
-    return _Frame(work, work_spacing, to_image, factors)
+    def image_box(mask, pad=0):
+        blocks = _bbox(on_array_axes(mask))
+        if blocks is None:
+            return None
+        return tuple(
+            slice(max(0, b.start * f - p - pad), min(n, b.stop * f - p + pad))
+            for b, f, p, n in zip(blocks, factors, lead, shape)
+        )
+
+    return _Frame(work, work_spacing, to_image, factors, image_box)
 
 
 def _block_mean(values, factors, lead=(0, 0, 0)):
@@ -153,11 +182,11 @@ def _resampled_frame(values, spacing, direction, work_mm):
     )
     back = np.linalg.inv(matrix)
 
-    def to_image(mask):  # linear, then half-way: the mask's surface moves by less than a voxel
+    def to_image(mask, box=None):  # linear, then half-way: the mask's surface moves by less than a voxel
         moved = ndimage.affine_transform(
             mask.astype(np.float32), back, offset=-back @ offset, output_shape=values.shape, order=1, cval=0.0
         )
-        return moved >= 0.5
+        return moved >= 0.5 if box is None else moved[box] >= 0.5
 
     return _Frame(work, (step, step, step), to_image, None)
 
@@ -176,25 +205,25 @@ def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     (mm, the values' (z, y, x)) sizes the boundary's peel in mm (see :func:`_half_maximum`).
     """
     cut = np.zeros(mask.shape, bool) if cut is None else cut
-    region = frame.to_image(ndimage.binary_dilation(mask | cut))
-    if not region.any():
-        return region
-    box = tuple(_bbox_of(region, pad=1))
-    v, r = values[box], region[box]
-    canal = frame.to_image(outside)[box]
-    coarse = frame.to_image(mask | cut)[box]
+    out = np.zeros(values.shape, bool)
+    grown = ndimage.binary_dilation(mask | cut)
+    box = frame.box_on_image(grown, pad=1)
+    if box is None:
+        return out
+    v, r = values[box], frame.to_image(grown, box)
+    canal = frame.to_image(outside, box)
+    coarse = frame.to_image(mask | cut, box)
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
         fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
-    fine |= frame.to_image(marrow)[box] & ~canal  # fat, not bone, at any resolution
+    fine |= frame.to_image(marrow, box) & ~canal  # fat, not bone, at any resolution
     # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
     # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
     # at full resolution); only the boundary is redone
-    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)))[box] & ~canal
+    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)), box) & ~canal
     fine = _half_maximum(v, fine, image_spacing)
     if cut.any():
-        fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask)[box]
-    out = np.zeros(values.shape, bool)
+        fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask, box)
     out[box] = fine
     return out
 
@@ -303,9 +332,17 @@ def _fine_bone(v, region, floor):
         dense = floor
     # the blurred rim of dense bone crosses the floor outside the bone: below the dense level a
     # voxel must have its in-plane neighbours at the floor too (as the bone method does)
-    cross = np.zeros((1, 3, 3), bool)
-    cross[0, 1, :] = cross[0, :, 1] = True
-    bone = (low & (v >= dense)) | ndimage.binary_erosion(low, cross)
-    disk = np.ones((1, 3, 3), bool)
-    bone = ndimage.binary_closing(np.pad(bone, ((0, 0), (1, 1), (1, 1))), disk)[:, 1:-1, 1:-1]
+    bone = (low & (v >= dense)) | _erode_in_plane_cross(low)
+    square, pad = np.ones((1, 3, 3), bool), (0, 1, 1)
+    bone = _unpad(_erode(_dilate(np.pad(bone, [(p, p) for p in pad]), square), square), pad)
     return _fill_planes(bone, 0) & region
+
+
+def _erode_in_plane_cross(mask):
+    """scipy's binary_erosion of ``mask`` by the in-plane 4-neighbourhood (outside is background),
+    from five shifted views."""
+    out = np.zeros_like(mask)
+    out[:, 1:-1, 1:-1] = (
+        mask[:, 1:-1, 1:-1] & mask[:, :-2, 1:-1] & mask[:, 2:, 1:-1] & mask[:, 1:-1, :-2] & mask[:, 1:-1, 2:]
+    )
+    return out
