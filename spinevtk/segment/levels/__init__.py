@@ -71,7 +71,7 @@ import pyvista as pv
 from scipy import ndimage
 
 from ...errors import ParameterError, SpinevtkWarning
-from .._input import _output, _Volume
+from .._input import _bbox, _output, _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
 from ..spine.frame import _working_frame
@@ -622,20 +622,32 @@ vertebra: the skull's base beside C1, a rib fragment) takes its nearest level wh
 close, and stays out of the level map (0) otherwise."""
 
 
+GROW = 3
+"""The working labels grow this many voxels into the background before they go to the image's grid."""
+
+
 def _to_image(ordinal, count, frame, mask, spacing):
     """The working labels on the image's grid: every voxel of the image's mask within FILL_MM of a
     level gets the nearest one (the coarse grid leaves some of the fine mask's edge out)."""
-    if count == 0:
+    labelled = _bbox(ordinal != 0)
+    if count == 0 or labelled is None:
         return np.zeros(mask.shape, np.int16)
-    # the fine mask reaches a little past the coarse one: grow the labels two working voxels
+    # the fine mask reaches a little past the coarse one: grow the labels GROW working voxels
     # into the background first (cheap on the coarse grid), so few voxels need the distance map
+    # (on the labels' box, widened by one voxel more than they grow: all background there)
     ordinal = ordinal.copy()
-    for _ in range(3):
-        grown = ndimage.grey_dilation(ordinal, size=(3, 3, 3))
-        empty = ordinal == 0
-        ordinal[empty] = grown[empty]
+    around = tuple(
+        slice(max(0, b.start - GROW - 1), min(n, b.stop + GROW + 1)) for b, n in zip(labelled, ordinal.shape)
+    )
+    part = ordinal[around]
+    for _ in range(GROW):
+        grown = ndimage.grey_dilation(part, size=(3, 3, 3))
+        empty = part == 0
+        part[empty] = grown[empty]
     if frame.factors is not None:
-        coarse = frame.to_image(ordinal)
+        coarse = np.zeros(mask.shape, np.int16)
+        on_image = frame.box_on_image(ordinal != 0)
+        coarse[on_image] = frame.to_image(ordinal, on_image)
     else:
         coarse = np.zeros(mask.shape, np.int16)
         for k in np.unique(ordinal[ordinal != 0]):
