@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .._input import _bbox
+from ..morphology import _fill_planes
 from ..spine.column import ILIUM_HALF_MM, _disk
 
 ILIUM_MM2 = 300.0
@@ -66,21 +68,34 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
     reach = _disk(JOINT_MM / sx)[0]  # in-plane, (n, n)
     out = np.zeros(mask.shape, bool)
     top = mask.shape[0] if highest is None else min(mask.shape[0], highest + 1)
+    # an iliac bone with the fatty marrow inside its cortex (an osteoporotic ilium is a shell)
+    filled = _fill_planes(other[:top], 0)
+    plane = mask.shape[1:]
     for z in range(top):
         if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():
             continue
-        # an iliac bone with the fatty marrow inside its cortex (an osteoporotic ilium is a shell)
-        whole, count = ndimage.label(ndimage.binary_fill_holes(other[z]))
+        whole, count = ndimage.label(filled[z])
+        # only the pieces within reach of the column's box in this slice can touch it; each is
+        # measured on its own box, widened so that its voxels' depth up to ILIUM_HALF_MM is exact
+        near = _widened(_bbox(mask[z]), reach.shape[0] // 2, plane)
+        pieces = np.unique(whole[near])
+        pieces = pieces[pieces > 0]
+        if pieces.size == 0:
+            continue
         areas = np.bincount(whole.ravel(), minlength=count + 1) * sy * sx
-        depth = ndimage.distance_transform_edt(whole > 0, sampling=(sy, sx))
+        boxes = [ndimage.find_objects(whole)[i - 1] for i in pieces]
+        span = tuple(slice(min(b[a].start for b in boxes), max(b[a].stop for b in boxes)) for a in (0, 1))
+        span = _widened(span, int(np.ceil(ILIUM_HALF_MM / min(sy, sx))) + 1, plane)
+        depth = ndimage.distance_transform_edt(whole[span] > 0, sampling=(sy, sx))
         thick = np.zeros(count + 1, bool)
-        thick[np.unique(whole[depth >= ILIUM_HALF_MM])] = True
+        thick[np.unique(whole[span][depth >= ILIUM_HALF_MM])] = True
         accepted = (areas >= ILIUM_MM2) & thick
         accepted[0] = False
-        large = other[z] & accepted[whole]
+        large = other[z][near] & accepted[whole[near]]
         if not large.any():
             continue
-        touching = mask[z] & ndimage.binary_dilation(large, reach)
+        touching = np.zeros(plane, bool)
+        touching[near] = mask[z][near] & ndimage.binary_dilation(large, reach)
         # the joints lie beside the sacrum's body and behind its front (a vessel lies in front)
         touching[: max(0, int(np.floor(axis[z, 0] - JOINT_FRONT_MM / sy)))] = False
         xs = np.nonzero(touching)[1]
@@ -88,6 +103,11 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
         if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
             out[z] = touching
     return _longest_run(out, spacing[0])
+
+
+def _widened(box, pad, shape):
+    """The slices of ``box`` widened by ``pad`` on each side, within ``shape``."""
+    return tuple(slice(max(0, b.start - pad), min(n, b.stop + pad)) for b, n in zip(box, shape))
 
 
 JOINT_FRONT_MM = 10.0
