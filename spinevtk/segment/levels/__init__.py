@@ -74,7 +74,7 @@ from ...errors import ParameterError, SpinevtkWarning
 from .._input import _bbox, _output, _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
-from ..spine.frame import _working_frame
+from ..spine.frame import _working_frame, _working_values
 from .anchors import CODES, held_ribs, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .disc_space import disc_voxels
@@ -158,7 +158,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     mask = _mask_array(seg, vol.values.shape)
     t0 = time.perf_counter()
     box = _region(mask, vol)  # the column and the ribs and iliac bones beside it
-    values = np.asarray(vol.values[box], dtype=np.float32)
+    values = _working_values(vol.values[box])
     corner = vol.world(np.array([[b.start for b in box[::-1]]], float))[0]  # the box's first voxel
     frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM, origin=corner)
     work_mask = (

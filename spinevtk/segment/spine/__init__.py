@@ -74,7 +74,15 @@ from .canal import (
     skull_above,
 )
 from .column import BONE_HU, DISC_HU, METAL_HU, RIM_HU, VESSEL_HU, _beside_ilia, _column_bone, _fill_planes
-from .frame import FINE_BONE_HU, SOFT_BONE_HU, WORK_MM, _coarse_surface, _refine, _working_frame
+from .frame import (
+    FINE_BONE_HU,
+    SOFT_BONE_HU,
+    WORK_MM,
+    _coarse_surface,
+    _refine,
+    _working_frame,
+    _working_values,
+)
 
 __all__ = [
     "Steps",
@@ -136,9 +144,9 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
     """
     timer = timer or _NoTimer()
     with timer.step("frame"):
-        values = np.asarray(vol.values, dtype=np.float32)
+        values = _working_values(vol.values)  # 16-bit HU stay integers: cheaper block means
         if inside is not None:
-            values = np.where(inside, values, np.float32(-1024.0))
+            values = np.where(inside, np.asarray(values, dtype=np.float32), np.float32(-1024.0))
         frame = _working_frame(values, vol.spacing, vol.direction, origin=vol.origin)
         work = frame.values
         spacing = frame.spacing

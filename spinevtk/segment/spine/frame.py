@@ -142,6 +142,8 @@ def _block_mean(values, factors, lead=(0, 0, 0)):
     with their edge. Summed from strided views: no reduction over a reshaped copy."""
     if all(f == 1 for f in factors):
         return values
+    if _exact_sums(values.dtype, factors):
+        return _integer_block_sum(values, factors, lead).astype(np.float32) / np.float32(np.prod(factors))
     pad = [(p, (-(n + p)) % f) for n, f, p in zip(values.shape, factors, lead)]
     padded = np.pad(values, pad, mode="edge") if any(a or b for a, b in pad) else values
     counts = [n // f for n, f in zip(padded.shape, factors)]
@@ -153,6 +155,35 @@ def _block_mean(values, factors, lead=(0, 0, 0)):
                 part = padded[i::fz, j::fy, k::fx][: counts[0], : counts[1], : counts[2]]
                 total = part.astype(np.float32) if total is None else total + part
     return total / np.float32(fz * fy * fx)
+
+
+def _exact_sums(dtype, factors=(1, 1, 1)):
+    """Whether values of ``dtype`` sum exactly in float32 over blocks of ``factors`` voxels, in any
+    order: integers of 16 bits or less, up to 256 of them (the sum stays below 2**24)."""
+    return dtype.kind in "iu" and dtype.itemsize <= 2 and int(np.prod(factors)) <= 256
+
+
+def _working_values(values):
+    """The values as :func:`_working_frame` takes them: integers of 16 bits or less as they are
+    (their block means are the same from any order of summing), anything else as float32."""
+    return values if _exact_sums(values.dtype) else np.asarray(values, dtype=np.float32)
+
+
+def _integer_block_sum(values, factors, lead):
+    """The int32 sums of :func:`_block_mean`'s blocks of small integers, one axis at a time: the
+    rows and slices of a block are added whole, then its columns (exact, so the order is free)."""
+    total = values
+    for axis, (f, p) in enumerate(zip(factors, lead)):
+        if f == 1:
+            continue
+        pad = [(0, 0)] * values.ndim
+        pad[axis] = (p, (-(total.shape[axis] + p)) % f)
+        padded = np.pad(total, pad, mode="edge") if any(pad[axis]) else total
+        parts = [padded[(slice(None),) * axis + (slice(i, None, f),)] for i in range(f)]
+        total = parts[0].astype(np.int32)
+        for part in parts[1:]:
+            total += part
+    return total
 
 
 def _resampled_frame(values, spacing, direction, work_mm):
@@ -172,7 +203,7 @@ def _resampled_frame(values, spacing, direction, work_mm):
     matrix = swap @ inv @ (step * swap)  # working (S, P, L) -> array (z, y, x)
     offset = swap @ inv @ lo
     work = ndimage.affine_transform(
-        values,
+        np.asarray(values, dtype=np.float32),
         matrix,
         offset=offset,
         output_shape=tuple(shape_xyz[::-1]),
@@ -210,7 +241,7 @@ def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     box = frame.box_on_image(grown, pad=1)
     if box is None:
         return out
-    v, r = values[box], frame.to_image(grown, box)
+    v, r = np.asarray(values[box], dtype=np.float32), frame.to_image(grown, box)
     canal = frame.to_image(outside, box)
     coarse = frame.to_image(mask | cut, box)
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
