@@ -43,20 +43,27 @@ def _ray_lengths(bone, step_mm, reach_mm):
     """(16, nz, ny, nx) distance (mm) to the first bone voxel along each in-plane direction,
     ``1.5 * reach_mm`` where there is none within ``reach_mm``."""
     far = np.float32(1.5 * reach_mm)
-    out = np.full((_NRAYS,) + bone.shape, far, np.float32)
+    out = np.empty((_NRAYS,) + bone.shape, np.float32)
     steps = int(np.ceil(reach_mm / step_mm))
+    lengths = np.array([far] + [k * step_mm for k in range(1, steps + 1)], np.float32)  # by step, 0: none
+    ny, nx = bone.shape[1:]
+    kind = np.min_scalar_type(steps)  # uint8 for every grid the method uses
+    is_bone = bone.astype(kind)
     for i, angle in enumerate(_ANGLES):
-        hit = np.zeros(bone.shape, bool)
-        seen = set()
+        first = {}  # (dy, dx) -> the first step that lands there
         for k in range(1, steps + 1):
-            dy, dx = int(round(k * np.sin(angle))), int(round(k * np.cos(angle)))
-            if (dy, dx) in seen:
+            first.setdefault((int(round(k * np.sin(angle))), int(round(k * np.cos(angle)))), k)
+        # the step of the first bone along the ray: the farthest step first, each nearer one
+        # overwriting it where it meets bone (k - step added where bone, in unsigned arithmetic)
+        step = np.zeros(bone.shape, kind)
+        for (dy, dx), k in sorted(first.items(), key=lambda item: -item[1]):
+            if abs(dy) >= ny or abs(dx) >= nx:
                 continue
-            seen.add((dy, dx))
-            moved = _shift(bone, dy, dx)
-            new = moved & ~hit
-            out[i][new] = k * step_mm
-            hit |= moved
+            dst_y, src_y = slice(max(0, -dy), ny - max(0, dy)), slice(max(0, dy), ny - max(0, -dy))
+            dst_x, src_x = slice(max(0, -dx), nx - max(0, dx)), slice(max(0, dx), nx - max(0, -dx))
+            view = step[:, dst_y, dst_x]
+            view += (kind.type(k) - view) * is_bone[:, src_y, src_x]
+        np.take(lengths, step, out=out[i])
     return out
 
 
