@@ -199,7 +199,10 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
             continue
         # the box's sides inside the array border on bone-free voxels; at the border, as none
         edges = [(int(b.start > 0), int(b.stop < m)) for b, m in zip(box, pieces.shape)]
-        half = ndimage.distance_transform_edt(np.pad(own, edges), sampling=spacing).max()
+        if _depth_bound(box, edges, spacing) < RIB_HALF_MM - 1e-6:
+            half = 0.0  # no voxel of it can lie that deep: most pieces are a few voxels of noise
+        else:
+            half = ndimage.distance_transform_edt(np.pad(own, edges), sampling=spacing).max()
         if half > RIB_HALF_MM:
             banned.add(piece)
             continue
@@ -242,6 +245,20 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         k = max(by_level, key=lambda j: sum(by_level[j].values()))
         sides[k].update(by_level[k])
     return sides
+
+
+def _depth_bound(box, edges, spacing):
+    """An upper bound (mm) of the depth of any voxel of a piece in ``box`` padded by ``edges``
+    (bone-free voxels before and after it, per axis): the distance to the padding along an axis
+    padded on both sides (half the box's extent, rounded up) or on one (the whole extent)."""
+    bound = np.inf
+    for b, (before, after), step in zip(box, edges, spacing):
+        extent = b.stop - b.start
+        if before and after:
+            bound = min(bound, (extent + 1) // 2 * step)
+        elif before or after:
+            bound = min(bound, extent * step)
+    return bound
 
 
 def rib_border(present, ribbed, upward, unknown=()):
