@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 
 from .._input import _bbox
-from ..morphology import _fill_planes
+from ..morphology import _dilate, _fill_planes, _unpad
 from ..spine.column import ILIUM_HALF_MM, _disk
 
 ILIUM_MM2 = 300.0
@@ -160,14 +160,15 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     if n == 0:
         return sides
     grow = max(1, int(round(RIB_TOUCH_MM / min(spacing))))
-    cross = ndimage.generate_binary_structure(3, 3)
+    cube = np.ones((2 * grow + 1,) * 3, bool)  # ``grow`` steps through the 26-neighbourhood
     # each level's contacts with other bone: (level, its own slices, the contact voxels)
     contacts = []
     for k, box in enumerate(ndimage.find_objects(levels.astype(np.int32), max_label=count), start=1):
         if box is None:
             continue
         box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
-        near = ndimage.binary_dilation(levels[box] == k, cross, iterations=grow) & (pieces[box] > 0)
+        own = _unpad(_dilate(np.pad(levels[box] == k, grow), cube), (grow,) * 3)
+        near = own & (pieces[box] > 0)
         if near.any():
             z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
             contacts.append((k, box[0].start + grow, box[0].stop - grow - 1, z, y, x))
@@ -190,61 +191,67 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     reach_left = np.zeros(n + 1)
     reach_right = np.zeros(n + 1)
     ax = axis[:, 1]
+    measured = np.zeros(n + 1, bool)
+    measured[list(touching - banned)] = True
+    # every measured piece's voxels at once: its largest axial section and its reach to each side
+    z, y, x = np.nonzero(measured[pieces])
+    own = pieces[z, y, x]
+    per_slice, count_at = np.unique(own * nz + z, return_counts=True)
+    section = np.zeros(n + 1, np.intp)
+    np.maximum.at(section, per_slice // nz, count_at)
+    not_rib = measured & (section * (sy * sx) > RIB_SECTION_MM2)
     boxes_of = ndimage.find_objects(pieces)
-    for piece in sorted(touching - banned):
+    for piece in np.flatnonzero(measured & ~not_rib):
         box = boxes_of[piece - 1]
-        own = pieces[box] == piece
-        if own.sum(axis=(1, 2)).max() * (sy * sx) > RIB_SECTION_MM2:
-            banned.add(piece)
-            continue
         # the box's sides inside the array border on bone-free voxels; at the border, as none
         edges = [(int(b.start > 0), int(b.stop < m)) for b, m in zip(box, pieces.shape)]
         if _depth_bound(box, edges, spacing) < RIB_HALF_MM - 1e-6:
-            half = 0.0  # no voxel of it can lie that deep: most pieces are a few voxels of noise
-        else:
-            half = ndimage.distance_transform_edt(np.pad(own, edges), sampling=spacing).max()
-        if half > RIB_HALF_MM:
-            banned.add(piece)
-            continue
-        tops[piece], bottoms[piece] = box[0].stop - 1, box[0].start
-        z, _, x = np.nonzero(own)
-        z, x = z + box[0].start, x + box[2].start
-        valid = ~np.isnan(ax[z])
-        if valid.any():
-            offset = (x[valid] - ax[z[valid]]) * sx
-            reach_left[piece] = max(0.0, float(offset.max()))
-            reach_right[piece] = max(0.0, float(-offset.min()))
+            continue  # no voxel of it can lie that deep: most pieces are a few voxels of noise
+        depth = ndimage.distance_transform_edt(np.pad(pieces[box] == piece, edges), sampling=spacing)
+        not_rib[piece] = depth.max() > RIB_HALF_MM
+    banned |= set(np.flatnonzero(not_rib).tolist())
+    kept = ~not_rib[own]
+    np.maximum.at(tops, own[kept], z[kept])
+    np.minimum.at(bottoms, own[kept], z[kept])
+    valid = kept & ~np.isnan(ax[z])
+    offset = (x[valid] - ax[z[valid]]) * sx
+    np.maximum.at(reach_left, own[valid], offset)
+    np.maximum.at(reach_right, own[valid], -offset)
     headless = tops == nz - 1
     cut_below = (bottoms == 0) & ~headless
     head_reach = int(round(RIB_HEAD_MM / sz))
     edge = int(round(RIB_EDGE_MM / sz))
     # each rib goes to the level it touches most (its head and tubercle): rib k touches the
     # vertebra above it too, at its head's upper facet, but 3-20 times less
-    touches = {}  # piece -> {level: {side: contact voxels}}
+    is_banned = np.zeros(n + 1, bool)
+    is_banned[list(banned)] = True
+    far_reach = np.maximum(reach_left, reach_right) >= RIB_REACH_MM
+    tally = []  # (piece, level, side) of every contact voxel that counts
     for k, low, high, z, y, x in contacts:
-        for piece, zi, xi in zip(pieces[z, y, x], z, x):
-            if piece in banned or np.isnan(ax[zi]) or zi < edge or zi >= levels.shape[0] - edge:
-                continue
-            if headless[piece]:
-                if max(reach_left[piece], reach_right[piece]) >= RIB_REACH_MM:
-                    sides[k].add("cut")  # a rib may meet this level: it is not known to be free
-                continue
-            if not low <= tops[piece] <= high + head_reach:
-                continue  # its head lies at another vertebra (the 12th rib runs down beside L1)
-            if xi > ax[zi] and reach_left[piece] >= RIB_REACH_MM:
-                side = "left"
-            elif xi < ax[zi] and reach_right[piece] >= RIB_REACH_MM:
-                side = "right"
-            elif cut_below[piece]:  # its head is here; the rest of it may be below the scan
-                side = "left cut" if xi > ax[zi] else "right cut"
-            else:
-                continue
-            counts = touches.setdefault(piece, {}).setdefault(k, {})
-            counts[side] = counts.get(side, 0) + 1
-    for by_level in touches.values():
-        k = max(by_level, key=lambda j: sum(by_level[j].values()))
-        sides[k].update(by_level[k])
+        piece, at = pieces[z, y, x], ax[z]
+        counts = ~is_banned[piece] & ~np.isnan(at) & (z >= edge) & (z < levels.shape[0] - edge)
+        if (counts & headless[piece] & far_reach[piece]).any():
+            sides[k].add("cut")  # a rib may meet this level: it is not known to be free
+        # its head lies at this vertebra (the 12th rib runs down beside L1, its head at T12)
+        counts &= ~headless[piece] & (low <= tops[piece]) & (tops[piece] <= high + head_reach)
+        left = (x > at) & (reach_left[piece] >= RIB_REACH_MM)
+        right = ~left & (x < at) & (reach_right[piece] >= RIB_REACH_MM)
+        cut = ~left & ~right & cut_below[piece]  # its head is here; the rest of it may be below the scan
+        side = np.select([left, right, cut & (x > at), cut], np.arange(4), -1)
+        counts &= side >= 0
+        tally.append(np.stack([piece[counts], np.full(np.count_nonzero(counts), k), side[counts]]))
+    if tally:
+        tally = np.concatenate(tally, axis=1)
+        pairs, voxels = np.unique(tally[:2], axis=1, return_counts=True)  # (piece, level), sorted
+        for piece in np.unique(pairs[0]):
+            mine = pairs[0] == piece
+            k = int(pairs[1][mine][np.argmax(voxels[mine])])  # ties: the lowest level, counted first
+            seen = np.unique(tally[2][(tally[0] == piece) & (tally[1] == k)])
+            sides[k].update(_SIDES[i] for i in seen)
     return sides
+
+
+_SIDES = ("left", "right", "left cut", "right cut")
 
 
 def _depth_bound(box, edges, spacing):
