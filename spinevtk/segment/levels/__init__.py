@@ -166,7 +166,6 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         >= 0.5
     )
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
-    labels = np.zeros(mask.shape, np.int16)
     array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
     placed = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
     fill_marrow(placed, vol.direction)  # before the discs go: a disc's voxels are no level's hole
@@ -174,13 +173,13 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     spine[box] |= placed > 0
     spine[box] &= placed != DISC_SPACE
     placed[placed == DISC_SPACE] = 0
-    labels[box] = placed
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
     lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)
     for k, value in values_by_ordinal.items():
         lookup[k] = value
-    out = lookup[labels]
+    out = np.zeros(mask.shape, np.uint8)  # no level outside the box
+    out[box] = lookup[placed]
     names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
     naming = {values_by_ordinal[k]: how for k, how in info.get("naming", {}).items()}
     for message in info["warnings"]:
@@ -190,6 +189,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         out,
         vol,
         names_by_value,
+        within=box,
         anchors=info["anchors"],
         warnings=info["warnings"],
         timings=timings,
@@ -201,12 +201,12 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
 def _region(mask, vol):
     """Index box of the mask widened by CROP_MM (the lateral reach on the in-plane axes whose
     direction is not the patient's z; the whole image when the mask is empty)."""
-    found = ndimage.find_objects(mask.view(np.uint8))
-    if not found:
+    found = _bbox(mask)
+    if found is None:
         return tuple(slice(0, n) for n in mask.shape)
     direction = np.abs(np.asarray(vol.direction, float))
     box = []
-    for array_axis, s in enumerate(found[0]):
+    for array_axis, s in enumerate(found):
         image_axis = 2 - array_axis  # (z, y, x) array axes are image axes (2, 1, 0)
         along_z = direction[2, image_axis] > 0.9
         pad_mm = CROP_MM[0] if along_z else CROP_MM[2]
@@ -249,7 +249,7 @@ def _levels(hu, mask, spacing):
         return np.zeros(mask.shape, np.int16), {}, info
     box = tuple(
         slice(max(0, s.start - int(np.ceil(pad / step))), s.stop + int(np.ceil(pad / step)))
-        for s, pad, step in zip(ndimage.find_objects(mask.astype(np.uint8))[0], CROP_MM, spacing)
+        for s, pad, step in zip(_bbox(mask), CROP_MM, spacing)
     )
     labels, names, info = _levels_in_box(hu[box], mask[box], spacing)
     out = np.zeros(mask.shape, np.int16)
@@ -655,7 +655,7 @@ def _to_image(ordinal, count, frame, mask, spacing):
     coarse = np.where(mask, coarse, 0)
     missing = mask & (coarse == 0)
     if missing.any() and (coarse > 0).any():  # rare: far from the coarse mask; the nearest level
-        box = ndimage.find_objects(missing.view(np.uint8))[0]
+        box = _bbox(missing)
         box = tuple(slice(max(0, b.start - 8), b.stop + 8) for b in box)
         part = coarse[box]
         if (part > 0).any():

@@ -83,7 +83,8 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
         if pieces.size == 0:
             continue
         areas = np.bincount(whole.ravel(), minlength=count + 1) * sy * sx
-        boxes = [ndimage.find_objects(whole)[i - 1] for i in pieces]
+        boxes = ndimage.find_objects(whole)
+        boxes = [boxes[i - 1] for i in pieces]
         span = tuple(slice(min(b[a].start for b in boxes), max(b[a].stop for b in boxes)) for a in (0, 1))
         span = _widened(span, int(np.ceil(ILIUM_HALF_MM / min(sy, sx))) + 1, plane)
         depth = ndimage.distance_transform_edt(whole[span] > 0, sampling=(sy, sx))

@@ -61,8 +61,9 @@ class VertebraLevels:
     spine: pv.ImageData | None = None
 
     @classmethod
-    def from_labels(cls, labels, vol, names, **kwargs):
-        """Wrap a (nz, ny, nx) label array on ``vol``'s grid (a ``_Volume``) with its statistics."""
+    def from_labels(cls, labels, vol, names, within=None, **kwargs):
+        """Wrap a (nz, ny, nx) label array on ``vol``'s grid (a ``_Volume``) with its statistics;
+        ``within`` (slices, optional) is a box outside which the labels are all 0."""
         nz, ny, nx = labels.shape
         image = pv.ImageData(
             dimensions=(nx, ny, nz), spacing=vol.spacing, origin=vol.origin, direction_matrix=vol.direction
@@ -71,13 +72,13 @@ class VertebraLevels:
         image.set_active_scalars("level")
         voxel_ml = float(np.prod(vol.spacing)) / 1000.0
         centroids, voxels, volumes = {}, {}, {}
-        flat = np.flatnonzero(labels)  # one pass over the grid; the rest over the spine's voxels
-        values_at = labels.reshape(-1)[flat]
+        box = within or tuple(slice(0, n) for n in labels.shape)
+        where = np.nonzero(labels[box])  # one pass over the box; the rest over the spine's voxels
+        values_at = labels[box][where]
         length = max(names, default=0) + 1
         counts = np.bincount(values_at, minlength=length)
         sums = [
-            np.bincount(values_at, weights=index, minlength=length)
-            for index in np.unravel_index(flat, labels.shape)
+            np.bincount(values_at, weights=index + b.start, minlength=length) for index, b in zip(where, box)
         ]
         for value in sorted(names):
             if counts[value] == 0:
