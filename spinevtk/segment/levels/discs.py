@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from .._input import _bbox
+
 AXIS_SMOOTH_MM = 12.0
 """Gaussian sigma (mm) of the axis along the column."""
 
@@ -55,9 +57,14 @@ def body_axis(mask, spacing):
     depth = np.zeros(nz)
     yy, xx = np.mgrid[: mask.shape[1], : mask.shape[2]]
     for z in range(nz):
-        if not mask[z].any():
+        box = _bbox(mask[z])
+        if box is None:
             continue
-        d = ndimage.distance_transform_edt(mask[z], sampling=(sy, sx))
+        # the nearest background voxel of any mask voxel lies within the mask's box widened by one
+        # (any farther one is farther than its projection onto that box's rim, background too)
+        box = tuple(slice(max(0, b.start - 1), b.stop + 1) for b in box)
+        d = np.zeros(mask.shape[1:])
+        d[box] = ndimage.distance_transform_edt(mask[z][box], sampling=(sy, sx))
         depth[z] = d.max()
         if depth[z] < 3.0:
             continue
