@@ -148,8 +148,14 @@ def _planes_points(centre_mm, normals, offsets, scale, shifts_mm=None):
     u = np.cross(normals, left)
     if shifts_mm is not None:
         centre_mm = centre_mm + np.asarray(shifts_mm, float)[:, None, None, None] * normals[None, :, None, :]
-    pts = centre_mm + offsets[..., :1] * left[:, None] + offsets[..., 1:] * u[:, None]
-    return (pts.reshape(-1, 3) / scale).T
+    centre_mm = np.asarray(centre_mm, float)
+    # one coordinate at a time, straight into the (3, n) layout the interpolation reads
+    out = np.empty((3,) + np.broadcast_shapes(centre_mm.shape[:-1], (len(normals), len(offsets))))
+    for c in range(3):
+        np.add(centre_mm[..., c], offsets[:, 0] * left[:, None, c], out=out[c])
+        out[c] += offsets[:, 1] * u[:, None, c]
+        out[c] /= scale[c]
+    return out.reshape(3, -1)
 
 
 def enclosed(hu, point, normal, spacing, reach_mm=40.0, bone_hu=150.0, rays=16):
