@@ -86,3 +86,27 @@ def _fill_planes(mask, axis):
         border[edge] = True
     border[0] = True  # the mask itself
     return np.moveaxis(moved | ~border[labels], 0, axis)
+
+
+def _cross_erode(mask, axes=(0, 1, 2), border_value=0):
+    """scipy's binary_erosion of a bool array by the cross with arms along ``axes`` (the voxel
+    and its neighbours along them), from shifted views; outside the array is ``border_value``."""
+    out = mask.copy()
+    for axis in axes:
+        m, o = np.moveaxis(mask, axis, 0), np.moveaxis(out, axis, 0)
+        o[1:] &= m[:-1]
+        o[:-1] &= m[1:]
+        if not border_value:
+            o[0] = o[-1] = False
+    return out
+
+
+def _cross_dilate(mask, axes=(0, 1, 2)):
+    """scipy's binary_dilation of a bool array by the cross with arms along ``axes``, from shifted
+    views (outside the array is background)."""
+    out = mask.copy()
+    for axis in axes:
+        m, o = np.moveaxis(mask, axis, 0), np.moveaxis(out, axis, 0)
+        o[1:] |= m[:-1]
+        o[:-1] |= m[1:]
+    return out

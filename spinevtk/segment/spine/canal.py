@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ..morphology import _cross_dilate, _cross_erode
 from .column import BONE_HU
 
 RAY_BONE_HU = 200.0
@@ -114,7 +115,7 @@ def _body_prior(work, step_mm, ringed=None):
     it the tracked canal had been pulled into the soft tissue behind the laminae).
     """
     nz, ny, nx = work.shape
-    body = ndimage.binary_opening(work > -400.0, ndimage.generate_binary_structure(3, 1))
+    body = _cross_dilate(_cross_erode(work > -400.0))  # an opening by the 6-neighbourhood
     labels, count = ndimage.label(body)
     if count > 1:
         sizes = np.bincount(labels.ravel())

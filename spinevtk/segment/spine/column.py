@@ -9,7 +9,7 @@ from scipy import ndimage
 from skimage.segmentation import watershed
 
 from .._input import _bbox
-from ..morphology import _fill_planes
+from ..morphology import _cross_dilate, _fill_planes
 
 BONE_HU = 130.0
 """Bone of the column on the working grid (cancellous and cortical, partial volume included)."""
@@ -215,7 +215,7 @@ def _ribs_off(column, other, landscape, centres, spacing, below=None):
         lateral = offsets > MIDLINE_CORE_MM
         far = offsets > RIB_SIDE_MM
     pieces, count = ndimage.label(other)
-    touch = ndimage.binary_dilation(column, ndimage.generate_binary_structure(3, 1)) & other
+    touch = _cross_dilate(column) & other
     touching = np.unique(pieces[touch & lateral[:, None, :]])
     thin = np.zeros(count + 1, bool)  # a rib
     thick = np.zeros(count + 1, bool)  # an iliac bone, the skull: thick or large

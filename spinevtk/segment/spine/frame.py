@@ -11,7 +11,7 @@ from scipy import ndimage
 from skimage.filters import threshold_otsu
 
 from .._input import _bbox
-from ..morphology import _dilate, _erode, _unpad
+from ..morphology import _cross_dilate, _cross_erode, _dilate, _erode, _unpad
 from .column import _bbox_of, _fill_planes
 
 WORK_MM = 3.0
@@ -237,7 +237,7 @@ def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     """
     cut = np.zeros(mask.shape, bool) if cut is None else cut
     out = np.zeros(values.shape, bool)
-    grown = ndimage.binary_dilation(mask | cut)
+    grown = _cross_dilate(mask | cut)
     box = frame.box_on_image(grown, pad=1)
     if box is None:
         return out
@@ -251,10 +251,10 @@ def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
     # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
     # at full resolution); only the boundary is redone
-    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)), box) & ~canal
+    fine |= frame.to_image(_cross_erode(mask, _working_axes(frame.spacing)), box) & ~canal
     fine = _half_maximum(v, fine, image_spacing)
     if cut.any():
-        fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask, box)
+        fine &= ~frame.to_image(_cross_dilate(cut) & ~mask, box)
     out[box] = fine
     return out
 
@@ -266,17 +266,10 @@ mask's ends along them are judged against the bone in the next slice inwards
 (:func:`_thick_slice_ends`), not peeled as a blurred surface, nor eroded."""
 
 
-def _working_cross(spacing):
-    """The 6-neighbourhood of a grid of ``spacing`` (mm per array axis), with arms only along the
-    axes spaced at most THICK_SLICE_MM."""
-    cross = ndimage.generate_binary_structure(3, 1)
-    for axis, step in enumerate(spacing):
-        if step > THICK_SLICE_MM:
-            index = [1, 1, 1]
-            for end in (0, 2):
-                index[axis] = end
-                cross[tuple(index)] = False
-    return cross
+def _working_axes(spacing):
+    """The axes of a grid of ``spacing`` (mm per array axis) spaced at most THICK_SLICE_MM: the
+    arms of its 6-neighbourhood (:func:`spinevtk.segment.morphology._cross_erode`)."""
+    return tuple(axis for axis, step in enumerate(spacing) if step <= THICK_SLICE_MM)
 
 
 SOFT_LEVEL_HU = 40.0
@@ -308,14 +301,14 @@ def _half_maximum(v, mask, spacing=None, layers=1, fraction=0.35):
     (4-5 mm slices) the mask's ends are judged by :func:`_thick_slice_ends` instead (``spacing``
     given)."""
     if spacing is None:
-        size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
+        size, axes = (3, 3, 3), (0, 1, 2)
     else:
         size = tuple(2 * int(np.floor(PEAK_REACH_MM / s + 0.5)) + 1 for s in spacing)
-        cross = _working_cross(spacing)
+        axes = _working_axes(spacing)
     peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=size)
     level = SOFT_LEVEL_HU + fraction * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
-        boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
+        boundary = mask & ~_cross_erode(mask, axes, border_value=1)
         drop = boundary & (v < level)
         if spacing is not None:
             drop |= _thick_slice_ends(v, mask, spacing)
@@ -363,17 +356,7 @@ def _fine_bone(v, region, floor):
         dense = floor
     # the blurred rim of dense bone crosses the floor outside the bone: below the dense level a
     # voxel must have its in-plane neighbours at the floor too (as the bone method does)
-    bone = (low & (v >= dense)) | _erode_in_plane_cross(low)
+    bone = (low & (v >= dense)) | _cross_erode(low, axes=(1, 2))
     square, pad = np.ones((1, 3, 3), bool), (0, 1, 1)
     bone = _unpad(_erode(_dilate(np.pad(bone, [(p, p) for p in pad]), square), square), pad)
     return _fill_planes(bone, 0) & region
-
-
-def _erode_in_plane_cross(mask):
-    """scipy's binary_erosion of ``mask`` by the in-plane 4-neighbourhood (outside is background),
-    from five shifted views."""
-    out = np.zeros_like(mask)
-    out[:, 1:-1, 1:-1] = (
-        mask[:, 1:-1, 1:-1] & mask[:, :-2, 1:-1] & mask[:, 2:, 1:-1] & mask[:, 1:-1, :-2] & mask[:, 1:-1, 2:]
-    )
-    return out
