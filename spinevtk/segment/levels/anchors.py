@@ -9,7 +9,7 @@ from scipy import ndimage
 
 from .._input import _bbox
 from ..morphology import _dilate, _fill_planes, _unpad
-from ..spine.column import ILIUM_HALF_MM, _disk
+from ..spine.column import ILIUM_HALF_MM, _disk, _disk_filter
 
 ILIUM_MM2 = 300.0
 """A piece of other bone in one slice at least this large is an iliac bone, not a rib's section."""
@@ -96,7 +96,7 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
         if not large.any():
             continue
         touching = np.zeros(plane, bool)
-        touching[near] = mask[z][near] & ndimage.binary_dilation(large, reach)
+        touching[near] = mask[z][near] & _disk_filter(large, JOINT_MM / sx)
         # the joints lie beside the sacrum's body and behind its front (a vessel lies in front)
         touching[: max(0, int(np.floor(axis[z, 0] - JOINT_FRONT_MM / sy)))] = False
         xs = np.nonzero(touching)[1]

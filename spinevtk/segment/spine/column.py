@@ -321,7 +321,6 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     column's closed outline, less the iliac bones' own marrow."""
     sz, sy, sx = spacing
     nz, ny, nx = column.shape
-    reach = _disk(9.0 / sx)
     slices = []
     for z in sorted(centres):
         if not 0 <= z < nz or not column[z].any() or not other[z].any():
@@ -336,7 +335,7 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
             thick = np.zeros(count + 1, bool)
             thick[np.unique(pieces[depth >= ILIUM_HALF_MM])] = True
             large &= thick[pieces]
-        touching = column[z] & ndimage.binary_dilation(large, reach[0])
+        touching = column[z] & _disk_filter(large, 9.0 / sx)
         xs = np.nonzero(touching)[1]
         cx = centres[z][1]
         if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
@@ -354,7 +353,7 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     radius = max(1, int(round(15.0 / sx)))
     pad = radius + 1
     part = np.pad(column[slices], ((0, 0), (pad, pad), (pad, pad)))
-    closed = ndimage.binary_closing(part, _disk(radius))[:, pad:-pad, pad:-pad]
+    closed = _disk_filter(_disk_filter(part, radius), radius, grow=False)[:, pad:-pad, pad:-pad]  # a closing
     marrow[slices] = _fill_planes(closed, 0) & ~other[slices] & ~column[slices]
     # the alae reach out to the joints: what the column and the iliac bones enclose together,
     # less the iliac bones' own marrow, within ALA_REACH_MM of the column's outline, and not in
@@ -364,7 +363,7 @@ def _sacral_marrow(column, other, beside_ilia, centres, spacing):
     if low:
         zs = [slices[i] for i in low]
         beside = other[zs]
-        reach = ndimage.binary_dilation(closed[low], _disk(ALA_REACH_MM / sx))
+        reach = _disk_filter(closed[low], ALA_REACH_MM / sx)
         ala = _fill_planes(closed[low] | beside, 0) & ~_fill_planes(beside, 0) & reach
         marrow[zs] |= ala & ~beside & ~column[zs]
     return marrow
@@ -413,15 +412,14 @@ def _vessels(work, spacing):
     noise = float(np.percentile(spread[soft], 25)) if soft.any() else 10.0  # the quiet quarter
     candidate = (mean >= VESSEL_HU[0]) & (mean <= VESSEL_HU[1]) & plain
     candidate &= spread < max(25.0, 1.5 * noise)
-    candidate = ndimage.binary_opening(candidate, _disk(3.0 / sx))
+    candidate = _disk_filter(_disk_filter(candidate, 3.0 / sx, grow=False), 3.0 / sx)  # an opening
     labels, n = ndimage.label(candidate)
     if n == 0:
         return candidate
     cross = ndimage.generate_binary_structure(3, 1)
-    near, far = _disk(6.0 / sx), _disk(12.0 / sx)
-    inner = ndimage.binary_dilation(candidate, near)  # the vessel's own edge: not homogeneous
-    ring = ndimage.binary_dilation(candidate, far) & ~inner & plain
-    owner = ndimage.grey_dilation(labels, footprint=far)[ring]
+    inner = _disk_filter(candidate, 6.0 / sx)  # the vessel's own edge: not homogeneous
+    ring = _disk_filter(candidate, 12.0 / sx) & ~inner & plain
+    owner = _disk_filter(labels, 12.0 / sx, mode="reflect")[ring]
     voxels = np.bincount(labels.ravel(), minlength=n + 1)
     level = np.bincount(labels.ravel(), weights=work.ravel(), minlength=n + 1) / np.maximum(voxels, 1)
     darker = work[ring] < level[owner] - 100.0
@@ -435,7 +433,7 @@ def _vessels(work, spacing):
     # inhomogeneous; the discs between two bodies are darker)
     gap = max(1, int(round(9.0 / sz)))
     bridge = ndimage.binary_closing(candidate, np.ones((gap + 2, 1, 1), bool)) & (work >= VESSEL_HU[0])
-    groups, count = ndimage.label(ndimage.binary_dilation(candidate | bridge, _disk(12.0 / sx)))
+    groups, count = ndimage.label(_disk_filter(candidate | bridge, 12.0 / sx))
     extent = np.zeros(count + 1, np.intp)
     for i, box in enumerate(ndimage.find_objects(groups), start=1):
         if box is not None:
@@ -450,7 +448,7 @@ def _vessels(work, spacing):
         return vessel
     # out to the vessel's wall: up to 6 mm into voxels within 60 HU of its level (or metal),
     # then the partial-volume ring; a cortex (brighter) stops it
-    similar = np.abs(work - level[ndimage.grey_dilation(labels * keep[labels], footprint=far)]) < 60.0
+    similar = np.abs(work - level[_disk_filter(labels * keep[labels], 12.0 / sx, mode="reflect")]) < 60.0
     similar = (similar & (work < 400.0)) | ~plain
     grown = ndimage.binary_dilation(vessel, cross, iterations=max(1, int(round(6.0 / sx))), mask=similar)
     return grown | (ndimage.binary_dilation(grown, cross) & ((work < VESSEL_HU[0]) | ~plain))
@@ -461,6 +459,27 @@ def _disk(radius):
     r = max(1, int(round(radius)))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     return (yy**2 + xx**2 <= r * r)[None]
+
+
+def _disk_filter(values, radius, grow=True, mode="constant"):
+    """The maximum (``grow``) or minimum over the in-plane disk of :func:`_disk` round every voxel
+    (the last two axes): for a bool array scipy's binary_dilation or binary_erosion by the disk
+    (outside the array is background, mode "constant"), for numbers its grey_dilation (mode
+    "reflect"). The disk is the union of the rectangles as wide as its rows, each two 1-D
+    filters; the union's maximum (or minimum) is theirs."""
+    disk = _disk(radius)[0]
+    r = disk.shape[0] // 2
+    half = [(np.count_nonzero(disk[r + h]) - 1) // 2 for h in range(r + 1)]  # half-width of row h
+    data = values.view(np.uint8) if values.dtype == bool else values
+    filter1d = ndimage.maximum_filter1d if grow else ndimage.minimum_filter1d
+    out = None
+    for h in range(r + 1):
+        if h < r and half[h + 1] == half[h]:
+            continue  # this rectangle lies in the taller one of the next row
+        part = filter1d(data, 2 * h + 1, axis=-2, mode=mode) if h else data
+        part = filter1d(part, 2 * half[h] + 1, axis=-1, mode=mode) if half[h] else part
+        out = part if out is None else (np.maximum if grow else np.minimum)(out, part, out=out)
+    return out.view(bool) if values.dtype == bool else out
 
 
 def _bbox_of(mask, pad=0):
