@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .._input import _bbox
 from .discs import disk_means
 from .split import signed_distance
 
@@ -82,8 +83,15 @@ def disc_voxels(hu, mask, discs, axis, radius_mm, spacing):
         search = min(search, ENDPLATE_PITCH_SHARE * pitch_mm)
     offsets = np.arange(-search, search + step / 2, step)
     near = np.abs(offsets) <= DISC_NEAR_PLANE_MM
-    smooth = ndimage.gaussian_filter(hu, 0.7)
-    _, yy, xx = np.ogrid[: mask.shape[0], : mask.shape[1], : mask.shape[2]]
+    # only the mask's columns can hold disc voxels: the smoothing runs on their box, widened by
+    # the Gaussian's reach (sigma 0.7 truncated at 4 sigma: 3 voxels), the rest on the box itself
+    columns = _bbox(mask.any(axis=0))
+    if columns is None:
+        return out
+    wide = tuple(slice(max(0, b.start - 3), min(n, b.stop + 3)) for b, n in zip(columns, mask.shape[1:]))
+    inner = tuple(slice(b.start - w.start, b.stop - w.start) for b, w in zip(columns, wide))
+    smooth = ndimage.gaussian_filter(hu[:, wide[0], wide[1]], 0.7)[:, inner[0], inner[1]]
+    _, yy, xx = np.ogrid[: mask.shape[0], columns[0], columns[1]]
     ay = np.where(np.isnan(axis[:, 0]), -1e6, axis[:, 0])[:, None, None]
     ax = np.where(np.isnan(axis[:, 1]), -1e6, axis[:, 1])[:, None, None]
     body = ((yy - ay) * sy) ** 2 + ((xx - ax) * sx) ** 2 <= (BODY_REACH * radius_mm) ** 2
@@ -100,13 +108,14 @@ def disc_voxels(hu, mask, discs, axis, radius_mm, spacing):
             continue  # the disc's voxels all mix it with its endplates, or the peaks are no endplates
         level = p[lowest] + DISC_HALFWAY * (min(p[above], p[below]) - p[lowest])
         z0, z1 = max(0, disc.z - 2 * reach), min(mask.shape[0], disc.z + 2 * reach + 1)
-        part = (slice(z0, z1),)
-        shifted = type(disc)(disc.point - np.array([z0, 0, 0]), disc.normal, disc.depth, disc.z - z0)
-        d = signed_distance(mask[part].shape, shifted, spacing)
+        part = (slice(z0, z1), *columns)
+        d = signed_distance(mask[part].shape, disc, spacing, start=(z0, columns[0].start, columns[1].start))
         slab = (
-            (d >= offsets[below] - ENDPLATE_CURVE_MM) & (d <= offsets[above] + ENDPLATE_CURVE_MM) & body[part]
+            (d >= offsets[below] - ENDPLATE_CURVE_MM)
+            & (d <= offsets[above] + ENDPLATE_CURVE_MM)
+            & body[z0:z1]
         )
-        s = smooth[part]
+        s = smooth[z0:z1]
         bright = (s >= level) & slab
         # an endplate above and one below along the column (the slices run superior)
         has_above = np.flip(np.logical_or.accumulate(np.flip(bright, 0), axis=0), 0)
