@@ -189,7 +189,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         out,
         vol,
         names_by_value,
-        within=box,
+        within=_bbox(mask),  # the levels and the marrow they enclose lie in the mask's box
         anchors=info["anchors"],
         warnings=info["warnings"],
         timings=timings,
