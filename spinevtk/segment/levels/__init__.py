@@ -168,7 +168,12 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
     array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
     placed = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
-    fill_marrow(placed, vol.direction)  # before the discs go: a disc's voxels are no level's hole
+    # before the discs go (a disc's voxels are no level's hole); on the mask's box, where the
+    # levels lie and so the marrow they enclose
+    extent = _bbox(mask)
+    if extent is not None:
+        in_box = tuple(slice(e.start - b.start, e.stop - b.start) for e, b in zip(extent, box))
+        fill_marrow(placed[in_box], vol.direction)
     spine = mask.copy()  # the spine's mask with the marrow the levels enclose, less the discs' own voxels
     spine[box] |= placed > 0
     spine[box] &= placed != DISC_SPACE
@@ -189,7 +194,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         out,
         vol,
         names_by_value,
-        within=_bbox(mask),  # the levels and the marrow they enclose lie in the mask's box
+        within=extent,
         anchors=info["anchors"],
         warnings=info["warnings"],
         timings=timings,

@@ -100,12 +100,15 @@ def _column_bone(work, centres, run, spacing, steps, beside_ilia, seed_top=None)
     """The column's voxels on the working grid (see the module doc, steps 4 and 5); never bone of
     the column (the canal's lumen, the vessels); the sacrum's marrow; and the ribs' heads and
     necks taken off the column (:func:`_ribs_off`)."""
-    smooth = ndimage.gaussian_filter(work, 0.6)
     corridor = _boxes(work.shape, centres, spacing, 65.0, 70.0, 55.0)
     box = _bbox_of(corridor, pad=2)
     sub = tuple(box)
     sz, sy, sx = spacing
-    w, s, c = work[sub], smooth[sub], corridor[sub]
+    # smoothed on the box widened by the Gaussian's reach (sigma 0.6 truncated at 4 sigma: 2)
+    wide = _bbox_of(corridor, pad=4)
+    smooth = ndimage.gaussian_filter(work[tuple(wide)], 0.6)
+    w, c = work[sub], corridor[sub]
+    s = smooth[tuple(slice(b.start - a.start, b.stop - a.start) for b, a in zip(box, wide))]
     local = {
         z - box[0].start: (y - box[1].start, x - box[2].start)
         for z, (y, x) in centres.items()
