@@ -591,8 +591,10 @@ def _sacral_levels(labels, count, contact, discs=()):
     sacrum. L5's transverse and articular processes hang below its lower disc beside the iliac
     crests; touching there makes it no sacral level."""
     touching = []
+    contact_z = np.nonzero(contact)[0]  # the contact voxels' slices and levels, once
+    contact_level = labels[contact]
     for k in range(1, count + 1):
-        slices = np.unique(np.nonzero(contact & (labels == k))[0])
+        slices = np.unique(contact_z[contact_level == k])
         if k >= 2 and len(discs) >= k - 1:
             slices = slices[slices >= discs[k - 2].z]
         touching.append(slices.size >= 2)
