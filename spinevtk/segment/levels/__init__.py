@@ -580,8 +580,10 @@ def _sacral_reach(labels, count, sacrum, contact, discs):
     """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
     (its voxels' highest slice, or the disc above it)."""
     top = max(sacrum)
-    contact_top = int(np.nonzero(contact & (labels == top))[0].max())
-    level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+    contact_top = int(np.nonzero(contact)[0][labels[contact] == top].max())
+    level_top = (
+        int(np.flatnonzero((labels == top).any(axis=(1, 2)))[-1]) if top == count else discs[top - 1].z
+    )
     return contact_top, level_top
 
 

@@ -204,10 +204,10 @@ def end_heights(labels, present, discs, spacing):
         return {}
     low, high = min(present), max(present)
     out = {}
-    zs = np.nonzero(labels == low)[0]
+    zs = np.flatnonzero((labels == low).any(axis=(1, 2)))  # the slices holding the level
     if zs.size:
         out[low] = (discs[0].z - zs.min()) * spacing[0]
-    zs = np.nonzero(labels == high)[0]
+    zs = np.flatnonzero((labels == high).any(axis=(1, 2)))
     if zs.size:
         out[high] = (zs.max() - discs[-1].z) * spacing[0]
     return out
