@@ -168,8 +168,8 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         if box is None:
             continue
         box = tuple(slice(max(0, b.start - grow), b.stop + grow) for b in box)
-        own = _unpad(_dilate(np.pad(levels[box] == k, grow), cube), (grow,) * 3)
-        near = own & (pieces[box] > 0)
+        grown = _unpad(_dilate(np.pad(levels[box] == k, grow), cube), (grow,) * 3)
+        near = grown & (pieces[box] > 0)
         if near.any():
             z, y, x = (i + b.start for i, b in zip(np.nonzero(near), box))
             contacts.append((k, box[0].start + grow, box[0].stop - grow - 1, z, y, x))
@@ -195,9 +195,9 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
     measured = np.zeros(n + 1, bool)
     measured[list(touching - banned)] = True
     # every measured piece's voxels at once: its largest axial section and its reach to each side
-    z, y, x = np.nonzero(measured[pieces])
-    own = pieces[z, y, x]
-    per_slice, count_at = np.unique(own * nz + z, return_counts=True)
+    pz, py, px = np.nonzero(measured[pieces])
+    piece_of = pieces[pz, py, px]
+    per_slice, count_at = np.unique(piece_of.astype(np.intp) * nz + pz, return_counts=True)
     section = np.zeros(n + 1, np.intp)
     np.maximum.at(section, per_slice // nz, count_at)
     not_rib = measured & (section * (sy * sx) > RIB_SECTION_MM2)
@@ -211,13 +211,13 @@ def rib_sides(levels, count, other, axis, spacing, exclude):
         depth = ndimage.distance_transform_edt(np.pad(pieces[box] == piece, edges), sampling=spacing)
         not_rib[piece] = depth.max() > RIB_HALF_MM
     banned |= set(np.flatnonzero(not_rib).tolist())
-    kept = ~not_rib[own]
-    np.maximum.at(tops, own[kept], z[kept])
-    np.minimum.at(bottoms, own[kept], z[kept])
-    valid = kept & ~np.isnan(ax[z])
-    offset = (x[valid] - ax[z[valid]]) * sx
-    np.maximum.at(reach_left, own[valid], offset)
-    np.maximum.at(reach_right, own[valid], -offset)
+    kept = ~not_rib[piece_of]
+    np.maximum.at(tops, piece_of[kept], pz[kept])
+    np.minimum.at(bottoms, piece_of[kept], pz[kept])
+    valid = kept & ~np.isnan(ax[pz])
+    offset = (px[valid] - ax[pz[valid]]) * sx
+    np.maximum.at(reach_left, piece_of[valid], offset)
+    np.maximum.at(reach_right, piece_of[valid], -offset)
     headless = tops == nz - 1
     cut_below = (bottoms == 0) & ~headless
     head_reach = int(round(RIB_HEAD_MM / sz))
