@@ -71,10 +71,10 @@ import pyvista as pv
 from scipy import ndimage
 
 from ...errors import ParameterError, SpinevtkWarning
-from .._input import _output, _Volume
+from .._input import _bbox, _output, _Volume
 from ..spine.canal import skull_above
 from ..spine.column import BONE_HU
-from ..spine.frame import _working_frame
+from ..spine.frame import _working_frame, _working_values
 from .anchors import CODES, held_ribs, rib_border, rib_sides, ribbed_levels, sacroiliac_contact
 from .atlas import C1_C2_ZONE_MM, atlas_anchor
 from .disc_space import disc_voxels
@@ -158,7 +158,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
     mask = _mask_array(seg, vol.values.shape)
     t0 = time.perf_counter()
     box = _region(mask, vol)  # the column and the ribs and iliac bones beside it
-    values = np.asarray(vol.values[box], dtype=np.float32)
+    values = _working_values(vol.values[box])
     corner = vol.world(np.array([[b.start for b in box[::-1]]], float))[0]  # the box's first voxel
     frame = _working_frame(values, vol.spacing, vol.direction, LEVELS_MM, origin=corner)
     work_mask = (
@@ -166,21 +166,25 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         >= 0.5
     )
     ordinal, names, info = _levels(frame.values, work_mask, frame.spacing)
-    labels = np.zeros(mask.shape, np.int16)
     array_spacing = tuple(vol.spacing[::-1])  # (z, y, x) of the image's array
     placed = _to_image(ordinal, len(names), frame, mask[box], array_spacing)
-    fill_marrow(placed, vol.direction)  # before the discs go: a disc's voxels are no level's hole
+    # before the discs go (a disc's voxels are no level's hole); on the mask's box, where the
+    # levels lie and so the marrow they enclose
+    extent = _bbox(mask)
+    if extent is not None:
+        in_box = tuple(slice(e.start - b.start, e.stop - b.start) for e, b in zip(extent, box))
+        fill_marrow(placed[in_box], vol.direction)
     spine = mask.copy()  # the spine's mask with the marrow the levels enclose, less the discs' own voxels
     spine[box] |= placed > 0
     spine[box] &= placed != DISC_SPACE
     placed[placed == DISC_SPACE] = 0
-    labels[box] = placed
     timings["levels"] = time.perf_counter() - t0
     values_by_ordinal = _label_values(names)
     lookup = np.zeros(max(values_by_ordinal, default=0) + 1, np.uint8)
     for k, value in values_by_ordinal.items():
         lookup[k] = value
-    out = lookup[labels]
+    out = np.zeros(mask.shape, np.uint8)  # no level outside the box
+    out[box] = lookup[placed]
     names_by_value = {values_by_ordinal[k]: names[k] for k in values_by_ordinal}
     naming = {values_by_ordinal[k]: how for k, how in info.get("naming", {}).items()}
     for message in info["warnings"]:
@@ -190,6 +194,7 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
         out,
         vol,
         names_by_value,
+        within=extent,
         anchors=info["anchors"],
         warnings=info["warnings"],
         timings=timings,
@@ -201,12 +206,12 @@ def label_vertebrae(img, seg=None) -> VertebraLevels:
 def _region(mask, vol):
     """Index box of the mask widened by CROP_MM (the lateral reach on the in-plane axes whose
     direction is not the patient's z; the whole image when the mask is empty)."""
-    found = ndimage.find_objects(mask.view(np.uint8))
-    if not found:
+    found = _bbox(mask)
+    if found is None:
         return tuple(slice(0, n) for n in mask.shape)
     direction = np.abs(np.asarray(vol.direction, float))
     box = []
-    for array_axis, s in enumerate(found[0]):
+    for array_axis, s in enumerate(found):
         image_axis = 2 - array_axis  # (z, y, x) array axes are image axes (2, 1, 0)
         along_z = direction[2, image_axis] > 0.9
         pad_mm = CROP_MM[0] if along_z else CROP_MM[2]
@@ -249,7 +254,7 @@ def _levels(hu, mask, spacing):
         return np.zeros(mask.shape, np.int16), {}, info
     box = tuple(
         slice(max(0, s.start - int(np.ceil(pad / step))), s.stop + int(np.ceil(pad / step)))
-        for s, pad, step in zip(ndimage.find_objects(mask.astype(np.uint8))[0], CROP_MM, spacing)
+        for s, pad, step in zip(_bbox(mask), CROP_MM, spacing)
     )
     labels, names, info = _levels_in_box(hu[box], mask[box], spacing)
     out = np.zeros(mask.shape, np.int16)
@@ -578,8 +583,10 @@ def _sacral_reach(labels, count, sacrum, contact, discs):
     """The highest slice of the sacroiliac contact on the sacrum's top level, and that level's top
     (its voxels' highest slice, or the disc above it)."""
     top = max(sacrum)
-    contact_top = int(np.nonzero(contact & (labels == top))[0].max())
-    level_top = int(np.nonzero(labels == top)[0].max()) if top == count else discs[top - 1].z
+    contact_top = int(np.nonzero(contact)[0][labels[contact] == top].max())
+    level_top = (
+        int(np.flatnonzero((labels == top).any(axis=(1, 2)))[-1]) if top == count else discs[top - 1].z
+    )
     return contact_top, level_top
 
 
@@ -589,8 +596,10 @@ def _sacral_levels(labels, count, contact, discs=()):
     sacrum. L5's transverse and articular processes hang below its lower disc beside the iliac
     crests; touching there makes it no sacral level."""
     touching = []
+    contact_z = np.nonzero(contact)[0]  # the contact voxels' slices and levels, once
+    contact_level = labels[contact]
     for k in range(1, count + 1):
-        slices = np.unique(np.nonzero(contact & (labels == k))[0])
+        slices = np.unique(contact_z[contact_level == k])
         if k >= 2 and len(discs) >= k - 1:
             slices = slices[slices >= discs[k - 2].z]
         touching.append(slices.size >= 2)
@@ -625,20 +634,32 @@ vertebra: the skull's base beside C1, a rib fragment) takes its nearest level wh
 close, and stays out of the level map (0) otherwise."""
 
 
+GROW = 3
+"""The working labels grow this many voxels into the background before they go to the image's grid."""
+
+
 def _to_image(ordinal, count, frame, mask, spacing):
     """The working labels on the image's grid: every voxel of the image's mask within FILL_MM of a
     level gets the nearest one (the coarse grid leaves some of the fine mask's edge out)."""
-    if count == 0:
+    labelled = _bbox(ordinal != 0)
+    if count == 0 or labelled is None:
         return np.zeros(mask.shape, np.int16)
-    # the fine mask reaches a little past the coarse one: grow the labels two working voxels
+    # the fine mask reaches a little past the coarse one: grow the labels GROW working voxels
     # into the background first (cheap on the coarse grid), so few voxels need the distance map
+    # (on the labels' box, widened by one voxel more than they grow: all background there)
     ordinal = ordinal.copy()
-    for _ in range(3):
-        grown = ndimage.grey_dilation(ordinal, size=(3, 3, 3))
-        empty = ordinal == 0
-        ordinal[empty] = grown[empty]
+    around = tuple(
+        slice(max(0, b.start - GROW - 1), min(n, b.stop + GROW + 1)) for b, n in zip(labelled, ordinal.shape)
+    )
+    part = ordinal[around]
+    for _ in range(GROW):
+        grown = ndimage.grey_dilation(part, size=(3, 3, 3))
+        empty = part == 0
+        part[empty] = grown[empty]
     if frame.factors is not None:
-        coarse = frame.to_image(ordinal)
+        coarse = np.zeros(mask.shape, np.int16)
+        on_image = frame.box_on_image(ordinal != 0)
+        coarse[on_image] = frame.to_image(ordinal, on_image)
     else:
         coarse = np.zeros(mask.shape, np.int16)
         for k in np.unique(ordinal[ordinal != 0]):
@@ -646,7 +667,7 @@ def _to_image(ordinal, count, frame, mask, spacing):
     coarse = np.where(mask, coarse, 0)
     missing = mask & (coarse == 0)
     if missing.any() and (coarse > 0).any():  # rare: far from the coarse mask; the nearest level
-        box = ndimage.find_objects(missing.view(np.uint8))[0]
+        box = _bbox(missing)
         box = tuple(slice(max(0, b.start - 8), b.stop + 8) for b in box)
         part = coarse[box]
         if (part > 0).any():

@@ -82,6 +82,7 @@ from .frame import (
     _coarse_surface,
     _refine,
     _working_frame,
+    _working_values,
 )
 
 __all__ = [
@@ -144,9 +145,9 @@ def spine_mask(vol, inside=None, timer=None, steps=Steps()):
     """
     timer = timer or _NoTimer()
     with timer.step("frame"):
-        values = np.asarray(vol.values, dtype=np.float32)
+        values = _working_values(vol.values)  # 16-bit HU stay integers: cheaper block means
         if inside is not None:
-            values = np.where(inside, values, np.float32(-1024.0))
+            values = np.where(inside, np.asarray(values, dtype=np.float32), np.float32(-1024.0))
         frame = _working_frame(
             values, vol.spacing, vol.direction, origin=vol.origin, coarsest_mm=COARSEST_WORK_MM
         )

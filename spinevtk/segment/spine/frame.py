@@ -10,6 +10,8 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
+from .._input import _bbox
+from ..morphology import _cross_dilate, _cross_erode, _dilate, _erode, _unpad
 from .column import _bbox_of, _fill_planes
 
 WORK_MM = 3.0
@@ -35,8 +37,16 @@ class _Frame:
 
     values: np.ndarray  # float32 (nz, ny, nx) with axes superior, posterior, left
     spacing: tuple  # (sz, sy, sx) in mm of the working axes
-    to_image: object  # function: bool array on the working grid -> bool array on the image's grid
+    to_image: object  # function: array on the working grid (and a box of the image's) -> on the image's grid
     factors: tuple | None  # block factors (z, y, x) of the image when aligned, else None
+    image_box: object = None  # function: bool array on the working grid -> its bounding box on the image's
+
+    def box_on_image(self, mask, pad=0):
+        """The bounding box (slices) of ``to_image(mask)``, widened by ``pad``; None when empty."""
+        if self.image_box is not None:
+            return self.image_box(mask, pad)
+        on_image = self.to_image(mask)
+        return tuple(_bbox_of(on_image, pad)) if on_image.any() else None
 
 
 def _working_frame(values, spacing, direction, work_mm=WORK_MM, origin=None, coarsest_mm=None):
@@ -122,17 +132,36 @@ def _aligned_frame(values, spacing, direction, world_axis, work_mm, origin=None,
     work_spacing = tuple(array_spacing[a] * factors[a] for a in order)
     inverse = np.argsort(order)
 
-    def to_image(mask):
+    def on_array_axes(mask):  # the working array in the image array's axes, one voxel per block
         m = mask
         for axis in flips:
             m = np.flip(m, axis)
-        m = np.transpose(m, inverse)
+        return np.transpose(m, inverse)
+
+    def to_image(mask, box=None):
+        """``mask`` on the image's grid, or only on its ``box`` (slices of the image's array)."""
+        box = box or tuple(slice(0, n) for n in shape)
+        # the blocks that cover the box, each repeated over the image voxels it holds
+        cover = tuple(
+            slice((b.start + p) // f, (b.stop - 1 + p) // f + 1) for b, f, p in zip(box, factors, lead)
+        )
+        m = on_array_axes(mask)[cover]
         for a, f in enumerate(factors):
             if f > 1:
                 m = np.repeat(m, f, axis=a)
-        return np.ascontiguousarray(m[tuple(slice(p, p + n) for p, n in zip(lead, shape))])
+        first = [b.start + p - c.start * f for b, c, f, p in zip(box, cover, factors, lead)]
+        return np.ascontiguousarray(m[tuple(slice(i, i + b.stop - b.start) for i, b in zip(first, box))])
 
-    return _Frame(work, work_spacing, to_image, factors)
+    def image_box(mask, pad=0):
+        blocks = _bbox(on_array_axes(mask))
+        if blocks is None:
+            return None
+        return tuple(
+            slice(max(0, b.start * f - p - pad), min(n, b.stop * f - p + pad))
+            for b, f, p, n in zip(blocks, factors, lead, shape)
+        )
+
+    return _Frame(work, work_spacing, to_image, factors, image_box)
 
 
 def _block_mean(values, factors, lead=(0, 0, 0)):
@@ -141,6 +170,8 @@ def _block_mean(values, factors, lead=(0, 0, 0)):
     with their edge. Summed from strided views: no reduction over a reshaped copy."""
     if all(f == 1 for f in factors):
         return values
+    if _exact_sums(values.dtype, factors):
+        return _integer_block_sum(values, factors, lead).astype(np.float32) / np.float32(np.prod(factors))
     pad = [(p, (-(n + p)) % f) for n, f, p in zip(values.shape, factors, lead)]
     padded = np.pad(values, pad, mode="edge") if any(a or b for a, b in pad) else values
     counts = [n // f for n, f in zip(padded.shape, factors)]
@@ -152,6 +183,35 @@ def _block_mean(values, factors, lead=(0, 0, 0)):
                 part = padded[i::fz, j::fy, k::fx][: counts[0], : counts[1], : counts[2]]
                 total = part.astype(np.float32) if total is None else total + part
     return total / np.float32(fz * fy * fx)
+
+
+def _exact_sums(dtype, factors=(1, 1, 1)):
+    """Whether values of ``dtype`` sum exactly in float32 over blocks of ``factors`` voxels, in any
+    order: integers of 16 bits or less, up to 256 of them (the sum stays below 2**24)."""
+    return dtype.kind in "iu" and dtype.itemsize <= 2 and int(np.prod(factors)) <= 256
+
+
+def _working_values(values):
+    """The values as :func:`_working_frame` takes them: integers of 16 bits or less as they are
+    (their block means are the same from any order of summing), anything else as float32."""
+    return values if _exact_sums(values.dtype) else np.asarray(values, dtype=np.float32)
+
+
+def _integer_block_sum(values, factors, lead):
+    """The int32 sums of :func:`_block_mean`'s blocks of small integers, one axis at a time: the
+    rows and slices of a block are added whole, then its columns (exact, so the order is free)."""
+    total = values
+    for axis, (f, p) in enumerate(zip(factors, lead)):
+        if f == 1:
+            continue
+        pad = [(0, 0)] * values.ndim
+        pad[axis] = (p, (-(total.shape[axis] + p)) % f)
+        padded = np.pad(total, pad, mode="edge") if any(pad[axis]) else total
+        parts = [padded[(slice(None),) * axis + (slice(i, None, f),)] for i in range(f)]
+        total = parts[0].astype(np.int32)
+        for part in parts[1:]:
+            total += part
+    return total
 
 
 def _resampled_frame(values, spacing, direction, work_mm):
@@ -171,7 +231,7 @@ def _resampled_frame(values, spacing, direction, work_mm):
     matrix = swap @ inv @ (step * swap)  # working (S, P, L) -> array (z, y, x)
     offset = swap @ inv @ lo
     work = ndimage.affine_transform(
-        values,
+        np.asarray(values, dtype=np.float32),
         matrix,
         offset=offset,
         output_shape=tuple(shape_xyz[::-1]),
@@ -181,11 +241,11 @@ def _resampled_frame(values, spacing, direction, work_mm):
     )
     back = np.linalg.inv(matrix)
 
-    def to_image(mask):  # linear, then half-way: the mask's surface moves by less than a voxel
+    def to_image(mask, box=None):  # linear, then half-way: the mask's surface moves by less than a voxel
         moved = ndimage.affine_transform(
             mask.astype(np.float32), back, offset=-back @ offset, output_shape=values.shape, order=1, cval=0.0
         )
-        return moved >= 0.5
+        return moved >= 0.5 if box is None else moved[box] >= 0.5
 
     return _Frame(work, (step, step, step), to_image, None)
 
@@ -204,25 +264,25 @@ def _refine(values, frame, mask, outside, marrow, cut=None, image_spacing=None):
     (mm, the values' (z, y, x)) sizes the boundary's peel in mm (see :func:`_half_maximum`).
     """
     cut = np.zeros(mask.shape, bool) if cut is None else cut
-    region = frame.to_image(ndimage.binary_dilation(mask | cut))
-    if not region.any():
-        return region
-    box = tuple(_bbox_of(region, pad=1))
-    v, r = values[box], region[box]
-    canal = frame.to_image(outside)[box]
-    coarse = frame.to_image(mask | cut)[box]
+    out = np.zeros(values.shape, bool)
+    grown = _cross_dilate(mask | cut)
+    box = frame.box_on_image(grown, pad=1)
+    if box is None:
+        return out
+    v, r = np.asarray(values[box], dtype=np.float32), frame.to_image(grown, box)
+    canal = frame.to_image(outside, box)
+    coarse = frame.to_image(mask | cut, box)
     fine = _fine_bone(v, r, FINE_BONE_HU) & ~canal
     if np.count_nonzero(fine) < 0.55 * np.count_nonzero(coarse):
         fine = (_fine_bone(v, r, SOFT_BONE_HU) | (coarse & (v >= SOFT_BONE_HU))) & ~canal
-    fine |= frame.to_image(marrow)[box] & ~canal  # fat, not bone, at any resolution
+    fine |= frame.to_image(marrow, box) & ~canal  # fat, not bone, at any resolution
     # the coarse mask's interior is cancellous bone enclosed by cortex on the working grid: it
     # stays, whatever its HU (osteoporotic marrow reads 0-100 HU; a thin cortex need not close
     # at full resolution); only the boundary is redone
-    fine |= frame.to_image(ndimage.binary_erosion(mask, _working_cross(frame.spacing)))[box] & ~canal
+    fine |= frame.to_image(_cross_erode(mask, _working_axes(frame.spacing)), box) & ~canal
     fine = _half_maximum(v, fine, image_spacing)
     if cut.any():
-        fine &= ~frame.to_image(ndimage.binary_dilation(cut) & ~mask)[box]
-    out = np.zeros(values.shape, bool)
+        fine &= ~frame.to_image(_cross_dilate(cut) & ~mask, box)
     out[box] = fine
     return out
 
@@ -234,17 +294,10 @@ mask's ends along them are judged against the bone in the next slice inwards
 (:func:`_thick_slice_ends`), not peeled as a blurred surface, nor eroded."""
 
 
-def _working_cross(spacing):
-    """The 6-neighbourhood of a grid of ``spacing`` (mm per array axis), with arms only along the
-    axes spaced at most THICK_SLICE_MM."""
-    cross = ndimage.generate_binary_structure(3, 1)
-    for axis, step in enumerate(spacing):
-        if step > THICK_SLICE_MM:
-            index = [1, 1, 1]
-            for end in (0, 2):
-                index[axis] = end
-                cross[tuple(index)] = False
-    return cross
+def _working_axes(spacing):
+    """The axes of a grid of ``spacing`` (mm per array axis) spaced at most THICK_SLICE_MM: the
+    arms of its 6-neighbourhood (:func:`spinevtk.segment.morphology._cross_erode`)."""
+    return tuple(axis for axis, step in enumerate(spacing) if step <= THICK_SLICE_MM)
 
 
 SOFT_LEVEL_HU = 40.0
@@ -276,14 +329,14 @@ def _half_maximum(v, mask, spacing=None, layers=1, fraction=0.35):
     (4-5 mm slices) the mask's ends are judged by :func:`_thick_slice_ends` instead (``spacing``
     given)."""
     if spacing is None:
-        size, cross = (3, 3, 3), ndimage.generate_binary_structure(3, 1)
+        size, axes = (3, 3, 3), (0, 1, 2)
     else:
         size = tuple(2 * int(np.floor(PEAK_REACH_MM / s + 0.5)) + 1 for s in spacing)
-        cross = _working_cross(spacing)
+        axes = _working_axes(spacing)
     peak = ndimage.grey_dilation(np.where(mask, v, np.float32(-1024.0)), size=size)
     level = SOFT_LEVEL_HU + fraction * (peak - SOFT_LEVEL_HU)
     for _ in range(layers):
-        boundary = mask & ~ndimage.binary_erosion(mask, cross, border_value=1)
+        boundary = mask & ~_cross_erode(mask, axes, border_value=1)
         drop = boundary & (v < level)
         if spacing is not None:
             drop |= _thick_slice_ends(v, mask, spacing)
@@ -331,9 +384,7 @@ def _fine_bone(v, region, floor):
         dense = floor
     # the blurred rim of dense bone crosses the floor outside the bone: below the dense level a
     # voxel must have its in-plane neighbours at the floor too (as the bone method does)
-    cross = np.zeros((1, 3, 3), bool)
-    cross[0, 1, :] = cross[0, :, 1] = True
-    bone = (low & (v >= dense)) | ndimage.binary_erosion(low, cross)
-    disk = np.ones((1, 3, 3), bool)
-    bone = ndimage.binary_closing(np.pad(bone, ((0, 0), (1, 1), (1, 1))), disk)[:, 1:-1, 1:-1]
+    bone = (low & (v >= dense)) | _cross_erode(low, axes=(1, 2))
+    square, pad = np.ones((1, 3, 3), bool), (0, 1, 1)
+    bone = _unpad(_erode(_dilate(np.pad(bone, [(p, p) for p in pad]), square), square), pad)
     return _fill_planes(bone, 0) & region
