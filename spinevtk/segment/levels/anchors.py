@@ -71,6 +71,8 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
     # an iliac bone with the fatty marrow inside its cortex (an osteoporotic ilium is a shell)
     filled = _fill_planes(other[:top], 0)
     plane = mask.shape[1:]
+    left, right = np.zeros(mask.shape[0], bool), np.zeros(mask.shape[0], bool)
+    seen = np.zeros(mask.shape, bool)
     for z in range(top):
         if np.isnan(axis[z, 0]) or not mask[z].any() or not other[z].any():
             continue
@@ -101,9 +103,44 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
         touching[: max(0, int(np.floor(axis[z, 0] - JOINT_FRONT_MM / sy)))] = False
         xs = np.nonzero(touching)[1]
         cx = axis[z, 1]
-        if np.count_nonzero(xs > cx) >= 3 and np.count_nonzero(xs < cx) >= 3:
+        left[z], right[z] = np.count_nonzero(xs > cx) >= 3, np.count_nonzero(xs < cx) >= 3
+        if left[z] and right[z]:
             out[z] = touching
-    return _longest_run(out, spacing[0])
+        elif left[z] or right[z]:
+            seen[z] = touching
+    found = _longest_run(out, sz)
+    if found.any():
+        return found
+    # a patient rolled on the table: the two joints at different heights, rarely both in one
+    # slice; each side's longest stretch of contact spans JOINT_SPAN_MM and the two begin and end
+    # within JOINT_ROLL_MM of each other: the slices from the lower start to the higher end
+    stretches = [_stretch(flags, sz) for flags in (left, right)]
+    if None in stretches:
+        return found
+    (a0, a1), (b0, b1) = stretches
+    if abs(a0 - b0) * sz > JOINT_ROLL_MM or abs(a1 - b1) * sz > JOINT_ROLL_MM:
+        return found
+    lo, hi = min(a0, b0), max(a1, b1)
+    if lo == 0 and (hi + 1) * sz < JOINT_CUT_SPAN_MM:
+        return found  # cut by the scan's first slice: the iliac crests beside L5 reach as far
+    found[lo : hi + 1] = seen[lo : hi + 1] | out[lo : hi + 1]
+    return found
+
+
+JOINT_ROLL_MM = 30.0
+"""On a patient rolled by 15 degrees the two sacroiliac joints, some 100 mm apart, lie 26 mm apart
+in height."""
+
+
+def _stretch(flags, sz):
+    """The first and last slice of the longest stretch of ``flags`` (gaps of one slice bridged),
+    or None when it spans less than JOINT_SPAN_MM."""
+    zs = np.flatnonzero(flags)
+    if zs.size == 0:
+        return None
+    runs = np.split(zs, np.flatnonzero(np.diff(zs) > 2) + 1)
+    run = max(runs, key=lambda r: r[-1] - r[0])
+    return (int(run[0]), int(run[-1])) if (run[-1] - run[0] + 1) * sz >= JOINT_SPAN_MM else None
 
 
 def _widened(box, pad, shape):
