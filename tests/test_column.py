@@ -78,6 +78,15 @@ def test_no_name_where_no_anchor_is_in_view(rows):
         assert all(name.isdigit() for name in rows[label]["names"]), (label, rows[label]["names"])
 
 
+def test_no_t1_warning_where_no_name_comes_from_it(rows):
+    """The one-sided T1 rule's warning ("the highest rib-bearing vertebra (named T1) ...") is given
+    only where a name is counted from that T1: four lumbar cases (5 and 3 mm slices, noise, rolled)
+    carried it for a level that one iliac crest touched, though nothing was named from it; the
+    neck's cases are named from both first ribs and carry none either."""
+    warned = [label for label, r in rows.items() if any("(named T1)" in w for w in r.get("warnings", []))]
+    assert not warned, warned
+
+
 def test_head_phantoms_have_no_spine(rows):
     for label in [
         "philips S2010 (head phantom, 5 mm)",

@@ -61,6 +61,7 @@ def score(case, seg, levels):
     }
     named = {v: n for v, n in levels.names.items() if n is not None}
     row["names"] = [levels.names[v] or str(v) for v in sorted(levels.names, key=_top_down(levels))]
+    row["warnings"] = list(levels.warnings)
     if case.aorta is not None:
         row["aorta_in_mask"] = float(
             np.count_nonzero(mask & case.aorta) / max(1, np.count_nonzero(case.aorta))

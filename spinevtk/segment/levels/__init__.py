@@ -338,11 +338,6 @@ def _levels_in_box(hu, mask, spacing):
         if border in held and border != lowest:
             highest = border
             sure["T1"] = ONE_SIDED_T1
-            info["warnings"].append(
-                "label_vertebrae: the highest rib-bearing vertebra (named T1) shows a whole rib on one side "
-                "only, the other side's rib held by the spine's mask; a cervical rib on C7 would look alike, "
-                "so the names counted from it are less sure"
-            )
     if highest is not None and highest != lowest and fits(heights, {highest: "T1", highest + 1: "C7"}):
         anchors.append(("T1", highest))
     top = max(present) if present else None
@@ -363,6 +358,14 @@ def _levels_in_box(hu, mask, spacing):
     if "merged_top" in info:
         doubtful.add(info["merged_top"])
     names, naming, warned = name_levels(present, anchors, doubtful, heights, sure)
+    if "T1" in sure and any(how["anchor"] == "T1" for how in naming.values()):
+        # said only where a name comes from it (a level of a lumbar scan can show one "rib": an
+        # iliac crest)
+        info["warnings"].append(
+            "label_vertebrae: the highest rib-bearing vertebra (named T1) shows a whole rib on one side "
+            "only, the other side's rib held by the spine's mask; a cervical rib on C7 would look alike, "
+            "so the names counted from it are less sure"
+        )
     if "merged_top" in info:  # C1 and C2 in one level: it anchors the count, but is neither
         names[info["merged_top"]] = None
         naming.pop(info["merged_top"], None)
