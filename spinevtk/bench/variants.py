@@ -188,7 +188,7 @@ def turned(case, axis, degrees, label):
     centre = origin + direction @ ((np.array(case.hu.shape[::-1]) - 1) * np.array(spacing) / 2.0)
     new_direction = turn @ direction
     new_origin = centre + turn @ (origin - centre)
-    return replace(case, label=label, image=image(case.hu, spacing, new_origin, new_direction), aorta=None)
+    return replace(case, label=label, image=image(case.hu, spacing, new_origin, new_direction))
 
 
 def resampled(case, spacing_mm, label):

@@ -114,8 +114,8 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
     # a patient rolled on the table: the two joints at different heights, rarely both in one
     # slice; each side's longest stretch of contact spans JOINT_SPAN_MM and the two begin and end
     # within JOINT_ROLL_MM of each other: the slices from the lower start to the higher end
-    stretches = [_stretch(flags, sz) for flags in (left, right)]
-    if None in stretches:
+    stretches = [_longest_stretch(flags) for flags in (left, right)]
+    if None in stretches or any((b - a + 1) * sz < JOINT_SPAN_MM for a, b in stretches):
         return found
     (a0, a1), (b0, b1) = stretches
     if abs(a0 - b0) * sz > JOINT_ROLL_MM or abs(a1 - b1) * sz > JOINT_ROLL_MM:
@@ -130,17 +130,6 @@ def sacroiliac_contact(mask, other, axis, spacing, highest=None):
 JOINT_ROLL_MM = 30.0
 """On a patient rolled by 15 degrees the two sacroiliac joints, some 100 mm apart, lie 26 mm apart
 in height."""
-
-
-def _stretch(flags, sz):
-    """The first and last slice of the longest stretch of ``flags`` (gaps of one slice bridged),
-    or None when it spans less than JOINT_SPAN_MM."""
-    zs = np.flatnonzero(flags)
-    if zs.size == 0:
-        return None
-    runs = np.split(zs, np.flatnonzero(np.diff(zs) > 2) + 1)
-    run = max(runs, key=lambda r: r[-1] - r[0])
-    return (int(run[0]), int(run[-1])) if (run[-1] - run[0] + 1) * sz >= JOINT_SPAN_MM else None
 
 
 def _widened(box, pad, shape):
@@ -160,18 +149,26 @@ def _longest_run(contact, sz):
     """``contact`` kept only in its longest stretch of slices (gaps of one slice bridged), and
     only when that stretch spans JOINT_SPAN_MM: stray touches higher up (an iliac crest beside a
     transverse process) are not the joints."""
-    slices = np.flatnonzero(contact.any(axis=(1, 2)))
     out = np.zeros_like(contact)
-    if slices.size == 0:
+    run = _longest_stretch(contact.any(axis=(1, 2)))
+    if run is None:
         return out
-    breaks = np.flatnonzero(np.diff(slices) > 2)
-    runs = np.split(slices, breaks + 1)
-    run = max(runs, key=lambda r: r[-1] - r[0])
+    first, last = run
     # cut by the scan's first slice, the stretch must show most of a joint's span to be one
-    least = JOINT_CUT_SPAN_MM if run[0] == 0 else JOINT_SPAN_MM
-    if (run[-1] - run[0] + 1) * sz >= least:
-        out[run[0] : run[-1] + 1] = contact[run[0] : run[-1] + 1]
+    least = JOINT_CUT_SPAN_MM if first == 0 else JOINT_SPAN_MM
+    if (last - first + 1) * sz >= least:
+        out[first : last + 1] = contact[first : last + 1]
     return out
+
+
+def _longest_stretch(flags):
+    """The first and last slice of the longest stretch of ``flags`` (gaps of one slice bridged),
+    or None where none is set."""
+    zs = np.flatnonzero(flags)
+    if zs.size == 0:
+        return None
+    run = max(np.split(zs, np.flatnonzero(np.diff(zs) > 2) + 1), key=lambda r: r[-1] - r[0])
+    return int(run[0]), int(run[-1])
 
 
 JOINT_CUT_SPAN_MM = 25.0

@@ -324,7 +324,7 @@ def canal_contrast(work, path, run, spacing):
     sac = np.isin(labels, central[central > 0])
     if np.count_nonzero((sac & centre[None]).any(axis=(1, 2))) < _CONTRAST_SHARE * sac.shape[0]:
         return None
-    filled = ndimage.binary_erosion(sac, ndimage.generate_binary_structure(2, 1)[None])
+    filled = _cross_erode(sac, axes=(1, 2))
     if np.count_nonzero(filled.any(axis=(1, 2))) < _CONTRAST_SHARE * sac.shape[0]:
         return None
     out = np.zeros(work.shape, bool)
